@@ -1,0 +1,144 @@
+"""FrictionMesh: a triangle mesh whose faces carry a friction coefficient and its variance."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import trimesh
+
+from friction_model.checks import InputError, check_array, check_friction
+from friction_model.ply import read_ply, write_ply
+
+__all__ = ["FrictionMesh", "check_mesh_scale", "MIN_OBJECT_SIZE", "MAX_OBJECT_SIZE"]
+
+#: Objects whose bounding-box diagonal lies outside this range (metres) are
+#: refused: a mug in millimetres is 100 m across, one in kilometres is 0.1 mm.
+MIN_OBJECT_SIZE = 0.005
+MAX_OBJECT_SIZE = 2.0
+
+
+def check_mesh_scale(extent: float, where: str = "mesh") -> None:
+    """Raise InputError when a bounding-box diagonal (m) is implausible for a graspable object."""
+    if extent > MAX_OBJECT_SIZE:
+        hint = " (it looks like millimetres: scale by 0.001)" if extent < 2000 else ""
+        raise InputError(f"{where}: object is {extent:.3g} m across, larger than "
+                         f"{MAX_OBJECT_SIZE} m{hint}; units must be metres",
+                         field="vertices", code="units")
+    if extent < MIN_OBJECT_SIZE:
+        raise InputError(f"{where}: object is {extent:.3g} m across, smaller than "
+                         f"{MIN_OBJECT_SIZE * 1000:.0f} mm; units must be metres",
+                         field="vertices", code="units")
+
+
+@dataclass(frozen=True, eq=False)
+class FrictionMesh:
+    """A triangle mesh with per-face friction.
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        Vertices in metres, robot base frame (or the object's own frame).
+    face_mu : (F,) float64
+        Friction coefficient of each face (dimensionless, >= 0).
+    face_mu_var : (F,) float64
+        Variance of that coefficient (>= 0); zeros when the value is known exactly.
+    """
+
+    mesh: trimesh.Trimesh
+    face_mu: np.ndarray
+    face_mu_var: np.ndarray
+
+    def __post_init__(self):
+        m = self.mesh
+        if not isinstance(m, trimesh.Trimesh):
+            raise InputError(f"mesh: expected trimesh.Trimesh, got {type(m).__name__}",
+                             field="mesh", code="format")
+        if len(m.faces) == 0 or len(m.vertices) == 0:
+            raise InputError("mesh: has no faces", field="faces", code="empty")
+        check_array(m.vertices, "vertices", (None, 3))
+        F = len(m.faces)
+        mu = check_friction(self.face_mu, "face_mu", F)
+        var = check_friction(self.face_mu_var, "face_mu_var", F)
+        object.__setattr__(self, "face_mu", mu)
+        object.__setattr__(self, "face_mu_var", var)
+        check_mesh_scale(float(np.linalg.norm(m.extents)))
+
+    @classmethod
+    def uniform(cls, mesh: trimesh.Trimesh, mu: float, mu_var: float = 0.0) -> FrictionMesh:
+        """Return ``mesh`` with the same friction ``mu`` on every face."""
+        F = len(mesh.faces)
+        return cls(mesh, np.full(F, float(mu)), np.full(F, float(mu_var)))
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.mesh.faces)
+
+    @cached_property
+    def center(self) -> np.ndarray:
+        """Return the (3,) reference point for torques: the centre of mass of a
+        watertight mesh, else the area-weighted surface centroid (metres)."""
+        m = self.mesh
+        if m.is_watertight and m.volume > 0:
+            return np.asarray(m.center_mass, dtype=np.float64)
+        return np.asarray(m.triangles_center.T @ m.area_faces / m.area, dtype=np.float64)
+
+    @cached_property
+    def rho(self) -> float:
+        """Return the largest distance (m) from :attr:`center` to a vertex (torque scale)."""
+        return float(np.linalg.norm(self.mesh.vertices - self.center, axis=1).max())
+
+    def transformed(self, a_from_b: np.ndarray) -> FrictionMesh:
+        """Return a copy moved by a 4x4 rigid transform; face friction follows its face."""
+        m = self.mesh.copy()
+        m.apply_transform(a_from_b)
+        return FrictionMesh(m, self.face_mu.copy(), self.face_mu_var.copy())
+
+    def to_ply(self, path=None) -> bytes:
+        """Return binary PLY bytes with face properties ``mu`` and ``mu_var``
+        (float); writes ``path`` atomically when given."""
+        v = np.asarray(self.mesh.vertices, dtype=np.float64)
+        return write_ply({"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]},
+                         self.mesh.faces,
+                         {"mu": self.face_mu.astype(np.float32),
+                          "mu_var": self.face_mu_var.astype(np.float32)},
+                         comments=["friction-grasp FrictionMesh: face mu, mu_var"], path=path)
+
+    @classmethod
+    def from_ply(cls, source, *, default_mu: float | None = None) -> FrictionMesh:
+        """Read a FrictionMesh from a PLY path or bytes.
+
+        Parameters
+        ----------
+        default_mu : float, optional
+            Friction given to every face when the file has no ``mu`` face
+            property (variance 0). Without it a missing property is an error.
+        """
+        where = source if isinstance(source, str) else "<bytes>"
+        ply = read_ply(source)
+        if ply.faces is None or len(ply.faces) == 0:
+            raise InputError(f"{where}: PLY has no faces (is it a point cloud? "
+                             f"run 'fgrasp mesh' first)", field="faces", code="empty")
+        v = np.column_stack([ply.vertex["x"], ply.vertex["y"], ply.vertex["z"]])
+        if not np.isfinite(v).all():
+            raise InputError(f"{where}: vertices contain NaN or infinite values",
+                             field="vertices", code="nan")
+        if ply.faces.min() < 0 or ply.faces.max() >= len(v):
+            raise InputError(f"{where}: face indices out of range for {len(v)} vertices",
+                             field="faces", code="range")
+        mesh = trimesh.Trimesh(v, ply.faces, process=False)
+        F = len(ply.faces)
+        if "mu" in ply.face:
+            mu = ply.face["mu"].astype(np.float64)
+            var = ply.face.get("mu_var", np.zeros(F)).astype(np.float64)
+        elif default_mu is not None:
+            mu, var = np.full(F, float(default_mu)), np.zeros(F)
+        else:
+            raise InputError(f"{where}: PLY faces have no 'mu' property (plan with "
+                             f"--friction uniform:<mu>, or build it with 'fgrasp mesh')",
+                             field="mu", code="missing")
+        try:
+            return cls(mesh, mu, var)
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}", field=exc.field, code=exc.code) from None
