@@ -1,0 +1,119 @@
+"""The RobotBackend interface and the result of a grasp trial.
+
+One interface, two backends: the pybullet world and the hardware backend
+(drivers reached over zenoh). All poses are 4x4 float64 in the robot base
+frame; units are SI.
+"""
+
+from __future__ import annotations
+
+import abc
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from friction_model.haptics import HapticTrace
+from friction_model.pointcloud import PointCloud
+from grasp_service.grasp import Grasp
+
+__all__ = ["FailureStage", "TrialResult", "RobotBackend", "DEFAULT_GRASP_FORCE",
+           "DEFAULT_NORMAL_FORCE"]
+
+#: Grasp force (N) the paper closes with.
+DEFAULT_GRASP_FORCE = 20.0
+#: Normal force (N) pressed during a lateral-sliding stroke.
+DEFAULT_NORMAL_FORCE = 5.0
+
+
+class FailureStage(enum.Enum):
+    """Where a grasp trial failed; ``NONE`` for a success."""
+
+    NONE = "none"
+    UNREACHABLE = "unreachable"  # no IK solution for the pre-grasp or grasp pose
+    APPROACH = "approach"
+    CLOSE = "close"
+    LIFT = "lift"
+    ROTATE = "rotate"
+    HOLD = "hold"
+
+
+@dataclass(frozen=True, eq=False)
+class TrialResult:
+    """The outcome of one executed grasp (rotate-and-hold test).
+
+    Attributes
+    ----------
+    grasp : Grasp
+    success : bool
+        The object is still held at the end of the hold phase.
+    stage : FailureStage
+        ``NONE`` on success, else the first stage that failed.
+    displacement : float
+        How far (m) the object moved relative to the hand between closing and
+        the end of the test (slip in the hand).
+    reason : str
+        A sentence for people (empty on success).
+    seconds : float
+        Wall time of the trial.
+    """
+
+    grasp: Grasp
+    success: bool
+    stage: FailureStage
+    displacement: float
+    reason: str = ""
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        """Return the JSON form of the result."""
+        return {"grasp": self.grasp.to_dict(), "success": bool(self.success),
+                "stage": self.stage.value, "displacement": float(self.displacement),
+                "reason": self.reason, "seconds": float(self.seconds)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrialResult:
+        """Return the TrialResult of its JSON form."""
+        return cls(Grasp.from_dict(d["grasp"]), bool(d["success"]), FailureStage(d["stage"]),
+                   float(d["displacement"]), str(d.get("reason", "")),
+                   float(d.get("seconds", 0.0)))
+
+
+class RobotBackend(abc.ABC):
+    """A robot with a camera, a wrist force/torque sensor and a parallel gripper.
+
+    Use as a context manager, or call :meth:`close`; every backend releases its
+    connection (pybullet client, zenoh session) on every path.
+    """
+
+    @abc.abstractmethod
+    def reset(self, seed: int | None = None) -> None:
+        """Put the robot at its home pose and the object at its start pose."""
+
+    @abc.abstractmethod
+    def object_pose(self) -> np.ndarray:
+        """Return the (4, 4) ``world_from_object`` pose of the object."""
+
+    @abc.abstractmethod
+    def capture(self, views: int = 3) -> PointCloud:
+        """Return one coloured cloud in the base frame, merged from ``views`` viewpoints."""
+
+    @abc.abstractmethod
+    def explore(self, start: np.ndarray, end: np.ndarray, *,
+                normal_force: float = DEFAULT_NORMAL_FORCE) -> HapticTrace:
+        """Slide the finger along the straight path ``start`` -> ``end`` ((3,) m, base
+        frame, on the object's top surface) pressing ``normal_force`` N; return the trace."""
+
+    @abc.abstractmethod
+    def execute(self, grasp: Grasp, *, grasp_force: float = DEFAULT_GRASP_FORCE) -> TrialResult:
+        """Execute ``grasp`` and run the rotate-and-hold test; return the result."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Release every connection the backend holds; safe to call twice."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
