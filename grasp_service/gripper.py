@@ -1,0 +1,170 @@
+"""The Franka Panda hand as collision geometry, and collision checks against an object.
+
+Gripper frame (DESIGN.md): +z the approach direction (palm towards fingertips),
++y the closing axis, origin midway between the fingertip pads. The hand is
+three boxes - the palm and two fingers - and a box standing in for the wrist
+flange, each an FCL object built once and moved with ``setTransform``
+(rebuilding a query BVH per pose is ~25x slower; REFERENCES.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from friction_model.checks import InputError
+
+__all__ = ["PandaHand", "GripperCollisionChecker"]
+
+
+@dataclass(frozen=True)
+class PandaHand:
+    """Dimensions of a parallel-jaw hand, metres, in the gripper frame.
+
+    The defaults follow the Franka Panda hand: 0-0.08 m opening, fingertip pads
+    about 18 mm wide, fingers about 54 mm long below a palm 0.2 m across the
+    closing axis.
+
+    Attributes
+    ----------
+    max_width, min_width : float
+        Range of finger openings at the contacts.
+    finger_size : (3,) float
+        Finger box extents along x, y (thickness), z (length).
+    finger_z : float
+        z of the finger box centre (fingertip pads centred at z = 0).
+    palm_size : (3,) float
+        Palm box extents; the palm sits directly behind the fingers.
+    wrist_size : (3,) float
+        Box for the flange and last link above the palm.
+    clearance : float
+        Extra opening each side when approaching (pre-grasp), metres.
+    """
+
+    max_width: float = 0.08
+    min_width: float = 0.002
+    finger_size: tuple[float, float, float] = (0.021, 0.0095, 0.054)
+    finger_z: float = -0.017
+    palm_size: tuple[float, float, float] = (0.063, 0.204, 0.063)
+    wrist_size: tuple[float, float, float] = (0.09, 0.09, 0.11)
+    clearance: float = 0.005
+
+    def finger_offset(self) -> float:
+        """Return the finger tip's z extent above the contact point (m)."""
+        return self.finger_z + self.finger_size[2] / 2
+
+    @property
+    def palm_z(self) -> float:
+        """Return the z of the palm box centre."""
+        return self.finger_z - self.finger_size[2] / 2 - self.palm_size[2] / 2
+
+    @property
+    def wrist_z(self) -> float:
+        """Return the z of the wrist box centre."""
+        return self.palm_z - self.palm_size[2] / 2 - self.wrist_size[2] / 2
+
+    def boxes(self, opening: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the hand's boxes for finger openings ``opening`` (b,) m.
+
+        Returns
+        -------
+        centers : (b, 4, 3) float
+            Box centres in the gripper frame: palm, wrist, left, right finger.
+        half_extents : (4, 3) float
+        """
+        opening = np.asarray(opening, dtype=np.float64)
+        b = len(opening)
+        fy = opening / 2 + self.finger_size[1] / 2
+        centers = np.zeros((b, 4, 3))
+        centers[:, 0, 2] = self.palm_z
+        centers[:, 1, 2] = self.wrist_z
+        centers[:, 2, 1], centers[:, 2, 2] = -fy, self.finger_z
+        centers[:, 3, 1], centers[:, 3, 2] = fy, self.finger_z
+        half = np.array([self.palm_size, self.wrist_size, self.finger_size,
+                         self.finger_size]) / 2
+        return centers, half
+
+    def lowest_point(self, poses: np.ndarray, opening: np.ndarray) -> np.ndarray:
+        """Return the smallest world z reached by the hand at each pose.
+
+        Parameters
+        ----------
+        poses : (b, 4, 4) float
+            ``world_from_gripper``.
+        opening : (b,) float
+        """
+        centers, half = self.boxes(opening)
+        R = poses[:, :3, :3]
+        c_world = np.einsum("bij,bkj->bki", R, centers) + poses[:, None, :3, 3]
+        # A box's lowest z: centre z minus sum |R_zj| * half_j.
+        reach = np.einsum("bj,kj->bk", np.abs(R[:, 2, :]), half)
+        return (c_world[:, :, 2] - reach).min(axis=1)
+
+
+@dataclass(eq=False)
+class GripperCollisionChecker:
+    """Checks hand poses against one object mesh with FCL.
+
+    The object's BVH and the hand's box objects are built once; each query
+    only moves the boxes.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    hand : PandaHand
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    hand: PandaHand = field(default_factory=PandaHand)
+
+    def __post_init__(self):
+        import fcl
+
+        self._fcl = fcl
+        bvh = fcl.BVHModel()
+        bvh.beginModel(len(self.vertices), len(self.faces))
+        bvh.addSubModel(np.asarray(self.vertices, dtype=np.float64),
+                        np.asarray(self.faces, dtype=np.int32))
+        bvh.endModel()
+        self._object = fcl.CollisionObject(bvh, fcl.Transform())
+        _, half = self.hand.boxes(np.zeros(1))
+        self._boxes = [fcl.CollisionObject(fcl.Box(*(2 * h)), fcl.Transform()) for h in half]
+        self._request = fcl.CollisionRequest()
+
+    def in_collision(self, poses: np.ndarray, opening: np.ndarray) -> np.ndarray:
+        """Return which hand poses touch the object.
+
+        Parameters
+        ----------
+        poses : (b, 4, 4) float
+            ``world_from_gripper`` in the mesh's frame.
+        opening : (b,) float
+            Finger opening, metres.
+
+        Returns
+        -------
+        (b,) bool
+        """
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+            raise InputError(f"poses: expected (b, 4, 4) array, got {poses.shape}",
+                             field="poses", code="shape")
+        fcl = self._fcl
+        centers, _ = self.hand.boxes(opening)
+        R = poses[:, :3, :3]
+        c_world = np.einsum("bij,bkj->bki", R, centers) + poses[:, None, :3, 3]
+        out = np.zeros(len(poses), dtype=bool)
+        # Fingers first: they are the parts that reach around the object.
+        order = (2, 3, 0, 1)
+        for i in range(len(poses)):
+            Ri = R[i]
+            for k in order:
+                box = self._boxes[k]
+                box.setTransform(fcl.Transform(Ri, c_world[i, k]))
+                if fcl.collide(box, self._object, self._request, fcl.CollisionResult()):
+                    out[i] = True
+                    break
+        return out

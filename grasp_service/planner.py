@@ -1,0 +1,274 @@
+"""The friction-aware grasp planner: antipodal sampling, hand poses, FCL checks, Ferrari-Canny.
+
+``plan(mesh, friction=...)`` returns ranked grasps and, for every candidate it
+threw away, the stage that threw it away - so "no grasp found" always comes
+with a reason.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from friction_model.checks import InputError
+from meshing.friction_mesh import FrictionMesh
+
+from .grasp import FrictionMode, Grasp
+from .gripper import GripperCollisionChecker, PandaHand
+from .quality import DEFAULT_CONTACT_RADIUS, DEFAULT_NUM_EDGES, QualityParams, ferrari_canny_l1_batch
+from .sampler import sample_antipodal_pairs
+
+__all__ = ["PlanResult", "plan", "REJECTION_STAGES", "MAX_SAMPLES"]
+
+#: Rejection stages in pipeline order (keys of ``PlanResult.rejections``).
+REJECTION_STAGES = ("ray_escaped", "outside_cone", "width", "support_plane", "collision",
+                    "no_force_closure", "duplicate")
+#: Upper bound on ``n_samples`` for one call.
+MAX_SAMPLES = 200_000
+# Grasps whose contacts both lie within this distance (m) of a better grasp's are duplicates.
+_DUPLICATE_DISTANCE = 0.004
+# The hand must stay this far (m) above the support plane.
+_SUPPORT_CLEARANCE = 0.002
+# A mesh may dip this far (m) below the support plane (Poisson overshoot) before it is refused.
+_SUPPORT_TOLERANCE = 0.005
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """Ranked grasps and the account of every candidate not returned.
+
+    Attributes
+    ----------
+    grasps : tuple of Grasp
+        Best first; at most ``top_k``.
+    rejections : dict of str -> int
+        Candidates rejected at each stage (:data:`REJECTION_STAGES`);
+        ``n_samples == sum(rejections.values()) + n_valid``.
+    timing : dict of str -> float
+        Seconds spent in each stage, and ``total``.
+    friction_mode : str
+    n_samples : int
+        Surface points sampled.
+    n_valid : int
+        Candidates that passed every stage (before the top-k cut).
+    contact_faces : (len(grasps), 2) int
+        Mesh face of each returned grasp's contacts.
+    """
+
+    grasps: tuple[Grasp, ...]
+    rejections: dict[str, int]
+    timing: dict[str, float]
+    friction_mode: str
+    n_samples: int
+    n_valid: int
+    contact_faces: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+
+    def to_dict(self) -> dict:
+        """Return the JSON document of ``fgrasp plan --json``."""
+        return {"grasps": [g.to_dict() for g in self.grasps],
+                "rejections": dict(self.rejections),
+                "timing": {k: round(float(v), 6) for k, v in self.timing.items()},
+                "friction_mode": self.friction_mode,
+                "n_samples": self.n_samples, "n_valid": self.n_valid}
+
+    def explain(self) -> str:
+        """Return one sentence saying where the candidates went."""
+        parts = [f"{v} {k.replace('_', ' ')}" for k, v in self.rejections.items() if v]
+        lost = ", ".join(parts) if parts else "none rejected"
+        return (f"{self.n_samples} samples: {self.n_valid} valid grasps; rejected: {lost}")
+
+
+def _approach_frames(closing: np.ndarray, n_approaches: int) -> np.ndarray:
+    """Return rotations ``(b, A, 3, 3)`` with +y = closing axis, approaches ordered top-down first.
+
+    The first approach is the one nearest to straight down (world -z); the
+    others turn about the closing axis in steps of ``2 pi / A``, alternating
+    sides so that a search in order tries the most top-down ones first.
+    """
+    y = closing
+    down = np.array([0.0, 0.0, -1.0])
+    a = down - (y @ down)[:, None] * y
+    norm = np.linalg.norm(a, axis=1)
+    vertical = norm < 1e-6
+    if vertical.any():  # closing axis vertical: any horizontal approach
+        alt = np.array([1.0, 0.0, 0.0]) - y[vertical, 0:1] * y[vertical]
+        a[vertical] = alt
+        norm[vertical] = np.linalg.norm(alt, axis=1)
+    a /= norm[:, None]
+    b = np.cross(y, a)
+    steps = np.arange(n_approaches)
+    # 0, +1, -1, +2, -2, ... steps about the closing axis.
+    signed = np.where(steps % 2 == 1, (steps + 1) // 2, -(steps // 2))
+    ang = 2.0 * np.pi * signed / n_approaches
+    z = (np.cos(ang)[None, :, None] * a[:, None, :] + np.sin(ang)[None, :, None] * b[:, None, :])
+    yy = np.broadcast_to(y[:, None, :], z.shape)
+    x = np.cross(yy, z)
+    return np.stack([x, yy, z], axis=-1)
+
+
+def _check_plan_args(n_samples, top_k, n_approaches):
+    for name, value, lo, hi in (("n_samples", n_samples, 1, MAX_SAMPLES),
+                                ("top_k", top_k, 1, 10_000),
+                                ("n_approaches", n_approaches, 1, 64)):
+        if isinstance(value, bool) or int(value) != value or not lo <= value <= hi:
+            raise InputError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}",
+                             field=name, code="range")
+
+
+def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
+         n_samples: int = 1000, top_k: int = 10, seed: int | None = 0, n_approaches: int = 8,
+         num_edges: int = DEFAULT_NUM_EDGES, contact_radius: float = DEFAULT_CONTACT_RADIUS,
+         support_z: float | None = 0.0, hand: PandaHand | None = None,
+         progress: bool = False) -> PlanResult:
+    """Return ranked parallel-jaw grasps on ``mesh`` planned with per-contact friction.
+
+    Parameters
+    ----------
+    mesh : FrictionMesh
+        Object mesh (metres) with per-face ``mu`` and ``mu_var``.
+    friction : str or FrictionMode
+        ``"uniform:<mu>"``, ``"estimated"`` or ``"lcb:<k>"``.
+    n_samples : int
+        Surface points sampled as first contacts (candidates).
+    top_k : int
+        Grasps returned, best first (duplicates removed).
+    seed : int or None
+        Seed of the sampler; equal seeds give equal results.
+    n_approaches : int
+        Approach directions tried about each closing axis, top-down first;
+        the first collision-free one is kept.
+    num_edges, contact_radius
+        Ferrari-Canny parameters (see :func:`grasp_service.quality.ferrari_canny_l1`).
+    support_z : float or None
+        Height (m) of the support plane the object stands on (the hand may
+        not reach below it); ``None`` for an object in free space.
+    hand : PandaHand, optional
+    progress : bool
+        Show a progress bar on stderr (only when it is a terminal).
+
+    Raises
+    ------
+    InputError
+        For parameters out of range, or a mesh lying below its support plane.
+    """
+    t_start = time.perf_counter()
+    timing: dict[str, float] = {}
+    mode = FrictionMode.parse(friction)
+    _check_plan_args(n_samples, top_k, n_approaches)
+    QualityParams(num_edges, contact_radius)
+    hand = hand or PandaHand()
+    tm = mesh.mesh
+    if support_z is not None:
+        if not np.isfinite(support_z):
+            raise InputError(f"support_z must be finite or None, got {support_z}",
+                             field="support_z", code="range")
+        below = support_z - tm.bounds[0, 2]
+        if below > _SUPPORT_TOLERANCE:
+            raise InputError(f"mesh reaches {below:.3f} m below the support plane z = "
+                             f"{support_z:g} m; move the mesh onto the plane or plan with "
+                             f"support_z=None (--support-z none)", field="support_z",
+                             code="range")
+    rng = np.random.default_rng(seed)
+    face_mu = mode.contact_mu(mesh.face_mu, mesh.face_mu_var)
+
+    t = time.perf_counter()
+    pairs = sample_antipodal_pairs(tm, face_mu, int(n_samples), rng,
+                                   min_width=hand.min_width, max_width=hand.max_width)
+    timing["sample"] = time.perf_counter() - t
+    rejections = {k: 0 for k in REJECTION_STAGES}
+    rejections.update(pairs.rejections)
+
+    # Hand poses: origin midway between the contacts, +y from contact 1 to contact 2.
+    t = time.perf_counter()
+    b = len(pairs.width)
+    closing = (pairs.points[:, 1] - pairs.points[:, 0]) / np.maximum(pairs.width, 1e-12)[:, None]
+    R = _approach_frames(closing, int(n_approaches))                     # (b, A, 3, 3)
+    poses = np.zeros(R.shape[:2] + (4, 4))
+    poses[..., :3, :3] = R
+    poses[..., :3, 3] = pairs.points.mean(axis=1)[:, None, :]
+    poses[..., 3, 3] = 1.0
+    opening = np.minimum(pairs.width + 2.0 * hand.clearance, hand.max_width)
+    A = int(n_approaches)
+    if support_z is not None and b:
+        low = hand.lowest_point(poses.reshape(-1, 4, 4), np.repeat(opening, A)).reshape(b, A)
+        above = low >= support_z + _SUPPORT_CLEARANCE
+    else:
+        above = np.ones((b, A), dtype=bool)
+    any_above = above.any(axis=1)
+    rejections["support_plane"] = int((~any_above).sum())
+    timing["approach"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    checker = GripperCollisionChecker(tm.vertices, tm.faces, hand)
+    chosen = np.full(b, -1, dtype=np.int64)
+    todo = np.flatnonzero(any_above)
+    bar = None
+    if progress and sys.stderr.isatty():
+        from tqdm import tqdm
+        bar = tqdm(total=len(todo), desc="collision", unit="cand", file=sys.stderr, leave=False)
+    # Try approach k for every candidate still without one, k = 0, 1, ...:
+    # batched per approach, and most candidates are done after the first.
+    for k in range(A):
+        if len(todo) == 0:
+            break
+        cand = todo[above[todo, k]]
+        if len(cand):
+            hits = checker.in_collision(poses[cand, k], opening[cand])
+            free = cand[~hits]
+            chosen[free] = k
+            if bar is not None:
+                bar.update(len(free))
+        todo = todo[chosen[todo] < 0]
+    if bar is not None:
+        bar.close()
+    collision_free = chosen >= 0
+    rejections["collision"] = int((any_above & ~collision_free).sum())
+    timing["collision"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    idx = np.flatnonzero(collision_free)
+    quality = ferrari_canny_l1_batch(pairs.points[idx], pairs.normals[idx], pairs.mu[idx],
+                                     mesh.center, mesh.rho, num_edges=num_edges,
+                                     contact_radius=contact_radius)
+    closure = quality > 0.0
+    rejections["no_force_closure"] = int((~closure).sum())
+    idx, quality = idx[closure], quality[closure]
+    timing["quality"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    order = np.argsort(-quality, kind="stable")
+    idx, quality = idx[order], quality[order]
+    keep: list[int] = []
+    duplicates = 0
+    kept_pts = np.zeros((0, 2, 3))
+    for j, i in enumerate(idx):
+        if len(keep) >= top_k:
+            break
+        pts = pairs.points[i]
+        if len(kept_pts):
+            same = np.linalg.norm(kept_pts - pts, axis=2).max(axis=1)
+            swapped = np.linalg.norm(kept_pts - pts[::-1], axis=2).max(axis=1)
+            if min(same.min(), swapped.min()) < _DUPLICATE_DISTANCE:
+                duplicates += 1
+                continue
+        keep.append(j)
+        kept_pts = np.concatenate([kept_pts, pts[None]], axis=0)
+    rejections["duplicate"] = duplicates
+    var = mesh.face_mu_var[pairs.faces]
+    grasps = []
+    for j in keep:
+        i = idx[j]
+        grasps.append(Grasp(pose=poses[i, chosen[i]].copy(), width=float(pairs.width[i]),
+                            contacts=pairs.points[i].copy(), normals=pairs.normals[i].copy(),
+                            contact_mu=pairs.mu[i].copy(), contact_mu_var=var[i].copy(),
+                            quality=float(quality[j]), friction_mode=str(mode)))
+    # Valid grasps beyond the top-k cut are neither returned nor rejected.
+    n_valid = int(len(idx) - duplicates)
+    timing["rank"] = time.perf_counter() - t
+    timing["total"] = time.perf_counter() - t_start
+    return PlanResult(tuple(grasps), rejections, timing, str(mode), int(n_samples), n_valid,
+                      pairs.faces[idx[keep]].reshape(-1, 2) if keep else
+                      np.zeros((0, 2), dtype=np.int64))
