@@ -67,7 +67,7 @@ class FrictionMode:
         return "estimated" if self.kind == "estimated" else f"{self.kind}:{self.value:g}"
 
     def contact_mu(self, mu: np.ndarray, mu_var: np.ndarray) -> np.ndarray:
-        """Return the friction to plan with for contacts of estimated ``mu``, ``mu_var`` (any shape)."""
+        """Return the friction to plan with, given estimated ``mu`` and ``mu_var`` (any shape)."""
         if self.kind == "uniform":
             return np.full(np.shape(mu), self.value)
         if self.kind == "estimated":

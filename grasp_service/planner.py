@@ -18,7 +18,12 @@ from meshing.friction_mesh import FrictionMesh
 
 from .grasp import FrictionMode, Grasp
 from .gripper import GripperCollisionChecker, PandaHand
-from .quality import DEFAULT_CONTACT_RADIUS, DEFAULT_NUM_EDGES, QualityParams, ferrari_canny_l1_batch
+from .quality import (
+    DEFAULT_CONTACT_RADIUS,
+    DEFAULT_NUM_EDGES,
+    QualityParams,
+    ferrari_canny_l1_batch,
+)
 from .sampler import sample_antipodal_pairs
 
 __all__ = ["PlanResult", "plan", "REJECTION_STAGES", "MAX_SAMPLES"]
