@@ -1,0 +1,138 @@
+"""``fgrasp mesh``: an estimated point cloud -> a friction mesh PLY."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+from friction_model.checks import InputError
+
+__all__ = ["register", "run_mesh", "mesh_summary"]
+
+
+def register(subparsers) -> None:
+    """Add the ``mesh`` sub-command to the ``fgrasp`` parser."""
+    p = subparsers.add_parser(
+        "mesh", help="point cloud with per-point mu -> friction mesh PLY",
+        description="Screened Poisson reconstruction of an (estimated) point cloud, low-density "
+                    "trimming, a crop to the cloud's bounds, then each face takes mu/mu_var of "
+                    "the nearest cloud point. Writes a binary PLY with face properties mu and "
+                    "mu_var (MeshLab and Open3D open it).")
+    p.add_argument("cloud", help="input PLY point cloud (from 'fgrasp estimate': x y z, "
+                                 "optional nx ny nz, mu, mu_var)")
+    p.add_argument("-o", "--output", required=True, metavar="MESH.ply",
+                   help="output friction mesh PLY")
+    p.add_argument("--depth", type=int, default=8,
+                   help="Poisson octree depth (default 8: at most 256 cells a side)")
+    p.add_argument("--trim", type=float, default=0.05, metavar="Q",
+                   help="remove vertices below this quantile of Poisson density (default 0.05)")
+    p.add_argument("--margin", type=float, default=0.005, metavar="M",
+                   help="crop to the cloud's bounds grown by M metres (default 0.005)")
+    p.add_argument("--k", type=int, default=30, help="neighbours for normal estimation")
+    p.add_argument("--default-mu", type=float, default=None, metavar="MU",
+                   help="friction for every face when the cloud has no 'mu' property")
+    p.add_argument("--seed", type=int, default=0, help="seed (normal-orientation jitter)")
+    p.add_argument("--png", default=None, metavar="OUT.png",
+                   help="also draw the mesh coloured by face mu")
+    p.add_argument("--force", action="store_true", help="overwrite existing output files")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.set_defaults(func=run_mesh)
+
+
+def _check_output(path: str, force: bool, what: str) -> None:
+    if os.path.isdir(path):
+        raise InputError(f"{path}: {what} is a directory", field=what, code="format")
+    if os.path.exists(path) and not force:
+        raise InputError(f"{path}: {what} exists; pass --force to overwrite it",
+                         field=what, code="exists")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise InputError(f"{path}: directory {parent} does not exist", field=what,
+                         code="missing")
+
+
+def mesh_summary(fmesh, report, timing: dict[str, float]) -> dict:
+    """Return the JSON-ready summary of one ``fgrasp mesh`` run."""
+    m = fmesh.mesh
+    return {
+        "vertices": int(len(m.vertices)),
+        "faces": int(len(m.faces)),
+        "watertight": bool(m.is_watertight),
+        "area_m2": float(m.area),
+        "bounds": [list(map(float, b)) for b in m.bounds],
+        "mu": {"min": float(fmesh.face_mu.min()), "max": float(fmesh.face_mu.max()),
+               "mean_area_weighted": float(fmesh.face_mu @ m.area_faces / m.area)},
+        "mu_var": {"min": float(fmesh.face_mu_var.min()),
+                   "max": float(fmesh.face_mu_var.max())},
+        "mu_source": report.mu_source,
+        "normals_estimated": report.normals_estimated,
+        "points": report.n_points,
+        "faces_removed": {"poisson_total": report.n_faces_poisson,
+                          "trim": report.n_faces_trimmed, "crop": report.n_faces_cropped,
+                          "clean": report.n_faces_cleaned},
+        "timing": {k: round(v, 6) for k, v in timing.items()},
+    }
+
+
+def _print_table(summary: dict, src: str, out: str, png: str | None) -> None:
+    s = summary
+    rm = s["faces_removed"]
+    normals = "estimated" if s["normals_estimated"] else "from file"
+    lines = [
+        f"{src} -> {out}",
+        f"  points      {s['points']}  (normals {normals}, mu from {s['mu_source']})",
+        f"  vertices    {s['vertices']}",
+        f"  faces       {s['faces']}  (Poisson {rm['poisson_total']}; removed: trim {rm['trim']}, "
+        f"crop {rm['crop']}, clean {rm['clean']})",
+        f"  watertight  {'yes' if s['watertight'] else 'no'}",
+        f"  mu          {s['mu']['min']:.3f} .. {s['mu']['max']:.3f}  "
+        f"(area-weighted mean {s['mu']['mean_area_weighted']:.3f})",
+        f"  mu_var      {s['mu_var']['min']:.4g} .. {s['mu_var']['max']:.4g}",
+        "  time (s)    " + "  ".join(f"{k} {v:.3f}" for k, v in s["timing"].items()),
+    ]
+    if png:
+        lines.append(f"  picture     {png}")
+    print("\n".join(lines))
+
+
+def run_mesh(args) -> int:
+    """Handle ``fgrasp mesh``; return the exit status (InputError propagates)."""
+    from friction_model.pointcloud import read_cloud
+
+    from .reconstruct import reconstruct_with_report
+
+    _check_output(args.output, args.force, "output")
+    if args.png:
+        _check_output(args.png, args.force, "png")
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    cloud = read_cloud(args.cloud)
+    timing["read"] = time.perf_counter() - t0
+    print(f"fgrasp mesh: {len(cloud)} points from {args.cloud}; reconstructing at depth "
+          f"{args.depth}", file=sys.stderr)
+    fmesh, report = reconstruct_with_report(
+        cloud, depth=args.depth, density_quantile=args.trim, crop_margin=args.margin,
+        default_mu=args.default_mu, k_normals=args.k, seed=args.seed)
+    timing.update(report.timing)
+    t0 = time.perf_counter()
+    try:
+        fmesh.to_ply(args.output)
+    except OSError as exc:
+        raise InputError(f"{args.output}: cannot write ({exc.strerror})", field="output",
+                         code="missing") from None
+    timing["write"] = time.perf_counter() - t0
+    if args.png:
+        from .plots import plot_friction_mesh
+
+        t0 = time.perf_counter()
+        plot_friction_mesh(fmesh, args.png, title=os.path.basename(args.output))
+        timing["png"] = time.perf_counter() - t0
+    summary = mesh_summary(fmesh, report, timing)
+    summary.update(input=args.cloud, output=args.output, png=args.png)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_table(summary, args.cloud, args.output, args.png)
+    return 0

@@ -1,0 +1,176 @@
+"""Normal estimation and consistent outward orientation for object point clouds."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from friction_model.checks import InputError, check_array, check_points
+
+__all__ = ["estimate_normals", "check_normals", "flip_outward", "ORIENT_MODES",
+           "UNIT_TOLERANCE"]
+
+log = logging.getLogger(__name__)
+
+#: Orientation modes of :func:`estimate_normals`.
+ORIENT_MODES = ("outward", "tangent_plane")
+#: Given normals whose length differs from 1 by more than this are refused
+#: (float32 storage in PLY keeps lengths within ~1e-7 of 1).
+UNIT_TOLERANCE = 1e-3
+#: Jitter (fraction of the bounding-box diagonal) applied to a copy of the
+#: positions when Qhull refuses exactly co-spherical or co-planar input.
+_JITTER = 1e-6
+
+
+def check_normals(normals, n: int, name: str = "normals") -> np.ndarray:
+    """Return ``(n, 3)`` unit normals, renormalised to float64 precision.
+
+    Raises
+    ------
+    InputError
+        When the shape is wrong, an entry is NaN/infinite, or a vector is not
+        of unit length (within :data:`UNIT_TOLERANCE`).
+    """
+    arr = check_array(normals, name, (n, 3))
+    length = np.linalg.norm(arr, axis=1)
+    bad = np.abs(length - 1.0) > UNIT_TOLERANCE
+    if bad.any():
+        raise InputError(
+            f"{name}: {int(bad.sum())} of {n} vectors are not unit length (lengths "
+            f"{length[bad].min():.3g}..{length[bad].max():.3g}); normalise them or drop the "
+            f"nx/ny/nz properties so they are estimated", field=name, code="range")
+    return arr / length[:, None]
+
+
+def flip_outward(xyz: np.ndarray, normals: np.ndarray,
+                 viewpoints: np.ndarray | None = None) -> np.ndarray:
+    """Return ``normals`` or ``-normals``, whichever points out of the object on the whole.
+
+    Parameters
+    ----------
+    xyz : (n, 3) float
+        Positions (metres).
+    normals : (n, 3) float
+        Unit normals, consistent with each other up to one global sign.
+    viewpoints : (m, 3) float, optional
+        Camera centres (metres). When given, the sign is chosen so the normals
+        face the cameras: each point votes with ``max_j n . (v_j - p) / |v_j - p|``
+        for both signs. Otherwise each point votes with ``n . (p - c) / |p - c|``,
+        ``c`` the centroid, i.e. "away from the middle".
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    if viewpoints is not None:
+        d = viewpoints[None, :, :] - xyz[:, None, :]
+        d /= np.maximum(np.linalg.norm(d, axis=2, keepdims=True), 1e-12)
+        cos = np.einsum("nj,nmj->nm", normals, d)
+        keep = cos.max(axis=1).sum() >= (-cos).max(axis=1).sum()
+    else:
+        r = xyz - xyz.mean(axis=0)
+        r /= np.maximum(np.linalg.norm(r, axis=1, keepdims=True), 1e-12)
+        keep = np.einsum("nj,nj->n", normals, r).sum() >= 0.0
+    return normals if keep else -normals
+
+
+def _orient_each(xyz: np.ndarray, normals: np.ndarray,
+                 viewpoints: np.ndarray | None) -> np.ndarray:
+    """Return normals flipped one by one to face the nearest viewpoint (or away
+    from the centroid): the fallback when propagation is impossible."""
+    if viewpoints is not None:
+        d2 = ((xyz[:, None, :] - viewpoints[None, :, :]) ** 2).sum(axis=2)
+        ref = viewpoints[d2.argmin(axis=1)] - xyz
+    else:
+        ref = xyz - xyz.mean(axis=0)
+    sign = np.where(np.einsum("nj,nj->n", normals, ref) < 0.0, -1.0, 1.0)
+    return normals * sign[:, None]
+
+
+def _orient_consistent(o3d, xyz: np.ndarray, normals: np.ndarray, k: int,
+                       rng: np.random.Generator) -> np.ndarray | None:
+    """Return normals made consistent by open3d's tangent-plane propagation,
+    or None when Qhull refuses the input even after a jitter."""
+    diag = float(np.linalg.norm(np.ptp(xyz, axis=0)))
+    for attempt in range(2):
+        pts = xyz if attempt == 0 else xyz + rng.normal(scale=_JITTER * diag, size=xyz.shape)
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        pcd.normals = o3d.utility.Vector3dVector(normals)
+        try:
+            pcd.orient_normals_consistent_tangent_plane(k)
+        except RuntimeError as exc:
+            # Qhull (used for the propagation graph) rejects exactly co-spherical
+            # or co-planar sites; a sub-micron jitter of a copy cures that.
+            log.debug("tangent-plane orientation failed (%s); retrying jittered", exc)
+            continue
+        return np.asarray(pcd.normals, dtype=np.float64)
+    log.warning("tangent-plane orientation failed twice; orienting each normal on its own")
+    return None
+
+
+def estimate_normals(xyz: np.ndarray, *, k: int = 30, orient: str = "outward",
+                     viewpoints: np.ndarray | None = None, normals: np.ndarray | None = None,
+                     seed: int = 0) -> np.ndarray:
+    """Return unit normals for a point cloud, pointing out of the object.
+
+    Normals come from a PCA plane fit to the ``k`` nearest neighbours (open3d
+    ``estimate_normals``); their signs are then made consistent by propagation
+    over a Riemannian graph (``orient_normals_consistent_tangent_plane(k)``),
+    and in ``"outward"`` mode one global flip (:func:`flip_outward`) makes them
+    point away from the object (towards ``viewpoints`` when given).
+
+    Parameters
+    ----------
+    xyz : (n, 3) float
+        Positions in metres, n >= 3.
+    k : int
+        Neighbours for the plane fit and for the orientation graph (>= 3).
+    orient : {"outward", "tangent_plane"}
+        ``"tangent_plane"`` stops after the propagation: neighbours agree but
+        the global sign is whatever open3d left.
+    viewpoints : (m, 3) float, optional
+        Camera centres (metres) the cloud was seen from.
+    normals : (n, 3) float, optional
+        Normals the cloud already has. When given they are validated (finite,
+        unit length) and returned unchanged apart from renormalisation.
+    seed : int
+        Seeds the jitter used when the orientation graph's Delaunay step
+        rejects degenerate (co-spherical) input.
+
+    Returns
+    -------
+    (n, 3) float64
+        Unit normals.
+
+    Raises
+    ------
+    InputError
+        Bad shapes, NaN, fewer than 3 points, a bad ``k`` or ``orient``, or
+        given normals that are not unit vectors.
+    """
+    p = check_points(xyz, "xyz")
+    if normals is not None:
+        return check_normals(normals, len(p))
+    if orient not in ORIENT_MODES:
+        raise InputError(f"orient: expected one of {ORIENT_MODES}, got {orient!r}",
+                         field="orient", code="format")
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 3:
+        raise InputError(f"k: expected an integer >= 3 neighbours, got {k!r}",
+                         field="k", code="range")
+    if len(p) < 3:
+        raise InputError(f"xyz: normals need at least 3 points, got {len(p)}",
+                         field="xyz", code="empty")
+    vp = None if viewpoints is None else check_points(viewpoints, "viewpoints")
+    import open3d as o3d  # heavy: loaded only when normals are estimated
+
+    k = int(min(k, len(p)))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(k))
+    n = np.asarray(pcd.normals, dtype=np.float64)
+    consistent = _orient_consistent(o3d, p, n, k, np.random.default_rng(seed))
+    n = _orient_each(p, n, vp) if consistent is None else consistent
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    if orient == "outward":
+        n = flip_outward(p, n, vp)
+    return n
