@@ -1,0 +1,451 @@
+"""A robot driver: any RobotBackend served over zenoh (``fgrasp.robot/1``).
+
+The driver declares one queryable on ``<prefix>/robot/<name>/*`` and answers
+the operations of ``docs/robot-driver-protocol.md``. Robot motions take
+seconds and a robot does one at a time, so the zenoh callback only decodes and
+validates a request, answers ``state`` at once, and hands every other
+operation to one worker thread, which is the only thread that touches the
+backend. When more than ``limits.queue_limit`` motions already wait, a request
+gets a ``busy`` error instead of queueing without bound. A bad request gets an
+error reply and the driver keeps serving.
+
+Run one as a process (wrapping the pybullet backend)::
+
+    python -m robot_bridge.driver --backend pybullet --object mug --name sim \\
+        --listen tcp/127.0.0.1:7448
+
+or in-process with :func:`serve_driver`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+
+from friction_model.checks import InputError
+from friction_model.haptics import HapticTrace
+from friction_model.pointcloud import PointCloud
+from grasp_service.grasp import pose_to_msg
+
+from .backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, RobotBackend, TrialResult
+from .wire import (
+    DEFAULT_DRIVER_ENDPOINT,
+    DEFAULT_PREFIX,
+    JSON_ENCODING,
+    OPS,
+    PLY_ENCODING,
+    SCHEMA,
+    DriverLimits,
+    check_name,
+    check_prefix,
+    decode_request,
+    encode_json,
+    error_body,
+    op_key,
+    open_session,
+    parse_capture,
+    parse_execute,
+    parse_explore,
+    parse_reset,
+)
+
+__all__ = ["RobotDriver", "serve_driver", "load_backend", "main", "BACKEND_ALIASES"]
+
+log = logging.getLogger("robot_bridge.driver")
+
+#: Short names for ``--backend``; anything else is ``module:factory``.
+BACKEND_ALIASES = {"pybullet": "robot_bridge.sim.pybullet_backend:PybulletBackend"}
+
+_STOP = object()
+
+
+class RobotDriver:
+    """Serves one RobotBackend under ``<prefix>/robot/<name>/*``.
+
+    Parameters
+    ----------
+    backend : RobotBackend
+        The robot. Only the driver's worker thread calls it; the driver does
+        not close it (its owner does).
+    name : str
+        The robot's name, one key chunk.
+    prefix : str
+        The namespace (default ``fgrasp/default``).
+    listen, connect : sequence of str
+        zenoh endpoints (loopback by default: listen on ``tcp/127.0.0.1:7448``).
+    config : str, path, dict or None
+        A zenoh JSON5 config to start from (see :func:`robot_bridge.wire.zenoh_config`).
+    limits : DriverLimits or None
+        Queue bound and request bounds.
+    session : zenoh.Session or None
+        Serve on this session instead of opening one (it is then not closed here).
+    """
+
+    def __init__(self, backend: RobotBackend, *, name: str, prefix: str = DEFAULT_PREFIX,
+                 listen=(DEFAULT_DRIVER_ENDPOINT,), connect=(), config=None,
+                 limits: DriverLimits | None = None, session=None):
+        if not isinstance(backend, RobotBackend):
+            raise InputError(f"backend: expected a RobotBackend, got {type(backend).__name__}",
+                             field="backend", code="format")
+        self.backend = backend
+        self.name = check_name(name)
+        self.prefix = check_prefix(prefix)
+        self.limits = limits if limits is not None else DriverLimits()
+        self.listen, self.connect, self._config = tuple(listen), tuple(connect), config
+        self._session = session
+        self._own_session = session is None
+        self._queryable = None
+        self._queue: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()
+        self._inflight = 0  # queued + running motions
+        self._current: str | None = None
+        self._served = 0
+        self._failed = 0
+        self._closing = False
+        self._closed = threading.Event()
+        self._worker: threading.Thread | None = None
+        self._started = 0.0
+        self._zenoh = None
+
+    # -- life cycle ---------------------------------------------------------------------
+
+    @property
+    def key(self) -> str:
+        """The key expression the driver serves, ``<prefix>/robot/<name>/*``."""
+        return op_key(self.prefix, self.name, "*")
+
+    def start(self) -> RobotDriver:
+        """Open the session, start the worker and declare the queryable; return self."""
+        import zenoh
+
+        self._zenoh = zenoh
+        if self._session is None:
+            self._session = open_session(listen=self.listen, connect=self.connect,
+                                         config=self._config)
+        self._started = time.monotonic()
+        self._worker = threading.Thread(target=self._work, name=f"driver-{self.name}",
+                                        daemon=True)
+        self._worker.start()
+        try:
+            self._queryable = self._session.declare_queryable(self.key, self._on_query)
+        except Exception:
+            self.close()
+            raise
+        log.info("driver %r serving %s (listen %s, connect %s)", self.name, self.key,
+                 list(self.listen), list(self.connect))
+        return self
+
+    def close(self, join_timeout: float = 120.0) -> None:
+        """Stop serving: refuse new requests, answer queued ones ``closed``, let the
+        running motion finish (up to ``join_timeout`` s), close the session. Idempotent."""
+        with self._lock:
+            if self._closing:
+                already = True
+            else:
+                already, self._closing = False, True
+        if already:
+            self._closed.wait(join_timeout)
+            return
+        if self._queryable is not None:
+            try:
+                self._queryable.undeclare()
+            except Exception as exc:  # the session may already be gone
+                log.debug("undeclare failed: %s", exc)
+        # Answer whatever still waits, then stop the worker after the running motion.
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if item is not _STOP:
+                self._reply_error(item[0], "closed", "the driver is shutting down")
+        self._queue.put(_STOP)
+        if self._worker is not None:
+            self._worker.join(join_timeout)
+            if self._worker.is_alive():
+                log.warning("driver %r: a motion still runs after %.0f s; closing anyway",
+                            self.name, join_timeout)
+        if self._own_session and self._session is not None:
+            self._session.close()
+        self._closed.set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the driver is closed (True) or ``timeout`` s pass (False)."""
+        return self._closed.wait(timeout)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def state(self) -> dict:
+        """Return the ``state`` reply body (no backend call)."""
+        with self._lock:
+            queued = self._inflight - (1 if self._current is not None else 0)
+            return {
+                "name": self.name, "prefix": self.prefix, "ops": list(OPS),
+                "backend": type(self.backend).__name__,
+                "busy": self._current is not None, "current": self._current,
+                "queued": max(queued, 0), "served": self._served, "failed": self._failed,
+                "uptime": time.monotonic() - self._started if self._started else 0.0,
+                "closing": self._closing, "limits": self.limits.to_dict(),
+            }
+
+    # -- the zenoh callback (must not block) --------------------------------------------
+
+    def _op_of(self, key: str) -> str:
+        """Return the operation a query key asks for; raise InputError for none."""
+        base = op_key(self.prefix, self.name, "")
+        if key.startswith(base) and "/" not in key[len(base):]:
+            op = key[len(base):]
+            if op in OPS:
+                return op
+            if not any(c in op for c in "*$"):
+                raise InputError(f"unknown operation {op!r}; this driver answers "
+                                 f"{', '.join(OPS)}", field="key", code="unknown_op")
+        state_key = self._zenoh.KeyExpr(op_key(self.prefix, self.name, "state"))
+        if self._zenoh.KeyExpr(key).intersects(state_key):
+            return "state"  # a wildcard query (discovery) is answered with the state only
+        raise InputError(f"key {key!r}: wildcard queries are answered for 'state' only",
+                         field="key", code="unknown_op")
+
+    def _on_query(self, query) -> None:
+        op = "?"
+        try:
+            op = self._op_of(str(query.key_expr))
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            body = decode_request(payload, max_bytes=self.limits.max_request_bytes)
+            if op == "state":
+                self._reply_json(query, op, self.state())
+                return
+            args = self._parse(op, body)
+            with self._lock:
+                if self._closing:
+                    refused = ("closed", "the driver is shutting down")
+                elif self._inflight >= self.limits.queue_limit + 1:
+                    refused = ("busy", f"robot {self.name!r} is running {self._current!r} "
+                                       f"with {self._inflight - 1} request(s) queued "
+                                       f"(limit {self.limits.queue_limit}); retry later")
+                else:
+                    refused = None
+                    self._inflight += 1
+                    # under the lock, so close() cannot miss it when it drains the queue
+                    self._queue.put((query, op, args))
+            if refused is not None:
+                self._reply_error(query, *refused)
+        except InputError as exc:
+            with self._lock:
+                self._failed += 1
+            self._reply_error(query, exc.code, str(exc), exc.field)
+        except Exception as exc:  # a callback must answer; exceptions here are only logged
+            log.exception("driver %r: %s request failed", self.name, op)
+            self._reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
+
+    def _parse(self, op: str, body: dict):
+        if op == "reset":
+            return (parse_reset(body),)
+        if op == "capture":
+            return (parse_capture(body, self.limits),)
+        if op == "explore":
+            return parse_explore(body, self.limits, DEFAULT_NORMAL_FORCE)
+        if op == "execute":
+            return parse_execute(body, self.limits, DEFAULT_GRASP_FORCE)
+        return ()
+
+    # -- the worker: the one thread that moves the robot --------------------------------
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                return
+            query, op, args = item
+            with self._lock:
+                self._current = op
+            ok = False
+            try:
+                self._run(query, op, args)
+                ok = True
+            except InputError as exc:
+                self._reply_error(query, exc.code, str(exc), exc.field)
+            except Exception as exc:
+                log.exception("driver %r: backend failed in %s", self.name, op)
+                self._reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
+            finally:
+                with self._lock:
+                    self._current = None
+                    self._inflight -= 1
+                    self._served += 1
+                    self._failed += 0 if ok else 1
+
+    def _run(self, query, op: str, args: tuple) -> None:
+        b = self.backend
+        if op == "reset":
+            b.reset(args[0])
+            self._reply_json(query, op, {"ok": True, "seed": args[0]})
+        elif op == "object_pose":
+            self._reply_json(query, op, {"pose": pose_to_msg(b.object_pose())})
+        elif op == "capture":
+            cloud = b.capture(args[0])
+            if not isinstance(cloud, PointCloud):
+                raise TypeError(f"backend capture returned {type(cloud).__name__}, "
+                                f"not PointCloud")
+            self._reply(query, op, cloud.to_ply(), PLY_ENCODING)
+        elif op == "explore":
+            start, end, force = args
+            trace = b.explore(start, end, normal_force=force)
+            if not isinstance(trace, HapticTrace):
+                raise TypeError(f"backend explore returned {type(trace).__name__}, "
+                                f"not HapticTrace")
+            self._reply_json(query, op, {"trace": trace.to_dict()})
+        elif op == "execute":
+            grasp, force = args
+            result = b.execute(grasp, grasp_force=force)
+            if not isinstance(result, TrialResult):
+                raise TypeError(f"backend execute returned {type(result).__name__}, "
+                                f"not TrialResult")
+            self._reply_json(query, op, {"result": result.to_dict()})
+
+    # -- replies ------------------------------------------------------------------------
+
+    def _reply(self, query, op: str, payload: bytes, encoding: str) -> None:
+        try:
+            query.reply(op_key(self.prefix, self.name, op), payload,
+                        encoding=self._zenoh.Encoding(encoding))
+        except self._zenoh.ZError as exc:  # the caller went away; nothing to tell
+            log.debug("driver %r: reply to %s not sent: %s", self.name, op, exc)
+        finally:
+            _finalise(query)
+
+    def _reply_json(self, query, op: str, body: dict) -> None:
+        self._reply(query, op, encode_json(body), JSON_ENCODING)
+
+    def _reply_error(self, query, code: str, message: str, field: str = "") -> None:
+        try:
+            query.reply_err(error_body(code, message, field),
+                            encoding=self._zenoh.Encoding(JSON_ENCODING))
+        except Exception as exc:
+            log.debug("driver %r: error reply not sent: %s", self.name, exc)
+        finally:
+            _finalise(query)
+
+
+def _finalise(query) -> None:
+    """Finalise a query at once so the caller is not left waiting for its timeout."""
+    try:
+        query.drop()
+    except Exception as exc:  # already finalised
+        log.debug("query drop: %s", exc)
+
+
+def serve_driver(backend: RobotBackend, *, name: str, prefix: str = DEFAULT_PREFIX,
+                 listen=(DEFAULT_DRIVER_ENDPOINT,), connect=(), config=None,
+                 limits: DriverLimits | None = None, session=None) -> RobotDriver:
+    """Return a started :class:`RobotDriver` serving ``backend`` (non-blocking).
+
+    Close it (or use it as a context manager) to stop; :meth:`RobotDriver.wait`
+    blocks until it is closed. See :class:`RobotDriver` for the parameters.
+    """
+    return RobotDriver(backend, name=name, prefix=prefix, listen=listen, connect=connect,
+                       config=config, limits=limits, session=session).start()
+
+
+def load_backend(spec: str) -> Callable[..., RobotBackend]:
+    """Return the backend factory named by ``spec``: an alias (``pybullet``) or
+    ``package.module:callable``."""
+    target = BACKEND_ALIASES.get(spec, spec)
+    if ":" not in target:
+        raise InputError(f"--backend {spec!r}: expected one of {sorted(BACKEND_ALIASES)} or "
+                         f"'module:factory'", field="backend", code="format")
+    module_name, _, attr = target.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise InputError(f"--backend {spec!r}: cannot import {module_name!r} ({exc})",
+                         field="backend", code="missing") from None
+    factory = getattr(module, attr, None)
+    if not callable(factory):
+        raise InputError(f"--backend {spec!r}: {module_name} has no callable {attr!r}",
+                         field="backend", code="missing")
+    return factory
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m robot_bridge.driver",
+        description="Serve a robot backend over zenoh (protocol fgrasp.robot/1, see "
+                    "docs/robot-driver-protocol.md). Prints one JSON line "
+                    '{"event": "ready", ...} to stdout once it serves; stops on SIGINT/SIGTERM.')
+    p.add_argument("--backend", default="pybullet",
+                   help="'pybullet' or module:factory; the factory is called as "
+                        "factory(OBJECT, seed=SEED) (or factory(seed=SEED) without --object)")
+    p.add_argument("--object", help="object name passed to the backend factory")
+    p.add_argument("--seed", type=int, default=0, help="backend seed (default 0)")
+    p.add_argument("--name", required=True, help="robot name: the <name> key chunk")
+    p.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"namespace (default {DEFAULT_PREFIX})")
+    p.add_argument("--listen", action="append", default=None,
+                   help="zenoh endpoint to listen on, repeatable "
+                        f"(default {DEFAULT_DRIVER_ENDPOINT})")
+    p.add_argument("--connect", action="append", default=[],
+                   help="zenoh endpoint to connect to, repeatable")
+    p.add_argument("--zenoh-config", help="a zenoh JSON5 config file to start from")
+    d = DriverLimits()
+    p.add_argument("--queue-limit", type=int, default=d.queue_limit,
+                   help=f"motions allowed to wait behind the running one (default {d.queue_limit})")
+    p.add_argument("--max-views", type=int, default=d.max_views)
+    p.add_argument("--max-normal-force", type=float, default=d.max_normal_force)
+    p.add_argument("--max-grasp-force", type=float, default=d.max_grasp_force)
+    p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the driver process; return its exit status (2 on bad input)."""
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    backend = None
+    try:
+        limits = DriverLimits(queue_limit=args.queue_limit, max_views=args.max_views,
+                              max_normal_force=args.max_normal_force,
+                              max_grasp_force=args.max_grasp_force)
+        check_name(args.name, "--name")
+        check_prefix(args.prefix)
+        factory = load_backend(args.backend)
+        backend = (factory(args.object, seed=args.seed) if args.object is not None
+                   else factory(seed=args.seed))
+        listen = args.listen if args.listen is not None else [DEFAULT_DRIVER_ENDPOINT]
+        with serve_driver(backend, name=args.name, prefix=args.prefix, listen=listen,
+                          connect=args.connect, config=args.zenoh_config,
+                          limits=limits) as driver:
+            print(json.dumps({"event": "ready", "schema": SCHEMA, "name": driver.name,
+                              "prefix": driver.prefix, "key": driver.key, "listen": listen,
+                              "connect": args.connect, "backend": type(backend).__name__}),
+                  flush=True)
+            while not stop.wait(0.2):
+                pass
+            served = driver.state()["served"]
+        print(json.dumps({"event": "stopped", "name": args.name, "served": served}), flush=True)
+        return 0
+    except InputError as exc:
+        print(f"robot_bridge.driver: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if backend is not None:
+            backend.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
