@@ -69,13 +69,19 @@ class QualityParams:
                              f"{self.contact_radius}", field="contact_radius", code="range")
 
 
-def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tangent_frames(normals: np.ndarray, reference: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Return two unit tangents orthonormal to each normal.
 
     Parameters
     ----------
     normals : (..., 3) float
         Unit normals.
+    reference : (..., 3) float, optional
+        A vector per normal whose tangential part gives ``t1`` (the contact's
+        lever arm ``p - c``): a frame tied to the grasp's own geometry, so a
+        rigid motion turns the discretised cone with the object. Where it is
+        missing or (nearly) parallel to the normal, a world axis is used.
 
     Returns
     -------
@@ -89,6 +95,13 @@ def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     np.put_along_axis(axis, idx[..., None], 1.0, axis=-1)
     t1 = np.cross(n, axis)
     t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
+    if reference is not None:
+        r = np.asarray(reference, dtype=np.float64)
+        tang = r - np.sum(r * n, axis=-1, keepdims=True) * n
+        size = np.linalg.norm(tang, axis=-1, keepdims=True)
+        scale = np.linalg.norm(r, axis=-1, keepdims=True)
+        ok = size > 1e-6 * np.maximum(scale, 1e-12)
+        t1 = np.where(ok, tang / np.where(ok, size, 1.0), t1)
     t2 = np.cross(n, t1)
     return t1, t2
 
@@ -119,14 +132,14 @@ def contact_wrenches(points, normals, mu, center, rho, *, num_edges=DEFAULT_NUM_
     n = np.asarray(normals, dtype=np.float64)
     mu = np.asarray(mu, dtype=np.float64)
     b, k = p.shape[:2]
-    t1, t2 = tangent_frames(n)
+    r = p - np.asarray(center, dtype=np.float64)
+    t1, t2 = tangent_frames(n, r)
     ang = 2.0 * np.pi * np.arange(num_edges) / num_edges
     # (b, k, m, 3) cone edges
     f = (n[:, :, None, :]
          + mu[:, :, None, None] * (np.cos(ang)[None, None, :, None] * t1[:, :, None, :]
                                    + np.sin(ang)[None, None, :, None]
                                    * t2[:, :, None, :]))
-    r = p - np.asarray(center, dtype=np.float64)
     tau = np.cross(r[:, :, None, :], f) / rho
     cone = np.concatenate([f, tau], axis=-1)                       # (b, k, m, 6)
     gamma = (2.0 / 3.0) * mu * contact_radius                      # (b, k)
