@@ -1,0 +1,292 @@
+"""The visuo-haptic Gaussian mixture over (r, g, b, mu) (paper, section III and IV-C).
+
+``C = n + 1`` components: ``n`` materials, fitted by EM, and one background
+component built from the whole scene (all visual features, a broad haptic
+spread) that EM never changes. Two data sets feed EM:
+
+* ``A``: the colours of all points of the *explored* regions (visual only);
+* ``B``: the touched samples, colour and friction together.
+
+Responsibilities on ``A`` come from the visual marginals, on ``B`` from the
+joint density. A material's visual mean and covariance are estimated on
+``A``, its friction mean, friction variance and colour-friction
+cross-covariance on ``B`` (a stroke touches few points of each region, so the
+colour statistics would be poor from ``B`` alone). Combining blocks estimated
+on different sets can leave a covariance that is not positive definite; the
+cross-covariance is then shrunk until the conditional friction variance is the
+floor. The fitted log-likelihood is the sum of the two parts; BIC uses it.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gmr import log_gaussian
+
+__all__ = [
+    "ConvergenceWarning",
+    "GMMRegularization",
+    "DEFAULT_REGULARIZATION",
+    "VisuoHapticGMM",
+    "background_component",
+    "fit_gmm",
+    "select_gmm",
+]
+
+
+class ConvergenceWarning(UserWarning):
+    """EM stopped at ``max_iter`` before the log-likelihood settled."""
+
+
+@dataclass(frozen=True)
+class GMMRegularization:
+    """Every constant that keeps the mixture well posed, in one place.
+
+    Attributes
+    ----------
+    visual_var_floor : float
+        Added to each material's colour covariance diagonal: 8-bit colour
+        quantisation is ``(1/255)^2 / 12`` and camera colour noise is larger.
+    haptic_var_floor : float
+        Smallest friction variance of a material ((0.01)^2): the Coulomb
+        estimate is never better than about 1 % of a typical mu.
+    background_visual_var_floor : float
+        Smallest colour variance per channel of the background component, so
+        it stays broad even on a one-colour scene.
+    background_mu_sd : float
+        Smallest friction standard deviation of the background component:
+        an uninformative prior over household friction (0.1 - 1.5).
+    background_weight : float
+        Fixed mixture weight of the background component.
+    min_samples_per_material : int
+        BIC does not try more materials than ``touched samples // this``.
+    """
+
+    visual_var_floor: float = 2e-4
+    haptic_var_floor: float = 1e-4
+    background_visual_var_floor: float = 1e-2
+    background_mu_sd: float = 0.25
+    background_weight: float = 0.05
+    min_samples_per_material: int = 10
+
+
+#: The regularisation used unless a caller passes its own.
+DEFAULT_REGULARIZATION = GMMRegularization()
+
+
+@dataclass(frozen=True, eq=False)
+class VisuoHapticGMM:
+    """A fitted mixture over (r, g, b, mu); the last component is the background.
+
+    Attributes
+    ----------
+    weights : (C,) float64
+    means : (C, 4) float64
+    covariances : (C, 4, 4) float64
+    n_materials : int
+        ``C - 1``.
+    converged : bool
+    n_iter : int
+    log_likelihood : float
+        Total log-likelihood of ``A`` (visual) and ``B`` (joint).
+    n_observations : int
+        ``len(A) + len(B)``.
+    """
+
+    weights: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    n_materials: int
+    converged: bool
+    n_iter: int
+    log_likelihood: float
+    n_observations: int
+
+    @property
+    def n_parameters(self) -> int:
+        """Free parameters (the background is fixed): mean 4, covariance 10, weight 1."""
+        return 15 * self.n_materials - 1
+
+    @property
+    def bic(self) -> float:
+        """Bayesian information criterion ``-2 log L + p log N`` (lower is better)."""
+        return -2.0 * self.log_likelihood + self.n_parameters * np.log(self.n_observations)
+
+
+def background_component(v_scene: np.ndarray, mu: np.ndarray,
+                         reg: GMMRegularization) -> tuple[np.ndarray, np.ndarray]:
+    """Return the background mean (4,) and covariance (4, 4).
+
+    Visual mean and covariance of the whole scene (diagonal floored), friction
+    mean of all samples, friction variance ``max(var(mu), background_mu_sd^2)``
+    and no colour-friction correlation.
+    """
+    mean = np.r_[v_scene.mean(axis=0), mu.mean()]
+    cov = np.zeros((4, 4))
+    cv = np.cov(v_scene, rowvar=False) if len(v_scene) > 1 else np.zeros((3, 3))
+    cov[:3, :3] = cv + np.diag(np.maximum(reg.background_visual_var_floor - np.diag(cv), 0.0))
+    cov[3, 3] = max(float(mu.var()), reg.background_mu_sd**2)
+    return mean, cov
+
+
+def _kmeans(x: np.ndarray, k: int, rng: np.random.Generator, n_init: int = 4,
+            n_iter: int = 30) -> np.ndarray:
+    """Return k-means labels (k-means++ seeding, best of ``n_init``)."""
+    best, best_cost = None, np.inf
+    for _ in range(n_init):
+        centres = x[[rng.integers(len(x))]]
+        for _ in range(1, k):
+            d2 = ((x[:, None, :] - centres[None]) ** 2).sum(-1).min(axis=1)
+            p = d2 / d2.sum() if d2.sum() > 0 else None
+            centres = np.vstack([centres, x[rng.choice(len(x), p=p)]])
+        for _ in range(n_iter):
+            d2 = ((x[:, None, :] - centres[None]) ** 2).sum(-1)
+            lab = d2.argmin(axis=1)
+            new = np.array([x[lab == c].mean(axis=0) if (lab == c).any() else centres[c]
+                            for c in range(k)])
+            if np.allclose(new, centres):
+                break
+            centres = new
+        cost = d2.min(axis=1).sum()
+        if cost < best_cost:
+            best, best_cost = lab, cost
+    return best
+
+
+def _weighted_moments(x: np.ndarray, r: np.ndarray):
+    """Return per-component weight sums (C,), means (C, d), covariances (C, d, d)."""
+    nk = r.sum(axis=0) + 1e-12
+    mean = (r.T @ x) / nk[:, None]
+    diff = x[None, :, :] - mean[:, None, :]                       # (C, m, d)
+    cov = ((diff * r.T[:, :, None]).transpose(0, 2, 1) @ diff) / nk[:, None, None]
+    return nk, mean, cov
+
+
+def _m_step(va, rA, b, rB, reg: GMMRegularization):
+    """Return material weights, means (n, 4), covariances (n, 4, 4)."""
+    n = rA.shape[1]
+    _, mv, cv = _weighted_moments(va, rA)
+    cv = cv + reg.visual_var_floor * np.eye(3)
+    nb, mb, cb = _weighted_moments(b, rB)
+    means = np.concatenate([mv, mb[:, 3:]], axis=1)
+    # Friction given colour, regressed on the touched samples (B) with a ridge
+    # of the visual floor: slope beta and residual variance s2 (>= 0 by
+    # construction). Carried onto A's colour covariance, the joint block keeps
+    # exactly that conditional and is positive definite.
+    b_vv, b_vh, b_hh = cb[:, :3, :3], cb[:, :3, 3], cb[:, 3, 3]
+    beta = np.linalg.solve(b_vv + reg.visual_var_floor * np.eye(3), b_vh[:, :, None])[:, :, 0]
+    s2 = (b_hh - 2.0 * (beta * b_vh).sum(axis=1)
+          + np.einsum("ci,cij,cj->c", beta, b_vv, beta))
+    s2 = np.maximum(s2, reg.haptic_var_floor)
+    s_vh = (cv @ beta[:, :, None])[:, :, 0]
+    covs = np.zeros((n, 4, 4))
+    covs[:, :3, :3] = cv
+    covs[:, :3, 3] = covs[:, 3, :3] = s_vh
+    covs[:, 3, 3] = s2 + (beta * s_vh).sum(axis=1)
+    weights = nb / nb.sum()
+    return weights, means, covs
+
+
+def _logsumexp(x: np.ndarray) -> np.ndarray:
+    """Row-wise log-sum-exp (m, 1) of an (m, C) array with finite entries."""
+    top = x.max(axis=1, keepdims=True)
+    return top + np.log(np.exp(x - top).sum(axis=1, keepdims=True))
+
+
+def _e_step(va, b, weights, means, covs):
+    """Return responsibilities on A and B and the total log-likelihood."""
+    logw = np.log(np.maximum(weights, 1e-300))
+    la = log_gaussian(va, means[:, :3], covs[:, :3, :3]) + logw
+    lb = log_gaussian(b, means, covs) + logw
+    za = _logsumexp(la)
+    zb = _logsumexp(lb)
+    return np.exp(la - za), np.exp(lb - zb), float(za.sum() + zb.sum())
+
+
+def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarray,
+            v_scene: np.ndarray, n_materials: int, *, rng: np.random.Generator,
+            max_iter: int = 200, tol: float = 1e-5,
+            reg: GMMRegularization = DEFAULT_REGULARIZATION) -> VisuoHapticGMM:
+    """Return the visuo-haptic mixture with ``n_materials`` + 1 components fitted by EM.
+
+    Parameters
+    ----------
+    v_explored : (a, 3) float
+        Colours of the points of the explored regions (set A).
+    v_touched : (b, 3) float
+        Colours of the touched points, one row per sample (set B).
+    mu_touched : (b,) float
+        Friction of each sample.
+    v_scene : (s, 3) float
+        Colours of the whole scene, for the background component.
+    n_materials : int
+        Material components (>= 1).
+    rng : numpy.random.Generator
+        For the k-means initialisation.
+    max_iter : int
+    tol : float
+        Stop when the mean log-likelihood per observation changes less.
+    reg : GMMRegularization
+
+    Warns
+    -----
+    ConvergenceWarning
+        When ``max_iter`` is reached first.
+    """
+    b = np.column_stack([v_touched, mu_touched])
+    bg_mean, bg_cov = background_component(v_scene, mu_touched, reg)
+    pi_bg = reg.background_weight
+    n_obs = len(v_explored) + len(b)
+    # Initial material responsibilities on B: k-means on standardised features.
+    scale = b.std(axis=0) + 1e-6
+    lab = _kmeans(b / scale, n_materials, rng) if n_materials > 1 else np.zeros(len(b), int)
+    rB = np.eye(n_materials)[lab]
+    _, mv0, cv0 = _weighted_moments(v_touched, rB)
+    # A's first responsibilities from the colours of B's clusters.
+    la = log_gaussian(v_explored, mv0, cv0 + reg.visual_var_floor * np.eye(3))
+    rA = np.exp(la - _logsumexp(la))
+    prev, converged, it = -np.inf, False, 0
+    for it in range(1, max_iter + 1):  # noqa: B007 - n_iter is reported
+        w, means, covs = _m_step(v_explored, rA, b, rB, reg)
+        weights = np.r_[(1.0 - pi_bg) * w, pi_bg]
+        all_means = np.vstack([means, bg_mean])
+        all_covs = np.concatenate([covs, bg_cov[None]], axis=0)
+        rA_full, rB_full, ll = _e_step(v_explored, b, weights, all_means, all_covs)
+        # The background takes its share of each point; the materials share the rest.
+        rA, rB = rA_full[:, :-1], rB_full[:, :-1]
+        if abs(ll - prev) <= tol * n_obs:
+            converged = True
+            break
+        prev = ll
+    if not converged:
+        warnings.warn(f"EM with {n_materials} material(s) did not converge in {max_iter} "
+                      f"iterations", ConvergenceWarning, stacklevel=2)
+    return VisuoHapticGMM(weights=weights, means=all_means, covariances=all_covs,
+                          n_materials=n_materials, converged=converged, n_iter=it,
+                          log_likelihood=ll, n_observations=n_obs)
+
+
+def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int = 4,
+               rng: np.random.Generator, max_iter: int = 200, tol: float = 1e-5,
+               reg: GMMRegularization = DEFAULT_REGULARIZATION
+               ) -> tuple[VisuoHapticGMM, dict[int, float]]:
+    """Return the mixture whose number of materials minimises BIC, and every BIC.
+
+    ``n`` runs over ``1 .. min(max_materials, samples // min_samples_per_material)``
+    and stops early once BIC has risen twice in a row (more components then
+    only split materials further).
+    """
+    top = max(1, min(max_materials, len(v_touched) // reg.min_samples_per_material))
+    best, bics = None, {}
+    for n in range(1, top + 1):
+        g = fit_gmm(v_explored, v_touched, mu_touched, v_scene, n, rng=rng,
+                    max_iter=max_iter, tol=tol, reg=reg)
+        bics[n] = g.bic
+        if best is None or g.bic < best.bic:
+            best = g
+        elif n >= best.n_materials + 2:
+            break
+    return best, bics
