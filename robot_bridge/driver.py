@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import json
 import logging
 import queue
@@ -29,6 +30,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from friction_model.checks import InputError
 from friction_model.haptics import HapticTrace
@@ -360,18 +362,31 @@ def serve_driver(backend: RobotBackend, *, name: str, prefix: str = DEFAULT_PREF
 
 
 def load_backend(spec: str) -> Callable[..., RobotBackend]:
-    """Return the backend factory named by ``spec``: an alias (``pybullet``) or
-    ``package.module:callable``."""
+    """Return the backend factory named by ``spec``.
+
+    ``spec`` is an alias (``pybullet``), ``package.module:callable``, or
+    ``path/to/file.py:callable`` (a driver author's backend in a plain file).
+    """
     target = BACKEND_ALIASES.get(spec, spec)
-    if ":" not in target:
-        raise InputError(f"--backend {spec!r}: expected one of {sorted(BACKEND_ALIASES)} or "
-                         f"'module:factory'", field="backend", code="format")
-    module_name, _, attr = target.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        raise InputError(f"--backend {spec!r}: cannot import {module_name!r} ({exc})",
-                         field="backend", code="missing") from None
+    module_name, sep, attr = target.rpartition(":")
+    if not sep or not module_name or not attr:
+        raise InputError(f"--backend {spec!r}: expected one of {sorted(BACKEND_ALIASES)}, "
+                         f"'module:factory' or 'file.py:factory'", field="backend",
+                         code="format")
+    if module_name.endswith(".py"):
+        path = Path(module_name)
+        if not path.is_file():
+            raise InputError(f"--backend {spec!r}: no file {module_name}", field="backend",
+                             code="missing")
+        mod_spec = importlib.util.spec_from_file_location(f"_fgrasp_backend_{path.stem}", path)
+        module = importlib.util.module_from_spec(mod_spec)
+        mod_spec.loader.exec_module(module)
+    else:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            raise InputError(f"--backend {spec!r}: cannot import {module_name!r} ({exc})",
+                             field="backend", code="missing") from None
     factory = getattr(module, attr, None)
     if not callable(factory):
         raise InputError(f"--backend {spec!r}: {module_name} has no callable {attr!r}",
@@ -386,7 +401,7 @@ def _parser() -> argparse.ArgumentParser:
                     "docs/robot-driver-protocol.md). Prints one JSON line "
                     '{"event": "ready", ...} to stdout once it serves; stops on SIGINT/SIGTERM.')
     p.add_argument("--backend", default="pybullet",
-                   help="'pybullet' or module:factory; the factory is called as "
+                   help="'pybullet', module:factory or file.py:factory; the factory is called as "
                         "factory(OBJECT, seed=SEED) (or factory(seed=SEED) without --object)")
     p.add_argument("--object", help="object name passed to the backend factory")
     p.add_argument("--seed", type=int, default=0, help="backend seed (default 0)")

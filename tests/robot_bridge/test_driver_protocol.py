@@ -1,0 +1,531 @@
+"""The driver side of fgrasp.robot/1: raw zenoh requests against a driver.
+
+A scripted FakeBackend (exact, known answers) is served in-process for speed;
+one test runs the ``python -m robot_bridge.driver`` process. Loopback only,
+each test on its own free port; every session and process is closed at the end.
+test_hardware.py loads this file for FakeBackend and the process helpers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from friction_model.checks import InputError
+from friction_model.haptics import HapticTrace
+from friction_model.pointcloud import PointCloud
+from grasp_service.grasp import Grasp, pose_from_msg
+from robot_bridge.backend import FailureStage, RobotBackend, TrialResult
+from robot_bridge.driver import load_backend, serve_driver
+from robot_bridge.wire import SCHEMA, DriverLimits, open_session
+
+HERE = Path(__file__).resolve()
+REPO = HERE.parents[2]
+SPEC = f"{HERE}:FakeBackend"
+
+
+# -- a scripted robot ------------------------------------------------------------------
+
+class FakeBackend(RobotBackend):
+    """A robot with exact, known answers; records every call and its thread.
+
+    ``explore`` with start == end raises InputError (field ``path``); a normal
+    force of exactly 13 N raises RuntimeError (an unexpected driver failure);
+    ``execute`` succeeds when both contacts' mu >= 0.3, else fails at ROTATE.
+    """
+
+    def __init__(self, object_name: str = "box", *, seed: int = 0, delay: float = 0.0):
+        self.object_name, self.seed, self.delay = object_name, seed, delay
+        self.calls: list[tuple[str, tuple, int]] = []
+        self.max_active = 0
+        self.closed = False
+        self._active = 0
+        self._lock = threading.Lock()
+
+    @contextlib.contextmanager
+    def _motion(self, op, *args):
+        with self._lock:
+            self.calls.append((op, args, threading.get_ident()))
+            self._active += 1
+            self.max_active = max(self.max_active, self._active)
+        try:
+            if self.delay:
+                time.sleep(self.delay)
+            yield
+        finally:
+            with self._lock:
+                self._active -= 1
+
+    def reset(self, seed=None):
+        with self._motion("reset", seed):
+            if seed is not None:
+                self.seed = seed
+
+    def object_pose(self):
+        with self._motion("object_pose"):
+            return expected_pose()
+
+    def capture(self, views=3):
+        with self._motion("capture", views):
+            return expected_cloud(views, self.seed)
+
+    def explore(self, start, end, *, normal_force=5.0):
+        with self._motion("explore", tuple(start), tuple(end), normal_force):
+            if np.allclose(start, end):
+                raise InputError("path: start and end coincide", field="path", code="range")
+            if normal_force == 13.0:
+                raise RuntimeError("sensor cable unplugged")
+            return expected_trace(start, end, normal_force)
+
+    def execute(self, grasp, *, grasp_force=20.0):
+        with self._motion("execute", grasp_force):
+            ok = bool(np.min(grasp.contact_mu) >= 0.3)
+            return TrialResult(grasp, ok, FailureStage.NONE if ok else FailureStage.ROTATE,
+                               0.0 if ok else 0.02, "" if ok else "slipped while rotating",
+                               0.25)
+
+    def close(self):
+        self.closed = True
+
+
+def slow_fake(object_name: str = "box", *, seed: int = 0) -> FakeBackend:
+    """A FakeBackend whose motions take 3 s (for timeouts and kills)."""
+    return FakeBackend(object_name, seed=seed, delay=3.0)
+
+
+def expected_pose() -> np.ndarray:
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    T = np.eye(4)
+    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    T[:3, 3] = [0.5, 0.1, 0.05]
+    return T
+
+
+def expected_cloud(views: int, seed: int) -> PointCloud:
+    rng = np.random.default_rng(seed)
+    n = 400 * views
+    xyz = rng.uniform([0.4, 0.0, 0.0], [0.6, 0.2, 0.1], (n, 3))
+    rgb = np.round(rng.uniform(0, 1, (n, 3)) * 255) / 255
+    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
+    return PointCloud(xyz, rgb, normals)
+
+
+def expected_trace(start, end, normal_force) -> HapticTrace:
+    s = np.linspace(0.0, 1.0, 40)[:, None]
+    xyz = np.asarray(start) + (np.asarray(end) - np.asarray(start)) * s
+    fn = np.full(40, float(normal_force)) + 0.01 * np.sin(np.arange(40))
+    return HapticTrace(xyz, 0.4 * fn, fn, np.arange(40) * 0.01)
+
+
+def make_grasp(mu: float = 0.5) -> Grasp:
+    pose = np.eye(4)
+    pose[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]  # approach straight down
+    pose[:3, 3] = [0.5, 0.1, 0.15]
+    return Grasp(pose, 0.05, np.array([[0.5, 0.075, 0.05], [0.5, 0.125, 0.05]]),
+                 np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]), np.array([mu, mu]),
+                 np.array([0.01, 0.02]), 0.12, "estimated")
+
+
+# -- loopback helpers ------------------------------------------------------------------
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+@contextlib.contextmanager
+def driver_process(*args: str, ready_timeout: float = 30.0):
+    """Run ``python -m robot_bridge.driver ARGS``; yield (process, ready line dict).
+
+    The process is stopped (SIGTERM, then SIGKILL) on exit, also on failure.
+    """
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "robot_bridge.driver", *args], cwd=REPO,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        ready = read_json_line(proc, ready_timeout)
+        yield proc, ready
+    finally:
+        stop_process(proc)
+
+
+def read_json_line(proc: subprocess.Popen, timeout: float) -> dict:
+    """Return the next stdout line of ``proc`` as JSON, failing after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.1)
+        if ready:
+            line = proc.stdout.readline()
+            if line:
+                return json.loads(line)
+        if proc.poll() is not None:
+            err = proc.stderr.read().decode(errors="replace")
+            pytest.fail(f"driver exited with {proc.returncode} before ready: {err[-2000:]}")
+    pytest.fail(f"driver printed no line within {timeout} s")
+
+
+def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    for stream in (proc.stdout, proc.stderr):
+        if stream is not None:
+            stream.close()
+    return proc.returncode
+
+
+def ask(session, key: str, payload: bytes | None = b"", timeout: float = 5.0):
+    """Return ``(reply bytes or None, error dict or None, encoding, seconds)``."""
+    t0 = time.monotonic()
+    kwargs = {} if payload is None else {"payload": payload}
+    for reply in session.get(key, timeout=timeout, **kwargs):
+        dt = time.monotonic() - t0
+        if reply.ok is not None:
+            return reply.ok.payload.to_bytes(), None, str(reply.ok.encoding), dt
+        err = reply.err.payload.to_bytes()
+        return None, json.loads(err), str(reply.err.encoding), dt
+    return None, None, "", time.monotonic() - t0
+
+
+def req(**fields) -> bytes:
+    return json.dumps({"schema": SCHEMA, **fields}).encode()
+
+
+@contextlib.contextmanager
+def served(backend=None, *, name="sim", limits=None):
+    """Yield (driver, raw client session, backend) on a fresh loopback port."""
+    backend = backend if backend is not None else FakeBackend()
+    port = free_port()
+    with serve_driver(backend, name=name, listen=[endpoint(port)], limits=limits) as drv:
+        client = open_session(connect=[endpoint(port)])
+        try:
+            wait_until_served(client, drv.key.replace("*", "state"))
+            yield drv, client, backend
+        finally:
+            client.close()
+
+
+def wait_until_served(session, key: str, timeout: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ok, _, _, _ = ask(session, key, timeout=1.0)
+        if ok is not None:
+            return
+        time.sleep(0.02)
+    pytest.fail(f"nothing answers {key} within {timeout} s")
+
+
+KEY = "fgrasp/default/robot/sim/"
+
+
+@pytest.fixture
+def rig():
+    with served() as r:
+        yield r
+
+
+# -- state and discovery ---------------------------------------------------------------
+
+def test_state_answers_with_schema_name_ops_and_limits(rig):
+    drv, client, backend = rig
+    ok, err, enc, _ = ask(client, KEY + "state", None)
+    assert err is None
+    assert enc == "application/json"
+    body = json.loads(ok)
+    assert body["schema"] == SCHEMA
+    assert body["name"] == "sim"
+    assert body["ops"] == ["state", "reset", "object_pose", "capture", "explore", "execute"]
+    assert body["busy"] is False
+    assert body["queued"] == 0
+    assert body["limits"]["queue_limit"] == DriverLimits().queue_limit
+    assert body["backend"] == "FakeBackend"
+    assert backend.calls == []  # state never touches the robot
+
+
+def test_wildcard_query_discovers_drivers_by_state(rig):
+    drv, client, _ = rig
+    with serve_driver(FakeBackend(), name="arm2", session=drv._session):
+        time.sleep(0.1)
+        import zenoh
+        names = sorted(
+            json.loads(r.ok.payload.to_bytes())["name"]
+            for r in client.get("fgrasp/default/robot/*/state", target=zenoh.QueryTarget.ALL,
+                                timeout=2.0) if r.ok is not None)
+    assert names == ["arm2", "sim"]
+
+
+# -- bad requests: error reply, the robot untouched, the driver keeps serving ------------
+
+BAD_REQUESTS = [
+    ("state", b"\xff\xfe\x00garbage", "json", "payload"),
+    ("explore", b"{not json", "json", "payload"),
+    ("explore", b"[1, 2, 3]", "json", "payload"),
+    ("explore", json.dumps({"start": [0, 0, 0]}).encode(), "schema", "schema"),
+    ("explore", json.dumps({"schema": "fgrasp.robot/2"}).encode(), "schema", "schema"),
+    ("explore", req(end=[0.6, 0.1, 0.1]), "missing", "start"),
+    ("explore", req(start=[0.5, 0.1], end=[0.6, 0.1, 0.1]), "shape", "start"),
+    ("explore", req(start="here", end=[0.6, 0.1, 0.1]), "format", "start"),
+    ("explore", req(start=[0.5, 0.1, 0.1], end=[0.6, 0.1, 0.1], normal_force="5"), "format",
+     "normal_force"),
+    ("explore", req(start=[0.5, 0.1, 0.1], end=[0.6, 0.1, 0.1], normal_force=300.0), "range",
+     "normal_force"),
+    ("explore", req(start=[0.5, 0.1, 0.1], end=[0.6, 0.1, 0.1], normal_force=-1), "range",
+     "normal_force"),
+    ("explore", b'{"schema": "fgrasp.robot/1", "start": [0.5, 0.1, NaN], "end": [0, 0, 0]}',
+     "nan", "start"),
+    ("capture", req(views=0), "range", "views"),
+    ("capture", req(views=2.5), "format", "views"),
+    ("capture", req(views=99), "range", "views"),
+    ("reset", req(seed=-3), "format", "seed"),
+    ("execute", req(grasp_force=20.0), "missing", "grasp"),
+    ("execute", req(grasp="strong"), "format", "grasp"),
+    ("execute", req(grasp={**make_grasp().to_dict(), "pose": {"position": [0, 0, 0],
+                                                              "orientation": [0, 0, 0, 2]}}),
+     "range", "grasp.pose.orientation"),
+    ("execute", req(grasp=make_grasp().to_dict(), grasp_force=500.0), "range", "grasp_force"),
+    ("dance", req(), "unknown_op", "key"),
+]
+
+
+@pytest.mark.parametrize(("op", "payload", "code", "field"), BAD_REQUESTS,
+                         ids=[f"{b[0]}-{b[2]}-{i}" for i, b in enumerate(BAD_REQUESTS)])
+def test_bad_request_gets_error_reply_and_driver_keeps_serving(rig, op, payload, code, field):
+    drv, client, backend = rig
+    ok, err, enc, dt = ask(client, KEY + op, payload)
+    assert ok is None, ok
+    assert err is not None, "no error reply"
+    assert enc == "application/json"
+    assert err["schema"] == SCHEMA
+    assert err["code"] == code, err
+    assert err["field"] == field, err
+    assert isinstance(err["message"], str)
+    assert len(err["message"]) > 10
+    assert dt < 2.0
+    assert backend.calls == []  # refused before it reached the robot
+    ok, err, _, _ = ask(client, KEY + "state", b"")
+    assert err is None
+    assert json.loads(ok)["failed"] == 1
+
+
+def test_oversized_request_is_refused():
+    with served(limits=DriverLimits(max_request_bytes=256)) as (_, client, backend):
+        _, err, _, _ = ask(client, KEY + "capture", req(views=1, pad="x" * 1000))
+    assert err["code"] == "too_large"
+    assert "256" in err["message"]
+    assert backend.calls == []
+
+
+def test_wildcard_query_for_a_motion_is_refused(rig):
+    _, client, backend = rig
+    _, err, _, _ = ask(client, KEY + "ex$*", req())
+    assert err["code"] == "unknown_op"
+    assert "state" in err["message"]
+    assert backend.calls == []
+
+
+def test_backend_input_error_comes_back_with_its_field(rig):
+    _, client, backend = rig
+    _, err, _, _ = ask(client, KEY + "explore", req(start=[0.5, 0.1, 0.1], end=[0.5, 0.1, 0.1]))
+    assert err == {"schema": SCHEMA, "code": "range", "message": "path: start and end coincide",
+                   "field": "path"}
+    assert [c[0] for c in backend.calls] == ["explore"]
+
+
+def test_backend_crash_is_internal_error_and_driver_keeps_serving(rig):
+    _, client, backend = rig
+    _, err, _, _ = ask(client, KEY + "explore",
+                       req(start=[0.5, 0.1, 0.1], end=[0.6, 0.1, 0.1], normal_force=13.0))
+    assert err["code"] == "internal"
+    assert "RuntimeError: sensor cable unplugged" in err["message"]
+    ok, err, _, _ = ask(client, KEY + "object_pose", req())
+    assert err is None
+    assert np.allclose(pose_from_msg(json.loads(ok)["pose"]), expected_pose(), atol=1e-12)
+
+
+# -- good requests ---------------------------------------------------------------------
+
+def test_capture_replies_binary_ply_of_the_backend_cloud(rig):
+    _, client, backend = rig
+    ok, err, enc, _ = ask(client, KEY + "capture", req(views=2))
+    assert err is None
+    assert enc == "application/octet-stream;ply"
+    assert ok.startswith(b"ply\nformat binary_little_endian")
+    cloud = PointCloud.from_ply(ok)
+    want = expected_cloud(2, 0)
+    assert len(cloud) == 800
+    np.testing.assert_array_equal(cloud.xyz, want.xyz)  # float64 on the wire: exact
+    np.testing.assert_allclose(cloud.rgb, want.rgb, atol=1e-12)
+    np.testing.assert_allclose(cloud.normals, want.normals, atol=1e-7)
+    assert backend.calls[0][:2] == ("capture", (2,))
+
+
+def test_explore_execute_reset_round_trip(rig):
+    _, client, backend = rig
+    ok, err, _, _ = ask(client, KEY + "explore",
+                        req(start=[0.45, 0.1, 0.1], end=[0.55, 0.12, 0.1], normal_force=4.0))
+    assert err is None
+    body = json.loads(ok)
+    trace = HapticTrace.from_dict(body["trace"])
+    want = expected_trace([0.45, 0.1, 0.1], [0.55, 0.12, 0.1], 4.0)
+    np.testing.assert_array_equal(trace.contact_xyz, want.contact_xyz)
+    np.testing.assert_array_equal(trace.f_normal, want.f_normal)
+
+    ok, err, _, _ = ask(client, KEY + "execute", req(grasp=make_grasp(0.2).to_dict()))
+    result = TrialResult.from_dict(json.loads(ok)["result"])
+    assert (result.success, result.stage, result.displacement) == (False, FailureStage.ROTATE,
+                                                                   0.02)
+    assert backend.calls[-1][:2] == ("execute", (20.0,))  # default grasp force (paper)
+
+    ok, err, _, _ = ask(client, KEY + "reset", req(seed=7))
+    assert json.loads(ok) == {"schema": SCHEMA, "ok": True, "seed": 7}
+    assert backend.seed == 7
+    # every motion ran on the driver's one worker thread, never on this one
+    threads = {c[2] for c in backend.calls}
+    assert len(threads) == 1
+    assert threading.get_ident() not in threads
+
+
+# -- concurrency: one motion at a time, state at once, busy beyond the bound -----------------
+
+def _ask_in_thread(client, key, payload, out, timeout=10.0):
+    t = threading.Thread(target=lambda: out.append(ask(client, key, payload, timeout)))
+    t.start()
+    return t
+
+
+def test_motions_are_serialised_and_state_answers_during_a_motion():
+    with served(FakeBackend(delay=0.6), limits=DriverLimits(queue_limit=2)) as (_, client, be):
+        out: list = []
+        threads = [_ask_in_thread(client, KEY + "execute", req(grasp=make_grasp().to_dict()),
+                                  out) for _ in range(2)]
+        time.sleep(0.2)
+        ok, err, _, dt = ask(client, KEY + "state", b"")
+        for t in threads:
+            t.join(10)
+    state = json.loads(ok)
+    assert dt < 0.3  # not stuck behind the motion
+    assert state["busy"] is True
+    assert state["current"] == "execute"
+    assert state["queued"] == 1
+    assert be.max_active == 1
+    assert len(out) == 2
+    assert all(o[1] is None for o in out)
+    assert sorted(round(o[3], 1) for o in out) == pytest.approx([0.6, 1.2], abs=0.25)
+
+
+def test_busy_when_queue_bound_exceeded():
+    with served(FakeBackend(delay=0.8), limits=DriverLimits(queue_limit=0)) as (_, client, be):
+        out: list = []
+        t = _ask_in_thread(client, KEY + "capture", req(views=1), out)
+        time.sleep(0.2)
+        ok, err, _, dt = ask(client, KEY + "explore",
+                             req(start=[0.45, 0.1, 0.1], end=[0.55, 0.1, 0.1]))
+        t.join(10)
+        assert err["code"] == "busy"
+        assert "retry" in err["message"]
+        assert dt < 0.3
+        assert out[0][1] is None  # the running capture was answered
+        ok, err, _, _ = ask(client, KEY + "object_pose", req())  # free again
+        assert err is None
+    assert [c[0] for c in be.calls] == ["capture", "object_pose"]
+
+
+def test_close_answers_queued_requests_closed_and_stops_answering():
+    backend = FakeBackend(delay=0.5)
+    port = free_port()
+    drv = serve_driver(backend, name="sim", listen=[endpoint(port)],
+                       limits=DriverLimits(queue_limit=3))
+    client = open_session(connect=[endpoint(port)])
+    try:
+        wait_until_served(client, KEY + "state")
+        out: list = []
+        threads = [_ask_in_thread(client, KEY + "capture", req(views=1), out) for _ in range(3)]
+        time.sleep(0.2)
+        drv.close()
+        for t in threads:
+            t.join(10)
+        codes = sorted("ok" if o[1] is None else o[1]["code"] for o in out)
+        assert codes == ["closed", "closed", "ok"]
+        ok, err, _, dt = ask(client, KEY + "state", b"", timeout=2.0)
+        assert ok is None
+        assert err is None
+        assert dt < 1.0
+        assert drv.wait(0.1) is True
+        assert backend.closed is False  # the driver's owner closes the backend
+        drv.close()  # idempotent
+    finally:
+        drv.close()
+        client.close()
+
+
+# -- the driver process ----------------------------------------------------------------
+
+def test_load_backend_specs():
+    assert load_backend(SPEC) is not None
+    with pytest.raises(InputError, match="expected one of"):
+        load_backend("no-colon-here")
+    with pytest.raises(InputError, match="cannot import"):
+        load_backend("no_such_module_xyz:Thing")
+    with pytest.raises(InputError, match="no file"):
+        load_backend("/nonexistent/robot.py:Thing")
+    with pytest.raises(InputError, match="no callable 'Nope'"):
+        load_backend(f"{HERE}:Nope")
+
+
+def test_driver_process_serves_and_stops_on_sigterm():
+    port = free_port()
+    with driver_process("--backend", SPEC, "--object", "mug", "--seed", "3", "--name", "proc",
+                        "--listen", endpoint(port)) as (proc, ready):
+        assert ready["event"] == "ready"
+        assert ready["name"] == "proc"
+        assert ready["key"] == "fgrasp/default/robot/proc/*"
+        client = open_session(connect=[endpoint(port)])
+        try:
+            wait_until_served(client, "fgrasp/default/robot/proc/state")
+            ok, err, _, _ = ask(client, "fgrasp/default/robot/proc/capture", req(views=1))
+            assert np.array_equal(PointCloud.from_ply(ok).xyz, expected_cloud(1, 3).xyz)
+            _, err, _, _ = ask(client, "fgrasp/default/robot/proc/capture", b"\x00\x01")
+            assert err["code"] == "json"
+        finally:
+            client.close()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(10) == 0
+        assert time.monotonic() - t0 < 5.0
+        assert json.loads(proc.stdout.readline()) == {"event": "stopped", "name": "proc",
+                                                      "served": 1}
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--backend", "nosuch_mod_zz:X", "--name", "a"], "cannot import"),
+    (["--backend", SPEC, "--name", "a/b"], "one key chunk"),
+    (["--backend", SPEC, "--name", "a", "--queue-limit", "-1"], "queue_limit"),
+    (["--backend", SPEC, "--name", "a", "--listen", "tcp/127.0.0.1"], "cannot open a zenoh"),
+])
+def test_driver_process_bad_arguments_exit_2(args, message):
+    proc = subprocess.run([sys.executable, "-m", "robot_bridge.driver", *args], cwd=REPO,
+                          capture_output=True, timeout=30, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr
+    assert proc.stdout == ""
