@@ -20,12 +20,14 @@ paper's partition constraints, eq. 8) and the result depends only on the input.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse import csgraph
 
 from .checks import InputError, check_array, check_colors, check_points
+
+if TYPE_CHECKING:
+    from scipy import sparse
 
 __all__ = ["Supervoxels", "supervoxels", "voxel_adjacency"]
 
@@ -110,6 +112,8 @@ def voxel_adjacency(keys: np.ndarray, dims: np.ndarray) -> tuple[np.ndarray, np.
 def _voxel_normals(rel: np.ndarray, inverse: np.ndarray, counts: np.ndarray,
                    i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Return (v, 3) unit normals from PCA of each voxel and its 26 neighbours."""
+    from scipy import sparse
+
     v = len(counts)
     outer = (rel[:, :, None] * rel[:, None, :]).reshape(-1, 9)
     s1 = np.stack([np.bincount(inverse, rel[:, a], v) for a in range(3)], axis=1)
@@ -156,6 +160,9 @@ def supervoxels(xyz, rgb, normals=None, *, voxel_resolution: float = 0.005,
     -------
     Supervoxels
     """
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
     xyz = check_points(xyz, "xyz")
     rgb = check_colors(rgb, "rgb", n=len(xyz))
     if not (voxel_resolution > 0 and seed_resolution >= voxel_resolution):

@@ -1,0 +1,136 @@
+"""The whole estimation: filter -> supervoxels -> fit -> predict (paper, fig. 2).
+
+:func:`estimate_friction` takes the scene cloud and one stroke and returns the
+object points with friction and variance, plus a JSON-ready summary: the
+materials found, what each step dropped and how long each stage took.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .association import DEFAULT_MAX_ASSOCIATION_DISTANCE
+from .checks import InputError
+from .estimated_cloud import EstimatedCloud
+from .estimator import FrictionEstimator
+from .filtering import TABLE_PLANE, filter_cloud
+from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
+from .pointcloud import PointCloud
+from .supervoxels import supervoxels
+
+__all__ = ["estimate_friction"]
+
+
+def estimate_friction(cloud: PointCloud, trace: HapticTrace, *,
+                      n_materials: int | None = None, seed: int = 0,
+                      plane=TABLE_PLANE, plane_distance: float = 0.008,
+                      max_distance: float = 1.5, origin=(0.0, 0.0, 0.0),
+                      outlier_k: int = 16, outlier_std: float = 2.5,
+                      voxel_resolution: float = 0.005, seed_resolution: float = 0.03,
+                      color_importance: float = 0.2, spatial_importance: float = 0.4,
+                      normal_importance: float = 1.0,
+                      max_association_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
+                      min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
+                      max_materials: int = 4, max_iter: int = 200,
+                      ) -> tuple[EstimatedCloud, dict]:
+    """Return friction and its variance on the object's points, and a summary.
+
+    Parameters
+    ----------
+    cloud : PointCloud
+        The scene in the robot base frame (m), table at ``z = 0`` by default.
+    trace : HapticTrace
+        One stroke, in the same frame (m, N, s).
+    n_materials : int or None
+        Number of materials; chosen by BIC (1 .. ``max_materials``) when None.
+    seed : int
+        Seed of every random choice (RANSAC, k-means start, subsampling).
+    plane, plane_distance, max_distance, origin, outlier_k, outlier_std
+        See :func:`friction_model.filtering.filter_cloud`.
+    voxel_resolution, seed_resolution, color_importance, spatial_importance, \
+normal_importance
+        See :func:`friction_model.supervoxels.supervoxels`.
+    max_association_distance : float
+        Samples farther than this (m) from every object point are rejected.
+    min_normal_force : float
+        Samples with less normal force (N) are dropped.
+    max_materials, max_iter
+        See :class:`FrictionEstimator`.
+
+    Returns
+    -------
+    estimated : EstimatedCloud
+        The object points only.
+    summary : dict
+        JSON-ready: ``materials`` (mu, sd, weight, rgb of each material),
+        ``background``, ``dropped`` (points per filter step, samples per
+        reason), ``timing_s`` per stage, counts of points, regions, samples.
+
+    Raises
+    ------
+    InputError
+        No point left after filtering, no usable sample, a trace far from the
+        cloud (wrong frame or units), bad parameters.
+    """
+    if not isinstance(cloud, PointCloud):
+        raise InputError(f"cloud: expected a PointCloud, got {type(cloud).__name__}",
+                         field="cloud", code="format")
+    if not isinstance(trace, HapticTrace):
+        raise InputError(f"trace: expected a HapticTrace, got {type(trace).__name__}",
+                         field="trace", code="format")
+    timing = {}
+    t0 = time.perf_counter()
+    filt = filter_cloud(cloud, plane=plane, plane_distance=plane_distance,
+                        max_distance=max_distance, origin=origin, outlier_k=outlier_k,
+                        outlier_std=outlier_std, seed=seed)
+    obj = cloud.select(filt.index)
+    t1 = time.perf_counter()
+    timing["filter"] = t1 - t0
+    sv = supervoxels(obj.xyz, obj.rgb, obj.normals, voxel_resolution=voxel_resolution,
+                     seed_resolution=seed_resolution, color_importance=color_importance,
+                     spatial_importance=spatial_importance,
+                     normal_importance=normal_importance)
+    t2 = time.perf_counter()
+    timing["supervoxels"] = t2 - t1
+    est = FrictionEstimator(n_materials, max_materials=max_materials, max_iter=max_iter,
+                            max_distance=max_association_distance,
+                            min_normal_force=min_normal_force, random_state=seed)
+    est.fit(obj, sv.labels, trace)
+    t3 = time.perf_counter()
+    timing["fit"] = t3 - t2
+    dist = est.predict_distribution(obj)
+    t4 = time.perf_counter()
+    timing["predict"] = t4 - t3
+    timing["total"] = t4 - t0
+    estimated = EstimatedCloud(obj, dist.mean, dist.var, sv.labels, est.explored_)
+    assoc = est.association_
+    comps = est.materials()
+    materials = sorted((c for c in comps if not c["background"]), key=lambda c: c["mu"])
+    for c in comps:
+        c.pop("background")
+    summary = {
+        "n_points": len(cloud),
+        "n_object_points": len(obj),
+        "n_regions": sv.n_regions,
+        "n_explored_regions": len(est.explored_regions_),
+        "n_explored_points": int(est.explored_.sum()),
+        "n_samples": assoc.n_samples,
+        "n_samples_used": len(assoc),
+        "dropped": {"plane": filt.dropped["plane"], "distance": filt.dropped["distance"],
+                    "outliers": filt.dropped["outliers"],
+                    "samples_low_force": assoc.dropped_low_force,
+                    "samples_far": assoc.dropped_far},
+        "plane": None if filt.plane is None else [float(x) for x in filt.plane],
+        "n_materials": est.n_materials_,
+        "materials": materials,
+        "background": comps[-1],
+        "bic": {str(k): float(v) for k, v in est.bic_.items()},
+        "converged": bool(est.converged_),
+        "n_iter": int(est.n_iter_),
+        "mu_range": [float(dist.mean.min()), float(dist.mean.max())],
+        "mu_sd_median": float(np.median(np.sqrt(dist.var))),
+        "timing_s": timing,
+    }
+    return estimated, summary
