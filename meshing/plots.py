@@ -67,11 +67,17 @@ def draw_friction_mesh(ax, fmesh: FrictionMesh, values: np.ndarray | None = None
     tris, normals, vals = drawable_faces(fmesh, vals, max_faces)
     lo = float(vals.min()) if vmin is None else vmin
     hi = float(vals.max()) if vmax is None else vmax
-    norm = Normalize(lo, hi if hi > lo else lo + 1e-9)
+    if hi - lo < 1e-6 * max(abs(hi), 1.0):
+        # One value everywhere: centre it in a readable range instead of a
+        # colour bar labelled in units of 1e-10.
+        lo, hi = max(lo - 0.1, 0.0), hi + 0.1
+    norm = Normalize(lo, hi)
     rgba = colormaps[cmap](norm(vals))
     shade = 0.55 + 0.45 * np.abs(normals @ _LIGHT)
     rgba[:, :3] *= shade[:, None]
-    coll = Poly3DCollection(tris, facecolors=rgba, edgecolors="none", alpha=alpha)
+    # Edges in the face colour hide the anti-aliasing seams between faces.
+    coll = Poly3DCollection(tris, facecolors=rgba, edgecolors=rgba, linewidths=0.3,
+                            alpha=alpha)
     ax.add_collection3d(coll)
     lo_b, hi_b = fmesh.mesh.bounds
     ax.set_xlim(lo_b[0], hi_b[0])

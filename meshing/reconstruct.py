@@ -173,7 +173,7 @@ def reconstruct_with_report(cloud, *, depth: int = 8, density_quantile: float = 
                             crop_margin: float = 0.005, mu=None, mu_var=None,
                             default_mu: float | None = None, k_normals: int = 30,
                             orient: str = "outward", viewpoints=None,
-                            min_component: float = 0.01, seed: int = 0,
+                            min_component: float = 0.01, seed: int = 0, n_threads: int = 1,
                             ) -> tuple[FrictionMesh, ReconstructReport]:
     """Return the friction mesh of :func:`reconstruct` and a :class:`ReconstructReport`.
 
@@ -181,6 +181,10 @@ def reconstruct_with_report(cloud, *, depth: int = 8, density_quantile: float = 
     """
     timing: dict[str, float] = {}
     _check_options(depth, density_quantile, crop_margin, min_component)
+    if isinstance(n_threads, bool) or not isinstance(n_threads, int | np.integer) \
+            or not (n_threads == -1 or n_threads >= 1):
+        raise InputError(f"n_threads: expected -1 (all cores) or an integer >= 1, got "
+                         f"{n_threads!r}", field="n_threads", code="range")
     if orient not in ORIENT_MODES:
         raise InputError(f"orient: expected one of {ORIENT_MODES}, got {orient!r}",
                          field="orient", code="format")
@@ -201,7 +205,7 @@ def reconstruct_with_report(cloud, *, depth: int = 8, density_quantile: float = 
     pcd.normals = o3d.utility.Vector3dVector(normals)
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
-            pcd, depth=int(depth))
+            pcd, depth=int(depth), n_threads=int(n_threads))
     density = np.asarray(density)
     n_poisson = _faces(mesh)
     timing["poisson"] = time.perf_counter() - t0
@@ -270,7 +274,7 @@ def reconstruct(cloud, *, depth: int = 8, density_quantile: float = 0.05,
                 crop_margin: float = 0.005, mu=None, mu_var=None,
                 default_mu: float | None = None, k_normals: int = 30,
                 orient: str = "outward", viewpoints=None, min_component: float = 0.01,
-                seed: int = 0) -> FrictionMesh:
+                seed: int = 0, n_threads: int = 1) -> FrictionMesh:
     """Return a FrictionMesh reconstructed from a point cloud with per-point friction.
 
     Parameters
@@ -305,6 +309,10 @@ def reconstruct(cloud, *, depth: int = 8, density_quantile: float = 0.05,
     seed : int
         Seeds the only random step (a sub-micron jitter used when Qhull
         rejects degenerate input during normal orientation).
+    n_threads : int
+        Threads for Poisson. The default 1 gives bit-identical meshes run to
+        run; -1 (all cores) is faster on big machines but its vertex order and
+        last-bit positions vary between runs.
 
     Returns
     -------
@@ -323,5 +331,5 @@ def reconstruct(cloud, *, depth: int = 8, density_quantile: float = 0.05,
     fmesh, _ = reconstruct_with_report(
         cloud, depth=depth, density_quantile=density_quantile, crop_margin=crop_margin,
         mu=mu, mu_var=mu_var, default_mu=default_mu, k_normals=k_normals, orient=orient,
-        viewpoints=viewpoints, min_component=min_component, seed=seed)
+        viewpoints=viewpoints, min_component=min_component, seed=seed, n_threads=n_threads)
     return fmesh
