@@ -1,0 +1,89 @@
+"""``fgrasp demo``: the main job on the embedded default, no hardware needed.
+
+Plans on the bundled two-material mug (rubber band, glazed ceramic body) with
+a uniform friction guess and with the friction map, prints the two rankings
+side by side - each grasp's quality as planned and as it really is under the
+mapped friction - and draws both on the mesh.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+__all__ = ["register", "run_demo"]
+
+
+def register(subparsers) -> None:
+    """Add ``demo`` to the ``fgrasp`` sub-commands."""
+    p = subparsers.add_parser("demo", help="plan on the bundled two-material mug: uniform vs "
+                                           "estimated friction, side by side")
+    p.add_argument("-o", "--out", default="demo-out", help="output directory (default demo-out)")
+    p.add_argument("--uniform", type=float, default=0.5,
+                   help="the uniform friction guess (default 0.5)")
+    p.add_argument("--samples", type=int, default=1000)
+    p.add_argument("--top", type=int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    p.set_defaults(func=run_demo)
+
+
+def _true_quality(mesh, grasp, faces) -> float:
+    from grasp_service.quality import ferrari_canny_l1
+
+    return ferrari_canny_l1(grasp.contacts, grasp.normals, mesh.face_mu[faces], mesh.center,
+                            mesh.rho)
+
+
+def run_demo(args) -> int:
+    """Handle ``fgrasp demo``."""
+    from grasp_service.planner import plan
+    from grasp_service.plots import plot_grasps
+    from meshing.examples import two_material_mug
+
+    os.makedirs(args.out, exist_ok=True)
+    mesh = two_material_mug()
+    modes = (f"uniform:{args.uniform:g}", "estimated")
+    rows = {}
+    results = {}
+    for mode in modes:
+        r = plan(mesh, friction=mode, n_samples=args.samples, top_k=args.top, seed=args.seed,
+                 progress=True)
+        results[mode] = r
+        rows[mode] = [{"quality": g.quality,
+                       "true_quality": _true_quality(mesh, g, f),
+                       "map_mu": mesh.face_mu[f].tolist(), "width": g.width}
+                      for g, f in zip(r.grasps, r.contact_faces, strict=True)]
+    png = os.path.join(args.out, "demo_grasps.png")
+    plot_grasps(mesh, {m: list(results[m].grasps) for m in modes}, png)
+    mesh_path = os.path.join(args.out, "mug.ply")
+    mesh.to_ply(mesh_path)
+    if args.json:
+        print(json.dumps({"modes": rows, "rejections": {m: results[m].rejections
+                                                         for m in modes},
+                          "png": png, "mesh": mesh_path}))
+        return 0
+    print(f"bundled mug: {mesh.n_faces} faces, rubber band mu=1.0, ceramic body mu=0.1")
+    print("quality = Ferrari-Canny L1 as planned; real = the same grasp under the mapped "
+          "friction; mu = map friction at the two contacts")
+    head = f"{'quality':>8} {'real':>8} {'mu':>9}"
+    print(f"{'rank':>4} | {modes[0]:^28} | {modes[1]:^28}")
+    print(f"{'':>4} | {head} | {head}")
+    for i in range(args.top):
+        cells = []
+        for m in modes:
+            if i < len(rows[m]):
+                row = rows[m][i]
+                mu = "/".join(f"{v:.1f}" for v in row["map_mu"])
+                cells.append(f"{row['quality']:>8.4f} {row['true_quality']:>8.4f} {mu:>9}")
+            else:
+                cells.append(f"{'-':>8} {'-':>8} {'-':>9}")
+        print(f"{i + 1:>4} | {cells[0]} | {cells[1]}")
+    for m in modes:
+        held = sum(r["true_quality"] > 0 for r in rows[m])
+        print(f"{m}: {held}/{len(rows[m])} top grasps in force closure under the real friction; "
+              f"{results[m].explain()}")
+    print(f"picture: {png}", file=sys.stderr)
+    print(f"mesh:    {mesh_path}", file=sys.stderr)
+    return 0
