@@ -1,0 +1,104 @@
+"""``fgrasp estimate CLOUD.ply TRACE.json -o OUT.ply``: the friction map on the command line.
+
+Writes the object points (support plane and far points removed) as PLY with
+per-vertex ``mu``, ``mu_var`` (float), ``region`` (int) and ``explored``
+(uchar). ``--json`` prints the summary of :func:`estimate_friction` on stdout;
+``--png PREFIX`` draws the maps and the density plot.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from .checks import InputError
+
+__all__ = ["register"]
+
+
+def _plane(text: str):
+    if text == "table":
+        return (0.0, 0.0, 1.0, 0.0)
+    if text == "ransac":
+        return "ransac"
+    if text == "none":
+        return None
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise InputError(f"--plane: expected 'table', 'ransac', 'none' or a,b,c,d; got {text!r}",
+                         field="plane", code="format")
+    return values
+
+
+def register(subparsers) -> None:
+    """Add the ``estimate`` sub-command to ``fgrasp``'s sub-parsers."""
+    p = subparsers.add_parser(
+        "estimate", help="estimate friction and its uncertainty on a cloud from one stroke",
+        description="Filter the scene cloud, split it into supervoxels, fit the visuo-haptic "
+                    "mixture to the stroke and write the object points with mu and mu_var. "
+                    "The cloud is in the robot base frame (metres) with the table at z = 0 "
+                    "unless --plane says otherwise.")
+    p.add_argument("cloud", help="scene point cloud (PLY with x y z red green blue)")
+    p.add_argument("trace", help="haptic trace JSON {contact_xyz, f_tangential, f_normal, t}")
+    p.add_argument("-o", "--output", required=True, help="estimated cloud to write (PLY)")
+    p.add_argument("--materials", type=int, default=None, metavar="N",
+                   help="number of materials (default: chosen by BIC)")
+    p.add_argument("--plane", default="table",
+                   help="support plane: 'table' (z = 0, default), 'ransac', 'none' or a,b,c,d")
+    p.add_argument("--max-distance", type=float, default=1.5, metavar="M",
+                   help="drop points farther than this from the base origin (default 1.5 m)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--png", metavar="PREFIX", default=None,
+                   help="also write PREFIX_maps.png and PREFIX_density.png")
+    p.add_argument("--force", action="store_true", help="overwrite OUT.ply if it exists")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.set_defaults(func=_run_estimate)
+
+
+def _run_estimate(args) -> int:
+    from .haptics import read_trace
+    from .pipeline import estimate_friction
+    from .pointcloud import read_cloud
+
+    if os.path.exists(args.output) and not args.force:
+        raise InputError(f"{args.output}: exists; pass --force to overwrite it",
+                         field="output", code="exists")
+    out_dir = os.path.dirname(os.path.abspath(args.output))
+    if not os.path.isdir(out_dir):
+        raise InputError(f"{args.output}: directory {out_dir} does not exist",
+                         field="output", code="missing")
+    if args.materials is not None and args.materials < 1:
+        raise InputError(f"--materials: must be >= 1, got {args.materials}",
+                         field="n_materials", code="range")
+    cloud = read_cloud(args.cloud)
+    trace = read_trace(args.trace)
+    estimated, summary = estimate_friction(cloud, trace, n_materials=args.materials,
+                                           seed=args.seed, plane=_plane(args.plane),
+                                           max_distance=args.max_distance)
+    estimated.to_ply(args.output)
+    summary["output"] = args.output
+    if args.png:
+        from .plots import save_pngs
+
+        summary["png"] = save_pngs(estimated, trace, args.png)
+    if args.json:
+        json.dump(summary, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        d = summary["dropped"]
+        print(f"{args.output}: {summary['n_object_points']} object points of "
+              f"{summary['n_points']} (dropped: plane {d['plane']}, distance {d['distance']}, "
+              f"outliers {d['outliers']}); {summary['n_regions']} regions, "
+              f"{summary['n_explored_regions']} explored")
+        print(f"samples: {summary['n_samples_used']} used of {summary['n_samples']} "
+              f"(low force {d['samples_low_force']}, far {d['samples_far']})")
+        for i, m in enumerate(summary["materials"]):
+            print(f"material {i}: mu {m['mu']:.3f} +/- {m['sd']:.3f}  weight {m['weight']:.2f}  "
+                  f"rgb {', '.join(f'{c:.2f}' for c in m['rgb'])}")
+        for path in summary.get("png", []):
+            print(f"wrote {path}")
+    return 0
