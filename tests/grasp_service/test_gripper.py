@@ -1,0 +1,38 @@
+import numpy as np
+import trimesh
+
+from grasp_service.gripper import GripperCollisionChecker, PandaHand
+
+
+def test_hand_boxes_follow_the_opening():
+    hand = PandaHand()
+    centers, half = hand.boxes(np.array([0.02, 0.08]))
+    # inner faces of the fingers sit at +/- opening / 2
+    np.testing.assert_allclose(centers[:, 3, 1] - half[3, 1], [0.01, 0.04])
+    np.testing.assert_allclose(centers[:, 2, 1] + half[2, 1], [-0.01, -0.04])
+    # the palm lies behind (-z) the fingers
+    assert centers[0, 0, 2] + half[0, 2] <= centers[0, 2, 2] - half[2, 2] + 1e-12
+
+
+def test_collision_against_a_box():
+    hand = PandaHand()
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    checker = GripperCollisionChecker(box.vertices, box.faces, hand)
+    T = np.tile(np.eye(4), (4, 1, 1))
+    T[1, 2, 3] = 0.5            # far away: free
+    T[2, 1, 3] = 0.02 + 0.005   # a finger inside the box wall
+    T[3, 2, 3] = 0.06           # pushed 6 cm along the approach: the palm hits the box
+    hits = checker.in_collision(T, np.full(4, 0.06))
+    # pose 0: the 5.4 cm fingers straddle the 4 cm box with 1 cm to spare each side
+    assert hits.tolist() == [False, False, True, True]
+    # closing the fingers onto the box (opening narrower than it) collides
+    assert checker.in_collision(T[:1], np.array([0.03]))[0]
+
+
+def test_lowest_point_of_a_top_down_hand():
+    hand = PandaHand()
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # approach straight down
+    T[2, 3] = 0.1
+    low = hand.lowest_point(T[None], np.array([0.05]))[0]
+    assert abs(low - (0.1 - hand.finger_offset())) < 1e-12
