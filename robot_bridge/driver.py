@@ -46,6 +46,7 @@ from .wire import (
     PLY_ENCODING,
     SCHEMA,
     DriverLimits,
+    check_endpoints,
     check_name,
     check_prefix,
     decode_request,
@@ -101,7 +102,9 @@ class RobotDriver:
         self.name = check_name(name)
         self.prefix = check_prefix(prefix)
         self.limits = limits if limits is not None else DriverLimits()
-        self.listen, self.connect, self._config = tuple(listen), tuple(connect), config
+        self.listen = tuple(check_endpoints(listen, "listen"))
+        self.connect = tuple(check_endpoints(connect, "connect"))
+        self._config = config
         self._session = session
         self._own_session = session is None
         self._queryable = None

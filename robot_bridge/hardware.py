@@ -43,6 +43,7 @@ from .wire import (
     RobotBusy,
     RobotDriverError,
     RobotUnavailable,
+    check_endpoints,
     check_name,
     check_prefix,
     encode_json,
@@ -172,7 +173,8 @@ class HardwareBackend(RobotBackend):
         self.name = check_name(name)
         self.prefix = check_prefix(prefix)
         self.timeouts = Timeouts.coerce(timeouts)
-        self.connect, self.listen = tuple(connect), tuple(listen)
+        self.connect = tuple(check_endpoints(connect, "connect"))
+        self.listen = tuple(check_endpoints(listen, "listen"))
         self._own_session = session is None
         self._session = session if session is not None else open_session(
             listen=self.listen, connect=self.connect, config=config)

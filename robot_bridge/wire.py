@@ -51,6 +51,7 @@ __all__ = [
     "parse_capture",
     "parse_explore",
     "parse_execute",
+    "check_endpoints",
     "zenoh_config",
     "open_session",
 ]
@@ -333,6 +334,33 @@ def parse_execute(body: dict, limits: DriverLimits, default_force: float):
     return grasp, force
 
 
+_ENDPOINT_RE = re.compile(r"(?P<proto>[a-z][a-z0-9\-]*)/(?P<addr>[^#?]+)(?P<rest>[#?].*)?")
+_PORTED = ("tcp", "udp", "tls", "quic", "ws")
+
+
+def check_endpoints(endpoints, field: str) -> list[str]:
+    """Return ``endpoints`` as a list if each reads ``<proto>/<address>`` (with a
+    port for tcp, udp, tls, quic, ws), e.g. ``tcp/127.0.0.1:7448``.
+
+    zenoh checks a listen endpoint when the session opens but a connect
+    endpoint only when it dials, so a typo would otherwise look like a
+    missing driver.
+    """
+    if isinstance(endpoints, str):
+        raise InputError(f"{field}: expected a list of endpoints, got one string "
+                         f"{endpoints!r}", field=field, code="format")
+    out = []
+    for e in endpoints:
+        m = _ENDPOINT_RE.fullmatch(e) if isinstance(e, str) else None
+        port = m.group("addr").rpartition(":")[2] if m else ""
+        if m is None or (m.group("proto") in _PORTED and not (
+                port.isdigit() and 0 < int(port) < 65536)):
+            raise InputError(f"{field}: {e!r} is not a zenoh endpoint like "
+                             f"'tcp/127.0.0.1:7448'", field=field, code="format")
+        out.append(e)
+    return out
+
+
 def zenoh_config(*, listen=(), connect=(), config=None):
     """Return a ``zenoh.Config``: peer mode, multicast scouting off, the endpoints.
 
@@ -346,9 +374,8 @@ def zenoh_config(*, listen=(), connect=(), config=None):
     """
     import zenoh
 
-    if isinstance(listen, str) or isinstance(connect, str):
-        raise InputError("listen / connect: expected a list of endpoints, got one string",
-                         field="endpoints", code="format")
+    listen = check_endpoints(listen, "listen")
+    connect = check_endpoints(connect, "connect")
     if config is None:
         base: dict = {"mode": "peer", "scouting": {"multicast": {"enabled": False}}}
         conf = zenoh.Config.from_json5(json.dumps(base))
@@ -380,6 +407,7 @@ def open_session(*, listen=(), connect=(), config=None):
     import zenoh
 
     conf = zenoh_config(listen=listen, connect=connect, config=config)
+    listen, connect = list(listen), list(connect)
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exc:

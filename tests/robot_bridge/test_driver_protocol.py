@@ -521,7 +521,7 @@ def test_driver_process_serves_and_stops_on_sigterm():
     (["--backend", "nosuch_mod_zz:X", "--name", "a"], "cannot import"),
     (["--backend", SPEC, "--name", "a/b"], "one key chunk"),
     (["--backend", SPEC, "--name", "a", "--queue-limit", "-1"], "queue_limit"),
-    (["--backend", SPEC, "--name", "a", "--listen", "tcp/127.0.0.1"], "cannot open a zenoh"),
+    (["--backend", SPEC, "--name", "a", "--listen", "tcp/127.0.0.1"], "not a zenoh endpoint"),
 ])
 def test_driver_process_bad_arguments_exit_2(args, message):
     proc = subprocess.run([sys.executable, "-m", "robot_bridge.driver", *args], cwd=REPO,
@@ -529,3 +529,15 @@ def test_driver_process_bad_arguments_exit_2(args, message):
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr
     assert proc.stdout == ""
+
+
+def test_driver_process_port_in_use_exits_2():
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "robot_bridge.driver", "--backend", SPEC,
+                               "--name", "a", "--listen", endpoint(port)], cwd=REPO,
+                              capture_output=True, timeout=30, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert f"cannot open a zenoh session (listen ['tcp/127.0.0.1:{port}']" in proc.stderr

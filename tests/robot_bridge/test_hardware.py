@@ -1,0 +1,289 @@
+"""HardwareBackend end to end over loopback zenoh.
+
+Against the scripted FakeBackend (from test_driver_protocol.py) served in-process
+or as a driver process, and against the pybullet backend in a driver process.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from friction_model.checks import InputError
+from friction_model.haptics import friction_samples
+from robot_bridge.backend import FailureStage, RobotBackend
+from robot_bridge.driver import serve_driver
+from robot_bridge.hardware import (
+    HardwareBackend,
+    RobotBusy,
+    RobotDriverError,
+    RobotUnavailable,
+    Timeouts,
+    list_drivers,
+)
+from robot_bridge.wire import DriverLimits, open_session
+
+
+def _load_protocol_helpers():
+    path = Path(__file__).with_name("test_driver_protocol.py")
+    spec = importlib.util.spec_from_file_location("_fgrasp_protocol_helpers", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+P = _load_protocol_helpers()
+
+
+def _served(backend=None, limits=None, **hw_kwargs):
+    """Yield (HardwareBackend, driver, fake backend) on a fresh port."""
+    backend = backend if backend is not None else P.FakeBackend()
+    port = P.free_port()
+    drv = serve_driver(backend, name="sim", listen=[P.endpoint(port)], limits=limits)
+    try:
+        hw = HardwareBackend("sim", connect=[P.endpoint(port)], **hw_kwargs)
+    except BaseException:
+        drv.close()
+        raise
+    return hw, drv, backend
+
+
+@pytest.fixture
+def rig():
+    hw, drv, backend = _served()
+    try:
+        yield hw, drv, backend
+    finally:
+        hw.close()
+        drv.close()
+
+
+# -- the interface, over the wire ------------------------------------------------------
+
+def test_is_a_robot_backend_and_reports_state(rig):
+    hw, _, _ = rig
+    assert isinstance(hw, RobotBackend)
+    state = hw.state()
+    assert state["name"] == "sim"
+    assert state["busy"] is False
+
+
+def test_round_trips_every_operation(rig):
+    hw, _, backend = rig
+    np.testing.assert_allclose(hw.object_pose(), P.expected_pose(), atol=1e-12)
+
+    cloud = hw.capture(3)
+    want = P.expected_cloud(3, 0)
+    np.testing.assert_array_equal(cloud.xyz, want.xyz)
+    np.testing.assert_allclose(cloud.rgb, want.rgb, atol=1e-12)
+
+    trace = hw.explore(np.array([0.45, 0.1, 0.1]), [0.55, 0.1, 0.1], normal_force=6.0)
+    np.testing.assert_array_equal(trace.f_normal, P.expected_trace([0.45, 0.1, 0.1],
+                                                                   [0.55, 0.1, 0.1], 6.0).f_normal)
+    mu, keep = friction_samples(trace)
+    assert keep.all()
+    np.testing.assert_allclose(mu, 0.4, atol=1e-12)
+
+    grasp = P.make_grasp(0.5)
+    result = hw.execute(grasp, grasp_force=15.0)
+    assert result.grasp is grasp  # the caller's object comes back, not a re-decoded copy
+    assert result.success is True
+    assert result.stage is FailureStage.NONE
+    failed = hw.execute(P.make_grasp(0.1))
+    assert (failed.success, failed.stage, failed.displacement) == (False, FailureStage.ROTATE,
+                                                                   0.02)
+    assert failed.reason == "slipped while rotating"
+
+    hw.reset(seed=11)
+    assert backend.seed == 11
+    assert [c[0] for c in backend.calls] == ["object_pose", "capture", "explore", "execute",
+                                             "execute", "reset"]
+    assert backend.calls[3][1] == (15.0,)
+    assert backend.calls[4][1] == (20.0,)  # default grasp force
+
+
+def test_driver_reported_bad_input_is_input_error_with_field(rig):
+    hw, _, backend = rig
+    with pytest.raises(InputError, match=r"normal_force: 99 N is outside \(0, 30\] N") as exc:
+        hw.explore([0.45, 0.1, 0.1], [0.55, 0.1, 0.1], normal_force=99.0)
+    assert exc.value.field == "normal_force"
+    assert exc.value.code == "range"
+    with pytest.raises(InputError, match="start and end coincide") as exc:
+        hw.explore([0.45, 0.1, 0.1], [0.45, 0.1, 0.1])
+    assert exc.value.field == "path"
+    with pytest.raises(InputError, match=r"views: 40 is outside \[1, 16\]"):
+        hw.capture(40)
+    assert hw.state()["busy"] is False  # still serving
+
+
+def test_local_input_checks_send_nothing(rig):
+    hw, _, backend = rig
+    with pytest.raises(InputError, match=r"start: expected \(3,\) array, got \(2,\)"):
+        hw.explore([0.1, 0.2], [0.1, 0.2, 0.3])
+    with pytest.raises(InputError, match="normal_force: must be finite"):
+        hw.explore([0.1, 0.2, 0.3], [0.2, 0.2, 0.3], normal_force=float("nan"))
+    with pytest.raises(InputError, match="grasp: expected a Grasp, got dict"):
+        hw.execute(P.make_grasp().to_dict())
+    with pytest.raises(InputError, match="views: expected an integer"):
+        hw.capture("three")
+    with pytest.raises(InputError, match="seed: expected an integer"):
+        hw.reset(seed=-1)
+    assert backend.calls == []
+
+
+def test_internal_driver_failure_is_robot_driver_error(rig):
+    hw, _, _ = rig
+    with pytest.raises(RobotDriverError, match="RuntimeError: sensor cable unplugged") as exc:
+        hw.explore([0.45, 0.1, 0.1], [0.55, 0.1, 0.1], normal_force=13.0)
+    assert exc.value.code == "internal"
+    assert not isinstance(exc.value, InputError)
+    assert hw.object_pose().shape == (4, 4)  # the driver keeps serving
+
+
+# -- no driver, timeouts, busy, closed: errors, never a hang -------------------------------
+
+def test_unknown_robot_name_fails_at_once_naming_the_drivers_seen(rig):
+    hw, drv, _ = rig
+    t0 = time.monotonic()
+    with pytest.raises(RobotUnavailable, match="no driver named 'franka'.*drivers answering "
+                                               "there: sim"):
+        HardwareBackend("franka", connect=hw.connect)
+    assert time.monotonic() - t0 < 1.5
+
+
+def test_no_driver_at_all_fails_after_connect_timeout():
+    port = P.free_port()  # nothing listens there
+    t0 = time.monotonic()
+    with pytest.raises(RobotUnavailable, match="no zenoh peer reachable within 0.5 s"):
+        HardwareBackend("sim", connect=[P.endpoint(port)], timeouts={"connect": 0.5})
+    assert time.monotonic() - t0 < 3.0
+
+
+def test_peer_without_driver_fails_after_connect_timeout():
+    port = P.free_port()
+    hub = open_session(listen=[P.endpoint(port)])  # a zenoh peer that serves no robot
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(RobotUnavailable,
+                           match="no driver answers on fgrasp/default/robot/sim/state"):
+            HardwareBackend("sim", connect=[P.endpoint(port)], timeouts={"connect": 0.5})
+        assert time.monotonic() - t0 < 3.0
+    finally:
+        hub.close()
+
+
+def test_unchecked_backend_without_driver_fails_each_call_quickly():
+    port = P.free_port()
+    hub = open_session(listen=[P.endpoint(port)])
+    try:
+        with HardwareBackend("sim", connect=[P.endpoint(port)], wait=False) as hw:
+            t0 = time.monotonic()
+            with pytest.raises(RobotUnavailable, match="sim' capture .*no driver answers"):
+                hw.capture()
+            assert time.monotonic() - t0 < 1.0
+    finally:
+        hub.close()
+
+
+def test_reply_timeout_raises_and_driver_stays_responsive():
+    hw, drv, backend = _served(P.FakeBackend(delay=1.5), timeouts={"execute": 0.3})
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(RobotUnavailable, match=r"execute .*no reply within 0.3 s"):
+            hw.execute(P.make_grasp())
+        assert time.monotonic() - t0 < 1.0
+        state = hw.state()  # the motion goes on; state says so
+        assert state["busy"] is True
+        assert state["current"] == "execute"
+    finally:
+        hw.close()
+        drv.close()
+
+
+def test_full_queue_raises_robot_busy():
+    import threading
+
+    hw, drv, backend = _served(P.FakeBackend(delay=0.8), limits=DriverLimits(queue_limit=0))
+    try:
+        t = threading.Thread(target=hw.capture, args=(1,))
+        t.start()
+        time.sleep(0.2)
+        with pytest.raises(RobotBusy, match="is running 'capture'.*retry later"):
+            hw.explore([0.45, 0.1, 0.1], [0.55, 0.1, 0.1])
+        t.join(10)
+    finally:
+        hw.close()
+        drv.close()
+
+
+def test_closed_backend_refuses_calls_and_close_twice_is_safe(rig):
+    hw, _, _ = rig
+    hw.close()
+    hw.close()
+    with pytest.raises(RobotUnavailable, match="closed"):
+        hw.object_pose()
+
+
+def test_shared_session_is_left_open_and_drivers_are_listed(rig):
+    hw, drv, _ = rig
+    with serve_driver(P.FakeBackend(), name="arm2", session=drv._session):
+        session = open_session(connect=hw.connect)
+        try:
+            with HardwareBackend("arm2", session=session) as other:
+                assert other.state()["name"] == "arm2"
+                assert [s["name"] for s in other.drivers()] == ["arm2", "sim"]
+            assert [s["name"] for s in list_drivers(session)] == ["arm2", "sim"]  # still open
+        finally:
+            session.close()
+
+
+@pytest.mark.parametrize(("value", "message"), [
+    ({"capture": -1}, r"timeouts.capture: expected a finite number of seconds > 0"),
+    ({"lunch": 3}, "timeouts: unknown field.*lunch"),
+    ("soon", "timeouts: expected Timeouts, a dict or a number"),
+])
+def test_bad_timeouts(value, message):
+    with pytest.raises(InputError, match=message):
+        Timeouts.coerce(value)
+
+
+def test_one_number_sets_every_operation_timeout():
+    t = Timeouts.coerce(4)
+    assert (t.state, t.capture, t.execute, t.connect) == (4.0, 4.0, 4.0, Timeouts().connect)
+
+
+def test_bad_names_and_endpoints():
+    with pytest.raises(InputError, match="name: 'a/b' must be one key chunk"):
+        HardwareBackend("a/b")
+    with pytest.raises(InputError, match="prefix: 'x/\\*' must be"):
+        HardwareBackend("sim", prefix="x/*")
+    with pytest.raises(InputError, match="connect: 'tcp/127.0.0.1' is not a zenoh endpoint"):
+        HardwareBackend("sim", connect=["tcp/127.0.0.1"])
+    with pytest.raises(InputError, match="connect: expected a list of endpoints, got one"):
+        HardwareBackend("sim", connect="tcp/127.0.0.1:7448")
+
+
+# -- a driver process: killed mid-motion, the caller still gets an answer ------------------
+
+def test_driver_process_killed_mid_motion_gives_an_error_not_a_hang():
+    port = P.free_port()
+    with P.driver_process("--backend", f"{P.HERE}:slow_fake", "--name", "sim",
+                          "--listen", P.endpoint(port)) as (proc, _):
+        with HardwareBackend("sim", connect=[P.endpoint(port)],
+                             timeouts={"execute": 8.0}) as hw:
+            import threading
+            threading.Timer(0.5, proc.send_signal, args=(signal.SIGKILL,)).start()
+            t0 = time.monotonic()
+            with pytest.raises(RobotUnavailable):
+                hw.execute(P.make_grasp())
+            assert time.monotonic() - t0 < 8.5
+            with pytest.raises(RobotUnavailable):
+                hw.state()
+
+
+# -- end to end with the pybullet backend in a driver process ------------------------------
