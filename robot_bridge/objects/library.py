@@ -1,0 +1,593 @@
+"""The object library: multi-material objects read from JSON data files.
+
+Each object is a set of parts; each part is one material (colour, true
+friction against the plastic finger, mass) made of one or more primitives
+(box, cylinder, sphere, or a tube built of boxes). The object frame has its
+origin on the table top under the object and +z up; the rest pose on the table
+is ``world_from_object``. The JSON format is described in ``README.md`` beside
+this file.
+
+Ground truth for scoring: :func:`true_friction` gives the friction of the
+part nearest to any point, :func:`part_index` which part that is.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from friction_model.checks import InputError, check_points, check_pose
+
+__all__ = [
+    "FORMAT",
+    "Primitive",
+    "Part",
+    "ObjectSpec",
+    "load_object",
+    "list_objects",
+    "object_dir",
+    "true_friction",
+    "part_index",
+    "signed_distance",
+    "raycast",
+    "sample_surface",
+]
+
+#: The ``format`` string every object file carries.
+FORMAT = "fgrasp-object-simple/1"
+
+_DIR = Path(__file__).resolve().parent
+_SHAPES = {"box", "cylinder", "sphere", "tube"}
+#: Largest friction coefficient an object file may give (well above rubber).
+_MU_MAX = 3.0
+
+
+def object_dir() -> Path:
+    """Return the folder holding the bundled object files."""
+    return _DIR
+
+
+@dataclass(frozen=True, eq=False)
+class Primitive:
+    """One collision/visual primitive of a part, in the object frame.
+
+    Attributes
+    ----------
+    kind : str
+        ``"box"``, ``"cylinder"`` (axis local z) or ``"sphere"``.
+    size : (3,) float64
+        Box half extents; cylinder ``(radius, half_length, 0)``; sphere ``(radius, 0, 0)``.
+    object_from_shape : (4, 4) float64
+    """
+
+    kind: str
+    size: np.ndarray
+    object_from_shape: np.ndarray
+
+    @property
+    def volume(self) -> float:
+        """Return the volume in m^3."""
+        s = self.size
+        if self.kind == "box":
+            return float(8.0 * s[0] * s[1] * s[2])
+        if self.kind == "cylinder":
+            return float(math.pi * s[0] ** 2 * 2.0 * s[1])
+        return float(4.0 / 3.0 * math.pi * s[0] ** 3)
+
+    def corners(self) -> np.ndarray:
+        """Return the (8, 3) corners of the primitive's bounding box in the object frame."""
+        if self.kind == "box":
+            h = self.size
+        elif self.kind == "cylinder":
+            h = np.array([self.size[0], self.size[0], self.size[1]])
+        else:
+            h = np.full(3, self.size[0])
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        local = signs * h
+        return local @ self.object_from_shape[:3, :3].T + self.object_from_shape[:3, 3]
+
+
+@dataclass(frozen=True, eq=False)
+class Part:
+    """One material of an object.
+
+    Attributes
+    ----------
+    name, material : str
+    rgb : (3,) float64 in [0, 1]
+    mu : float
+        True (kinetic) friction coefficient against the plastic finger.
+    mu_source : str
+        Where the value comes from.
+    mass : float
+        kg.
+    spinning_friction : float
+        pybullet spinning friction of the part's link (m); 0 is pybullet's default.
+    primitives : tuple of Primitive
+    """
+
+    name: str
+    material: str
+    rgb: np.ndarray
+    mu: float
+    mu_source: str
+    mass: float
+    spinning_friction: float
+    primitives: tuple[Primitive, ...]
+
+    def centroid(self) -> np.ndarray:
+        """Return the volume-weighted centre (3,) of the part's primitives (object frame)."""
+        w = np.array([p.volume for p in self.primitives])
+        c = np.array([p.object_from_shape[:3, 3] for p in self.primitives])
+        return (w[:, None] * c).sum(axis=0) / w.sum()
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectSpec:
+    """A multi-material object of the library.
+
+    Attributes
+    ----------
+    name, title, description : str
+    parts : tuple of Part
+    rest_xy : (2,) float64
+        Where the object's frame origin rests on the table (world x, y, m).
+    rest_yaw : float
+        Rotation about world z at rest (rad).
+    source : str
+        The file it was read from.
+    """
+
+    name: str
+    title: str
+    description: str
+    parts: tuple[Part, ...]
+    rest_xy: np.ndarray
+    rest_yaw: float
+    source: str = ""
+
+    @property
+    def part_names(self) -> list[str]:
+        """Return the part names in link order."""
+        return [p.name for p in self.parts]
+
+    @property
+    def mass(self) -> float:
+        """Return the total mass in kg."""
+        return float(sum(p.mass for p in self.parts))
+
+    @property
+    def mu(self) -> np.ndarray:
+        """Return the (n_parts,) true friction coefficients."""
+        return np.array([p.mu for p in self.parts])
+
+    def primitives(self) -> tuple[np.ndarray, list[Primitive]]:
+        """Return ``(part_of (m,) int, primitives)`` over all parts."""
+        owner, prims = [], []
+        for i, part in enumerate(self.parts):
+            owner.extend([i] * len(part.primitives))
+            prims.extend(part.primitives)
+        return np.array(owner, dtype=np.int64), prims
+
+    def bounds(self) -> np.ndarray:
+        """Return the (2, 3) axis-aligned bounds of the object in its own frame."""
+        pts = np.concatenate([p.corners() for p in self.primitives()[1]])
+        return np.stack([pts.min(axis=0), pts.max(axis=0)])
+
+    def world_from_object(self) -> np.ndarray:
+        """Return the (4, 4) rest pose: lowest point on the table top (z = 0)."""
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler("z", self.rest_yaw).as_matrix()
+        T[:2, 3] = self.rest_xy
+        T[2, 3] = -self.bounds()[0, 2]
+        return T
+
+    def summary(self) -> dict:
+        """Return the JSON-ready ground truth: parts with material, colour, mu, source, mass."""
+        return {
+            "name": self.name, "title": self.title, "description": self.description,
+            "mass": self.mass, "source": self.source,
+            "parts": [{"name": p.name, "material": p.material,
+                       "rgb": [float(c) for c in p.rgb], "mu": p.mu,
+                       "mu_source": p.mu_source, "mass": p.mass,
+                       "spinning_friction": p.spinning_friction} for p in self.parts],
+        }
+
+
+# ----------------------------------------------------------------------------- loading
+
+def _pose(d: dict, where: str) -> np.ndarray:
+    pos = d.get("position", [0.0, 0.0, 0.0])
+    rpy = d.get("rpy", [0.0, 0.0, 0.0])
+    try:
+        pos = np.asarray(pos, dtype=np.float64).reshape(3)
+        rpy = np.asarray(rpy, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: position and rpy must be lists of 3 numbers",
+                         field=where, code="format") from None
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+    T[:3, 3] = pos
+    return T
+
+
+def _num(d: dict, key: str, where: str, *, low: float = 0.0, high: float = math.inf,
+         default: float | None = None, strict_low: bool = True) -> float:
+    if key not in d:
+        if default is not None:
+            return float(default)
+        raise InputError(f"{where}: missing '{key}'", field=f"{where}.{key}", code="missing")
+    try:
+        v = float(d[key])
+    except (TypeError, ValueError):
+        raise InputError(f"{where}.{key}: expected a number, got {d[key]!r}",
+                         field=f"{where}.{key}", code="format") from None
+    bad_low = v <= low if strict_low else v < low
+    if not math.isfinite(v) or bad_low or v > high:
+        rel = ">" if strict_low else ">="
+        raise InputError(f"{where}.{key}: must be {rel} {low:g} and <= {high:g}, got {v:g}",
+                         field=f"{where}.{key}", code="range")
+    return v
+
+
+def _tube(d: dict, T: np.ndarray, where: str) -> list[Primitive]:
+    ro = _num(d, "outer_radius", where)
+    ri = _num(d, "inner_radius", where)
+    hl = _num(d, "length", where) / 2.0
+    n = int(_num(d, "segments", where, default=16, low=2))
+    a0 = math.radians(_num(d, "start_deg", where, default=0.0, low=-360, strict_low=False))
+    a1 = math.radians(_num(d, "end_deg", where, default=360.0, low=-360, strict_low=False))
+    if ri >= ro:
+        raise InputError(f"{where}: inner_radius {ri:g} must be below outer_radius {ro:g}",
+                         field=f"{where}.inner_radius", code="range")
+    if a1 <= a0:
+        raise InputError(f"{where}: end_deg must exceed start_deg", field=f"{where}.end_deg",
+                         code="range")
+    step = (a1 - a0) / n
+    # boxes whose outer faces are tangent at ro and just cover the arc there
+    half_w = ro * math.tan(step / 2.0)
+    rm, half_t = (ro + ri) / 2.0, (ro - ri) / 2.0
+    out = []
+    # a full ring puts flat faces on the frame's axes (a finger closing along y meets a face)
+    shift = 0.0 if abs(a1 - a0 - 2 * math.pi) < 1e-9 else 0.5
+    for k in range(n):
+        th = a0 + (k + shift) * step
+        L = np.eye(4)
+        L[:3, :3] = Rotation.from_euler("z", th).as_matrix()
+        L[:3, 3] = [rm * math.cos(th), rm * math.sin(th), 0.0]
+        out.append(Primitive("box", np.array([half_t, half_w, hl]), T @ L))
+    return out
+
+
+def _primitives(d: dict, where: str) -> list[Primitive]:
+    if not isinstance(d, dict) or d.get("type") not in _SHAPES:
+        raise InputError(f"{where}: 'type' must be one of {sorted(_SHAPES)}",
+                         field=f"{where}.type", code="format")
+    T = _pose(d, where)
+    kind = d["type"]
+    if kind == "box":
+        try:
+            h = np.asarray(d["half_extents"], dtype=np.float64).reshape(3)
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{where}: box needs 'half_extents' [hx, hy, hz] in m",
+                             field=f"{where}.half_extents", code="format") from None
+        if not np.all(np.isfinite(h)) or h.min() <= 0 or h.max() > 1.0:
+            raise InputError(f"{where}.half_extents: must be in (0, 1] m, got {h.tolist()}",
+                             field=f"{where}.half_extents", code="range")
+        return [Primitive("box", h, T)]
+    if kind == "cylinder":
+        r = _num(d, "radius", where, high=1.0)
+        hl = _num(d, "length", where, high=2.0) / 2.0
+        return [Primitive("cylinder", np.array([r, hl, 0.0]), T)]
+    if kind == "sphere":
+        return [Primitive("sphere", np.array([_num(d, "radius", where, high=1.0), 0.0, 0.0]), T)]
+    return _tube(d, T, where)
+
+
+def _rgb(value, where: str) -> np.ndarray:
+    try:
+        c = np.asarray(value, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}.rgb: expected [r, g, b] floats in [0, 1]",
+                         field=f"{where}.rgb", code="format") from None
+    if not np.all(np.isfinite(c)) or c.min() < 0 or c.max() > 1:
+        raise InputError(f"{where}.rgb: colours are floats in [0, 1], got {c.tolist()}",
+                         field=f"{where}.rgb", code="range")
+    return c
+
+
+def _from_dict(data: dict, source: str) -> ObjectSpec:
+    where = source or "object"
+    if not isinstance(data, dict):
+        raise InputError(f"{where}: expected a JSON object", field="object", code="format")
+    if data.get("format") != FORMAT:
+        raise InputError(f"{where}: 'format' must be {FORMAT!r}, got {data.get('format')!r}",
+                         field="format", code="format")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{where}: missing 'name'", field="name", code="missing")
+    raw_parts = data.get("parts")
+    if not isinstance(raw_parts, list) or not raw_parts:
+        raise InputError(f"{where}: 'parts' must be a non-empty list", field="parts",
+                         code="missing")
+    parts = []
+    for i, pd in enumerate(raw_parts):
+        pw = f"{where}: parts[{i}]"
+        if not isinstance(pd, dict) or not isinstance(pd.get("name"), str):
+            raise InputError(f"{pw}: each part needs a 'name'", field=f"parts[{i}].name",
+                             code="missing")
+        shapes = pd.get("shapes")
+        if not isinstance(shapes, list) or not shapes:
+            raise InputError(f"{pw} ({pd['name']}): 'shapes' must be a non-empty list",
+                             field=f"parts[{i}].shapes", code="missing")
+        prims = []
+        for j, sd in enumerate(shapes):
+            prims.extend(_primitives(sd, f"{pw}.shapes[{j}]"))
+        if not isinstance(pd.get("mu_source"), str) or not pd["mu_source"]:
+            raise InputError(f"{pw} ({pd['name']}): 'mu_source' must say where mu comes from",
+                             field=f"parts[{i}].mu_source", code="missing")
+        parts.append(Part(
+            name=pd["name"], material=str(pd.get("material", "")),
+            rgb=_rgb(pd.get("rgb"), pw), mu=_num(pd, "mu", pw, high=_MU_MAX),
+            mu_source=pd["mu_source"], mass=_num(pd, "mass", pw, high=20.0),
+            spinning_friction=_num(pd, "spinning_friction", pw, default=0.0, high=1.0,
+                                   strict_low=False),
+            primitives=tuple(prims)))
+    if len({p.name for p in parts}) != len(parts):
+        raise InputError(f"{where}: part names must be unique", field="parts", code="format")
+    rest = data.get("rest", {})
+    try:
+        rest_xy = np.asarray(rest.get("xy", [0.5, 0.0]), dtype=np.float64).reshape(2)
+        rest_yaw = math.radians(float(rest.get("yaw_deg", 0.0)))
+    except (AttributeError, TypeError, ValueError):
+        raise InputError(f"{where}: 'rest' must be {{'xy': [x, y], 'yaw_deg': a}}",
+                         field="rest", code="format") from None
+    return ObjectSpec(name=name, title=str(data.get("title", name)),
+                      description=str(data.get("description", "")), parts=tuple(parts),
+                      rest_xy=rest_xy, rest_yaw=rest_yaw, source=source)
+
+
+def list_objects() -> list[str]:
+    """Return the names of the bundled objects, sorted."""
+    return sorted(p.stem for p in _DIR.glob("*.json"))
+
+
+def load_object(name_or_path: str | Path | dict | ObjectSpec) -> ObjectSpec:
+    """Return the object named ``name_or_path`` (a bundled name, a JSON path or a dict).
+
+    Raises
+    ------
+    InputError
+        Unknown name (the message lists the known ones), unreadable file, or a
+        bad field in the file (the message names it).
+    """
+    if isinstance(name_or_path, ObjectSpec):
+        return name_or_path
+    if isinstance(name_or_path, dict):
+        return _from_dict(name_or_path, "")
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix != ".json" and "/" not in text:
+        path = _DIR / f"{text}.json"
+        if not path.exists():
+            raise InputError(f"unknown object {text!r}; known objects: "
+                             f"{', '.join(list_objects())}", field="object", code="missing")
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})", field="object",
+                         code="missing") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})",
+                         field="object", code="format") from None
+    return _from_dict(data, str(path))
+
+
+# ----------------------------------------------------------------------------- geometry
+
+def _local(points: np.ndarray, T: np.ndarray) -> np.ndarray:
+    return (points - T[:3, 3]) @ T[:3, :3]
+
+
+def _sdf(prim: Primitive, points: np.ndarray) -> np.ndarray:
+    q = _local(points, prim.object_from_shape)
+    s = prim.size
+    if prim.kind == "box":
+        d = np.abs(q) - s
+    elif prim.kind == "cylinder":
+        d = np.column_stack([np.hypot(q[:, 0], q[:, 1]) - s[0], np.abs(q[:, 2]) - s[1]])
+    else:
+        return np.linalg.norm(q, axis=1) - s[0]
+    outside = np.linalg.norm(np.maximum(d, 0.0), axis=1)
+    return outside + np.minimum(d.max(axis=1), 0.0)
+
+
+def _to_object(obj: ObjectSpec, points, world_from_object) -> np.ndarray:
+    pts = check_points(points, "points", allow_empty=True)
+    if world_from_object is not None:
+        T = check_pose(world_from_object, "world_from_object")
+        pts = _local(pts, T)
+    return pts
+
+
+def signed_distance(obj: ObjectSpec, points, *, world_from_object=None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(sd (n,), prim_part (n,) int)``: signed distance to the nearest primitive
+    surface (m, negative inside) and the part owning that primitive.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        In the object frame, or in the world frame when ``world_from_object`` is given.
+    """
+    pts = _to_object(obj, points, world_from_object)
+    owner, prims = obj.primitives()
+    if len(pts) == 0:
+        return np.zeros(0), np.zeros(0, dtype=np.int64)
+    sd = np.stack([_sdf(p, pts) for p in prims], axis=1)          # (n, m)
+    k = np.argmin(np.abs(sd), axis=1)
+    return sd[np.arange(len(pts)), k], owner[k]
+
+
+def part_index(obj: ObjectSpec, points, *, world_from_object=None,
+               max_distance: float = math.inf) -> np.ndarray:
+    """Return (n,) int: the part whose surface is nearest each point, -1 beyond ``max_distance``."""
+    sd, part = signed_distance(obj, points, world_from_object=world_from_object)
+    return np.where(np.abs(sd) <= max_distance, part, -1)
+
+
+def true_friction(obj: ObjectSpec, points, *, world_from_object=None,
+                  max_distance: float = math.inf) -> np.ndarray:
+    """Return the true friction (n,) of the part nearest each point (NaN beyond ``max_distance``).
+
+    Parameters
+    ----------
+    obj : ObjectSpec
+    points : (n, 3) float
+        Surface points, m; in the object frame, or in the world frame when
+        ``world_from_object`` (4, 4) is given (use the backend's ``object_pose()``).
+    max_distance : float
+        Points farther than this from every part (m) get NaN (e.g. table points).
+    """
+    idx = part_index(obj, points, world_from_object=world_from_object,
+                     max_distance=max_distance)
+    mu = np.append(obj.mu, np.nan)
+    return mu[idx]
+
+
+def _ray_prim(prim: Primitive, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Return the entry distance (n,) of rays into one primitive (inf when missed)."""
+    T = prim.object_from_shape
+    ol = _local(o, T)
+    dl = d @ T[:3, :3]
+    s = prim.size
+    inf = np.full(len(o), np.inf)
+    if prim.kind == "box" or prim.kind == "cylinder":
+        h = s if prim.kind == "box" else np.array([np.inf, np.inf, s[1]])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (-h - ol) / dl
+            t2 = (h - ol) / dl
+        lo = np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2))
+        hi = np.where(np.isnan(t2), np.inf, np.maximum(t1, t2))
+        # a ray parallel to a slab and outside it never enters
+        outside = (dl == 0) & (np.abs(ol) > h)
+        lo[outside], hi[outside] = np.inf, -np.inf
+        t_in, t_out = lo.max(axis=1), hi.min(axis=1)
+        if prim.kind == "cylinder":
+            a = dl[:, 0] ** 2 + dl[:, 1] ** 2
+            b = 2 * (ol[:, 0] * dl[:, 0] + ol[:, 1] * dl[:, 1])
+            c = ol[:, 0] ** 2 + ol[:, 1] ** 2 - s[0] ** 2
+            disc = b * b - 4 * a * c
+            with np.errstate(divide="ignore", invalid="ignore"):
+                sq = np.sqrt(np.maximum(disc, 0))
+                r1, r2 = (-b - sq) / (2 * a), (-b + sq) / (2 * a)
+            axial = a < 1e-15
+            r1 = np.where(axial, np.where(c <= 0, -np.inf, np.inf), r1)
+            r2 = np.where(axial, np.where(c <= 0, np.inf, -np.inf), r2)
+            r1 = np.where(~axial & (disc < 0), np.inf, r1)
+            r2 = np.where(~axial & (disc < 0), -np.inf, r2)
+            t_in, t_out = np.maximum(t_in, r1), np.minimum(t_out, r2)
+        hit = (t_in <= t_out) & (t_out >= 0) & (t_in >= 0)
+        return np.where(hit, t_in, inf)
+    b = np.einsum("ij,ij->i", ol, dl)
+    c = np.einsum("ij,ij->i", ol, ol) - s[0] ** 2
+    disc = b * b - c
+    t = -b - np.sqrt(np.maximum(disc, 0))
+    return np.where((disc >= 0) & (t >= 0), t, inf)
+
+
+def raycast(obj: ObjectSpec, origins, directions, *, world_from_object=None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(t (n,), part (n,) int)``: distance to the first surface hit along each
+    unit ray and the part hit (inf / -1 when missed). Rays starting inside a
+    primitive do not see it.
+
+    Parameters
+    ----------
+    origins, directions : (n, 3) float
+        Object frame, or world frame with ``world_from_object``.
+    """
+    o = check_points(origins, "origins", allow_empty=True)
+    d = check_points(directions, "directions", allow_empty=True)
+    if world_from_object is not None:
+        T = check_pose(world_from_object, "world_from_object")
+        o, d = _local(o, T), d @ T[:3, :3]
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    owner, prims = obj.primitives()
+    t = np.stack([_ray_prim(p, o, d) for p in prims], axis=1)
+    k = np.argmin(t, axis=1)
+    tb = t[np.arange(len(o)), k]
+    return tb, np.where(np.isfinite(tb), owner[k], -1)
+
+
+def _sample_prim(prim: Primitive, n: int, rng: np.random.Generator
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    s = prim.size
+    if prim.kind == "box":
+        areas = np.array([s[1] * s[2], s[0] * s[2], s[0] * s[1]] * 2)
+        face = rng.choice(6, size=n, p=areas / areas.sum())
+        q = rng.uniform(-1, 1, size=(n, 3)) * s
+        axis = face % 3
+        sign = np.where(face < 3, 1.0, -1.0)
+        q[np.arange(n), axis] = sign * s[axis]
+        nrm = np.zeros((n, 3))
+        nrm[np.arange(n), axis] = sign
+    elif prim.kind == "cylinder":
+        side, cap = 2 * math.pi * s[0] * 2 * s[1], math.pi * s[0] ** 2
+        kind = rng.choice(3, size=n, p=np.array([side, cap, cap]) / (side + 2 * cap))
+        th = rng.uniform(0, 2 * math.pi, n)
+        r = np.where(kind == 0, s[0], s[0] * np.sqrt(rng.uniform(0, 1, n)))
+        z = np.where(kind == 0, rng.uniform(-s[1], s[1], n), np.where(kind == 1, s[1], -s[1]))
+        q = np.column_stack([r * np.cos(th), r * np.sin(th), z])
+        nrm = np.where((kind == 0)[:, None],
+                       np.column_stack([np.cos(th), np.sin(th), np.zeros(n)]),
+                       np.column_stack([np.zeros(n), np.zeros(n), np.sign(z)]))
+    else:
+        nrm = rng.normal(size=(n, 3))
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        q = nrm * s[0]
+    T = prim.object_from_shape
+    return q @ T[:3, :3].T + T[:3, 3], nrm @ T[:3, :3].T
+
+
+def sample_surface(obj: ObjectSpec, n: int, *, seed: int | np.random.Generator = 0,
+                   world_from_object=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(points (k, 3), normals (k, 3), part (k,) int)`` on the outer surface.
+
+    About ``n`` samples are drawn by area over all primitives; those inside
+    another primitive (hidden faces) are dropped, so ``k <= n``. Object frame,
+    or world frame with ``world_from_object``.
+    """
+    rng = np.random.default_rng(seed)
+    owner, prims = obj.primitives()
+    areas = []
+    for p in prims:
+        s = p.size
+        areas.append(8 * (s[0] * s[1] + s[1] * s[2] + s[0] * s[2]) if p.kind == "box" else
+                     2 * math.pi * s[0] * (2 * s[1] + s[0]) if p.kind == "cylinder" else
+                     4 * math.pi * s[0] ** 2)
+    areas = np.array(areas)
+    counts = rng.multinomial(n, areas / areas.sum())
+    pts, nrms, part = [], [], []
+    for i, (p, c) in enumerate(zip(prims, counts, strict=True)):
+        if c:
+            q, nn = _sample_prim(p, int(c), rng)
+            pts.append(q)
+            nrms.append(nn)
+            part.append(np.full(int(c), owner[i]))
+    pts, nrms, part = np.concatenate(pts), np.concatenate(nrms), np.concatenate(part)
+    # a point just off the surface along its normal must be outside every primitive,
+    # else the face is hidden (inside another primitive, or pressed against one)
+    probe = pts + 1e-4 * nrms
+    sd = np.stack([_sdf(p, probe) for p in prims], axis=1)
+    keep = (sd > 0.0).all(axis=1)
+    pts, nrms, part = pts[keep], nrms[keep], part[keep]
+    if world_from_object is not None:
+        T = check_pose(world_from_object, "world_from_object")
+        pts, nrms = pts @ T[:3, :3].T + T[:3, 3], nrms @ T[:3, :3].T
+    return pts, nrms, part

@@ -1,0 +1,256 @@
+"""Straight haptic strokes over an object: choosing one across its materials, checking one.
+
+A stroke is a straight path ``start -> end`` on one face of the object, pressed
+along the face's inward normal. :func:`choose_stroke` searches the faces seen
+from above and from eight horizontal directions for the path that crosses the
+most materials while staying on a nearly flat face the finger can follow;
+:func:`check_stroke` tells whether a given path lies on the object and returns
+the pressing direction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from friction_model.checks import InputError, check_pose, check_vector
+
+from .library import ObjectSpec, load_object, raycast, signed_distance
+
+__all__ = ["StrokeCheck", "choose_stroke", "check_stroke", "surface_normal",
+           "MIN_SIDE_HEIGHT"]
+
+#: Lowest world height (m) of a stroke on a vertical face: the Panda hand is
+#: 6.3 cm thick across its fingers, so the fingertips cannot press lower.
+MIN_SIDE_HEIGHT = 0.04
+_STEP = 0.0025      # sample spacing along a path (m)
+_MAX_JUMP = 0.0035  # largest depth change between neighbouring samples the force loop follows (m)
+_MAX_RANGE = 0.006  # largest depth range along a stroke (m)
+
+
+def surface_normal(obj: ObjectSpec, points, *, world_from_object=None) -> np.ndarray:
+    """Return (n, 3) outward unit normals of the object's surface nearest each point
+    (gradient of the union signed distance; world frame with ``world_from_object``)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if world_from_object is not None:
+        T = check_pose(world_from_object, "world_from_object")
+        pts = (pts - T[:3, 3]) @ T[:3, :3]
+    h = 1e-4
+    _, prims = obj.primitives()
+    from .library import _sdf  # one shared SDF, not exported
+    def union(q):
+        return np.min(np.stack([_sdf(p, q) for p in prims], axis=1), axis=1)
+    g = np.stack([union(pts + h * e) - union(pts - h * e) for e in np.eye(3)], axis=1)
+    g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+    if world_from_object is not None:
+        g = g @ T[:3, :3].T
+    return g
+
+
+def _frame(approach: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a = approach / np.linalg.norm(approach)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(a, ref)
+    u /= np.linalg.norm(u)
+    return u, np.cross(a, u)
+
+
+def _windows(valid: np.ndarray, part: np.ndarray, depth: np.ndarray, n_max: int,
+             n_min: int, n_margin: int):
+    """Yield (i0, i1, n_parts, depth_range) of the best window in each valid run."""
+    idx = np.flatnonzero(np.diff(np.concatenate([[0], valid.astype(np.int8), [0]])))
+    for r0, r1 in zip(idx[::2], idx[1::2], strict=True):
+        a, b = r0 + n_margin, r1 - n_margin
+        if b - a < n_min:
+            continue
+        w = min(n_max, b - a)
+        best = None
+        for s in range(a, b - w + 1, 4):
+            seg = part[s:s + w]
+            counts = np.bincount(seg[seg >= 0])
+            n_parts = int((counts >= 4).sum())
+            rng = float(np.ptp(depth[s:s + w]))
+            key = (n_parts, -rng)
+            if best is None or key > best[0]:
+                best = (key, s, s + w)
+        if best is not None:
+            yield best[1], best[2] - 1, best[0][0], -best[0][1]
+
+
+def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: float = 0.15,
+                  min_length: float = 0.03, margin: float = 0.008, n_angles: int = 12,
+                  side_strokes: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(start (3,), end (3,))``: a straight stroke across the most materials.
+
+    Parameters
+    ----------
+    obj : ObjectSpec or str
+    world_from_object : (4, 4), optional
+        Object pose; the rest pose when omitted. The stroke is in the world frame.
+    max_length, min_length : float
+        Stroke length bounds, m.
+    margin : float
+        Distance kept from a face's edge, m.
+    n_angles : int
+        Path directions tried on each face.
+    side_strokes : bool
+        Also try the object's vertical faces (pressed horizontally), above
+        :data:`MIN_SIDE_HEIGHT`.
+
+    Raises
+    ------
+    InputError
+        No flat face long enough for ``min_length``.
+    """
+    obj = load_object(obj)
+    T = obj.world_from_object() if world_from_object is None else check_pose(world_from_object)
+    corners = np.concatenate([p.corners() for p in obj.primitives()[1]]) @ T[:3, :3].T + T[:3, 3]
+    centre = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
+    radius = float(np.linalg.norm(corners - centre, axis=1).max())
+    approaches = [np.array([0.0, 0.0, -1.0])]
+    if side_strokes:
+        approaches += [np.array([-math.cos(t), -math.sin(t), 0.0])
+                       for t in np.linspace(0, 2 * math.pi, 8, endpoint=False)]
+    n = int(2 * radius / _STEP) + 1
+    along = np.linspace(-radius, radius, n)
+    offsets = np.arange(-radius, radius + 1e-9, 0.005)
+    best = None
+    for k, a in enumerate(approaches):
+        u, v = _frame(a)
+        # one depth image of the face seen along a, then every line is read from it
+        gu, gv = np.meshgrid(along, along, indexing="ij")
+        origins = (centre + gu[..., None] * u + gv[..., None] * v
+                   - (radius + 0.05) * a).reshape(-1, 3)
+        t_img, part_img = raycast(obj, origins, np.broadcast_to(a, origins.shape),
+                                  world_from_object=T)
+        hit_img = np.isfinite(t_img)
+        if not hit_img.any():
+            continue
+        pts_img = origins + np.where(hit_img, t_img, 0.0)[:, None] * a
+        nrm = np.zeros_like(pts_img)
+        nrm[hit_img] = surface_normal(obj, pts_img[hit_img], world_from_object=T)
+        face_img = (nrm @ -a) > math.cos(math.radians(20))
+        for phi in np.linspace(0, math.pi, n_angles, endpoint=False):
+            cu, cv = math.cos(phi), math.sin(phi)
+            su = offsets[:, None] * -cv + along[None, :] * cu
+            sv = offsets[:, None] * cu + along[None, :] * cv
+            iu = np.rint((su + radius) / (2 * radius) * (n - 1)).astype(int)
+            iv = np.rint((sv + radius) / (2 * radius) * (n - 1)).astype(int)
+            inside = (iu >= 0) & (iu < n) & (iv >= 0) & (iv < n)
+            flat = np.clip(iu, 0, n - 1) * n + np.clip(iv, 0, n - 1)
+            hit = hit_img[flat] & inside
+            t = np.where(hit, t_img[flat], np.inf)
+            part = part_img[flat]
+            pts = pts_img[flat]
+            facing = face_img[flat] & hit
+            # a sample on the very edge of a small step (a band's rim) has a slanted normal;
+            # the finger rides over it when both neighbours face the finger
+            inner = np.zeros_like(facing)
+            inner[:, 1:-1] = facing[:, :-2] & facing[:, 2:]
+            facing |= inner & hit
+            jump = np.full_like(t, np.inf)
+            with np.errstate(invalid="ignore"):
+                dt = np.abs(np.diff(t, axis=1))
+            jump[:, 1:] = np.nan_to_num(dt, nan=np.inf, posinf=np.inf)
+            valid = facing & (jump <= _MAX_JUMP)
+            if k > 0:
+                valid &= pts[..., 2] >= MIN_SIDE_HEIGHT
+            for row in np.flatnonzero(valid.sum(axis=1) * _STEP >= min_length):
+                for i0, i1, n_parts, rng in _windows(
+                        valid[row], np.where(valid[row], part[row], -1), t[row],
+                        int(max_length / _STEP), int(min_length / _STEP),
+                        int(math.ceil(margin / _STEP))):
+                    if rng > _MAX_RANGE:
+                        continue
+                    length = (i1 - i0) * _STEP
+                    key = (n_parts, k == 0, round(length, 3), -rng)
+                    if best is None or key > best[0]:
+                        # the exact line (not the grid) between the two chosen samples
+                        p0 = centre + su[row, i0] * u + sv[row, i0] * v - (radius + 0.05) * a
+                        p1 = centre + su[row, i1] * u + sv[row, i1] * v - (radius + 0.05) * a
+                        best = (key, p0 + (radius + 0.05 + 0.0) * a, p1, t[row, i0], t[row, i1], a)
+    if best is None:
+        raise InputError(f"object {obj.name!r}: no flat face is {min_length:g} m long for a "
+                         f"stroke", field="object", code="range")
+    _, p0, _, t0, t1, a = best
+    p1 = best[2]
+    # put the ends on the surface with one exact ray each
+    o = np.stack([p0 - (radius + 0.05) * a, p1])
+    t, _ = raycast(obj, o, np.broadcast_to(a, o.shape), world_from_object=T)
+    t = np.where(np.isfinite(t), t, [t0, t1])
+    return o[0] + t[0] * a, o[1] + t[1] * a
+
+
+@dataclass(frozen=True, eq=False)
+class StrokeCheck:
+    """What lies under a stroke.
+
+    Attributes
+    ----------
+    normal : (3,) float64
+        Outward surface normal (the finger presses along ``-normal``).
+    points : (k, 3) float64
+        Samples of the path projected on the surface, m.
+    part : (k,) int
+        The part under each sample (-1 off the object).
+    on_object : float
+        Fraction of samples within 1 cm of the surface.
+    """
+
+    normal: np.ndarray
+    points: np.ndarray
+    part: np.ndarray
+    on_object: float
+
+
+def check_stroke(obj: ObjectSpec | str, start, end, world_from_object=None, *,
+                 min_on_object: float = 0.9, max_length: float = 0.3) -> StrokeCheck:
+    """Return the StrokeCheck of the path ``start -> end`` (world frame, m).
+
+    Raises
+    ------
+    InputError
+        Bad points, a path shorter than 1 cm or longer than ``max_length``, or a
+        path that misses the object (less than ``min_on_object`` of it within
+        1 cm of the surface, or its ends not on the same face).
+    """
+    obj = load_object(obj)
+    T = obj.world_from_object() if world_from_object is None else check_pose(world_from_object)
+    p0 = check_vector(start, "start", 3)
+    p1 = check_vector(end, "end", 3)
+    length = float(np.linalg.norm(p1 - p0))
+    if length < 0.01 or length > max_length:
+        raise InputError(f"stroke: length {length:.3f} m is outside [0.01, {max_length:g}] m",
+                         field="start", code="range")
+    k = max(int(length / _STEP) + 1, 5)
+    line = p0 + np.linspace(0, 1, k)[:, None] * (p1 - p0)
+    sd, _ = signed_distance(obj, line, world_from_object=T)
+    near = np.abs(sd) <= 0.01
+    ends = signed_distance(obj, np.stack([p0, p1]), world_from_object=T)[0]
+    if near.mean() < min_on_object or np.any(np.abs(ends) > 0.01):
+        raise InputError(
+            f"stroke misses the object {obj.name!r}: only {100 * near.mean():.0f}% of the path "
+            f"lies within 1 cm of its surface (ends {np.abs(ends).max() * 1000:.0f} mm away)",
+            field="start", code="range")
+    # the ends lie on the surface; the line between them may dip under a raised band
+    n_ends = surface_normal(obj, np.stack([p0, p1]), world_from_object=T)
+    if n_ends[0] @ n_ends[1] < math.cos(math.radians(30)):
+        raise InputError(f"stroke on {obj.name!r} is not on one face: the surface normals at "
+                         f"its ends differ by more than 30 degrees", field="start", code="range")
+    normal = n_ends.sum(axis=0)
+    normal /= np.linalg.norm(normal)
+    if abs(normal @ (p1 - p0)) / length > 0.2:
+        raise InputError("stroke: the path runs into the surface, not along it",
+                         field="end", code="range")
+    t, part = raycast(obj, line + 0.02 * normal, np.broadcast_to(-normal, line.shape),
+                      world_from_object=T)
+    on = np.isfinite(t) & (np.abs(t - 0.02) <= 0.01)
+    pts = line + (0.02 - np.where(on, t, 0.02))[:, None] * normal
+    # edges of small steps (a band's rim) have slanted normals: allow a few
+    facing = surface_normal(obj, pts[on], world_from_object=T) @ normal
+    if on.sum() == 0 or np.mean(facing >= math.cos(math.radians(30))) < 0.6:
+        raise InputError(f"stroke on {obj.name!r} is not on one face: the surface normal turns "
+                         f"by more than 30 degrees along it", field="start", code="range")
+    return StrokeCheck(normal, pts, np.where(on, part, -1), float(on.mean()))
