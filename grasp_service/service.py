@@ -1,0 +1,735 @@
+"""The zenoh query service: queryables, a bounded process pool, deadlines, replicas.
+
+Queryables under ``<prefix>`` (see docs/service.md for every message):
+``plan``, ``compare``, ``estimate``, ``mesh``, ``health`` and ``objects/**``,
+declared twice: on the shared keys ``<prefix>/<op>`` (so a plain zenoh ``get``
+gets one answer from some replica) and on this replica's own keys
+``<prefix>/replica/<id>/<op>`` (so a client can choose the replica). A
+liveliness token ``<prefix>/replica/<id>`` announces the replica.
+
+Zenoh runs each callback on one thread, so a callback only takes a slot and
+hands the query on: decoding happens on a small intake thread pool, CPU work
+(plan, compare, estimate, mesh, object put) in a pool of worker *processes*
+(threads would share one core through the GIL). When every slot is taken the
+answer is a ``busy`` error at once. Each request has a deadline; past it the
+answer is a ``timeout`` error. Every query is answered exactly once and then
+dropped (finalised), whatever happens in the worker, including its death.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import re
+import socket
+import sys
+import threading
+import time
+import traceback
+import uuid
+from collections import OrderedDict
+from concurrent.futures import CancelledError, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from friction_model.checks import InputError
+
+from .schema import (
+    VERSION,
+    ErrorCode,
+    Limits,
+    ServiceError,
+    check_blob_limits,
+    deadline_seconds,
+    decode_request,
+    dumps,
+    encoding_for,
+)
+from .store import ObjectStore, check_object_id
+
+__all__ = ["ServiceConfig", "GraspService", "OPS", "zenoh_config", "replica_key",
+           "default_replica_id"]
+
+log = logging.getLogger("grasp_service.service")
+
+#: Operations with a queryable each (``objects`` covers ``objects/**``).
+OPS = ("plan", "compare", "estimate", "mesh", "health", "objects")
+_HEAVY = ("plan", "compare", "estimate", "mesh")
+_REPLICA_RE = re.compile(r"[^A-Za-z0-9_.-]+")
+
+
+def default_replica_id() -> str:
+    """Return ``<host>-<pid>-<4 hex>``, usable as one key chunk."""
+    host = _REPLICA_RE.sub("-", socket.gethostname())[:32] or "host"
+    return f"{host}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
+
+
+def replica_key(prefix: str, replica: str, op: str = "") -> str:
+    """Return ``<prefix>/replica/<replica>[/<op>]``."""
+    return f"{prefix}/replica/{replica}" + (f"/{op}" if op else "")
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """How one replica runs.
+
+    Attributes
+    ----------
+    prefix : str
+        Key-expression prefix of every queryable (no wildcards).
+    listen, connect : tuple of str
+        Zenoh endpoints; ``None`` keeps what ``zenoh_config`` says (or the
+        embedded default: listen on ``tcp/127.0.0.1:7447``).
+    zenoh_config : str, optional
+        Path of a zenoh JSON5 config, used unchanged apart from explicit
+        ``listen`` / ``connect``.
+    workers : int
+        Worker processes for CPU-bound requests.
+    queue : int, optional
+        Requests that may wait for a worker; default ``2 * workers``. Past
+        ``workers + queue`` in flight the answer is ``busy``.
+    data_dir : str
+        Where ``objects/<id>.ply`` are kept.
+    replica_id : str, optional
+        Default :func:`default_replica_id`.
+    limits : Limits
+    """
+
+    prefix: str = "fgrasp/default"
+    listen: tuple[str, ...] | None = None
+    connect: tuple[str, ...] | None = None
+    zenoh_config: str | None = None
+    workers: int = 2
+    queue: int | None = None
+    data_dir: str = "fgrasp-data"
+    replica_id: str | None = None
+    limits: Limits = field(default_factory=Limits)
+
+    def __post_init__(self):
+        p = self.prefix.strip("/")
+        if not p or any(c in p for c in "*$?#") or "//" in p:
+            raise InputError(f"prefix: {self.prefix!r} must be a key expression without "
+                             f"wildcards", field="prefix", code="format")
+        object.__setattr__(self, "prefix", p)
+        if not isinstance(self.workers, int) or self.workers < 1:
+            raise InputError(f"workers: must be >= 1, got {self.workers!r}", field="workers",
+                             code="range")
+        if self.queue is not None and self.queue < 0:
+            raise InputError(f"queue: must be >= 0, got {self.queue!r}", field="queue",
+                             code="range")
+        if self.replica_id is not None and not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}",
+                                                            self.replica_id):
+            raise InputError(f"replica_id: {self.replica_id!r} must be 1-64 letters, digits, "
+                             f"'_', '.', '-'", field="replica_id", code="format")
+
+    @property
+    def capacity(self) -> int:
+        return self.workers + (2 * self.workers if self.queue is None else self.queue)
+
+
+def zenoh_config(path: str | None = None, *, listen=None, connect=None, mode: str | None = None):
+    """Return a ``zenoh.Config``: the file at ``path`` unchanged, else the embedded
+    default (a peer, multicast scouting off, listening on ``tcp/127.0.0.1:7447``),
+    with ``listen`` / ``connect`` endpoints and ``mode`` set when given."""
+    import zenoh
+
+    if path:
+        try:
+            conf = zenoh.Config.from_file(str(path))
+        except Exception as exc:  # zenoh raises its own ZError type
+            raise InputError(f"config {path}: cannot load zenoh config ({exc})",
+                             field="config", code="format") from None
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(mode or "peer"))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        if listen is None and (mode or "peer") != "client":
+            listen = ["tcp/127.0.0.1:7447"]
+    if mode and path:
+        conf.insert_json5("mode", json.dumps(mode))
+    if listen is not None:
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if connect is not None:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return conf
+
+
+# ---------------------------------------------------------------- worker side
+
+_MESH_CACHE: OrderedDict = OrderedDict()
+_MESH_CACHE_SIZE = 8
+
+
+def _worker_init() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
+    from . import planner  # noqa: F401  (import once, not on the first request)
+
+
+def _warm(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _jsonable(obj):
+    """Return ``obj`` with numpy values made plain and non-finite floats made None."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, str | int | float | bool) or obj is None:
+        return obj
+    return str(obj)
+
+
+def _load_mesh(data_dir: str, doc: dict, blob: bytes | None):
+    from meshing.friction_mesh import FrictionMesh
+
+    oid = doc.get("object_id")
+    if oid is None:
+        return FrictionMesh.from_ply(blob, default_mu=doc.get("default_mu"))
+    store = ObjectStore(data_dir)
+    key = (oid, *store.stat_key(oid))
+    mesh = _MESH_CACHE.get(key)
+    if mesh is None:
+        mesh = store.get(oid)
+        _MESH_CACHE[key] = mesh
+        while len(_MESH_CACHE) > _MESH_CACHE_SIZE:
+            _MESH_CACHE.popitem(last=False)
+    _MESH_CACHE.move_to_end(key)
+    return mesh
+
+
+_PLAN_KEYS = ("n_samples", "top_k", "seed", "n_approaches", "num_edges", "contact_radius",
+              "support_z")
+
+
+def _do_plan(data_dir, doc, blob):
+    from .planner import plan
+
+    mesh = _load_mesh(data_dir, doc, blob)
+    kw = {k: doc[k] for k in _PLAN_KEYS if k in doc}
+    res = plan(mesh, friction=doc.get("friction", "estimated"), **kw)
+    return {**res.to_dict(), "object_id": doc.get("object_id"), "n_faces": mesh.n_faces}, None
+
+
+def _do_compare(data_dir, doc, blob):
+    from .compare import compare_modes
+
+    mesh = _load_mesh(data_dir, doc, blob)
+    kw = {k: doc[k] for k in (*_PLAN_KEYS, "lcb_k", "match_tol") if k in doc}
+    out = compare_modes(mesh, uniform_mu=doc["uniform_mu"], **kw)
+    return {**out, "object_id": doc.get("object_id")}, None
+
+
+def _do_estimate(data_dir, doc, blob):
+    from friction_model.haptics import HapticTrace
+    from friction_model.pointcloud import PointCloud
+
+    try:
+        from friction_model import estimate_friction
+    except ImportError as exc:
+        raise ServiceError(ErrorCode.INTERNAL, f"friction estimation is not available in this "
+                           f"installation ({exc})", reason="missing") from None
+    cloud = PointCloud.from_ply(blob)
+    trace = HapticTrace.from_dict(doc["trace"])
+    est, summary = estimate_friction(cloud, trace, n_materials=doc.get("n_materials"),
+                                     seed=doc.get("seed", 0), **doc.get("params", {}))
+    return {"n_points": len(cloud), "summary": _jsonable(summary)}, est.to_ply()
+
+
+def _do_mesh(data_dir, doc, blob):
+    from friction_model.pointcloud import PointCloud
+    from meshing import reconstruct
+
+    cloud = PointCloud.from_ply(blob)
+    kw = {k: doc[k] for k in ("depth", "density_quantile", "default_mu", "seed") if k in doc}
+    fm = reconstruct(cloud, **kw)
+    ply = fm.to_ply()
+    oid = doc.get("store_as")
+    if oid is not None:
+        ObjectStore(data_dir).put(oid, ply, validate=False)
+    return {"n_faces": fm.n_faces, "n_vertices": len(fm.mesh.vertices), "object_id": oid}, ply
+
+
+def _do_put(data_dir, doc, blob):
+    from meshing.friction_mesh import FrictionMesh
+
+    fm = FrictionMesh.from_ply(blob, default_mu=doc.get("default_mu"))
+    ply = blob if doc.get("default_mu") is None else fm.to_ply()
+    info = ObjectStore(data_dir).put(doc["object_id"], ply, validate=False)
+    return info.to_dict(), None
+
+
+_JOBS = {"plan": _do_plan, "compare": _do_compare, "estimate": _do_estimate,
+         "mesh": _do_mesh, "put": _do_put}
+
+
+def _run_job(op: str, data_dir: str, doc: dict, blob: bytes | None) -> tuple:
+    """Run one job in a worker; never raises (exceptions do not pickle their fields)."""
+    t0 = time.perf_counter()
+    try:
+        header, data = _JOBS[op](data_dir, doc, blob)
+        return ("ok", header, data, time.perf_counter() - t0)
+    except ServiceError as exc:
+        return ("err", exc.code.value, exc.message, exc.field, exc.reason)
+    except InputError as exc:
+        code = ErrorCode.NOT_FOUND if exc.code == "not_found" else ErrorCode.INVALID
+        return ("err", code.value, str(exc), exc.field, exc.code)
+    except MemoryError:
+        return ("err", ErrorCode.TOO_LARGE.value, f"{op}: ran out of memory", "", "memory")
+    except Exception as exc:
+        traceback.print_exc(file=sys.stderr)
+        return ("err", ErrorCode.INTERNAL.value, f"{op}: {type(exc).__name__}: {exc}", "",
+                "exception")
+
+
+# ---------------------------------------------------------------- service side
+
+class _Pending:
+    """One query to be answered exactly once, then dropped."""
+
+    __slots__ = ("query", "key", "base", "op", "request_id", "t0", "done", "lock", "timer",
+                 "service")
+
+    def __init__(self, service, query, key: str, base: str, op: str):
+        self.service, self.query, self.key, self.base, self.op = service, query, key, base, op
+        self.request_id: str | None = None
+        self.t0 = time.perf_counter()
+        self.done = False
+        self.lock = threading.Lock()
+        self.timer = None
+
+    def ok(self, message: str, header: dict, data: bytes | None = None) -> None:
+        header = {"version": VERSION, "replica": self.service.replica_id, **header}
+        if self.request_id is not None:
+            header["request_id"] = self.request_id
+        with self.lock:
+            if self.done:
+                return
+            self.done = True
+            try:
+                if data is None:
+                    self.query.reply(self.key, dumps(header), encoding=encoding_for(message))
+                else:
+                    self.query.reply(self.key, data, attachment=dumps(header),
+                                     encoding=encoding_for(message, "application/x-ply"))
+                self.service._count(self.op, ok=True)
+            except Exception as exc:
+                log.error("%s: reply failed: %s", self.op, exc)
+                self._err_locked(ServiceError(ErrorCode.INTERNAL, f"{self.op}: cannot send "
+                                              f"the reply ({exc})"))
+            finally:
+                self._finish()
+
+    def err(self, exc: ServiceError) -> None:
+        with self.lock:
+            if self.done:
+                return
+            self.done = True
+            try:
+                self._err_locked(exc)
+            finally:
+                self._finish()
+
+    def _err_locked(self, exc: ServiceError) -> None:
+        exc.request_id = self.request_id if exc.request_id is None else exc.request_id
+        exc.replica = self.service.replica_id
+        try:
+            self.query.reply_err(dumps(exc.to_dict()), encoding=encoding_for("error"))
+        except Exception as send_exc:
+            log.error("%s: reply_err failed: %s", self.op, send_exc)
+        self.service._count(self.op, ok=False)
+
+    def _finish(self) -> None:
+        if self.timer is not None:
+            self.timer.cancel()
+        try:
+            self.query.drop()
+        except Exception:  # already finalised
+            pass
+
+
+class GraspService:
+    """One replica of the grasp service.
+
+    ``GraspService(config).start()`` opens the zenoh session, starts the worker
+    processes and declares the queryables and the liveliness token;
+    :meth:`stop` undoes all of it. Also a context manager.
+    """
+
+    def __init__(self, config: ServiceConfig | None = None):
+        self.config = config or ServiceConfig()
+        self.replica_id = self.config.replica_id or default_replica_id()
+        self.store = ObjectStore(self.config.data_dir)
+        self.data_dir = str(self.store.root.parent)
+        self.limits = self.config.limits
+        self._session = None
+        self._declared: list = []
+        self._token = None
+        self._pool: ProcessPoolExecutor | None = None
+        self._pool_lock = threading.Lock()
+        self._intake = ThreadPoolExecutor(4, thread_name_prefix="fgrasp-intake")
+        self._slots = threading.BoundedSemaphore(self.config.capacity)
+        self._light = threading.BoundedSemaphore(64)
+        self._inflight = 0
+        self._stats_lock = threading.Lock()
+        self._served: dict[str, int] = dict.fromkeys(OPS, 0)
+        self._failed: dict[str, int] = dict.fromkeys(OPS, 0)
+        self._pending: set[_Pending] = set()
+        self._stopping = False
+        self._stopped = threading.Event()
+        self._t_start = time.time()
+        self._pkg_version = _package_version()
+
+    # -- lifecycle
+    def start(self) -> GraspService:
+        """Start workers, open the session, declare queryables and the token; return self."""
+        import zenoh
+
+        self._pool = self._new_pool()
+        warm = [self._pool.submit(_warm, 0.2) for _ in range(self.config.workers)]
+        for f in warm:
+            f.result(timeout=120)
+        c = self.config
+        self._session = zenoh.open(zenoh_config(c.zenoh_config, listen=c.listen,
+                                                connect=c.connect))
+        for op in OPS:
+            suffix = "objects/**" if op == "objects" else op
+            for base in (c.prefix, replica_key(c.prefix, self.replica_id)):
+                key = f"{base}/{suffix}"
+                q = self._session.declare_queryable(key, self._callback(op, base),
+                                                    complete=True)
+                self._declared.append(q)
+        self._token = self._session.liveliness().declare_token(
+            replica_key(c.prefix, self.replica_id))
+        log.info("replica %s serving %s/{%s} (%d workers, capacity %d, data %s)",
+                 self.replica_id, c.prefix, ",".join(OPS), c.workers, c.capacity, self.data_dir)
+        return self
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        import multiprocessing
+
+        # spawn, not fork: forking a process that runs zenoh's threads is unsafe
+        return ProcessPoolExecutor(self.config.workers,
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_worker_init)
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until :meth:`stop` has run (or ``timeout`` s); return whether it has."""
+        return self._stopped.wait(timeout)
+
+    def stop(self) -> None:
+        """Withdraw the token and queryables, answer what is pending, stop workers, close."""
+        if self._stopping:
+            self._stopped.wait(10)
+            return
+        self._stopping = True
+        try:
+            if self._token is not None:
+                self._token.undeclare()
+            for q in self._declared:
+                q.undeclare()
+        except Exception as exc:
+            log.warning("undeclare failed: %s", exc)
+        self._declared.clear()
+        for p in list(self._pending):
+            p.err(ServiceError(ErrorCode.UNAVAILABLE, f"replica {self.replica_id} is shutting "
+                               f"down; retry on another replica"))
+        self._intake.shutdown(wait=False, cancel_futures=True)
+        pool = self._pool
+        if pool is not None:
+            procs = list(getattr(pool, "_processes", {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.terminate()
+            for proc in procs:
+                proc.join(5)
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+        self._stopped.set()
+
+    def __enter__(self) -> GraspService:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- stats
+    def _count(self, op: str, *, ok: bool) -> None:
+        with self._stats_lock:
+            (self._served if ok else self._failed)[op] += 1
+
+    def health(self) -> dict:
+        """Return the ``health-reply`` document (schemas/health-reply.json)."""
+        with self._stats_lock:
+            served, failed, inflight = dict(self._served), dict(self._failed), self._inflight
+        w = self.config.workers
+        pids = [p.pid for p in getattr(self._pool, "_processes", {}).values()]
+        return {"prefix": self.config.prefix, "package_version": self._pkg_version,
+                "uptime_s": time.time() - self._t_start, "workers": w,
+                "capacity": self.config.capacity, "running": min(inflight, w),
+                "queue_depth": max(0, inflight - w), "served": served, "failed": failed,
+                "limits": self.limits.to_dict(), "worker_pids": pids}
+
+    # -- queries
+    def _callback(self, op: str, base: str):
+        def on_query(query) -> None:
+            # Runs on zenoh's callback thread: take a slot, hand on, return.
+            key = _reply_key(query, base, op)
+            p = _Pending(self, query, key, base, op)
+            try:
+                if self._stopping:
+                    raise ServiceError(ErrorCode.UNAVAILABLE, f"replica {self.replica_id} is "
+                                       f"shutting down; retry on another replica")
+                if op == "health":
+                    self._answer_health(p)
+                    return
+                # CPU work (and an object put, which carries a mesh to validate) takes a
+                # worker slot; object get / list / delete only touch the disk
+                heavy = op in _HEAVY or (op == "objects" and query.attachment is not None)
+                sem = self._slots if heavy else self._light
+                if not sem.acquire(blocking=False):
+                    raise ServiceError(ErrorCode.BUSY, f"replica {self.replica_id} is busy: "
+                                       f"{self.config.workers} workers and the queue are full "
+                                       f"({self.config.capacity} requests in flight); retry "
+                                       f"later or on another replica")
+                with self._stats_lock:
+                    self._pending.add(p)
+                    if sem is self._slots:
+                        self._inflight += 1
+                self._intake.submit(self._intake_job, p, sem)
+            except ServiceError as exc:
+                p.err(exc)
+            except Exception as exc:
+                log.exception("%s: callback failed", op)
+                p.err(ServiceError(ErrorCode.INTERNAL, f"{op}: {type(exc).__name__}: {exc}"))
+        return on_query
+
+    def _release(self, p: _Pending, sem) -> None:
+        with self._stats_lock:
+            self._pending.discard(p)
+            if sem is self._slots:
+                self._inflight -= 1
+        sem.release()
+
+    def _answer_health(self, p: _Pending) -> None:
+        q = p.query
+        req = decode_request("health-request", _bytes(q.payload), _bytes(q.attachment),
+                             self.limits, allow_empty=True)
+        p.request_id = req.request_id
+        p.ok("health-reply", self.health())
+
+    def _intake_job(self, p: _Pending, sem) -> None:
+        handed_on = False
+        try:
+            q = p.query
+            payload, attachment = _bytes(q.payload), _bytes(q.attachment)
+            if p.op == "objects":
+                handed_on = self._objects(p, sem, payload, attachment)
+                return
+            req = decode_request(f"{p.op}-request", payload, attachment, self.limits)
+            p.request_id = req.request_id
+            doc, blob = req.doc, req.blob
+            self._check_request(p.op, doc, blob)
+            deadline = deadline_seconds(doc, self.limits)
+            self._submit(p, sem, p.op, doc, blob, deadline)
+            handed_on = True
+        except ServiceError as exc:
+            p.err(exc)
+        except InputError as exc:
+            code = ErrorCode.NOT_FOUND if exc.code == "not_found" else ErrorCode.INVALID
+            p.err(ServiceError(code, str(exc), field=exc.field, reason=exc.code))
+        except Exception as exc:
+            log.exception("%s: intake failed", p.op)
+            p.err(ServiceError(ErrorCode.INTERNAL, f"{p.op}: {type(exc).__name__}: {exc}"))
+        finally:
+            if not handed_on:
+                self._release(p, sem)
+
+    def _check_request(self, op: str, doc: dict, blob: bytes | None) -> None:
+        lim = self.limits
+        if op in ("plan", "compare"):
+            if doc.get("n_samples", 0) > lim.max_samples:
+                raise ServiceError(ErrorCode.TOO_LARGE, f"n_samples {doc['n_samples']} is above "
+                                   f"the limit of {lim.max_samples}", field="n_samples",
+                                   reason="samples")
+            if doc.get("top_k", 0) > lim.max_top_k:
+                raise ServiceError(ErrorCode.TOO_LARGE, f"top_k {doc['top_k']} is above the "
+                                   f"limit of {lim.max_top_k}", field="top_k", reason="top_k")
+            has_id = doc.get("object_id") is not None
+            if has_id == (blob is not None):
+                raise ServiceError(ErrorCode.SCHEMA, f"{op}: give either object_id or an "
+                                   f"attached FrictionMesh PLY (payload, with the JSON as "
+                                   f"attachment), not {'both' if has_id else 'neither'}",
+                                   field="object_id", reason="required")
+            if has_id:
+                self.store.stat_key(doc["object_id"])  # not_found before taking a worker
+            else:
+                check_blob_limits(blob, lim, field="mesh", kind="mesh")
+        elif op in ("estimate", "mesh"):
+            if blob is None:
+                raise ServiceError(ErrorCode.SCHEMA, f"{op}: attach the point cloud PLY as the "
+                                   f"payload (the JSON goes in the attachment)", field="cloud",
+                                   reason="required")
+            check_blob_limits(blob, lim, field="cloud", kind="cloud")
+            if op == "estimate":
+                k = max(len(doc["trace"].get(f, [])) for f in ("contact_xyz", "f_normal", "t"))
+                if k > lim.max_trace_samples:
+                    raise ServiceError(ErrorCode.TOO_LARGE, f"trace has {k} samples, more than "
+                                       f"the limit of {lim.max_trace_samples}", field="trace",
+                                       reason="trace_samples")
+
+    def _submit(self, p: _Pending, sem, job: str, doc: dict, blob, deadline: float) -> None:
+        fut = None
+        for _ in range(2):
+            pool = self._pool
+            try:
+                fut = pool.submit(_run_job, job, self.data_dir, doc, blob)
+                break
+            except (BrokenProcessPool, RuntimeError):
+                self._restart_pool(pool)
+        if fut is None:
+            raise ServiceError(ErrorCode.INTERNAL, "the worker pool cannot start")
+        p.timer = threading.Timer(deadline, self._on_deadline, (p, fut, deadline))
+        p.timer.daemon = True
+        p.timer.start()
+        fut.add_done_callback(lambda f: self._on_done(p, sem, f, pool))
+
+    def _on_deadline(self, p: _Pending, fut, deadline: float) -> None:
+        fut.cancel()  # frees the slot at once when the job has not started yet
+        p.err(ServiceError(ErrorCode.TIMEOUT, f"{p.op} did not finish within its deadline of "
+                           f"{deadline * 1000:.0f} ms; ask for less work (n_samples, faces) or "
+                           f"give a larger deadline_ms", field="deadline_ms"))
+
+    def _on_done(self, p: _Pending, sem, fut, pool) -> None:
+        try:
+            if fut.cancelled():
+                return
+            exc = fut.exception()
+            if isinstance(exc, BrokenProcessPool):
+                self._restart_pool(pool)
+                p.err(ServiceError(ErrorCode.INTERNAL, f"{p.op}: the worker process died while "
+                                   f"serving this request (out of memory or a crash); the "
+                                   f"workers were restarted", reason="worker_died"))
+                return
+            if exc is not None:
+                p.err(ServiceError(ErrorCode.INTERNAL, f"{p.op}: {type(exc).__name__}: {exc}"))
+                return
+            res = fut.result()
+            if res[0] == "ok":
+                header, data, work_s = res[1], res[2], res[3]
+                header["service_timing"] = {"work_s": work_s,
+                                            "total_s": time.perf_counter() - p.t0}
+                message = "object-info" if p.op == "objects" else f"{p.op}-reply"
+                p.ok(message, _jsonable(header), data)
+            else:
+                p.err(ServiceError(res[1], res[2], field=res[3], reason=res[4]))
+        except (CancelledError, Exception) as exc:
+            p.err(ServiceError(ErrorCode.INTERNAL, f"{p.op}: {type(exc).__name__}: {exc}"))
+        finally:
+            self._release(p, sem)
+
+    def _restart_pool(self, broken) -> None:
+        with self._pool_lock:
+            if self._pool is broken and not self._stopping:
+                log.error("worker pool broken; starting new workers")
+                self._pool = self._new_pool()
+                broken.shutdown(wait=False, cancel_futures=True)
+
+    # -- objects
+    def _objects(self, p: _Pending, sem, payload, attachment) -> bool:
+        """Serve one ``objects/**`` query; return True when handed to a worker."""
+        base, qkey = p.base, str(p.query.key_expr)
+        req = decode_request("objects-request", payload, attachment, self.limits,
+                             allow_empty=True)
+        p.request_id = req.request_id
+        doc, blob = req.doc, req.blob
+        if qkey == f"{base}/objects" or qkey.startswith(f"{base}/objects/"):
+            rest = qkey[len(base) + len("/objects"):].lstrip("/")
+        else:  # a wider wildcard such as <prefix>/** reached this queryable
+            rest = "**"
+        op = doc.get("op") or ("put" if blob is not None else "get" if rest else "list")
+        if any(c in rest for c in "*$") or op == "list":
+            if rest and not any(c in rest for c in "*$"):
+                raise ServiceError(ErrorCode.SCHEMA, "objects: list is asked on "
+                                   "<prefix>/objects (or a wildcard key), not on one id",
+                                   field="op")
+            self._list(p, base, qkey)
+            return False
+        oid = check_object_id(rest)
+        if op == "get":
+            info = self.store.info(oid).to_dict()
+            p.ok("object-info", info, self.store.get_bytes(oid))
+        elif op == "delete":
+            existed = self.store.delete(oid)
+            if not existed:
+                raise InputError(f"object {oid!r} is not stored", field="object_id",
+                                 code="not_found")
+            p.ok("object-info", {"id": oid, "deleted": True})
+        else:  # put: validating the mesh is CPU work for a worker
+            if blob is None or sem is not self._slots:
+                raise ServiceError(ErrorCode.SCHEMA, f"objects/{oid}: put needs the "
+                                   f"FrictionMesh PLY as payload (JSON as attachment)",
+                                   field="mesh", reason="required")
+            check_blob_limits(blob, self.limits, field="mesh", kind="mesh")
+            self._submit(p, sem, "put", {**doc, "object_id": oid}, blob,
+                         deadline_seconds(doc, self.limits))
+            return True
+        return False
+
+    def _list(self, p: _Pending, base: str, qkey: str) -> None:
+        import zenoh
+
+        infos = self.store.list()
+        if qkey == f"{base}/objects":
+            p.ok("objects-list", {"objects": [i.to_dict() for i in infos]})
+            return
+        # a wildcard query: one reply per stored object, on its own key
+        ke = zenoh.KeyExpr(qkey)
+        with p.lock:
+            if p.done:
+                return
+            p.done = True
+            try:
+                for info in infos:
+                    k = f"{base}/objects/{info.id}"
+                    if ke.intersects(k):
+                        doc = {"version": VERSION, "replica": self.replica_id, **info.to_dict()}
+                        p.query.reply(k, dumps(doc), encoding=encoding_for("object-info"))
+                self._count("objects", ok=True)
+            finally:
+                p._finish()
+
+
+def _package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("friction-grasp")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _bytes(z) -> bytes | None:
+    return None if z is None else z.to_bytes()
+
+
+def _reply_key(query, base: str, op: str) -> str:
+    """Return the key to answer on: the query's own key when concrete, else the op's key."""
+    k = str(query.key_expr)
+    if op == "objects" or not any(c in k for c in "*$"):
+        return k
+    return f"{base}/{op}"

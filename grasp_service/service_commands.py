@@ -1,0 +1,325 @@
+"""``fgrasp serve`` (the zenoh service) and ``fgrasp compare``, plus the ``--remote``
+paths of ``fgrasp plan`` / ``fgrasp estimate`` (:func:`remote_plan`, :func:`remote_estimate`).
+
+Run without the ``fgrasp`` entry point as ``python -m grasp_service.service_commands serve ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import sys
+
+from friction_model.checks import InputError
+
+__all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",
+           "format_compare_table", "main"]
+
+DEFAULT_CONNECT = ("tcp/127.0.0.1:7447",)
+
+
+def _add_service_args(p, *, serve: bool) -> None:
+    p.add_argument("--prefix", default="fgrasp/default", help="key prefix (default fgrasp/default)")
+    if serve:
+        p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
+                       help="zenoh endpoint to listen on (repeatable; default "
+                            "tcp/127.0.0.1:7447, or what --config says)")
+    p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
+                   help="zenoh endpoint to connect to (repeatable)")
+    p.add_argument("--config", default=None, metavar="ZENOH.json5",
+                   help="zenoh config file, passed through unchanged (client mode, TLS, "
+                        "access control ...)")
+
+
+def register(subparsers) -> None:
+    """Add ``serve`` and ``compare`` to the ``fgrasp`` sub-commands."""
+    p = subparsers.add_parser(
+        "serve", help="serve plan / estimate / mesh / compare / objects over zenoh",
+        description="Run one replica of the grasp service. Several replicas on the same "
+                    "--prefix (on one or many machines) share the load through the client.")
+    _add_service_args(p, serve=True)
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--queue", type=int, default=None,
+                   help="requests that may wait for a worker (default 2 x workers)")
+    p.add_argument("--data-dir", default="fgrasp-data",
+                   help="directory of stored objects (default ./fgrasp-data)")
+    p.add_argument("--replica-id", default=None, help="replica name (default host-pid-random)")
+    p.add_argument("--max-request-bytes", type=int, default=None)
+    p.add_argument("--max-points", type=int, default=None)
+    p.add_argument("--max-faces", type=int, default=None)
+    p.add_argument("--max-samples", type=int, default=None)
+    p.add_argument("--max-top-k", type=int, default=None)
+    p.add_argument("--max-trace-samples", type=int, default=None)
+    p.add_argument("--deadline", type=float, default=None,
+                   help="default deadline in s of a request that gives none (default 60)")
+    p.add_argument("--max-deadline", type=float, default=None,
+                   help="largest deadline in s a request may ask for (default 600)")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON line when ready and when stopped")
+    p.set_defaults(func=run_serve)
+
+    c = subparsers.add_parser(
+        "compare", help="plan with uniform, estimated and lcb friction side by side",
+        description="Plan MESH.ply with uniform:<MU>, estimated and lcb:<K> friction and show "
+                    "the grasps, their qualities, the top-k overlap between modes and where "
+                    "the contacts land (high- or low-friction faces).")
+    c.add_argument("mesh", help="friction mesh PLY (face properties mu, mu_var)")
+    c.add_argument("--uniform", type=float, required=True, metavar="MU",
+                   help="friction of the uniform baseline")
+    c.add_argument("--lcb", type=float, default=2.0, metavar="K",
+                   help="standard deviations of the lower confidence bound (default 2)")
+    c.add_argument("--samples", type=int, default=1000, help="candidates sampled (default 1000)")
+    c.add_argument("--top", type=int, default=5, help="grasps per mode (default 5)")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--match-tol", type=float, default=0.005,
+                   help="m; grasps whose contacts are this close are the same (default 0.005)")
+    c.add_argument("--json", action="store_true", help="print JSON to stdout")
+    c.add_argument("--remote", action="store_true",
+                   help="compare through a running fgrasp service")
+    c.add_argument("--timeout", type=float, default=60.0, help="seconds to wait with --remote")
+    _add_service_args(c, serve=False)
+    c.set_defaults(func=run_compare)
+
+
+def _limits(args):
+    from .schema import Limits
+
+    d = Limits()
+    names = {"max_request_bytes": "max_request_bytes", "max_points": "max_points",
+             "max_faces": "max_faces", "max_samples": "max_samples", "max_top_k": "max_top_k",
+             "max_trace_samples": "max_trace_samples", "deadline": "default_deadline_s",
+             "max_deadline": "max_deadline_s"}
+    kw = {}
+    for arg, name in names.items():
+        v = getattr(args, arg, None)
+        if v is not None:
+            if v <= 0:
+                raise InputError(f"--{arg.replace('_', '-')}: must be > 0, got {v}",
+                                 field=arg, code="range")
+            kw[name] = v
+    return Limits(**{**d.to_dict(), **kw})
+
+
+def run_serve(args) -> int:
+    """Handle ``fgrasp serve``: run one replica until SIGINT / SIGTERM."""
+    from .service import GraspService, ServiceConfig
+
+    if args.config and not os.path.isfile(args.config):
+        raise InputError(f"--config {args.config}: no such file", field="config", code="missing")
+    config = ServiceConfig(prefix=args.prefix,
+                           listen=tuple(args.listen) if args.listen else None,
+                           connect=tuple(args.connect) if args.connect else None,
+                           zenoh_config=args.config, workers=args.workers, queue=args.queue,
+                           data_dir=args.data_dir, replica_id=args.replica_id,
+                           limits=_limits(args))
+    service = GraspService(config)
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):
+        stop["flag"] = True
+        service._stopped.set()  # wake the wait below; stop() runs on the main thread
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        service.start()
+        ready = {"event": "ready", "replica": service.replica_id, "prefix": config.prefix,
+                 "workers": config.workers, "capacity": config.capacity,
+                 "data_dir": service.data_dir, "pid": os.getpid()}
+        if args.json:
+            print(json.dumps(ready), flush=True)
+        else:
+            print(f"fgrasp serve: replica {service.replica_id} ready on {config.prefix} "
+                  f"({config.workers} workers)", file=sys.stderr, flush=True)
+        while not service.wait(0.5):
+            pass
+    finally:
+        service._stopped.clear()
+        service.stop()
+        for s, h in old.items():
+            signal.signal(s, h)
+    if args.json:
+        print(json.dumps({"event": "stopped", "replica": service.replica_id,
+                          "served": service.health()["served"]}), flush=True)
+    return 0
+
+
+def format_compare_table(doc: dict) -> str:
+    """Return the human-readable table of a ``compare_modes`` document."""
+    lines = [f"{'mode':<14} {'grasps':>6} {'best q':>9} {'mean q':>9} {'mu@contacts':>11} "
+             f"{'on high-mu':>10}"]
+    for name in doc["order"]:
+        m = doc["modes"][name]
+        q = m["qualities"]
+        land = m["landing"]
+        mean_q = sum(q) / len(q) if q else 0.0
+        mu = "-" if land["face_mu_mean"] is None else f"{land['face_mu_mean']:.3f}"
+        hi = "-" if land["high_fraction"] is None else f"{100 * land['high_fraction']:.0f} %"
+        lines.append(f"{name:<14} {len(q):>6} {m['best_quality']:>9.5f} {mean_q:>9.5f} "
+                     f"{mu:>11} {hi:>10}")
+    lines.append(f"high friction: face mu >= {doc['mu_split']:.3f} "
+                 f"({100 * doc['high_area_fraction']:.0f} % of the surface)")
+    for pair, ov in doc["overlap"].items():
+        a, b = pair.split("|")
+        lines.append(f"top-{doc['params']['top_k']} overlap {a} vs {b}: {ov['matched']} "
+                     f"({100 * ov['fraction']:.0f} %)")
+    return "\n".join(lines)
+
+
+def run_compare(args) -> int:
+    """Handle ``fgrasp compare``."""
+    from meshing.friction_mesh import FrictionMesh
+
+    mesh = FrictionMesh.from_ply(args.mesh)
+    kw = dict(uniform_mu=args.uniform, lcb_k=args.lcb, n_samples=args.samples, top_k=args.top,
+              seed=args.seed, match_tol=args.match_tol)
+    if args.remote:
+        from .client import GraspClient
+
+        with GraspClient(prefix=args.prefix, connect=args.connect or list(DEFAULT_CONNECT),
+                         config=args.config, timeout=args.timeout) as client:
+            doc = client.compare(mesh, **kw)
+    else:
+        from .compare import compare_modes
+
+        doc = compare_modes(mesh, **kw)
+    print(json.dumps(doc) if args.json else format_compare_table(doc))
+    return 0
+
+
+def _client(args):
+    from .client import GraspClient
+
+    return GraspClient(prefix=getattr(args, "prefix", "fgrasp/default"),
+                       connect=getattr(args, "connect", None) or list(DEFAULT_CONNECT),
+                       config=getattr(args, "config", None),
+                       timeout=getattr(args, "timeout", 30.0))
+
+
+def remote_plan(args) -> int:
+    """Run ``fgrasp plan --remote``: plan through the service, print what ``fgrasp plan`` prints.
+
+    ``args`` (an argparse namespace) needs ``mesh`` (PLY path) and takes, when
+    present: ``friction`` (default ``estimated``), ``samples`` (1000), ``top``
+    (5), ``seed`` (0), ``approaches`` (8), ``edges`` (8), ``contact_radius``
+    (0.005), ``support_z`` (0.0), ``default_mu`` (None), ``object_id`` (plan a
+    stored object instead of ``mesh``), ``json`` (False), ``prefix``
+    (``fgrasp/default``), ``connect`` (list of endpoints, default
+    ``tcp/127.0.0.1:7447``), ``config`` (zenoh JSON5 path), ``timeout`` (30 s).
+    Returns 0; service errors about the request raise InputError (exit 2),
+    others (busy, timeout, unavailable, internal) print one line and return 1.
+    """
+    from meshing.friction_mesh import FrictionMesh
+
+    from .commands import format_plan_table
+    from .grasp import FrictionMode
+    from .schema import ServiceError
+
+    mode = FrictionMode.parse(getattr(args, "friction", "estimated"))
+    params = dict(friction=str(mode), n_samples=getattr(args, "samples", 1000),
+                  top_k=getattr(args, "top", 5), seed=getattr(args, "seed", 0),
+                  n_approaches=getattr(args, "approaches", 8), num_edges=getattr(args, "edges", 8),
+                  contact_radius=getattr(args, "contact_radius", 0.005),
+                  support_z=getattr(args, "support_z", 0.0))
+    object_id = getattr(args, "object_id", None)
+    mesh = None
+    if object_id is None:
+        default_mu = getattr(args, "default_mu", None)
+        if default_mu is None and mode.kind == "uniform":
+            default_mu = mode.value
+        mesh = FrictionMesh.from_ply(args.mesh, default_mu=default_mu)
+    try:
+        with _client(args) as client:
+            doc = client.plan(mesh, object_id=object_id, **params)
+    except ServiceError as exc:
+        return _service_failure("plan", exc)
+    keys = ("grasps", "rejections", "timing", "friction_mode", "n_samples", "n_valid")
+    doc = {k: doc[k] for k in keys if k in doc}
+    print(json.dumps(doc) if getattr(args, "json", False) else format_plan_table(doc))
+    return 0
+
+
+def remote_estimate(args) -> int:
+    """Run ``fgrasp estimate --remote``: estimate through the service.
+
+    ``args`` needs ``cloud`` (PLY path), ``trace`` (JSON path) and ``output``
+    (PLY path for the estimated cloud; ``-o``) and takes ``n_materials``
+    (None: chosen by BIC), ``seed`` (0), ``params`` (dict of further
+    ``estimate_friction`` keywords), ``force`` (overwrite ``output``), ``json``
+    (print the summary as JSON on stdout, else one line on stderr), ``prefix``,
+    ``connect``, ``config``, ``timeout`` as for :func:`remote_plan`. The
+    output file is written atomically. Returns 0, or 1 on busy / timeout /
+    unavailable / internal errors.
+    """
+    from friction_model.haptics import read_trace
+
+    from .schema import ServiceError
+
+    output = getattr(args, "output", None)
+    if output and os.path.exists(output) and not getattr(args, "force", False):
+        raise InputError(f"-o {output}: file exists (pass --force to overwrite)",
+                         field="output", code="exists")
+    try:
+        with open(args.cloud, "rb") as fh:
+            cloud_ply = fh.read()
+    except OSError as exc:
+        raise InputError(f"{args.cloud}: cannot read ({exc.strerror})", field="cloud",
+                         code="missing") from None
+    trace = read_trace(args.trace)
+    try:
+        with _client(args) as client:
+            reply = client.estimate(cloud_ply, trace,
+                                    n_materials=getattr(args, "n_materials", None),
+                                    seed=getattr(args, "seed", 0),
+                                    **(getattr(args, "params", None) or {}))
+    except ServiceError as exc:
+        return _service_failure("estimate", exc)
+    if output:
+        _write_atomic(output, reply.data)
+    summary = reply.header.get("summary", {})
+    if getattr(args, "json", False):
+        print(json.dumps(summary))
+    else:
+        print(f"estimated {reply.header.get('n_points')} points on replica {reply.replica}"
+              + (f"; wrote {output}" if output else ""), file=sys.stderr)
+    return 0
+
+
+def _write_atomic(path: str, data: bytes) -> None:
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _service_failure(op: str, exc) -> int:
+    from .schema import ErrorCode
+
+    if exc.code in (ErrorCode.MALFORMED, ErrorCode.VERSION, ErrorCode.SCHEMA, ErrorCode.INVALID,
+                    ErrorCode.TOO_LARGE, ErrorCode.NOT_FOUND):
+        raise InputError(f"service: {exc}", field=exc.field, code=exc.code.value) from None
+    print(f"fgrasp {op}: service error: {exc}", file=sys.stderr)
+    return 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``serve`` / ``compare`` without the ``fgrasp`` entry point."""
+    parser = argparse.ArgumentParser(prog="python -m grasp_service.service_commands")
+    parser.add_argument("-v", "--verbose", action="store_true")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"{args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
