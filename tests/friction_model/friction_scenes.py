@@ -11,12 +11,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from friction_model import HapticTrace, PointCloud
 
 __all__ = ["Scene", "box_scene", "stroke", "bands", "three_material_scene",
+           "two_material_scene", "noisy_three_material_scene",
            "toy_blocks_scene", "cork_trivet_scene"]
 
 
@@ -128,6 +130,7 @@ def bands(edges):
     return lambda xyz: np.searchsorted(edges, xyz[:, 0])
 
 
+@lru_cache(maxsize=8)
 def three_material_scene(n_object: int = 10000, seed: int = 0, k: int = 300):
     """Red (mu 0.3), blue (0.8), green (0.5) bands along x; the stroke misses green.
 
@@ -140,6 +143,29 @@ def three_material_scene(n_object: int = 10000, seed: int = 0, k: int = 300):
     return scene, trace, label_fn
 
 
+@lru_cache(maxsize=8)
+def noisy_three_material_scene(seed: int = 0):
+    """As :func:`three_material_scene` with twice the depth and colour noise, 5 % force
+    noise, 2 mm contact error and half the samples."""
+    label_fn = bands([-0.03, 0.04])
+    scene = box_scene(label_fn, [[0.8, 0.15, 0.1], [0.1, 0.2, 0.8], [0.15, 0.75, 0.2]],
+                      [0.3, 0.8, 0.5], color_noise=0.05, depth_noise=0.004, seed=seed)
+    trace = stroke(scene, -0.09, 0.03, k=150, label_fn=label_fn, force_noise=0.05,
+                   position_noise=0.002, seed=seed + 1)
+    return scene, trace, label_fn
+
+
+@lru_cache(maxsize=8)
+def two_material_scene(seed: int = 0):
+    """Orange (mu 0.45) x < 0.02, purple (0.9) beyond; the stroke stays on orange."""
+    label_fn = bands([0.02])
+    scene = box_scene(label_fn, [[0.9, 0.55, 0.1], [0.5, 0.1, 0.6]], [0.45, 0.9],
+                      size=(0.16, 0.12, 0.06), seed=seed)
+    trace = stroke(scene, -0.07, 0.0, y=0.01, k=200, label_fn=label_fn, seed=seed + 1)
+    return scene, trace, label_fn
+
+
+@lru_cache(maxsize=8)
 def toy_blocks_scene(seed: int = 0):
     """A 5 x 3 grid of blocks in six colours, all plastic (mu 0.4)."""
     colours = [[0.85, 0.1, 0.1], [0.1, 0.3, 0.85], [0.95, 0.85, 0.1], [0.1, 0.7, 0.2],
@@ -153,6 +179,7 @@ def toy_blocks_scene(seed: int = 0):
     return scene, trace, label_fn
 
 
+@lru_cache(maxsize=8)
 def cork_trivet_scene(seed: int = 0):
     """One cork colour; the x > 0 half is wallpaper of the same colour (mu 0.35 vs 0.65)."""
     label_fn = bands([0.0])
