@@ -450,7 +450,7 @@ class GraspService:
         self._intake.shutdown(wait=False, cancel_futures=True)
         pool = self._pool
         if pool is not None:
-            procs = list(getattr(pool, "_processes", {}).values())
+            procs = list((getattr(pool, "_processes", None) or {}).values())
             pool.shutdown(wait=False, cancel_futures=True)
             for proc in procs:
                 proc.terminate()
@@ -477,7 +477,7 @@ class GraspService:
         with self._stats_lock:
             served, failed, inflight = dict(self._served), dict(self._failed), self._inflight
         w = self.config.workers
-        pids = [p.pid for p in getattr(self._pool, "_processes", {}).values()]
+        pids = [p.pid for p in (getattr(self._pool, "_processes", None) or {}).values()]
         return {"prefix": self.config.prefix, "package_version": self._pkg_version,
                 "uptime_s": time.time() - self._t_start, "workers": w,
                 "capacity": self.config.capacity, "running": min(inflight, w),
