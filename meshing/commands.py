@@ -31,6 +31,12 @@ def register(subparsers) -> None:
     p.add_argument("--margin", type=float, default=0.005, metavar="M",
                    help="crop to the cloud's bounds grown by M metres (default 0.005)")
     p.add_argument("--k", type=int, default=30, help="neighbours for normal estimation")
+    p.add_argument("--viewpoint", type=float, nargs=3, action="append", default=None,
+                   metavar=("X", "Y", "Z"),
+                   help="camera centre (m) the cloud was seen from; orients estimated normals "
+                        "towards it (repeat for several cameras)")
+    p.add_argument("--estimate-normals", action="store_true",
+                   help="estimate normals even when the cloud has nx/ny/nz")
     p.add_argument("--default-mu", type=float, default=None, metavar="MU",
                    help="friction for every face when the cloud has no 'mu' property")
     p.add_argument("--seed", type=int, default=0, help="seed (normal-orientation jitter)")
@@ -114,7 +120,8 @@ def run_mesh(args) -> int:
           f"{args.depth}", file=sys.stderr)
     fmesh, report = reconstruct_with_report(
         cloud, depth=args.depth, density_quantile=args.trim, crop_margin=args.margin,
-        default_mu=args.default_mu, k_normals=args.k, seed=args.seed)
+        default_mu=args.default_mu, k_normals=args.k, seed=args.seed,
+        viewpoints=args.viewpoint, use_cloud_normals=not args.estimate_normals)
     timing.update(report.timing)
     t0 = time.perf_counter()
     try:

@@ -103,7 +103,7 @@ def cloud_friction(cloud, n: int, *, mu=None, mu_var=None,
     InputError
         No friction anywhere; wrong length; NaN; negative values.
     """
-    extra = getattr(cloud, "extra", None) or {}
+    extra = getattr(_points_of(cloud), "extra", None) or {}
     source = "argument"
     if mu is None:
         mu, source = getattr(cloud, "mu", None), "cloud"
@@ -145,6 +145,15 @@ def _check_options(depth, density_quantile, crop_margin, min_component) -> None:
                          f"{min_component!r}", field="min_component", code="range")
 
 
+def _points_of(cloud):
+    """Return the object holding the positions: the cloud itself, or the
+    ``.cloud`` of an EstimatedCloud (which keeps ``mu`` / ``mu_var`` beside it)."""
+    inner = getattr(cloud, "cloud", None)
+    if getattr(cloud, "xyz", None) is None and getattr(inner, "xyz", None) is not None:
+        return inner
+    return cloud
+
+
 def _cloud_points(cloud) -> np.ndarray:
     xyz = getattr(cloud, "xyz", None)
     if xyz is None:
@@ -173,6 +182,7 @@ def reconstruct_with_report(cloud, *, depth: int = 8, density_quantile: float = 
                             crop_margin: float = 0.005, mu=None, mu_var=None,
                             default_mu: float | None = None, k_normals: int = 30,
                             orient: str = "outward", viewpoints=None,
+                            use_cloud_normals: bool = True,
                             min_component: float = 0.01, seed: int = 0, n_threads: int = 1,
                             ) -> tuple[FrictionMesh, ReconstructReport]:
     """Return the friction mesh of :func:`reconstruct` and a :class:`ReconstructReport`.
@@ -188,14 +198,15 @@ def reconstruct_with_report(cloud, *, depth: int = 8, density_quantile: float = 
     if orient not in ORIENT_MODES:
         raise InputError(f"orient: expected one of {ORIENT_MODES}, got {orient!r}",
                          field="orient", code="format")
-    xyz = _cloud_points(cloud)
+    points = _points_of(cloud)
+    xyz = _cloud_points(points)
     n = len(xyz)
     point_mu, point_var, mu_source = cloud_friction(cloud, n, mu=mu, mu_var=mu_var,
                                                     default_mu=default_mu)
     import open3d as o3d  # heavy: loaded only when a mesh is built
 
     t0 = time.perf_counter()
-    given = getattr(cloud, "normals", None)
+    given = getattr(points, "normals", None) if use_cloud_normals else None
     normals = estimate_normals(xyz, k=k_normals, orient=orient, viewpoints=viewpoints,
                                normals=given, seed=seed)
     timing["normals"] = time.perf_counter() - t0
@@ -273,17 +284,19 @@ def reconstruct_with_report(cloud, *, depth: int = 8, density_quantile: float = 
 def reconstruct(cloud, *, depth: int = 8, density_quantile: float = 0.05,
                 crop_margin: float = 0.005, mu=None, mu_var=None,
                 default_mu: float | None = None, k_normals: int = 30,
-                orient: str = "outward", viewpoints=None, min_component: float = 0.01,
-                seed: int = 0, n_threads: int = 1) -> FrictionMesh:
+                orient: str = "outward", viewpoints=None, use_cloud_normals: bool = True,
+                min_component: float = 0.01, seed: int = 0,
+                n_threads: int = 1) -> FrictionMesh:
     """Return a FrictionMesh reconstructed from a point cloud with per-point friction.
 
     Parameters
     ----------
-    cloud : PointCloud
+    cloud : PointCloud or EstimatedCloud
         ``xyz (n, 3)`` in metres, n >= :data:`MIN_POINTS`; optional unit
         ``normals`` pointing out of the object; friction in ``extra['mu']`` and
         ``extra['mu_var']`` (what ``friction_model.read_cloud`` gives for an
-        estimated cloud), or ``mu`` / ``mu_var`` attributes.
+        estimated cloud), or the ``mu`` / ``mu_var`` of an EstimatedCloud
+        (whose points are its ``.cloud``).
     depth : int
         Poisson octree depth (grid of at most 2^depth cells a side over 1.1x
         the cloud's bounding cube).
@@ -303,6 +316,9 @@ def reconstruct(cloud, *, depth: int = 8, density_quantile: float = 0.05,
         See :func:`meshing.normals.estimate_normals`.
     viewpoints : (m, 3) float, optional
         Camera centres, used to orient estimated normals towards the cameras.
+    use_cloud_normals : bool
+        Use the cloud's own normals when it has them (validated: finite, unit
+        length); False estimates them regardless.
     min_component : float
         Connected pieces with less than this fraction of the largest piece's
         area are removed.
@@ -331,5 +347,6 @@ def reconstruct(cloud, *, depth: int = 8, density_quantile: float = 0.05,
     fmesh, _ = reconstruct_with_report(
         cloud, depth=depth, density_quantile=density_quantile, crop_margin=crop_margin,
         mu=mu, mu_var=mu_var, default_mu=default_mu, k_normals=k_normals, orient=orient,
-        viewpoints=viewpoints, min_component=min_component, seed=seed, n_threads=n_threads)
+        viewpoints=viewpoints, use_cloud_normals=use_cloud_normals,
+        min_component=min_component, seed=seed, n_threads=n_threads)
     return fmesh

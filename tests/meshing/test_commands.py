@@ -102,3 +102,15 @@ def test_millimetre_cloud_is_refused(tmp_path):
     PointCloud(cloud.xyz * 1000, cloud.rgb, extra=dict(cloud.extra)).to_ply(str(mm))
     with pytest.raises(InputError, match=r"millimetres"):
         _run(["mesh", str(mm), "-o", str(tmp_path / "m.ply")])
+
+
+def test_viewpoint_and_estimate_normals_options(tmp_path, capsys):
+    cloud, _ = sphere_cloud(800, seed=4, with_normals=True)
+    src = tmp_path / "c.ply"
+    PointCloud(cloud.xyz, cloud.rgb, 2 * cloud.normals, dict(cloud.extra)).to_ply(str(src))
+    out = tmp_path / "m.ply"
+    with pytest.raises(InputError, match=r"not unit length"):
+        _run(["mesh", str(src), "-o", str(out), "--depth", "5"])
+    assert _run(["mesh", str(src), "-o", str(out), "--depth", "5", "--estimate-normals",
+                 "--viewpoint", "0", "0", "1", "--viewpoint", "1", "0", "0.05", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["normals_estimated"] is True

@@ -277,3 +277,32 @@ def test_bad_options_are_refused(kwargs, match):
 def test_non_cloud_is_refused():
     with pytest.raises(InputError, match="expected a PointCloud, got ndarray"):
         reconstruct(np.zeros((500, 3)))
+
+
+def test_estimated_cloud_object_is_accepted():
+    from friction_model.estimated_cloud import EstimatedCloud
+
+    cloud, _ = sphere_cloud(1500, seed=4)
+    n = len(cloud)
+    plain = PointCloud(cloud.xyz, cloud.rgb)
+    est = EstimatedCloud(plain, np.full(n, 0.9), np.full(n, 0.02), np.zeros(n, np.int64),
+                         np.zeros(n, bool))
+    fm, report = reconstruct_with_report(est, depth=5)
+    assert report.mu_source == "cloud"
+    assert (fm.face_mu == 0.9).all()
+    assert (fm.face_mu_var == 0.02).all()
+    # Through its PLY form too (what 'fgrasp estimate' writes).
+    back = reconstruct(PointCloud.from_ply(est.to_ply()), depth=5)
+    np.testing.assert_array_equal(back.face_mu, np.float32(0.9))
+
+
+def test_cloud_normals_can_be_ignored():
+    cloud, _ = sphere_cloud(800, seed=7, with_normals=True)
+    flipped = PointCloud(cloud.xyz, cloud.rgb, -cloud.normals, dict(cloud.extra))
+    _, rep = reconstruct_with_report(flipped, depth=5, use_cloud_normals=False)
+    assert rep.normals_estimated
+    bad = PointCloud(cloud.xyz, cloud.rgb, 2 * cloud.normals, dict(cloud.extra))
+    with pytest.raises(InputError, match=r"not unit length.*drop the nx/ny/nz"):
+        reconstruct(bad, depth=5)
+    fm = reconstruct(bad, depth=5, use_cloud_normals=False)
+    assert fm.n_faces > 0
