@@ -216,7 +216,15 @@ def supervoxels(xyz, rgb, normals=None, *, voxel_resolution: float = 0.005,
 
 
 def _seeds(vox_xyz: np.ndarray, seed_resolution: float, min_voxels: int) -> np.ndarray:
-    """Return, per occupied seed cell, the voxel nearest the cell centre (sorted)."""
+    """Return seed voxels (sorted): per occupied seed cell the voxel nearest its centre.
+
+    Cells with fewer than ``min_voxels`` voxels get none. A surface lying along
+    a cell boundary would get two seeds a hair apart (one per side), so seeds
+    closer than ``seed_resolution / 2`` are thinned, the seed of the fuller cell
+    winning (ties: lower voxel index).
+    """
+    from scipy.spatial import cKDTree
+
     cell = np.floor(vox_xyz / seed_resolution)
     centre = (cell + 0.5) * seed_resolution
     d2 = ((vox_xyz - centre) ** 2).sum(axis=1)
@@ -224,5 +232,18 @@ def _seeds(vox_xyz: np.ndarray, seed_resolution: float, min_voxels: int) -> np.n
     cell_id = cell_id.ravel()
     order = np.lexsort((np.arange(len(d2)), d2, cell_id))
     first = order[np.r_[True, cell_id[order][1:] != cell_id[order][:-1]]]
-    keep = cell_count[cell_id[first]] >= min_voxels
-    return np.sort(first[keep])
+    count = cell_count[cell_id[first]]
+    keep = count >= min_voxels
+    cand, count = first[keep], count[keep]
+    if len(cand) < 2:
+        return np.sort(cand)
+    rank = np.lexsort((cand, -count))          # fullest cell first
+    cand = cand[rank]
+    near = cKDTree(vox_xyz[cand]).query_ball_point(vox_xyz[cand], r=0.5 * seed_resolution)
+    suppressed = np.zeros(len(cand), bool)
+    kept = np.zeros(len(cand), bool)
+    for i in range(len(cand)):  # one pass over seeds (hundreds), not over points
+        if not suppressed[i]:
+            kept[i] = True
+            suppressed[near[i]] = True
+    return np.sort(cand[kept])

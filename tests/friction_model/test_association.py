@@ -1,0 +1,50 @@
+"""Association of haptic samples to cloud points, with rejections counted."""
+
+import numpy as np
+import pytest
+
+from friction_model import HapticTrace, InputError, associate
+
+
+def _grid():
+    g = np.arange(0, 0.1, 0.005)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    return np.c_[x.ravel(), y.ravel(), np.full(x.size, 0.05)]
+
+
+def _trace(xyz, fn=5.0, ft=2.0):
+    k = len(xyz)
+    return HapticTrace(xyz, np.full(k, ft), np.broadcast_to(fn, (k,)), np.arange(k) * 0.01)
+
+
+def test_nearest_point_and_counts():
+    cloud = _grid()
+    contacts = np.array([[0.0101, 0.0199, 0.051], [0.05, 0.05, 0.05], [0.05, 0.05, 0.2],
+                         [0.02, 0.02, 0.05]])
+    fn = np.array([5.0, 5.0, 5.0, 0.1])
+    a = associate(_trace(contacts, fn=fn), cloud, max_distance=0.01)
+    want = [np.argmin(((cloud - c) ** 2).sum(1)) for c in contacts[:2]]
+    np.testing.assert_array_equal(a.point_index, want)
+    np.testing.assert_array_equal(a.sample_index, [0, 1])
+    np.testing.assert_allclose(a.mu, [0.4, 0.4])
+    assert a.dropped_far == 1
+    assert a.dropped_low_force == 1
+    assert a.n_samples == 4
+    assert len(a) == 2
+    assert (a.distance <= 0.01).all()
+
+
+def test_no_usable_sample():
+    with pytest.raises(InputError, match="no usable sample: all 3 samples have"):
+        associate(_trace(_grid()[:3], fn=0.2), _grid())
+    with pytest.raises(InputError, match="has no samples"):
+        associate(_trace(np.zeros((0, 3))), _grid())
+
+
+def test_trace_far_from_cloud():
+    cloud = _grid()
+    with pytest.raises(InputError, match="robot base frame, in metres") as exc:
+        associate(_trace(cloud[:50] + [0.5, 0.0, 0.0]), cloud)
+    assert exc.value.code == "units"
+    with pytest.raises(InputError, match="millimetres"):
+        associate(_trace(cloud[:50] * 1000.0), cloud)

@@ -1,0 +1,85 @@
+"""The visuo-haptic GMM: fixed background, data split, BIC, convergence warning."""
+
+import numpy as np
+import pytest
+
+from friction_model.gmm import (
+    ConvergenceWarning,
+    GMMRegularization,
+    background_component,
+    fit_gmm,
+    select_gmm,
+)
+
+
+def _data(rng, colours, mus, n_vis=600, n_touch=80, noise=0.02, mu_noise=0.01):
+    va, vb, mb = [], [], []
+    for c, m in zip(colours, mus, strict=True):
+        va.append(np.asarray(c) + rng.normal(0, noise, (n_vis, 3)))
+        vb.append(np.asarray(c) + rng.normal(0, noise, (n_touch, 3)))
+        mb.append(m + rng.normal(0, mu_noise, n_touch))
+    return np.vstack(va), np.vstack(vb), np.concatenate(mb)
+
+
+def test_background_is_fixed_and_weights_sum_to_one():
+    rng = np.random.default_rng(0)
+    va, vb, mb = _data(rng, [[0.8, 0.1, 0.1], [0.1, 0.1, 0.8]], [0.3, 0.8])
+    scene = np.vstack([va, rng.uniform(0, 1, (200, 3))])
+    reg = GMMRegularization()
+    g = fit_gmm(va, vb, mb, scene, 2, rng=np.random.default_rng(1))
+    bg_mean, bg_cov = background_component(scene, mb, reg)
+    np.testing.assert_array_equal(g.means[-1], bg_mean)
+    np.testing.assert_array_equal(g.covariances[-1], bg_cov)
+    assert g.weights[-1] == reg.background_weight
+    np.testing.assert_allclose(g.weights.sum(), 1.0)
+    assert (np.linalg.eigvalsh(g.covariances) > 0).all()
+    # the background is broad in friction and centred on the samples
+    assert bg_cov[3, 3] >= reg.background_mu_sd**2
+    np.testing.assert_allclose(bg_mean[3], mb.mean())
+    # materials found
+    np.testing.assert_allclose(np.sort(g.means[:2, 3]), [0.3, 0.8], atol=0.01)
+    assert g.converged
+
+
+def test_visual_statistics_come_from_explored_points():
+    # the touched samples' colours are biased; the visual mean must follow A
+    rng = np.random.default_rng(2)
+    va = np.array([0.5, 0.5, 0.5]) + rng.normal(0, 0.05, (3000, 3))
+    vb = np.array([0.55, 0.5, 0.5]) + rng.normal(0, 0.01, (40, 3))
+    mb = 0.4 + rng.normal(0, 0.01, 40)
+    g = fit_gmm(va, vb, mb, va, 1, rng=np.random.default_rng(0))
+    np.testing.assert_allclose(g.means[0, :3], va.mean(axis=0), atol=2e-3)
+    np.testing.assert_allclose(np.diag(g.covariances[0, :3, :3]), 0.05**2, rtol=0.15)
+
+
+def test_bic_picks_number_of_materials():
+    rng = np.random.default_rng(3)
+    one = _data(rng, [[0.5, 0.4, 0.3]], [0.5])
+    g1, bics1 = select_gmm(*one, one[0], rng=np.random.default_rng(0))
+    assert g1.n_materials == 1
+    assert min(bics1, key=bics1.get) == 1
+    two = _data(rng, [[0.8, 0.1, 0.1], [0.1, 0.1, 0.8]], [0.3, 0.8])
+    g2, _ = select_gmm(*two, two[0], rng=np.random.default_rng(0))
+    assert g2.n_materials == 2
+    # same colour, two frictions: only the haptic data can tell, and does
+    same = _data(rng, [[0.6, 0.45, 0.3], [0.6, 0.45, 0.3]], [0.35, 0.65])
+    g3, _ = select_gmm(*same, same[0], rng=np.random.default_rng(0))
+    assert g3.n_materials == 2
+
+
+def test_non_convergence_warns_not_raises():
+    rng = np.random.default_rng(4)
+    data = _data(rng, [[0.8, 0.1, 0.1], [0.1, 0.1, 0.8]], [0.3, 0.8])
+    with pytest.warns(ConvergenceWarning, match="did not converge in 1 iterations"):
+        g = fit_gmm(*data, data[0], 2, rng=np.random.default_rng(0), max_iter=1)
+    assert not g.converged
+    assert g.n_iter == 1
+
+
+def test_same_seed_same_fit():
+    rng = np.random.default_rng(5)
+    data = _data(rng, [[0.8, 0.1, 0.1], [0.1, 0.1, 0.8], [0.1, 0.8, 0.1]], [0.3, 0.8, 0.5])
+    a = fit_gmm(*data, data[0], 3, rng=np.random.default_rng(9))
+    b = fit_gmm(*data, data[0], 3, rng=np.random.default_rng(9))
+    np.testing.assert_array_equal(a.means, b.means)
+    np.testing.assert_array_equal(a.covariances, b.covariances)
