@@ -54,6 +54,7 @@ def register(subparsers) -> None:
     p.add_argument("--connect", action="append", default=None,
                    help="zenoh endpoint of the service for --remote (default tcp/127.0.0.1:7447)")
     p.add_argument("--prefix", default="fgrasp/default", help="service key prefix for --remote")
+    p.add_argument("--config", help="zenoh JSON5 config for the --remote client session")
     p.add_argument("--timeout", type=float, default=30.0, help="seconds to wait with --remote")
     p.set_defaults(func=run_plan)
 
@@ -106,11 +107,14 @@ def run_plan(args) -> int:
                   n_approaches=args.approaches, num_edges=args.edges,
                   contact_radius=args.contact_radius, support_z=args.support_z)
     if args.remote:
-        from .client import GraspClient
+        from .schema import ServiceError
+        from .service_commands import _client, _service_failure
 
-        with GraspClient(prefix=args.prefix, connect=args.connect,
-                         timeout=args.timeout) as client:
-            doc = client.plan(mesh, **params)
+        try:
+            with _client(args) as client:
+                doc = client.plan(mesh, **params)
+        except ServiceError as exc:
+            return _service_failure("plan", exc)
     else:
         from .planner import plan
 
