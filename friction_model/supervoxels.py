@@ -10,7 +10,10 @@ voxels
 
     D = sqrt(wc Dc^2 / m^2 + ws Ds^2 / (3 Rseed^2) + wn Dn^2)
 
-(Dc: RGB distance, Ds: centroid distance in m, Dn = 1 - |n_a . n_b|). One
+(Dc: RGB distance, Ds: centroid distance in m, Dn: angle between the
+normals over pi/2). VCCS uses ``1 - |cos|`` against the supervoxel centre; for a
+cost summed along a path, an angle adds up to the same total however blurred
+the edge is, whereas ``1 - cos`` of small steps nearly vanishes. One
 multi-source Dijkstra run does this for all voxels at once. Because each
 voxel inherits the seed of its predecessor on a shortest path, every region is
 connected in the voxel graph, every point belongs to exactly one region (the
@@ -190,7 +193,7 @@ def supervoxels(xyz, rgb, normals=None, *, voxel_resolution: float = 0.005,
 
     dc2 = ((vox_rgb[i] - vox_rgb[j]) ** 2).sum(axis=1)
     ds2 = ((vox_rel[i] - vox_rel[j]) ** 2).sum(axis=1)
-    dn = 1.0 - np.abs((vox_n[i] * vox_n[j]).sum(axis=1))
+    dn = np.arccos(np.clip(np.abs((vox_n[i] * vox_n[j]).sum(axis=1)), 0.0, 1.0)) / (np.pi / 2)
     w = np.sqrt(color_importance * dc2 / color_scale**2
                 + spatial_importance * ds2 / (3.0 * seed_resolution**2)
                 + normal_importance * dn**2) + _EDGE_EPS

@@ -61,12 +61,16 @@ def test_deterministic():
 def test_regions_follow_colour_boundary():
     rng = np.random.default_rng(7)
     xyz, rgb = _cloud(rng)
-    sv = supervoxels(xyz[:-30], rgb[:-30])
     red = xyz[:-30, 0] > 0.013
-    frac = np.bincount(sv.labels, red) / np.bincount(sv.labels)
-    mixed = (frac > 0.05) & (frac < 0.95)
-    # points in regions that straddle the colour edge: only a thin band
-    assert np.isin(sv.labels, np.flatnonzero(mixed)).mean() < 0.05
+
+    def minority(**kw):
+        """Fraction of points in a region whose majority has the other colour."""
+        sv = supervoxels(xyz[:-30], rgb[:-30], **kw)
+        n, r = np.bincount(sv.labels), np.bincount(sv.labels, red)
+        return np.minimum(r, n - r).sum() / len(red)
+
+    assert minority() < 0.015
+    assert minority() < 0.3 * minority(color_importance=0.0)
 
 
 def test_region_size_follows_seed_resolution():
@@ -79,21 +83,26 @@ def test_region_size_follows_seed_resolution():
     assert 25 < supervoxels(xyz, rgb).n_regions < 80
 
 
-def test_given_normals_split_perpendicular_faces():
+def test_normals_keep_regions_on_one_face():
     rng = np.random.default_rng(9)
     top = np.c_[rng.uniform(0, 0.06, (3000, 2)), np.full(3000, 0.06)]
     side = np.c_[rng.uniform(0, 0.06, 3000), np.zeros(3000), rng.uniform(0, 0.06, 3000)]
     xyz = np.vstack([top, side])
     rgb = np.full((6000, 3), 0.5)
     normals = np.r_[np.tile([0, 0, 1.0], (3000, 1)), np.tile([0, -1.0, 0], (3000, 1))]
-    for n in (normals, None):
-        sv = supervoxels(xyz, rgb, n, seed_resolution=0.03)
-        frac = np.bincount(sv.labels, np.r_[np.ones(3000), np.zeros(3000)]) / np.bincount(
-            sv.labels)
-        pure = (frac < 0.1) | (frac > 0.9)
-        # grid seeds that fall on the edge itself straddle it (as in VCCS);
-        # the rest of the regions stay on one face
-        assert np.isin(sv.labels, np.flatnonzero(pure)).mean() > 0.8
+    is_top = np.r_[np.ones(3000), np.zeros(3000)]
+
+    def minority(**kw):
+        """Fraction of points in a region whose majority is the other face."""
+        sv = supervoxels(xyz, rgb, seed_resolution=0.03, **kw)
+        n = np.bincount(sv.labels)
+        t = np.bincount(sv.labels, is_top)
+        return np.minimum(t, n - t).sum() / len(xyz)
+
+    blind = minority(normal_importance=0.0)
+    assert minority(normals=normals) < 0.06
+    assert minority() < 0.1  # normals estimated from the points
+    assert minority() < 0.75 * blind
 
 
 def test_errors():
