@@ -246,7 +246,8 @@ def _do_estimate(data_dir, doc, blob):
     trace = HapticTrace.from_dict(doc["trace"])
     est, summary = estimate_friction(cloud, trace, n_materials=doc.get("n_materials"),
                                      seed=doc.get("seed", 0), **doc.get("params", {}))
-    return {"n_points": len(cloud), "summary": _jsonable(summary)}, est.to_ply()
+    return {"n_points": len(est.cloud), "n_points_in": len(cloud),
+            "summary": _jsonable(summary)}, est.to_ply()
 
 
 def _do_mesh(data_dir, doc, blob):
@@ -512,6 +513,7 @@ class GraspService:
                         self._inflight += 1
                 self._intake.submit(self._intake_job, p, sem)
             except ServiceError as exc:
+                p.request_id = _peek_request_id(query)
                 p.err(exc)
             except Exception as exc:
                 log.exception("%s: callback failed", op)
@@ -721,6 +723,19 @@ def _package_version() -> str:
         return version("friction-grasp")
     except PackageNotFoundError:
         return "unknown"
+
+
+def _peek_request_id(query) -> str | None:
+    """Return the request_id of a query refused before decoding (busy, shutting down)."""
+    try:
+        z = query.attachment if query.attachment is not None else query.payload
+        data = _bytes(z) or b""
+        if len(data) > 64 * 1024:
+            return None
+        rid = json.loads(data).get("request_id")
+        return rid if isinstance(rid, str) else None
+    except Exception:
+        return None
 
 
 def _bytes(z) -> bytes | None:

@@ -1,0 +1,482 @@
+"""The zenoh service end to end: every queryable, every error code, limits, load, restarts.
+
+Each replica runs as its own process group (``fgrasp serve`` through
+``python -m grasp_service.service_commands``) on a free loopback port and is
+stopped, with its worker processes, even when a test fails.
+"""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+
+import numpy as np
+import pytest
+import trimesh
+
+from friction_model.pointcloud import PointCloud
+from grasp_service.client import GraspClient
+from grasp_service.schema import VERSION, ErrorCode, ServiceError, dumps, validate
+from meshing.friction_mesh import FrictionMesh
+
+pytestmark = pytest.mark.slow
+
+try:
+    from meshing.examples import two_material_mug
+except ImportError:  # pragma: no cover
+    two_material_mug = None
+
+
+def mug_mesh() -> FrictionMesh:
+    if two_material_mug is not None:
+        return two_material_mug()
+    m = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
+    m.apply_translation([0, 0, 0.04])
+    mu = np.where(m.triangles_center[:, 2] > 0.04, 1.0, 0.1)
+    return FrictionMesh(m, mu, np.full(len(mu), 0.0025))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Replica:
+    """One ``fgrasp serve`` process (its own process group) on a free loopback port."""
+
+    def __init__(self, tmp_path, prefix, *, workers=2, data_dir=None, extra=(), connect=()):
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.data_dir = str(data_dir or tmp_path / "data")
+        cmd = [sys.executable, "-m", "grasp_service.service_commands", "serve",
+               "--listen", self.endpoint, "--prefix", prefix, "--workers", str(workers),
+               "--data-dir", self.data_dir, "--json", *extra]
+        for c in connect:
+            cmd += ["--connect", c]
+        self.log = open(tmp_path / f"serve-{self.port}.log", "w")  # noqa: SIM115
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self.log, text=True,
+                                     start_new_session=True)
+        self.ready = self._read_event(90)
+        assert self.ready["event"] == "ready", self.ready
+        self.id = self.ready["replica"]
+
+    def _read_event(self, timeout):
+        box = []
+        t = threading.Thread(target=lambda: box.append(self.proc.stdout.readline()), daemon=True)
+        t.start()
+        t.join(timeout)
+        if not box or not box[0]:
+            self.kill()
+            raise RuntimeError(f"replica did not start; see {self.log.name}")
+        return json.loads(box[0])
+
+    def stop(self, timeout=15) -> int | None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        self._reap_group()
+        self.log.close()
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.proc.wait(10)
+
+    def _reap_group(self):
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)  # any worker left behind
+        except ProcessLookupError:
+            pass
+
+
+PREFIX = f"test/{uuid.uuid4().hex[:8]}"
+LIMITS = ["--max-request-bytes", "3000000", "--max-faces", "30000", "--max-samples", "60000",
+          "--max-top-k", "50", "--max-points", "100000", "--queue", "2"]
+
+
+@pytest.fixture(scope="module")
+def replica(tmp_path_factory):
+    r = Replica(tmp_path_factory.mktemp("svc"), PREFIX, workers=2, extra=LIMITS)
+    yield r
+    r.stop()
+
+
+@pytest.fixture(scope="module")
+def client(replica):
+    with GraspClient(prefix=PREFIX, connect=[replica.endpoint], timeout=30) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def session(replica):
+    import zenoh
+
+    from grasp_service.client import client_config
+
+    s = zenoh.open(client_config([replica.endpoint]))
+    time.sleep(0.3)
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def mug():
+    return mug_mesh()
+
+
+@pytest.fixture(scope="module")
+def stored(client, mug):
+    client.put_object("mug", mug)
+    return "mug"
+
+
+def raw_get(session, key, payload=b"", attachment=None, timeout=20.0, **kw):
+    """Return [("ok", payload, attachment, encoding) | ("err", body)] of a plain zenoh get."""
+    out = []
+    for r in session.get(key, payload=payload, attachment=attachment, timeout=timeout, **kw):
+        if r.ok is not None:
+            att = r.ok.attachment
+            out.append(("ok", r.ok.payload.to_bytes(), None if att is None else att.to_bytes(),
+                        str(r.ok.encoding)))
+        else:
+            out.append(("err", json.loads(r.err.payload.to_bytes())))
+    return out
+
+
+def one_error(session, key, payload=b"", attachment=None, **kw) -> dict:
+    replies = raw_get(session, key, payload, attachment, **kw)
+    assert len(replies) == 1, replies
+    assert replies[0][0] == "err", replies
+    body = replies[0][1]
+    validate("error", body)
+    return body
+
+
+def doc(**kw) -> bytes:
+    return dumps({"version": VERSION, **kw})
+
+
+# ------------------------------------------------------------------ round trips
+
+def test_health_round_trip(client, replica):
+    h = client.health()
+    validate("health-reply", h)
+    assert h["replica"] == replica.id
+    assert h["workers"] == 2
+    assert h["capacity"] == 4
+    assert h["limits"]["max_faces"] == 30000
+    assert h["uptime_s"] > 0
+
+
+def test_objects_round_trip(client, session, mug):
+    info = client.put_object("box.1", mug)
+    validate("object-info", info)
+    assert info["n_faces"] == mug.n_faces
+    assert "box.1" in [o["id"] for o in client.objects()]
+    back = client.get_object("box.1")
+    assert back.n_faces == mug.n_faces
+    np.testing.assert_allclose(back.face_mu, mug.face_mu, rtol=1e-6)
+    # a plain zenoh get on a wildcard lists one reply per object, on its own key
+    replies = raw_get(session, f"{PREFIX}/objects/*")
+    ids = [json.loads(r[1])["id"] for r in replies if r[0] == "ok"]
+    assert "box.1" in ids
+    assert client.delete_object("box.1")
+    with pytest.raises(ServiceError, match="'box.1' is not stored") as ei:
+        client.get_object("box.1")
+    assert ei.value.code == ErrorCode.NOT_FOUND
+
+
+def test_plan_stored_and_inline_agree_with_in_process(client, stored, mug):
+    from grasp_service.planner import plan
+
+    kw = dict(friction="estimated", n_samples=300, top_k=4, seed=5)
+    a = client.plan(object_id=stored, **kw)
+    b = client.plan(mug, **kw)
+    validate("plan-reply", a)
+    local = plan(FrictionMesh.from_ply(mug.to_ply()), **kw).to_dict()
+    qa = [g["quality"] for g in a["grasps"]]
+    assert qa == [g["quality"] for g in b["grasps"]]
+    assert qa == pytest.approx([g["quality"] for g in local["grasps"]])
+    assert a["rejections"] == local["rejections"]
+    assert a["object_id"] == stored
+    assert a["n_faces"] == mug.n_faces
+
+
+def test_compare_round_trip(client, stored):
+    r = client.compare(object_id=stored, uniform_mu=0.5, lcb_k=2.0, n_samples=300, top_k=3)
+    validate("compare-reply", r)
+    assert r["order"] == ["uniform:0.5", "estimated", "lcb:2"]
+    assert len(r["overlap"]) == 3
+
+
+def _cloud_ply(n=2500) -> bytes:
+    m = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
+    pts, fi = trimesh.sample.sample_surface(m, n, seed=1)
+    mu = np.where(pts[:, 2] > 0, 0.8, 0.2)
+    return PointCloud(pts + [0, 0, 0.05], np.full((n, 3), 0.5), normals=m.face_normals[fi],
+                      extra={"mu": mu, "mu_var": np.full(n, 0.01)}).to_ply()
+
+
+def test_mesh_round_trip_and_store(client):
+    reply = client.mesh(_cloud_ply(), depth=6, store_as="sphere")
+    validate("mesh-reply", reply.header)
+    fm = FrictionMesh.from_ply(reply.data)
+    assert fm.n_faces == reply.header["n_faces"] > 100
+    assert fm.face_mu.min() == pytest.approx(0.2, abs=1e-6)
+    assert fm.face_mu.max() == pytest.approx(0.8, abs=1e-6)
+    assert client.get_object_bytes("sphere").data == reply.data
+
+
+def _friction_scene():
+    """Return the friction_model tests' two-material scene (cloud, trace), or skip."""
+    import importlib.util
+
+    import friction_model
+
+    if not hasattr(friction_model, "estimate_friction"):
+        pytest.skip("friction_model.estimate_friction has not landed")
+    path = os.path.join(os.path.dirname(__file__), "..", "friction_model", "friction_scenes.py")
+    if not os.path.exists(path):
+        pytest.skip("tests/friction_model/friction_scenes.py is not there")
+    spec = importlib.util.spec_from_file_location("_friction_scenes", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    scene, trace, _ = mod.two_material_scene(seed=0)
+    return scene.cloud, trace
+
+
+def test_estimate_round_trip(client):
+    from friction_model import estimate_friction
+
+    cloud, trace = _friction_scene()
+    reply = client.estimate(cloud, trace, seed=0)
+    validate("estimate-reply", reply.header)
+    est = PointCloud.from_ply(reply.data)
+    assert len(est) == reply.header["n_points"]
+    local, _ = estimate_friction(PointCloud.from_ply(cloud.to_ply()), trace, seed=0)
+    # the service's answer is the in-process estimate of the same bytes, byte for byte
+    assert reply.data == local.to_ply()
+    assert 0.3 < float(np.median(est.extra["mu"])) < 1.0
+
+
+# ------------------------------------------------------------------ errors
+
+def test_malformed_bytes(session):
+    body = one_error(session, f"{PREFIX}/plan", b"\xff\xfe\x00garbage")
+    assert body["code"] == "malformed"
+    assert body["field"] == "payload"
+
+
+def test_wrong_schema_version(session):
+    body = one_error(session, f"{PREFIX}/plan", dumps({"version": "fgrasp/9",
+                                                       "object_id": "mug"}))
+    assert body["code"] == "version"
+    assert "fgrasp/1" in body["message"]
+
+
+def test_schema_violation_names_the_field(session):
+    body = one_error(session, f"{PREFIX}/plan", doc(object_id="mug", top_k=-3))
+    assert (body["code"], body["field"]) == ("schema", "top_k")
+    body = one_error(session, f"{PREFIX}/plan", doc())
+    assert (body["code"], body["field"]) == ("schema", "object_id")
+
+
+def test_nan_in_json_and_in_mesh(session, mug):
+    body = one_error(session, f"{PREFIX}/plan", b'{"version": "fgrasp/1", "object_id": "mug",'
+                                                b' "contact_radius": NaN}')
+    assert (body["code"], body["field"], body["reason"]) == ("invalid", "contact_radius", "nan")
+    v = np.array(mug.mesh.vertices)
+    v[3] = np.nan
+    bad = FrictionMesh.uniform(trimesh.creation.box(extents=(0.05, 0.05, 0.05)), 0.3).to_ply()
+    from friction_model.ply import write_ply
+
+    bad = write_ply({"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, mug.mesh.faces,
+                    {"mu": mug.face_mu, "mu_var": mug.face_mu_var})
+    body = one_error(session, f"{PREFIX}/plan", bad, doc(n_samples=10))
+    assert (body["code"], body["field"], body["reason"]) == ("invalid", "vertices", "nan")
+
+
+def test_oversized_payload(session):
+    body = one_error(session, f"{PREFIX}/plan", b"ply\n" + b"\0" * 3_100_000, doc())
+    assert (body["code"], body["reason"]) == ("too_large", "bytes")
+
+
+def test_too_many_faces_and_samples(session, mug):
+    big = trimesh.creation.icosphere(subdivisions=6, radius=0.04)  # 81920 faces
+    body = one_error(session, f"{PREFIX}/plan", FrictionMesh.uniform(big, 0.4).to_ply(), doc())
+    assert (body["code"], body["field"], body["reason"]) == ("too_large", "mesh", "faces")
+    body = one_error(session, f"{PREFIX}/plan", doc(object_id="mug", n_samples=70000))
+    assert (body["code"], body["field"]) == ("too_large", "n_samples")
+
+
+def test_not_a_ply(session):
+    body = one_error(session, f"{PREFIX}/objects/x", b"hello, not a mesh", doc(op="put"))
+    assert (body["code"], body["field"]) == ("malformed", "mesh")
+
+
+def test_not_found(session):
+    body = one_error(session, f"{PREFIX}/plan", doc(object_id="no-such-object"))
+    assert (body["code"], body["field"]) == ("not_found", "object_id")
+    body = one_error(session, f"{PREFIX}/objects/no-such-object")
+    assert body["code"] == "not_found"
+
+
+def test_timeout(session, stored):
+    body = one_error(session, f"{PREFIX}/plan", doc(object_id=stored, n_samples=2000,
+                                                    deadline_ms=1))
+    assert (body["code"], body["field"]) == ("timeout", "deadline_ms")
+
+
+def test_busy_when_the_queue_is_full(session, stored, client):
+    # capacity is 2 workers + 2 queued: 10 slow requests at once must see busy answers
+    handlers = [session.get(f"{PREFIX}/plan", payload=doc(object_id=stored, n_samples=3000),
+                            timeout=60) for _ in range(10)]
+    codes = []
+    for h in handlers:
+        replies = list(h)
+        assert len(replies) == 1
+        r = replies[0]
+        codes.append("ok" if r.ok is not None else json.loads(r.err.payload.to_bytes())["code"])
+    assert codes.count("busy") >= 4
+    assert codes.count("ok") >= 2
+    assert set(codes) <= {"ok", "busy"}
+    assert client.health()["queue_depth"] == 0
+
+
+def test_internal_when_a_worker_dies(session, stored, client):
+    pids = client.health()["worker_pids"]
+    assert len(pids) == 2
+    h = session.get(f"{PREFIX}/plan", payload=doc(object_id=stored, n_samples=60000),
+                    timeout=60)
+    time.sleep(0.5)
+    for pid in pids:  # the service's own worker processes, started by this test's replica
+        os.kill(pid, signal.SIGKILL)
+    replies = list(h)
+    assert len(replies) == 1
+    body = json.loads(replies[0].err.payload.to_bytes())
+    assert (body["code"], body["reason"]) == ("internal", "worker_died")
+    # the service lives on with new workers
+    r = client.plan(object_id=stored, n_samples=50, top_k=1)
+    assert r["friction_mode"] == "estimated"
+    assert set(client.health()["worker_pids"]).isdisjoint(pids)
+
+
+def test_service_keeps_serving_after_bad_requests(client, replica):
+    h = client.health()
+    assert h["failed"]["plan"] >= 5
+    assert replica.proc.poll() is None
+
+
+# ------------------------------------------------------------------ load and keys
+
+def test_plain_get_gets_exactly_one_answer(session, stored):
+    for target in (None, "ALL"):
+        import zenoh
+
+        kw = {} if target is None else {"target": zenoh.QueryTarget.ALL}
+        replies = raw_get(session, f"{PREFIX}/plan", doc(object_id=stored, n_samples=50), **kw)
+        assert len(replies) == 1
+        assert replies[0][0] == "ok"
+        assert replies[0][3] == "application/json;fgrasp/1/plan-reply"
+
+
+def test_eight_clients_fifty_requests_each(replica, stored):
+    """8 sessions x 50 requests (health, and every 10th a small plan): exactly one reply
+    each, carrying the request's own id."""
+    import zenoh
+
+    from grasp_service.client import client_config
+
+    results: dict[str, list] = {}
+    errors: list = []
+
+    def run(ci):
+        s = zenoh.open(client_config([replica.endpoint]))
+        try:
+            time.sleep(0.2)
+            for i in range(50):
+                rid = f"c{ci}-{i}"
+                if i % 10 == 9:
+                    key, payload = f"{PREFIX}/replica/{replica.id}/plan", doc(
+                        object_id=stored, n_samples=20, top_k=1, request_id=rid)
+                else:
+                    key, payload = f"{PREFIX}/replica/{replica.id}/health", doc(request_id=rid)
+                got = []
+                for r in s.get(key, payload=payload, timeout=30):
+                    if r.ok is not None:
+                        got.append(json.loads(r.ok.payload.to_bytes()))
+                    else:
+                        got.append(json.loads(r.err.payload.to_bytes()))
+                results[rid] = got
+        except Exception as exc:  # surfaced below
+            errors.append(exc)
+        finally:
+            s.close()
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    assert not errors
+    assert len(results) == 400
+    for rid, got in results.items():
+        assert len(got) == 1, (rid, got)
+        assert got[0]["request_id"] == rid
+        assert got[0].get("code") in (None, "busy")  # a plan may meet a full queue
+    oks = sum(1 for g in results.values() if "code" not in g[0])
+    assert oks >= 360
+
+
+# ------------------------------------------------------------------ restart
+
+def test_stored_object_survives_restart_and_stop_answers_unavailable(tmp_path, mug):
+    import zenoh
+
+    from grasp_service.client import client_config
+
+    prefix = f"test/{uuid.uuid4().hex[:8]}"
+    data = tmp_path / "data"
+    r1 = Replica(tmp_path, prefix, workers=1, data_dir=data)
+    try:
+        with GraspClient(prefix=prefix, connect=[r1.endpoint], timeout=30) as c:
+            c.put_object("kept", mug)
+        s = zenoh.open(client_config([r1.endpoint]))
+        try:
+            time.sleep(0.3)
+            h = s.get(f"{prefix}/plan", payload=doc(object_id="kept", n_samples=50000),
+                      timeout=30)
+            time.sleep(0.5)
+            r1.proc.send_signal(signal.SIGTERM)
+            replies = list(h)
+        finally:
+            s.close()
+        assert len(replies) == 1
+        body = json.loads(replies[0].err.payload.to_bytes())
+        assert body["code"] == "unavailable"
+        assert r1.proc.wait(20) == 0
+        stopped = json.loads(r1.proc.stdout.readline())
+        assert stopped["event"] == "stopped"
+    finally:
+        r1.stop()
+    r2 = Replica(tmp_path, prefix, workers=1, data_dir=data)
+    try:
+        with GraspClient(prefix=prefix, connect=[r2.endpoint], timeout=30) as c:
+            assert [o["id"] for o in c.objects()] == ["kept"]
+            assert c.get_object_bytes("kept").data == mug.to_ply()
+            assert c.plan(object_id="kept", n_samples=50, top_k=1)["object_id"] == "kept"
+    finally:
+        r2.stop()
