@@ -1,0 +1,100 @@
+"""``fgrasp estimate``: output file, --json summary, --png, refusing to overwrite."""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from friction_scenes import three_material_scene
+
+from friction_model import EstimatedCloud, InputError, read_cloud
+from friction_model.commands import register
+
+
+def _run(argv):
+    parser = argparse.ArgumentParser(prog="fgrasp")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("estimate")
+    scene, trace, _ = three_material_scene()
+    scene.cloud.to_ply(str(d / "scene.ply"))
+    trace.to_json(str(d / "trace.json"))
+    return d
+
+
+def test_estimate_json_and_ply(inputs, capsys):
+    out = inputs / "out.ply"
+    assert _run(["estimate", str(inputs / "scene.ply"), str(inputs / "trace.json"),
+                 "-o", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    est = EstimatedCloud.from_ply(str(out))
+    assert len(est) == summary["n_object_points"]
+    # object points only: nothing on the table, nothing far away
+    assert est.cloud.xyz[:, 2].min() > 0.008
+    assert np.linalg.norm(est.cloud.xyz, axis=1).max() < 1.5
+    assert summary["n_materials"] == 2
+    np.testing.assert_allclose(sorted(m["mu"] for m in summary["materials"]), [0.3, 0.8],
+                               atol=0.02)
+    assert set(summary["dropped"]) == {"plane", "distance", "outliers", "samples_low_force",
+                                       "samples_far"}
+    assert "mu" in read_cloud(str(out)).extra
+
+
+def test_refuses_to_overwrite_without_force(inputs, capsys):
+    out = inputs / "exists.ply"
+    out.write_bytes(b"keep me")
+    argv = ["estimate", str(inputs / "scene.ply"), str(inputs / "trace.json"), "-o", str(out)]
+    with pytest.raises(InputError, match="exists; pass --force"):
+        _run(argv)
+    assert out.read_bytes() == b"keep me"
+    assert _run([*argv, "--force", "--materials", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "material 0: mu 0.30" in text
+    assert "material 1: mu 0.80" in text
+    assert EstimatedCloud.from_ply(str(out)).mu.size > 0
+
+
+def test_png(inputs, capsys):
+    out = inputs / "png.ply"
+    prefix = str(inputs / "pic")
+    assert _run(["estimate", str(inputs / "scene.ply"), str(inputs / "trace.json"),
+                 "-o", str(out), "--png", prefix, "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["png"] == [prefix + "_maps.png", prefix + "_density.png"]
+    for p in summary["png"]:
+        with open(p, "rb") as fh:
+            assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_arguments(inputs):
+    base = ["estimate", str(inputs / "scene.ply"), str(inputs / "trace.json")]
+    with pytest.raises(InputError, match="--materials: must be >= 1"):
+        _run([*base, "-o", str(inputs / "a.ply"), "--materials", "0"])
+    with pytest.raises(InputError, match="--plane: expected"):
+        _run([*base, "-o", str(inputs / "a.ply"), "--plane", "floor"])
+    with pytest.raises(InputError, match="does not exist"):
+        _run([*base, "-o", str(inputs / "no" / "a.ply")])
+    with pytest.raises(InputError, match="cannot read"):
+        _run(["estimate", str(inputs / "missing.ply"), str(inputs / "trace.json"),
+              "-o", str(inputs / "a.ply")])
+
+
+def test_entry_point_exit_status(inputs):
+    """The real ``fgrasp`` prints a one-line error and exits 2 on bad input."""
+    out = inputs / "ep.ply"
+    out.write_bytes(b"x")
+    proc = subprocess.run([sys.executable, "-m", "robot_bridge.cli", "estimate",
+                           str(inputs / "scene.ply"), str(inputs / "trace.json"), "-o",
+                           str(out)], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 2
+    assert "exists; pass --force" in proc.stderr
+    assert proc.stdout == ""
