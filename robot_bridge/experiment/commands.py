@@ -1,0 +1,128 @@
+"""``fgrasp experiment paper``: the paper's experiments end to end, one report."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import socket
+import sys
+import tempfile
+
+from friction_model.checks import InputError
+
+__all__ = ["register", "local_service", "free_port"]
+
+
+def free_port() -> int:
+    """Return a TCP port on 127.0.0.1 that is free now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def local_service(*, workers: int = 2, prefix: str = "fgrasp/experiment"):
+    """Start a grasp service replica on a free loopback port; yield a client of it.
+
+    The service and the client are stopped and closed on every path.
+    """
+    from grasp_service.client import GraspClient
+    from grasp_service.service import GraspService, ServiceConfig
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with tempfile.TemporaryDirectory(prefix="fgrasp-exp-") as data_dir:
+        service = GraspService(ServiceConfig(prefix=prefix, listen=(endpoint,),
+                                             workers=workers, data_dir=data_dir)).start()
+        try:
+            with GraspClient(prefix=prefix, connect=[endpoint], timeout=300.0,
+                             discover_timeout=5.0) as client:
+                yield client
+        finally:
+            service.stop()
+
+
+def register(subparsers) -> None:
+    """Add ``experiment`` to the ``fgrasp`` sub-commands."""
+    p = subparsers.add_parser("experiment", help="run the paper's experiments, write a report")
+    p.add_argument("which", choices=("paper",), help="the experiment set")
+    p.add_argument("-o", "--out", required=True, help="output directory for the report")
+    p.add_argument("--quick", action="store_true",
+                   help="the case-study pair (black cup, yellow mug), two runs each")
+    p.add_argument("--objects", nargs="+", help="library object names (default: all fifteen)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--runs", type=int, default=None,
+                   help="runs per object for repeatability (default 5; --quick 2)")
+    p.add_argument("--candidates", type=int, default=1000, help="grasp candidates per mode")
+    p.add_argument("--top", type=int, default=5, help="grasps executed per mode")
+    p.add_argument("--no-grasps", action="store_true", help="estimation only")
+    p.add_argument("--workers", type=int, default=2, help="service workers (local service)")
+    p.add_argument("--remote", action="store_true", help="use a running fgrasp service")
+    p.add_argument("--connect", action="append", default=None,
+                   help="zenoh endpoint of the service for --remote")
+    p.add_argument("--prefix", default="fgrasp/default", help="service key prefix (--remote)")
+    p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+    p.set_defaults(func=run_experiment)
+
+
+def run_experiment(args) -> int:
+    """Handle ``fgrasp experiment paper``."""
+    from ..objects.library import list_objects
+    from ..sim.pybullet_backend import PybulletBackend
+    from .paper import run_paper
+    from .runner import RunConfig
+
+    runs = args.runs if args.runs is not None else (2 if args.quick else 5)
+    if runs < 1 or runs > 20:
+        raise InputError(f"--runs must be in [1, 20], got {runs}", field="runs", code="range")
+    if args.objects:
+        known = set(list_objects())
+        for name in args.objects:
+            if name not in known and not name.endswith(".json"):
+                raise InputError(f"--objects: unknown object {name!r}; known: "
+                                 f"{', '.join(sorted(known))}", field="objects",
+                                 code="missing")
+    config = RunConfig(n_candidates=args.candidates, top=args.top)
+
+    def backend(name, seed):
+        return PybulletBackend(name, seed=seed)
+
+    if args.remote:
+        from grasp_service.client import GraspClient
+
+        ctx = GraspClient(prefix=args.prefix, connect=args.connect, timeout=300.0)
+    else:
+        ctx = local_service(workers=args.workers)
+    with ctx as client:
+        metrics = run_paper(client, backend, args.out, objects=args.objects, seed=args.seed,
+                            runs=runs, quick=args.quick,
+                            grasp_objects=[] if args.no_grasps else None, config=config)
+    if args.json:
+        print(json.dumps(metrics))
+    else:
+        print(format_summary(metrics))
+    return 0
+
+
+def format_summary(metrics: dict) -> str:
+    """Return the short table printed at the end of a run."""
+    lines = [f"{'object':<22} {'mat t/f':>7} {'MAE expl':>8} {'MAE unexpl':>10} "
+             f"{'in 2SD':>6} {'SD u/t':>6}  grasps (uniform / low side / estimated / lcb)"]
+    study = metrics.get("grasp_study", {})
+
+    def f(v, d=3):
+        return "-" if v is None else f"{v:.{d}f}"
+
+    for name, m in metrics["objects"].items():
+        s = study.get(name, {})
+        g = " / ".join(f"{s[k]['success']}/{s[k]['trials']}" if k in s else "-"
+                       for k in ("uniform", "uniform_low_side", "estimated", "lcb"))
+        lines.append(f"{name:<22} {m['materials_true']:>3}/{m['materials_found']:<3} "
+                     f"{f(m['mae_explored']):>8} {f(m['mae_unexplored']):>10} "
+                     f"{f(m['within_2sd'], 2):>6} {f(m['sd_untouched_over_touched'], 2):>6}  "
+                     f"{g if s else '-'}")
+    for t in metrics.get("targets", []):
+        lines.append(f"[{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['measured']}")
+    lines.append(f"report: {metrics.get('report')}")
+    return "\n".join(lines)
+
+

@@ -1,0 +1,146 @@
+"""The experiment report: one self-contained HTML page and metrics.json.
+
+Images are embedded as base64 data URIs, so the page needs no network and no
+files beside it.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import os
+
+__all__ = ["write_report", "write_metrics", "data_uri"]
+
+
+def data_uri(png_path: str) -> str:
+    """Return a ``data:image/png;base64,...`` URI of a PNG file."""
+    with open(png_path, "rb") as fh:
+        return "data:image/png;base64," + base64.b64encode(fh.read()).decode("ascii")
+
+
+def write_metrics(metrics: dict, out_dir: str) -> str:
+    """Write ``out_dir/metrics.json`` atomically; return its path."""
+    path = os.path.join(out_dir, "metrics.json")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(metrics, fh, indent=1, allow_nan=False)
+    os.replace(tmp, path)
+    return path
+
+
+def _fmt(v, digits: int = 3) -> str:
+    if v is None:
+        return "&ndash;"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return html.escape(str(v))
+
+
+def _table(headers: list[str], rows: list[list]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
+    body = "".join("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in row) + "</tr>"
+                   for row in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _img(path: str, alt: str) -> str:
+    return f'<figure><img src="{data_uri(path)}" alt="{html.escape(alt)}"><figcaption>' \
+           f'{html.escape(alt)}</figcaption></figure>'
+
+
+_STYLE = """
+body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1200px;color:#222}
+h1{font-size:1.6em}h2{margin-top:2em;border-bottom:1px solid #ccc}
+table{border-collapse:collapse;font-size:.85em;margin:1em 0}
+th,td{border:1px solid #ccc;padding:.25em .6em;text-align:right}
+th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
+figure{display:inline-block;margin:.5em;vertical-align:top}
+figure img{max-width:560px;border:1px solid #ddd}
+figcaption{font-size:.8em;color:#555;max-width:560px}
+.pass{color:#1a7f37}.fail{color:#c62828}
+"""
+
+
+def write_report(out_dir: str, metrics: dict, *, images: dict[str, list[tuple[str, str]]],
+                 targets: list[tuple[str, bool, str]]) -> str:
+    """Write ``out_dir/report.html``; return its path.
+
+    Parameters
+    ----------
+    metrics : dict
+        The content of metrics.json (``objects``, ``grasp_study``, ``repeatability``...).
+    images : dict of section -> list of (png path, caption)
+    targets : list of (statement, met, measured)
+        The issue's targets and whether this run met them.
+    """
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>friction-grasp: "
+             f"paper experiments</title><style>{_STYLE}</style></head><body>",
+             "<h1>friction-grasp: the paper's experiments, scored against ground truth</h1>",
+             f"<p>{html.escape(metrics.get('description', ''))}</p>"]
+    if targets:
+        parts.append("<h2>Targets</h2><ul>")
+        for text, met, measured in targets:
+            cls = "pass" if met else "fail"
+            parts.append(f"<li class='{cls}'>{'met' if met else 'NOT met'}: "
+                         f"{html.escape(text)} &mdash; {html.escape(measured)}</li>")
+        parts.append("</ul>")
+    objs = metrics.get("objects", {})
+    if objs:
+        parts.append("<h2>Estimation</h2>")
+        rows = [[name, f"{m['materials_true']} / {m['materials_found']}",
+                 m["materials_touched"], m["mae_explored"], m["mae_unexplored"],
+                 m["within_2sd"], m["sd_untouched_over_touched"], m["seconds"]]
+                for name, m in objs.items()]
+        parts.append(_table(["object", "materials true / found", "touched", "MAE explored",
+                             "MAE unexplored", "within 2 SD", "SD untouched / touched",
+                             "seconds"], rows))
+        stage_rows = [[name] + [m.get("stage_seconds", {}).get(s) for s in
+                                ("capture", "explore", "estimate", "mesh", "plan", "trials")]
+                      for name, m in objs.items()]
+        parts.append("<p>Runtime per stage (s):</p>")
+        parts.append(_table(["object", "capture", "explore", "estimate", "mesh", "plan",
+                             "trials"], stage_rows))
+    rep = metrics.get("repeatability", {})
+    if rep:
+        parts.append("<h2>Repeatability</h2>")
+        rows = []
+        for name, r in rep.items():
+            for mat in r["per_material"]:
+                rows.append([name, mat["mu_true"], mat["mean"], mat["sd"], r["runs"]])
+        parts.append(_table(["object", "true mu", "mean estimate over runs",
+                             "SD over runs", "runs"], rows))
+    study = metrics.get("grasp_study", {})
+    if study:
+        parts.append("<h2>Grasp case study</h2>")
+        modes = ("uniform", "uniform_low_side", "estimated", "lcb")
+        rows = []
+        for name, s in study.items():
+            row = [name]
+            for mode in modes:
+                c = s.get(mode)
+                row.append(f"{c['success']}/{c['trials']}" if c else None)
+            rows.append(row)
+        parts.append(_table(["object"] + list(modes), rows))
+        fails = metrics.get("failures", {})
+        if fails:
+            frows = [[name, mode, ", ".join(f"{k}: {v}" for k, v in stages.items())]
+                     for name, by_mode in fails.items() for mode, stages in by_mode.items()
+                     if stages]
+            if frows:
+                parts.append("<p>Failing stages:</p>")
+                parts.append(_table(["object", "mode", "failures by stage"], frows))
+    for section, items in images.items():
+        if items:
+            parts.append(f"<h2>{html.escape(section)}</h2>")
+            parts.extend(_img(p, c) for p, c in items)
+    parts.append("</body></html>")
+    path = os.path.join(out_dir, "report.html")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        fh.write("\n".join(parts))
+    os.replace(tmp, path)
+    return path
