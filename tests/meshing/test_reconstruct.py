@@ -306,3 +306,27 @@ def test_cloud_normals_can_be_ignored():
         reconstruct(bad, depth=5)
     fm = reconstruct(bad, depth=5, use_cloud_normals=False)
     assert fm.n_faces > 0
+
+
+def test_camera_view_of_the_mug_keeps_the_rubber_band():
+    from meshing.examples import MUG_RADIUS, two_material_mug
+    from tests.meshing.meshing_clouds import camera_view_of
+
+    mug = two_material_mug(band_mu=1.0, body_mu=0.1, band_var=0.01, body_var=0.0025)
+    cams = np.array([[0.35, 0.0, 0.3], [-0.2, 0.3, 0.3]])
+    cloud = camera_view_of(mug, cams, 20000)
+    fm, report = reconstruct_with_report(cloud, depth=7, viewpoints=cams)
+    assert not fm.mesh.is_watertight
+    # Close to the true surface: nearest distance to a dense sample of it.
+    import trimesh
+    dense, _ = trimesh.sample.sample_surface(mug.mesh, 200000, seed=1)
+    err = cKDTree(dense).query(fm.mesh.vertices)[0]
+    assert np.percentile(err, 95) < 3e-3
+    c = fm.mesh.triangles_center
+    outer = np.hypot(c[:, 0], c[:, 1]) > MUG_RADIUS - 2e-3
+    band = outer & (c[:, 2] > 0.045) & (c[:, 2] < 0.06)
+    body = outer & ((c[:, 2] < 0.035) | (c[:, 2] > 0.07))
+    assert band.sum() > 200
+    assert np.mean(fm.face_mu[band] == 1.0) > 0.99
+    assert np.mean(fm.face_mu[body] == 0.1) > 0.99
+    assert 0.03 < fm.center[2] < 0.08
