@@ -6,12 +6,12 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test setup syslibs lint bench clean
+.PHONY: demo test setup syslibs browser lint bench clean
 
 demo: setup
 	$(VENV)/bin/fgrasp demo
 
-test: setup
+test: setup browser
 	$(VPY) -m pytest -q
 
 setup: syslibs $(STAMP)
@@ -22,6 +22,14 @@ syslibs:
 	  echo "installing Debian package libusb-1.0-0 (open3d needs it)" >&2; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq libusb-1.0-0; \
+	fi
+
+# The report test renders report.html in headless Chromium (Debian's package).
+browser:
+	@if ! command -v chromium >/dev/null 2>&1; then \
+	  echo "installing Debian package chromium (the report rendering test needs it)" >&2; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium; \
 	fi
 
 $(VPY):

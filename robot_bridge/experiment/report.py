@@ -137,6 +137,13 @@ def write_report(out_dir: str, metrics: dict, *, images: dict[str, list[tuple[st
         if items:
             parts.append(f"<h2>{html.escape(section)}</h2>")
             parts.extend(_img(p, c) for p, c in items)
+    # Lets a headless browser (and the tests) tell that every image decoded.
+    parts.append("<script>window.addEventListener('load',function(){var ok=0;"
+                 "for(var i=0;i<document.images.length;i++){var im=document.images[i];"
+                 "if(im.complete&&im.naturalWidth>0)ok++;}"
+                 "document.body.setAttribute('data-images-loaded',ok);"
+                 "document.body.setAttribute('data-images-total',document.images.length);"
+                 "});</script>")
     parts.append("</body></html>")
     path = os.path.join(out_dir, "report.html")
     tmp = path + ".tmp"
