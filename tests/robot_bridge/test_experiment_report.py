@@ -44,7 +44,9 @@ def test_report_is_self_contained(report, tmp_path):
     text = open(report).read()
     assert text.count("data:image/png;base64,") == 2
     assert not re.search(r"""(src|href)=["'](https?:|//|file:)""", text)
-    assert "NOT met" in text and "yellow_mug" in text and "5/5" in text
+    assert "NOT met" in text
+    assert "yellow_mug" in text
+    assert "5/5" in text
     assert json.loads((tmp_path / "metrics.json").read_text())["objects"]["yellow_mug"]
 
 
@@ -63,7 +65,8 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
                          text=True, timeout=120).stdout
     loaded = re.search(r'data-images-loaded="(\d+)"', dom)
     total = re.search(r'data-images-total="(\d+)"', dom)
-    assert loaded and total, dom[:500]
+    assert loaded, dom[:500]
+    assert total, dom[:500]
     assert int(total.group(1)) == 2
     assert int(loaded.group(1)) == 2
     shot = tmp_path / "shot.png"
@@ -72,4 +75,5 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
     from matplotlib.image import imread
 
     img = imread(str(shot))
-    assert img.shape[0] > 500 and img.std() > 0.02  # not a blank page
+    assert img.shape[0] > 500
+    assert img.std() > 0.02  # not a blank page
