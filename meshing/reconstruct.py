@@ -124,7 +124,7 @@ def cloud_friction(cloud, n: int, *, mu=None, mu_var=None,
         if mu_var is None and source == "cloud":
             mu_var = extra.get("mu_var")
     if mu_var is None:
-        log.warning("cloud has 'mu' but no 'mu_var': face variances set to 0")
+        log.warning("'mu' without 'mu_var': face variances set to 0")
         mu_var = np.zeros(n)
     return mu, check_friction(mu_var, "mu_var", n), source
 
