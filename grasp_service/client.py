@@ -248,7 +248,13 @@ class GraspClient:
             encoding = encoding_for(f"{op}-request", "application/x-ply")
         problems: list[str] = []
         busy = not_found = None
-        for attempt in range(4):
+        # busy is transient: retry (backing off) until the timeout is spent; a round in
+        # which every replica was lost is tried once more, then it is an error
+        end = time.monotonic() + timeout
+        lost_rounds = 0
+        for attempt in itertools.count():
+            busy = None
+            lost_only = True
             cands = [replica] if replica is not None else self._candidates()
             for rid in cands:
                 kind, value = self._get_once(self._key(rid, path), rid, payload, attachment,
@@ -260,26 +266,32 @@ class GraspClient:
                     problems.append(value)
                     continue
                 exc = value
-                if exc.code == ErrorCode.BUSY:
-                    busy = exc
-                    continue
-                if exc.code == ErrorCode.UNAVAILABLE:
+                if exc.code == ErrorCode.UNAVAILABLE:  # shutting down: as good as lost
                     self._mark_suspect(rid)
                     problems.append(exc.message)
+                    continue
+                lost_only = False
+                if exc.code == ErrorCode.BUSY:
+                    busy = exc
                     continue
                 if exc.code == ErrorCode.NOT_FOUND and retry_not_found and replica is None:
                     not_found = exc
                     continue
                 raise exc
-            if not_found is not None and busy is None and not problems:
-                raise not_found
-            if busy is None and (replica is not None or attempt >= 1):
+            if busy is None:
+                if not_found is not None:
+                    raise not_found
+                lost_rounds += 1 if lost_only else 0
+                if lost_rounds >= 2 or replica is not None:
+                    break
+            pause = min(0.05 * 2 ** attempt, 0.5)
+            if time.monotonic() + pause > end:
                 break
-            time.sleep(0.05 * 2 ** attempt)
-        if not_found is not None:
-            raise not_found
+            time.sleep(pause)
         if busy is not None:
             raise busy
+        if not_found is not None:
+            raise not_found
         raise ServiceError(ErrorCode.UNAVAILABLE, f"no replica of {self.prefix!r} answered "
                            f"{op}: " + "; ".join(problems[-4:]))
 

@@ -1,0 +1,253 @@
+"""GraspClient against two replicas: spreading, one answer to plain gets, failover on
+loss and on timeout, objects on every replica, and the --remote / compare commands."""
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+import uuid
+
+import pytest
+
+from friction_model.checks import InputError
+from grasp_service.client import GraspClient, client_config
+from grasp_service.schema import VERSION, ErrorCode, ServiceError, dumps
+
+sys.path.insert(0, os.path.dirname(__file__))
+from test_service import Replica, free_port, mug_mesh  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+PREFIX = f"test/{uuid.uuid4().hex[:8]}"
+
+
+@pytest.fixture(scope="module")
+def replicas(tmp_path_factory):
+    made = []
+    try:
+        for name in ("a", "b"):
+            tmp = tmp_path_factory.mktemp(f"rep-{name}")
+            made.append(Replica(tmp, PREFIX, workers=1, extra=["--replica-id", f"rep-{name}"]))
+        yield made
+    finally:
+        for r in made:
+            r.stop()
+
+
+@pytest.fixture(scope="module")
+def client(replicas):
+    with GraspClient(prefix=PREFIX, connect=[r.endpoint for r in replicas], timeout=20) as c:
+        deadline = time.monotonic() + 5
+        while len(c.replicas()) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        yield c
+
+
+@pytest.fixture(scope="module")
+def mug():
+    return mug_mesh()
+
+
+def test_client_finds_both_replicas(client):
+    assert client.replicas() == ["rep-a", "rep-b"]
+
+
+def test_requests_are_spread_over_replicas(client):
+    served_by = [client.health()["replica"] for _ in range(20)]
+    assert served_by.count("rep-a") == served_by.count("rep-b") == 10
+
+
+def test_put_object_reaches_every_replica(client, mug):
+    info = client.put_object("mug", mug)
+    assert sorted(info["stored_on"]) == ["rep-a", "rep-b"]
+    for rid in ("rep-a", "rep-b"):
+        assert [o["id"] for o in client.objects(replica=rid)] == ["mug"]
+        r = client.plan(object_id="mug", n_samples=50, top_k=1, replica=rid)
+        assert r["replica"] == rid
+
+
+def test_plain_get_on_shared_key_gets_one_answer_from_two_replicas(replicas, client):
+    import zenoh
+
+    s = zenoh.open(client_config([r.endpoint for r in replicas]))
+    try:
+        time.sleep(0.5)
+        payload = dumps({"version": VERSION, "object_id": "mug", "n_samples": 40, "top_k": 1})
+        for kw in ({}, {"target": zenoh.QueryTarget.ALL}):
+            replies = list(s.get(f"{PREFIX}/plan", payload=payload, timeout=20, **kw))
+            assert len(replies) == 1
+            assert replies[0].ok is not None
+            replies = list(s.get(f"{PREFIX}/health", timeout=20, **kw))
+            assert len(replies) == 1
+    finally:
+        s.close()
+
+
+def test_failover_when_a_replica_does_not_answer(replicas):
+    """A live token whose queryable never answers: the client times out on it, then
+    goes to a real replica, and skips the silent one afterwards."""
+    import zenoh
+
+    from grasp_service.service import zenoh_config
+
+    # peers do not relay for each other: the client must reach the fake directly
+    fake_ep = f"tcp/127.0.0.1:{free_port()}"
+    fake = zenoh.open(zenoh_config(listen=[fake_ep], connect=[]))
+    held = []
+    try:
+        token = fake.liveliness().declare_token(f"{PREFIX}/replica/aaa-silent")
+        q = fake.declare_queryable(f"{PREFIX}/replica/aaa-silent/health", held.append,
+                                   complete=True)
+        with GraspClient(prefix=PREFIX, connect=[fake_ep] + [r.endpoint for r in replicas],
+                         timeout=1.0) as c:
+            deadline = time.monotonic() + 5
+            while len(c.replicas()) < 3 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert "aaa-silent" in c.replicas()
+            t0 = time.monotonic()
+            answers = [c.health()["replica"] for _ in range(6)]
+            assert set(answers) <= {"rep-a", "rep-b"}
+            assert held  # the silent one was tried ...
+            assert time.monotonic() - t0 < 6  # ... and then skipped
+        q.undeclare()
+        token.undeclare()
+    finally:
+        for query in held:
+            query.drop()
+        fake.close()
+
+
+def test_client_errors():
+    with pytest.raises(InputError, match="timeout"):
+        GraspClient(prefix="nowhere", connect=["tcp/127.0.0.1:1"], timeout=0)
+    with GraspClient(prefix=f"nowhere/{uuid.uuid4().hex[:6]}", connect=["tcp/127.0.0.1:1"],
+                     timeout=1, discover_timeout=0.1) as c:
+        with pytest.raises(ServiceError, match="no replica") as ei:
+            c.health()
+        assert ei.value.code == ErrorCode.UNAVAILABLE
+        with pytest.raises(InputError, match="either a mesh or an object_id"):
+            c.plan()
+        with pytest.raises(InputError, match="not a valid object id"):
+            c.get_object("../../etc/passwd")
+
+
+def test_service_errors_reach_the_caller(client, mug):
+    with pytest.raises(ServiceError, match="not stored") as ei:
+        client.plan(object_id="absent")
+    assert ei.value.code == ErrorCode.NOT_FOUND
+    with pytest.raises(ServiceError, match="n_samples") as ei:
+        client.plan(mug, n_samples=0)
+    assert (ei.value.code, ei.value.field) == (ErrorCode.SCHEMA, "n_samples")
+
+
+def _args(**kw):
+    return argparse.Namespace(**kw)
+
+
+def test_remote_plan_prints_what_plan_prints(replicas, client, mug, tmp_path, capsys):
+    from grasp_service.planner import plan
+    from grasp_service.service_commands import remote_plan
+    from meshing.friction_mesh import FrictionMesh
+
+    path = tmp_path / "mug.ply"
+    mug.to_ply(str(path))
+    args = _args(mesh=str(path), friction="uniform:0.6", samples=200, top=3, seed=2,
+                 approaches=8, edges=8, contact_radius=0.005, support_z=0.0, default_mu=None,
+                 json=True, prefix=PREFIX, connect=[r.endpoint for r in replicas], config=None,
+                 timeout=20)
+    assert remote_plan(args) == 0
+    remote = json.loads(capsys.readouterr().out)
+    local = plan(FrictionMesh.from_ply(str(path)), friction="uniform:0.6", n_samples=200,
+                 top_k=3, seed=2).to_dict()
+    assert [g["quality"] for g in remote["grasps"]] == \
+        pytest.approx([g["quality"] for g in local["grasps"]])
+    assert set(remote) == set(local)
+    args.json = False
+    assert remote_plan(args) == 0
+    assert "friction mode: uniform:0.6" in capsys.readouterr().out
+    args.object_id, args.json = "absent", True
+    with pytest.raises(InputError, match="not stored"):
+        remote_plan(args)
+
+
+def test_remote_estimate_writes_the_cloud(replicas, tmp_path, capsys):
+    import friction_model
+    from grasp_service.service_commands import remote_estimate
+
+    if not hasattr(friction_model, "estimate_friction"):
+        pytest.skip("friction_model.estimate_friction has not landed")
+    from test_service import _friction_scene
+
+    cloud, trace = _friction_scene()
+    cloud.to_ply(str(tmp_path / "cloud.ply"))
+    trace.to_json(str(tmp_path / "trace.json"))
+    out = tmp_path / "est.ply"
+    args = _args(cloud=str(tmp_path / "cloud.ply"), trace=str(tmp_path / "trace.json"),
+                 output=str(out), n_materials=None, seed=0, params=None, force=False,
+                 json=True, prefix=PREFIX, connect=[r.endpoint for r in replicas],
+                 config=None, timeout=60)
+    assert remote_estimate(args) == 0
+    assert isinstance(json.loads(capsys.readouterr().out), dict)
+    assert out.read_bytes().startswith(b"ply")
+    with pytest.raises(InputError, match="file exists"):
+        remote_estimate(args)
+
+
+def test_compare_command_local_and_remote(replicas, mug, tmp_path, capsys):
+    from grasp_service.service_commands import main
+
+    path = tmp_path / "mug.ply"
+    mug.to_ply(str(path))
+    common = [str(path), "--uniform", "0.5", "--samples", "200", "--top", "3", "--json"]
+    assert main(["compare", *common]) == 0
+    local = json.loads(capsys.readouterr().out)
+    ep = [x for r in replicas for x in ("--connect", r.endpoint)]
+    assert main(["compare", *common, "--remote", "--prefix", PREFIX, *ep]) == 0
+    remote = json.loads(capsys.readouterr().out)
+    assert local["order"] == remote["order"] == ["uniform:0.5", "estimated", "lcb:2"]
+    for name in local["order"]:
+        assert local["modes"][name]["qualities"] == \
+            pytest.approx(remote["modes"][name]["qualities"])
+    assert main(["compare", str(path), "--uniform", "0.5", "--samples", "100"]) == 0
+    text = capsys.readouterr().out
+    assert "overlap uniform:0.5 vs estimated" in text
+    assert main(["compare", str(tmp_path / "missing.ply"), "--uniform", "0.5"]) == 2
+
+
+def test_one_replica_killed_mid_load_every_request_answered(replicas, client):
+    """4 threads x 15 plans; replica a is SIGKILLed (with its workers) a third of the way
+    through. Every request must still come back with grasps."""
+    results, errors = [], []
+    lock = threading.Lock()
+    started = threading.Event()
+
+    def run():
+        for _ in range(15):
+            try:
+                r = client.plan(object_id="mug", n_samples=60, top_k=1)
+                with lock:
+                    results.append(r["replica"])
+                    if len(results) >= 20:
+                        started.set()
+            except Exception as exc:
+                with lock:
+                    errors.append(exc)
+
+    threads = [threading.Thread(target=run) for _ in range(4)]
+    for t in threads:
+        t.start()
+    started.wait(60)
+    os.killpg(replicas[0].proc.pid, signal.SIGKILL)
+    for t in threads:
+        t.join(120)
+    assert not errors, errors
+    assert len(results) == 60
+    assert "rep-b" in results[20:]
+    deadline = time.monotonic() + 10
+    while "rep-a" in client.replicas() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert client.replicas() == ["rep-b"]
+    assert client.health()["replica"] == "rep-b"
