@@ -136,7 +136,7 @@ def crop_distance(xyz: np.ndarray, *, max_distance: float = 1.5,
     return np.flatnonzero(d2 <= max_distance**2)
 
 
-def remove_outliers(xyz: np.ndarray, *, k: int = 16, std_ratio: float = 2.5) -> np.ndarray:
+def remove_outliers(xyz: np.ndarray, *, k: int = 8, std_ratio: float = 2.5) -> np.ndarray:
     """Return the indices of points that are not statistical outliers.
 
     A point is an outlier when its mean distance to its ``k`` nearest
@@ -156,7 +156,7 @@ def remove_outliers(xyz: np.ndarray, *, k: int = 16, std_ratio: float = 2.5) -> 
     n = len(xyz)
     if n <= k:
         return np.arange(n)
-    tree = cKDTree(xyz)
+    tree = cKDTree(xyz, balanced_tree=False, compact_nodes=False)  # faster build, same answer
     dist, _ = tree.query(xyz, k=k + 1, workers=-1)
     mean_d = dist[:, 1:].mean(axis=1)
     limit = mean_d.mean() + std_ratio * mean_d.std()
@@ -165,7 +165,7 @@ def remove_outliers(xyz: np.ndarray, *, k: int = 16, std_ratio: float = 2.5) -> 
 
 def filter_cloud(cloud: PointCloud, *, plane=TABLE_PLANE, plane_distance: float = 0.008,
                  max_distance: float = 1.5, origin=(0.0, 0.0, 0.0),
-                 outlier_k: int = 16, outlier_std: float = 2.5, seed: int = 0) -> FilterResult:
+                 outlier_k: int = 8, outlier_std: float = 2.5, seed: int = 0) -> FilterResult:
     """Return the points of ``cloud`` that belong to the object on the table.
 
     Steps, in order: support-plane removal, distance crop, statistical outlier

@@ -132,7 +132,7 @@ def background_component(v_scene: np.ndarray, mu: np.ndarray,
     return mean, cov
 
 
-def _kmeans(x: np.ndarray, k: int, rng: np.random.Generator, n_init: int = 4,
+def _kmeans(x: np.ndarray, k: int, rng: np.random.Generator, n_init: int = 3,
             n_iter: int = 30) -> np.ndarray:
     """Return k-means labels (k-means++ seeding, best of ``n_init``)."""
     best, best_cost = None, np.inf
@@ -190,20 +190,40 @@ def _m_step(va, rA, b, rB, reg: GMMRegularization):
     return weights, means, covs
 
 
+#: Log-weights below this relative to the row maximum count as zero: exp()
+#: of anything much lower underflows to subnormals, which are ~15x slower.
+_LOG_FLOOR = -600.0
+
+
+def _exp_rel(x: np.ndarray) -> np.ndarray:
+    """``exp(x)`` for log-weights relative to a row maximum (x <= 0)."""
+    return np.exp(np.maximum(x, _LOG_FLOOR))
+
+
 def _logsumexp(x: np.ndarray) -> np.ndarray:
     """Row-wise log-sum-exp (m, 1) of an (m, C) array with finite entries."""
     top = x.max(axis=1, keepdims=True)
-    return top + np.log(np.exp(x - top).sum(axis=1, keepdims=True))
+    return top + np.log(_exp_rel(x - top).sum(axis=1, keepdims=True))
 
 
-def _e_step(va, b, weights, means, covs):
-    """Return responsibilities on A and B and the total log-likelihood."""
+def _e_step(v_all, n_a, mu_b, weights, means, covs):
+    """Return responsibilities on A and B and the total log-likelihood.
+
+    ``v_all`` stacks A's colours over B's. B's joint density is factored as
+    ``N(v | visual marginal) N(mu | m_c(v), s_c)`` so that one visual density
+    evaluation serves both sets.
+    """
     logw = np.log(np.maximum(weights, 1e-300))
-    la = log_gaussian(va, means[:, :3], covs[:, :3, :3]) + logw
-    lb = log_gaussian(b, means, covs) + logw
-    za = _logsumexp(la)
-    zb = _logsumexp(lb)
-    return np.exp(la - za), np.exp(lb - zb), float(za.sum() + zb.sum())
+    logp = log_gaussian(v_all, means[:, :3], covs[:, :3, :3]) + logw      # (a + b, C)
+    vb = v_all[n_a:]
+    s_vh = covs[:, :3, 3]
+    beta = np.linalg.solve(covs[:, :3, :3], s_vh[:, :, None])[:, :, 0]    # (C, 3)
+    s_c = covs[:, 3, 3] - (beta * s_vh).sum(axis=1)
+    m_c = means[:, 3] - (means[:, :3] * beta).sum(axis=1) + vb @ beta.T  # (b, C)
+    logp[n_a:] += -0.5 * ((mu_b[:, None] - m_c) ** 2 / s_c + np.log(2.0 * np.pi * s_c))
+    z = _logsumexp(logp)
+    r = _exp_rel(logp - z)
+    return r[:n_a], r[n_a:], float(z.sum())
 
 
 def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarray,
@@ -247,14 +267,16 @@ def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarra
     _, mv0, cv0 = _weighted_moments(v_touched, rB)
     # A's first responsibilities from the colours of B's clusters.
     la = log_gaussian(v_explored, mv0, cv0 + reg.visual_var_floor * np.eye(3))
-    rA = np.exp(la - _logsumexp(la))
+    rA = _exp_rel(la - _logsumexp(la))
+    v_all = np.vstack([v_explored, v_touched])
     prev, converged, it = -np.inf, False, 0
     for it in range(1, max_iter + 1):  # noqa: B007 - n_iter is reported
         w, means, covs = _m_step(v_explored, rA, b, rB, reg)
         weights = np.r_[(1.0 - pi_bg) * w, pi_bg]
         all_means = np.vstack([means, bg_mean])
         all_covs = np.concatenate([covs, bg_cov[None]], axis=0)
-        rA_full, rB_full, ll = _e_step(v_explored, b, weights, all_means, all_covs)
+        rA_full, rB_full, ll = _e_step(v_all, len(v_explored), mu_touched, weights, all_means,
+                                       all_covs)
         # The background takes its share of each point; the materials share the rest.
         rA, rB = rA_full[:, :-1], rB_full[:, :-1]
         if abs(ll - prev) <= tol * n_obs:
@@ -276,8 +298,8 @@ def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int
     """Return the mixture whose number of materials minimises BIC, and every BIC.
 
     ``n`` runs over ``1 .. min(max_materials, samples // min_samples_per_material)``
-    and stops early once BIC has risen twice in a row (more components then
-    only split materials further).
+    and stops at the first ``n`` whose BIC is worse than the best so far (more
+    components then only split materials further).
     """
     top = max(1, min(max_materials, len(v_touched) // reg.min_samples_per_material))
     best, bics = None, {}
@@ -287,6 +309,6 @@ def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int
         bics[n] = g.bic
         if best is None or g.bic < best.bic:
             best = g
-        elif n >= best.n_materials + 2:
+        else:
             break
     return best, bics

@@ -64,11 +64,17 @@ def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> n
     """
     d = x.shape[1]
     chol = np.linalg.cholesky(covariances)                       # (C, d, d)
-    diff = x[None, :, :] - means[:, None, :]                      # (C, m, d)
-    z = np.linalg.solve(chol, diff.transpose(0, 2, 1))            # (C, d, m)
-    maha = (z**2).sum(axis=1)                                     # (C, m)
+    prec = np.linalg.inv(covariances)                             # (C, d, d), tiny
+    # (x - m)' P (x - m) = x'Px - 2 x'Pm + m'Pm: two small matrix products for
+    # all points and components at once instead of a (C, m, d) difference array.
+    iu, ju = np.triu_indices(d)
+    quad_w = prec[:, iu, ju] * np.where(iu == ju, 1.0, 2.0)      # (C, d(d+1)/2)
+    pm = np.einsum("cij,cj->ci", prec, means)                     # (C, d)
+    maha = ((x[:, iu] * x[:, ju]) @ quad_w.T - 2.0 * (x @ pm.T)
+            + (pm * means).sum(axis=1))                           # (m, C)
+    maha = np.maximum(maha, 0.0)
     logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
-    return (-0.5 * (maha + logdet[:, None] + d * _LOG_2PI)).T
+    return -0.5 * (maha + logdet + d * _LOG_2PI)
 
 
 def condition(x: np.ndarray, weights: np.ndarray, means: np.ndarray,
@@ -102,9 +108,11 @@ def condition(x: np.ndarray, weights: np.ndarray, means: np.ndarray,
     with np.errstate(divide="ignore"):
         logw = np.log(weights)
     logp = log_gaussian(x, mu_v, s_vv) + logw
+    # exp() of log-weights far below the row maximum would give subnormals
+    # (slow, and no different from 0 at double precision once normalised)
     top = logp.max(axis=1, keepdims=True)
-    logz = top + np.log(np.exp(logp - top).sum(axis=1, keepdims=True))
-    resp = np.exp(logp - logz)
+    rel = np.exp(np.maximum(logp - top, -600.0))
+    resp = rel / rel.sum(axis=1, keepdims=True)
     mean = (resp * comp_mean).sum(axis=1)
     var = resp @ comp_var
     if between:
