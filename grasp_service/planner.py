@@ -51,12 +51,15 @@ class PlanResult:
         Best first; at most ``top_k``.
     rejections : dict of str -> int
         Candidates rejected at each stage (:data:`REJECTION_STAGES`);
-        ``n_samples == sum(rejections.values()) + n_valid``.
+        ``n_candidates == sum(rejections.values()) + n_valid``.
     timing : dict of str -> float
         Seconds spent in each stage, and ``total``.
     friction_mode : str
     n_samples : int
         Surface points sampled.
+    n_candidates : int
+        Contact pairs considered: a sample's ray gives one for its first exit
+        and one more when it leaves the object again farther out, within reach.
     n_valid : int
         Candidates that passed every stage (before the top-k cut).
     contact_faces : (len(grasps), 2) int
@@ -68,6 +71,7 @@ class PlanResult:
     timing: dict[str, float]
     friction_mode: str
     n_samples: int
+    n_candidates: int
     n_valid: int
     contact_faces: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
 
@@ -77,13 +81,15 @@ class PlanResult:
                 "rejections": dict(self.rejections),
                 "timing": {k: round(float(v), 6) for k, v in self.timing.items()},
                 "friction_mode": self.friction_mode,
-                "n_samples": self.n_samples, "n_valid": self.n_valid}
+                "n_samples": self.n_samples, "n_candidates": self.n_candidates,
+                "n_valid": self.n_valid}
 
     def explain(self) -> str:
         """Return one sentence saying where the candidates went."""
         parts = [f"{v} {k.replace('_', ' ')}" for k, v in self.rejections.items() if v]
         lost = ", ".join(parts) if parts else "none rejected"
-        return (f"{self.n_samples} samples: {self.n_valid} valid grasps; rejected: {lost}")
+        return (f"{self.n_samples} samples, {self.n_candidates} candidates: {self.n_valid} "
+                f"valid grasps; rejected: {lost}")
 
 
 def _approach_frames(closing: np.ndarray, n_approaches: int) -> np.ndarray:
@@ -274,6 +280,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     n_valid = int(len(idx) - duplicates)
     timing["rank"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - t_start
-    return PlanResult(tuple(grasps), rejections, timing, str(mode), int(n_samples), n_valid,
+    return PlanResult(tuple(grasps), rejections, timing, str(mode), int(n_samples),
+                      pairs.n_candidates, n_valid,
                       pairs.faces[idx[keep]].reshape(-1, 2) if keep else
                       np.zeros((0, 2), dtype=np.int64))

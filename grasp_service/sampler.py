@@ -5,10 +5,12 @@ Stage by stage, each counting what it rejects:
 1. ``n`` surface points, area-weighted, each with its face's outward normal.
 2. From each point a ray into the object, drawn uniformly over the solid angle
    of that contact's own friction cone (half-angle ``atan(mu_1)``).
-3. The second contact is the ray's first exit through the surface (embree);
-   hits on the starting face are filtered by face index. Rays that leave
-   through no face (holes in a non-watertight mesh) are rejected:
-   ``ray_escaped``.
+3. The second contact is where the ray leaves the object (embree; hits on
+   the starting face are filtered by face index): its first exit (a finger
+   reaching into a cavity, as in a rim pinch) and, as a second candidate,
+   its outermost exit within the hand's reach (fingers closing from outside
+   across the whole object). Rays that leave through no face (holes in a
+   non-watertight mesh) are rejected: ``ray_escaped``.
 4. Both contacts must hold the closing line inside their own cones:
    ``outside_cone``.
 5. The distance between them must fit the hand: ``width``.
@@ -47,7 +49,10 @@ class ContactPairs:
     width : (b,) float
         Distance between the contacts, metres.
     rejections : dict of str -> int
-        Samples rejected at each stage.
+        Candidates rejected at each stage.
+    n_candidates : int
+        Contact pairs considered: one per sample, plus one per distinct
+        outermost exit; ``n_candidates == sum(rejections) + len(width)``.
     """
 
     points: np.ndarray
@@ -56,6 +61,7 @@ class ContactPairs:
     mu: np.ndarray
     width: np.ndarray
     rejections: dict[str, int]
+    n_candidates: int
 
 
 def sample_surface(mesh, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -91,31 +97,51 @@ def _directions_in_cone(axis: np.ndarray, half_angle: np.ndarray,
             + sin_t[:, None] * (np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2))
 
 
-def _first_exit(mesh, origins, directions, start_faces):
-    """Return the first hit of each ray that is not its own starting face.
+def _exits(mesh, origins, directions, start_faces, reach: float):
+    """Return, per ray, its first exit and its outermost exit within ``reach``.
+
+    Hits on the ray's own starting face are filtered by face index. An exit is
+    a hit whose face normal points along the ray. The first exit is where a
+    finger reaching into a cavity would touch (a rim or wall pinch); the
+    outermost exit within ``reach`` is where a finger closing from outside
+    would touch (a pinch across the whole object).
 
     Returns
     -------
-    face : (n,) int
-        -1 where the ray hit nothing else.
-    location : (n, 3) float
+    first_face, outer_face : (n,) int
+        -1 where there is none; ``outer_face`` is -1 also where it is the first exit.
+    first_loc, outer_loc : (n, 3) float
     """
     n = len(origins)
+    first_face = np.full(n, -1, dtype=np.int64)
+    outer_face = np.full(n, -1, dtype=np.int64)
+    first_loc = np.zeros((n, 3))
+    outer_loc = np.zeros((n, 3))
     tri, ray, loc = mesh.ray.intersects_id(origins, directions, multiple_hits=True,
                                            max_hits=8, return_locations=True)
-    face = np.full(n, -1, dtype=np.int64)
-    location = np.zeros((n, 3))
     if len(tri) == 0:
-        return face, location
+        return first_face, first_loc, outer_face, outer_loc
     dist = np.einsum("ij,ij->i", loc - origins[ray], directions[ray])
-    keep = (tri != start_faces[ray]) & (dist > _SELF_HIT_DISTANCE)
+    exiting = np.einsum("ij,ij->i", mesh.face_normals[tri], directions[ray]) > 0
+    keep = (tri != start_faces[ray]) & (dist > _SELF_HIT_DISTANCE) & exiting
     tri, ray, loc, dist = tri[keep], ray[keep], loc[keep], dist[keep]
+    if len(tri) == 0:
+        return first_face, first_loc, outer_face, outer_loc
     order = np.lexsort((dist, ray))
-    ray_sorted = ray[order]
-    first = order[np.r_[True, ray_sorted[1:] != ray_sorted[:-1]]] if len(order) else order
-    face[ray[first]] = tri[first]
-    location[ray[first]] = loc[first]
-    return face, location
+    tri, ray, loc, dist = tri[order], ray[order], loc[order], dist[order]
+    starts = np.r_[True, ray[1:] != ray[:-1]]
+    first_face[ray[starts]] = tri[starts]
+    first_loc[ray[starts]] = loc[starts]
+    # outermost exit within reach: the last in sorted order with dist <= reach
+    inside = dist <= reach
+    r_in, t_in, l_in = ray[inside], tri[inside], loc[inside]
+    if len(r_in):
+        ends = np.r_[r_in[1:] != r_in[:-1], True]
+        outer_face[r_in[ends]] = t_in[ends]
+        outer_loc[r_in[ends]] = l_in[ends]
+    same = outer_face == first_face
+    outer_face[same] = -1
+    return first_face, first_loc, outer_face, outer_loc
 
 
 def sample_antipodal_pairs(mesh, contact_mu_of_faces: np.ndarray, n_samples: int,
@@ -141,10 +167,14 @@ def sample_antipodal_pairs(mesh, contact_mu_of_faces: np.ndarray, n_samples: int
     n1_in = -outward[f1]
     mu1 = contact_mu_of_faces[f1]
     d = _directions_in_cone(n1_in, np.arctan(mu1), rng)
-    f2, p2 = _first_exit(mesh, p1 + _RAY_START_OFFSET * d, d, f1)
-    hit = f2 >= 0
-    rejections["ray_escaped"] = int((~hit).sum())
-    p1, f1, n1_in, mu1, d, f2, p2 = p1[hit], f1[hit], n1_in[hit], mu1[hit], d[hit], f2[hit], p2[hit]
+    first_f, first_p, outer_f, outer_p = _exits(mesh, p1 + _RAY_START_OFFSET * d, d, f1,
+                                                max_width)
+    rejections["ray_escaped"] = int((first_f < 0).sum())
+    # One candidate per first exit, one more per distinct outermost exit.
+    src = np.r_[np.flatnonzero(first_f >= 0), np.flatnonzero(outer_f >= 0)]
+    f2 = np.r_[first_f[first_f >= 0], outer_f[outer_f >= 0]]
+    p2 = np.concatenate([first_p[first_f >= 0], outer_p[outer_f >= 0]])
+    p1, f1, n1_in, mu1 = p1[src], f1[src], n1_in[src], mu1[src]
 
     n2_in = -outward[f2]
     mu2 = contact_mu_of_faces[f2]
@@ -166,4 +196,5 @@ def sample_antipodal_pairs(mesh, contact_mu_of_faces: np.ndarray, n_samples: int
         mu=np.stack([mu1[keep], mu2[keep]], axis=1),
         width=width[keep],
         rejections=rejections,
+        n_candidates=int(n_samples + (outer_f >= 0).sum()),
     )

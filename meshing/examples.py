@@ -19,7 +19,7 @@ __all__ = [
 ]
 
 #: Outer radius, height, wall and floor thickness of the bundled mug (metres).
-MUG_RADIUS = 0.04
+MUG_RADIUS = 0.034
 MUG_HEIGHT = 0.10
 MUG_WALL = 0.004
 MUG_FLOOR = 0.006
@@ -60,7 +60,7 @@ def two_material_mug(*, band_mu: float = 1.0, body_mu: float = 0.1,
                      band_var: float = 0.0025, body_var: float = 0.0025) -> FrictionMesh:
     """Return a watertight mug-like cup whose outer band is rubber and the rest ceramic.
 
-    The cup is an open-topped cylinder (outer radius :data:`MUG_RADIUS` = 0.04 m,
+    The cup is an open-topped cylinder (outer radius :data:`MUG_RADIUS` = 0.034 m,
     height :data:`MUG_HEIGHT` = 0.10 m, wall 4 mm, floor 6 mm) standing on the
     plane z = 0 with its axis on z, built by revolving a closed profile in 64
     sections: a closed 2-manifold with outward normals and 5888 faces. It has

@@ -80,10 +80,15 @@ def run_demo(args) -> int:
             else:
                 cells.append(f"{'-':>8} {'-':>8} {'-':>9}")
         print(f"{i + 1:>4} | {cells[0]} | {cells[1]}")
+    high = float(mesh.face_mu.max())
     for m in modes:
-        held = sum(r["true_quality"] > 0 for r in rows[m])
-        print(f"{m}: {held}/{len(rows[m])} top grasps in force closure under the real friction; "
-              f"{results[m].explain()}")
+        on_rubber = sum(min(r["map_mu"]) >= high for r in rows[m])
+        real = [r["true_quality"] for r in rows[m]]
+        mean_real = sum(real) / len(real) if real else 0.0
+        print(f"{m}: {on_rubber}/{len(rows[m])} top grasps hold the rubber band with both "
+              f"fingers; mean real quality {mean_real:.4f}")
+        print(f"  {results[m].explain()}")
+    sys.stdout.flush()
     print(f"picture: {png}", file=sys.stderr)
     print(f"mesh:    {mesh_path}", file=sys.stderr)
     return 0

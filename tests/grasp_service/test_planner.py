@@ -15,7 +15,9 @@ from .conftest import standing_box, two_material_box
 def test_counts_account_for_every_sample(box_mesh):
     r = plan(box_mesh, friction="estimated", n_samples=400, top_k=5, seed=1)
     assert set(r.rejections) == set(REJECTION_STAGES)
-    assert sum(r.rejections.values()) + r.n_valid == 400
+    assert r.n_samples == 400
+    assert r.n_candidates >= 400
+    assert sum(r.rejections.values()) + r.n_valid == r.n_candidates
     assert 1 <= len(r.grasps) <= 5
     assert r.n_valid >= len(r.grasps)
     assert "valid grasps" in r.explain()
@@ -173,3 +175,15 @@ def test_millimetre_and_broken_meshes_are_refused():
         FrictionMesh.uniform(bad, 0.5)
     with pytest.raises(InputError, match="no faces"):
         FrictionMesh.uniform(trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int)), 0.5)
+
+
+def test_hollow_cup_gets_rim_and_across_body_grasps():
+    from meshing.examples import MUG_RADIUS, MUG_WALL, two_material_mug
+
+    mesh = two_material_mug()
+    r = plan(mesh, friction="uniform:0.8", n_samples=1500, top_k=200, seed=0)
+    assert r.n_candidates > r.n_samples  # rays that cross the cavity give a second candidate
+    widths = np.array([g.width for g in r.grasps])
+    # wall pinches (one finger in the cavity) and pinches across the whole cup
+    assert np.any(widths < 2 * MUG_WALL)
+    assert np.any(widths > 2 * MUG_RADIUS - 0.01)
