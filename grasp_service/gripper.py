@@ -50,6 +50,17 @@ class PandaHand:
     wrist_size: tuple[float, float, float] = (0.09, 0.09, 0.11)
     clearance: float = 0.005
 
+    def __post_init__(self):
+        if not (np.isfinite(self.max_width) and 0.0 < self.max_width <= 0.3):
+            raise InputError(f"max_width: expected an opening in (0, 0.3] m, got "
+                             f"{self.max_width!r}", field="max_width", code="range")
+        if not (np.isfinite(self.min_width) and 0.0 <= self.min_width < self.max_width):
+            raise InputError(f"min_width: expected [0, max_width) m, got {self.min_width!r}",
+                             field="min_width", code="range")
+        if not (np.isfinite(self.clearance) and 0.0 <= self.clearance <= 0.05):
+            raise InputError(f"clearance: expected [0, 0.05] m, got {self.clearance!r}",
+                             field="clearance", code="range")
+
     def finger_offset(self) -> float:
         """Return the finger tip's z extent above the contact point (m)."""
         return self.finger_z + self.finger_size[2] / 2

@@ -1,5 +1,8 @@
 import numpy as np
+import pytest
 import trimesh
+
+from friction_model.checks import InputError
 
 from grasp_service.gripper import GripperCollisionChecker, PandaHand
 
@@ -36,3 +39,12 @@ def test_lowest_point_of_a_top_down_hand():
     T[2, 3] = 0.1
     low = hand.lowest_point(T[None], np.array([0.05]))[0]
     assert abs(low - (0.1 - hand.finger_offset())) < 1e-12
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"max_width": 0.0}, "max_width"), ({"max_width": 80.0}, "max_width"),
+    ({"min_width": 0.09}, "min_width"), ({"clearance": -0.01}, "clearance"),
+])
+def test_hand_dimensions_out_of_range(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        PandaHand(**kwargs)
