@@ -3,7 +3,6 @@ import pytest
 import trimesh
 
 from friction_model.checks import InputError
-
 from grasp_service.gripper import GripperCollisionChecker, PandaHand
 
 
