@@ -50,6 +50,13 @@ class GMMRegularization:
     visual_var_floor : float
         Added to each material's colour covariance diagonal: 8-bit colour
         quantisation is ``(1/255)^2 / 12`` and camera colour noise is larger.
+    shading_sd : float
+        Relative change of illumination a material's colour may show: each
+        material's colour covariance gets ``shading_sd^2 m m'`` added, ``m``
+        its mean colour, i.e. spread along the colour's own direction only.
+        A side face lit at a slant is a darker copy of the top face (in the
+        simulated camera 20-27 % darker); without this term it would read as
+        an unseen colour. 0 gives the paper's plain RGB model.
     haptic_var_floor : float
         Smallest friction variance of a material ((0.01)^2): the Coulomb
         estimate is never better than about 1 % of a typical mu.
@@ -66,6 +73,7 @@ class GMMRegularization:
     """
 
     visual_var_floor: float = 2e-4
+    shading_sd: float = 0.15
     haptic_var_floor: float = 1e-4
     background_visual_var_floor: float = 1e-2
     background_mu_sd: float = 0.25
@@ -169,7 +177,8 @@ def _m_step(va, rA, b, rB, reg: GMMRegularization):
     """Return material weights, means (n, 4), covariances (n, 4, 4)."""
     n = rA.shape[1]
     _, mv, cv = _weighted_moments(va, rA)
-    cv = cv + reg.visual_var_floor * np.eye(3)
+    cv = cv + reg.visual_var_floor * np.eye(3) + reg.shading_sd**2 * (mv[:, :, None]
+                                                                      * mv[:, None, :])
     nb, mb, cb = _weighted_moments(b, rB)
     means = np.concatenate([mv, mb[:, 3:]], axis=1)
     # Friction given colour, regressed on the touched samples (B) with a ridge

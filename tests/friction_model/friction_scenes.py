@@ -18,7 +18,7 @@ import numpy as np
 from friction_model import HapticTrace, PointCloud
 
 __all__ = ["Scene", "box_scene", "stroke", "bands", "three_material_scene",
-           "two_material_scene", "noisy_three_material_scene",
+           "two_material_scene", "noisy_three_material_scene", "shaded_three_material_scene",
            "toy_blocks_scene", "cork_trivet_scene"]
 
 
@@ -58,8 +58,14 @@ class Scene:
         return out
 
 
+#: Brightness of the top and the four sides (-y, +y, -x, +x) under the
+#: simulated camera's light (ambient 0.75, diffuse 0.3, light from (0.3, 0.2, 1)).
+FACE_SHADE = np.array([1.0, 0.75, 0.81, 0.75, 0.83])
+
+
 def _box_surface(size, n, rng):
-    """Uniform samples on the top and four sides of a box standing on z = 0."""
+    """Uniform samples on the top and four sides of a box standing on z = 0;
+    returns the points and the face of each (0 top, 1..4 sides)."""
     lx, ly, h = size
     areas = np.array([lx * ly, lx * h, lx * h, ly * h, ly * h])
     face = rng.choice(5, n, p=areas / areas.sum())
@@ -76,19 +82,22 @@ def _box_surface(size, n, rng):
         q[:, axis] = sign * size[axis] / 2
         q[:, 2] = v[m] * h
         p[m] = q
-    return p
+    return p, face
 
 
 def box_scene(label_fn: Callable[[np.ndarray], np.ndarray], part_rgb, part_mu, *,
               size=(0.2, 0.1, 0.05), n_object: int = 10000, n_table: int = 6000,
               n_far: int = 500, depth_noise: float = 0.002, color_noise: float = 0.02,
-              seed: int = 0) -> Scene:
-    """Return a scene whose object part at each point is ``label_fn(xyz)``."""
+              shading: bool = False, seed: int = 0) -> Scene:
+    """Return a scene whose object part at each point is ``label_fn(xyz)``.
+
+    ``shading`` darkens each side face as the simulated camera's light does
+    (:data:`FACE_SHADE`)."""
     rng = np.random.default_rng(seed)
     size = np.asarray(size, float)
     part_rgb = np.asarray(part_rgb, float)
     part_mu = np.asarray(part_mu, float)
-    obj = _box_surface(size, n_object, rng)
+    obj, face = _box_surface(size, n_object, rng)
     lab = np.asarray(label_fn(obj), int)
     half = size[:2] / 2 + 0.1
     table = np.c_[rng.uniform(-half[0], half[0], n_table), rng.uniform(-half[1], half[1], n_table),
@@ -100,7 +109,7 @@ def box_scene(label_fn: Callable[[np.ndarray], np.ndarray], part_rgb, part_mu, *
     xyz = xyz + rng.normal(0.0, depth_noise, xyz.shape)
     part = np.r_[lab, np.full(len(table), -1), np.full(n_far, -2)]
     rgb = np.empty((len(xyz), 3))
-    rgb[: len(obj)] = part_rgb[lab]
+    rgb[: len(obj)] = part_rgb[lab] * (FACE_SHADE[face][:, None] if shading else 1.0)
     rgb[len(obj): len(obj) + len(table)] = [0.55, 0.45, 0.35]
     rgb[len(obj) + len(table):] = [0.9, 0.9, 0.9]
     rgb = np.clip(rgb + rng.normal(0.0, color_noise, rgb.shape), 0.0, 1.0)
@@ -140,6 +149,16 @@ def three_material_scene(n_object: int = 10000, seed: int = 0, k: int = 300):
     scene = box_scene(label_fn, [[0.8, 0.15, 0.1], [0.1, 0.2, 0.8], [0.15, 0.75, 0.2]],
                       [0.3, 0.8, 0.5], n_object=n_object, seed=seed)
     trace = stroke(scene, -0.09, 0.03, k=k, label_fn=label_fn, seed=seed + 1)
+    return scene, trace, label_fn
+
+
+@lru_cache(maxsize=8)
+def shaded_three_material_scene(seed: int = 0):
+    """As :func:`three_material_scene` with the sides darkened by the light."""
+    label_fn = bands([-0.03, 0.04])
+    scene = box_scene(label_fn, [[0.8, 0.15, 0.1], [0.1, 0.2, 0.8], [0.15, 0.75, 0.2]],
+                      [0.3, 0.8, 0.5], shading=True, seed=seed)
+    trace = stroke(scene, -0.09, 0.03, k=300, label_fn=label_fn, seed=seed + 1)
     return scene, trace, label_fn
 
 

@@ -5,6 +5,7 @@ import pytest
 from friction_scenes import (
     cork_trivet_scene,
     noisy_three_material_scene,
+    shaded_three_material_scene,
     three_material_scene,
     toy_blocks_scene,
     two_material_scene,
@@ -12,6 +13,7 @@ from friction_scenes import (
 
 from friction_model import (
     FrictionEstimator,
+    GMMRegularization,
     InputError,
     associate,
     estimate_friction,
@@ -35,7 +37,8 @@ def _run(scene_fn, seed=0, **kw):
 @pytest.mark.parametrize(("scene_fn", "seed"), [(three_material_scene, 0),
                                                 (three_material_scene, 3),
                                                 (two_material_scene, 0),
-                                                (noisy_three_material_scene, 1)])
+                                                (noisy_three_material_scene, 1),
+                                                (shaded_three_material_scene, 2)])
 def test_accuracy_on_untouched_points_of_touched_materials(scene_fn, seed):
     scene, trace, est, summary, part, touched = _run(scene_fn, seed)
     assert (part >= 0).mean() > 0.995, "the filter left table or background points"
@@ -157,3 +160,18 @@ def test_fit_errors():
         FrictionEstimator(0).fit(obj, regions, trace)
     with pytest.raises(InputError, match="0-255"):
         FrictionEstimator(2).fit(obj, regions, trace).predict(obj.rgb * 255.0)
+
+
+def test_shading_term_keeps_darker_sides_with_their_material():
+    scene, trace, _ = shaded_three_material_scene()
+    obj = scene.cloud.select(filter_cloud(scene.cloud).index)
+    part = scene.part[filter_cloud(scene.cloud).index]
+    regions = supervoxels(obj.xyz, obj.rgb).labels
+    side = (obj.xyz[:, 2] < scene.size[2] - 0.005) & (part == 0)  # red material's sides
+    errs = {}
+    for sd in (0.0, 0.15):
+        est = FrictionEstimator(2, regularization=GMMRegularization(shading_sd=sd),
+                                random_state=0).fit(obj, regions, trace)
+        errs[sd] = np.abs(est.predict(obj)[side] - 0.3).mean()
+    assert errs[0.15] < 0.02
+    assert errs[0.0] > 0.1  # plain RGB: a darker side reads as an unseen colour

@@ -47,9 +47,16 @@ def test_visual_statistics_come_from_explored_points():
     va = np.array([0.5, 0.5, 0.5]) + rng.normal(0, 0.05, (3000, 3))
     vb = np.array([0.55, 0.5, 0.5]) + rng.normal(0, 0.01, (40, 3))
     mb = 0.4 + rng.normal(0, 0.01, 40)
-    g = fit_gmm(va, vb, mb, va, 1, rng=np.random.default_rng(0))
+    plain = GMMRegularization(shading_sd=0.0)
+    g = fit_gmm(va, vb, mb, va, 1, rng=np.random.default_rng(0), reg=plain)
     np.testing.assert_allclose(g.means[0, :3], va.mean(axis=0), atol=2e-3)
     np.testing.assert_allclose(np.diag(g.covariances[0, :3, :3]), 0.05**2, rtol=0.15)
+    # the shading term adds spread along the mean colour's direction only
+    shaded = fit_gmm(va, vb, mb, va, 1, rng=np.random.default_rng(0),
+                     reg=GMMRegularization(shading_sd=0.2))
+    m = shaded.means[0, :3]
+    np.testing.assert_allclose(shaded.covariances[0, :3, :3] - g.covariances[0, :3, :3],
+                               0.04 * np.outer(m, m), rtol=0.03)
 
 
 def test_bic_picks_number_of_materials():
