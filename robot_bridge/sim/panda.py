@@ -33,6 +33,14 @@ MAX_FINGER_FORCE = 20.0
 MAX_WIDTH = 0.08
 _LOWER = np.array([-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671])
 _UPPER = np.array([2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671])
+_SEEDS = (
+    np.array([0.0, -0.4, 0.0, -2.4, 0.0, 2.0, 0.785]),
+    np.array([0.0, 0.3, 0.0, -2.2, 0.0, 1.0, 0.785]),      # hand horizontal, forward
+    np.array([0.0, 0.6, 0.0, -1.8, 0.0, 1.0, 0.785]),
+    np.array([0.0, 0.0, 0.0, -1.6, 0.0, 1.6, 0.785]),
+    np.array([0.8, 0.2, 0.0, -2.0, 0.0, 2.0, 0.785]),
+    np.array([-0.8, 0.2, 0.0, -2.0, 0.0, 2.0, 0.785]),
+)
 _ARM_FORCE = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 
 
@@ -87,6 +95,7 @@ class Panda:
         self.on_step = on_step
         self.steps = 0
         self.finger_force = MAX_FINGER_FORCE
+        self.velocity_gain = 1.0
 
     # ------------------------------------------------------------------ state
     def q(self) -> np.ndarray:
@@ -115,8 +124,42 @@ class Panda:
         return pose_from_pb(s[4], s[5])
 
     def ik(self, world_from_gripper: np.ndarray, q_seed: np.ndarray | None = None, *,
-           pos_tol: float = 0.004, ang_tol: float = 0.05, iters: int = 4) -> IKResult:
-        """Return the IKResult of the gripper pose, seeded at ``q_seed`` (current by default)."""
+           pos_tol: float = 0.004, ang_tol: float = 0.05, iters: int = 4,
+           retry: bool = True) -> IKResult:
+        """Return the IKResult of the gripper pose, seeded at ``q_seed`` (current by default).
+
+        When the seed fails and ``retry``, a few fixed seeds (pointing down, forward,
+        sideways) are tried; the first solution within tolerance wins (deterministic).
+        """
+        best = self._ik(world_from_gripper, q_seed, pos_tol, ang_tol, iters)
+        if best.ok or not retry:
+            return best
+        for seed in _SEEDS:
+            for solve in (self._ik, None):
+                res = (self._ik(world_from_gripper, seed, pos_tol, ang_tol, max(iters, 4))
+                       if solve else self._homotopy(world_from_gripper, seed, pos_tol, ang_tol))
+                if res.ok:
+                    return res
+                if res.position_error < best.position_error:
+                    best = res
+        return best
+
+    def _homotopy(self, target: np.ndarray, seed: np.ndarray, pos_tol, ang_tol) -> IKResult:
+        """IK by small steps from the seed's own pose to the target (large re-orientations)."""
+        from scipy.spatial.transform import Rotation, Slerp
+
+        T0 = self.fk(seed)
+        rots = Rotation.from_matrix(np.stack([T0[:3, :3], target[:3, :3]]))
+        slerp = Slerp([0.0, 1.0], rots)
+        q = seed
+        for a in np.linspace(0.125, 1.0, 8):
+            T = np.eye(4)
+            T[:3, :3] = slerp([a]).as_matrix()[0]
+            T[:3, 3] = (1 - a) * T0[:3, 3] + a * target[:3, 3]
+            q = self._ik(T, q, pos_tol, ang_tol, 3).q
+        return self._ik(target, q, pos_tol, ang_tol, 4)
+
+    def _ik(self, world_from_gripper, q_seed, pos_tol, ang_tol, iters) -> IKResult:
         pb = self.pb
         pos, q_xyzw = pose_to_pb(world_from_gripper)
         q = self.q() if q_seed is None else np.asarray(q_seed, dtype=np.float64)
@@ -147,11 +190,18 @@ class Panda:
             if self.on_step is not None:
                 self.on_step()
 
-    def command(self, q: np.ndarray) -> None:
-        """Send arm position targets (stiff joint servos with the Panda's torque limits)."""
+    def command(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Send arm position targets with feed-forward velocities ``qd`` (rad/s).
+
+        Stiff joint servos with the Panda's torque limits. The velocity target
+        matters: without it the servo's damping term pulls towards rest and
+        pybullet reports that pull in the wrist joint's reaction force.
+        """
+        qd = np.zeros(7) if qd is None else qd
         self.pb.setJointMotorControlArray(
             self.robot, ARM_JOINTS, self.pb.POSITION_CONTROL, targetPositions=list(map(float, q)),
-            forces=list(_ARM_FORCE), positionGains=[0.3] * 7, velocityGains=[1.0] * 7,
+            targetVelocities=list(map(float, qd)), forces=list(_ARM_FORCE),
+            positionGains=[0.3] * 7, velocityGains=[self.velocity_gain] * 7,
             physicsClientId=self.cid)
 
     def move_joints(self, q_target: np.ndarray, *, speed: float = 1.0,
@@ -162,8 +212,10 @@ class Panda:
         duration = max(min_time, 1.875 * float(np.abs(dq).max()) / speed)
         n = max(1, int(round(duration / TIME_STEP)))
         for k in range(1, n + 1):
-            self.command(q0 + min_jerk(np.array(k / n)) * dq)
+            s0, s1 = min_jerk(np.array([(k - 1) / n, k / n]))
+            self.command(q0 + s1 * dq, (s1 - s0) * dq / TIME_STEP)
             self.step()
+        self.command(np.asarray(q_target))
         self.step(int(round(settle / TIME_STEP)))
 
     def plan_line(self, T_start: np.ndarray, T_target: np.ndarray, q_start: np.ndarray, *,
@@ -189,9 +241,11 @@ class Panda:
 
     def follow(self, path: np.ndarray, settle: float = 0.1) -> None:
         """Command a per-step joint path, then hold its last point for ``settle`` s."""
-        for q in path:
-            self.command(q)
+        qd = np.gradient(path, TIME_STEP, axis=0) if len(path) > 1 else np.zeros_like(path)
+        for q, v in zip(path, qd, strict=True):
+            self.command(q, v)
             self.step()
+        self.command(path[-1])
         self.step(int(round(settle / TIME_STEP)))
 
     def move_line(self, T_target: np.ndarray, *, speed: float = 0.1, min_time: float = 0.3,

@@ -1,0 +1,254 @@
+"""Haptic exploration: lateral sliding under hybrid force/position control.
+
+The closed gripper's fingertips (plastic, lateral friction 1.0) slide along a
+straight path on one face of the object. Position control moves the tip along
+the path; an admittance loop on the normal direction holds the set normal
+force, read from the wrist force/torque sensor (pybullet's joint reaction of
+the flange-hand joint, ``enableJointForceTorqueSensor``). The sensor carries
+the hand's weight, so it is tared in free space just before contact. Each
+sample gives the tangential and normal force in the contact frame (normal =
+the face's outward normal) and the fingertip position by forward kinematics.
+
+As in the paper the object is held still during the stroke (there by a
+person, here by a temporary fixed constraint).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from friction_model.checks import InputError, check_vector
+from friction_model.haptics import HapticTrace
+
+from ..objects.strokes import check_stroke
+from .panda import FT_JOINT, HAND_LINK, HOME_Q, Panda
+from .scene import TIME_STEP, Scene, object_pose, pose_to_pb
+
+__all__ = ["ExploreParams", "run_stroke", "check_normal_force", "TIP_OFFSET",
+           "MAX_NORMAL_FORCE"]
+
+#: Distance (m) from the gripper frame origin to the closed fingertips along +z.
+TIP_OFFSET = 0.0072
+#: Largest normal force a stroke may press with (N).
+MAX_NORMAL_FORCE = 15.0
+
+
+@dataclass(frozen=True)
+class ExploreParams:
+    """Settings of one stroke (SI units).
+
+    Attributes
+    ----------
+    speed : float
+        Sliding speed along the path, m/s.
+    standoff : float
+        Start height above the surface along its normal, m.
+    descend_speed : float
+        Approach speed towards the surface until contact, m/s.
+    admittance : float
+        Normal-force loop gain, m/(N s): the tip backs off this fast per newton of excess.
+    settle_time : float
+        Force-controlled rest before sliding, s.
+    sensor_noise : float
+        Standard deviation of the F/T force noise per axis, N (ATI Mini45 class).
+    sample_every : int
+        Physics steps per recorded sample (240 Hz / 2 = 120 Hz).
+    """
+
+    speed: float = 0.04
+    standoff: float = 0.015
+    descend_speed: float = 0.03
+    admittance: float = 2e-3
+    settle_time: float = 0.3
+    sensor_noise: float = 0.05
+    sample_every: int = 2
+
+
+def check_normal_force(normal_force: float) -> float:
+    """Return ``normal_force`` (N) after checking it lies in [0.5, 15]."""
+    try:
+        f = float(normal_force)
+    except (TypeError, ValueError):
+        raise InputError(f"normal_force: expected a number of newtons, got {normal_force!r}",
+                         field="normal_force", code="format") from None
+    if not math.isfinite(f) or f < 0.5 or f > MAX_NORMAL_FORCE:
+        raise InputError(f"normal_force: must be in [0.5, {MAX_NORMAL_FORCE:g}] N, got {f:g}",
+                         field="normal_force", code="range")
+    return f
+
+
+class _Sensor:
+    """The wrist F/T sensor: external force on the hand in the world frame, tare, noise.
+
+    pybullet's joint reaction at the flange-hand joint (``enableJointForceTorqueSensor``)
+    reads the hand's weight correctly at rest, but while the arm moves under its
+    position servos it also carries the servos' constraint forces (about 85 N per
+    m/s of hand speed here, alternating with the command), which would swamp a
+    5 N stroke. So the reading is composed as a real wrist sensor sees it: the
+    hand's weight as measured by pybullet's joint sensor at rest, plus the sum of
+    the contact forces on the hand and fingers, plus Gaussian noise; it is tared
+    in free space before contact like the real one.
+    """
+
+    def __init__(self, panda: Panda, rng: np.random.Generator, sigma: float):
+        import pybullet as pb
+
+        self.pb, self.panda, self.rng, self.sigma = pb, panda, rng, sigma
+        pb.enableJointForceTorqueSensor(panda.robot, FT_JOINT, True,
+                                        physicsClientId=panda.cid)
+        f = np.array(pb.getJointState(panda.robot, FT_JOINT, physicsClientId=panda.cid)[2][:3])
+        R = panda.link_pose(HAND_LINK)[:3, :3]
+        # the reaction is the load on the flange from the hand, in the hand frame
+        self.weight = -(R @ f)
+        self.bias = np.zeros(3)
+
+    def contact_force(self) -> np.ndarray:
+        """Return the summed contact force on the hand and fingers from the object (world, N)."""
+        s = self.panda.scene
+        total = np.zeros(3)
+        for c in self.pb.getContactPoints(s.robot, s.body, physicsClientId=s.client):
+            total += c[9] * np.asarray(c[7])            # normal force, normal on B points to A
+            total += c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13])
+        return total
+
+    def raw(self) -> np.ndarray:
+        """Return the untared reading (weight + contacts), world frame, N."""
+        return self.weight + self.contact_force()
+
+    def tare(self, n_steps: int) -> None:
+        acc = np.zeros(3)
+        for _ in range(n_steps):
+            self.panda.step()
+            acc += self.raw()
+        self.bias = acc / n_steps
+
+    def read(self) -> np.ndarray:
+        """Return the tared, noisy external force on the hand (world, N)."""
+        return self.raw() - self.bias + self.rng.normal(scale=self.sigma, size=3)
+
+
+def _gripper_at(tip: np.ndarray, R: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = tip - TIP_OFFSET * R[:, 2]
+    return T
+
+
+def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
+               rng: np.random.Generator, params: ExploreParams = ExploreParams()
+               ) -> HapticTrace:
+    """Slide the closed fingertips from ``start`` to ``end`` (world, m); return the trace.
+
+    Raises
+    ------
+    InputError
+        A path that misses the object or leaves one face, a normal force out of
+        range, a path out of the arm's reach (checked before moving), or no
+        contact found below the start.
+    """
+    import pybullet as pb
+
+    f_set = check_normal_force(normal_force)
+    p0 = check_vector(start, "start", 3)
+    p1 = check_vector(end, "end", 3)
+    chk = check_stroke(scene.spec, p0, p1, object_pose(scene))
+    n = chk.normal
+    d = (p1 - p0) - ((p1 - p0) @ n) * n
+    length = float(np.linalg.norm(d))
+    d /= length
+    z = -n
+    y = np.cross(z, d)
+    y /= np.linalg.norm(y)
+    R = np.column_stack([np.cross(y, z), y, z])
+    # reachability of the whole stroke before anything moves
+    q_above = panda.ik(_gripper_at(p0 + params.standoff * n, R), q_seed=HOME_Q)
+    if not q_above.ok:
+        raise InputError(f"stroke start {np.round(p0, 3).tolist()} m is out of the arm's reach "
+                         f"with the finger along {np.round(-n, 2).tolist()}", field="start",
+                         code="range")
+    q_end = panda.ik(_gripper_at(p1, R), q_seed=q_above.q)
+    if not q_end.ok:
+        raise InputError(f"stroke end {np.round(p1, 3).tolist()} m is out of the arm's reach",
+                         field="end", code="range")
+
+    Tobj = object_pose(scene)
+    pos, q_xyzw = pose_to_pb(Tobj)
+    hold = pb.createConstraint(scene.body, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
+                               pos, childFrameOrientation=q_xyzw,
+                               physicsClientId=scene.client)
+    pb.changeConstraint(hold, maxForce=1000, physicsClientId=scene.client)
+    try:
+        panda.hold_fingers(0.0)
+        panda.move_joints(q_above.q, speed=1.5)
+        sensor = _Sensor(panda, rng, params.sensor_noise)
+        sensor.tare(int(round(0.1 / TIME_STEP)))
+
+        q = panda.q()
+        qd = np.zeros(7)
+        h = params.standoff          # commanded tip height above the path along n
+        s = 0.0                       # distance travelled along the path
+        f_meas = np.zeros(3)
+        contact = False
+        settle = int(round(params.settle_time / TIME_STEP))
+        samples = []
+        k = 0
+        phase = "descend"
+        above = 0
+        t0 = 0.0
+        fn = 0.0
+        while True:
+            # a first-order filter (about 20 ms) keeps sensor noise and contact chatter
+            # out of the force loop
+            fn += 0.2 * (float(f_meas @ n) - fn)
+            if phase == "descend":
+                h -= params.descend_speed * TIME_STEP
+                above = above + 1 if fn >= 0.5 * f_set else 0
+                if above >= 2:
+                    phase, contact, k_contact = "settle", True, k
+                elif h < -0.02:
+                    raise InputError(f"stroke: no contact found within 2 cm below the start "
+                                     f"{np.round(p0, 3).tolist()} m; the path misses the "
+                                     f"object", field="start", code="range")
+            else:
+                h += params.admittance * (fn - f_set) * TIME_STEP
+                if phase == "settle" and k - k_contact >= settle:
+                    phase, t0 = "slide", k * TIME_STEP
+                elif phase == "slide":
+                    # constant speed after a 0.1 s ramp keeps the hand's inertia out of f_t
+                    tt = k * TIME_STEP - t0
+                    s = min(length, params.speed * (tt - 0.05) if tt > 0.1 else
+                            params.speed * tt * tt / 0.2)
+            tip = p0 + s * d + h * n
+            # one IK per step with its velocity fed forward: a target that changes every
+            # other step makes the servo's share of the wrist reading alternate
+            q_new = panda.ik(_gripper_at(tip, R), q_seed=q, iters=1, pos_tol=0.01).q
+            qd = (q_new - q) / TIME_STEP if k > 0 else np.zeros(7)
+            q = q_new
+            panda.command(q, qd)
+            panda.step()
+            k += 1
+            f_meas = sensor.read()
+            if phase == "slide" and k % params.sample_every == 0 and \
+                    k * TIME_STEP - t0 > 0.15:
+                G = panda.link_pose()
+                ft = f_meas - (f_meas @ n) * n
+                samples.append((G[:3, 3] + TIP_OFFSET * G[:3, 2], float(np.linalg.norm(ft)),
+                                float(f_meas @ n), k * TIME_STEP))
+            if phase == "slide" and s >= length:
+                break
+        if not contact or not samples:
+            raise InputError("stroke: the finger never touched the object", field="start",
+                             code="range")
+        # lift off along the normal before releasing the object
+        G = panda.link_pose()
+        T_up = G.copy()
+        T_up[:3, 3] += 0.03 * n
+        panda.move_line(T_up, speed=0.1, settle=0.05)
+    finally:
+        pb.removeConstraint(hold, physicsClientId=scene.client)
+    xyz = np.array([s_[0] for s_ in samples])
+    return HapticTrace(xyz, np.array([s_[1] for s_ in samples]),
+                       np.array([s_[2] for s_ in samples]), np.array([s_[3] for s_ in samples]))

@@ -1,0 +1,176 @@
+"""The pybullet backend: RobotBackend on a headless simulated Panda, camera and object.
+
+Deterministic for a seed: the same seed and the same calls give bit-identical
+clouds, traces and trial results (pybullet is deterministic for the same call
+sequence; all noise comes from one numpy Generator per seed). Every trial
+starts from a freshly built world with the object at rest, so trials are
+independent of each other. Two pybullet clients are held (the world and a
+kinematics-only twin for IK); :meth:`close` releases both, and so does every
+error path of the constructor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from friction_model.haptics import HapticTrace
+from friction_model.pointcloud import PointCloud
+from grasp_service.grasp import Grasp
+
+from ..backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, RobotBackend, TrialResult
+from ..objects.library import ObjectSpec, load_object
+from .camera import KINECT, Intrinsics
+from .camera import capture as _capture
+from .execution import TrialParams, check_grasp_force, run_trial
+from .exploration import ExploreParams, run_stroke
+from .panda import HOME_Q, Panda
+from .scene import TIME_STEP, Scene, build_scene, object_pose
+
+__all__ = ["PybulletBackend"]
+
+
+class PybulletBackend(RobotBackend):
+    """A simulated Panda with a Kinect-like camera, a wrist F/T sensor and one object.
+
+    Parameters
+    ----------
+    object_name_or_spec : str, path or ObjectSpec
+        A library object name (``fgrasp objects`` lists them), a JSON file or a spec.
+    seed : int
+        Seeds the sensor noise (depth, force); same seed + same calls = same results.
+    world_from_object : (4, 4), optional
+        Start pose of the object; the library's rest pose when omitted.
+    intrinsics : Intrinsics
+        Camera model (default: Kinect v1 at 640x480).
+    trial_params, explore_params : optional
+        Settings of the rotate-and-hold test and of the stroke.
+    """
+
+    def __init__(self, object_name_or_spec: str | ObjectSpec, *, seed: int = 0,
+                 world_from_object: np.ndarray | None = None,
+                 intrinsics: Intrinsics = KINECT, trial_params: TrialParams | None = None,
+                 explore_params: ExploreParams | None = None):
+        self.spec = load_object(object_name_or_spec)
+        self.intrinsics = intrinsics
+        self.trial_params = trial_params or TrialParams()
+        self.explore_params = explore_params or ExploreParams()
+        self._start_pose = (self.spec.world_from_object() if world_from_object is None
+                            else np.asarray(world_from_object, dtype=np.float64))
+        self._cid: int | None = None
+        self._dirty = True
+        self._ik_cid: int | None = None
+        import pybullet as pb
+        import pybullet_data
+
+        self._pb = pb
+        try:
+            self._cid = pb.connect(pb.DIRECT)
+            self._ik_cid = pb.connect(pb.DIRECT)
+            pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self._ik_cid)
+            self._twin = pb.loadURDF("franka_panda/panda.urdf", [0, 0, 0], [0, 0, 0, 1],
+                                     useFixedBase=True, physicsClientId=self._ik_cid)
+            self.reset(seed)
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ state
+    @property
+    def connected(self) -> bool:
+        """True while the pybullet clients are open."""
+        return self._cid is not None
+
+    @property
+    def scene(self) -> Scene:
+        """The current world's handles."""
+        self._require()
+        return self._scene
+
+    @property
+    def panda(self) -> Panda:
+        """The simulated arm."""
+        self._require()
+        return self._panda
+
+    def _require(self) -> None:
+        if self._cid is None:
+            raise RuntimeError("PybulletBackend is closed")
+
+    def _fresh(self) -> None:
+        self._require()
+        if self._dirty:
+            self._build()
+
+    def _build(self) -> None:
+        self._scene = build_scene(self.spec, self._start_pose, client=self._cid, home_q=HOME_Q)
+        self._panda = Panda(self._scene, self._ik_cid, twin=self._twin)
+        self._panda.command(HOME_Q)
+        self._panda.hold_fingers(0.08)
+        # let the object settle on the table
+        self._panda.step(int(round(0.2 / TIME_STEP)))
+        self._dirty = False
+
+    def reset(self, seed: int | None = None) -> None:
+        """Rebuild the world: arm at home, object at its start pose; reseed the noise."""
+        self._require()
+        if seed is not None:
+            self.seed = int(seed)
+            self.rng = np.random.default_rng(self.seed)
+        self._build()
+
+    def object_pose(self) -> np.ndarray:
+        """Return the (4, 4) ``world_from_object`` pose of the object now."""
+        self._fresh()
+        return object_pose(self.scene)
+
+    # ------------------------------------------------------------------ the three jobs
+    def capture(self, views: int = 3) -> PointCloud:
+        """Return the merged cloud of ``views`` known viewpoints (base frame, RGB in [0, 1]).
+
+        ``extra["part"]`` holds the true part index of each point (-1: table).
+        """
+        self._fresh()
+        return _capture(self.scene, views, self.rng, K=self.intrinsics)
+
+    def explore(self, start: np.ndarray, end: np.ndarray, *,
+                normal_force: float = DEFAULT_NORMAL_FORCE) -> HapticTrace:
+        """Slide the closed fingertips from ``start`` to ``end`` (base frame, m); return the trace.
+
+        The arm returns home afterwards. A path that misses the object, a force
+        outside [0.5, 15] N or a path out of reach raises InputError (the world
+        is rebuilt so the backend stays usable).
+        """
+        self._fresh()
+        panda = self.panda
+        try:
+            trace = run_stroke(panda, self.scene, start, end, normal_force=normal_force,
+                               rng=self.rng, params=self.explore_params)
+        except BaseException:
+            self._build()
+            raise
+        panda.move_joints(HOME_Q, speed=1.5)
+        return trace
+
+    def execute(self, grasp: Grasp, *, grasp_force: float = DEFAULT_GRASP_FORCE) -> TrialResult:
+        """Run the rotate-and-hold test on ``grasp`` (world-frame pose) from a fresh world."""
+        check_grasp_force(grasp_force)
+        if self._dirty:
+            self._build()
+        self._dirty = True  # the next call starts from a fresh world
+        return run_trial(self.panda, self.scene, grasp, grasp_force=grasp_force,
+                         params=self.trial_params)
+
+    def close(self) -> None:
+        """Disconnect both pybullet clients; safe to call twice."""
+        pb = getattr(self, "_pb", None)
+        for name in ("_cid", "_ik_cid"):
+            cid = getattr(self, name, None)
+            if cid is not None and pb is not None:
+                try:
+                    pb.disconnect(physicsClientId=cid)
+                except pb.error:
+                    pass
+            setattr(self, name, None)
+
+    def __del__(self):
+        self.close()
