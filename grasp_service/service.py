@@ -97,6 +97,10 @@ class ServiceConfig:
     replica_id : str, optional
         Default :func:`default_replica_id`.
     limits : Limits
+    threads_per_worker : int, optional
+        Threads one worker may use (BLAS, the planner's hull pool); default
+        ``max(1, cpu_count // workers)``, so the workers together fill the
+        cores without oversubscribing them. Use 1 to run one replica per core.
     """
 
     prefix: str = "fgrasp/default"
@@ -108,6 +112,7 @@ class ServiceConfig:
     data_dir: str = "fgrasp-data"
     replica_id: str | None = None
     limits: Limits = field(default_factory=Limits)
+    threads_per_worker: int | None = None
 
     def __post_init__(self):
         p = self.prefix.strip("/")
@@ -118,6 +123,10 @@ class ServiceConfig:
         if not isinstance(self.workers, int) or self.workers < 1:
             raise InputError(f"workers: must be >= 1, got {self.workers!r}", field="workers",
                              code="range")
+        if self.threads_per_worker is not None and (
+                not isinstance(self.threads_per_worker, int) or self.threads_per_worker < 1):
+            raise InputError(f"threads_per_worker: must be >= 1, got "
+                             f"{self.threads_per_worker!r}", field="threads", code="range")
         if self.queue is not None and self.queue < 0:
             raise InputError(f"queue: must be >= 0, got {self.queue!r}", field="queue",
                              code="range")
@@ -125,6 +134,12 @@ class ServiceConfig:
                                                             self.replica_id):
             raise InputError(f"replica_id: {self.replica_id!r} must be 1-64 letters, digits, "
                              f"'_', '.', '-'", field="replica_id", code="format")
+
+    @property
+    def threads(self) -> int:
+        if self.threads_per_worker is not None:
+            return self.threads_per_worker
+        return max(1, (os.cpu_count() or 1) // self.workers)
 
     @property
     def capacity(self) -> int:
@@ -164,11 +179,23 @@ _MESH_CACHE: OrderedDict = OrderedDict()
 _MESH_CACHE_SIZE = 8
 
 
-def _worker_init() -> None:
+#: Environment variables that bound a worker's threads (read by BLAS at import).
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "FGRASP_THREADS")
+
+
+def _worker_init(threads: int) -> None:
     import signal
+    from concurrent.futures import ThreadPoolExecutor as _TPE
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
-    from . import planner  # noqa: F401  (import once, not on the first request)
+    from . import (
+        planner,  # noqa: F401  (import once, not on the first request)
+        quality,
+    )
+
+    # the planner's qhull thread pool is sized for a whole machine; a worker gets its share
+    if getattr(quality, "_POOL", "absent") is None:
+        quality._POOL = _TPE(max_workers=threads, thread_name_prefix="fgrasp-hull")
 
 
 def _warm(seconds: float) -> int:
@@ -422,10 +449,13 @@ class GraspService:
     def _new_pool(self) -> ProcessPoolExecutor:
         import multiprocessing
 
+        threads = self.config.threads
+        for name in THREAD_ENV:  # inherited by the spawned workers before numpy loads
+            os.environ[name] = str(threads)
         # spawn, not fork: forking a process that runs zenoh's threads is unsafe
         return ProcessPoolExecutor(self.config.workers,
                                    mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_worker_init)
+                                   initializer=_worker_init, initargs=(threads,))
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until :meth:`stop` has run (or ``timeout`` s); return whether it has."""
@@ -481,6 +511,7 @@ class GraspService:
         pids = [p.pid for p in (getattr(self._pool, "_processes", None) or {}).values()]
         return {"prefix": self.config.prefix, "package_version": self._pkg_version,
                 "uptime_s": time.time() - self._t_start, "workers": w,
+                "threads_per_worker": self.config.threads,
                 "capacity": self.config.capacity, "running": min(inflight, w),
                 "queue_depth": max(0, inflight - w), "served": served, "failed": failed,
                 "limits": self.limits.to_dict(), "worker_pids": pids}

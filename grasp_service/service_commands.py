@@ -42,6 +42,8 @@ def register(subparsers) -> None:
                     "--prefix (on one or many machines) share the load through the client.")
     _add_service_args(p, serve=True)
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="threads per worker (default: cores / workers; 1 = a worker per core)")
     p.add_argument("--queue", type=int, default=None,
                    help="requests that may wait for a worker (default 2 x workers)")
     p.add_argument("--data-dir", default="fgrasp-data",
@@ -114,7 +116,7 @@ def run_serve(args) -> int:
                            connect=tuple(args.connect) if args.connect else None,
                            zenoh_config=args.config, workers=args.workers, queue=args.queue,
                            data_dir=args.data_dir, replica_id=args.replica_id,
-                           limits=_limits(args))
+                           limits=_limits(args), threads_per_worker=args.threads)
     service = GraspService(config)
     stop = {"flag": False}
 

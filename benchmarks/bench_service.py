@@ -1,0 +1,254 @@
+"""Benchmark of the zenoh grasp service on loopback.
+
+Figures (each with its baseline measured in this same process):
+- ``health`` round trip p50 / p99 (target p50 <= 2 ms);
+- ``plan`` on a stored 20k-face object: service p50 vs in-process ``plan`` p50
+  (target ratio <= 1.2);
+- ``plan`` throughput (requests/s) of one replica with one worker, two replicas
+  with one worker each (target >= 1.6x), and one replica with two workers
+  (target >= 1.6x).
+
+Run: ``.venv/bin/python benchmarks/bench_service.py [--quick]``; writes
+benchmarks/results/service.json. The machine has 2 cores shared with other
+work: figures are pessimistic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from grasp_service.client import GraspClient  # noqa: E402
+from grasp_service.planner import plan  # noqa: E402
+from meshing.friction_mesh import FrictionMesh  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Replica:
+    """One ``fgrasp serve`` process group on a free loopback port."""
+
+    def __init__(self, prefix: str, data_dir: str, workers: int, rid: str,
+                 threads: int | None = None):
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        cmd = [sys.executable, "-m", "grasp_service.service_commands", "serve", "--listen",
+               self.endpoint, "--prefix", prefix, "--workers", str(workers), "--data-dir",
+               data_dir, "--replica-id", rid, "--json"]
+        if threads is not None:
+            cmd += ["--threads", str(threads)]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                     text=True, start_new_session=True, cwd=ROOT)
+        line = self.proc.stdout.readline()
+        if not line:
+            self.stop()
+            raise RuntimeError("replica did not start")
+        self.id = json.loads(line)["replica"]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                pass
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.proc.wait(10)
+
+
+def object_20k() -> FrictionMesh:
+    """Return the bundled two-material mug subdivided once (~23.5k faces)."""
+    import trimesh
+
+    try:
+        from meshing.examples import two_material_mug
+
+        base = two_material_mug()
+    except ImportError:
+        m = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
+        m.apply_translation([0, 0, 0.04])
+        mu = np.where(m.triangles_center[:, 2] > 0.05, 1.0, 0.1)
+        base = FrictionMesh(m, mu, np.full(len(mu), 0.0025))
+    v, f, children = trimesh.remesh.subdivide(base.mesh.vertices, base.mesh.faces,
+                                              return_index=True)
+    idx = np.empty(len(f), dtype=np.int64)  # parent face of every new face
+    for parent, kids in children.items():
+        idx[kids] = parent
+    return FrictionMesh(trimesh.Trimesh(v, f, process=False), base.face_mu[idx],
+                        base.face_mu_var[idx])
+
+
+def pct(values, q) -> float:
+    return float(np.percentile(np.asarray(values) * 1000.0, q))
+
+
+def throughput(client: GraspClient, n_requests: int, threads: int, params: dict) -> dict:
+    """Return requests/s of ``n_requests`` plans sent from ``threads`` threads."""
+    todo = list(range(n_requests))
+    lock = threading.Lock()
+    lat, by = [], {}
+    errors = []
+
+    def run():
+        while True:
+            with lock:
+                if not todo:
+                    return
+                todo.pop()
+            t = time.perf_counter()
+            try:
+                r = client.plan(**params)
+            except Exception as exc:
+                errors.append(repr(exc))
+                continue
+            with lock:
+                lat.append(time.perf_counter() - t)
+                by[r["replica"]] = by.get(r["replica"], 0) + 1
+
+    t0 = time.perf_counter()
+    ts = [threading.Thread(target=run) for _ in range(threads)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    elapsed = time.perf_counter() - t0
+    return {"requests": len(lat), "errors": errors[:3], "seconds": elapsed,
+            "throughput_rps": len(lat) / elapsed, "p50_ms": pct(lat, 50), "p99_ms": pct(lat, 99),
+            "by_replica": by}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "service.json"))
+    args = ap.parse_args()
+    n_health = 200 if args.quick else 1000
+    n_plan = 5 if args.quick else 15
+    n_tp = 12 if args.quick else 32
+
+    mesh = object_20k()
+    print(f"object: {mesh.n_faces} faces", file=sys.stderr)
+    params = dict(friction="estimated", n_samples=1000, top_k=10, seed=0)
+    tp_params = dict(object_id="obj20k", friction="estimated", n_samples=400, top_k=5, seed=0)
+    results: dict = {"object_faces": mesh.n_faces, "plan_params": params,
+                     "throughput_params": tp_params}
+
+    # in-process baseline: the same planner on the same (PLY round-tripped) mesh
+    local_mesh = FrictionMesh.from_ply(mesh.to_ply())
+    plan(local_mesh, **params)
+    local, remote = [], []
+
+    data = tempfile.mkdtemp(prefix="fgrasp-bench-")
+    prefix = f"bench/{uuid.uuid4().hex[:8]}"
+    reps: list[Replica] = []
+    try:
+        reps.append(Replica(prefix, data, 1, "r1"))
+        with GraspClient(prefix=prefix, connect=[reps[0].endpoint], timeout=120) as c:
+            c.put_object("obj20k", mesh)
+            for _ in range(20):
+                c.health()
+            h = []
+            for _ in range(n_health):
+                t = time.perf_counter()
+                c.health()
+                h.append(time.perf_counter() - t)
+            c.plan(object_id="obj20k", **params)  # warm the worker's mesh cache
+            # interleaved, so both see the same load from whatever else runs on the machine
+            for _ in range(n_plan):
+                t = time.perf_counter()
+                plan(local_mesh, **params)
+                local.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                c.plan(object_id="obj20k", **params)
+                remote.append(time.perf_counter() - t)
+            tp_ref = throughput(c, n_tp, 4, tp_params)
+        reps.pop().stop()
+
+        # scale-out: every worker single-threaded, one per core
+        reps.append(Replica(prefix, data, 1, "r1", threads=1))
+        with GraspClient(prefix=prefix, connect=[reps[0].endpoint], timeout=120) as c:
+            c.plan(**tp_params)
+            tp1 = throughput(c, n_tp, 4, tp_params)
+        results["health"] = {"n": n_health, "p50_ms": pct(h, 50), "p99_ms": pct(h, 99),
+                             "target_p50_ms": 2.0}
+        results["plan_20k"] = {"n": n_plan, "in_process_p50_ms": pct(local, 50),
+                               "in_process_p99_ms": pct(local, 99),
+                               "service_p50_ms": pct(remote, 50),
+                               "service_p99_ms": pct(remote, 99),
+                               "ratio_p50": pct(remote, 50) / pct(local, 50), "target": 1.2}
+
+        reps.append(Replica(prefix, data, 1, "r2", threads=1))
+        with GraspClient(prefix=prefix, connect=[r.endpoint for r in reps], timeout=120) as c:
+            while len(c.replicas()) < 2:
+                time.sleep(0.05)
+            for rid in ("r1", "r2"):
+                c.plan(replica=rid, **tp_params)
+            tp2 = throughput(c, n_tp, 4, tp_params)
+        for r in reps:
+            r.stop()
+        reps.clear()
+
+        reps.append(Replica(prefix, data, 2, "w2", threads=1))
+        with GraspClient(prefix=prefix, connect=[reps[0].endpoint], timeout=120) as c:
+            for _ in range(2):
+                c.plan(**tp_params)
+            tpw = throughput(c, n_tp, 4, tp_params)
+    finally:
+        for r in reps:
+            r.stop()
+    results["throughput"] = {
+        "one_replica_one_worker": tp1, "two_replicas_one_worker_each": tp2,
+        "one_replica_two_workers": tpw, "one_replica_one_worker_all_threads": tp_ref,
+        "threads_per_worker": 1,
+        "ratio_two_replicas": tp2["throughput_rps"] / tp1["throughput_rps"],
+        "ratio_two_workers": tpw["throughput_rps"] / tp1["throughput_rps"], "target": 1.6}
+
+    hr, pr, t = results["health"], results["plan_20k"], results["throughput"]
+    print(f"health round trip: p50 {hr['p50_ms']:.3f} ms, p99 {hr['p99_ms']:.3f} ms "
+          f"(target p50 <= 2 ms)")
+    print(f"plan, stored {mesh.n_faces}-face object, {params['n_samples']} samples: service p50 "
+          f"{pr['service_p50_ms']:.1f} ms (p99 {pr['service_p99_ms']:.1f}), in-process p50 "
+          f"{pr['in_process_p50_ms']:.1f} ms (p99 {pr['in_process_p99_ms']:.1f}); ratio "
+          f"{pr['ratio_p50']:.3f} (target <= 1.2)")
+    for name in ("one_replica_one_worker_all_threads", "one_replica_one_worker",
+                 "two_replicas_one_worker_each", "one_replica_two_workers"):
+        x = t[name]
+        print(f"throughput {name}: {x['throughput_rps']:.2f} plans/s (p50 {x['p50_ms']:.0f} ms, "
+              f"p99 {x['p99_ms']:.0f} ms, by replica {x['by_replica']}, errors {x['errors']})")
+    print(f"throughput ratio (single-threaded workers) two replicas / one: "
+          f"{t['ratio_two_replicas']:.2f}; two workers / one: {t['ratio_two_workers']:.2f} "
+          f"(target >= 1.6)")
+    ref = t["one_replica_one_worker_all_threads"]["throughput_rps"]
+    print(f"against one worker using every core: two replicas "
+          f"{t['two_replicas_one_worker_each']['throughput_rps'] / ref:.2f}x, two workers "
+          f"{t['one_replica_two_workers']['throughput_rps'] / ref:.2f}x")
+    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    with open(args.out, "w") as fh:
+        json.dump(results, fh, indent=1)
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
