@@ -237,8 +237,9 @@ def remote_plan(args) -> int:
             doc = client.plan(mesh, object_id=object_id, **params)
     except ServiceError as exc:
         return _service_failure("plan", exc)
-    keys = ("grasps", "rejections", "timing", "friction_mode", "n_samples", "n_valid")
-    doc = {k: doc[k] for k in keys if k in doc}
+    # what `fgrasp plan --json` prints: the PlanResult document without the service's keys
+    service_keys = ("version", "replica", "request_id", "service_timing", "object_id", "n_faces")
+    doc = {k: v for k, v in doc.items() if k not in service_keys}
     print(json.dumps(doc) if getattr(args, "json", False) else format_plan_table(doc))
     return 0
 
