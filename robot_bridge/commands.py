@@ -1,0 +1,141 @@
+"""``fgrasp objects``, ``fgrasp explore`` and ``fgrasp trial`` (the simulated robot)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from friction_model.checks import InputError
+
+__all__ = ["register"]
+
+
+def register(subparsers) -> None:
+    """Add the robot sub-commands to ``fgrasp``."""
+    p = subparsers.add_parser("objects", help="list the object library and its ground truth")
+    p.add_argument("name", nargs="?", help="one object: print its parts and true friction")
+    p.add_argument("--json", action="store_true", help="machine output on stdout")
+    p.set_defaults(func=_objects)
+
+    p = subparsers.add_parser("explore", help="capture a cloud and run one haptic stroke "
+                              "in the simulator")
+    p.add_argument("--object", required=True, help="library object name or JSON file")
+    p.add_argument("-o", "--output", required=True, help="trace JSON to write")
+    p.add_argument("--cloud", required=True, help="point cloud PLY to write")
+    p.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                   help="stroke start in the base frame, m (default: chosen across materials)")
+    p.add_argument("--end", nargs=3, type=float, metavar=("X", "Y", "Z"))
+    p.add_argument("--views", type=int, default=3, help="camera views merged (default 3)")
+    p.add_argument("--normal-force", type=float, default=5.0, help="N (default 5)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="machine output on stdout")
+    p.set_defaults(func=_explore)
+
+    p = subparsers.add_parser("trial", help="execute grasps with the rotate-and-hold test")
+    p.add_argument("--object", required=True, help="library object name or JSON file")
+    p.add_argument("--grasps", required=True, help="GRASPS.json ({'grasps': [...]}, world frame)")
+    p.add_argument("--grasp-force", type=float, default=20.0, help="N, at most 20 (default 20)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", help="write the results JSON here too")
+    p.add_argument("--json", action="store_true", help="machine output on stdout")
+    p.set_defaults(func=_trial)
+
+
+def _objects(args) -> int:
+    from .objects.library import list_objects, load_object
+
+    if args.name:
+        summary = load_object(args.name).summary()
+        if args.json:
+            print(json.dumps(summary, indent=1))
+            return 0
+        print(f"{summary['name']}: {summary['title']} ({summary['mass']:.3f} kg)")
+        print(f"  {summary['description']}")
+        for part in summary["parts"]:
+            print(f"  {part['name']:16s} {part['material']:28s} mu={part['mu']:.2f}  "
+                  f"mass={part['mass']:.3f} kg  rgb={[round(c, 2) for c in part['rgb']]}")
+            print(f"  {'':16s} source: {part['mu_source']}")
+        return 0
+    specs = [load_object(n) for n in list_objects()]
+    if args.json:
+        print(json.dumps({"objects": [s.summary() for s in specs]}, indent=1))
+        return 0
+    for s in specs:
+        mus = ", ".join(f"{p.name} {p.mu:g}" for p in s.parts)
+        print(f"{s.name:20s} {s.title:42s} {mus}")
+    return 0
+
+
+def _explore(args) -> int:
+    import numpy as np
+
+    from .objects.library import load_object
+    from .objects.strokes import check_stroke, choose_stroke
+    from .sim.pybullet_backend import PybulletBackend
+
+    spec = load_object(args.object)
+    if (args.start is None) != (args.end is None):
+        raise InputError("explore: give both --start and --end, or neither", field="start",
+                         code="missing")
+    with PybulletBackend(spec, seed=args.seed) as robot:
+        pose = robot.object_pose()
+        if args.start is None:
+            start, end = choose_stroke(spec, pose)
+            print(f"stroke chosen: {np.round(start, 3).tolist()} -> "
+                  f"{np.round(end, 3).tolist()} m", file=sys.stderr)
+        else:
+            start, end = np.array(args.start), np.array(args.end)
+        parts = sorted({spec.parts[i].name for i in check_stroke(spec, start, end, pose).part
+                        if i >= 0})
+        cloud = robot.capture(args.views)
+        trace = robot.explore(start, end, normal_force=args.normal_force)
+    cloud.to_ply(args.cloud)
+    trace.to_json(args.output)
+    out = {"object": spec.name, "start": [float(v) for v in start],
+           "end": [float(v) for v in end], "parts_crossed": parts, "samples": len(trace),
+           "points": len(cloud), "trace": args.output, "cloud": args.cloud}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{spec.name}: {len(cloud)} points -> {args.cloud}; {len(trace)} samples over "
+              f"{', '.join(parts)} -> {args.output}")
+    return 0
+
+
+def _trial(args) -> int:
+    from grasp_service.grasp import grasps_from_dicts
+
+    from .sim.execution import check_grasp_force
+    from .sim.pybullet_backend import PybulletBackend
+
+    check_grasp_force(args.grasp_force)
+    try:
+        with open(args.grasps) as fh:
+            doc = json.load(fh)
+    except OSError as exc:
+        raise InputError(f"{args.grasps}: cannot read ({exc.strerror})", field="grasps",
+                         code="missing") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{args.grasps}: not valid JSON ({exc.msg} at line {exc.lineno})",
+                         field="grasps", code="format") from None
+    grasps = grasps_from_dicts(doc)
+    if not grasps:
+        raise InputError(f"{args.grasps}: holds no grasps", field="grasps", code="empty")
+    results = []
+    with PybulletBackend(args.object, seed=args.seed) as robot:
+        for i, g in enumerate(grasps):
+            r = robot.execute(g, grasp_force=args.grasp_force)
+            results.append(r)
+            print(f"grasp {i}: {'held' if r.success else 'failed at ' + r.stage.value}"
+                  f"{' - ' + r.reason if r.reason else ''} ({r.seconds:.1f} s)", file=sys.stderr)
+    doc_out = {"object": args.object, "grasp_force": args.grasp_force,
+               "successes": sum(r.success for r in results),
+               "trials": [r.to_dict() for r in results]}
+    if args.output:
+        with open(args.output, "w") as fh:
+            json.dump(doc_out, fh)
+    if args.json:
+        print(json.dumps(doc_out))
+    else:
+        print(f"{doc_out['successes']} of {len(results)} grasps held")
+    return 0
