@@ -1,0 +1,99 @@
+"""The object library: loading, ground truth, strokes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from friction_model.checks import InputError
+from robot_bridge.objects import (
+    check_stroke,
+    choose_stroke,
+    list_objects,
+    load_object,
+    part_index,
+    raycast,
+    sample_surface,
+    true_friction,
+)
+
+
+def test_fifteen_objects_load_with_sources():
+    names = list_objects()
+    assert len(names) == 15
+    for n in names:
+        o = load_object(n)
+        assert o.parts and all(p.mu_source for p in o.parts)
+        assert np.all(o.mu > 0) and o.mass > 0
+        assert abs(o.world_from_object()[2, 3] + o.bounds()[0, 2]) < 1e-12
+
+
+def test_true_friction_matches_sampled_parts():
+    for n in ("yellow_mug", "brush", "cork_trivet"):
+        o = load_object(n)
+        pts, _, part = sample_surface(o, 2000, seed=3)
+        T = o.world_from_object()
+        world = pts @ T[:3, :3].T + T[:3, 3]
+        assert np.array_equal(true_friction(o, world, world_from_object=T), o.mu[part])
+
+
+def test_true_friction_far_points_are_nan():
+    o = load_object("book")
+    mu = true_friction(o, [[0, 0, 0.5], [0, 0, 0.033]], max_distance=0.01)
+    assert np.isnan(mu[0]) and mu[1] == pytest.approx(0.3)
+    assert part_index(o, [[0, 0, 0.5]], max_distance=0.01)[0] == -1
+
+
+def test_raycast_analytic_hits():
+    o = load_object("yellow_mug")
+    t, part = raycast(o, [[0, -0.2, 0.07], [0, -0.2, 0.1], [0, -0.2, 0.3]],
+                      [[0, 1, 0]] * 3)
+    assert t[0] == pytest.approx(0.2 - 0.0355)   # rubber band's outer face
+    assert t[1] == pytest.approx(0.2 - 0.033)    # glaze above the band
+    names = [o.parts[i].name for i in part[:2]]
+    assert names == ["rubber_band", "body"] and part[2] == -1 and np.isinf(t[2])
+
+
+def test_same_colour_different_friction_and_many_colours_one_friction():
+    trivet = load_object("cork_trivet")
+    assert np.abs(trivet.parts[0].rgb - trivet.parts[1].rgb).max() < 0.06
+    assert trivet.parts[0].mu >= 2 * trivet.parts[1].mu
+    blocks = load_object("toy_blocks")
+    assert len({tuple(p.rgb) for p in blocks.parts}) == 6 and len(set(blocks.mu)) == 1
+
+
+def test_unknown_object_and_bad_file(tmp_path):
+    with pytest.raises(InputError, match="unknown object 'teapot'.*yellow_mug"):
+        load_object("teapot")
+    bad = json.loads((load_object("book").source and open(load_object("book").source).read()))
+    bad["parts"][0]["mu"] = -1
+    f = tmp_path / "bad.json"
+    f.write_text(json.dumps(bad))
+    with pytest.raises(InputError, match=r"parts\[0\]\.mu: must be > 0"):
+        load_object(str(f))
+    del bad["parts"][0]["mu_source"]
+    bad["parts"][0]["mu"] = 0.3
+    f.write_text(json.dumps(bad))
+    with pytest.raises(InputError, match="mu_source"):
+        load_object(str(f))
+    f.write_text("{")
+    with pytest.raises(InputError, match="not valid JSON"):
+        load_object(str(f))
+
+
+def test_choose_stroke_crosses_materials():
+    for n, want in (("sandpaper_board", {"sandpaper", "red_paper"}),
+                    ("yellow_mug", {"body", "rubber_band"})):
+        o = load_object(n)
+        s, e = choose_stroke(o)
+        chk = check_stroke(o, s, e)
+        assert want <= {o.parts[i].name for i in chk.part if i >= 0}
+        assert chk.on_object == 1.0
+
+
+def test_stroke_that_misses_is_refused():
+    o = load_object("book")
+    with pytest.raises(InputError, match="misses the object"):
+        check_stroke(o, [0.9, 0.3, 0.03], [0.9, 0.4, 0.03])
+    with pytest.raises(InputError, match="length"):
+        check_stroke(o, [0.5, 0.0, 0.033], [0.5, 0.0, 0.033])

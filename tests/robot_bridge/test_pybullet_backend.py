@@ -1,0 +1,124 @@
+"""The pybullet backend: capture, stroke, grasp trials, bad input, connections."""
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from friction_model.checks import InputError
+from friction_model.haptics import friction_samples
+from grasp_service.grasp import Grasp
+from robot_bridge.backend import FailureStage
+from robot_bridge.objects import signed_distance, true_friction
+from robot_bridge.sim.pybullet_backend import PybulletBackend
+
+
+def top_grasp(x, y, z, width=0.07):
+    T = np.eye(4)
+    # approach -z (down), closing along world y
+    T[:3, :3] = np.column_stack([[-1, 0, 0], [0, 1, 0], [0, 0, -1]])
+    T[:3, 3] = [x, y, z]
+    return Grasp(T, width, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(2), np.zeros(2),
+                 0.0, "test")
+
+
+@pytest.fixture(scope="module")
+def mug():
+    with PybulletBackend("yellow_mug", seed=0) as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def board():
+    with PybulletBackend("sandpaper_board", seed=0) as b:
+        yield b
+
+
+def test_capture_cloud_on_the_true_surface(mug):
+    cloud = mug.capture(3)
+    T = mug.object_pose()
+    part = cloud.extra["part"]
+    obj = part >= 0
+    assert obj.sum() > 3000
+    sd, nearest = signed_distance(mug.spec, cloud.xyz[obj], world_from_object=T)
+    assert np.median(np.abs(sd)) < 0.002            # Kinect noise ~1.3 mm at 0.75 m
+    assert np.mean(nearest == part[obj]) > 0.9
+    table = cloud.xyz[~obj]
+    assert abs(np.median(table[:, 2])) < 0.002      # the table top is z = 0
+    # colours follow the parts (shading only darkens them)
+    for i, p in enumerate(mug.spec.parts):
+        seen = cloud.rgb[part == i].mean(axis=0)
+        others = [q.rgb for j, q in enumerate(mug.spec.parts) if not np.allclose(q.rgb, p.rgb)]
+        cos = seen @ p.rgb / np.linalg.norm(seen) / np.linalg.norm(p.rgb)
+        assert cos > 0.98
+        for o in others:
+            assert cos > seen @ o / np.linalg.norm(seen) / np.linalg.norm(o)
+
+
+def test_capture_is_deterministic_per_seed():
+    with PybulletBackend("book", seed=5) as a, PybulletBackend("book", seed=5) as b:
+        ca, cb = a.capture(1), b.capture(1)
+        assert np.array_equal(ca.xyz, cb.xyz)
+    with PybulletBackend("book", seed=6) as c:
+        assert not np.array_equal(c.capture(1).xyz, ca.xyz)
+
+
+@pytest.mark.slow
+def test_stroke_measures_true_friction_on_flat_parts(board):
+    start, end = np.array([0.43, 0.0, 0.013]), np.array([0.57, 0.0, 0.013])
+    trace = board.explore(start, end, normal_force=5.0)
+    mu, keep = friction_samples(trace)
+    truth = true_friction(board.spec, trace.contact_xyz[keep],
+                          world_from_object=board.object_pose())
+    assert np.median(np.abs(trace.f_normal[keep] - 5.0)) < 0.3
+    for value in (0.3, 1.0):
+        sel = truth == value
+        assert sel.sum() > 50
+        assert abs(np.median(mu[sel]) - value) < 0.05
+    # the contact points follow the path on the surface
+    assert np.abs(trace.contact_xyz[:, 2] - 0.013).max() < 0.003
+
+
+def test_stroke_bad_input(board):
+    with pytest.raises(InputError, match="misses the object"):
+        board.explore(np.array([0.8, 0.3, 0.013]), np.array([0.9, 0.3, 0.013]))
+    with pytest.raises(InputError, match="normal_force"):
+        board.explore(np.array([0.45, 0, 0.013]), np.array([0.55, 0, 0.013]), normal_force=50)
+
+
+@pytest.mark.slow
+def test_grasp_on_rubber_holds_same_grasp_on_glaze_slips(mug):
+    held = mug.execute(top_grasp(0.5, 0.0, 0.075))        # pads on the rubber band
+    assert held.success and held.stage is FailureStage.NONE, held.reason
+    assert held.displacement < 0.005
+    slipped = mug.execute(top_grasp(0.5, 0.0, 0.098))     # same grasp 23 mm higher: glaze
+    assert not slipped.success
+    assert slipped.stage in (FailureStage.LIFT, FailureStage.ROTATE, FailureStage.HOLD)
+    assert slipped.displacement > 0.02 and slipped.reason
+
+
+def test_unreachable_grasp_fails_without_moving(mug):
+    before = mug.panda.steps
+    r = mug.execute(top_grasp(1.5, 0.0, 0.3))
+    assert not r.success and r.stage is FailureStage.UNREACHABLE
+    assert "no IK solution" in r.reason and "did not move" in r.reason
+    assert mug.panda.steps - before <= int(0.2 * 240) + 1   # only the fresh world's settling
+
+
+def test_bad_forces_and_widths(mug):
+    with pytest.raises(InputError, match=r"grasp_force: must be in \(0, 20\]"):
+        mug.execute(top_grasp(0.5, 0, 0.075), grasp_force=40)
+    with pytest.raises(InputError, match="grasp.width"):
+        mug.execute(top_grasp(0.5, 0, 0.075, width=0.12))
+
+
+def test_unknown_object_and_connections_closed():
+    n0 = len([c for c in range(64) if pb.isConnected(c)])
+    with pytest.raises(InputError, match="unknown object"):
+        PybulletBackend("teapot")
+    b = PybulletBackend("toy_blocks")
+    assert len([c for c in range(64) if pb.isConnected(c)]) == n0 + 2
+    b.close()
+    b.close()
+    assert len([c for c in range(64) if pb.isConnected(c)]) == n0
+    with pytest.raises(RuntimeError, match="closed"):
+        b.capture()
