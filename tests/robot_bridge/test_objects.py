@@ -23,8 +23,10 @@ def test_fifteen_objects_load_with_sources():
     assert len(names) == 15
     for n in names:
         o = load_object(n)
-        assert o.parts and all(p.mu_source for p in o.parts)
-        assert np.all(o.mu > 0) and o.mass > 0
+        assert o.parts
+        assert all(p.mu_source for p in o.parts)
+        assert np.all(o.mu > 0)
+        assert o.mass > 0
         assert abs(o.world_from_object()[2, 3] + o.bounds()[0, 2]) < 1e-12
 
 
@@ -40,7 +42,8 @@ def test_true_friction_matches_sampled_parts():
 def test_true_friction_far_points_are_nan():
     o = load_object("book")
     mu = true_friction(o, [[0, 0, 0.5], [0, 0, 0.033]], max_distance=0.01)
-    assert np.isnan(mu[0]) and mu[1] == pytest.approx(0.3)
+    assert np.isnan(mu[0])
+    assert mu[1] == pytest.approx(0.3)
     assert part_index(o, [[0, 0, 0.5]], max_distance=0.01)[0] == -1
 
 
@@ -51,7 +54,9 @@ def test_raycast_analytic_hits():
     assert t[0] == pytest.approx(0.2 - 0.0355)   # rubber band's outer face
     assert t[1] == pytest.approx(0.2 - 0.033)    # glaze above the band
     names = [o.parts[i].name for i in part[:2]]
-    assert names == ["rubber_band", "body"] and part[2] == -1 and np.isinf(t[2])
+    assert names == ["rubber_band", "body"]
+    assert part[2] == -1
+    assert np.isinf(t[2])
 
 
 def test_same_colour_different_friction_and_many_colours_one_friction():
@@ -59,13 +64,14 @@ def test_same_colour_different_friction_and_many_colours_one_friction():
     assert np.abs(trivet.parts[0].rgb - trivet.parts[1].rgb).max() < 0.06
     assert trivet.parts[0].mu >= 2 * trivet.parts[1].mu
     blocks = load_object("toy_blocks")
-    assert len({tuple(p.rgb) for p in blocks.parts}) == 6 and len(set(blocks.mu)) == 1
+    assert len({tuple(p.rgb) for p in blocks.parts}) == 6
+    assert len(set(blocks.mu)) == 1
 
 
 def test_unknown_object_and_bad_file(tmp_path):
     with pytest.raises(InputError, match="unknown object 'teapot'.*yellow_mug"):
         load_object("teapot")
-    bad = json.loads((load_object("book").source and open(load_object("book").source).read()))
+    bad = json.loads(load_object("book").source and open(load_object("book").source).read())
     bad["parts"][0]["mu"] = -1
     f = tmp_path / "bad.json"
     f.write_text(json.dumps(bad))

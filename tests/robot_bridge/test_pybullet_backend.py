@@ -93,14 +93,17 @@ def test_grasp_on_rubber_holds_same_grasp_on_glaze_slips(mug):
     slipped = mug.execute(top_grasp(0.5, 0.0, 0.098))     # same grasp 23 mm higher: glaze
     assert not slipped.success
     assert slipped.stage in (FailureStage.LIFT, FailureStage.ROTATE, FailureStage.HOLD)
-    assert slipped.displacement > 0.02 and slipped.reason
+    assert slipped.displacement > 0.02
+    assert slipped.reason
 
 
 def test_unreachable_grasp_fails_without_moving(mug):
     before = mug.panda.steps
     r = mug.execute(top_grasp(1.5, 0.0, 0.3))
-    assert not r.success and r.stage is FailureStage.UNREACHABLE
-    assert "no IK solution" in r.reason and "did not move" in r.reason
+    assert not r.success
+    assert r.stage is FailureStage.UNREACHABLE
+    assert "no IK solution" in r.reason
+    assert "did not move" in r.reason
     assert mug.panda.steps - before <= int(0.2 * 240) + 1   # only the fresh world's settling
 
 
