@@ -20,21 +20,15 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import re
 import socket
-import sys
 import threading
 import time
-import traceback
 import uuid
-from collections import OrderedDict
 from concurrent.futures import CancelledError, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-
-import numpy as np
 
 from friction_model.checks import InputError
 
@@ -49,6 +43,7 @@ from .schema import (
     dumps,
     encoding_for,
 )
+from .service_worker import THREAD_ENV, jsonable, run_job, warm, worker_init
 from .store import ObjectStore, check_object_id
 
 __all__ = ["ServiceConfig", "GraspService", "OPS", "zenoh_config", "replica_key",
@@ -173,156 +168,6 @@ def zenoh_config(path: str | None = None, *, listen=None, connect=None, mode: st
     return conf
 
 
-# ---------------------------------------------------------------- worker side
-
-_MESH_CACHE: OrderedDict = OrderedDict()
-_MESH_CACHE_SIZE = 8
-
-
-#: Environment variables that bound a worker's threads (read by BLAS at import).
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "FGRASP_THREADS")
-
-
-def _worker_init(threads: int) -> None:
-    import signal
-    from concurrent.futures import ThreadPoolExecutor as _TPE
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
-    from . import (
-        planner,  # noqa: F401  (import once, not on the first request)
-        quality,
-    )
-
-    # the planner's qhull thread pool is sized for a whole machine; a worker gets its share
-    if getattr(quality, "_POOL", "absent") is None:
-        quality._POOL = _TPE(max_workers=threads, thread_name_prefix="fgrasp-hull")
-
-
-def _warm(seconds: float) -> int:
-    time.sleep(seconds)
-    return os.getpid()
-
-
-def _jsonable(obj):
-    """Return ``obj`` with numpy values made plain and non-finite floats made None."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, str | int | float | bool) or obj is None:
-        return obj
-    return str(obj)
-
-
-def _load_mesh(data_dir: str, doc: dict, blob: bytes | None):
-    from meshing.friction_mesh import FrictionMesh
-
-    oid = doc.get("object_id")
-    if oid is None:
-        return FrictionMesh.from_ply(blob, default_mu=doc.get("default_mu"))
-    store = ObjectStore(data_dir)
-    key = (oid, *store.stat_key(oid))
-    mesh = _MESH_CACHE.get(key)
-    if mesh is None:
-        mesh = store.get(oid)
-        _MESH_CACHE[key] = mesh
-        while len(_MESH_CACHE) > _MESH_CACHE_SIZE:
-            _MESH_CACHE.popitem(last=False)
-    _MESH_CACHE.move_to_end(key)
-    return mesh
-
-
-_PLAN_KEYS = ("n_samples", "top_k", "seed", "n_approaches", "num_edges", "contact_radius",
-              "support_z")
-
-
-def _do_plan(data_dir, doc, blob):
-    from .planner import plan
-
-    mesh = _load_mesh(data_dir, doc, blob)
-    kw = {k: doc[k] for k in _PLAN_KEYS if k in doc}
-    res = plan(mesh, friction=doc.get("friction", "estimated"), **kw)
-    return {**res.to_dict(), "object_id": doc.get("object_id"), "n_faces": mesh.n_faces}, None
-
-
-def _do_compare(data_dir, doc, blob):
-    from .compare import compare_modes
-
-    mesh = _load_mesh(data_dir, doc, blob)
-    kw = {k: doc[k] for k in (*_PLAN_KEYS, "lcb_k", "match_tol") if k in doc}
-    out = compare_modes(mesh, uniform_mu=doc["uniform_mu"], **kw)
-    return {**out, "object_id": doc.get("object_id")}, None
-
-
-def _do_estimate(data_dir, doc, blob):
-    from friction_model.haptics import HapticTrace
-    from friction_model.pointcloud import PointCloud
-
-    try:
-        from friction_model import estimate_friction
-    except ImportError as exc:
-        raise ServiceError(ErrorCode.INTERNAL, f"friction estimation is not available in this "
-                           f"installation ({exc})", reason="missing") from None
-    cloud = PointCloud.from_ply(blob)
-    trace = HapticTrace.from_dict(doc["trace"])
-    est, summary = estimate_friction(cloud, trace, n_materials=doc.get("n_materials"),
-                                     seed=doc.get("seed", 0), **doc.get("params", {}))
-    return {"n_points": len(est.cloud), "n_points_in": len(cloud),
-            "summary": _jsonable(summary)}, est.to_ply()
-
-
-def _do_mesh(data_dir, doc, blob):
-    from friction_model.pointcloud import PointCloud
-    from meshing import reconstruct
-
-    cloud = PointCloud.from_ply(blob)
-    kw = {k: doc[k] for k in ("depth", "density_quantile", "default_mu", "seed") if k in doc}
-    fm = reconstruct(cloud, **kw)
-    ply = fm.to_ply()
-    oid = doc.get("store_as")
-    if oid is not None:
-        ObjectStore(data_dir).put(oid, ply, validate=False)
-    return {"n_faces": fm.n_faces, "n_vertices": len(fm.mesh.vertices), "object_id": oid}, ply
-
-
-def _do_put(data_dir, doc, blob):
-    from meshing.friction_mesh import FrictionMesh
-
-    fm = FrictionMesh.from_ply(blob, default_mu=doc.get("default_mu"))
-    ply = blob if doc.get("default_mu") is None else fm.to_ply()
-    info = ObjectStore(data_dir).put(doc["object_id"], ply, validate=False)
-    return info.to_dict(), None
-
-
-_JOBS = {"plan": _do_plan, "compare": _do_compare, "estimate": _do_estimate,
-         "mesh": _do_mesh, "put": _do_put}
-
-
-def _run_job(op: str, data_dir: str, doc: dict, blob: bytes | None) -> tuple:
-    """Run one job in a worker; never raises (exceptions do not pickle their fields)."""
-    t0 = time.perf_counter()
-    try:
-        header, data = _JOBS[op](data_dir, doc, blob)
-        return ("ok", header, data, time.perf_counter() - t0)
-    except ServiceError as exc:
-        return ("err", exc.code.value, exc.message, exc.field, exc.reason)
-    except InputError as exc:
-        code = ErrorCode.NOT_FOUND if exc.code == "not_found" else ErrorCode.INVALID
-        return ("err", code.value, str(exc), exc.field, exc.code)
-    except MemoryError:
-        return ("err", ErrorCode.TOO_LARGE.value, f"{op}: ran out of memory", "", "memory")
-    except Exception as exc:
-        traceback.print_exc(file=sys.stderr)
-        return ("err", ErrorCode.INTERNAL.value, f"{op}: {type(exc).__name__}: {exc}", "",
-                "exception")
-
-
 # ---------------------------------------------------------------- service side
 
 class _Pending:
@@ -427,8 +272,8 @@ class GraspService:
         import zenoh
 
         self._pool = self._new_pool()
-        warm = [self._pool.submit(_warm, 0.2) for _ in range(self.config.workers)]
-        for f in warm:
+        warming = [self._pool.submit(warm, 0.2) for _ in range(self.config.workers)]
+        for f in warming:
             f.result(timeout=120)
         c = self.config
         self._session = zenoh.open(zenoh_config(c.zenoh_config, listen=c.listen,
@@ -455,7 +300,7 @@ class GraspService:
         # spawn, not fork: forking a process that runs zenoh's threads is unsafe
         return ProcessPoolExecutor(self.config.workers,
                                    mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_worker_init, initargs=(threads,))
+                                   initializer=worker_init, initargs=(threads,))
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until :meth:`stop` has run (or ``timeout`` s); return whether it has."""
@@ -630,7 +475,7 @@ class GraspService:
         for _ in range(2):
             pool = self._pool
             try:
-                fut = pool.submit(_run_job, job, self.data_dir, doc, blob)
+                fut = pool.submit(run_job, job, self.data_dir, doc, blob)
                 break
             except (BrokenProcessPool, RuntimeError):
                 self._restart_pool(pool)
@@ -667,7 +512,7 @@ class GraspService:
                 header["service_timing"] = {"work_s": work_s,
                                             "total_s": time.perf_counter() - p.t0}
                 message = "object-info" if p.op == "objects" else f"{p.op}-reply"
-                p.ok(message, _jsonable(header), data)
+                p.ok(message, jsonable(header), data)
             else:
                 p.err(ServiceError(res[1], res[2], field=res[3], reason=res[4]))
         except (CancelledError, Exception) as exc:

@@ -1,0 +1,174 @@
+"""The worker side of the grasp service: jobs run in the service's worker processes.
+
+Each job takes the decoded request (JSON document and blob) and returns
+``("ok", header, blob_or_None, work_seconds)`` or ``("err", code, message,
+field, reason)``: exceptions are turned into tuples here because an InputError
+does not survive pickling with its fields. Meshes of stored objects are kept
+per process (the last few, keyed by id, mtime and size), so repeated plans on a
+stored object do not re-read and re-index it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+import traceback
+from collections import OrderedDict
+
+import numpy as np
+
+from friction_model.checks import InputError
+
+from .schema import ErrorCode, ServiceError
+from .store import ObjectStore
+
+__all__ = ["THREAD_ENV", "run_job", "worker_init", "warm", "jsonable"]
+
+_MESH_CACHE: OrderedDict = OrderedDict()
+_MESH_CACHE_SIZE = 8
+
+
+#: Environment variables that bound a worker's threads (read by BLAS at import).
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "FGRASP_THREADS")
+
+
+def worker_init(threads: int) -> None:
+    import signal
+    from concurrent.futures import ThreadPoolExecutor as _TPE
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
+    from . import (
+        planner,  # noqa: F401  (import once, not on the first request)
+        quality,
+    )
+
+    # the planner's qhull thread pool is sized for a whole machine; a worker gets its share
+    if getattr(quality, "_POOL", "absent") is None:
+        quality._POOL = _TPE(max_workers=threads, thread_name_prefix="fgrasp-hull")
+
+
+def warm(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def jsonable(obj):
+    """Return ``obj`` with numpy values made plain and non-finite floats made None."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, str | int | float | bool) or obj is None:
+        return obj
+    return str(obj)
+
+
+def _load_mesh(data_dir: str, doc: dict, blob: bytes | None):
+    from meshing.friction_mesh import FrictionMesh
+
+    oid = doc.get("object_id")
+    if oid is None:
+        return FrictionMesh.from_ply(blob, default_mu=doc.get("default_mu"))
+    store = ObjectStore(data_dir)
+    key = (oid, *store.stat_key(oid))
+    mesh = _MESH_CACHE.get(key)
+    if mesh is None:
+        mesh = store.get(oid)
+        _MESH_CACHE[key] = mesh
+        while len(_MESH_CACHE) > _MESH_CACHE_SIZE:
+            _MESH_CACHE.popitem(last=False)
+    _MESH_CACHE.move_to_end(key)
+    return mesh
+
+
+_PLAN_KEYS = ("n_samples", "top_k", "seed", "n_approaches", "num_edges", "contact_radius",
+              "support_z")
+
+
+def _do_plan(data_dir, doc, blob):
+    from .planner import plan
+
+    mesh = _load_mesh(data_dir, doc, blob)
+    kw = {k: doc[k] for k in _PLAN_KEYS if k in doc}
+    res = plan(mesh, friction=doc.get("friction", "estimated"), **kw)
+    return {**res.to_dict(), "object_id": doc.get("object_id"), "n_faces": mesh.n_faces}, None
+
+
+def _do_compare(data_dir, doc, blob):
+    from .compare import compare_modes
+
+    mesh = _load_mesh(data_dir, doc, blob)
+    kw = {k: doc[k] for k in (*_PLAN_KEYS, "lcb_k", "match_tol") if k in doc}
+    out = compare_modes(mesh, uniform_mu=doc["uniform_mu"], **kw)
+    return {**out, "object_id": doc.get("object_id")}, None
+
+
+def _do_estimate(data_dir, doc, blob):
+    from friction_model.haptics import HapticTrace
+    from friction_model.pointcloud import PointCloud
+
+    try:
+        from friction_model import estimate_friction
+    except ImportError as exc:
+        raise ServiceError(ErrorCode.INTERNAL, f"friction estimation is not available in this "
+                           f"installation ({exc})", reason="missing") from None
+    cloud = PointCloud.from_ply(blob)
+    trace = HapticTrace.from_dict(doc["trace"])
+    est, summary = estimate_friction(cloud, trace, n_materials=doc.get("n_materials"),
+                                     seed=doc.get("seed", 0), **doc.get("params", {}))
+    return {"n_points": len(est.cloud), "n_points_in": len(cloud),
+            "summary": jsonable(summary)}, est.to_ply()
+
+
+def _do_mesh(data_dir, doc, blob):
+    from friction_model.pointcloud import PointCloud
+    from meshing import reconstruct
+
+    cloud = PointCloud.from_ply(blob)
+    kw = {k: doc[k] for k in ("depth", "density_quantile", "default_mu", "seed") if k in doc}
+    fm = reconstruct(cloud, **kw)
+    ply = fm.to_ply()
+    oid = doc.get("store_as")
+    if oid is not None:
+        ObjectStore(data_dir).put(oid, ply, validate=False)
+    return {"n_faces": fm.n_faces, "n_vertices": len(fm.mesh.vertices), "object_id": oid}, ply
+
+
+def _do_put(data_dir, doc, blob):
+    from meshing.friction_mesh import FrictionMesh
+
+    fm = FrictionMesh.from_ply(blob, default_mu=doc.get("default_mu"))
+    ply = blob if doc.get("default_mu") is None else fm.to_ply()
+    info = ObjectStore(data_dir).put(doc["object_id"], ply, validate=False)
+    return info.to_dict(), None
+
+
+_JOBS = {"plan": _do_plan, "compare": _do_compare, "estimate": _do_estimate,
+         "mesh": _do_mesh, "put": _do_put}
+
+
+def run_job(op: str, data_dir: str, doc: dict, blob: bytes | None) -> tuple:
+    """Run one job in a worker; never raises (exceptions do not pickle their fields)."""
+    t0 = time.perf_counter()
+    try:
+        header, data = _JOBS[op](data_dir, doc, blob)
+        return ("ok", header, data, time.perf_counter() - t0)
+    except ServiceError as exc:
+        return ("err", exc.code.value, exc.message, exc.field, exc.reason)
+    except InputError as exc:
+        code = ErrorCode.NOT_FOUND if exc.code == "not_found" else ErrorCode.INVALID
+        return ("err", code.value, str(exc), exc.field, exc.code)
+    except MemoryError:
+        return ("err", ErrorCode.TOO_LARGE.value, f"{op}: ran out of memory", "", "memory")
+    except Exception as exc:
+        traceback.print_exc(file=sys.stderr)
+        return ("err", ErrorCode.INTERNAL.value, f"{op}: {type(exc).__name__}: {exc}", "",
+                "exception")
