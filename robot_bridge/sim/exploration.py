@@ -3,11 +3,13 @@
 The closed gripper's fingertips (plastic, lateral friction 1.0) slide along a
 straight path on one face of the object. Position control moves the tip along
 the path; an admittance loop on the normal direction holds the set normal
-force, read from the wrist force/torque sensor (pybullet's joint reaction of
-the flange-hand joint, ``enableJointForceTorqueSensor``). The sensor carries
-the hand's weight, so it is tared in free space just before contact. Each
-sample gives the tangential and normal force in the contact frame (normal =
-the face's outward normal) and the fingertip position by forward kinematics.
+force, read from the wrist force/torque sensor. The sensor carries the hand's
+weight (read from pybullet's joint reaction of the flange-hand joint,
+``enableJointForceTorqueSensor``, at rest), so it is tared in free space just
+before contact; see :class:`_Sensor` for why the moving part of the reading is
+composed from the contact forces. Each sample gives the tangential and normal
+force in the contact frame (normal = the face's outward normal) and the
+fingertip position by forward kinematics.
 
 As in the paper the object is held still during the stroke (there by a
 person, here by a temporary fixed constraint).
@@ -85,9 +87,11 @@ class _Sensor:
 
     pybullet's joint reaction at the flange-hand joint (``enableJointForceTorqueSensor``)
     reads the hand's weight correctly at rest, but while the arm moves under its
-    position servos it also carries the servos' constraint forces (about 85 N per
-    m/s of hand speed here, alternating with the command), which would swamp a
-    5 N stroke. So the reading is composed as a real wrist sensor sees it: the
+    position servos it also carries the servos' constraint forces (measured here:
+    about 85 N per m/s of hand speed, and values that alternate with the command),
+    which would swamp a 5 N stroke. This is Bullet's btMultiBody joint-feedback
+    error (bullet3 issues #2966 and #4451, fixed upstream by PR #4583, not in the
+    pybullet 3.2.7 wheel). So the reading is composed as a real wrist sensor sees it: the
     hand's weight as measured by pybullet's joint sensor at rest, plus the sum of
     the contact forces on the hand and fingers, plus Gaussian noise; it is tared
     in free space before contact like the real one.
@@ -97,8 +101,11 @@ class _Sensor:
         import pybullet as pb
 
         self.pb, self.panda, self.rng, self.sigma = pb, panda, rng, sigma
-        pb.enableJointForceTorqueSensor(panda.robot, FT_JOINT, True,
-                                        physicsClientId=panda.cid)
+        if not panda.ft_enabled:
+            pb.enableJointForceTorqueSensor(panda.robot, FT_JOINT, True,
+                                            physicsClientId=panda.cid)
+            panda.ft_enabled = True
+            panda.step()
         f = np.array(pb.getJointState(panda.robot, FT_JOINT, physicsClientId=panda.cid)[2][:3])
         R = panda.link_pose(HAND_LINK)[:3, :3]
         # the reaction is the load on the flange from the hand, in the hand frame

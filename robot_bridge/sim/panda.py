@@ -95,7 +95,8 @@ class Panda:
         self.on_step = on_step
         self.steps = 0
         self.finger_force = MAX_FINGER_FORCE
-        self.velocity_gain = 1.0
+        #: set once the wrist sensor of this world is switched on
+        self.ft_enabled = False
 
     # ------------------------------------------------------------------ state
     def q(self) -> np.ndarray:
@@ -201,7 +202,7 @@ class Panda:
         self.pb.setJointMotorControlArray(
             self.robot, ARM_JOINTS, self.pb.POSITION_CONTROL, targetPositions=list(map(float, q)),
             targetVelocities=list(map(float, qd)), forces=list(_ARM_FORCE),
-            positionGains=[0.3] * 7, velocityGains=[self.velocity_gain] * 7,
+            positionGains=[0.3] * 7, velocityGains=[1.0] * 7,
             physicsClientId=self.cid)
 
     def move_joints(self, q_target: np.ndarray, *, speed: float = 1.0,
