@@ -251,3 +251,18 @@ def test_one_replica_killed_mid_load_every_request_answered(replicas, client):
         time.sleep(0.1)
     assert client.replicas() == ["rep-b"]
     assert client.health()["replica"] == "rep-b"
+
+
+def test_fgrasp_plan_remote_through_the_entry_point(replicas, client, mug, tmp_path, capsys):
+    from robot_bridge.cli import main
+
+    path = tmp_path / "mug.ply"
+    mug.to_ply(str(path))
+    ep = [x for r in replicas[1:] for x in ("--connect", r.endpoint)]
+    argv = ["plan", str(path), "--samples", "150", "--top", "2", "--json"]
+    assert main(argv) == 0
+    local = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--remote", "--prefix", PREFIX, *ep]) == 0
+    remote = json.loads(capsys.readouterr().out)
+    assert [g["quality"] for g in remote["grasps"]] == \
+        pytest.approx([g["quality"] for g in local["grasps"]])

@@ -482,3 +482,37 @@ def test_stored_object_survives_restart_and_stop_answers_unavailable(tmp_path, m
             assert c.plan(object_id="kept", n_samples=50, top_k=1)["object_id"] == "kept"
     finally:
         r2.stop()
+
+
+# ------------------------------------------------------------------ commands and config
+
+def test_serve_and_compare_are_fgrasp_commands():
+    from grasp_service.service_commands import run_compare, run_serve
+    from robot_bridge.cli import build_parser
+
+    args = build_parser().parse_args(["serve", "--prefix", "a/b", "--workers", "3",
+                                      "--listen", "tcp/127.0.0.1:1", "--max-faces", "10"])
+    assert args.func is run_serve
+    assert (args.prefix, args.workers, args.listen, args.max_faces) == \
+        ("a/b", 3, ["tcp/127.0.0.1:1"], 10)
+    args = build_parser().parse_args(["compare", "m.ply", "--uniform", "0.4", "--lcb", "1"])
+    assert args.func is run_compare
+    assert (args.uniform, args.lcb) == (0.4, 1.0)
+
+
+def test_bad_service_configuration(tmp_path, capsys):
+    from grasp_service.service import ServiceConfig
+    from grasp_service.service_commands import main
+
+    with pytest.raises(ValueError, match="without wildcards"):
+        ServiceConfig(prefix="a/*")
+    with pytest.raises(ValueError, match="workers: must be >= 1"):
+        ServiceConfig(workers=0)
+    with pytest.raises(ValueError, match="replica_id"):
+        ServiceConfig(replica_id="a/b")
+    with pytest.raises(ValueError, match="threads_per_worker"):
+        ServiceConfig(threads_per_worker=0)
+    assert main(["serve", "--config", str(tmp_path / "none.json5")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["serve", "--max-faces", "0", "--data-dir", str(tmp_path)]) == 2
+    assert "--max-faces: must be > 0" in capsys.readouterr().err
