@@ -5,6 +5,15 @@ Each usable sample (normal force above the threshold, see
 nearest its contact point. Samples farther than ``max_distance`` from every
 point are rejected: the finger was off the visible surface, or the trace is in
 another frame or unit. Every rejection is counted.
+
+Optionally (``edge_radius > 0`` with colours given) samples that land near a
+colour edge are set aside too: depth noise seen at a slant, the finger's
+contact patch and calibration put the visual and the haptic boundary a few
+millimetres apart, so there a sample's colour and its friction often belong
+to different materials. Left in, such samples make a spurious component (the
+colour of one material with the friction of the other) that drags the
+estimate of the whole material. If every sample is near an edge (a finely
+textured object), none is set aside.
 """
 
 from __future__ import annotations
@@ -16,11 +25,20 @@ import numpy as np
 from .checks import InputError
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace, friction_samples
 
-__all__ = ["Association", "associate", "DEFAULT_MAX_ASSOCIATION_DISTANCE"]
+__all__ = ["Association", "associate", "DEFAULT_MAX_ASSOCIATION_DISTANCE",
+           "DEFAULT_EDGE_RADIUS", "DEFAULT_EDGE_COLOR_JUMP"]
 
 #: Largest contact-to-point distance (m) for a sample to be used: depth noise
 #: (a few mm) plus the point spacing of a 5 mm voxel grid, with margin.
 DEFAULT_MAX_ASSOCIATION_DISTANCE = 0.01
+#: Radius (m) around a sample's point searched for a colour edge: the visual
+#: and haptic boundaries were seen up to ~8 mm apart in simulated captures.
+DEFAULT_EDGE_RADIUS = 0.006
+#: RGB distance that counts as a change of material (colour noise is ~0.02-0.05).
+DEFAULT_EDGE_COLOR_JUMP = 0.2
+#: Share of the neighbours across an edge that marks a sample as an edge sample.
+_EDGE_SHARE = 0.1
+_EDGE_K = 24
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,6 +61,8 @@ class Association:
         Samples dropped because ``|f_n|`` was under the threshold.
     dropped_far : int
         Samples dropped because no point was within ``max_distance``.
+    dropped_edge : int
+        Samples set aside because they landed near a colour edge.
     """
 
     point_index: np.ndarray
@@ -52,14 +72,17 @@ class Association:
     n_samples: int
     dropped_low_force: int
     dropped_far: int
+    dropped_edge: int = 0
 
     def __len__(self) -> int:
         return len(self.point_index)
 
 
-def associate(trace: HapticTrace, xyz: np.ndarray, *,
+def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None, *,
               max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
-              min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE) -> Association:
+              min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
+              edge_radius: float = 0.0,
+              edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
 
     Parameters
@@ -68,10 +91,17 @@ def associate(trace: HapticTrace, xyz: np.ndarray, *,
         In the same frame as ``xyz`` (robot base), metres and newtons.
     xyz : (n, 3) float
         Cloud points in metres.
+    rgb : (n, 3) float or None
+        Their colours in [0, 1]; needed only for the edge test.
     max_distance : float
         Samples farther than this (m) from every point are rejected.
     min_normal_force : float
         Samples with ``|f_n|`` under this (N) are dropped.
+    edge_radius : float
+        Set aside samples with, within this radius (m) of their point, at
+        least 10 % of the neighbours more than ``edge_color_jump`` away in
+        RGB. 0 (default) keeps them.
+    edge_color_jump : float
 
     Raises
     ------
@@ -98,7 +128,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, *,
             f"(largest {np.abs(trace.f_normal).max():.3g} N); is f_normal in newtons and was "
             f"the finger in contact?", field="f_normal", code="empty")
     idx = np.flatnonzero(keep)
-    dist, nearest = cKDTree(xyz).query(trace.contact_xyz[idx], k=1)
+    tree = cKDTree(xyz)
+    dist, nearest = tree.query(trace.contact_xyz[idx], k=1)
     near = dist <= max_distance
     if not near.any():
         scale = np.abs(trace.contact_xyz).max() / max(np.abs(xyz).max(), 1e-12)
@@ -108,7 +139,27 @@ def associate(trace: HapticTrace, xyz: np.ndarray, *,
             f"trace: no usable sample lies within {max_distance} m of the cloud (median "
             f"distance {np.median(dist):.3g} m over {len(idx)} samples);{hint}",
             field="contact_xyz", code="units")
-    return Association(point_index=nearest[near].astype(np.int64),
-                       sample_index=idx[near].astype(np.int64), mu=mu[near],
-                       distance=dist[near], n_samples=k,
-                       dropped_low_force=int(k - len(idx)), dropped_far=int((~near).sum()))
+    point, sample = nearest[near].astype(np.int64), idx[near].astype(np.int64)
+    mu_k, dist_k = mu[near], dist[near]
+    dropped_edge = 0
+    if edge_radius > 0 and rgb is not None and len(point):
+        edge = _near_colour_edge(tree, xyz, rgb, point, edge_radius, edge_color_jump)
+        if not edge.all():
+            keep_k = ~edge
+            dropped_edge = int(edge.sum())
+            point, sample, mu_k, dist_k = (point[keep_k], sample[keep_k], mu_k[keep_k],
+                                           dist_k[keep_k])
+    return Association(point_index=point, sample_index=sample, mu=mu_k, distance=dist_k,
+                       n_samples=k, dropped_low_force=int(k - len(idx)),
+                       dropped_far=int((~near).sum()), dropped_edge=dropped_edge)
+
+
+def _near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:
+    """Return (j,) True where a sample's point has a colour edge within ``radius``."""
+    k = min(_EDGE_K, len(xyz))
+    d, nb = tree.query(xyz[point], k=k, distance_upper_bound=radius)
+    valid = np.isfinite(d)
+    nb = np.where(valid, nb, 0)
+    far = ((rgb[nb] - rgb[point][:, None, :]) ** 2).sum(axis=2) > jump**2
+    share = (far & valid).sum(axis=1) / np.maximum(valid.sum(axis=1), 1)
+    return share >= _EDGE_SHARE

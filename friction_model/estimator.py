@@ -12,7 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .association import DEFAULT_MAX_ASSOCIATION_DISTANCE, Association, associate
+from .association import (
+    DEFAULT_EDGE_COLOR_JUMP,
+    DEFAULT_EDGE_RADIUS,
+    DEFAULT_MAX_ASSOCIATION_DISTANCE,
+    Association,
+    associate,
+)
 from .checks import InputError, check_colors, check_vector
 from .gmm import DEFAULT_REGULARIZATION, GMMRegularization, fit_gmm, select_gmm
 from .gmr import Conditional, condition
@@ -39,6 +45,11 @@ class FrictionEstimator:
         Association radius (m), see :func:`friction_model.association.associate`.
     min_normal_force : float
         Samples with less normal force (N) are dropped.
+    edge_radius : float
+        Samples within this distance (m) of a colour edge are set aside (see
+        :func:`friction_model.association.associate`); 0 keeps them all.
+    edge_color_jump : float
+        RGB distance that counts as an edge.
     max_visual_points : int
         At most this many explored-region colours (drawn at random) enter EM;
         the colour statistics are settled long before, and EM cost is linear
@@ -73,6 +84,8 @@ class FrictionEstimator:
                  max_iter: int = 200, tol: float = 1e-5,
                  max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
                  min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
+                 edge_radius: float = DEFAULT_EDGE_RADIUS,
+                 edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
                  max_visual_points: int = 2000,
                  regularization: GMMRegularization = DEFAULT_REGULARIZATION,
                  random_state=None):
@@ -82,6 +95,8 @@ class FrictionEstimator:
         self.tol = tol
         self.max_distance = max_distance
         self.min_normal_force = min_normal_force
+        self.edge_radius = edge_radius
+        self.edge_color_jump = edge_color_jump
         self.max_visual_points = max_visual_points
         self.regularization = regularization
         self.random_state = random_state
@@ -115,8 +130,10 @@ class FrictionEstimator:
         if isinstance(trace, Association):
             assoc = trace
         else:
-            assoc = associate(trace, cloud.xyz, max_distance=self.max_distance,
-                              min_normal_force=self.min_normal_force)
+            assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=self.max_distance,
+                              min_normal_force=self.min_normal_force,
+                              edge_radius=self.edge_radius,
+                              edge_color_jump=self.edge_color_jump)
         explored_regions = np.unique(regions[assoc.point_index])
         explored = np.isin(regions, explored_regions)
         va = cloud.rgb[explored]

@@ -61,8 +61,9 @@ class GMMRegularization:
         Smallest friction variance of a material ((0.01)^2): the Coulomb
         estimate is never better than about 1 % of a typical mu.
     background_visual_var_floor : float
-        Smallest colour variance per channel of the background component, so
-        it stays broad even on a one-colour scene.
+        Added (isotropically) to the background's colour covariance, so it
+        stays broad in every direction even when the scene's colours lie on a
+        line (black and steel: all grey) and the sample covariance is singular.
     background_mu_sd : float
         Smallest friction standard deviation of the background component:
         an uninformative prior over household friction (0.1 - 1.5).
@@ -128,14 +129,14 @@ def background_component(v_scene: np.ndarray, mu: np.ndarray,
                          reg: GMMRegularization) -> tuple[np.ndarray, np.ndarray]:
     """Return the background mean (4,) and covariance (4, 4).
 
-    Visual mean and covariance of the whole scene (diagonal floored), friction
+    Visual mean and covariance of the whole scene (plus an isotropic floor), friction
     mean of all samples, friction variance ``max(var(mu), background_mu_sd^2)``
     and no colour-friction correlation.
     """
     mean = np.r_[v_scene.mean(axis=0), mu.mean()]
     cov = np.zeros((4, 4))
     cv = np.cov(v_scene, rowvar=False) if len(v_scene) > 1 else np.zeros((3, 3))
-    cov[:3, :3] = cv + np.diag(np.maximum(reg.background_visual_var_floor - np.diag(cv), 0.0))
+    cov[:3, :3] = cv + reg.background_visual_var_floor * np.eye(3)
     cov[3, 3] = max(float(mu.var()), reg.background_mu_sd**2)
     return mean, cov
 
@@ -307,8 +308,9 @@ def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int
     """Return the mixture whose number of materials minimises BIC, and every BIC.
 
     ``n`` runs over ``1 .. min(max_materials, samples // min_samples_per_material)``
-    and stops at the first ``n`` whose BIC is worse than the best so far (more
-    components then only split materials further).
+    and stops once two ``n`` in a row are worse than the best so far (more
+    components then only split materials further; one worse ``n`` alone can
+    be an EM local optimum).
     """
     top = max(1, min(max_materials, len(v_touched) // reg.min_samples_per_material))
     best, bics = None, {}
@@ -318,6 +320,6 @@ def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int
         bics[n] = g.bic
         if best is None or g.bic < best.bic:
             best = g
-        else:
+        elif n >= best.n_materials + 2:
             break
     return best, bics

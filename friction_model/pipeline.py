@@ -11,7 +11,11 @@ import time
 
 import numpy as np
 
-from .association import DEFAULT_MAX_ASSOCIATION_DISTANCE
+from .association import (
+    DEFAULT_EDGE_COLOR_JUMP,
+    DEFAULT_EDGE_RADIUS,
+    DEFAULT_MAX_ASSOCIATION_DISTANCE,
+)
 from .checks import InputError
 from .estimated_cloud import EstimatedCloud
 from .estimator import FrictionEstimator
@@ -33,6 +37,8 @@ def estimate_friction(cloud: PointCloud, trace: HapticTrace, *,
                       normal_importance: float = 1.0,
                       max_association_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
                       min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
+                      edge_radius: float = DEFAULT_EDGE_RADIUS,
+                      edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
                       max_materials: int = 4, max_iter: int = 200,
                       ) -> tuple[EstimatedCloud, dict]:
     """Return friction and its variance on the object's points, and a summary.
@@ -56,6 +62,9 @@ normal_importance
         Samples farther than this (m) from every object point are rejected.
     min_normal_force : float
         Samples with less normal force (N) are dropped.
+    edge_radius, edge_color_jump : float
+        Samples within ``edge_radius`` (m) of a colour edge (an RGB jump over
+        ``edge_color_jump``) are set aside; ``edge_radius=0`` keeps them.
     max_materials, max_iter
         See :class:`FrictionEstimator`.
 
@@ -96,7 +105,8 @@ normal_importance
     timing["supervoxels"] = t2 - t1
     est = FrictionEstimator(n_materials, max_materials=max_materials, max_iter=max_iter,
                             max_distance=max_association_distance,
-                            min_normal_force=min_normal_force, random_state=seed)
+                            min_normal_force=min_normal_force, edge_radius=edge_radius,
+                            edge_color_jump=edge_color_jump, random_state=seed)
     est.fit(obj, sv.labels, trace)
     t3 = time.perf_counter()
     timing["fit"] = t3 - t2
@@ -121,7 +131,8 @@ normal_importance
         "dropped": {"plane": filt.dropped["plane"], "distance": filt.dropped["distance"],
                     "outliers": filt.dropped["outliers"],
                     "samples_low_force": assoc.dropped_low_force,
-                    "samples_far": assoc.dropped_far},
+                    "samples_far": assoc.dropped_far,
+                    "samples_edge": assoc.dropped_edge},
         "plane": None if filt.plane is None else [float(x) for x in filt.plane],
         "n_materials": est.n_materials_,
         "materials": materials,

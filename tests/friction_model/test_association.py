@@ -48,3 +48,21 @@ def test_trace_far_from_cloud():
     assert exc.value.code == "units"
     with pytest.raises(InputError, match="millimetres"):
         associate(_trace(cloud[:50] * 1000.0), cloud)
+
+
+def test_edge_samples_set_aside():
+    cloud = _grid()
+    rgb = np.where(cloud[:, :1] < 0.05, [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    line = np.c_[np.linspace(0.0, 0.095, 40), np.full(40, 0.05), np.full(40, 0.05)]
+    tr = _trace(line)
+    plain = associate(tr, cloud, rgb)
+    assert plain.dropped_edge == 0
+    a = associate(tr, cloud, rgb, edge_radius=0.006)
+    x = line[a.sample_index, 0]
+    # samples within ~6 mm of the edge at x = 0.0475 are set aside, the rest kept
+    assert (np.abs(x - 0.0475) > 0.004).all()
+    assert a.dropped_edge == 40 - len(a)
+    assert 2 <= a.dropped_edge <= 8
+    # a finely textured surface (every sample near an edge) keeps everything
+    checker = np.where(((cloud[:, 0] / 0.005).round() % 2)[:, None] == 0, [0.9] * 3, [0.1] * 3)
+    assert associate(tr, cloud, checker, edge_radius=0.006).dropped_edge == 0
