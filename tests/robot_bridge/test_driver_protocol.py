@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import select
+import queue
 import signal
 import socket
 import subprocess
@@ -150,49 +150,75 @@ def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
+class DriverProcess:
+    """A ``python -m robot_bridge.driver`` child: stdout lines drained by a thread
+    (so a chatty backend never blocks on a full pipe), stderr to a file."""
+
+    def __init__(self, args, stderr_path: Path):
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.stderr_path = stderr_path
+        self._err = open(stderr_path, "wb")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen([sys.executable, "-m", "robot_bridge.driver", *args],
+                                     cwd=REPO, env=env, stdout=subprocess.PIPE,
+                                     stderr=self._err)
+        self.lines: queue.Queue = queue.Queue()
+        threading.Thread(target=self._drain, daemon=True).start()
+
+    def _drain(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line)
+        self.lines.put(None)
+
+    def stderr(self) -> str:
+        self._err.flush()
+        return self.stderr_path.read_text(errors="replace")[-3000:]
+
+    def next_event(self, timeout: float) -> dict:
+        """Return the next JSON event line on stdout (other lines, e.g. pybullet's
+        banner, are skipped); fail after ``timeout`` s or if the process ends."""
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                pytest.fail(f"driver printed no event within {timeout} s: {self.stderr()}")
+            try:
+                line = self.lines.get(timeout=left)
+            except queue.Empty:
+                continue
+            if line is None:
+                self.proc.wait(5)
+                pytest.fail(f"driver exited with {self.proc.returncode}: {self.stderr()}")
+            with contextlib.suppress(ValueError):
+                event = json.loads(line)
+                if isinstance(event, dict) and "event" in event:
+                    return event
+
+    def stop(self, timeout: float = 10.0) -> int:
+        proc = self.proc
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        self._err.close()
+        return proc.returncode
+
+
 @contextlib.contextmanager
-def driver_process(*args: str, ready_timeout: float = 30.0):
-    """Run ``python -m robot_bridge.driver ARGS``; yield (process, ready line dict).
+def driver_process(*args: str, tmp_path: Path, ready_timeout: float = 30.0):
+    """Run ``python -m robot_bridge.driver ARGS``; yield (DriverProcess, ready event).
 
     The process is stopped (SIGTERM, then SIGKILL) on exit, also on failure.
     """
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "robot_bridge.driver", *args], cwd=REPO,
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    dp = DriverProcess(args, tmp_path / f"driver-{time.monotonic_ns()}.stderr")
     try:
-        ready = read_json_line(proc, ready_timeout)
-        yield proc, ready
+        ready = dp.next_event(ready_timeout)
+        assert ready["event"] == "ready", ready
+        yield dp, ready
     finally:
-        stop_process(proc)
-
-
-def read_json_line(proc: subprocess.Popen, timeout: float) -> dict:
-    """Return the next stdout line of ``proc`` as JSON, failing after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stdout], [], [], 0.1)
-        if ready:
-            line = proc.stdout.readline()
-            if line:
-                return json.loads(line)
-        if proc.poll() is not None:
-            err = proc.stderr.read().decode(errors="replace")
-            pytest.fail(f"driver exited with {proc.returncode} before ready: {err[-2000:]}")
-    pytest.fail(f"driver printed no line within {timeout} s")
-
-
-def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-    for stream in (proc.stdout, proc.stderr):
-        if stream is not None:
-            stream.close()
-    return proc.returncode
+        dp.stop()
 
 
 def ask(session, key: str, payload: bytes | None = b"", timeout: float = 5.0):
@@ -493,11 +519,10 @@ def test_load_backend_specs():
         load_backend(f"{HERE}:Nope")
 
 
-def test_driver_process_serves_and_stops_on_sigterm():
+def test_driver_process_serves_and_stops_on_sigterm(tmp_path):
     port = free_port()
     with driver_process("--backend", SPEC, "--object", "mug", "--seed", "3", "--name", "proc",
-                        "--listen", endpoint(port)) as (proc, ready):
-        assert ready["event"] == "ready"
+                        "--listen", endpoint(port), tmp_path=tmp_path) as (dp, ready):
         assert ready["name"] == "proc"
         assert ready["key"] == "fgrasp/default/robot/proc/*"
         client = open_session(connect=[endpoint(port)])
@@ -510,11 +535,10 @@ def test_driver_process_serves_and_stops_on_sigterm():
         finally:
             client.close()
         t0 = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(10) == 0
+        dp.proc.send_signal(signal.SIGTERM)
+        assert dp.next_event(10) == {"event": "stopped", "name": "proc", "served": 1}
+        assert dp.proc.wait(10) == 0
         assert time.monotonic() - t0 < 5.0
-        assert json.loads(proc.stdout.readline()) == {"event": "stopped", "name": "proc",
-                                                      "served": 1}
 
 
 @pytest.mark.parametrize(("args", "message"), [

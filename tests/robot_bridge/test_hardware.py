@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.util
 import signal
+import threading
 import time
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import pytest
 
 from friction_model.checks import InputError
 from friction_model.haptics import friction_samples
+from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage, RobotBackend
 from robot_bridge.driver import serve_driver
 from robot_bridge.hardware import (
@@ -206,8 +208,6 @@ def test_reply_timeout_raises_and_driver_stays_responsive():
 
 
 def test_full_queue_raises_robot_busy():
-    import threading
-
     hw, drv, backend = _served(P.FakeBackend(delay=0.8), limits=DriverLimits(queue_limit=0))
     try:
         t = threading.Thread(target=hw.capture, args=(1,))
@@ -270,20 +270,111 @@ def test_bad_names_and_endpoints():
 
 # -- a driver process: killed mid-motion, the caller still gets an answer ------------------
 
-def test_driver_process_killed_mid_motion_gives_an_error_not_a_hang():
+def test_driver_process_killed_mid_motion_gives_an_error_not_a_hang(tmp_path):
     port = P.free_port()
     with P.driver_process("--backend", f"{P.HERE}:slow_fake", "--name", "sim",
-                          "--listen", P.endpoint(port)) as (proc, _):
+                          "--listen", P.endpoint(port), tmp_path=tmp_path) as (dp, _):
         with HardwareBackend("sim", connect=[P.endpoint(port)],
                              timeouts={"execute": 8.0}) as hw:
-            import threading
-            threading.Timer(0.5, proc.send_signal, args=(signal.SIGKILL,)).start()
+            killer = threading.Timer(0.5, dp.proc.send_signal, args=(signal.SIGKILL,))
+            killer.start()
             t0 = time.monotonic()
             with pytest.raises(RobotUnavailable):
                 hw.execute(P.make_grasp())
             assert time.monotonic() - t0 < 8.5
+            killer.join()
             with pytest.raises(RobotUnavailable):
                 hw.state()
 
 
 # -- end to end with the pybullet backend in a driver process ------------------------------
+
+MUG = "yellow_mug"
+
+
+def mug_side_grasp(world_from_object: np.ndarray, z: float, radius: float) -> Grasp:
+    """A grasp approaching the mug along +x (the handle is on +x, away from the palm),
+    closing along y at height ``z`` across a body of ``radius``."""
+    c = world_from_object[:3, 3]
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    pose[:3, 3] = [c[0], c[1], z]
+    contacts = np.array([[c[0], c[1] - radius, z], [c[0], c[1] + radius, z]])
+    return Grasp(pose, 2 * radius, contacts, np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]),
+                 np.array([0.5, 0.5]), np.zeros(2), 0.1, "uniform:0.5")
+
+
+def _session(robot: RobotBackend, *, as_on_the_wire: bool = False):
+    """The sequence run on both backends: pose, capture, one stroke, two trials.
+
+    Inputs come from the library's rest pose, not from the measured one, so both
+    runs get the same numbers; ``as_on_the_wire`` passes the grasps through their
+    JSON form as the driver receives them (a pose travels as a quaternion, and the
+    simulated rotate test is sensitive to its last bits).
+    """
+    from robot_bridge.objects.library import load_object
+    from robot_bridge.objects.strokes import choose_stroke
+
+    rest = load_object(MUG).world_from_object()
+    grasps = [mug_side_grasp(rest, 0.07, 0.0355),   # rubber band, mu 0.9
+              mug_side_grasp(rest, 0.097, 0.033)]   # glazed ceramic, mu 0.1
+    if as_on_the_wire:
+        grasps = [Grasp.from_dict(g.to_dict()) for g in grasps]
+    T = robot.object_pose()
+    cloud = robot.capture(3)
+    start, end = choose_stroke(MUG, rest)
+    trace = robot.explore(start, end, normal_force=5.0)
+    band, glaze = (robot.execute(g) for g in grasps)
+    return T, cloud, trace, band, glaze
+
+
+@pytest.mark.slow
+def test_pybullet_driver_end_to_end_matches_in_process_backend(tmp_path):
+    pybullet_backend = pytest.importorskip("robot_bridge.sim.pybullet_backend")
+    port = P.free_port()
+    with P.driver_process("--backend", "pybullet", "--object", MUG, "--seed", "5",
+                          "--name", "sim", "--listen", P.endpoint(port), tmp_path=tmp_path,
+                          ready_timeout=60) as (dp, ready):
+        assert ready["backend"] == "PybulletBackend"
+        with HardwareBackend("sim", connect=[P.endpoint(port)],
+                             timeouts={"connect": 10, "capture": 30, "explore": 30,
+                                       "execute": 30}) as hw:
+            T, cloud, trace, band, glaze = _session(hw)
+
+            # the backend's own refusals cross the wire with their field; it keeps serving
+            with pytest.raises(InputError, match="normal_force") as exc:
+                hw.explore(trace.contact_xyz[0], trace.contact_xyz[-1], normal_force=25.0)
+            assert exc.value.field == "normal_force"
+            far = T[:3, 3] + [0.0, 0.3, 0.05]
+            with pytest.raises(InputError):
+                hw.explore(far, far + [0.05, 0.0, 0.0])
+            assert hw.state()["busy"] is False
+            assert hw.state()["served"] == 7
+
+    # what came over the wire is what the simulator gives in-process (deterministic per seed)
+    with pybullet_backend.PybulletBackend(MUG, seed=5) as sim:
+        T0, cloud0, trace0, band0, glaze0 = _session(sim, as_on_the_wire=True)
+    np.testing.assert_allclose(T, T0, atol=1e-9)
+    assert len(cloud) == len(cloud0) > 10_000
+    np.testing.assert_array_equal(cloud.xyz, cloud0.xyz)
+    np.testing.assert_allclose(cloud.rgb, cloud0.rgb, atol=1e-12)
+    np.testing.assert_array_equal(cloud.extra["part"], cloud0.extra["part"])
+    np.testing.assert_array_equal(trace.contact_xyz, trace0.contact_xyz)
+    np.testing.assert_array_equal(trace.f_normal, trace0.f_normal)
+    np.testing.assert_array_equal(trace.f_tangential, trace0.f_tangential)
+    for wire, local in ((band, band0), (glaze, glaze0)):
+        assert (wire.success, wire.stage, wire.reason) == (local.success, local.stage,
+                                                           local.reason)
+        assert wire.displacement == pytest.approx(local.displacement, abs=1e-12)
+
+    # and it is physics, not a script: the stroke reads the band's friction, the band
+    # grasp holds, the same grasp on the glaze slips under the rotation (the paper's case)
+    assert cloud.extra["part"].max() >= 1  # object points, labelled by part
+    mu, keep = friction_samples(trace)
+    assert keep.sum() >= 20
+    assert np.median(mu) == pytest.approx(0.9, abs=0.1)
+    assert band.success is True
+    assert band.stage is FailureStage.NONE
+    assert glaze.success is False
+    assert glaze.stage in (FailureStage.ROTATE, FailureStage.HOLD, FailureStage.LIFT)
+    assert glaze.displacement > band.displacement
