@@ -81,12 +81,12 @@ class FrictionEstimator:
     """
 
     def __init__(self, n_materials: int | None = None, *, max_materials: int = 4,
-                 max_iter: int = 200, tol: float = 1e-5,
+                 max_iter: int = 200, tol: float = 1e-4,
                  max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
                  min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
                  edge_radius: float = DEFAULT_EDGE_RADIUS,
                  edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
-                 max_visual_points: int = 2000,
+                 max_visual_points: int = 1000,
                  regularization: GMMRegularization = DEFAULT_REGULARIZATION,
                  random_state=None):
         self.n_materials = n_materials

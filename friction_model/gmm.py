@@ -238,8 +238,9 @@ def _e_step(v_all, n_a, mu_b, weights, means, covs):
 
 def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarray,
             v_scene: np.ndarray, n_materials: int, *, rng: np.random.Generator,
-            max_iter: int = 200, tol: float = 1e-5,
-            reg: GMMRegularization = DEFAULT_REGULARIZATION) -> VisuoHapticGMM:
+            max_iter: int = 200, tol: float = 1e-4,
+            reg: GMMRegularization = DEFAULT_REGULARIZATION,
+            background: tuple[np.ndarray, np.ndarray] | None = None) -> VisuoHapticGMM:
     """Return the visuo-haptic mixture with ``n_materials`` + 1 components fitted by EM.
 
     Parameters
@@ -260,6 +261,9 @@ def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarra
     tol : float
         Stop when the mean log-likelihood per observation changes less.
     reg : GMMRegularization
+    background : ((4,), (4, 4)) or None
+        The background mean and covariance when already computed by
+        :func:`background_component` (they depend on the data only).
 
     Warns
     -----
@@ -267,7 +271,8 @@ def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarra
         When ``max_iter`` is reached first.
     """
     b = np.column_stack([v_touched, mu_touched])
-    bg_mean, bg_cov = background_component(v_scene, mu_touched, reg)
+    bg_mean, bg_cov = (background if background is not None
+                       else background_component(v_scene, mu_touched, reg))
     pi_bg = reg.background_weight
     n_obs = len(v_explored) + len(b)
     # Initial material responsibilities on B: k-means on standardised features.
@@ -302,7 +307,7 @@ def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarra
 
 
 def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int = 4,
-               rng: np.random.Generator, max_iter: int = 200, tol: float = 1e-5,
+               rng: np.random.Generator, max_iter: int = 200, tol: float = 1e-4,
                reg: GMMRegularization = DEFAULT_REGULARIZATION
                ) -> tuple[VisuoHapticGMM, dict[int, float]]:
     """Return the mixture whose number of materials minimises BIC, and every BIC.
@@ -314,9 +319,10 @@ def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int
     """
     top = max(1, min(max_materials, len(v_touched) // reg.min_samples_per_material))
     best, bics = None, {}
+    bg = background_component(v_scene, mu_touched, reg)
     for n in range(1, top + 1):
         g = fit_gmm(v_explored, v_touched, mu_touched, v_scene, n, rng=rng,
-                    max_iter=max_iter, tol=tol, reg=reg)
+                    max_iter=max_iter, tol=tol, reg=reg, background=bg)
         bics[n] = g.bic
         if best is None or g.bic < best.bic:
             best = g
