@@ -88,7 +88,8 @@ def test_stroke_bad_input(board):
 @pytest.mark.slow
 def test_grasp_on_rubber_holds_same_grasp_on_glaze_slips(mug):
     held = mug.execute(top_grasp(0.5, 0.0, 0.075))        # pads on the rubber band
-    assert held.success and held.stage is FailureStage.NONE, held.reason
+    assert held.success, held.reason
+    assert held.stage is FailureStage.NONE
     assert held.displacement < 0.005
     slipped = mug.execute(top_grasp(0.5, 0.0, 0.098))     # same grasp 23 mm higher: glaze
     assert not slipped.success
@@ -125,3 +126,26 @@ def test_unknown_object_and_connections_closed():
     assert len([c for c in range(64) if pb.isConnected(c)]) == n0
     with pytest.raises(RuntimeError, match="closed"):
         b.capture()
+
+
+@pytest.mark.slow
+def test_same_seed_same_calls_bit_identical():
+    start, end = np.array([0.45, 0.0, 0.013]), np.array([0.53, 0.0, 0.013])
+    traces = []
+    for _ in range(2):
+        with PybulletBackend("sandpaper_board", seed=3) as b:
+            traces.append(b.explore(start, end))
+    a, c = traces
+    assert np.array_equal(a.contact_xyz, c.contact_xyz)
+    assert np.array_equal(a.f_tangential, c.f_tangential)
+    with PybulletBackend("sandpaper_board", seed=4) as b:
+        assert not np.array_equal(b.explore(start, end).f_tangential, a.f_tangential)
+
+
+def test_trials_start_from_a_fresh_world(mug):
+    g = top_grasp(0.5, 0.0, 0.30)   # closes on air above the mug
+    r1, r2 = mug.execute(g), mug.execute(g)
+    assert r1.stage is FailureStage.CLOSE
+    assert "closed on nothing" in r1.reason
+    assert r1.displacement == r2.displacement
+    assert np.allclose(mug.object_pose(), mug.spec.world_from_object(), atol=1e-3)
