@@ -41,6 +41,7 @@ from .backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, RobotBackend, Tr
 from .wire import (
     DEFAULT_DRIVER_ENDPOINT,
     DEFAULT_PREFIX,
+    INPUT_CODES,
     JSON_ENCODING,
     OPS,
     PLY_ENCODING,
@@ -250,7 +251,7 @@ class RobotDriver:
         except InputError as exc:
             with self._lock:
                 self._failed += 1
-            self._reply_error(query, exc.code, str(exc), exc.field)
+            self._reply_error(query, _input_code(exc), str(exc), exc.field)
         except Exception as exc:  # a callback must answer; exceptions here are only logged
             log.exception("driver %r: %s request failed", self.name, op)
             self._reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
@@ -281,7 +282,7 @@ class RobotDriver:
                 self._run(query, op, args)
                 ok = True
             except InputError as exc:
-                self._reply_error(query, exc.code, str(exc), exc.field)
+                self._reply_error(query, _input_code(exc), str(exc), exc.field)
             except Exception as exc:
                 log.exception("driver %r: backend failed in %s", self.name, op)
                 self._reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
@@ -342,6 +343,12 @@ class RobotDriver:
             log.debug("driver %r: error reply not sent: %s", self.name, exc)
         finally:
             _finalise(query)
+
+
+def _input_code(exc: InputError) -> str:
+    """Return the wire code of a backend's InputError: its own when the protocol
+    knows it as an input error, else ``invalid`` (so the client still raises InputError)."""
+    return exc.code if exc.code in INPUT_CODES else "invalid"
 
 
 def _finalise(query) -> None:

@@ -36,6 +36,7 @@ __all__ = [
     "JSON_ENCODING",
     "PLY_ENCODING",
     "ERROR_CODES",
+    "INPUT_CODES",
     "RobotUnavailable",
     "RobotBusy",
     "RobotDriverError",
@@ -81,6 +82,8 @@ ERROR_CODES = {
     "shape": "an array field has the wrong shape",
     "nan": "a number is NaN or infinite",
     "range": "a number is outside what the robot accepts",
+    "units": "a value looks like it is in the wrong units",
+    "empty": "an array or document is empty",
     "invalid": "the request is refused for another stated reason",
     # the robot cannot take it now (RobotBusy / RobotUnavailable)
     "busy": "the driver's motion queue is full; retry later",
@@ -89,6 +92,8 @@ ERROR_CODES = {
     "internal": "the backend raised an unexpected error",
 }
 _UNAVAILABLE_CODES = ("busy", "closed")
+#: The codes that mean "your request's content is wrong" (raised as InputError).
+INPUT_CODES = tuple(c for c in ERROR_CODES if c not in (*_UNAVAILABLE_CODES, "internal"))
 
 _NAME_RE = re.compile(r"[A-Za-z0-9_.\-]+")
 
@@ -243,8 +248,9 @@ def raise_for_error(payload: bytes, where: str) -> None:
     """Raise the exception an error reply stands for (always raises).
 
     ``busy`` -> RobotBusy; ``closed`` or zenoh's own ``Timeout`` -> RobotUnavailable;
-    ``internal`` or an unreadable body -> RobotDriverError; any other code ->
-    InputError with the driver's field and code.
+    one of :data:`INPUT_CODES` -> InputError with the driver's field and code;
+    ``internal``, a code of the driver's own (a robot fault such as ``reflex``) or
+    an unreadable body -> RobotDriverError.
     """
     try:
         body = json.loads(payload.decode("utf-8"))
@@ -260,9 +266,9 @@ def raise_for_error(payload: bytes, where: str) -> None:
         raise RobotBusy(f"{where}: {message}")
     if code in _UNAVAILABLE_CODES:
         raise RobotUnavailable(f"{where}: {message}")
-    if code == "internal" or code not in ERROR_CODES:
-        raise RobotDriverError(f"{where}: {message}", code=code, field=field)
-    raise InputError(f"{where}: {message}", field=field, code=code)
+    if code in INPUT_CODES:
+        raise InputError(f"{where}: {message}", field=field, code=code)
+    raise RobotDriverError(f"{where}: {message}", code=code, field=field)
 
 
 def _number(body: dict, key: str, default: float, hi: float) -> float:

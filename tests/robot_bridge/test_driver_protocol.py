@@ -29,7 +29,15 @@ from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp, pose_from_msg
 from robot_bridge.backend import FailureStage, RobotBackend, TrialResult
 from robot_bridge.driver import load_backend, serve_driver
-from robot_bridge.wire import SCHEMA, DriverLimits, open_session
+from robot_bridge.wire import (
+    SCHEMA,
+    DriverLimits,
+    RobotBusy,
+    RobotDriverError,
+    RobotUnavailable,
+    open_session,
+    raise_for_error,
+)
 
 HERE = Path(__file__).resolve()
 REPO = HERE.parents[2]
@@ -42,7 +50,8 @@ class FakeBackend(RobotBackend):
     """A robot with exact, known answers; records every call and its thread.
 
     ``explore`` with start == end raises InputError (field ``path``); a normal
-    force of exactly 13 N raises RuntimeError (an unexpected driver failure);
+    force of exactly 13 N raises RuntimeError (an unexpected driver failure), of
+    14 N an InputError with a code the protocol does not know;
     ``execute`` succeeds when both contacts' mu >= 0.3, else fails at ROTATE.
     """
 
@@ -87,6 +96,8 @@ class FakeBackend(RobotBackend):
                 raise InputError("path: start and end coincide", field="path", code="range")
             if normal_force == 13.0:
                 raise RuntimeError("sensor cable unplugged")
+            if normal_force == 14.0:
+                raise InputError("surface too soft to press", field="start", code="squishy")
             return expected_trace(start, end, normal_force)
 
     def execute(self, grasp, *, grasp_force=20.0):
@@ -376,6 +387,37 @@ def test_backend_input_error_comes_back_with_its_field(rig):
     assert err == {"schema": SCHEMA, "code": "range", "message": "path: start and end coincide",
                    "field": "path"}
     assert [c[0] for c in backend.calls] == ["explore"]
+
+
+def test_backend_input_error_with_unknown_code_is_sent_as_invalid(rig):
+    _, client, _ = rig
+    _, err, _, _ = ask(client, KEY + "explore",
+                       req(start=[0.5, 0.1, 0.1], end=[0.6, 0.1, 0.1], normal_force=14.0))
+    assert err == {"schema": SCHEMA, "code": "invalid", "message": "surface too soft to press",
+                   "field": "start"}
+
+
+@pytest.mark.parametrize(("body", "exc_type", "match"), [
+    ({"code": "busy", "message": "queue full"}, RobotBusy, "queue full"),
+    ({"code": "closed", "message": "bye"}, RobotUnavailable, "bye"),
+    ({"code": "units", "message": "mm?", "field": "start"}, InputError, "mm"),
+    ({"code": "reflex", "message": "joint 4 torque reflex"}, RobotDriverError, "reflex"),
+    ({"code": "internal", "message": "boom"}, RobotDriverError, "boom"),
+    ({"message": "no code"}, RobotDriverError, "unreadable error reply"),
+])
+def test_error_body_maps_to_exception(body, exc_type, match):
+    with pytest.raises(exc_type, match=match) as exc:
+        raise_for_error(json.dumps(body).encode(), "robot 'sim' explore")
+    if exc_type is RobotDriverError and "code" in body:
+        assert exc.value.code == body["code"]
+    if exc_type is InputError:
+        assert exc.value.field == "start"
+    assert not (exc_type is not InputError and isinstance(exc.value, InputError))
+
+
+def test_zenoh_timeout_error_is_robot_unavailable():
+    with pytest.raises(RobotUnavailable, match="did not answer within the timeout"):
+        raise_for_error(b"Timeout", "robot 'sim' state")
 
 
 def test_backend_crash_is_internal_error_and_driver_keeps_serving(rig):
