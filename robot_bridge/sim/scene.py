@@ -18,7 +18,8 @@ from scipy.spatial.transform import Rotation
 from ..objects.library import ObjectSpec
 
 __all__ = ["Scene", "build_scene", "object_pose", "pose_to_pb", "pose_from_pb",
-           "TIME_STEP", "TABLE_FRICTION", "TABLE_RGB"]
+           "TIME_STEP", "TABLE_FRICTION", "TABLE_RGB", "FINGER_FRICTION", "CONTACT_RADIUS",
+           "FINGER_SPINNING_FRICTION"]
 
 #: Physics step (s); pybullet's default, at which the Panda model is tuned.
 TIME_STEP = 1.0 / 240.0
@@ -29,6 +30,13 @@ _TABLE_HALF = (0.6, 0.6, 0.025)
 _TABLE_CENTRE = (0.35, 0.0, -0.025)
 #: Finger lateral friction: 1.0 so contact friction equals the object part's.
 FINGER_FRICTION = 1.0
+#: Contact-patch radius of a finger pad (m), as the planner's soft-finger model.
+CONTACT_RADIUS = 0.005
+#: Finger spinning friction (m). Bullet combines ``s_a mu_b + s_b mu_a``; with the
+#: parts at pybullet's default 0 a contact resists torsion up to
+#: ``(2/3) r_c mu_part f_n``: the soft-finger limit the planner scores with. The
+#: Panda URDF's 0.1 would be a 15 cm patch, so no grasp would ever twist.
+FINGER_SPINNING_FRICTION = 2.0 / 3.0 * CONTACT_RADIUS
 
 
 def pose_to_pb(T: np.ndarray) -> tuple[list[float], list[float]]:
@@ -157,7 +165,8 @@ def build_scene(spec: ObjectSpec, world_from_object: np.ndarray, *, client: int,
         pb.resetJointState(robot, j, float(q), physicsClientId=cid)
     for j in (9, 10):
         pb.resetJointState(robot, j, 0.04, physicsClientId=cid)
-        pb.changeDynamics(robot, j, lateralFriction=FINGER_FRICTION, physicsClientId=cid)
+        pb.changeDynamics(robot, j, lateralFriction=FINGER_FRICTION,
+                          spinningFriction=FINGER_SPINNING_FRICTION, physicsClientId=cid)
     # the URDF's mimic tag is ignored by pybullet: couple the fingers with a gear
     gear = pb.createConstraint(robot, 9, robot, 10, jointType=pb.JOINT_GEAR,
                                jointAxis=[1, 0, 0], parentFramePosition=[0, 0, 0],
