@@ -67,6 +67,11 @@ class GMMRegularization:
     background_mu_sd : float
         Smallest friction standard deviation of the background component:
         an uninformative prior over household friction (0.1 - 1.5).
+    haptic_prior_count : float
+        Pseudo-samples of variance ``background_mu_sd^2`` mixed into each
+        material's friction variance (given colour): with 300 samples the
+        effect is nil, with one sample the material's sd is ~0.14 instead of
+        the floor, since one touch cannot tell noise from friction.
     background_weight : float
         Fixed mixture weight of the background component.
     min_samples_per_material : int
@@ -78,6 +83,7 @@ class GMMRegularization:
     haptic_var_floor: float = 1e-4
     background_visual_var_floor: float = 1e-2
     background_mu_sd: float = 0.25
+    haptic_prior_count: float = 0.5
     background_weight: float = 0.05
     min_samples_per_material: int = 10
 
@@ -190,6 +196,10 @@ def _m_step(va, rA, b, rB, reg: GMMRegularization):
     beta = np.linalg.solve(b_vv + reg.visual_var_floor * np.eye(3), b_vh[:, :, None])[:, :, 0]
     s2 = (b_hh - 2.0 * (beta * b_vh).sum(axis=1)
           + np.einsum("ci,cij,cj->c", beta, b_vv, beta))
+    # conjugate (inverse-gamma) prior: nu0 pseudo-samples at the background's
+    # friction variance, so a material seen by few samples stays uncertain
+    nu0 = reg.haptic_prior_count
+    s2 = (nu0 * reg.background_mu_sd**2 + nb * np.maximum(s2, 0.0)) / (nu0 + nb)
     s2 = np.maximum(s2, reg.haptic_var_floor)
     s_vh = (cv @ beta[:, :, None])[:, :, 0]
     covs = np.zeros((n, 4, 4))
