@@ -21,6 +21,7 @@ RobotDriverError
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -337,11 +338,16 @@ class HardwareBackend(RobotBackend):
 
     def close(self) -> None:
         """Close the zenoh session (when this backend opened it); safe to call twice."""
-        if self._closed:
+        if getattr(self, "_closed", True):
             return
         self._closed = True
         if self._own_session:
             self._session.close()
+
+    def __del__(self):
+        # a forgotten session can stall interpreter exit; close() is the real way out
+        with contextlib.suppress(Exception):
+            self.close()
 
 
 def _finite(value, field: str) -> float:
