@@ -10,7 +10,7 @@ __all__ = [
     "RobotBackend", "TrialResult", "FailureStage", "DEFAULT_GRASP_FORCE",
     "DEFAULT_NORMAL_FORCE", "PybulletBackend", "ObjectSpec", "load_object", "list_objects",
     "true_friction", "part_index", "choose_stroke", "check_stroke", "TrialParams",
-    "ExploreParams",
+    "ExploreParams", "HardwareBackend",
 ]
 
 _WHERE = {
@@ -21,7 +21,7 @@ _WHERE = {
     "list_objects": "objects.library", "true_friction": "objects.library",
     "part_index": "objects.library", "choose_stroke": "objects.strokes",
     "check_stroke": "objects.strokes", "TrialParams": "sim.execution",
-    "ExploreParams": "sim.exploration",
+    "ExploreParams": "sim.exploration", "HardwareBackend": "hardware",
 }
 
 

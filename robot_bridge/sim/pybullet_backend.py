@@ -118,6 +118,13 @@ class PybulletBackend(RobotBackend):
             self.rng = np.random.default_rng(self.seed)
         self._build()
 
+    def camera_poses(self, views: int = 3) -> list[np.ndarray]:
+        """Return the (4, 4) ``world_from_camera`` poses (OpenCV axes) :meth:`capture` uses."""
+        from .camera import camera_poses
+
+        target = self.object_pose()[:3, 3] + np.array([0.0, 0.0, 0.04])
+        return camera_poses(target, int(views))
+
     def object_pose(self) -> np.ndarray:
         """Return the (4, 4) ``world_from_object`` pose of the object now."""
         self._fresh()
