@@ -26,7 +26,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "tests", "friction_model"))
 
-from friction_scenes import bands, box_scene, stroke  # noqa: E402
+from friction_scenes import bands, box_scene, cork_trivet_scene, stroke  # noqa: E402
 
 from friction_model import (  # noqa: E402
     FrictionEstimator,
@@ -137,6 +137,16 @@ def main(argv=None) -> int:
     cover_within = float((err <= 2 * np.sqrt(within.var)).mean())
     missing = 1.0 - within.var / np.maximum(full.var, 1e-300)
 
+    # one colour, two frictions (cork trivet): only the between term sees it
+    sc_c, tr_c, _ = cork_trivet_scene()
+    obj_c = sc_c.cloud.select(filter_cloud(sc_c.cloud).index)
+    est_c = FrictionEstimator(random_state=0).fit(obj_c, supervoxels(obj_c.xyz, obj_c.rgb),
+                                                  tr_c)
+    err_c = np.abs(est_c.predict(obj_c) - sc_c.mu_true[filter_cloud(sc_c.cloud).index])
+    cork_full = float((err_c <= 2 * np.sqrt(est_c.predict_var(obj_c))).mean())
+    cork_within = float((err_c <= 2 * np.sqrt(
+        est_c.predict_distribution(obj_c, between=False).var)).mean())
+
     _, summary = estimate_friction(sc10.cloud, tr10)
     res = {
         "machine": {"python": platform.python_version(), "numpy": np.__version__,
@@ -160,7 +170,9 @@ def main(argv=None) -> int:
                               "coverage_2sd_within_only": cover_within,
                               "within_only_missing_var_fraction_max": float(missing.max()),
                               "within_only_missing_var_fraction_median": float(
-                                  np.median(missing))},
+                                  np.median(missing)),
+                              "cork_trivet_coverage_2sd_full": cork_full,
+                              "cork_trivet_coverage_2sd_within_only": cork_within},
     }
     print(f"10k scene: {n_obj} object points of {len(sc10.cloud)}, {len(tr10)} samples, "
           f"median of {args.runs}")
@@ -180,6 +192,8 @@ def main(argv=None) -> int:
     print(f"  2-SD coverage of the truth: full variance {cover_full:.3f}, authors' "
           f"within-only {cover_within:.3f}; within-only misses up to "
           f"{g['within_only_missing_var_fraction_max']:.0%} of the variance")
+    print(f"  cork trivet (one colour, two frictions) 2-SD coverage: full {cork_full:.3f}, "
+          f"within-only {cork_within:.3f}")
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump(res, fh, indent=2)

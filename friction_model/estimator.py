@@ -109,7 +109,7 @@ class FrictionEstimator:
         ----------
         cloud : PointCloud
             The filtered object cloud (n points).
-        regions : (n,) int
+        regions : (n,) int or Supervoxels
             Region label of every point (e.g. ``supervoxels(...).labels``).
         trace : HapticTrace or Association
             The stroke, or samples already associated to ``cloud``.
@@ -121,7 +121,8 @@ class FrictionEstimator:
         n = len(cloud)
         if n == 0:
             raise InputError("cloud: has no points", field="xyz", code="empty")
-        regions = check_vector(regions, "regions", n, dtype=np.int64)
+        regions = check_vector(getattr(regions, "labels", regions), "regions", n,
+                               dtype=np.int64)
         if self.n_materials is not None and not (isinstance(self.n_materials, int | np.integer)
                                                  and self.n_materials >= 1):
             raise InputError(f"n_materials must be an int >= 1 or None, got "

@@ -122,6 +122,10 @@ def test_estimator_contract():
     np.testing.assert_array_equal(est.explored_, np.isin(regions, touched_regions))
     with pytest.raises(TypeError):
         FrictionEstimator(2, 4)  # options after the first are keyword-only
+    # the Supervoxels result itself is accepted as regions
+    sv = supervoxels(obj.xyz, obj.rgb)
+    np.testing.assert_array_equal(FrictionEstimator(2, random_state=5).fit(obj, sv, trace)
+                                  .predict(obj), mean)
 
 
 def test_random_state_resolved_at_fit_and_reproducible():

@@ -90,3 +90,19 @@ def test_same_seed_same_fit():
     b = fit_gmm(*data, data[0], 3, rng=np.random.default_rng(9))
     np.testing.assert_array_equal(a.means, b.means)
     np.testing.assert_array_equal(a.covariances, b.covariances)
+
+
+def test_few_samples_keep_friction_uncertain():
+    rng = np.random.default_rng(6)
+    va = np.array([0.5, 0.4, 0.3]) + rng.normal(0, 0.02, (500, 3))
+    sds = {}
+    for k in (1, 300):
+        vb = np.array([0.5, 0.4, 0.3]) + rng.normal(0, 0.02, (k, 3))
+        mb = 0.4 + rng.normal(0, 0.01, k)
+        g = fit_gmm(va, vb, mb, va, 1, rng=np.random.default_rng(0))
+        sds[k] = float(np.sqrt(g.covariances[0, 3, 3]))
+    reg = GMMRegularization()
+    # one touch: prior weight 0.5 against 1 sample -> var ~ 0.5 sd0^2 / 1.5
+    assert sds[1] == pytest.approx(np.sqrt(reg.haptic_prior_count * reg.background_mu_sd**2
+                                           / (reg.haptic_prior_count + 1)), rel=0.05)
+    assert sds[300] < 0.02
