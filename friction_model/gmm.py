@@ -11,10 +11,16 @@ Responsibilities on ``A`` come from the visual marginals, on ``B`` from the
 joint density. A material's visual mean and covariance are estimated on
 ``A``, its friction mean, friction variance and colour-friction
 cross-covariance on ``B`` (a stroke touches few points of each region, so the
-colour statistics would be poor from ``B`` alone). Combining blocks estimated
-on different sets can leave a covariance that is not positive definite; the
-cross-covariance is then shrunk until the conditional friction variance is the
-floor. The fitted log-likelihood is the sum of the two parts; BIC uses it.
+colour statistics would be poor from ``B`` alone). Blocks estimated on
+different sets need not form a positive definite matrix, so ``B`` enters
+through the regression of friction on colour (slope ``beta`` and residual
+variance ``s2``, ridge-regularised), carried onto ``A``'s colour covariance:
+``S_vh = S_vv beta`` and ``S_hh = s2 + beta' S_vv beta``. The conditional
+``P(mu | colour)`` that GMR uses is thus the one the touched samples show.
+Beyond the paper: each material's colour covariance gets a term along its own
+colour direction (illumination changes), and its ``s2`` a weak conjugate prior
+(few samples do not make a material known). The fitted log-likelihood is the
+sum of the two parts; BIC uses it.
 """
 
 from __future__ import annotations
