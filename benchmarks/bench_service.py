@@ -52,7 +52,7 @@ class Replica:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         cmd = [sys.executable, "-m", "grasp_service.service_commands", "serve", "--listen",
                self.endpoint, "--prefix", prefix, "--workers", str(workers), "--data-dir",
-               data_dir, "--replica-id", rid, "--json"]
+               data_dir, "--replica-id", rid, "--queue", "4", "--json"]
         if threads is not None:
             cmd += ["--threads", str(threads)]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
@@ -97,6 +97,31 @@ def object_20k() -> FrictionMesh:
         idx[kids] = parent
     return FrictionMesh(trimesh.Trimesh(v, f, process=False), base.face_mu[idx],
                         base.face_mu_var[idx])
+
+
+def _spin(n: int) -> float:
+    t = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - t
+
+
+def free_cores(n: int = 3_000_000) -> float:
+    """Return how many cores' worth of CPU two busy processes get now, relative to one
+    (2.0 on an idle 2-core machine; less while other work shares it)."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        pool.map(_spin, [1000, 1000])
+        t = time.perf_counter()
+        pool.map(_spin, [n])
+        one = time.perf_counter() - t
+        t = time.perf_counter()
+        pool.map(_spin, [n, n])
+        two = time.perf_counter() - t
+    return 2.0 * one / two
 
 
 def pct(values, q) -> float:
@@ -182,14 +207,6 @@ def main() -> int:
                 t = time.perf_counter()
                 c.plan(object_id="obj20k", **params)
                 remote.append(time.perf_counter() - t)
-            tp_ref = throughput(c, n_tp, 4, tp_params)
-        reps.pop().stop()
-
-        # scale-out: every worker single-threaded, one per core
-        reps.append(Replica(prefix, data, 1, "r1", threads=1))
-        with GraspClient(prefix=prefix, connect=[reps[0].endpoint], timeout=120) as c:
-            c.plan(**tp_params)
-            tp1 = throughput(c, n_tp, 4, tp_params)
         results["health"] = {"n": n_health, "p50_ms": pct(h, 50), "p99_ms": pct(h, 99),
                              "target_p50_ms": 2.0}
         results["plan_20k"] = {"n": n_plan, "in_process_p50_ms": pct(local, 50),
@@ -198,29 +215,58 @@ def main() -> int:
                                "service_p99_ms": pct(remote, 99),
                                "ratio_p50": pct(remote, 50) / pct(local, 50), "target": 1.2}
 
-        reps.append(Replica(prefix, data, 1, "r2", threads=1))
-        with GraspClient(prefix=prefix, connect=[r.endpoint for r in reps], timeout=120) as c:
-            while len(c.replicas()) < 2:
+        # throughput: every configuration up at once (idle replicas cost nothing), measured
+        # in alternating rounds so that load from other work on the machine hits all alike
+        configs = {"one_replica_one_worker_all_threads": [("r1", 1, None)],
+                   "one_replica_one_worker": [("s1", 1, 1)],
+                   "two_replicas_one_worker_each": [("d1", 1, 1), ("d2", 1, 1)],
+                   "one_replica_two_workers": [("w2", 2, 1)]}
+        clients = {}
+        for name, members in configs.items():
+            pfx = f"{prefix}/{name}"
+            group = [reps[0]] if name.endswith("all_threads") else []
+            if not group:
+                for rid, workers, threads in members:
+                    group.append(Replica(pfx, data, workers, rid, threads=threads))
+                    reps.append(group[-1])
+                clients[name] = GraspClient(prefix=pfx, connect=[r.endpoint for r in group],
+                                            timeout=120)
+            else:
+                clients[name] = GraspClient(prefix=prefix, connect=[reps[0].endpoint],
+                                            timeout=120)
+        for name, c in clients.items():
+            while len(c.replicas()) < len(configs[name]):
                 time.sleep(0.05)
-            for rid in ("r1", "r2"):
-                c.plan(replica=rid, **tp_params)
-            tp2 = throughput(c, n_tp, 4, tp_params)
-        for r in reps:
-            r.stop()
-        reps.clear()
-
-        reps.append(Replica(prefix, data, 2, "w2", threads=1))
-        with GraspClient(prefix=prefix, connect=[reps[0].endpoint], timeout=120) as c:
-            for _ in range(2):
+            for _ in range(4):  # every worker loads the object once before timing
                 c.plan(**tp_params)
-            tpw = throughput(c, n_tp, 4, tp_params)
+        runs: dict[str, list] = {name: [] for name in configs}
+        rounds = 2 if args.quick else 4
+        for _ in range(rounds):
+            for name, c in clients.items():
+                runs[name].append(throughput(c, n_tp // rounds * 2, 4, tp_params))
+        for c in clients.values():
+            c.close()
     finally:
         for r in reps:
             r.stop()
+    tp = {}
+    for name, rs in runs.items():
+        n = sum(r["requests"] for r in rs)
+        sec = sum(r["seconds"] for r in rs)
+        tp[name] = {"requests": n, "seconds": sec, "throughput_rps": n / sec,
+                    "p50_ms": float(np.median([r["p50_ms"] for r in rs])),
+                    "p99_ms": float(max(r["p99_ms"] for r in rs)),
+                    "rounds_rps": [r["throughput_rps"] for r in rs],
+                    "errors": [e for r in rs for e in r["errors"]][:3],
+                    "by_replica": {k: sum(r["by_replica"].get(k, 0) for r in rs)
+                                   for k in {k for r in rs for k in r["by_replica"]}}}
+    tp_ref, tp1 = tp["one_replica_one_worker_all_threads"], tp["one_replica_one_worker"]
+    tp2, tpw = tp["two_replicas_one_worker_each"], tp["one_replica_two_workers"]
+    cores = free_cores()
     results["throughput"] = {
         "one_replica_one_worker": tp1, "two_replicas_one_worker_each": tp2,
         "one_replica_two_workers": tpw, "one_replica_one_worker_all_threads": tp_ref,
-        "threads_per_worker": 1,
+        "threads_per_worker": 1, "free_cores_measured": cores,
         "ratio_two_replicas": tp2["throughput_rps"] / tp1["throughput_rps"],
         "ratio_two_workers": tpw["throughput_rps"] / tp1["throughput_rps"], "target": 1.6}
 
@@ -239,6 +285,9 @@ def main() -> int:
     print(f"throughput ratio (single-threaded workers) two replicas / one: "
           f"{t['ratio_two_replicas']:.2f}; two workers / one: {t['ratio_two_workers']:.2f} "
           f"(target >= 1.6)")
+    print(f"CPU available to two processes just after the runs: {cores:.2f} cores' worth "
+          f"(2.0 = an idle 2-core machine; other work on the machine lowers it and caps both "
+          f"ratios)")
     ref = t["one_replica_one_worker_all_threads"]["throughput_rps"]
     print(f"against one worker using every core: two replicas "
           f"{t['two_replicas_one_worker_each']['throughput_rps'] / ref:.2f}x, two workers "
