@@ -26,7 +26,7 @@ from .checks import InputError
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace, friction_samples
 
 __all__ = ["Association", "associate", "DEFAULT_MAX_ASSOCIATION_DISTANCE",
-           "DEFAULT_EDGE_RADIUS", "DEFAULT_EDGE_COLOR_JUMP"]
+           "DEFAULT_EDGE_RADIUS", "DEFAULT_EDGE_COLOR_JUMP", "DEFAULT_FORCE_RATIO"]
 
 #: Largest contact-to-point distance (m) for a sample to be used: depth noise
 #: (a few mm) plus the point spacing of a 5 mm voxel grid, with margin.
@@ -36,6 +36,10 @@ DEFAULT_MAX_ASSOCIATION_DISTANCE = 0.01
 DEFAULT_EDGE_RADIUS = 0.006
 #: RGB distance that counts as a change of material (colour noise is ~0.02-0.05).
 DEFAULT_EDGE_COLOR_JUMP = 0.2
+#: Steady band of a force-controlled stroke: median normal force / 2 .. x 2.
+#: A 5 N stroke in the simulator shows 4.3-5.2 N steady, 0-1.3 N at lift-off
+#: over a step and 17-26 N at the impact that follows.
+DEFAULT_FORCE_RATIO = 2.0
 #: Share of the neighbours across an edge that marks a sample as an edge sample.
 _EDGE_SHARE = 0.1
 _EDGE_K = 24
@@ -63,6 +67,9 @@ class Association:
         Samples dropped because no point was within ``max_distance``.
     dropped_edge : int
         Samples set aside because they landed near a colour edge.
+    dropped_transient : int
+        Samples dropped because their normal force left the stroke's steady
+        band (see ``force_ratio`` of :func:`associate`).
     """
 
     point_index: np.ndarray
@@ -73,6 +80,7 @@ class Association:
     dropped_low_force: int
     dropped_far: int
     dropped_edge: int = 0
+    dropped_transient: int = 0
 
     def __len__(self) -> int:
         return len(self.point_index)
@@ -82,7 +90,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
               max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
               min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
               edge_radius: float = 0.0,
-              edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP) -> Association:
+              edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
+              force_ratio: float | None = None) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
 
     Parameters
@@ -102,6 +111,11 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
         least 10 % of the neighbours more than ``edge_color_jump`` away in
         RGB. 0 (default) keeps them.
     edge_color_jump : float
+    force_ratio : float or None
+        The stroke is force-controlled: samples whose ``|f_n|`` is more than
+        this factor away from the median of the usable samples (lift-off at a
+        step, an impact spike) are transients and are dropped. None (default)
+        keeps them.
 
     Raises
     ------
@@ -128,6 +142,13 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
             f"(largest {np.abs(trace.f_normal).max():.3g} N); is f_normal in newtons and was "
             f"the finger in contact?", field="f_normal", code="empty")
     idx = np.flatnonzero(keep)
+    dropped_transient = 0
+    if force_ratio is not None and force_ratio > 1:
+        fn = np.abs(trace.f_normal[idx])
+        ref = np.median(fn)
+        steady = (fn >= ref / force_ratio) & (fn <= ref * force_ratio)
+        dropped_transient = int((~steady).sum())
+        idx, mu = idx[steady], mu[steady]
     tree = cKDTree(xyz)
     dist, nearest = tree.query(trace.contact_xyz[idx], k=1)
     near = dist <= max_distance
@@ -150,8 +171,10 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
             point, sample, mu_k, dist_k = (point[keep_k], sample[keep_k], mu_k[keep_k],
                                            dist_k[keep_k])
     return Association(point_index=point, sample_index=sample, mu=mu_k, distance=dist_k,
-                       n_samples=k, dropped_low_force=int(k - len(idx)),
-                       dropped_far=int((~near).sum()), dropped_edge=dropped_edge)
+                       n_samples=k,
+                       dropped_low_force=int(k - len(idx)) - dropped_transient,
+                       dropped_far=int((~near).sum()), dropped_edge=dropped_edge,
+                       dropped_transient=dropped_transient)
 
 
 def _near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:

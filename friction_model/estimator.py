@@ -15,6 +15,7 @@ import numpy as np
 from .association import (
     DEFAULT_EDGE_COLOR_JUMP,
     DEFAULT_EDGE_RADIUS,
+    DEFAULT_FORCE_RATIO,
     DEFAULT_MAX_ASSOCIATION_DISTANCE,
     Association,
     associate,
@@ -50,6 +51,9 @@ class FrictionEstimator:
         :func:`friction_model.association.associate`); 0 keeps them all.
     edge_color_jump : float
         RGB distance that counts as an edge.
+    force_ratio : float or None
+        Samples whose normal force is more than this factor from the stroke's
+        median are transients and are dropped; None keeps them.
     max_visual_points : int
         At most this many explored-region colours (drawn at random) enter EM;
         the colour statistics are settled long before, and EM cost is linear
@@ -86,6 +90,7 @@ class FrictionEstimator:
                  min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
                  edge_radius: float = DEFAULT_EDGE_RADIUS,
                  edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
+                 force_ratio: float | None = DEFAULT_FORCE_RATIO,
                  max_visual_points: int = 1000,
                  regularization: GMMRegularization = DEFAULT_REGULARIZATION,
                  random_state=None):
@@ -97,6 +102,7 @@ class FrictionEstimator:
         self.min_normal_force = min_normal_force
         self.edge_radius = edge_radius
         self.edge_color_jump = edge_color_jump
+        self.force_ratio = force_ratio
         self.max_visual_points = max_visual_points
         self.regularization = regularization
         self.random_state = random_state
@@ -134,7 +140,8 @@ class FrictionEstimator:
             assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=self.max_distance,
                               min_normal_force=self.min_normal_force,
                               edge_radius=self.edge_radius,
-                              edge_color_jump=self.edge_color_jump)
+                              edge_color_jump=self.edge_color_jump,
+                              force_ratio=self.force_ratio)
         explored_regions = np.unique(regions[assoc.point_index])
         explored = np.isin(regions, explored_regions)
         va = cloud.rgb[explored]

@@ -14,6 +14,7 @@ import numpy as np
 from .association import (
     DEFAULT_EDGE_COLOR_JUMP,
     DEFAULT_EDGE_RADIUS,
+    DEFAULT_FORCE_RATIO,
     DEFAULT_MAX_ASSOCIATION_DISTANCE,
 )
 from .checks import InputError
@@ -39,6 +40,7 @@ def estimate_friction(cloud: PointCloud, trace: HapticTrace, *,
                       min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
                       edge_radius: float = DEFAULT_EDGE_RADIUS,
                       edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
+                      force_ratio: float | None = DEFAULT_FORCE_RATIO,
                       max_materials: int = 4, max_iter: int = 200,
                       ) -> tuple[EstimatedCloud, dict]:
     """Return friction and its variance on the object's points, and a summary.
@@ -65,6 +67,9 @@ normal_importance
     edge_radius, edge_color_jump : float
         Samples within ``edge_radius`` (m) of a colour edge (an RGB jump over
         ``edge_color_jump``) are set aside; ``edge_radius=0`` keeps them.
+    force_ratio : float or None
+        Samples whose normal force is more than this factor from the stroke's
+        median (lift-off, impact) are dropped; None keeps them.
     max_materials, max_iter
         See :class:`FrictionEstimator`.
 
@@ -106,7 +111,8 @@ normal_importance
     est = FrictionEstimator(n_materials, max_materials=max_materials, max_iter=max_iter,
                             max_distance=max_association_distance,
                             min_normal_force=min_normal_force, edge_radius=edge_radius,
-                            edge_color_jump=edge_color_jump, random_state=seed)
+                            edge_color_jump=edge_color_jump, force_ratio=force_ratio,
+                            random_state=seed)
     est.fit(obj, sv.labels, trace)
     t3 = time.perf_counter()
     timing["fit"] = t3 - t2
@@ -132,7 +138,8 @@ normal_importance
                     "outliers": filt.dropped["outliers"],
                     "samples_low_force": assoc.dropped_low_force,
                     "samples_far": assoc.dropped_far,
-                    "samples_edge": assoc.dropped_edge},
+                    "samples_edge": assoc.dropped_edge,
+                    "samples_transient": assoc.dropped_transient},
         "plane": None if filt.plane is None else [float(x) for x in filt.plane],
         "n_materials": est.n_materials_,
         "materials": materials,

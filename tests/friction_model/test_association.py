@@ -66,3 +66,19 @@ def test_edge_samples_set_aside():
     # a finely textured surface (every sample near an edge) keeps everything
     checker = np.where(((cloud[:, 0] / 0.005).round() % 2)[:, None] == 0, [0.9] * 3, [0.1] * 3)
     assert associate(tr, cloud, checker, edge_radius=0.006).dropped_edge == 0
+
+
+def test_force_transients_dropped_and_counted():
+    cloud = _grid()
+    contacts = cloud[:20]
+    fn = np.full(20, 5.0)
+    fn[[3, 4]] = [22.0, 1.0]     # impact spike, lift-off over a step
+    fn[7] = 0.2                  # below the absolute threshold
+    a = associate(_trace(contacts, fn=fn), cloud, force_ratio=2.0)
+    assert a.dropped_transient == 2
+    assert a.dropped_low_force == 1
+    assert not np.isin([3, 4, 7], a.sample_index).any()
+    assert len(a) == 17
+    b = associate(_trace(contacts, fn=fn), cloud)  # default: keep them
+    assert b.dropped_transient == 0
+    assert len(b) == 19

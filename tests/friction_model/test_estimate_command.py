@@ -44,7 +44,8 @@ def test_estimate_json_and_ply(inputs, capsys):
     np.testing.assert_allclose(sorted(m["mu"] for m in summary["materials"]), [0.3, 0.8],
                                atol=0.02)
     assert set(summary["dropped"]) == {"plane", "distance", "outliers", "samples_low_force",
-                                       "samples_far", "samples_edge"}
+                                       "samples_far", "samples_edge",
+                                       "samples_transient"}
     assert "mu" in read_cloud(str(out)).extra
 
 

@@ -26,7 +26,7 @@ def test_summary_is_json_ready_and_counts_add_up():
     d = summary["dropped"]
     assert d["plane"] + d["distance"] + d["outliers"] + len(est) == len(scene.cloud)
     assert (summary["n_samples_used"] + d["samples_low_force"] + d["samples_far"]
-            + d["samples_edge"]) == len(trace)
+            + d["samples_edge"] + d["samples_transient"]) == len(trace)
     # the stroke crosses one colour edge: a few samples either side are set aside
     assert 0 < d["samples_edge"] < 0.2 * len(trace)
     assert summary["n_object_points"] == len(est)
@@ -52,7 +52,9 @@ def test_low_force_samples_are_dropped_and_counted():
     _, summary = estimate_friction(scene.cloud, HapticTrace(trace.contact_xyz,
                                                             trace.f_tangential, fn, trace.t))
     assert summary["dropped"]["samples_low_force"] == 40
-    assert summary["n_samples_used"] == len(trace) - 40 - summary["dropped"]["samples_edge"]
+    d = summary["dropped"]
+    assert summary["n_samples_used"] == (len(trace) - 40 - d["samples_edge"]
+                                         - d["samples_transient"])
 
 
 def test_no_usable_sample():
