@@ -360,13 +360,13 @@ def check_blob_limits(blob: bytes, limits: Limits, *, field: str, kind: str) -> 
 
 
 def deadline_seconds(doc: dict, limits: Limits) -> float:
-    """Return the deadline (s): the request's ``deadline_ms`` (at most the limit) or the default."""
+    """Return the deadline (s): the request's ``deadline_ms`` capped at ``max_deadline_s``,
+    or ``default_deadline_s`` when it gives none."""
     ms = doc.get("deadline_ms")
     if ms is None:
         return limits.default_deadline_s
     s = float(ms) / 1000.0
-    if not math.isfinite(s) or s > limits.max_deadline_s:
-        raise ServiceError(ErrorCode.TOO_LARGE, f"deadline_ms {ms} is above the limit of "
-                           f"{limits.max_deadline_s * 1000:.0f} ms", field="deadline_ms",
-                           reason="deadline")
-    return s
+    if not math.isfinite(s) or s <= 0:
+        raise ServiceError(ErrorCode.INVALID, f"deadline_ms {ms} must be a positive number of "
+                           f"milliseconds", field="deadline_ms", reason="range")
+    return min(s, limits.max_deadline_s)

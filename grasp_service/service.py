@@ -262,6 +262,7 @@ class GraspService:
         self._failed: dict[str, int] = dict.fromkeys(OPS, 0)
         self._pending: set[_Pending] = set()
         self._stopping = False
+        self._stop_requested = threading.Event()
         self._stopped = threading.Event()
         self._t_start = time.time()
         self._pkg_version = _package_version()
@@ -271,13 +272,19 @@ class GraspService:
         """Start workers, open the session, declare queryables and the token; return self."""
         import zenoh
 
-        self._pool = self._new_pool()
-        warming = [self._pool.submit(warm, 0.2) for _ in range(self.config.workers)]
-        for f in warming:
-            f.result(timeout=120)
         c = self.config
         self._session = zenoh.open(zenoh_config(c.zenoh_config, listen=c.listen,
                                                 connect=c.connect))
+        self._pool = self._new_pool()  # the session connects while the workers start
+        warming = [self._pool.submit(warm, 0.2) for _ in range(self.config.workers)]
+        for f in warming:
+            f.result(timeout=120)
+        token_key = replica_key(c.prefix, self.replica_id)
+        if any(r.ok is not None for r in self._session.liveliness().get(token_key, timeout=1.0)):
+            self.stop()
+            raise InputError(f"replica id {self.replica_id!r} is already serving {c.prefix}; "
+                             f"give each replica its own --replica-id", field="replica_id",
+                             code="exists")
         for op in OPS:
             suffix = "objects/**" if op == "objects" else op
             for base in (c.prefix, replica_key(c.prefix, self.replica_id)):
@@ -285,8 +292,7 @@ class GraspService:
                 q = self._session.declare_queryable(key, self._callback(op, base),
                                                     complete=True)
                 self._declared.append(q)
-        self._token = self._session.liveliness().declare_token(
-            replica_key(c.prefix, self.replica_id))
+        self._token = self._session.liveliness().declare_token(token_key)
         log.info("replica %s serving %s/{%s} (%d workers, capacity %d, data %s)",
                  self.replica_id, c.prefix, ",".join(OPS), c.workers, c.capacity, self.data_dir)
         return self
@@ -303,8 +309,12 @@ class GraspService:
                                    initializer=worker_init, initargs=(threads,))
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Block until :meth:`stop` has run (or ``timeout`` s); return whether it has."""
-        return self._stopped.wait(timeout)
+        """Block until a stop is requested or done (or ``timeout`` s); return whether it was."""
+        return self._stop_requested.wait(timeout)
+
+    def request_stop(self) -> None:
+        """Make :meth:`wait` return (safe from a signal handler); call :meth:`stop` after."""
+        self._stop_requested.set()
 
     def stop(self) -> None:
         """Withdraw the token and queryables, answer what is pending, stop workers, close."""
@@ -312,6 +322,7 @@ class GraspService:
             self._stopped.wait(10)
             return
         self._stopping = True
+        self._stop_requested.set()
         try:
             if self._token is not None:
                 self._token.undeclare()

@@ -16,7 +16,7 @@ import sys
 from friction_model.checks import InputError
 
 __all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",
-           "format_compare_table", "main"]
+           "remote_estimate_summary", "format_compare_table", "main"]
 
 DEFAULT_CONNECT = ("tcp/127.0.0.1:7447",)
 
@@ -118,11 +118,9 @@ def run_serve(args) -> int:
                            data_dir=args.data_dir, replica_id=args.replica_id,
                            limits=_limits(args), threads_per_worker=args.threads)
     service = GraspService(config)
-    stop = {"flag": False}
 
     def on_signal(signum, frame):
-        stop["flag"] = True
-        service._stopped.set()  # wake the wait below; stop() runs on the main thread
+        service.request_stop()  # stop() itself runs on the main thread, below
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -138,7 +136,6 @@ def run_serve(args) -> int:
         while not service.wait(0.5):
             pass
     finally:
-        service._stopped.clear()
         service.stop()
         for s, h in old.items():
             signal.signal(s, h)
@@ -244,26 +241,36 @@ def remote_plan(args) -> int:
     return 0
 
 
-def remote_estimate(args) -> int:
-    """Run ``fgrasp estimate --remote``: estimate through the service.
+def _plane_param(text):
+    """Return the ``plane`` keyword of estimate_friction for ``--plane`` text, as JSON."""
+    if text is None or text == "table":
+        return None  # the estimator's default: the table plane z = 0
+    if text in ("ransac", "none"):
+        return "ransac" if text == "ransac" else "none"
+    try:
+        values = [float(x) for x in str(text).split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 4:
+        raise InputError(f"--plane: expected 'table', 'ransac', 'none' or a,b,c,d; got {text!r}",
+                         field="plane", code="format")
+    return values
 
-    ``args`` needs ``cloud`` (PLY path), ``trace`` (JSON path) and ``output``
-    (PLY path for the estimated cloud; ``-o``) and takes ``n_materials``
-    (None: chosen by BIC), ``seed`` (0), ``params`` (dict of further
-    ``estimate_friction`` keywords), ``force`` (overwrite ``output``), ``json``
-    (print the summary as JSON on stdout, else one line on stderr), ``prefix``,
-    ``connect``, ``config``, ``timeout`` as for :func:`remote_plan`. The
-    output file is written atomically. Returns 0, or 1 on busy / timeout /
-    unavailable / internal errors.
+
+def remote_estimate_summary(args) -> dict:
+    """Estimate through the service, write ``args.output`` atomically; return the summary.
+
+    Takes the arguments of ``fgrasp estimate`` (see :func:`remote_estimate`).
     """
     from friction_model.haptics import read_trace
 
-    from .schema import ServiceError
-
     output = getattr(args, "output", None)
     if output and os.path.exists(output) and not getattr(args, "force", False):
-        raise InputError(f"-o {output}: file exists (pass --force to overwrite)",
-                         field="output", code="exists")
+        raise InputError(f"{output}: exists; pass --force to overwrite it", field="output",
+                         code="exists")
+    if output and not os.path.isdir(os.path.dirname(os.path.abspath(output))):
+        raise InputError(f"{output}: directory {os.path.dirname(os.path.abspath(output))} does "
+                         f"not exist", field="output", code="missing")
     try:
         with open(args.cloud, "rb") as fh:
             cloud_ply = fh.read()
@@ -271,22 +278,71 @@ def remote_estimate(args) -> int:
         raise InputError(f"{args.cloud}: cannot read ({exc.strerror})", field="cloud",
                          code="missing") from None
     trace = read_trace(args.trace)
-    try:
-        with _client(args) as client:
-            reply = client.estimate(cloud_ply, trace,
-                                    n_materials=getattr(args, "n_materials", None),
-                                    seed=getattr(args, "seed", 0),
-                                    **(getattr(args, "params", None) or {}))
-    except ServiceError as exc:
-        return _service_failure("estimate", exc)
+    n_materials = getattr(args, "n_materials", None)
+    if n_materials is None:
+        n_materials = getattr(args, "materials", None)
+    params = dict(getattr(args, "params", None) or {})
+    plane = _plane_param(getattr(args, "plane", None))
+    if plane == "none":
+        params["plane"] = None
+    elif plane is not None:
+        params["plane"] = plane
+    if getattr(args, "max_distance", None) is not None:
+        params["max_distance"] = float(args.max_distance)
+    with _client(args) as client:
+        reply = client.estimate(cloud_ply, trace, n_materials=n_materials,
+                                seed=getattr(args, "seed", 0), **params)
     if output:
         _write_atomic(output, reply.data)
-    summary = reply.header.get("summary", {})
+    summary = dict(reply.header.get("summary") or {})
+    summary["output"] = output
+    summary["replica"] = reply.replica
+    png = getattr(args, "png", None)
+    if png:
+        from friction_model.estimated_cloud import EstimatedCloud
+        from friction_model.plots import save_pngs
+
+        summary["png"] = save_pngs(EstimatedCloud.from_ply(reply.data), trace, png)
+    return summary
+
+
+def remote_estimate(args) -> int:
+    """Run ``fgrasp estimate --remote``: estimate through the service, print what
+    ``fgrasp estimate`` prints.
+
+    ``args`` needs ``cloud`` (PLY path), ``trace`` (JSON path) and ``output``
+    (``-o``, PLY path of the estimated cloud, written atomically), and takes
+    ``materials`` or ``n_materials`` (None: chosen by BIC), ``seed`` (0),
+    ``plane`` (``table`` | ``ransac`` | ``none`` | ``a,b,c,d``), ``max_distance``,
+    ``params`` (dict of further ``estimate_friction`` keywords), ``force``
+    (overwrite ``output``), ``png`` (prefix: draw the maps locally from the
+    answer), ``json`` (the summary as JSON on stdout), and ``prefix``,
+    ``connect``, ``config``, ``timeout`` as for :func:`remote_plan`. Returns 0,
+    or 1 on busy / timeout / unavailable / internal errors (request errors
+    raise InputError: exit 2).
+    """
+    from .schema import ServiceError
+
+    try:
+        summary = remote_estimate_summary(args)
+    except ServiceError as exc:
+        return _service_failure("estimate", exc)
     if getattr(args, "json", False):
-        print(json.dumps(summary))
-    else:
-        print(f"estimated {reply.header.get('n_points')} points on replica {reply.replica}"
-              + (f"; wrote {output}" if output else ""), file=sys.stderr)
+        json.dump(summary, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    d = summary.get("dropped", {})
+    print(f"{summary['output']}: {summary.get('n_object_points')} object points of "
+          f"{summary.get('n_points')} (dropped: plane {d.get('plane')}, distance "
+          f"{d.get('distance')}, outliers {d.get('outliers')}); {summary.get('n_regions')} "
+          f"regions, {summary.get('n_explored_regions')} explored")
+    print(f"samples: {summary.get('n_samples_used')} used of {summary.get('n_samples')} "
+          f"(low force {d.get('samples_low_force')}, far {d.get('samples_far')})")
+    for i, m in enumerate(summary.get("materials", [])):
+        print(f"material {i}: mu {m['mu']:.3f} +/- {m['sd']:.3f}  weight {m['weight']:.2f}  "
+              f"rgb {', '.join(f'{c:.2f}' for c in m['rgb'])}")
+    for path in summary.get("png", []):
+        print(f"wrote {path}")
     return 0
 
 

@@ -5,6 +5,7 @@ import argparse
 import json
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -185,15 +186,37 @@ def test_remote_estimate_writes_the_cloud(replicas, tmp_path, capsys):
     cloud.to_ply(str(tmp_path / "cloud.ply"))
     trace.to_json(str(tmp_path / "trace.json"))
     out = tmp_path / "est.ply"
+    # the arguments of `fgrasp estimate`
     args = _args(cloud=str(tmp_path / "cloud.ply"), trace=str(tmp_path / "trace.json"),
-                 output=str(out), n_materials=None, seed=0, params=None, force=False,
-                 json=True, prefix=PREFIX, connect=[r.endpoint for r in replicas],
-                 config=None, timeout=60)
+                 output=str(out), materials=None, plane="table", max_distance=1.5, seed=0,
+                 png=None, force=False, json=True, prefix=PREFIX,
+                 connect=[r.endpoint for r in replicas], config=None, timeout=60)
     assert remote_estimate(args) == 0
-    assert isinstance(json.loads(capsys.readouterr().out), dict)
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["output"] == str(out)
     assert out.read_bytes().startswith(b"ply")
-    with pytest.raises(InputError, match="file exists"):
+    with pytest.raises(InputError, match="exists"):
         remote_estimate(args)
+    args.force, args.json = True, False
+    assert remote_estimate(args) == 0
+    text = capsys.readouterr().out
+    assert f"{out}: " in text
+    assert "material 0: mu" in text
+    args.plane = "1,2"
+    with pytest.raises(InputError, match="--plane"):
+        remote_estimate(args)
+
+
+def test_a_replica_id_serves_once(replicas, tmp_path):
+    """A second replica with a live replica's id refuses to start (exit 2)."""
+    port = free_port()
+    proc = subprocess.run(
+        [sys.executable, "-m", "grasp_service.service_commands", "serve", "--prefix", PREFIX,
+         "--listen", f"tcp/127.0.0.1:{port}", "--connect", replicas[1].endpoint,
+         "--replica-id", "rep-b", "--workers", "1", "--data-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 2
+    assert "'rep-b' is already serving" in proc.stderr
 
 
 def test_compare_command_local_and_remote(replicas, mug, tmp_path, capsys):

@@ -140,9 +140,10 @@ def test_ply_counts_and_limits():
 def test_deadline():
     assert deadline_seconds({}, LIM) == LIM.default_deadline_s
     assert deadline_seconds({"deadline_ms": 250}, LIM) == 0.25
-    with pytest.raises(ServiceError, match="above the limit") as ei:
-        deadline_seconds({"deadline_ms": 10_000}, Limits(max_deadline_s=5))
-    assert ei.value.code == ErrorCode.TOO_LARGE
+    assert deadline_seconds({"deadline_ms": 10_000}, Limits(max_deadline_s=5)) == 5
+    with pytest.raises(ServiceError, match="positive number") as ei:
+        deadline_seconds({"deadline_ms": -1}, LIM)
+    assert ei.value.code == ErrorCode.INVALID
 
 
 def test_service_error_round_trips_through_its_payload():
