@@ -15,6 +15,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from friction_model.checks import InputError
+from grasp_service.schema import ServiceError
+
 from ..objects.library import list_objects
 from .figures import plot_repeatability, plot_success_rates
 from .report import write_metrics, write_report
@@ -136,8 +139,17 @@ def run_paper(client, backend_factory, out_dir: str, *, objects=None, seed: int 
         done: list[ObjectRun] = []
         for i in range(runs):
             cfg = replace(base, seed=seed + i, grasps=(i == 0 and name in grasp_set))
-            done.append(run_object(name, client, backend_factory, cfg))
+            try:
+                done.append(run_object(name, client, backend_factory, cfg))
+            except (InputError, ServiceError, RuntimeError) as exc:
+                # One object that cannot be run (a stroke that missed, a busy
+                # service) is reported, not allowed to end the whole experiment.
+                metrics.setdefault("errors", {}).setdefault(name, []).append(
+                    {"seed": seed + i, "error": type(exc).__name__, "message": str(exc)})
+                print(f"{name} (seed {seed + i}): {type(exc).__name__}: {exc}", file=sys.stderr)
             bar.update(1)
+        if not done:
+            continue
         first = done[0]
         metrics["objects"][first.name] = _object_metrics(first, time.perf_counter() - t_obj)
         metrics["repeatability"][first.name] = _repeatability(done)

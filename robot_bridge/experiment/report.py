@@ -133,6 +133,12 @@ def write_report(out_dir: str, metrics: dict, *, images: dict[str, list[tuple[st
             if frows:
                 parts.append("<p>Failing stages:</p>")
                 parts.append(_table(["object", "mode", "failures by stage"], frows))
+    errors = metrics.get("errors", {})
+    if errors:
+        parts.append("<h2>Runs that failed</h2>")
+        parts.append(_table(["object", "seed", "error", "message"],
+                            [[n, e["seed"], e["error"], e["message"]]
+                             for n, es in errors.items() for e in es]))
     for section, items in images.items():
         if items:
             parts.append(f"<h2>{html.escape(section)}</h2>")

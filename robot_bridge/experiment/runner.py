@@ -30,7 +30,7 @@ __all__ = ["RunConfig", "ObjectRun", "run_object", "select_low_side", "shifted_s
 # placing the finger again.
 _STROKE_JITTER = 0.004
 # Candidates kept from the uniform plan to find the best grasps on the low-friction side.
-_LOW_SIDE_POOL = 300
+_LOW_SIDE_POOL = 200
 
 
 @dataclass(frozen=True)
