@@ -277,49 +277,53 @@ class RobotDriver:
             query, op, args = item
             with self._lock:
                 self._current = op
-            ok = False
+            error = None
             try:
-                self._run(query, op, args)
-                ok = True
+                payload, encoding = self._run(op, args)
             except InputError as exc:
-                self._reply_error(query, _input_code(exc), str(exc), exc.field)
+                error = (_input_code(exc), str(exc), exc.field)
             except Exception as exc:
                 log.exception("driver %r: backend failed in %s", self.name, op)
-                self._reply_error(query, "internal", f"{type(exc).__name__}: {exc}")
-            finally:
-                with self._lock:
-                    self._current = None
-                    self._inflight -= 1
-                    self._served += 1
-                    self._failed += 0 if ok else 1
+                error = ("internal", f"{type(exc).__name__}: {exc}", "")
+            # Book-keep before replying: a caller holding the reply sees the robot
+            # idle in `state`, and its next motion is never refused as busy.
+            with self._lock:
+                self._current = None
+                self._inflight -= 1
+                self._served += 1
+                self._failed += 0 if error is None else 1
+            if error is None:
+                self._reply(query, op, payload, encoding)
+            else:
+                self._reply_error(query, *error)
 
-    def _run(self, query, op: str, args: tuple) -> None:
+    def _run(self, op: str, args: tuple) -> tuple[bytes, str]:
+        """Run one motion on the backend; return the reply payload and its encoding."""
         b = self.backend
         if op == "reset":
             b.reset(args[0])
-            self._reply_json(query, op, {"ok": True, "seed": args[0]})
-        elif op == "object_pose":
-            self._reply_json(query, op, {"pose": pose_to_msg(b.object_pose())})
-        elif op == "capture":
+            return encode_json({"ok": True, "seed": args[0]}), JSON_ENCODING
+        if op == "object_pose":
+            return encode_json({"pose": pose_to_msg(b.object_pose())}), JSON_ENCODING
+        if op == "capture":
             cloud = b.capture(args[0])
             if not isinstance(cloud, PointCloud):
                 raise TypeError(f"backend capture returned {type(cloud).__name__}, "
                                 f"not PointCloud")
-            self._reply(query, op, cloud.to_ply(), PLY_ENCODING)
-        elif op == "explore":
+            return cloud.to_ply(), PLY_ENCODING
+        if op == "explore":
             start, end, force = args
             trace = b.explore(start, end, normal_force=force)
             if not isinstance(trace, HapticTrace):
                 raise TypeError(f"backend explore returned {type(trace).__name__}, "
                                 f"not HapticTrace")
-            self._reply_json(query, op, {"trace": trace.to_dict()})
-        elif op == "execute":
-            grasp, force = args
-            result = b.execute(grasp, grasp_force=force)
-            if not isinstance(result, TrialResult):
-                raise TypeError(f"backend execute returned {type(result).__name__}, "
-                                f"not TrialResult")
-            self._reply_json(query, op, {"result": result.to_dict()})
+            return encode_json({"trace": trace.to_dict()}), JSON_ENCODING
+        grasp, force = args  # execute
+        result = b.execute(grasp, grasp_force=force)
+        if not isinstance(result, TrialResult):
+            raise TypeError(f"backend execute returned {type(result).__name__}, "
+                            f"not TrialResult")
+        return encode_json({"result": result.to_dict()}), JSON_ENCODING
 
     # -- replies ------------------------------------------------------------------------
 

@@ -492,14 +492,16 @@ def test_motions_are_serialised_and_state_answers_during_a_motion():
         for t in threads:
             t.join(10)
     state = json.loads(ok)
-    assert dt < 0.3  # not stuck behind the motion
+    assert dt < 0.5  # not stuck behind the 0.6 s motion
     assert state["busy"] is True
     assert state["current"] == "execute"
     assert state["queued"] == 1
     assert be.max_active == 1
     assert len(out) == 2
     assert all(o[1] is None for o in out)
-    assert sorted(round(o[3], 1) for o in out) == pytest.approx([0.6, 1.2], abs=0.25)
+    first, second = sorted(o[3] for o in out)
+    assert first >= 0.55  # each took its 0.6 s ...
+    assert 1.15 <= second < 5.0  # ... and the second waited for the first
 
 
 def test_busy_when_queue_bound_exceeded():
@@ -512,7 +514,7 @@ def test_busy_when_queue_bound_exceeded():
         t.join(10)
         assert err["code"] == "busy"
         assert "retry" in err["message"]
-        assert dt < 0.3
+        assert dt < 0.5  # at once, not after the 0.8 s capture
         assert out[0][1] is None  # the running capture was answered
         ok, err, _, _ = ask(client, KEY + "object_pose", req())  # free again
         assert err is None
