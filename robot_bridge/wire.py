@@ -231,6 +231,9 @@ def decode_request(payload: bytes, *, max_bytes: int = 1 << 20) -> dict:
     except json.JSONDecodeError as exc:
         raise InputError(f"request is not valid JSON ({exc.msg} at line {exc.lineno} "
                          f"column {exc.colno})", field="payload", code="json") from None
+    except RecursionError:
+        raise InputError("request nests JSON too deeply", field="payload",
+                         code="json") from None
     if not isinstance(body, dict):
         raise InputError(f"request must be a JSON object, got {type(body).__name__}",
                          field="payload", code="json")

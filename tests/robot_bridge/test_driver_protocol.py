@@ -318,6 +318,7 @@ BAD_REQUESTS = [
     ("state", b"\xff\xfe\x00garbage", "json", "payload"),
     ("explore", b"{not json", "json", "payload"),
     ("explore", b"[1, 2, 3]", "json", "payload"),
+    ("explore", b"[" * 200_000, "json", "payload"),
     ("explore", json.dumps({"start": [0, 0, 0]}).encode(), "schema", "schema"),
     ("explore", json.dumps({"schema": "fgrasp.robot/2"}).encode(), "schema", "schema"),
     ("explore", req(end=[0.6, 0.1, 0.1]), "missing", "start"),
