@@ -26,7 +26,8 @@ from .checks import InputError
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace, friction_samples
 
 __all__ = ["Association", "associate", "DEFAULT_MAX_ASSOCIATION_DISTANCE",
-           "DEFAULT_EDGE_RADIUS", "DEFAULT_EDGE_COLOR_JUMP", "DEFAULT_FORCE_RATIO"]
+           "DEFAULT_EDGE_RADIUS", "DEFAULT_EDGE_COLOR_JUMP", "DEFAULT_FORCE_RATIO",
+           "DEFAULT_MAX_MU"]
 
 #: Largest contact-to-point distance (m) for a sample to be used: depth noise
 #: (a few mm) plus the point spacing of a 5 mm voxel grid, with margin.
@@ -40,6 +41,10 @@ DEFAULT_EDGE_COLOR_JUMP = 0.2
 #: A 5 N stroke in the simulator shows 4.3-5.2 N steady, 0-1.3 N at lift-off
 #: over a step and 17-26 N at the impact that follows.
 DEFAULT_FORCE_RATIO = 2.0
+#: Largest believable Coulomb ratio: household materials on a plastic finger
+#: stay below ~2 (rubber-rubber 2.0 in the GraspIt! table); a larger ratio is
+#: a snag on an edge, a rolling part or a sensor glitch.
+DEFAULT_MAX_MU = 3.0
 #: Share of the neighbours across an edge that marks a sample as an edge sample.
 _EDGE_SHARE = 0.1
 _EDGE_K = 24
@@ -70,6 +75,8 @@ class Association:
     dropped_transient : int
         Samples dropped because their normal force left the stroke's steady
         band (see ``force_ratio`` of :func:`associate`).
+    dropped_implausible : int
+        Samples dropped because their friction exceeded ``max_mu``.
     """
 
     point_index: np.ndarray
@@ -81,6 +88,7 @@ class Association:
     dropped_far: int
     dropped_edge: int = 0
     dropped_transient: int = 0
+    dropped_implausible: int = 0
 
     def __len__(self) -> int:
         return len(self.point_index)
@@ -91,7 +99,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
               min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
               edge_radius: float = 0.0,
               edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
-              force_ratio: float | None = None) -> Association:
+              force_ratio: float | None = None,
+              max_mu: float | None = None) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
 
     Parameters
@@ -116,6 +125,9 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
         this factor away from the median of the usable samples (lift-off at a
         step, an impact spike) are transients and are dropped. None (default)
         keeps them.
+    max_mu : float or None
+        Samples with ``mu`` above this are dropped as implausible. None
+        (default) keeps them.
 
     Raises
     ------
@@ -149,6 +161,16 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
         steady = (fn >= ref / force_ratio) & (fn <= ref * force_ratio)
         dropped_transient = int((~steady).sum())
         idx, mu = idx[steady], mu[steady]
+    dropped_implausible = 0
+    if max_mu is not None:
+        sane = mu <= max_mu
+        dropped_implausible = int((~sane).sum())
+        if not sane.any():
+            raise InputError(
+                f"trace: no usable sample: all {len(mu)} samples with enough normal force "
+                f"give |f_t|/|f_n| > {max_mu} (median {np.median(mu):.3g}); are f_tangential "
+                f"and f_normal both in newtons?", field="f_tangential", code="range")
+        idx, mu = idx[sane], mu[sane]
     tree = cKDTree(xyz)
     dist, nearest = tree.query(trace.contact_xyz[idx], k=1)
     near = dist <= max_distance
@@ -172,9 +194,11 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
                                            dist_k[keep_k])
     return Association(point_index=point, sample_index=sample, mu=mu_k, distance=dist_k,
                        n_samples=k,
-                       dropped_low_force=int(k - len(idx)) - dropped_transient,
+                       dropped_low_force=(int(k - len(idx)) - dropped_transient
+                                          - dropped_implausible),
                        dropped_far=int((~near).sum()), dropped_edge=dropped_edge,
-                       dropped_transient=dropped_transient)
+                       dropped_transient=dropped_transient,
+                       dropped_implausible=dropped_implausible)
 
 
 def _near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:

@@ -17,6 +17,7 @@ from .association import (
     DEFAULT_EDGE_RADIUS,
     DEFAULT_FORCE_RATIO,
     DEFAULT_MAX_ASSOCIATION_DISTANCE,
+    DEFAULT_MAX_MU,
     Association,
     associate,
 )
@@ -54,6 +55,8 @@ class FrictionEstimator:
     force_ratio : float or None
         Samples whose normal force is more than this factor from the stroke's
         median are transients and are dropped; None keeps them.
+    max_mu : float or None
+        Samples with a larger friction ratio are dropped as implausible.
     max_visual_points : int
         At most this many explored-region colours (drawn at random) enter EM;
         the colour statistics are settled long before, and EM cost is linear
@@ -91,6 +94,7 @@ class FrictionEstimator:
                  edge_radius: float = DEFAULT_EDGE_RADIUS,
                  edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
                  force_ratio: float | None = DEFAULT_FORCE_RATIO,
+                 max_mu: float | None = DEFAULT_MAX_MU,
                  max_visual_points: int = 1000,
                  regularization: GMMRegularization = DEFAULT_REGULARIZATION,
                  random_state=None):
@@ -103,6 +107,7 @@ class FrictionEstimator:
         self.edge_radius = edge_radius
         self.edge_color_jump = edge_color_jump
         self.force_ratio = force_ratio
+        self.max_mu = max_mu
         self.max_visual_points = max_visual_points
         self.regularization = regularization
         self.random_state = random_state
@@ -141,7 +146,7 @@ class FrictionEstimator:
                               min_normal_force=self.min_normal_force,
                               edge_radius=self.edge_radius,
                               edge_color_jump=self.edge_color_jump,
-                              force_ratio=self.force_ratio)
+                              force_ratio=self.force_ratio, max_mu=self.max_mu)
         explored_regions = np.unique(regions[assoc.point_index])
         explored = np.isin(regions, explored_regions)
         va = cloud.rgb[explored]

@@ -58,7 +58,7 @@ def _check_plane(plane) -> np.ndarray:
     return p / norm
 
 
-def remove_plane(xyz: np.ndarray, plane=TABLE_PLANE, *, distance: float = 0.008) -> np.ndarray:
+def remove_plane(xyz: np.ndarray, plane=TABLE_PLANE, *, distance: float = 0.005) -> np.ndarray:
     """Return the indices of points more than ``distance`` above ``plane``.
 
     Parameters
@@ -70,7 +70,10 @@ def remove_plane(xyz: np.ndarray, plane=TABLE_PLANE, *, distance: float = 0.008)
         points to is "above". Default: the table ``z = 0`` of the base frame.
     distance : float
         Points closer to the plane than this (m), or below it, are dropped. It
-        must exceed the depth noise (Kinect-like: a few mm).
+        must exceed the depth noise: the Kinect model gives sigma ~1.4 mm at
+        0.75 m, and in simulated captures 5 mm lets through ~1 table point in
+        400k while keeping a 6 mm thin knife handle; 8 mm loses most of a
+        butcher knife.
 
     Returns
     -------
@@ -163,7 +166,7 @@ def remove_outliers(xyz: np.ndarray, *, k: int = 8, std_ratio: float = 2.5) -> n
     return np.flatnonzero(mean_d <= limit)
 
 
-def filter_cloud(cloud: PointCloud, *, plane=TABLE_PLANE, plane_distance: float = 0.008,
+def filter_cloud(cloud: PointCloud, *, plane=TABLE_PLANE, plane_distance: float = 0.005,
                  max_distance: float = 1.5, origin=(0.0, 0.0, 0.0),
                  outlier_k: int = 8, outlier_std: float = 2.5, seed: int = 0) -> FilterResult:
     """Return the points of ``cloud`` that belong to the object on the table.

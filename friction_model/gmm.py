@@ -216,6 +216,9 @@ def _m_step(va, rA, b, rB, reg: GMMRegularization):
     return weights, means, covs
 
 
+#: EM iterations without a new best log-likelihood after which a cycling fit stops.
+_PATIENCE = 15
+
 #: Log-weights below this relative to the row maximum count as zero: exp()
 #: of anything much lower underflows to subnormals, which are ~15x slower.
 _LOG_FLOOR = -600.0
@@ -301,6 +304,7 @@ def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarra
     rA = _exp_rel(la - _logsumexp(la))
     v_all = np.vstack([v_explored, v_touched])
     prev, converged, it = -np.inf, False, 0
+    best_ll, best, since_best = -np.inf, None, 0
     for it in range(1, max_iter + 1):  # noqa: B007 - n_iter is reported
         w, means, covs = _m_step(v_explored, rA, b, rB, reg)
         weights = np.r_[(1.0 - pi_bg) * w, pi_bg]
@@ -314,9 +318,21 @@ def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarra
             converged = True
             break
         prev = ll
+        # A and B are fitted by different statistics, so the likelihood need not
+        # rise monotonically; when it cycles, keep the best state seen.
+        if ll > best_ll + tol * n_obs:
+            best_ll, best, since_best = ll, (weights, all_means, all_covs), 0
+        else:
+            since_best += 1
+            if since_best >= _PATIENCE:
+                break
     if not converged:
-        warnings.warn(f"EM with {n_materials} material(s) did not converge in {max_iter} "
-                      f"iterations", ConvergenceWarning, stacklevel=2)
+        if best is not None and best_ll > ll:
+            (weights, all_means, all_covs), ll = best, best_ll
+        why = (f"stopped after {it} iterations without improving for {_PATIENCE}"
+               if it < max_iter else f"did not converge in {max_iter} iterations")
+        warnings.warn(f"EM with {n_materials} material(s) {why}", ConvergenceWarning,
+                      stacklevel=2)
     return VisuoHapticGMM(weights=weights, means=all_means, covariances=all_covs,
                           n_materials=n_materials, converged=converged, n_iter=it,
                           log_likelihood=ll, n_observations=n_obs)
@@ -331,17 +347,27 @@ def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int
     ``n`` runs over ``1 .. min(max_materials, samples // min_samples_per_material)``
     and stops once two ``n`` in a row are worse than the best so far (more
     components then only split materials further; one worse ``n`` alone can
-    be an EM local optimum).
+    be an EM local optimum). A :class:`ConvergenceWarning` is passed on only
+    for the chosen ``n``.
     """
     top = max(1, min(max_materials, len(v_touched) // reg.min_samples_per_material))
-    best, bics = None, {}
+    best, bics, caught = None, {}, {}
     bg = background_component(v_scene, mu_touched, reg)
     for n in range(1, top + 1):
-        g = fit_gmm(v_explored, v_touched, mu_touched, v_scene, n, rng=rng,
-                    max_iter=max_iter, tol=tol, reg=reg, background=bg)
+        # candidates that lose the BIC contest may warn; only the winner's matters
+        with warnings.catch_warnings(record=True) as rec:
+            warnings.simplefilter("always", ConvergenceWarning)
+            g = fit_gmm(v_explored, v_touched, mu_touched, v_scene, n, rng=rng,
+                        max_iter=max_iter, tol=tol, reg=reg, background=bg)
+        caught[n] = [r for r in rec if issubclass(r.category, ConvergenceWarning)]
+        for r in rec:
+            if not issubclass(r.category, ConvergenceWarning):
+                warnings.warn_explicit(r.message, r.category, r.filename, r.lineno)
         bics[n] = g.bic
         if best is None or g.bic < best.bic:
             best = g
         elif n >= best.n_materials + 2:
             break
+    for r in caught[best.n_materials]:
+        warnings.warn(str(r.message), ConvergenceWarning, stacklevel=2)
     return best, bics

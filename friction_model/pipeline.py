@@ -16,6 +16,7 @@ from .association import (
     DEFAULT_EDGE_RADIUS,
     DEFAULT_FORCE_RATIO,
     DEFAULT_MAX_ASSOCIATION_DISTANCE,
+    DEFAULT_MAX_MU,
 )
 from .checks import InputError
 from .estimated_cloud import EstimatedCloud
@@ -30,7 +31,7 @@ __all__ = ["estimate_friction"]
 
 def estimate_friction(cloud: PointCloud, trace: HapticTrace, *,
                       n_materials: int | None = None, seed: int = 0,
-                      plane=TABLE_PLANE, plane_distance: float = 0.008,
+                      plane=TABLE_PLANE, plane_distance: float = 0.005,
                       max_distance: float = 1.5, origin=(0.0, 0.0, 0.0),
                       outlier_k: int = 8, outlier_std: float = 2.5,
                       voxel_resolution: float = 0.005, seed_resolution: float = 0.03,
@@ -41,6 +42,7 @@ def estimate_friction(cloud: PointCloud, trace: HapticTrace, *,
                       edge_radius: float = DEFAULT_EDGE_RADIUS,
                       edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
                       force_ratio: float | None = DEFAULT_FORCE_RATIO,
+                      max_mu: float | None = DEFAULT_MAX_MU,
                       max_materials: int = 4, max_iter: int = 200,
                       ) -> tuple[EstimatedCloud, dict]:
     """Return friction and its variance on the object's points, and a summary.
@@ -70,6 +72,8 @@ normal_importance
     force_ratio : float or None
         Samples whose normal force is more than this factor from the stroke's
         median (lift-off, impact) are dropped; None keeps them.
+    max_mu : float or None
+        Samples with a larger friction ratio are dropped as implausible.
     max_materials, max_iter
         See :class:`FrictionEstimator`.
 
@@ -112,6 +116,7 @@ normal_importance
                             max_distance=max_association_distance,
                             min_normal_force=min_normal_force, edge_radius=edge_radius,
                             edge_color_jump=edge_color_jump, force_ratio=force_ratio,
+                            max_mu=max_mu,
                             random_state=seed)
     est.fit(obj, sv.labels, trace)
     t3 = time.perf_counter()
@@ -139,7 +144,8 @@ normal_importance
                     "samples_low_force": assoc.dropped_low_force,
                     "samples_far": assoc.dropped_far,
                     "samples_edge": assoc.dropped_edge,
-                    "samples_transient": assoc.dropped_transient},
+                    "samples_transient": assoc.dropped_transient,
+                    "samples_implausible": assoc.dropped_implausible},
         "plane": None if filt.plane is None else [float(x) for x in filt.plane],
         "n_materials": est.n_materials_,
         "materials": materials,

@@ -87,7 +87,7 @@ def _box_surface(size, n, rng):
 
 def box_scene(label_fn: Callable[[np.ndarray], np.ndarray], part_rgb, part_mu, *,
               size=(0.2, 0.1, 0.05), n_object: int = 10000, n_table: int = 6000,
-              n_far: int = 500, depth_noise: float = 0.002, color_noise: float = 0.02,
+              n_far: int = 500, depth_noise: float = 0.0015, color_noise: float = 0.02,
               shading: bool = False, seed: int = 0) -> Scene:
     """Return a scene whose object part at each point is ``label_fn(xyz)``.
 
@@ -164,11 +164,12 @@ def shaded_three_material_scene(seed: int = 0):
 
 @lru_cache(maxsize=8)
 def noisy_three_material_scene(seed: int = 0):
-    """As :func:`three_material_scene` with twice the depth and colour noise, 5 % force
-    noise, 2 mm contact error and half the samples."""
+    """As :func:`three_material_scene` with twice the depth noise (so filter with a
+    10 mm plane distance), 2.5x the colour noise, 5 % force noise, 2 mm contact error
+    and half the samples."""
     label_fn = bands([-0.03, 0.04])
     scene = box_scene(label_fn, [[0.8, 0.15, 0.1], [0.1, 0.2, 0.8], [0.15, 0.75, 0.2]],
-                      [0.3, 0.8, 0.5], color_noise=0.05, depth_noise=0.004, seed=seed)
+                      [0.3, 0.8, 0.5], color_noise=0.05, depth_noise=0.003, seed=seed)
     trace = stroke(scene, -0.09, 0.03, k=150, label_fn=label_fn, force_noise=0.05,
                    position_noise=0.002, seed=seed + 1)
     return scene, trace, label_fn

@@ -82,3 +82,18 @@ def test_force_transients_dropped_and_counted():
     b = associate(_trace(contacts, fn=fn), cloud)  # default: keep them
     assert b.dropped_transient == 0
     assert len(b) == 19
+
+
+def test_implausible_friction_dropped_or_refused():
+    cloud = _grid()
+    ft = np.full(20, 2.0)
+    ft[[2, 9]] = 40.0                     # mu = 8: a snag or a glitch
+    tr = HapticTrace(cloud[:20], ft, np.full(20, 5.0), np.arange(20) * 0.01)
+    a = associate(tr, cloud, max_mu=3.0)
+    assert a.dropped_implausible == 2
+    assert a.dropped_low_force == 0
+    assert not np.isin([2, 9], a.sample_index).any()
+    # tangential force in the wrong unit (mN): every ratio is absurd
+    mn = HapticTrace(cloud[:20], np.full(20, 2000.0), np.full(20, 5.0), np.arange(20) * 0.01)
+    with pytest.raises(InputError, match="are f_tangential and f_normal both in newtons"):
+        associate(mn, cloud, max_mu=3.0)

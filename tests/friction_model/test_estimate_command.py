@@ -38,14 +38,14 @@ def test_estimate_json_and_ply(inputs, capsys):
     est = EstimatedCloud.from_ply(str(out))
     assert len(est) == summary["n_object_points"]
     # object points only: nothing on the table, nothing far away
-    assert est.cloud.xyz[:, 2].min() > 0.008
+    assert est.cloud.xyz[:, 2].min() > 0.005
     assert np.linalg.norm(est.cloud.xyz, axis=1).max() < 1.5
     assert summary["n_materials"] == 2
     np.testing.assert_allclose(sorted(m["mu"] for m in summary["materials"]), [0.3, 0.8],
                                atol=0.02)
     assert set(summary["dropped"]) == {"plane", "distance", "outliers", "samples_low_force",
                                        "samples_far", "samples_edge",
-                                       "samples_transient"}
+                                       "samples_transient", "samples_implausible"}
     assert "mu" in read_cloud(str(out)).extra
 
 

@@ -26,7 +26,8 @@ def test_summary_is_json_ready_and_counts_add_up():
     d = summary["dropped"]
     assert d["plane"] + d["distance"] + d["outliers"] + len(est) == len(scene.cloud)
     assert (summary["n_samples_used"] + d["samples_low_force"] + d["samples_far"]
-            + d["samples_edge"] + d["samples_transient"]) == len(trace)
+            + d["samples_edge"] + d["samples_transient"] + d["samples_implausible"]
+            ) == len(trace)
     # the stroke crosses one colour edge: a few samples either side are set aside
     assert 0 < d["samples_edge"] < 0.2 * len(trace)
     assert summary["n_object_points"] == len(est)

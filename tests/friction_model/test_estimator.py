@@ -24,9 +24,12 @@ from friction_model import (
 
 def _run(scene_fn, seed=0, **kw):
     scene, trace, _ = scene_fn(seed=seed)
+    if scene_fn is noisy_three_material_scene:
+        kw.setdefault("plane_distance", 0.01)
     est, summary = estimate_friction(scene.cloud, trace, seed=seed, **kw)
     # the estimate holds object points only; map them back to the truth
-    idx = filter_cloud(scene.cloud).index
+    idx = filter_cloud(scene.cloud, **{k: v for k, v in kw.items()
+                                       if k == "plane_distance"}).index
     assert np.array_equal(est.cloud.xyz, scene.cloud.xyz[idx])
     part = scene.part[idx]
     touched = np.zeros(len(est), bool)

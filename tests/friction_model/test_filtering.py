@@ -22,6 +22,7 @@ def test_remove_plane_keeps_points_above_threshold():
     z = np.array([-0.01, 0.0, 0.005, 0.0081, 0.02, 0.3])
     xyz = np.c_[np.zeros(6), np.zeros(6), z]
     np.testing.assert_array_equal(remove_plane(xyz, distance=0.008), [3, 4, 5])
+    np.testing.assert_array_equal(remove_plane(xyz), [3, 4, 5])  # default 5 mm
 
 
 def test_remove_plane_unnormalised_tilted_plane():
@@ -75,7 +76,7 @@ def test_filter_cloud_counts_add_up():
     far = np.c_[rng.uniform(-1, 1, (100, 2)), np.full(100, 3.0)]
     xyz = np.vstack([table, obj, far])
     res = filter_cloud(PointCloud(xyz, _grey(len(xyz))))
-    assert res.dropped["plane"] == 2000 - (table[:, 2] > 0.008).sum()
+    assert res.dropped["plane"] == 2000 - (table[:, 2] > 0.005).sum()
     assert res.dropped["distance"] == 100
     assert sum(res.dropped.values()) + len(res.index) == len(xyz)
     assert np.all(np.diff(res.index) > 0)

@@ -106,3 +106,15 @@ def test_few_samples_keep_friction_uncertain():
     assert sds[1] == pytest.approx(np.sqrt(reg.haptic_prior_count * reg.background_mu_sd**2
                                            / (reg.haptic_prior_count + 1)), rel=0.05)
     assert sds[300] < 0.02
+
+
+def test_bic_sweep_passes_on_only_the_chosen_fits_warning(recwarn):
+    rng = np.random.default_rng(7)
+    data = _data(rng, [[0.8, 0.1, 0.1], [0.1, 0.1, 0.8]], [0.3, 0.8])
+    g, bics = select_gmm(*data, data[0], rng=np.random.default_rng(0), max_iter=3)
+    # every candidate stops at 3 iterations; only the chosen one's warning is shown
+    conv = [w for w in recwarn if issubclass(w.category, ConvergenceWarning)]
+    assert len(bics) >= 2
+    assert len(conv) == (0 if g.converged else 1)
+    if conv:
+        assert f"EM with {g.n_materials} material(s)" in str(conv[0].message)
