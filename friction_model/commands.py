@@ -49,6 +49,8 @@ def register(subparsers) -> None:
                    help="number of materials (default: chosen by BIC)")
     p.add_argument("--plane", default="table",
                    help="support plane: 'table' (z = 0, default), 'ransac', 'none' or a,b,c,d")
+    p.add_argument("--plane-distance", type=float, default=0.005, metavar="M",
+                   help="drop points within this height of the plane (default 0.005 m)")
     p.add_argument("--max-distance", type=float, default=1.5, metavar="M",
                    help="drop points farther than this from the base origin (default 1.5 m)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -78,6 +80,7 @@ def _run_estimate(args) -> int:
     trace = read_trace(args.trace)
     estimated, summary = estimate_friction(cloud, trace, n_materials=args.materials,
                                            seed=args.seed, plane=_plane(args.plane),
+                                           plane_distance=args.plane_distance,
                                            max_distance=args.max_distance)
     estimated.to_ply(args.output)
     summary["output"] = args.output
@@ -95,7 +98,9 @@ def _run_estimate(args) -> int:
               f"outliers {d['outliers']}); {summary['n_regions']} regions, "
               f"{summary['n_explored_regions']} explored")
         print(f"samples: {summary['n_samples_used']} used of {summary['n_samples']} "
-              f"(low force {d['samples_low_force']}, far {d['samples_far']})")
+              f"(low force {d['samples_low_force']}, transient {d['samples_transient']}, "
+              f"implausible {d['samples_implausible']}, far {d['samples_far']}, "
+              f"at a colour edge {d['samples_edge']})")
         for i, m in enumerate(summary["materials"]):
             print(f"material {i}: mu {m['mu']:.3f} +/- {m['sd']:.3f}  weight {m['weight']:.2f}  "
                   f"rgb {', '.join(f'{c:.2f}' for c in m['rgb'])}")

@@ -198,6 +198,12 @@ def filter_cloud(cloud: PointCloud, *, plane=TABLE_PLANE, plane_distance: float 
         the last of them.
     """
     xyz = check_points(cloud.xyz, "xyz", allow_empty=True)
+    if not plane_distance >= 0:
+        raise InputError(f"plane_distance must be >= 0 m, got {plane_distance}",
+                         field="plane_distance", code="range")
+    if outlier_k < 0 or not outlier_std > 0:
+        raise InputError(f"need outlier_k >= 0 and outlier_std > 0, got {outlier_k}, "
+                         f"{outlier_std}", field="outlier_k", code="range")
     n = len(xyz)
     if n == 0:
         raise InputError("cloud: has no points", field="xyz", code="empty")

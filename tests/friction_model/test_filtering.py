@@ -96,6 +96,10 @@ def test_filter_cloud_errors():
         filter_cloud(far, plane="table")
     with pytest.raises(InputError, match="normal .* is zero"):
         filter_cloud(far, plane=(0, 0, 0, 1))
+    with pytest.raises(InputError, match="plane_distance must be >= 0"):
+        filter_cloud(far, plane_distance=-0.01)
+    with pytest.raises(InputError, match="outlier_std > 0"):
+        filter_cloud(far, outlier_std=0.0)
     with pytest.raises(InputError, match="cloud: has no points"):
         filter_cloud(PointCloud(np.zeros((0, 3)), np.zeros((0, 3))))
     # skipping the plane keeps the table
