@@ -69,6 +69,11 @@ def median_stages(runs):
     return {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
 
 
+def best_total(runs):
+    """Fastest run (s): the least disturbed by other work on a shared machine."""
+    return float(min(r["total"] for r in runs))
+
+
 def gmr_loop(rgb, weights, means, covs):
     """Baseline: the same GMR mean and full variance, one point at a time."""
     c_n = len(weights)
@@ -150,7 +155,8 @@ def main(argv=None) -> int:
     _, summary = estimate_friction(sc10.cloud, tr10)
     res = {
         "machine": {"python": platform.python_version(), "numpy": np.__version__,
-                    "cpus": os.cpu_count(), "note": "2 shared cores; other work running"},
+                    "cpus": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
+                    "note": "2 shared cores; other work running"},
         "runs": args.runs,
         "scene_10k": {"n_cloud": len(sc10.cloud), "n_object_points": n_obj,
                       "n_samples": len(tr10), "stages_bic_s": s_bic,
@@ -158,9 +164,12 @@ def main(argv=None) -> int:
                       "target_s": TARGET_10K_S,
                       "ratio_to_authors_bic": s_bic["total"] / AUTHORS_S,
                       "ratio_to_authors_fixed": s_fixed["total"] / AUTHORS_S,
+                      "best_total_bic_s": best_total(bic_runs),
+                      "best_total_fixed_s": best_total(fixed_runs),
                       "n_materials_bic": summary["n_materials"]},
         "scene_100k": {"n_cloud": len(sc100.cloud), "n_samples": len(tr100),
                        "stages_bic_s": s_big, "target_s": TARGET_100K_S,
+                       "best_total_s": best_total(big_runs),
                        "ratio_to_target": s_big["total"] / TARGET_100K_S},
         "gmr_baselines_10k": {"n_points": len(obj), "vectorised_full_s": t_vec,
                               "vectorised_within_only_s": t_within,
@@ -176,15 +185,19 @@ def main(argv=None) -> int:
     }
     print(f"10k scene: {n_obj} object points of {len(sc10.cloud)}, {len(tr10)} samples, "
           f"median of {args.runs}")
-    for name, st in (("BIC (n chosen)", s_bic), ("n_materials=2", s_fixed)):
+    for name, st, runs in (("BIC (n chosen)", s_bic, bic_runs),
+                           ("n_materials=2", s_fixed, fixed_runs)):
         print(f"  {name:15s} total {st['total'] * 1e3:7.1f} ms  (filter {st['filter'] * 1e3:.1f}, "
               f"supervoxels {st['supervoxels'] * 1e3:.1f}, fit {st['fit'] * 1e3:.1f}, "
               f"predict {st['predict'] * 1e3:.1f})  ratio to authors' 0.044 s: "
-              f"{st['total'] / AUTHORS_S:.2f}  (target <= 2)")
+              f"{st['total'] / AUTHORS_S:.2f}  (target <= 2); fastest run "
+              f"{best_total(runs) * 1e3:.1f} ms = {best_total(runs) / AUTHORS_S:.2f}x")
     print(f"100k cloud, {len(tr100)} samples: total {s_big['total'] * 1e3:.0f} ms "
           f"(filter {s_big['filter'] * 1e3:.0f}, supervoxels {s_big['supervoxels'] * 1e3:.0f}, "
           f"fit {s_big['fit'] * 1e3:.0f}, predict {s_big['predict'] * 1e3:.0f}); "
-          f"ratio to 1 s target: {s_big['total']:.2f}")
+          f"ratio to 1 s target: {s_big['total']:.2f}; fastest run "
+          f"{best_total(big_runs) * 1e3:.0f} ms")
+    print(f"(load average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     g = res["gmr_baselines_10k"]
     print(f"GMR on {len(obj)} points: vectorised {t_vec * 1e3:.2f} ms, within-only "
           f"{t_within * 1e3:.2f} ms, per-point loop {t_loop * 1e3:.0f} ms "
