@@ -69,6 +69,19 @@ def test_remove_outliers_drops_isolated_points_only():
     assert np.isin(np.arange(3000), kept).mean() > 0.99
 
 
+def test_outlier_grid_mode_agrees_with_per_point():
+    rng = np.random.default_rng(4)
+    surf = np.c_[rng.uniform(-0.1, 0.1, (40000, 2)), 0.05 + rng.normal(0, 0.0015, 40000)]
+    stray = rng.uniform(-0.3, 0.3, (30, 3)) + [0, 0, 0.4]
+    xyz = np.vstack([surf, stray])
+    exact = remove_outliers(xyz)
+    grid = remove_outliers(xyz, voxel=0.002)
+    assert not np.isin(np.arange(40000, 40030), grid).any()
+    assert np.isin(np.arange(40000), grid).mean() > 0.99
+    agree = np.isin(np.arange(len(xyz)), exact) == np.isin(np.arange(len(xyz)), grid)
+    assert agree.mean() > 0.99
+
+
 def test_filter_cloud_counts_add_up():
     rng = np.random.default_rng(1)
     table = np.c_[rng.uniform(-0.3, 0.3, (2000, 2)), rng.normal(0, 0.002, 2000)]
