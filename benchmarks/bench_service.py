@@ -177,7 +177,7 @@ def main() -> int:
     params = dict(friction="estimated", n_samples=1000, top_k=10, seed=0)
     tp_params = dict(object_id="obj20k", friction="estimated", n_samples=400, top_k=5, seed=0)
     results: dict = {"object_faces": mesh.n_faces, "plan_params": params,
-                     "throughput_params": tp_params}
+                     "throughput_params": tp_params, "loadavg_start": os.getloadavg()}
 
     # in-process baseline: the same planner on the same (PLY round-tripped) mesh
     local_mesh = FrictionMesh.from_ply(mesh.to_ply())
@@ -263,6 +263,7 @@ def main() -> int:
     tp_ref, tp1 = tp["one_replica_one_worker_all_threads"], tp["one_replica_one_worker"]
     tp2, tpw = tp["two_replicas_one_worker_each"], tp["one_replica_two_workers"]
     cores = free_cores()
+    results["loadavg_end"] = os.getloadavg()
     results["throughput"] = {
         "one_replica_one_worker": tp1, "two_replicas_one_worker_each": tp2,
         "one_replica_two_workers": tpw, "one_replica_one_worker_all_threads": tp_ref,
@@ -285,6 +286,8 @@ def main() -> int:
     print(f"throughput ratio (single-threaded workers) two replicas / one: "
           f"{t['ratio_two_replicas']:.2f}; two workers / one: {t['ratio_two_workers']:.2f} "
           f"(target >= 1.6)")
+    print(f"load average at start / end: {results['loadavg_start'][0]:.2f} / "
+          f"{results['loadavg_end'][0]:.2f} (on 2 cores)")
     print(f"CPU available to two processes just after the runs: {cores:.2f} cores' worth "
           f"(2.0 = an idle 2-core machine; other work on the machine lowers it and caps both "
           f"ratios)")
