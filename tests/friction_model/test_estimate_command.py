@@ -99,3 +99,15 @@ def test_entry_point_exit_status(inputs):
     assert proc.returncode == 2
     assert "exists; pass --force" in proc.stderr
     assert proc.stdout == ""
+
+
+def test_cloud_file_with_0_255_float_colours(inputs, tmp_path):
+    from friction_model.ply import write_ply
+
+    xyz = np.random.default_rng(0).uniform(0, 0.1, (50, 3))
+    path = tmp_path / "bad.ply"
+    write_ply({"x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
+               "red": np.full(50, 200.0), "green": np.full(50, 30.0),
+               "blue": np.full(50, 30.0)}, path=str(path))
+    with pytest.raises(InputError, match="look like 0-255 values"):
+        _run(["estimate", str(path), str(inputs / "trace.json"), "-o", str(tmp_path / "o.ply")])
