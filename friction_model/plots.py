@@ -73,32 +73,30 @@ def plot_friction_maps(estimated: EstimatedCloud, trace: HapticTrace | None = No
     return fig
 
 
-def plot_friction_density(estimated: EstimatedCloud, path=None, *, title: str | None = None):
+def plot_friction_density(estimated: EstimatedCloud, path=None, *, title: str | None = None,
+                          bandwidth: float = 0.02):
     """Return (and save to ``path``) the density of estimated friction over regions.
 
     Each region contributes its mean friction, weighted by its number of
-    points; explored and unexplored regions are drawn as separate curves.
+    points, as a Gaussian kernel of ``bandwidth`` (friction units); explored
+    and unexplored regions are drawn as separate curves.
     """
-    from scipy.stats import gaussian_kde
-
     summ = estimated.region_summary()
     fig, (ax,) = _figure(1, 6.0, 3.6)
-    lo = max(0.0, float(summ.mu.min()) - 0.2)
-    hi = float(summ.mu.max()) + 0.2
-    grid = np.linspace(lo, hi, 400)
+    lo = max(0.0, float(summ.mu.min()) - 5 * bandwidth)
+    hi = float(summ.mu.max()) + 5 * bandwidth
+    grid = np.linspace(lo, hi, 500)
     for mask, label, colour in [(summ.explored, "explored regions", "tab:red"),
                                 (~summ.explored, "unexplored regions", "tab:green")]:
         if not mask.any():
             continue
         mu, w = summ.mu[mask], summ.n_points[mask].astype(float)
-        if mask.sum() >= 2 and np.ptp(mu) > 1e-9:
-            dens = gaussian_kde(mu, weights=w, bw_method=0.3)(grid)
-        else:  # one value: a narrow bump where it is
-            dens = np.exp(-0.5 * ((grid - np.average(mu, weights=w)) / 0.01) ** 2)
+        kern = np.exp(-0.5 * ((grid[:, None] - mu[None, :]) / bandwidth) ** 2)
+        dens = kern @ (w / w.sum()) / (bandwidth * np.sqrt(2.0 * np.pi))
         ax.plot(grid, dens, color=colour, label=f"{label} ({mask.sum()})")
         ax.plot(mu, np.zeros_like(mu), "|", color=colour, ms=12)
     ax.set_xlabel("estimated friction coefficient mu")
-    ax.set_ylabel("density over regions")
+    ax.set_ylabel("density over regions (point-weighted)")
     ax.legend(fontsize=8)
     ax.set_title(title or "estimated friction over regions")
     if path is not None:
