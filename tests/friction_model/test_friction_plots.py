@@ -30,5 +30,11 @@ def test_maps_and_density(tmp_path):
     labels = [ln.get_label() for ln in fig2.axes[0].lines]
     assert any(lb.startswith("explored regions") for lb in labels)
     assert any(lb.startswith("unexplored regions") for lb in labels)
+    # the explored curve peaks at the two touched frictions, not between them
+    curve = next(ln for ln in fig2.axes[0].lines if ln.get_label().startswith("explored"))
+    x, y = curve.get_xdata(), curve.get_ydata()
+    peaks = x[1:-1][(y[1:-1] > y[:-2]) & (y[1:-1] > y[2:]) & (y[1:-1] > 0.1 * y.max())]
+    assert np.abs(peaks[:, None] - np.array([0.3, 0.8])).min(axis=0).max() < 0.03
+    assert y[np.abs(x - 0.55).argmin()] < 0.05 * y.max()
     paths = save_pngs(est, trace, str(tmp_path / "p"))
     assert all((tmp_path / p).exists() for p in paths)
