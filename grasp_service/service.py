@@ -398,11 +398,19 @@ class GraspService:
                     self._pending.add(p)
                     if sem is self._slots:
                         self._inflight += 1
-                self._intake.submit(self._intake_job, p, sem)
+                try:
+                    self._intake.submit(self._intake_job, p, sem)
+                except BaseException:  # the intake pool is shut down: stopping
+                    self._release(p, sem)
+                    raise
             except ServiceError as exc:
                 p.request_id = _peek_request_id(query)
                 p.err(exc)
             except Exception as exc:
+                if self._stopping:
+                    p.err(ServiceError(ErrorCode.UNAVAILABLE, f"replica {self.replica_id} is "
+                                       f"shutting down; retry on another replica"))
+                    return
                 log.exception("%s: callback failed", op)
                 p.err(ServiceError(ErrorCode.INTERNAL, f"{op}: {type(exc).__name__}: {exc}"))
         return on_query
