@@ -51,7 +51,8 @@ def scene(n_object: int, n_table: int, n_far: int, k: int, seed: int = 0):
 
 
 def staged(cloud, trace, n_materials=None):
-    """Return per-stage wall times (s) of one pipeline run."""
+    """Return per-stage wall times (s) of one pipeline run, and its process CPU time."""
+    c0 = time.process_time()
     t0 = time.perf_counter()
     obj = cloud.select(filter_cloud(cloud).index)
     t1 = time.perf_counter()
@@ -62,7 +63,7 @@ def staged(cloud, trace, n_materials=None):
     est.predict_distribution(obj)
     t4 = time.perf_counter()
     return {"filter": t1 - t0, "supervoxels": t2 - t1, "fit": t3 - t2, "predict": t4 - t3,
-            "total": t4 - t0}
+            "total": t4 - t0, "cpu": time.process_time() - c0}
 
 
 def median_stages(runs):
@@ -191,12 +192,13 @@ def main(argv=None) -> int:
               f"supervoxels {st['supervoxels'] * 1e3:.1f}, fit {st['fit'] * 1e3:.1f}, "
               f"predict {st['predict'] * 1e3:.1f})  ratio to authors' 0.044 s: "
               f"{st['total'] / AUTHORS_S:.2f}  (target <= 2); fastest run "
-              f"{best_total(runs) * 1e3:.1f} ms = {best_total(runs) / AUTHORS_S:.2f}x")
+              f"{best_total(runs) * 1e3:.1f} ms = {best_total(runs) / AUTHORS_S:.2f}x; "
+              f"CPU {st['cpu'] * 1e3:.1f} ms")
     print(f"100k cloud, {len(tr100)} samples: total {s_big['total'] * 1e3:.0f} ms "
           f"(filter {s_big['filter'] * 1e3:.0f}, supervoxels {s_big['supervoxels'] * 1e3:.0f}, "
           f"fit {s_big['fit'] * 1e3:.0f}, predict {s_big['predict'] * 1e3:.0f}); "
           f"ratio to 1 s target: {s_big['total']:.2f}; fastest run "
-          f"{best_total(big_runs) * 1e3:.0f} ms")
+          f"{best_total(big_runs) * 1e3:.0f} ms; CPU {s_big['cpu'] * 1e3:.0f} ms")
     print(f"(load average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     g = res["gmr_baselines_10k"]
     print(f"GMR on {len(obj)} points: vectorised {t_vec * 1e3:.2f} ms, within-only "

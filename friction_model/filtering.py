@@ -142,8 +142,8 @@ def crop_distance(xyz: np.ndarray, *, max_distance: float = 1.5,
 
 
 #: Above this many points, :func:`filter_cloud` runs the outlier test on a
-#: 2 mm voxel grid instead of per point (7x fewer neighbour queries at 100k).
-OUTLIER_GRID_ABOVE = 30000
+#: 2 mm voxel grid instead of per point (3-7x fewer neighbour queries).
+OUTLIER_GRID_ABOVE = 5000
 OUTLIER_GRID_VOXEL = 0.002
 
 
