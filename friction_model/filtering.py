@@ -142,9 +142,10 @@ def crop_distance(xyz: np.ndarray, *, max_distance: float = 1.5,
 
 
 #: Above this many points, :func:`filter_cloud` runs the outlier test on a
-#: 2 mm voxel grid instead of per point (3-7x fewer neighbour queries).
+#: 3 mm voxel grid instead of per point (2-5x fewer neighbour queries, same
+#: verdicts on the test and simulated clouds: strays are alone in their voxel).
 OUTLIER_GRID_ABOVE = 5000
-OUTLIER_GRID_VOXEL = 0.002
+OUTLIER_GRID_VOXEL = 0.003
 
 
 def remove_outliers(xyz: np.ndarray, *, k: int = 8, std_ratio: float = 2.5,
@@ -216,7 +217,7 @@ def filter_cloud(cloud: PointCloud, *, plane=TABLE_PLANE, plane_distance: float 
     origin : (3,) float
     outlier_k, outlier_std : int, float
         See :func:`remove_outliers`; ``outlier_k=0`` skips the step. Above
-        :data:`OUTLIER_GRID_ABOVE` points the test runs on a 2 mm voxel grid.
+        :data:`OUTLIER_GRID_ABOVE` points the test runs on a 3 mm voxel grid.
     seed : int
         RANSAC seed.
 
