@@ -18,6 +18,7 @@ dropped (finalised), whatever happens in the worker, including its death.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -55,6 +56,7 @@ log = logging.getLogger("grasp_service.service")
 OPS = ("plan", "compare", "estimate", "mesh", "health", "objects")
 _HEAVY = ("plan", "compare", "estimate", "mesh")
 _REPLICA_RE = re.compile(r"[^A-Za-z0-9_.-]+")
+_ENV_LOCK = threading.Lock()
 
 
 def default_replica_id() -> str:
@@ -269,19 +271,46 @@ class GraspService:
 
     # -- lifecycle
     def start(self) -> GraspService:
-        """Start workers, open the session, declare queryables and the token; return self."""
+        """Start workers, open the session, declare queryables and the token; return self.
+
+        Raises
+        ------
+        InputError
+            The zenoh config or an endpoint is unusable (e.g. the listen port is
+            taken), the replica id is already live, or the workers cannot start.
+            Everything started so far is stopped again.
+        """
+        try:
+            self._start()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def _start(self) -> None:
         import zenoh
 
         c = self.config
-        self._session = zenoh.open(zenoh_config(c.zenoh_config, listen=c.listen,
-                                                connect=c.connect))
+        try:
+            self._session = zenoh.open(zenoh_config(c.zenoh_config, listen=c.listen,
+                                                    connect=c.connect))
+        except InputError:
+            raise
+        except Exception as exc:  # zenoh.ZError: bad endpoint, port in use, bad config
+            raise InputError(f"cannot open the zenoh session: {exc}", field="listen",
+                             code="format") from None
         self._pool = self._new_pool()  # the session connects while the workers start
-        warming = [self._pool.submit(warm, 0.2) for _ in range(self.config.workers)]
-        for f in warming:
-            f.result(timeout=120)
+        with self._thread_env():
+            warming = [self._pool.submit(warm, 0.2) for _ in range(self.config.workers)]
+        try:
+            for f in warming:
+                f.result(timeout=120)
+        except BrokenProcessPool:
+            raise InputError("the worker processes died while starting (run the service from "
+                             "a module or a script with an `if __name__ == '__main__':` guard)",
+                             field="workers", code="format") from None
         token_key = replica_key(c.prefix, self.replica_id)
         if any(r.ok is not None for r in self._session.liveliness().get(token_key, timeout=1.0)):
-            self.stop()
             raise InputError(f"replica id {self.replica_id!r} is already serving {c.prefix}; "
                              f"give each replica its own --replica-id", field="replica_id",
                              code="exists")
@@ -295,18 +324,31 @@ class GraspService:
         self._token = self._session.liveliness().declare_token(token_key)
         log.info("replica %s serving %s/{%s} (%d workers, capacity %d, data %s)",
                  self.replica_id, c.prefix, ",".join(OPS), c.workers, c.capacity, self.data_dir)
-        return self
 
     def _new_pool(self) -> ProcessPoolExecutor:
         import multiprocessing
 
         threads = self.config.threads
-        for name in THREAD_ENV:  # inherited by the spawned workers before numpy loads
-            os.environ[name] = str(threads)
         # spawn, not fork: forking a process that runs zenoh's threads is unsafe
         return ProcessPoolExecutor(self.config.workers,
                                    mp_context=multiprocessing.get_context("spawn"),
                                    initializer=worker_init, initargs=(threads,))
+
+    @contextlib.contextmanager
+    def _thread_env(self):
+        """Set the thread-bounding variables while workers may be spawned (a spawned
+        worker reads them when it imports numpy); restore this process's own after."""
+        with _ENV_LOCK:
+            saved = {name: os.environ.get(name) for name in THREAD_ENV}
+            os.environ.update(dict.fromkeys(THREAD_ENV, str(self.config.threads)))
+            try:
+                yield
+            finally:
+                for name, value in saved.items():
+                    if value is None:
+                        os.environ.pop(name, None)
+                    else:
+                        os.environ[name] = value
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until a stop is requested or done (or ``timeout`` s); return whether it was."""
@@ -494,7 +536,8 @@ class GraspService:
         for _ in range(2):
             pool = self._pool
             try:
-                fut = pool.submit(run_job, job, self.data_dir, doc, blob)
+                with self._thread_env():  # a replaced pool spawns its workers here
+                    fut = pool.submit(run_job, job, self.data_dir, doc, blob)
                 break
             except (BrokenProcessPool, RuntimeError):
                 self._restart_pool(pool)

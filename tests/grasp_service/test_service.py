@@ -516,3 +516,11 @@ def test_bad_service_configuration(tmp_path, capsys):
     assert "no such file" in capsys.readouterr().err
     assert main(["serve", "--max-faces", "0", "--data-dir", str(tmp_path)]) == 2
     assert "--max-faces: must be > 0" in capsys.readouterr().err
+
+
+def test_serve_on_a_taken_port_fails_cleanly(replica, tmp_path, capsys):
+    from grasp_service.service_commands import main
+
+    assert main(["serve", "--listen", replica.endpoint, "--prefix", "x/y", "--workers", "1",
+                 "--data-dir", str(tmp_path)]) == 2
+    assert "cannot open the zenoh session" in capsys.readouterr().err
