@@ -16,7 +16,8 @@ import sys
 from friction_model.checks import InputError
 
 __all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",
-           "remote_estimate_summary", "format_compare_table", "main"]
+           "remote_estimate_summary", "format_compare_table", "make_client",
+           "service_failure", "main"]
 
 DEFAULT_CONNECT = ("tcp/127.0.0.1:7447",)
 
@@ -188,7 +189,9 @@ def run_compare(args) -> int:
     return 0
 
 
-def _client(args):
+def make_client(args):
+    """Return a GraspClient from ``args.prefix``, ``args.connect`` (default
+    ``tcp/127.0.0.1:7447``), ``args.config`` and ``args.timeout`` (30 s), each optional."""
     from .client import GraspClient
 
     return GraspClient(prefix=getattr(args, "prefix", "fgrasp/default"),
@@ -230,10 +233,10 @@ def remote_plan(args) -> int:
             default_mu = mode.value
         mesh = FrictionMesh.from_ply(args.mesh, default_mu=default_mu)
     try:
-        with _client(args) as client:
+        with make_client(args) as client:
             doc = client.plan(mesh, object_id=object_id, **params)
     except ServiceError as exc:
-        return _service_failure("plan", exc)
+        return service_failure("plan", exc)
     # what `fgrasp plan --json` prints: the PlanResult document without the service's keys
     service_keys = ("version", "replica", "request_id", "service_timing", "object_id", "n_faces")
     doc = {k: v for k, v in doc.items() if k not in service_keys}
@@ -289,7 +292,7 @@ def remote_estimate_summary(args) -> dict:
         params["plane"] = plane
     if getattr(args, "max_distance", None) is not None:
         params["max_distance"] = float(args.max_distance)
-    with _client(args) as client:
+    with make_client(args) as client:
         reply = client.estimate(cloud_ply, trace, n_materials=n_materials,
                                 seed=getattr(args, "seed", 0), **params)
     if output:
@@ -326,7 +329,7 @@ def remote_estimate(args) -> int:
     try:
         summary = remote_estimate_summary(args)
     except ServiceError as exc:
-        return _service_failure("estimate", exc)
+        return service_failure("estimate", exc)
     if getattr(args, "json", False):
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -355,7 +358,9 @@ def _write_atomic(path: str, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def _service_failure(op: str, exc) -> int:
+def service_failure(op: str, exc) -> int:
+    """Handle a ServiceError of ``fgrasp <op> --remote``: errors in the request raise
+    InputError (exit 2); busy / timeout / unavailable / internal print one line, return 1."""
     from .schema import ErrorCode
 
     if exc.code in (ErrorCode.MALFORMED, ErrorCode.VERSION, ErrorCode.SCHEMA, ErrorCode.INVALID,
@@ -378,6 +383,11 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"{args.command}: error: {exc}", file=sys.stderr)
         return 2
+
+
+# the names grasp_service.commands imported first
+_client = make_client
+_service_failure = service_failure
 
 
 if __name__ == "__main__":
