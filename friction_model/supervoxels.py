@@ -101,32 +101,42 @@ def voxel_adjacency(keys: np.ndarray, dims: np.ndarray) -> tuple[np.ndarray, np.
     Returns
     -------
     i, j : (e,) int64
-        Voxel indices of each directed edge.
+        Voxel indices of each directed edge, sorted by ``i`` then ``j`` (the
+        order of a CSR matrix, so one can be built without sorting).
     """
-    steps = (_OFFSETS[:, 0] * dims[1] + _OFFSETS[:, 1]) * dims[2] + _OFFSETS[:, 2]
-    nb = keys[None, :] + steps[:, None]                       # (26, v)
-    pos = np.searchsorted(keys, nb)
-    pos_c = np.minimum(pos, len(keys) - 1)
-    found = keys[pos_c] == nb
-    src = np.broadcast_to(np.arange(len(keys)), nb.shape)
-    return src[found], pos_c[found]
+    steps = np.sort((_OFFSETS[:, 0] * dims[1] + _OFFSETS[:, 1]) * dims[2] + _OFFSETS[:, 2])
+    nb = keys[:, None] + steps[None, :]                       # (v, 26), ascending per row
+    pos = np.minimum(np.searchsorted(keys, nb), len(keys) - 1)
+    found = keys[pos] == nb
+    src = np.broadcast_to(np.arange(len(keys))[:, None], nb.shape)
+    return src[found], pos[found]
+
+
+def _csr(i: np.ndarray, j: np.ndarray, data: np.ndarray, v: int):
+    """Build a (v, v) CSR matrix from edges already in CSR order."""
+    from scipy import sparse
+
+    indptr = np.zeros(v + 1, np.int64)
+    np.cumsum(np.bincount(i, minlength=v), out=indptr[1:])
+    return sparse.csr_matrix((data, j, indptr), shape=(v, v))
 
 
 def _voxel_normals(rel: np.ndarray, inverse: np.ndarray, counts: np.ndarray,
                    i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Return (v, 3) unit normals from PCA of each voxel and its 26 neighbours."""
-    from scipy import sparse
-
     v = len(counts)
-    outer = (rel[:, :, None] * rel[:, None, :]).reshape(-1, 9)
+    iu, ju = np.triu_indices(3)
     s1 = np.stack([np.bincount(inverse, rel[:, a], v) for a in range(3)], axis=1)
-    s2 = np.stack([np.bincount(inverse, outer[:, a], v) for a in range(9)], axis=1)
-    diag = np.arange(v)
-    nbr = sparse.csr_matrix((np.ones(len(i) + v), (np.r_[i, diag], np.r_[j, diag])),
-                            shape=(v, v))
-    n1, n2, cnt = nbr @ s1, nbr @ s2, nbr @ counts.astype(np.float64)
+    s2 = np.stack([np.bincount(inverse, rel[:, a] * rel[:, b], v) for a, b in zip(iu, ju,
+                                                                                 strict=True)],
+                  axis=1)
+    nbr = _csr(i, j, np.ones(len(i)), v)
+    n1, n2 = s1 + nbr @ s1, s2 + nbr @ s2
+    cnt = counts + nbr @ counts.astype(np.float64)
     mean = n1 / cnt[:, None]
-    cov = n2.reshape(v, 3, 3) / cnt[:, None, None] - mean[:, :, None] * mean[:, None, :]
+    cov = np.empty((v, 3, 3))
+    cov[:, iu, ju] = n2 / cnt[:, None] - mean[:, iu] * mean[:, ju]
+    cov[:, ju, iu] = cov[:, iu, ju]
     _, vecs = np.linalg.eigh(cov)
     return vecs[:, :, 0]
 
@@ -163,7 +173,6 @@ def supervoxels(xyz, rgb, normals=None, *, voxel_resolution: float = 0.005,
     -------
     Supervoxels
     """
-    from scipy import sparse
     from scipy.sparse import csgraph
 
     xyz = check_points(xyz, "xyz")
@@ -191,13 +200,17 @@ def supervoxels(xyz, rgb, normals=None, *, voxel_resolution: float = 0.005,
         vox_n = np.stack([np.bincount(inverse, nrm[:, a], v) for a in range(3)], axis=1)
     vox_n /= np.maximum(np.linalg.norm(vox_n, axis=1), 1e-12)[:, None]
 
-    dc2 = ((vox_rgb[i] - vox_rgb[j]) ** 2).sum(axis=1)
-    ds2 = ((vox_rel[i] - vox_rel[j]) ** 2).sum(axis=1)
-    dn = np.arccos(np.clip(np.abs((vox_n[i] * vox_n[j]).sum(axis=1)), 0.0, 1.0)) / (np.pi / 2)
+    # einsum row dot products: numpy's .sum(axis=1) over 3 columns is much slower
+    d = vox_rgb[i] - vox_rgb[j]
+    dc2 = np.einsum("ij,ij->i", d, d)
+    d = vox_rel[i] - vox_rel[j]
+    ds2 = np.einsum("ij,ij->i", d, d)
+    cos = np.abs(np.einsum("ij,ij->i", vox_n[i], vox_n[j]))
+    dn = np.arccos(np.minimum(cos, 1.0)) / (np.pi / 2)
     w = np.sqrt(color_importance * dc2 / color_scale**2
                 + spatial_importance * ds2 / (3.0 * seed_resolution**2)
                 + normal_importance * dn**2) + _EDGE_EPS
-    graph = sparse.csr_matrix((w, (i, j)), shape=(v, v))
+    graph = _csr(i, j, w, v)
 
     seeds = _seeds(vox_rel, seed_resolution, min_seed_voxels)
     n_comp, comp = csgraph.connected_components(graph, directed=False)
@@ -231,7 +244,10 @@ def _seeds(vox_xyz: np.ndarray, seed_resolution: float, min_voxels: int) -> np.n
     cell = np.floor(vox_xyz / seed_resolution)
     centre = (cell + 0.5) * seed_resolution
     d2 = ((vox_xyz - centre) ** 2).sum(axis=1)
-    _, cell_id, cell_count = np.unique(cell, axis=0, return_inverse=True, return_counts=True)
+    c = (cell - cell.min(axis=0)).astype(np.int64)
+    cdims = c.max(axis=0) + 1
+    _, cell_id, cell_count = np.unique((c[:, 0] * cdims[1] + c[:, 1]) * cdims[2] + c[:, 2],
+                                       return_inverse=True, return_counts=True)
     cell_id = cell_id.ravel()
     order = np.lexsort((np.arange(len(d2)), d2, cell_id))
     first = order[np.r_[True, cell_id[order][1:] != cell_id[order][:-1]]]
