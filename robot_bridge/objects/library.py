@@ -469,13 +469,16 @@ def _ray_prim(prim: Primitive, o: np.ndarray, d: np.ndarray) -> np.ndarray:
     inf = np.full(len(o), np.inf)
     if prim.kind == "box" or prim.kind == "cylinder":
         h = s if prim.kind == "box" else np.array([np.inf, np.inf, s[1]])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t1 = (-h - ol) / dl
-            t2 = (h - ol) / dl
-        lo = np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2))
-        hi = np.where(np.isnan(t2), np.inf, np.maximum(t1, t2))
-        # a ray parallel to a slab and outside it never enters
-        outside = (dl == 0) & (np.abs(ol) > h)
+        parallel = dl == 0
+        safe = np.where(parallel, 1.0, dl)
+        with np.errstate(invalid="ignore"):
+            t1 = (-h - ol) / safe
+            t2 = (h - ol) / safe
+        lo = np.where(parallel, -np.inf, np.minimum(t1, t2))
+        hi = np.where(parallel, np.inf, np.maximum(t1, t2))
+        # a ray parallel to a slab enters it nowhere when outside, everywhere when inside
+        # (on the boundary counts as inside: rays along a seam between boxes hit)
+        outside = parallel & (np.abs(ol) > h)
         lo[outside], hi[outside] = np.inf, -np.inf
         t_in, t_out = lo.max(axis=1), hi.min(axis=1)
         if prim.kind == "cylinder":

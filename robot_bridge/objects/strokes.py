@@ -58,11 +58,21 @@ def _frame(approach: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _windows(valid: np.ndarray, part: np.ndarray, depth: np.ndarray, n_max: int,
-             n_min: int, n_margin: int):
-    """Yield (i0, i1, n_parts, depth_range) of the best window in each valid run."""
+             n_min: int, n_margin: int, ok: np.ndarray | None = None):
+    """Yield (i0, i1, n_parts, depth_range) of the best window in each valid run.
+
+    The margin keeps off the face's edges; ``ok`` (samples the arm can reach, e.g.
+    high enough above the table) cuts the run afterwards, with no margin, since
+    that limit is no edge of the face.
+    """
     idx = np.flatnonzero(np.diff(np.concatenate([[0], valid.astype(np.int8), [0]])))
     for r0, r1 in zip(idx[::2], idx[1::2], strict=True):
         a, b = r0 + n_margin, r1 - n_margin
+        if ok is not None and b > a:
+            good = np.flatnonzero(ok[a:b])
+            if len(good) == 0:
+                continue
+            a, b = a + good[0], a + good[-1] + 1
         if b - a < n_min:
             continue
         w = min(n_max, b - a)
@@ -70,7 +80,9 @@ def _windows(valid: np.ndarray, part: np.ndarray, depth: np.ndarray, n_max: int,
         for s in range(a, b - w + 1, 4):
             seg = part[s:s + w]
             counts = np.bincount(seg[seg >= 0])
-            n_parts = int((counts >= 4).sum())
+            # a material counts when the stroke stays on it for 1.5 cm (a sliver at an
+            # edge is not a measurement)
+            n_parts = int((counts >= 6).sum())
             rng = float(np.ptp(depth[s:s + w]))
             key = (n_parts, -rng)
             if best is None or key > best[0]:
@@ -97,7 +109,7 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
         Path directions tried on each face.
     side_strokes : bool
         Also try the object's vertical faces (pressed horizontally), above
-        :data:`MIN_SIDE_HEIGHT`.
+        :data:`MIN_SIDE_HEIGHT`, on the side facing the robot (base at the origin).
 
     Raises
     ------
@@ -111,8 +123,13 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
     radius = float(np.linalg.norm(corners - centre, axis=1).max())
     approaches = [np.array([0.0, 0.0, -1.0])]
     if side_strokes:
-        approaches += [np.array([-math.cos(t), -math.sin(t), 0.0])
-                       for t in np.linspace(0, 2 * math.pi, 8, endpoint=False)]
+        # vertical faces the arm can press from its own side: the finger points
+        # away from the robot's base (at the world origin) by at least ~45 degrees
+        radial = np.array([centre[0], centre[1], 0.0])
+        radial /= max(float(np.linalg.norm(radial)), 1e-9)
+        sides = [np.array([-math.cos(t), -math.sin(t), 0.0])
+                 for t in np.linspace(0, 2 * math.pi, 8, endpoint=False)]
+        approaches += [a for a in sides if a @ radial > 0.7]
     n = int(2 * radius / _STEP) + 1
     along = np.linspace(-radius, radius, n)
     offsets = np.arange(-radius, radius + 1e-9, 0.005)
@@ -131,7 +148,8 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
         pts_img = origins + np.where(hit_img, t_img, 0.0)[:, None] * a
         nrm = np.zeros_like(pts_img)
         nrm[hit_img] = surface_normal(obj, pts_img[hit_img], world_from_object=T)
-        face_img = (nrm @ -a) > math.cos(math.radians(20))
+        # 12 degrees: a line along the edge between two facets of a ring does not count
+        face_img = (nrm @ -a) > math.cos(math.radians(12))
         for phi in np.linspace(0, math.pi, n_angles, endpoint=False):
             cu, cv = math.cos(phi), math.sin(phi)
             su = offsets[:, None] * -cv + along[None, :] * cu
@@ -155,13 +173,12 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
                 dt = np.abs(np.diff(t, axis=1))
             jump[:, 1:] = np.nan_to_num(dt, nan=np.inf, posinf=np.inf)
             valid = facing & (jump <= _MAX_JUMP)
-            if k > 0:
-                valid &= pts[..., 2] >= MIN_SIDE_HEIGHT
-            for row in np.flatnonzero(valid.sum(axis=1) * _STEP >= min_length):
+            high = pts[..., 2] >= (MIN_SIDE_HEIGHT if k > 0 else -np.inf)
+            for row in np.flatnonzero((valid & high).sum(axis=1) * _STEP >= min_length):
                 for i0, i1, n_parts, rng in _windows(
                         valid[row], np.where(valid[row], part[row], -1), t[row],
                         int(max_length / _STEP), int(min_length / _STEP),
-                        int(math.ceil(margin / _STEP))):
+                        int(math.ceil(margin / _STEP)), high[row]):
                     if rng > _MAX_RANGE:
                         continue
                     length = (i1 - i0) * _STEP
@@ -170,17 +187,23 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
                         # the exact line (not the grid) between the two chosen samples
                         p0 = centre + su[row, i0] * u + sv[row, i0] * v - (radius + 0.05) * a
                         p1 = centre + su[row, i1] * u + sv[row, i1] * v - (radius + 0.05) * a
-                        best = (key, p0 + (radius + 0.05 + 0.0) * a, p1, t[row, i0], t[row, i1], a)
+                        best = (key, p0 + (radius + 0.05) * a, p1, t[row, i0], t[row, i1], a,
+                                t[row, i0:i1 + 1].copy())
     if best is None:
         raise InputError(f"object {obj.name!r}: no flat face is {min_length:g} m long for a "
                          f"stroke", field="object", code="range")
-    _, p0, _, t0, t1, a = best
-    p1 = best[2]
+    _, p0, p1, t0, t1, a, profile = best
     # put the ends on the surface with one exact ray each
     o = np.stack([p0 - (radius + 0.05) * a, p1])
     t, _ = raycast(obj, o, np.broadcast_to(a, o.shape), world_from_object=T)
     t = np.where(np.isfinite(t), t, [t0, t1])
-    return o[0] + t[0] * a, o[1] + t[1] * a
+    start, end = o[0] + t[0] * a, o[1] + t[1] * a
+    # a fingertip slides down a step but can jam against one that rises: run the
+    # stroke the way its steps go down (the depth t grows where the surface drops)
+    steps = np.diff(profile)
+    if max(0.0, -steps.min(initial=0.0)) > max(0.0, steps.max(initial=0.0)) + 0.0005:
+        start, end = end, start
+    return start, end
 
 
 @dataclass(frozen=True, eq=False)

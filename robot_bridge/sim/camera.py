@@ -164,8 +164,9 @@ def capture(scene: Scene, views: int, rng: np.random.Generator, *, K: Intrinsics
         near = np.hypot(pts[:, 0] - target[0], pts[:, 1] - target[1]) <= crop_radius
         xyz.append(pts[near])
         rgb.append(col[keep][near])
-        part.append(np.where(body[keep] == scene.body, link[keep], -1)[near].astype(np.int32))
-        pts = pts[near]
-        view_id.append(np.full(len(pts), k, dtype=np.int32))
+        lk = link[keep][near]
+        is_obj = (body[keep][near] == scene.body) & (lk >= 0)
+        part.append(np.where(is_obj, scene.link_part[np.clip(lk, 0, None)], -1).astype(np.int32))
+        view_id.append(np.full(int(near.sum()), k, dtype=np.int32))
     return PointCloud(np.concatenate(xyz), np.concatenate(rgb),
                       extra={"part": np.concatenate(part), "view": np.concatenate(view_id)})

@@ -3,13 +3,11 @@
 The closed gripper's fingertips (plastic, lateral friction 1.0) slide along a
 straight path on one face of the object. Position control moves the tip along
 the path; an admittance loop on the normal direction holds the set normal
-force, read from the wrist force/torque sensor. The sensor carries the hand's
-weight (read from pybullet's joint reaction of the flange-hand joint,
-``enableJointForceTorqueSensor``, at rest), so it is tared in free space just
-before contact; see :class:`_Sensor` for why the moving part of the reading is
-composed from the contact forces. Each sample gives the tangential and normal
-force in the contact frame (normal = the face's outward normal) and the
-fingertip position by forward kinematics.
+force, read from the wrist force/torque sensor (pybullet's joint reaction of
+the flange-hand joint, ``enableJointForceTorqueSensor``). The sensor carries
+the hand's weight, so it is tared in free space just before contact. Each
+sample gives the tangential and normal force in the contact frame (normal =
+the face's outward normal) and the fingertip position by forward kinematics.
 
 As in the paper the object is held still during the stroke (there by a
 person, here by a temporary fixed constraint).
@@ -17,6 +15,7 @@ person, here by a temporary fixed constraint).
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -28,6 +27,8 @@ from friction_model.haptics import HapticTrace
 from ..objects.strokes import check_stroke
 from .panda import FT_JOINT, HAND_LINK, HOME_Q, Panda
 from .scene import TIME_STEP, Scene, object_pose, pose_to_pb
+
+log = logging.getLogger(__name__)
 
 __all__ = ["ExploreParams", "run_stroke", "check_normal_force", "TIP_OFFSET",
            "MAX_NORMAL_FORCE"]
@@ -58,6 +59,9 @@ class ExploreParams:
         Standard deviation of the F/T force noise per axis, N (ATI Mini45 class).
     sample_every : int
         Physics steps per recorded sample (240 Hz / 2 = 120 Hz).
+    hop, max_hops : float, int
+        When the tip catches on a rising step it backs off by ``hop`` m along the
+        normal and the force loop brings it down again, at most ``max_hops`` times.
     """
 
     speed: float = 0.04
@@ -67,6 +71,8 @@ class ExploreParams:
     settle_time: float = 0.3
     sensor_noise: float = 0.05
     sample_every: int = 2
+    hop: float = 0.004
+    max_hops: int = 6
 
 
 def check_normal_force(normal_force: float) -> float:
@@ -85,16 +91,16 @@ def check_normal_force(normal_force: float) -> float:
 class _Sensor:
     """The wrist F/T sensor: external force on the hand in the world frame, tare, noise.
 
-    pybullet's joint reaction at the flange-hand joint (``enableJointForceTorqueSensor``)
-    reads the hand's weight correctly at rest, but while the arm moves under its
-    position servos it also carries the servos' constraint forces (measured here:
-    about 85 N per m/s of hand speed, and values that alternate with the command),
-    which would swamp a 5 N stroke. This is Bullet's btMultiBody joint-feedback
-    error (bullet3 issues #2966 and #4451, fixed upstream by PR #4583, not in the
-    pybullet 3.2.7 wheel). So the reading is composed as a real wrist sensor sees it: the
-    hand's weight as measured by pybullet's joint sensor at rest, plus the sum of
-    the contact forces on the hand and fingers, plus Gaussian noise; it is tared
-    in free space before contact like the real one.
+    The reading is pybullet's joint reaction of the flange-hand joint
+    (``enableJointForceTorqueSensor``): the load the hand puts on the flange,
+    i.e. the hand's weight plus every contact force on the hand and fingers.
+    It is clean only while the arm's servos get consistent targets (one IK
+    solution per physics step with its velocity fed forward, see
+    :meth:`Panda.command`) and no user constraint loads the hand (the finger gear
+    is slackened during a stroke): otherwise constraint forces leak into it
+    (Bullet's btMultiBody joint-feedback error, bullet3 #2966/#4451). With both,
+    it equals the summed contact forces to a few hundredths of a newton
+    (:meth:`contact_force`, used by the tests).
     """
 
     def __init__(self, panda: Panda, rng: np.random.Generator, sigma: float):
@@ -106,24 +112,26 @@ class _Sensor:
                                             physicsClientId=panda.cid)
             panda.ft_enabled = True
             panda.step()
-        f = np.array(pb.getJointState(panda.robot, FT_JOINT, physicsClientId=panda.cid)[2][:3])
-        R = panda.link_pose(HAND_LINK)[:3, :3]
-        # the reaction is the load on the flange from the hand, in the hand frame
-        self.weight = -(R @ f)
         self.bias = np.zeros(3)
 
+    def raw(self) -> np.ndarray:
+        """Return the untared reading: the force on the hand from everything but the
+        flange (weight and contacts), world frame, N."""
+        f = np.array(self.pb.getJointState(self.panda.robot, FT_JOINT,
+                                           physicsClientId=self.panda.cid)[2][:3])
+        R = self.panda.link_pose(HAND_LINK)[:3, :3]
+        # the reaction is the hand's load on the flange, in the hand frame
+        return -(R @ f)
+
     def contact_force(self) -> np.ndarray:
-        """Return the summed contact force on the hand and fingers from the object (world, N)."""
+        """Return the summed contact force on the hand and fingers from the object (world,
+        N): the ground truth the reading is checked against."""
         s = self.panda.scene
         total = np.zeros(3)
         for c in self.pb.getContactPoints(s.robot, s.body, physicsClientId=s.client):
             total += c[9] * np.asarray(c[7])            # normal force, normal on B points to A
             total += c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13])
         return total
-
-    def raw(self) -> np.ndarray:
-        """Return the untared reading (weight + contacts), world frame, N."""
-        return self.weight + self.contact_force()
 
     def tare(self, n_steps: int) -> None:
         acc = np.zeros(3)
@@ -187,11 +195,17 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
                                pos, childFrameOrientation=q_xyzw,
                                physicsClientId=scene.client)
     pb.changeConstraint(hold, maxForce=1000, physicsClientId=scene.client)
+    # the fingers stay shut at their joint limits on their own motors; the gear
+    # constraint is slackened meanwhile, since pybullet leaves user-constraint forces
+    # out of the joint reaction it reports (about 2 N with the hand horizontal)
+    pb.changeConstraint(scene.gear, maxForce=0, physicsClientId=scene.client)
     try:
         panda.hold_fingers(0.0)
-        panda.move_joints(q_above.q, speed=1.5)
+        # let the arm come to rest before taring: a hand still swinging after a long
+        # move tares a few tenths of a newton of inertia into the bias
+        panda.move_joints(q_above.q, speed=1.5, settle=0.3)
         sensor = _Sensor(panda, rng, params.sensor_noise)
-        sensor.tare(int(round(0.1 / TIME_STEP)))
+        sensor.tare(int(round(0.2 / TIME_STEP)))
 
         q = panda.q()
         qd = np.zeros(7)
@@ -204,6 +218,10 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
         k = 0
         phase = "descend"
         above = 0
+        hops = 0
+        k_quiet = 0
+        # no material of the library needs more than mu 3 at the set force
+        jam_force = max(20.0, 3.0 * f_set)
         t0 = 0.0
         fn = 0.0
         while True:
@@ -211,16 +229,23 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
             # out of the force loop
             fn += 0.2 * (float(f_meas @ n) - fn)
             if phase == "descend":
-                h -= params.descend_speed * TIME_STEP
-                above = above + 1 if fn >= 0.5 * f_set else 0
-                if above >= 2:
+                # ramp the speed up over 0.1 s: a step in velocity jolts the hand (its
+                # inertia shows on the wrist sensor as a false contact)
+                h -= params.descend_speed * min(1.0, k * TIME_STEP / 0.1) * TIME_STEP
+                # above the arm's own jolts (about 1 N while it accelerates)
+                above = above + 1 if fn >= max(0.5 * f_set, 1.5) else 0
+                if above >= 3:
                     phase, contact, k_contact = "settle", True, k
                 elif h < -0.02:
                     raise InputError(f"stroke: no contact found within 2 cm below the start "
                                      f"{np.round(p0, 3).tolist()} m; the path misses the "
                                      f"object", field="start", code="range")
             else:
-                h += params.admittance * (fn - f_set) * TIME_STEP
+                # off the surface (past a step down) the loop closes the gap at the
+                # approach speed instead of the slow admittance rate
+                rate = (-params.descend_speed if fn < 0.3 * f_set
+                        else params.admittance * (fn - f_set))
+                h += rate * TIME_STEP
                 if phase == "settle" and k - k_contact >= settle:
                     phase, t0 = "slide", k * TIME_STEP
                 elif phase == "slide":
@@ -241,9 +266,27 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
             if phase == "slide" and k % params.sample_every == 0 and \
                     k * TIME_STEP - t0 > 0.15:
                 G = panda.link_pose()
-                ft = f_meas - (f_meas @ n) * n
-                samples.append((G[:3, 3] + TIP_OFFSET * G[:3, 2], float(np.linalg.norm(ft)),
-                                float(f_meas @ n), k * TIME_STEP))
+                tip_now = G[:3, 3] + TIP_OFFSET * G[:3, 2]
+                ft = float(np.linalg.norm(f_meas - (f_meas @ n) * n))
+                # the tip caught on a rising step (a band's edge): it lags the path while
+                # f_t soars. Like a compliant finger it hops: back off along the normal
+                # and let the force loop bring it down on the far side; the samples of
+                # the catch and the hop are not friction and are dropped
+                lag = s - float((tip_now - p0) @ d)
+                caught = ft > jam_force or lag > 0.003
+                if caught and hops < params.max_hops and k >= k_quiet:
+                    hops += 1
+                    h += params.hop
+                    k_quiet = k + int(round(0.15 / TIME_STEP))
+                    while samples and samples[-1][3] > k * TIME_STEP - 0.05:
+                        samples.pop()
+                elif caught and hops >= params.max_hops:
+                    log.warning("stroke stopped at %s m: the finger caught on a step "
+                                "%d times; %d samples kept", np.round(tip_now, 3).tolist(),
+                                hops, len(samples))
+                    break
+                elif k >= k_quiet and abs(float(f_meas @ n) - f_set) < 0.5 * f_set:
+                    samples.append((tip_now, ft, float(f_meas @ n), k * TIME_STEP))
             if phase == "slide" and s >= length:
                 break
         if not contact or not samples:
@@ -256,6 +299,7 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
         panda.move_line(T_up, speed=0.1, settle=0.05)
     finally:
         pb.removeConstraint(hold, physicsClientId=scene.client)
+        pb.changeConstraint(scene.gear, maxForce=50, physicsClientId=scene.client)
     xyz = np.array([s_[0] for s_ in samples])
     return HapticTrace(xyz, np.array([s_[1] for s_ in samples]),
                        np.array([s_[2] for s_ in samples]), np.array([s_[3] for s_ in samples]))

@@ -63,8 +63,11 @@ class Scene:
     robot, table, body : int
         Body ids of the Panda, the table and the object.
     spec : ObjectSpec
-    part_links : tuple of int
-        The object's link index of each part (``spec.parts`` order).
+    part_links : tuple of tuple of int
+        The object's link indices of each part (``spec.parts`` order); a part of
+        more than 16 primitives spans several links.
+    link_part : (n_links,) int32
+        The part of each object link.
     gear : int
         The JOINT_GEAR constraint coupling the two fingers.
     """
@@ -74,7 +77,8 @@ class Scene:
     table: int
     body: int
     spec: ObjectSpec
-    part_links: tuple[int, ...]
+    part_links: tuple[tuple[int, ...], ...]
+    link_part: np.ndarray
     gear: int
 
 
@@ -102,24 +106,43 @@ def _shape_args(prims, pb):
     return kinds, half, radii, lengths, pos, orn
 
 
-def _load_object(spec: ObjectSpec, world_from_object: np.ndarray, pb, cid: int) -> int:
-    coll, vis, masses, com = [], [], [], []
-    for part in spec.parts:
-        kinds, half, radii, lengths, pos, orn = _shape_args(part.primitives, pb)
-        coll.append(pb.createCollisionShapeArray(
-            kinds, radii=radii, halfExtents=half, lengths=lengths,
-            collisionFramePositions=pos, collisionFrameOrientations=orn, physicsClientId=cid))
-        # colours are set per link afterwards: rgbaColors here crashes pybullet 3.2.7
-        # for arrays of more than 16 shapes
-        vis.append(pb.createVisualShapeArray(
-            kinds, radii=radii, halfExtents=half, lengths=lengths, visualFramePositions=pos,
-            visualFrameOrientations=orn, physicsClientId=cid))
-        masses.append(part.mass)
-        com.append(list(map(float, part.centroid())))
-    n = len(spec.parts)
+#: pybullet keeps at most 16 children of a compound shape (createCollisionShapeArray
+#: silently drops the rest, createVisualShapeArray crashes on more colours).
+MAX_SHAPES_PER_LINK = 16
+
+
+def _load_object(spec: ObjectSpec, world_from_object: np.ndarray, pb, cid: int
+                 ) -> tuple[int, tuple[tuple[int, ...], ...]]:
+    coll, vis, masses, com, owner = [], [], [], [], []
+    part_links: list[tuple[int, ...]] = []
+    for i, part in enumerate(spec.parts):
+        prims = part.primitives
+        chunks = [prims[k:k + MAX_SHAPES_PER_LINK]
+                  for k in range(0, len(prims), MAX_SHAPES_PER_LINK)]
+        vol = sum(p.volume for p in prims)
+        links = []
+        for chunk in chunks:
+            kinds, half, radii, lengths, pos, orn = _shape_args(chunk, pb)
+            coll.append(pb.createCollisionShapeArray(
+                kinds, radii=radii, halfExtents=half, lengths=lengths,
+                collisionFramePositions=pos, collisionFrameOrientations=orn,
+                physicsClientId=cid))
+            # colours are set per link afterwards: rgbaColors here crashes pybullet 3.2.7
+            # for arrays of more than 16 shapes
+            vis.append(pb.createVisualShapeArray(
+                kinds, radii=radii, halfExtents=half, lengths=lengths, visualFramePositions=pos,
+                visualFrameOrientations=orn, physicsClientId=cid))
+            w = np.array([p.volume for p in chunk])
+            c = np.array([p.object_from_shape[:3, 3] for p in chunk])
+            masses.append(part.mass * float(w.sum()) / vol)
+            com.append(list(map(float, (w[:, None] * c).sum(axis=0) / w.sum())))
+            links.append(len(owner))
+            owner.append(i)
+        part_links.append(tuple(links))
+    n = len(owner)
     p, q = pose_to_pb(world_from_object)
-    # the base is a massless-looking anchor at the object frame; every part is a link
-    # fixed to it with its link frame on the object frame, so link poses map 1:1
+    # the base is a massless-looking anchor at the object frame; every part is one link
+    # (or several, past 16 shapes) fixed to it with its link frame on the object frame
     body = pb.createMultiBody(
         baseMass=1e-3, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
         basePosition=p, baseOrientation=q,
@@ -128,13 +151,14 @@ def _load_object(spec: ObjectSpec, world_from_object: np.ndarray, pb, cid: int) 
         linkInertialFramePositions=com, linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
         linkParentIndices=[0] * n, linkJointTypes=[pb.JOINT_FIXED] * n,
         linkJointAxis=[[0.0, 0.0, 1.0]] * n, physicsClientId=cid)
-    for i, part in enumerate(spec.parts):
-        pb.changeDynamics(body, i, lateralFriction=part.mu,
+    for link, i in enumerate(owner):
+        part = spec.parts[i]
+        pb.changeDynamics(body, link, lateralFriction=part.mu,
                           spinningFriction=part.spinning_friction, rollingFriction=0.0,
                           restitution=0.0, frictionAnchor=True, physicsClientId=cid)
-        pb.changeVisualShape(body, i, rgbaColor=[*map(float, part.rgb), 1.0],
+        pb.changeVisualShape(body, link, rgbaColor=[*map(float, part.rgb), 1.0],
                              physicsClientId=cid)
-    return body
+    return body, tuple(part_links)
 
 
 def build_scene(spec: ObjectSpec, world_from_object: np.ndarray, *, client: int,
@@ -172,8 +196,11 @@ def build_scene(spec: ObjectSpec, world_from_object: np.ndarray, *, client: int,
                                jointAxis=[1, 0, 0], parentFramePosition=[0, 0, 0],
                                childFramePosition=[0, 0, 0], physicsClientId=cid)
     pb.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=cid)
-    body = _load_object(spec, world_from_object, pb, cid)
-    return Scene(cid, robot, table, body, spec, tuple(range(len(spec.parts))), gear)
+    body, part_links = _load_object(spec, world_from_object, pb, cid)
+    link_part = np.full(sum(len(x) for x in part_links), -1, dtype=np.int32)
+    for i, links in enumerate(part_links):
+        link_part[list(links)] = i
+    return Scene(cid, robot, table, body, spec, part_links, link_part, gear)
 
 
 def object_pose(scene: Scene) -> np.ndarray:

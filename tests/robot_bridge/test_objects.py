@@ -51,8 +51,11 @@ def test_raycast_analytic_hits():
     o = load_object("yellow_mug")
     t, part = raycast(o, [[0, -0.2, 0.07], [0, -0.2, 0.1], [0, -0.2, 0.3]],
                       [[0, 1, 0]] * 3)
-    assert t[0] == pytest.approx(0.2 - 0.0355)   # rubber band's outer face
+    assert t[0] == pytest.approx(0.2 - 0.033)    # the band, flush with the wall
     assert t[1] == pytest.approx(0.2 - 0.033)    # glaze above the band
+    # a ray along the seam between two boxes still hits
+    t_seam, _ = raycast(o, [[0, -0.2, 0.055]], [[0, 1, 0]])
+    assert t_seam[0] == pytest.approx(0.2 - 0.033)
     names = [o.parts[i].name for i in part[:2]]
     assert names == ["rubber_band", "body"]
     assert part[2] == -1
