@@ -149,3 +149,33 @@ def test_trials_start_from_a_fresh_world(mug):
     assert "closed on nothing" in r1.reason
     assert r1.displacement == r2.displacement
     assert np.allclose(mug.object_pose(), mug.spec.world_from_object(), atol=1e-3)
+
+
+@pytest.mark.slow
+def test_side_stroke_on_the_cup_and_the_wrist_sensor_reads_the_contacts(monkeypatch):
+    from robot_bridge.objects import choose_stroke
+    from robot_bridge.sim import exploration
+
+    pairs = []
+    read = exploration._Sensor.read
+
+    def spy(self):
+        f = read(self)
+        pairs.append((f, self.contact_force()))
+        return f
+
+    monkeypatch.setattr(exploration._Sensor, "read", spy)
+    with PybulletBackend("black_cup", seed=2) as cup:
+        pose = cup.object_pose()
+        start, end = choose_stroke(cup.spec, pose)
+        assert abs(start[2] - end[2]) > 0.03          # up the side, pressed sideways
+        trace = cup.explore(start, end)
+        mu, keep = friction_samples(trace)
+        truth = true_friction(cup.spec, trace.contact_xyz[keep], world_from_object=pose)
+    for value in (0.25, 0.9):                          # plastic body, rubber band
+        assert (truth == value).sum() > 20
+        assert abs(np.median(mu[truth == value]) - value) < 0.05
+    touching = [(f, c) for f, c in pairs if np.linalg.norm(c) > 1.0]
+    err = np.array([np.linalg.norm(f - c) for f, c in touching])
+    assert len(err) > 100
+    assert np.median(err) < 0.2    # sensor noise is 0.05 N per axis
