@@ -3,8 +3,10 @@
 Targets (issue 3): trial <= 3 s, stroke <= 5 s, capture of three views <= 2 s
 (wall time, headless, this machine). Each figure is printed with the ratio to
 a baseline measured in the same process:
-- trial and stroke: the same number of bare physics steps (no IK, no control),
-  so the ratio is the cost of control and sensing on top of the physics;
+- trial and stroke: the same number of bare physics steps of the idle scene
+  (no IK, no control, no contacts), so the ratio is the cost of control,
+  sensing and contact physics; the simulated time is printed too (how much
+  faster than real time the trial runs);
 - capture: one view, so the ratio says how the cost grows with the views.
 Writes benchmarks/results/robot.json.
 
@@ -63,6 +65,7 @@ def main() -> dict:
         base = bare_steps(mug, n_steps)
         res["trial"] = {"seconds_best": t_best, "seconds_median": t_med, "target": 3.0,
                         "success": bool(r.success), "physics_steps": int(n_steps),
+                        "simulated_s": n_steps / 240.0,
                         "baseline_bare_steps_s": base, "ratio": t_best / base}
         t1, _, _ = best_of(lambda: mug.capture(1))
         t3, t3m, cloud = best_of(lambda: mug.capture(3))
@@ -76,6 +79,7 @@ def main() -> dict:
         base = bare_steps(board, n_steps)
         res["stroke"] = {"seconds_best": s_best, "seconds_median": s_med, "target": 5.0,
                          "length_m": 0.14, "samples": len(tr), "physics_steps": int(n_steps),
+                         "simulated_s": n_steps / 240.0,
                          "baseline_bare_steps_s": base, "ratio": s_best / base}
     for k in ("trial", "stroke", "capture"):
         v = res[k]
@@ -83,7 +87,8 @@ def main() -> dict:
         base_key = [b for b in v if b.startswith("baseline")][0]
         print(f"{k:8s} {v['seconds_best']:6.2f} s (median {v['seconds_median']:.2f} s, target "
               f"<= {v['target']:g} s, {ok}); {base_key} {v[base_key]:.3f} s, "
-              f"ratio {v['ratio']:.1f}")
+              f"ratio {v['ratio']:.1f}"
+              + (f"; simulates {v['simulated_s']:.1f} s" if "simulated_s" in v else ""))
     out = pathlib.Path(__file__).resolve().parent / "results" / "robot.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(res, indent=1) + "\n")
