@@ -59,9 +59,10 @@ def main() -> dict:
     res: dict = {"machine": platform.processor() or platform.machine(),
                  "python": platform.python_version(), "repeats": REPEATS}
     with PybulletBackend("yellow_mug", seed=0) as mug:
-        steps0 = mug.panda.steps
         t_best, t_med, r = best_of(lambda: mug.execute(top_grasp(0.5, 0.0, 0.075)))
-        n_steps = (mug.panda.steps - steps0) // REPEATS
+        # every trial runs in a fresh world: its Panda counts the trial's steps
+        # (after the 0.2 s the new world settles)
+        n_steps = mug.panda.steps - 48
         base = bare_steps(mug, n_steps)
         res["trial"] = {"seconds_best": t_best, "seconds_median": t_med, "target": 3.0,
                         "success": bool(r.success), "physics_steps": int(n_steps),
@@ -73,9 +74,16 @@ def main() -> dict:
                           "points": len(cloud), "baseline_one_view_s": t1, "ratio": t3 / t1}
     with PybulletBackend("sandpaper_board", seed=0) as board:
         start, end = np.array([0.43, 0.0, 0.013]), np.array([0.57, 0.0, 0.013])
-        steps0 = board.panda.steps
-        s_best, s_med, tr = best_of(lambda: board.explore(start, end))
-        n_steps = (board.panda.steps - steps0) // REPEATS
+        counted = []
+
+        def stroke():
+            k0 = board.panda.steps
+            out = board.explore(start, end)
+            counted.append(board.panda.steps - k0)
+            return out
+
+        s_best, s_med, tr = best_of(stroke)
+        n_steps = counted[-1]
         base = bare_steps(board, n_steps)
         res["stroke"] = {"seconds_best": s_best, "seconds_median": s_med, "target": 5.0,
                          "length_m": 0.14, "samples": len(tr), "physics_steps": int(n_steps),
