@@ -1,6 +1,14 @@
 """friction_model: point clouds, filtering, supervoxels, haptic traces and the
 visuo-haptic GMM/GMR friction estimator (Le et al., sections III-V)."""
 
+from .active import (
+    StrokeProposal,
+    area_weighted_sd,
+    concatenate_traces,
+    prior_cloud,
+    propose_stroke,
+    random_stroke,
+)
 from .association import Association, associate
 from .checks import InputError
 from .estimated_cloud import EstimatedCloud, RegionSummary
@@ -49,4 +57,10 @@ __all__ = [
     "EstimatedCloud",
     "RegionSummary",
     "estimate_friction",
+    "StrokeProposal",
+    "propose_stroke",
+    "random_stroke",
+    "concatenate_traces",
+    "area_weighted_sd",
+    "prior_cloud",
 ]
