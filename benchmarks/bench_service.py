@@ -55,8 +55,12 @@ class Replica:
                data_dir, "--replica-id", rid, "--queue", "4", "--json"]
         if threads is not None:
             cmd += ["--threads", str(threads)]
+        # its own process group (to stop it with its workers) but this benchmark's session:
+        # with Linux's autogroup scheduling every session gets an equal CPU share when the
+        # machine is contended, so replicas in sessions of their own would get more CPU
+        # than two workers of one replica and the configurations would not compare fairly
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     text=True, start_new_session=True, cwd=ROOT)
+                                     text=True, process_group=0, cwd=ROOT)
         line = self.proc.stdout.readline()
         if not line:
             self.stop()
@@ -241,7 +245,9 @@ def main() -> int:
                 c.plan(**tp_params)
         runs: dict[str, list] = {name: [] for name in configs}
         rounds = 2 if args.quick else 4
+        calibration = []
         for _ in range(rounds):
+            calibration.append(free_cores())  # what two processes get right now
             for name, c in clients.items():
                 runs[name].append(throughput(c, n_tp // rounds * 2, 4, tp_params))
         for c in clients.values():
@@ -262,12 +268,13 @@ def main() -> int:
                                    for k in {k for r in rs for k in r["by_replica"]}}}
     tp_ref, tp1 = tp["one_replica_one_worker_all_threads"], tp["one_replica_one_worker"]
     tp2, tpw = tp["two_replicas_one_worker_each"], tp["one_replica_two_workers"]
-    cores = free_cores()
+    cores = float(np.mean(calibration))
     results["loadavg_end"] = os.getloadavg()
     results["throughput"] = {
         "one_replica_one_worker": tp1, "two_replicas_one_worker_each": tp2,
         "one_replica_two_workers": tpw, "one_replica_one_worker_all_threads": tp_ref,
         "threads_per_worker": 1, "free_cores_measured": cores,
+        "free_cores_per_round": calibration,
         "ratio_two_replicas": tp2["throughput_rps"] / tp1["throughput_rps"],
         "ratio_two_workers": tpw["throughput_rps"] / tp1["throughput_rps"], "target": 1.6}
 
@@ -288,9 +295,11 @@ def main() -> int:
           f"(target >= 1.6)")
     print(f"load average at start / end: {results['loadavg_start'][0]:.2f} / "
           f"{results['loadavg_end'][0]:.2f} (on 2 cores)")
-    print(f"CPU available to two processes just after the runs: {cores:.2f} cores' worth "
-          f"(2.0 = an idle 2-core machine; other work on the machine lowers it and caps both "
-          f"ratios)")
+    print(f"CPU two busy processes of this session got, measured before each round: "
+          f"{cores:.2f}x one process (2.0 on an idle 2-core machine; other work lowers it and "
+          f"caps both ratios): scaling efficiency two replicas "
+          f"{t['ratio_two_replicas'] / cores:.2f}, two workers "
+          f"{t['ratio_two_workers'] / cores:.2f}")
     ref = t["one_replica_one_worker_all_threads"]["throughput_rps"]
     print(f"against one worker using every core: two replicas "
           f"{t['two_replicas_one_worker_each']['throughput_rps'] / ref:.2f}x, two workers "
