@@ -49,7 +49,9 @@ class TrialParams:
         Rotation of the last joint after returning to the start pose, rad.
     max_slip : float
         In-hand displacement of the object's centre of mass (m) above which
-        the grasp counts as lost; calibrated in simulation.
+        the grasp counts as lost. Calibrated in simulation, not from the
+        Coulomb bound: over the library's objects held grasps moved under 2 mm
+        and lost ones over 10 cm, so 2 cm sits in the gap.
     max_push : float
         Object displacement during the approach (m) above which the approach failed.
     """

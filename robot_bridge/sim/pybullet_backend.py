@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from friction_model.checks import check_pose
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
@@ -55,7 +56,7 @@ class PybulletBackend(RobotBackend):
         self.trial_params = trial_params or TrialParams()
         self.explore_params = explore_params or ExploreParams()
         self._start_pose = (self.spec.world_from_object() if world_from_object is None
-                            else np.asarray(world_from_object, dtype=np.float64))
+                            else check_pose(world_from_object, "world_from_object"))
         self._cid: int | None = None
         self._dirty = True
         self._ik_cid: int | None = None

@@ -179,3 +179,18 @@ def test_side_stroke_on_the_cup_and_the_wrist_sensor_reads_the_contacts(monkeypa
     err = np.array([np.linalg.norm(f - c) for f, c in touching])
     assert len(err) > 100
     assert np.median(err) < 0.2    # sensor noise is 0.05 N per axis
+
+
+def test_connections_closed_when_the_world_fails_to_build(monkeypatch):
+    from robot_bridge.sim import pybullet_backend
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no world today")
+
+    n0 = len([c for c in range(64) if pb.isConnected(c)])
+    monkeypatch.setattr(pybullet_backend, "build_scene", broken)
+    with pytest.raises(RuntimeError, match="no world today"):
+        PybulletBackend("book")
+    assert len([c for c in range(64) if pb.isConnected(c)]) == n0
+    with pytest.raises(InputError, match="world_from_object"):
+        PybulletBackend("book", world_from_object=np.zeros((4, 4)))
