@@ -1,0 +1,548 @@
+"""Active haptic exploration on a robot: stroke, estimate, plan the next stroke, repeat.
+
+Three loops over any :class:`RobotBackend` (pybullet or hardware), with the
+estimation in-process (:func:`friction_model.estimate_friction`, refitted with
+every stroke so far):
+
+- :func:`active_estimate` strokes where :func:`friction_model.propose_stroke`
+  expects the uncertainty to fall most, until the area-weighted predicted SD
+  (:func:`friction_model.area_weighted_sd`) is below a threshold or the stroke
+  budget is spent;
+- :func:`random_strokes_estimate` is its baseline: random straight strokes on
+  the top surface, same budget;
+- :func:`explore_to_grasp` meshes each estimate, plans with ``lcb:<k>`` and
+  spends the next stroke near the best grasps' contacts while they lie where
+  the variance is high; it stops when the top grasps' lower-bound quality
+  stops rising.
+
+The results are frozen dataclasses with JSON-ready ``to_dict()``.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from friction_model.active import (
+    StrokeProposal,
+    area_weighted_sd,
+    concatenate_traces,
+    prior_cloud,
+    propose_stroke,
+    random_stroke,
+)
+from friction_model.checks import InputError, check_vector
+from friction_model.estimated_cloud import EstimatedCloud
+from friction_model.haptics import HapticTrace
+from friction_model.pipeline import estimate_friction
+from friction_model.pointcloud import PointCloud
+
+from .backend import DEFAULT_NORMAL_FORCE, RobotBackend
+
+__all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
+           "active_estimate", "random_strokes_estimate", "explore_to_grasp",
+           "MAX_BUDGET"]
+
+#: Largest stroke budget one call accepts.
+MAX_BUDGET = 32
+# Proposals tried again (with the failed path marked touched) when the robot refuses a stroke.
+_RETRIES = 3
+
+
+class StopReason(enum.Enum):
+    """Why a loop stopped."""
+
+    THRESHOLD = "threshold"            # area-weighted SD below the threshold
+    BUDGET = "budget"                  # every stroke of the budget spent
+    NO_STROKE = "no_stroke"            # no valid stroke left on the top surface
+    EXPLORE_FAILED = "explore_failed"  # the robot refused every proposed stroke
+    CONVERGED = "converged"            # lower-bound grasp quality stopped rising
+    CONTACTS_KNOWN = "contacts_known"  # the best grasps' contacts are already certain
+
+
+@dataclass(frozen=True, eq=False)
+class StrokeStep:
+    """One stroke and the estimate made with it and every stroke before it.
+
+    Attributes
+    ----------
+    start, end : (3,) float64
+        The path run, base frame, m.
+    proposal : StrokeProposal or None
+        What the planner expected (None for a stroke given by the caller).
+    trace : HapticTrace
+        This stroke's samples.
+    estimated : EstimatedCloud
+        Estimate from all strokes up to this one.
+    summary : dict
+        :func:`friction_model.estimate_friction`'s JSON-ready summary.
+    area_weighted_sd : float
+        Of ``estimated``.
+    seconds : dict
+        Wall time of ``explore``, ``estimate`` and ``propose`` (of the next stroke).
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    proposal: StrokeProposal | None
+    trace: HapticTrace
+    estimated: EstimatedCloud
+    summary: dict
+    area_weighted_sd: float
+    seconds: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Return the JSON-ready form (the trace and cloud stay out: they go to files)."""
+        return {"start": [float(x) for x in self.start], "end": [float(x) for x in self.end],
+                "proposal": None if self.proposal is None else self.proposal.to_dict(),
+                "n_samples": len(self.trace), "summary": self.summary,
+                "area_weighted_sd": float(self.area_weighted_sd),
+                "seconds": {k: float(v) for k, v in self.seconds.items()}}
+
+
+@dataclass(frozen=True, eq=False)
+class ActiveResult:
+    """The strokes of an exploration loop and the estimate after each.
+
+    Attributes
+    ----------
+    steps : tuple of StrokeStep
+    stop_reason : StopReason
+    cloud : PointCloud
+        The captured scene every estimate was made from.
+    failed : tuple of dict
+        Strokes the robot refused: ``start``, ``end``, ``error``.
+    method : str
+        ``"active"`` or ``"random"``.
+    """
+
+    steps: tuple
+    stop_reason: StopReason
+    cloud: PointCloud
+    failed: tuple = ()
+    method: str = "active"
+
+    @property
+    def estimated(self) -> EstimatedCloud:
+        """The last estimate (all strokes)."""
+        return self.steps[-1].estimated
+
+    @property
+    def trace(self) -> HapticTrace:
+        """All strokes as one trace."""
+        return concatenate_traces([s.trace for s in self.steps])
+
+    @property
+    def area_weighted_sds(self) -> list[float]:
+        """Area-weighted SD after each stroke."""
+        return [s.area_weighted_sd for s in self.steps]
+
+    def to_dict(self) -> dict:
+        """Return the JSON-ready form."""
+        return {"method": self.method, "n_strokes": len(self.steps),
+                "stop_reason": self.stop_reason.value,
+                "area_weighted_sd": self.area_weighted_sds,
+                "strokes": [s.to_dict() for s in self.steps],
+                "failed": [dict(f) for f in self.failed]}
+
+
+@dataclass(frozen=True, eq=False)
+class ExploreToGraspResult:
+    """Explore-to-grasp: strokes, the lower-bound quality after each, the final grasps.
+
+    Attributes
+    ----------
+    steps : tuple of StrokeStep
+    best_quality : tuple of float
+        Best ``lcb:<k>`` grasp quality after each stroke (0 when none found).
+    top_quality : tuple of float
+        Mean quality of the top grasps after each stroke.
+    contact_sd : tuple of float
+        Largest predicted friction SD at the top grasps' contacts after each stroke.
+    grasps : tuple of Grasp
+        The final plan (best first).
+    stop_reason : StopReason
+    mesh : FrictionMesh
+        The final mesh.
+    friction_mode : str
+    failed : tuple of dict
+    """
+
+    steps: tuple
+    best_quality: tuple
+    top_quality: tuple
+    contact_sd: tuple
+    grasps: tuple
+    stop_reason: StopReason
+    mesh: object
+    friction_mode: str
+    failed: tuple = ()
+
+    @property
+    def estimated(self) -> EstimatedCloud:
+        """The last estimate (all strokes)."""
+        return self.steps[-1].estimated
+
+    def to_dict(self) -> dict:
+        """Return the JSON-ready form (grasps as :meth:`Grasp.to_dict`)."""
+        return {"n_strokes": len(self.steps), "stop_reason": self.stop_reason.value,
+                "friction_mode": self.friction_mode,
+                "best_quality": [float(q) for q in self.best_quality],
+                "top_quality": [float(q) for q in self.top_quality],
+                "contact_sd": [float(s) for s in self.contact_sd],
+                "area_weighted_sd": [s.area_weighted_sd for s in self.steps],
+                "strokes": [s.to_dict() for s in self.steps],
+                "grasps": [g.to_dict() for g in self.grasps],
+                "failed": [dict(f) for f in self.failed]}
+
+
+# ---------------------------------------------------------------------- helpers
+def _check_budget(budget) -> int:
+    if isinstance(budget, bool) or not isinstance(budget, int | np.integer) \
+            or not 1 <= budget <= MAX_BUDGET:
+        raise InputError(f"budget must be an integer in [1, {MAX_BUDGET}] strokes, got "
+                         f"{budget!r}", field="budget", code="range")
+    return int(budget)
+
+
+def _check_threshold(value, name: str) -> float | None:
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number or None, got {value!r}", field=name,
+                         code="format") from None
+    if not (np.isfinite(v) and v >= 0):
+        raise InputError(f"{name} must be a finite number >= 0, got {value!r}", field=name,
+                         code="range")
+    return v
+
+
+def _check_first(first_stroke):
+    if first_stroke is None:
+        return None
+    try:
+        start, end = first_stroke
+    except (TypeError, ValueError):
+        raise InputError("first_stroke: expected (start (3,), end (3,)) in m", field="first_stroke",
+                         code="format") from None
+    return check_vector(start, "first_stroke", 3), check_vector(end, "first_stroke", 3)
+
+
+def _line_points(start: np.ndarray, end: np.ndarray, step: float = 0.0025) -> np.ndarray:
+    k = max(int(np.linalg.norm(end - start) / step) + 1, 2)
+    return start + np.linspace(0.0, 1.0, k)[:, None] * (end - start)
+
+
+class _Loop:
+    """The shared machinery: capture, stroke with retries, estimate with all strokes."""
+
+    def __init__(self, backend: RobotBackend, *, seed: int, cloud, views, normal_force,
+                 estimate_options, propose_options):
+        if not isinstance(backend, RobotBackend):
+            raise InputError(f"backend: expected a RobotBackend, got {type(backend).__name__}",
+                             field="backend", code="format")
+        self.backend = backend
+        self.seed = int(seed)
+        self.normal_force = float(normal_force)
+        self.estimate_options = dict(estimate_options or {})
+        self.propose_options = dict(propose_options or {})
+        if cloud is None:
+            cloud = backend.capture(views)
+        elif not isinstance(cloud, PointCloud):
+            raise InputError(f"cloud: expected a PointCloud, got {type(cloud).__name__}",
+                             field="cloud", code="format")
+        self.cloud = cloud
+        self.steps: list[StrokeStep] = []
+        self.failed: list[dict] = []
+        self.no_stroke = False
+        self._prior: EstimatedCloud | None = None
+
+    @property
+    def prior(self) -> EstimatedCloud:
+        if self._prior is None:
+            opts = {k: v for k, v in self.estimate_options.items()
+                    if k in ("plane", "plane_distance", "max_distance", "origin", "outlier_k",
+                             "outlier_std", "voxel_resolution", "seed_resolution")}
+            self._prior = prior_cloud(self.cloud, seed=self.seed, **opts)
+        return self._prior
+
+    def touched(self) -> np.ndarray:
+        parts = [s.trace.contact_xyz for s in self.steps]
+        parts += [_line_points(np.asarray(f["start"]), np.asarray(f["end"]))
+                  for f in self.failed]
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    def stroke(self, choose, first=None) -> bool:
+        """Run one stroke (``first`` or ``choose(attempt)``), refit; False when none worked."""
+        for attempt in range(_RETRIES + 1):
+            if first is not None and attempt == 0:
+                proposal, (start, end) = None, first
+            else:
+                t = time.perf_counter()
+                try:
+                    proposal = choose(attempt)
+                except InputError as exc:
+                    self.failed.append({"start": None, "end": None, "error": str(exc)})
+                    self.no_stroke = True
+                    return False
+                t_prop = time.perf_counter() - t
+                start, end = proposal.start, proposal.end
+            t = time.perf_counter()
+            try:
+                trace = self.backend.explore(start, end, normal_force=self.normal_force)
+            except InputError as exc:
+                self.failed.append({"start": [float(x) for x in start],
+                                    "end": [float(x) for x in end], "error": str(exc)})
+                continue
+            t_exp = time.perf_counter() - t
+            self.estimate(start, end, proposal, trace,
+                          {"explore": t_exp, **({"propose": t_prop} if proposal else {})})
+            return True
+        self.no_stroke = False
+        return False
+
+    def estimate(self, start, end, proposal, trace, seconds) -> None:
+        t = time.perf_counter()
+        traces = [s.trace for s in self.steps] + [trace]
+        est, summary = estimate_friction(self.cloud, concatenate_traces(traces), seed=self.seed,
+                                         **self.estimate_options)
+        seconds["estimate"] = time.perf_counter() - t
+        summary = dict(summary)
+        summary["n_strokes"] = len(traces)
+        self.steps.append(StrokeStep(np.asarray(start, float), np.asarray(end, float), proposal,
+                                     trace, est, summary, area_weighted_sd(est), seconds))
+
+    def fail_reason(self) -> StopReason:
+        return StopReason.NO_STROKE if self.no_stroke else StopReason.EXPLORE_FAILED
+
+
+# ---------------------------------------------------------------------- loops
+def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: float | None = 0.05,
+                    seed: int = 0, first_stroke=None, cloud: PointCloud | None = None,
+                    views: int = 3, normal_force: float = DEFAULT_NORMAL_FORCE,
+                    estimate_options: dict | None = None,
+                    propose_options: dict | None = None) -> ActiveResult:
+    """Return the strokes and estimates of active exploration on ``backend``'s object.
+
+    Captures the scene (unless ``cloud`` is given), then repeats: stroke,
+    estimate with every stroke so far, stop when the area-weighted predicted SD
+    is below ``sd_threshold`` or ``budget`` strokes are spent, else propose
+    the next stroke (:func:`friction_model.propose_stroke`, avoiding every
+    point touched so far). A stroke the robot refuses (InputError from
+    ``explore``) is marked touched and the next-best proposal is tried.
+
+    Parameters
+    ----------
+    backend : RobotBackend
+    budget : int
+        Most strokes run, in [1, :data:`MAX_BUDGET`].
+    sd_threshold : float or None
+        Stop once :func:`friction_model.area_weighted_sd` falls below it; None
+        spends the whole budget.
+    seed : int
+        Seeds estimation and the stroke proposals (stroke i uses ``seed + i``).
+    first_stroke : (start (3,), end (3,)), optional
+        The first path (e.g. :func:`robot_bridge.choose_stroke`'s); by default
+        it is proposed from the cloud's geometry alone (:func:`prior_cloud`).
+    cloud : PointCloud, optional
+        A scene already captured (saves the capture).
+    views : int
+        Viewpoints of the capture.
+    normal_force : float
+        N, pressed on every stroke.
+    estimate_options : dict, optional
+        Keyword arguments of :func:`friction_model.estimate_friction`.
+    propose_options : dict, optional
+        Keyword arguments of :func:`friction_model.propose_stroke` (``length``,
+        ``reach``, ``n_candidates``, ``finger_radius``, ...).
+
+    Returns
+    -------
+    ActiveResult
+
+    Raises
+    ------
+    InputError
+        Bad parameters, or the first stroke failed and no other could be run.
+    """
+    budget = _check_budget(budget)
+    sd_threshold = _check_threshold(sd_threshold, "sd_threshold")
+    first = _check_first(first_stroke)
+    loop = _Loop(backend, seed=seed, cloud=cloud, views=views, normal_force=normal_force,
+                 estimate_options=estimate_options, propose_options=propose_options)
+
+    def choose(attempt: int) -> StrokeProposal:
+        i = len(loop.steps)
+        base = loop.steps[-1].estimated if loop.steps else loop.prior
+        return propose_stroke(base, touched_xyz=loop.touched(), seed=seed + i + 97 * attempt,
+                              **loop.propose_options)
+
+    return _run_estimate(loop, choose, first, budget, sd_threshold, "active")
+
+
+def random_strokes_estimate(backend: RobotBackend, *, budget: int = 4,
+                            sd_threshold: float | None = None, seed: int = 0,
+                            cloud: PointCloud | None = None, views: int = 3,
+                            normal_force: float = DEFAULT_NORMAL_FORCE,
+                            estimate_options: dict | None = None,
+                            propose_options: dict | None = None) -> ActiveResult:
+    """Return the strokes and estimates of random straight strokes (the baseline).
+
+    As :func:`active_estimate`, but every stroke is
+    :func:`friction_model.random_stroke` on the top surface of the captured
+    cloud (seeded by ``seed``; ``propose_options`` may set ``length``,
+    ``reach``, ``finger_radius``, ``margin``, ``up``, ``top_angle``). By
+    default the whole budget is spent.
+    """
+    budget = _check_budget(budget)
+    sd_threshold = _check_threshold(sd_threshold, "sd_threshold")
+    loop = _Loop(backend, seed=seed, cloud=cloud, views=views, normal_force=normal_force,
+                 estimate_options=estimate_options, propose_options=propose_options)
+    keep = {k: v for k, v in loop.propose_options.items()
+            if k in ("length", "reach", "finger_radius", "margin", "up", "top_angle",
+                     "voxel_size")}
+    draws = iter(range(10 ** 6))
+
+    def choose(attempt: int) -> StrokeProposal:
+        return random_stroke(loop.prior, seed=seed * 100_003 + next(draws), **keep)
+
+    return _run_estimate(loop, choose, None, budget, sd_threshold, "random")
+
+
+def _run_estimate(loop: _Loop, choose, first, budget, sd_threshold, method) -> ActiveResult:
+    reason = StopReason.BUDGET
+    while len(loop.steps) < budget:
+        ok = loop.stroke(choose, first if not loop.steps else None)
+        if not ok:
+            if not loop.steps:
+                msgs = "; ".join(f["error"] for f in loop.failed)
+                raise InputError(f"no stroke could be run on the object: {msgs}",
+                                 field="first_stroke", code="range")
+            reason = loop.fail_reason()
+            break
+        if sd_threshold is not None and loop.steps[-1].area_weighted_sd < sd_threshold:
+            reason = StopReason.THRESHOLD
+            break
+    return ActiveResult(steps=tuple(loop.steps), stop_reason=reason, cloud=loop.cloud,
+                        failed=tuple(loop.failed), method=method)
+
+
+def explore_to_grasp(backend: RobotBackend, *, budget: int = 4, k: float = 2.0, top: int = 5,
+                     n_samples: int = 1000, seed: int = 0, first_stroke=None,
+                     cloud: PointCloud | None = None, views: int = 3,
+                     normal_force: float = DEFAULT_NORMAL_FORCE, min_gain: float = 0.05,
+                     contact_sd_threshold: float = 0.05, focus_weight: float = 4.0,
+                     focus_radius: float = 0.03, estimate_options: dict | None = None,
+                     propose_options: dict | None = None, mesh_options: dict | None = None,
+                     plan_options: dict | None = None) -> ExploreToGraspResult:
+    """Return strokes and grasps of the explore-to-grasp loop on ``backend``'s object.
+
+    After each stroke: estimate with all strokes, mesh
+    (:func:`meshing.reconstruct`), plan with ``lcb:<k>``
+    (:func:`grasp_service.planner.plan`). Stop when the budget is spent, when
+    the top grasps' mean lower-bound quality rose by less than ``min_gain``
+    (relative) over the previous stroke's, or when every contact of the top
+    grasps has a predicted SD at most ``contact_sd_threshold``. Otherwise the
+    next stroke is proposed with the uncertain contacts as focus
+    (``focus_xyz``, ``focus_weight``, ``focus_radius`` of
+    :func:`friction_model.propose_stroke`).
+
+    Parameters
+    ----------
+    budget, seed, first_stroke, cloud, views, normal_force, estimate_options, propose_options
+        As :func:`active_estimate`.
+    k : float
+        The ``lcb:<k>`` mode: plan with ``mu - k sd`` at each contact.
+    top : int
+        Grasps kept per plan (and whose contacts steer the next stroke).
+    n_samples : int
+        Candidates sampled per plan.
+    min_gain : float
+        Relative rise of the top grasps' quality below which the loop stops.
+    contact_sd_threshold : float
+        Contacts with a larger predicted SD count as uncertain.
+    focus_weight, focus_radius : float
+        See :func:`friction_model.propose_stroke`.
+    mesh_options, plan_options : dict, optional
+        Keyword arguments of :func:`meshing.reconstruct` and
+        :func:`grasp_service.planner.plan`.
+
+    Returns
+    -------
+    ExploreToGraspResult
+    """
+    from grasp_service.planner import plan
+    from meshing import reconstruct
+
+    budget = _check_budget(budget)
+    for name, v in (("k", k), ("min_gain", min_gain),
+                    ("contact_sd_threshold", contact_sd_threshold)):
+        _check_threshold(v, name)
+    if isinstance(top, bool) or not isinstance(top, int | np.integer) or not 1 <= top <= 100:
+        raise InputError(f"top must be an integer in [1, 100], got {top!r}", field="top",
+                         code="range")
+    first = _check_first(first_stroke)
+    mode = f"lcb:{float(k):g}"
+    loop = _Loop(backend, seed=seed, cloud=cloud, views=views, normal_force=normal_force,
+                 estimate_options=estimate_options, propose_options=propose_options)
+    mesh_options = dict(mesh_options or {})
+    plan_options = dict(plan_options or {})
+    best_q: list[float] = []
+    top_q: list[float] = []
+    contact_sd: list[float] = []
+    focus: list[np.ndarray | None] = [None]
+    grasps: tuple = ()
+    fmesh = None
+
+    def choose(attempt: int) -> StrokeProposal:
+        i = len(loop.steps)
+        opts = dict(loop.propose_options)
+        if focus[0] is not None and len(focus[0]):
+            opts.update(focus_xyz=focus[0], focus_weight=focus_weight,
+                        focus_radius=focus_radius)
+        return propose_stroke(loop.steps[-1].estimated if loop.steps else loop.prior,
+                              touched_xyz=loop.touched(), seed=seed + i + 97 * attempt, **opts)
+
+    reason = StopReason.BUDGET
+    while len(loop.steps) < budget:
+        ok = loop.stroke(choose, first if not loop.steps else None)
+        if not ok:
+            if not loop.steps:
+                msgs = "; ".join(f["error"] for f in loop.failed)
+                raise InputError(f"no stroke could be run on the object: {msgs}",
+                                 field="first_stroke", code="range")
+            reason = loop.fail_reason()
+            break
+        est = loop.steps[-1].estimated
+        t = time.perf_counter()
+        fmesh = reconstruct(est, seed=seed, **mesh_options)
+        result = plan(fmesh, friction=mode, n_samples=n_samples, top_k=top, seed=seed,
+                      **plan_options)
+        loop.steps[-1].seconds["mesh_plan"] = time.perf_counter() - t
+        grasps = tuple(result.grasps)
+        q = np.array([g.quality for g in grasps], float)
+        best_q.append(float(q.max()) if len(q) else 0.0)
+        top_q.append(float(q.mean()) if len(q) else 0.0)
+        if grasps:
+            contacts = np.concatenate([g.contacts for g in grasps])
+            sd = np.sqrt(np.concatenate([g.contact_mu_var for g in grasps]))
+            contact_sd.append(float(sd.max()))
+            focus[0] = contacts[sd > contact_sd_threshold]
+        else:
+            contact_sd.append(float("nan"))
+            focus[0] = None
+        if len(top_q) >= 2 and top_q[-2] > 0 and top_q[-1] < top_q[-2] * (1.0 + min_gain):
+            reason = StopReason.CONVERGED
+            break
+        if grasps and contact_sd[-1] <= contact_sd_threshold:
+            reason = StopReason.CONTACTS_KNOWN
+            break
+    return ExploreToGraspResult(steps=tuple(loop.steps), best_quality=tuple(best_q),
+                                top_quality=tuple(top_q), contact_sd=tuple(contact_sd),
+                                grasps=grasps, stop_reason=reason, mesh=fmesh,
+                                friction_mode=mode, failed=tuple(loop.failed))
