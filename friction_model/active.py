@@ -46,6 +46,8 @@ _HEIGHT_K = 8           # top points averaged for the height under a line sample
 _MAX_JUMP = 0.0035      # largest height step between neighbouring line samples (m)
 _MAX_RANGE = 0.006      # largest height range along a stroke (m)
 _COVER_DZ = 0.01        # a covered point lies this close in height to the line (m)
+_RANDOM_BATCH = 128     # random-stroke draws tested at once
+_NEAR_BEST = 0.95       # scores this close to the best count as equal
 _CHUNK = 64             # candidates scored per distance matrix
 
 
@@ -485,6 +487,9 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
     Returns
     -------
     StrokeProposal
+        The valid line of highest score; among lines scoring within 5 % of
+        the best, the one crossing fewest already-touched regions, then the
+        longest.
 
     Raises
     ------
@@ -526,8 +531,11 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
                    gain)
     score = cover.astype(float) @ gain.var_gain
     sd_red = cover.astype(float) @ gain.sd_gain
-    # ties (e.g. nothing left to learn) go to the longer line, then the first drawn
-    best = int(np.lexsort((-lens[valid], -score))[0])
+    # among the lines within 5 % of the best score, the one re-touching least of what
+    # is known, then the longer, then the first drawn
+    overlap = cover.astype(float) @ (~gain.new).astype(float)
+    near_best = score >= _NEAR_BEST * score.max()
+    best = int(np.lexsort((-lens[valid], overlap, ~near_best))[0])
     i = valid[best]
     crossed = np.flatnonzero(cover[best])
     n_cov = _n_covered(estimated, surf, start[i], end[i], finger_radius)
@@ -550,6 +558,8 @@ def random_stroke(estimated: EstimatedCloud, *, length=(0.04, 0.12), seed: int =
     uniform in ``length``; the first of up to ``max_tries`` draws that lies on
     the surface (the tests of :func:`propose_stroke`) is returned, scored as
     :func:`propose_stroke` would score it (no previous strokes considered).
+    Draws are tested in batches of 128, so ``n_candidates`` of the result
+    counts the draws made and ``n_valid`` the valid ones in the last batch.
 
     Raises
     ------
@@ -562,12 +572,20 @@ def random_stroke(estimated: EstimatedCloud, *, length=(0.04, 0.12), seed: int =
                                        top_angle=top_angle, min_region_points=1,
                                        voxel_size=voxel_size)
     rng = np.random.default_rng(seed)
-    centre, direction, lens = _draw(surf, rng, max_tries, lo, hi, None)
-    ok, start, end = _validate(surf, centre, direction, lens, margin, reach_box, surf.frame)
-    valid = np.flatnonzero(ok)
-    if len(valid) == 0:
+    tried, n_ok = 0, 0
+    while tried < max_tries:
+        # batches of draws, so a roomy surface costs one small batch
+        m = min(_RANDOM_BATCH, max_tries - tried)
+        centre, direction, lens = _draw(surf, rng, m, lo, hi, None)
+        ok, start, end = _validate(surf, centre, direction, lens, margin, reach_box,
+                                   surf.frame)
+        tried += m
+        if ok.any():
+            n_ok = int(ok.sum())
+            break
+    else:
         raise _no_line(lo, margin, reach_box)
-    i = int(valid[0])
+    i = int(np.flatnonzero(ok)[0])
     gain = _gains(estimated, None, finger_radius, 0.0, voxel_size, None, 0.0, 1.0)
     cover = _cover(estimated, surf, start[i:i + 1], end[i:i + 1], finger_radius, 3, gain)[0]
     crossed = np.flatnonzero(cover)
@@ -579,7 +597,7 @@ def random_stroke(estimated: EstimatedCloud, *, length=(0.04, 0.12), seed: int =
                           new_regions=tuple(int(x) for x in gain.labels[crossed[
                               gain.new[crossed]]]),
                           length=float(lens[i]), focus_distance=float("nan"),
-                          n_candidates=max_tries, n_valid=int(ok.sum()), seed=int(seed))
+                          n_candidates=tried, n_valid=n_ok, seed=int(seed))
 
 
 def _prepare(estimated, *, length, n_candidates, up, reach, finger_radius, margin, top_angle,

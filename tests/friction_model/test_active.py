@@ -1,0 +1,254 @@
+"""Tests of the stroke planner and the multi-stroke bookkeeping (friction_model.active)."""
+
+import json
+
+import numpy as np
+import pytest
+from friction_scenes import three_material_scene
+
+from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud, estimate_friction
+from friction_model.active import (
+    area_weighted_sd,
+    concatenate_traces,
+    estimate_normals,
+    point_areas,
+    prior_cloud,
+    propose_stroke,
+    random_stroke,
+    top_surface,
+)
+
+H = 0.05  # box height of the synthetic object
+
+
+def _box_object(n=6000, seed=0, size=(0.2, 0.1, H)):
+    """Object points of a box (top and four sides), regions on a 2 cm grid."""
+    rng = np.random.default_rng(seed)
+    lx, ly, h = size
+    n_top = n // 2
+    top = np.c_[rng.uniform(-lx / 2, lx / 2, n_top), rng.uniform(-ly / 2, ly / 2, n_top),
+                np.full(n_top, h)]
+    m = n - n_top
+    side = np.c_[rng.choice([-lx / 2, lx / 2], m), rng.uniform(-ly / 2, ly / 2, m),
+                 rng.uniform(0.006, h, m)]
+    xyz = np.vstack([top, side]) + rng.normal(0, 0.0005, (n, 3))
+    region = (np.floor((xyz[:, 0] + lx / 2) / 0.02) * 10
+              + np.floor((xyz[:, 1] + ly / 2) / 0.02)).astype(np.int64)
+    region[n_top:] += 1000
+    return xyz, region
+
+
+def _estimated(var_fn, explored_fn=None, seed=0):
+    xyz, region = _box_object(seed=seed)
+    n = len(xyz)
+    var = var_fn(xyz)
+    explored = np.zeros(n, bool) if explored_fn is None else explored_fn(xyz)
+    return EstimatedCloud(PointCloud(xyz, np.full((n, 3), 0.5)), np.full(n, 0.4), var, region,
+                          explored)
+
+
+def _on_top(p):
+    return abs(p[2] - H) < 0.004 and abs(p[0]) <= 0.1 and abs(p[1]) <= 0.05
+
+
+# ---------------------------------------------------------------------- traces
+def _trace(k, t0=0.0, x=0.0):
+    return HapticTrace(np.c_[np.full(k, x), np.zeros(k), np.full(k, H)], np.full(k, 2.0),
+                       np.full(k, 5.0), t0 + 0.01 * np.arange(k))
+
+
+def test_concatenate_traces_keeps_every_sample_with_increasing_times():
+    a, b, c = _trace(10), _trace(5, x=0.02), _trace(1, x=0.04)
+    tr = concatenate_traces([a, b, c])
+    assert len(tr) == 16
+    assert np.all(np.diff(tr.t) > 0)
+    np.testing.assert_array_equal(tr.contact_xyz[10:15], b.contact_xyz)
+    np.testing.assert_allclose(tr.t[:10], a.t)
+    assert tr.t[10] == pytest.approx(a.t[-1] + 0.01)
+    assert concatenate_traces(a) is a
+
+
+def test_concatenate_traces_errors():
+    with pytest.raises(InputError, match="at least one stroke"):
+        concatenate_traces([])
+    with pytest.raises(InputError, match=r"traces\[1\]: expected a HapticTrace"):
+        concatenate_traces([_trace(3), "x"])
+
+
+# ---------------------------------------------------------------------- areas
+def test_point_areas_share_each_voxel():
+    # 4 points in one 5 mm voxel, 1 in another: the voxels stand for equal areas
+    xyz = np.array([[0.001, 0.001, 0], [0.002, 0.001, 0], [0.001, 0.002, 0], [0.003, 0.003, 0],
+                    [0.011, 0.001, 0]])
+    a = point_areas(xyz, 0.005)
+    np.testing.assert_allclose(a, np.array([0.25, 0.25, 0.25, 0.25, 1.0]) * 0.005 ** 2)
+
+
+def test_area_weighted_sd_is_not_fooled_by_density():
+    # a dense patch (sd 0.1) and a sparse patch of the same size (sd 0.3)
+    rng = np.random.default_rng(3)
+    dense = np.c_[rng.uniform(0, 0.05, (4000, 2)), np.zeros(4000)]
+    sparse = np.c_[rng.uniform(0.1, 0.15, (1000, 2)), np.zeros(1000)]
+    xyz = np.vstack([dense, sparse])
+    sd = np.r_[np.full(4000, 0.1), np.full(1000, 0.3)]
+    n = len(xyz)
+    est = EstimatedCloud(PointCloud(xyz, np.full((n, 3), 0.5)), np.full(n, 0.5), sd ** 2,
+                         np.zeros(n, np.int64), np.zeros(n, bool))
+    assert area_weighted_sd(est) == pytest.approx(0.2, abs=0.005)
+    assert np.mean(sd) == pytest.approx(0.14)  # what an unweighted mean would say
+
+
+def test_area_weighted_sd_errors():
+    empty = EstimatedCloud(PointCloud(np.zeros((0, 3)), np.zeros((0, 3))), np.zeros(0),
+                           np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
+    with pytest.raises(InputError, match="has no points"):
+        area_weighted_sd(empty)
+    est = _estimated(lambda x: np.full(len(x), 0.01))
+    with pytest.raises(InputError, match="voxel_size must be a finite number > 0"):
+        area_weighted_sd(est, voxel_size=0)
+
+
+# ---------------------------------------------------------------------- top surface
+def test_estimated_normals_find_the_top():
+    xyz, _ = _box_object()
+    n = estimate_normals(xyz)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0)
+    top = top_surface(PointCloud(xyz, np.full((len(xyz), 3), 0.5)))
+    is_top = np.abs(xyz[:, 2] - H) < 0.002
+    assert np.mean(top[is_top]) > 0.9
+    inner = is_top & (np.abs(xyz[:, 0]) < 0.09) & (np.abs(xyz[:, 1]) < 0.04)
+    assert np.mean(top[inner]) > 0.98
+    sides = xyz[:, 2] < H - 0.01
+    assert np.mean(top[sides]) < 0.03
+
+
+# ---------------------------------------------------------------------- proposals
+def test_proposal_goes_where_the_variance_is():
+    est = _estimated(lambda x: np.where(x[:, 0] > 0.03, 0.04, 0.0004))
+    p = propose_stroke(est, seed=0)
+    assert _on_top(p.start)
+    assert _on_top(p.end)
+    assert min(p.start[0], p.end[0]) > 0.02 - 0.005  # the 2 cm region holding x = 0.03
+    assert 0.04 - 1e-9 <= p.length <= 0.12 + 1e-9
+    assert np.linalg.norm(p.end - p.start) == pytest.approx(p.length, abs=0.002)
+    assert p.score > 0
+    assert p.expected_sd_reduction > 0
+    assert p.n_points_covered > 20
+    assert len(p.new_regions) >= 2
+    json.dumps(p.to_dict())
+
+
+def test_proposal_is_deterministic_for_a_seed():
+    est = _estimated(lambda x: 0.01 + 0.02 * (x[:, 0] + 0.1))
+    a, b = propose_stroke(est, seed=4), propose_stroke(est, seed=4)
+    np.testing.assert_array_equal(a.start, b.start)
+    np.testing.assert_array_equal(a.end, b.end)
+    c = propose_stroke(est, seed=5)
+    assert not np.array_equal(a.start, c.start)
+
+
+def test_proposal_avoids_what_was_touched():
+    var = lambda x: np.where(x[:, 0] > 0.0, 0.04, 0.02)  # noqa: E731
+    free = propose_stroke(_estimated(var), seed=1)
+    assert max(free.start[0], free.end[0]) > 0.0
+    # the right half explored: the stroke goes left, though the variance there is lower
+    explored = _estimated(var, explored_fn=lambda x: x[:, 0] > -0.005)
+    p = propose_stroke(explored, seed=1)
+    assert max(p.start[0], p.end[0]) < 0.0
+    # the same through touched_xyz (contact points of a previous stroke grid)
+    gx, gy = np.meshgrid(np.arange(-0.005, 0.1, 0.004), np.arange(-0.05, 0.05, 0.004))
+    touched = np.c_[gx.ravel(), gy.ravel(), np.full(gx.size, H)]
+    q = propose_stroke(_estimated(var), touched_xyz=touched, seed=1)
+    assert max(q.start[0], q.end[0]) < 0.005
+
+
+def test_proposal_stays_in_reach():
+    est = _estimated(lambda x: np.where(x[:, 0] > 0.03, 0.04, 0.0004))
+    reach = [[-0.1, -0.1, 0.0], [0.0, 0.1, 0.2]]
+    p = propose_stroke(est, reach=reach, seed=0)
+    assert p.start[0] <= 0.0
+    assert p.end[0] <= 0.0
+    with pytest.raises(InputError, match="no straight stroke of 0.04 m"):
+        propose_stroke(est, reach=[[1, 1, 1], [2, 2, 2]])
+
+
+def test_focus_pulls_the_stroke_to_the_contacts():
+    est = _estimated(lambda x: np.full(len(x), 0.01))
+    focus = np.array([[-0.09, 0.04, H - 0.01]])
+    p = propose_stroke(est, focus_xyz=focus, focus_radius=0.02, seed=0)
+    assert p.focus_distance <= 0.02
+    assert np.isnan(propose_stroke(est, seed=0).focus_distance)
+
+
+def test_random_stroke_lies_on_the_top_and_repeats_for_a_seed():
+    est = _estimated(lambda x: np.full(len(x), 0.01))
+    a, b = random_stroke(est, seed=2), random_stroke(est, seed=2)
+    np.testing.assert_array_equal(a.start, b.start)
+    assert _on_top(a.start)
+    assert _on_top(a.end)
+    starts = np.array([random_stroke(est, seed=s).start for s in range(6)])
+    assert np.ptp(starts[:, 0]) > 0.02  # spread over the surface
+
+
+def test_proposal_errors():
+    est = _estimated(lambda x: np.full(len(x), 0.01))
+    with pytest.raises(InputError, match="expected an EstimatedCloud"):
+        propose_stroke(est.cloud)
+    with pytest.raises(InputError, match=r"length: need 0.01 <= min <= max <= 0.3"):
+        propose_stroke(est, length=(0.1, 0.05))
+    with pytest.raises(InputError, match="length: expected"):
+        propose_stroke(est, length=0.1)
+    with pytest.raises(InputError, match="n_candidates must be an integer"):
+        propose_stroke(est, n_candidates=0)
+    with pytest.raises(InputError, match="finger_radius must be a finite number > 0"):
+        propose_stroke(est, finger_radius=-1)
+    with pytest.raises(InputError, match=r"reach: expected \(2, 3\)"):
+        propose_stroke(est, reach=[0, 1])
+    with pytest.raises(InputError, match="min <= max"):
+        propose_stroke(est, reach=[[1, 1, 1], [0, 0, 0]])
+    with pytest.raises(InputError, match="revisit_weight must be in"):
+        propose_stroke(est, revisit_weight=2)
+    with pytest.raises(InputError, match="up: must be a non-zero"):
+        propose_stroke(est, up=(0, 0, 0))
+    with pytest.raises(InputError, match="top_angle must be in"):
+        propose_stroke(est, top_angle=95)
+    with pytest.raises(InputError, match="focus_weight must be"):
+        propose_stroke(est, focus_xyz=[[0, 0, H]], focus_weight=-1)
+    with pytest.raises(InputError, match="touched_xyz: expected"):
+        propose_stroke(est, touched_xyz=[[0, 0]])
+    with pytest.raises(InputError, match="margin must be"):
+        propose_stroke(est, margin=-0.1)
+    with pytest.raises(InputError, match="max_tries must be an integer"):
+        random_stroke(est, max_tries=0)
+    # a vertical wall has no top surface
+    rng = np.random.default_rng(0)
+    wall = np.c_[np.zeros(500), rng.uniform(0, 0.1, 500), rng.uniform(0, 0.1, 500)]
+    w = EstimatedCloud(PointCloud(wall, np.full((500, 3), 0.5)), np.zeros(500),
+                       np.full(500, 0.01), np.zeros(500, np.int64), np.zeros(500, bool))
+    with pytest.raises(InputError, match="no top surface"):
+        propose_stroke(w)
+    # a top smaller than the shortest stroke
+    with pytest.raises(InputError, match="no straight stroke"):
+        propose_stroke(est, length=(0.25, 0.3))
+
+
+# ---------------------------------------------------------------------- with the estimator
+def test_after_a_stroke_missing_green_the_next_one_crosses_it():
+    scene, trace, label_fn = three_material_scene()
+    est, _ = estimate_friction(scene.cloud, trace, seed=0)
+    p = propose_stroke(est, touched_xyz=trace.contact_xyz, seed=0)
+    line = p.start + np.linspace(0, 1, 50)[:, None] * (p.end - p.start)
+    assert np.mean(label_fn(line) == 2) > 0.5  # mostly on the untouched green band
+
+
+def test_prior_cloud_is_the_object_equally_unknown():
+    scene, _, _ = three_material_scene()
+    prior = prior_cloud(scene.cloud)
+    assert 0.9 * scene.object_mask.sum() < len(prior) <= scene.object_mask.sum() + 50
+    assert np.all(prior.mu_var == 1.0)
+    assert not prior.explored.any()
+    assert len(np.unique(prior.region)) > 10
+    assert area_weighted_sd(prior) == pytest.approx(1.0)
+    p = propose_stroke(prior, seed=0)
+    assert abs(p.start[2] - scene.size[2]) < 0.005
+    assert p.length > 0.06
