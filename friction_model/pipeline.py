@@ -118,7 +118,15 @@ normal_importance
                             edge_color_jump=edge_color_jump, force_ratio=force_ratio,
                             max_mu=max_mu,
                             random_state=seed)
-    est.fit(obj, sv.labels, trace)
+    try:
+        est.fit(obj, sv.labels, trace)
+    except np.linalg.LinAlgError as exc:
+        # Regularisation keeps covariances definite for any real scene; what is
+        # left is input with (almost) no variation, e.g. a handful of points.
+        raise InputError(f"cloud: the object's {len(obj)} points and "
+                         f"{len(trace)} samples are too uniform to fit a colour-friction "
+                         f"model ({exc}); capture more of the object or check the colours",
+                         field="cloud", code="invalid") from None
     t3 = time.perf_counter()
     timing["fit"] = t3 - t2
     dist = est.predict_distribution(obj)

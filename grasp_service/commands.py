@@ -108,13 +108,13 @@ def run_plan(args) -> int:
                   contact_radius=args.contact_radius, support_z=args.support_z)
     if args.remote:
         from .schema import ServiceError
-        from .service_commands import _client, _service_failure
+        from .service_commands import make_client, service_failure
 
         try:
-            with _client(args) as client:
+            with make_client(args) as client:
                 doc = client.plan(mesh, **params)
         except ServiceError as exc:
-            return _service_failure("plan", exc)
+            return service_failure("plan", exc)
     else:
         from .planner import plan
 

@@ -29,6 +29,8 @@ from friction_model.checks import InputError, check_array, check_friction, check
 
 __all__ = [
     "QualityParams",
+    "THREADS_ENV",
+    "set_threads",
     "DEFAULT_NUM_EDGES",
     "DEFAULT_CONTACT_RADIUS",
     "contact_wrenches",
@@ -264,14 +266,34 @@ def ferrari_canny_l1_batch(points, normals, mu, center, rho, *,
 
 _PARALLEL_MIN_BATCH = 32
 _POOL = None
+_POOL_THREADS: int | None = None
+#: Environment variable bounding the hull threads (e.g. set by a service worker).
+THREADS_ENV = "FGRASP_THREADS"
+
+
+def set_threads(n: int | None) -> None:
+    """Set how many threads batched hulls use (``None``: ``$FGRASP_THREADS`` or the cores).
+
+    A service running several worker processes gives each its share of the cores.
+    """
+    global _POOL, _POOL_THREADS
+    if n is not None and (int(n) != n or n < 1):
+        raise InputError(f"threads must be an integer >= 1, got {n!r}", field="threads",
+                         code="range")
+    if _POOL is not None:
+        _POOL.shutdown(wait=False)
+    _POOL, _POOL_THREADS = None, None if n is None else int(n)
 
 
 def _pool():
     global _POOL
     if _POOL is None:
         from concurrent.futures import ThreadPoolExecutor
-        _POOL = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)),
-                                   thread_name_prefix="fgrasp-hull")
+        n = _POOL_THREADS
+        if n is None:
+            env = os.environ.get(THREADS_ENV, "")
+            n = int(env) if env.isdigit() and int(env) > 0 else min(4, os.cpu_count() or 1)
+        _POOL = ThreadPoolExecutor(max_workers=n, thread_name_prefix="fgrasp-hull")
     return _POOL
 
 

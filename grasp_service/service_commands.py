@@ -35,8 +35,29 @@ def _add_service_args(p, *, serve: bool) -> None:
                         "access control ...)")
 
 
+def _add_remote_to_estimate(subparsers) -> None:
+    """Give ``fgrasp estimate`` (registered by friction_model, which cannot import
+    this package) a ``--remote`` path through the service."""
+    est = subparsers.choices.get("estimate")
+    if est is None:
+        return
+    est.add_argument("--remote", action="store_true",
+                     help="estimate through a running fgrasp service instead of in-process")
+    _add_service_args(est, serve=False)
+    est.add_argument("--timeout", type=float, default=60.0,
+                     help="seconds to wait for the service with --remote (default 60)")
+    local = est.get_default("func")
+
+    def run_estimate(args) -> int:
+        return remote_estimate(args) if args.remote else local(args)
+
+    est.set_defaults(func=run_estimate)
+
+
 def register(subparsers) -> None:
-    """Add ``serve`` and ``compare`` to the ``fgrasp`` sub-commands."""
+    """Add ``serve`` and ``compare`` to the ``fgrasp`` sub-commands, and ``--remote`` to
+    ``estimate``."""
+    _add_remote_to_estimate(subparsers)
     p = subparsers.add_parser(
         "serve", help="serve plan / estimate / mesh / compare / objects over zenoh",
         description="Run one replica of the grasp service. Several replicas on the same "

@@ -36,7 +36,6 @@ THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "FGR
 
 def worker_init(threads: int) -> None:
     import signal
-    from concurrent.futures import ThreadPoolExecutor as _TPE
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
     from . import (
@@ -45,8 +44,7 @@ def worker_init(threads: int) -> None:
     )
 
     # the planner's qhull thread pool is sized for a whole machine; a worker gets its share
-    if getattr(quality, "_POOL", "absent") is None:
-        quality._POOL = _TPE(max_workers=threads, thread_name_prefix="fgrasp-hull")
+    quality.set_threads(threads)
 
 
 def warm(seconds: float) -> int:

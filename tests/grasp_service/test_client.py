@@ -11,6 +11,7 @@ import threading
 import time
 import uuid
 
+import numpy as np
 import pytest
 
 from friction_model.checks import InputError
@@ -289,3 +290,26 @@ def test_fgrasp_plan_remote_through_the_entry_point(replicas, client, mug, tmp_p
     remote = json.loads(capsys.readouterr().out)
     assert [g["quality"] for g in remote["grasps"]] == \
         pytest.approx([g["quality"] for g in local["grasps"]])
+
+
+def test_fgrasp_estimate_remote_through_the_entry_point(replicas, tmp_path, capsys):
+    from robot_bridge.cli import main
+    from test_service import _friction_scene
+
+    cloud, trace = _friction_scene()
+    cloud.to_ply(str(tmp_path / "cloud.ply"))
+    trace.to_json(str(tmp_path / "trace.json"))
+    ep = [x for r in replicas[1:] for x in ("--connect", r.endpoint)]
+    argv = ["estimate", str(tmp_path / "cloud.ply"), str(tmp_path / "trace.json"), "--json"]
+    assert main([*argv, "-o", str(tmp_path / "local.ply")]) == 0
+    local = json.loads(capsys.readouterr().out)
+    assert main([*argv, "-o", str(tmp_path / "remote.ply"), "--remote", "--prefix", PREFIX,
+                 *ep]) == 0
+    remote = json.loads(capsys.readouterr().out)
+    assert [m["mu"] for m in remote["materials"]] == \
+        pytest.approx([m["mu"] for m in local["materials"]])
+    from friction_model import EstimatedCloud
+
+    a = EstimatedCloud.from_ply(str(tmp_path / "local.ply"))
+    b = EstimatedCloud.from_ply(str(tmp_path / "remote.ply"))
+    np.testing.assert_allclose(a.mu, b.mu, atol=1e-6)
