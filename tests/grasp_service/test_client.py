@@ -293,8 +293,9 @@ def test_fgrasp_plan_remote_through_the_entry_point(replicas, client, mug, tmp_p
 
 
 def test_fgrasp_estimate_remote_through_the_entry_point(replicas, tmp_path, capsys):
-    from robot_bridge.cli import main
     from test_service import _friction_scene
+
+    from robot_bridge.cli import main
 
     cloud, trace = _friction_scene()
     cloud.to_ply(str(tmp_path / "cloud.ply"))
