@@ -13,8 +13,26 @@ from .gripper import GripperCollisionChecker, PandaHand
 from .planner import REJECTION_STAGES, PlanResult, plan
 from .quality import ferrari_canny_l1, ferrari_canny_l1_batch
 
+# The service side loads zenoh and process pools: imported on first use only.
+_LAZY = {"GraspClient": "client", "GraspService": "service", "ServiceConfig": "service",
+         "ServiceError": "schema", "compare_modes": "compare"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "FrictionMode",
+    "GraspClient",
+    "GraspService",
+    "ServiceConfig",
+    "ServiceError",
+    "compare_modes",
     "Grasp",
     "GripperCollisionChecker",
     "PandaHand",
