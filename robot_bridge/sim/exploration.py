@@ -292,11 +292,14 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
         if not contact or not samples:
             raise InputError("stroke: the finger never touched the object", field="start",
                              code="range")
-        # lift off along the normal before releasing the object
-        G = panda.link_pose()
-        T_up = G.copy()
-        T_up[:3, 3] += 0.03 * n
-        panda.move_line(T_up, speed=0.1, settle=0.05)
+        # back off along the normal, clear the object from above, and go home while
+        # the object is still held: the swing home from a stroke on a side face
+        # passes close to it
+        for offset in (0.05 * n, np.array([0.0, 0.0, 0.08])):
+            T_away = panda.link_pose()
+            T_away[:3, 3] += offset
+            panda.move_line(T_away, speed=0.15, settle=0.0)
+        panda.move_joints(HOME_Q, speed=1.5)
     finally:
         pb.removeConstraint(hold, physicsClientId=scene.client)
         pb.changeConstraint(scene.gear, maxForce=50, physicsClientId=scene.client)

@@ -144,9 +144,10 @@ class PybulletBackend(RobotBackend):
                 normal_force: float = DEFAULT_NORMAL_FORCE) -> HapticTrace:
         """Slide the closed fingertips from ``start`` to ``end`` (base frame, m); return the trace.
 
-        The arm returns home afterwards. A path that misses the object, a force
-        outside [0.5, 15] N or a path out of reach raises InputError (the world
-        is rebuilt so the backend stays usable).
+        The arm returns home afterwards, the object held still until then. A
+        path that misses the object, a force outside [0.5, 15] N or a path out
+        of reach raises InputError (the world is rebuilt so the backend stays
+        usable).
         """
         self._fresh()
         panda = self.panda
@@ -156,7 +157,6 @@ class PybulletBackend(RobotBackend):
         except BaseException:
             self._build()
             raise
-        panda.move_joints(HOME_Q, speed=1.5)
         return trace
 
     def execute(self, grasp: Grasp, *, grasp_force: float = DEFAULT_GRASP_FORCE) -> TrialResult:

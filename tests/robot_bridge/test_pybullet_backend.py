@@ -170,6 +170,8 @@ def test_side_stroke_on_the_cup_and_the_wrist_sensor_reads_the_contacts(monkeypa
         start, end = choose_stroke(cup.spec, pose)
         assert abs(start[2] - end[2]) > 0.03          # up the side, pressed sideways
         trace = cup.explore(start, end)
+        # held still during the stroke and not knocked on the way home
+        assert np.allclose(cup.object_pose(), pose, atol=1e-3)
         mu, keep = friction_samples(trace)
         truth = true_friction(cup.spec, trace.contact_xyz[keep], world_from_object=pose)
     for value in (0.25, 0.9):                          # plastic body, rubber band
