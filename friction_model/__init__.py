@@ -27,6 +27,7 @@ from .gmr import Conditional, condition
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace, friction_samples, read_trace
 from .pipeline import estimate_friction
 from .pointcloud import PointCloud, read_cloud, write_cloud
+from .spatial import spatial_update
 from .supervoxels import Supervoxels, supervoxels
 
 __all__ = [
@@ -63,4 +64,5 @@ __all__ = [
     "concatenate_traces",
     "area_weighted_sd",
     "prior_cloud",
+    "spatial_update",
 ]

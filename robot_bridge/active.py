@@ -15,7 +15,9 @@ every stroke so far):
   the variance is high; it stops when the top grasps' lower-bound quality
   stops rising.
 
-The results are frozen dataclasses with JSON-ready ``to_dict()``.
+By default each estimate is refined by where its samples lie
+(:func:`friction_model.spatial.spatial_update`). The results are frozen
+dataclasses with JSON-ready ``to_dict()``.
 """
 
 from __future__ import annotations
@@ -34,11 +36,13 @@ from friction_model.active import (
     propose_stroke,
     random_stroke,
 )
+from friction_model.association import DEFAULT_MAX_ASSOCIATION_DISTANCE
 from friction_model.checks import InputError, check_vector
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
 from friction_model.pipeline import estimate_friction
 from friction_model.pointcloud import PointCloud
+from friction_model.spatial import spatial_update
 
 from .backend import DEFAULT_NORMAL_FORCE, RobotBackend
 
@@ -48,6 +52,8 @@ __all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
 
 #: Largest stroke budget one call accepts.
 MAX_BUDGET = 32
+# estimate_friction options that spatial_update shares (sample association)
+_ASSOCIATION_OPTIONS = ("min_normal_force", "edge_radius", "force_ratio", "max_mu")
 # Proposals tried again (with the failed path marked touched) when the robot refuses a stroke.
 _RETRIES = 3
 
@@ -242,7 +248,7 @@ class _Loop:
     """The shared machinery: capture, stroke with retries, estimate with all strokes."""
 
     def __init__(self, backend: RobotBackend, *, seed: int, cloud, views, normal_force,
-                 estimate_options, propose_options):
+                 estimate_options, propose_options, spatial):
         if not isinstance(backend, RobotBackend):
             raise InputError(f"backend: expected a RobotBackend, got {type(backend).__name__}",
                              field="backend", code="format")
@@ -251,6 +257,10 @@ class _Loop:
         self.normal_force = float(normal_force)
         self.estimate_options = dict(estimate_options or {})
         self.propose_options = dict(propose_options or {})
+        if not isinstance(spatial, bool | dict):
+            raise InputError(f"spatial: expected True, False or a dict of spatial_update "
+                             f"options, got {spatial!r}", field="spatial", code="format")
+        self.spatial = None if spatial is False else ({} if spatial is True else dict(spatial))
         if cloud is None:
             cloud = backend.capture(views)
         elif not isinstance(cloud, PointCloud):
@@ -309,11 +319,19 @@ class _Loop:
     def estimate(self, start, end, proposal, trace, seconds) -> None:
         t = time.perf_counter()
         traces = [s.trace for s in self.steps] + [trace]
-        est, summary = estimate_friction(self.cloud, concatenate_traces(traces), seed=self.seed,
+        trace_all = concatenate_traces(traces)
+        est, summary = estimate_friction(self.cloud, trace_all, seed=self.seed,
                                          **self.estimate_options)
+        if self.spatial is not None:
+            assoc = {k: v for k, v in self.estimate_options.items()
+                     if k in _ASSOCIATION_OPTIONS}
+            assoc["max_distance"] = self.estimate_options.get("max_association_distance",
+                                                              DEFAULT_MAX_ASSOCIATION_DISTANCE)
+            est = spatial_update(est, trace_all, **{**assoc, **self.spatial})
         seconds["estimate"] = time.perf_counter() - t
         summary = dict(summary)
         summary["n_strokes"] = len(traces)
+        summary["spatial"] = self.spatial is not None
         self.steps.append(StrokeStep(np.asarray(start, float), np.asarray(end, float), proposal,
                                      trace, est, summary, area_weighted_sd(est), seconds))
 
@@ -326,7 +344,8 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
                     seed: int = 0, first_stroke=None, cloud: PointCloud | None = None,
                     views: int = 3, normal_force: float = DEFAULT_NORMAL_FORCE,
                     estimate_options: dict | None = None,
-                    propose_options: dict | None = None) -> ActiveResult:
+                    propose_options: dict | None = None,
+                    spatial: bool | dict = True) -> ActiveResult:
     """Return the strokes and estimates of active exploration on ``backend``'s object.
 
     Captures the scene (unless ``cloud`` is given), then repeats: stroke,
@@ -360,6 +379,11 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
     propose_options : dict, optional
         Keyword arguments of :func:`friction_model.propose_stroke` (``length``,
         ``reach``, ``n_candidates``, ``finger_radius``, ...).
+    spatial : bool or dict
+        Refine each estimate with :func:`friction_model.spatial.spatial_update`
+        (a dict gives its options; False keeps the colour-only estimate). The
+        colour model alone cannot tell two materials of one colour apart, nor
+        know that surface far from every stroke may differ (cork trivet).
 
     Returns
     -------
@@ -374,7 +398,8 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
     sd_threshold = _check_threshold(sd_threshold, "sd_threshold")
     first = _check_first(first_stroke)
     loop = _Loop(backend, seed=seed, cloud=cloud, views=views, normal_force=normal_force,
-                 estimate_options=estimate_options, propose_options=propose_options)
+                 estimate_options=estimate_options, propose_options=propose_options,
+                 spatial=spatial)
 
     def choose(attempt: int) -> StrokeProposal:
         i = len(loop.steps)
@@ -390,7 +415,8 @@ def random_strokes_estimate(backend: RobotBackend, *, budget: int = 4,
                             cloud: PointCloud | None = None, views: int = 3,
                             normal_force: float = DEFAULT_NORMAL_FORCE,
                             estimate_options: dict | None = None,
-                            propose_options: dict | None = None) -> ActiveResult:
+                            propose_options: dict | None = None,
+                            spatial: bool | dict = True) -> ActiveResult:
     """Return the strokes and estimates of random straight strokes (the baseline).
 
     As :func:`active_estimate`, but every stroke is
@@ -402,7 +428,8 @@ def random_strokes_estimate(backend: RobotBackend, *, budget: int = 4,
     budget = _check_budget(budget)
     sd_threshold = _check_threshold(sd_threshold, "sd_threshold")
     loop = _Loop(backend, seed=seed, cloud=cloud, views=views, normal_force=normal_force,
-                 estimate_options=estimate_options, propose_options=propose_options)
+                 estimate_options=estimate_options, propose_options=propose_options,
+                 spatial=spatial)
     keep = {k: v for k, v in loop.propose_options.items()
             if k in ("length", "reach", "finger_radius", "margin", "up", "top_angle",
                      "voxel_size")}
@@ -439,7 +466,8 @@ def explore_to_grasp(backend: RobotBackend, *, budget: int = 4, k: float = 2.0, 
                      contact_sd_threshold: float = 0.05, focus_weight: float = 4.0,
                      focus_radius: float = 0.03, estimate_options: dict | None = None,
                      propose_options: dict | None = None, mesh_options: dict | None = None,
-                     plan_options: dict | None = None) -> ExploreToGraspResult:
+                     plan_options: dict | None = None,
+                     spatial: bool | dict = True) -> ExploreToGraspResult:
     """Return strokes and grasps of the explore-to-grasp loop on ``backend``'s object.
 
     After each stroke: estimate with all strokes, mesh
@@ -454,7 +482,8 @@ def explore_to_grasp(backend: RobotBackend, *, budget: int = 4, k: float = 2.0, 
 
     Parameters
     ----------
-    budget, seed, first_stroke, cloud, views, normal_force, estimate_options, propose_options
+    budget, seed, first_stroke, cloud, views, normal_force, estimate_options, \
+propose_options, spatial
         As :func:`active_estimate`.
     k : float
         The ``lcb:<k>`` mode: plan with ``mu - k sd`` at each contact.
@@ -489,7 +518,8 @@ def explore_to_grasp(backend: RobotBackend, *, budget: int = 4, k: float = 2.0, 
     first = _check_first(first_stroke)
     mode = f"lcb:{float(k):g}"
     loop = _Loop(backend, seed=seed, cloud=cloud, views=views, normal_force=normal_force,
-                 estimate_options=estimate_options, propose_options=propose_options)
+                 estimate_options=estimate_options, propose_options=propose_options,
+                 spatial=spatial)
     mesh_options = dict(mesh_options or {})
     plan_options = dict(plan_options or {})
     best_q: list[float] = []

@@ -1,0 +1,162 @@
+"""Spatial refinement of an estimate: nearby surface of like colour has like friction.
+
+The visuo-haptic model predicts friction from colour alone, so two materials of
+one colour (the paper's cork trivet, half covered with wallpaper of nearly the
+same colour) get one blended estimate however many strokes are run. This
+module adds what several strokes do know: where each sample was taken. The
+residual ``r = mu - mu_gmr`` is modelled per region (supervoxel) as a Gaussian
+process over the regions' centroids and mean colours::
+
+    cov(r_i, r_j) = (s_i s_j + tau^2) exp(-d_ij^2 / (2 l^2)) exp(-c_ij^2 / (2 l_c^2))
+
+with ``s_i`` the GMR standard deviation of region i, ``tau`` the spread that
+colour does not explain (``residual_sd``), ``d_ij`` the centroid distance (m),
+``c_ij`` the RGB distance, ``l`` and ``l_c`` the two length scales. Each
+touched region is observed through the mean of its samples (noise
+``max(noise_sd^2, sample variance) / n``). The posterior mean is added to
+every point of the region; each point's variance becomes
+``(mu_var + tau^2)`` times the region's posterior-to-prior variance ratio, so
+surface far from every stroke keeps at least ``tau^2`` of uncertainty and
+touched surface is as certain as its samples.
+
+Only regions are correlated, never the points inside one, so the cost is one
+Cholesky factorisation of the touched regions (a few hundred at most).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .association import (
+    DEFAULT_EDGE_COLOR_JUMP,
+    DEFAULT_EDGE_RADIUS,
+    DEFAULT_FORCE_RATIO,
+    DEFAULT_MAX_ASSOCIATION_DISTANCE,
+    DEFAULT_MAX_MU,
+    associate,
+)
+from .checks import InputError
+from .estimated_cloud import EstimatedCloud
+from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
+
+__all__ = ["spatial_update", "DEFAULT_LENGTH_SCALE", "DEFAULT_COLOR_SCALE",
+           "DEFAULT_RESIDUAL_SD"]
+
+#: Spatial correlation length (m) of the friction residual.
+DEFAULT_LENGTH_SCALE = 0.06
+#: Colour correlation length (RGB distance in [0, 1]^3).
+DEFAULT_COLOR_SCALE = 0.15
+#: Friction spread (SD) colour does not explain, before any nearby stroke.
+DEFAULT_RESIDUAL_SD = 0.1
+_JITTER = 1e-10
+
+
+def _positive(value, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}", field=name,
+                         code="format") from None
+    if not (math.isfinite(v) and v > 0):
+        raise InputError(f"{name} must be a finite number > 0, got {value!r}", field=name,
+                         code="range")
+    return v
+
+
+def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
+                   length_scale: float = DEFAULT_LENGTH_SCALE,
+                   color_scale: float = DEFAULT_COLOR_SCALE,
+                   residual_sd: float = DEFAULT_RESIDUAL_SD, noise_sd: float = 0.05,
+                   max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
+                   min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
+                   edge_radius: float = DEFAULT_EDGE_RADIUS,
+                   force_ratio: float | None = DEFAULT_FORCE_RATIO,
+                   max_mu: float | None = DEFAULT_MAX_MU) -> EstimatedCloud:
+    """Return ``estimated`` with friction and variance corrected by where the samples lie.
+
+    Parameters
+    ----------
+    estimated : EstimatedCloud
+        The colour model's estimate (e.g. :func:`friction_model.estimate_friction`'s).
+    trace : HapticTrace
+        Every stroke so far (:func:`friction_model.active.concatenate_traces`).
+    length_scale : float
+        m, > 0.
+    color_scale : float
+        RGB distance, > 0.
+    residual_sd : float
+        > 0, see the module docstring.
+    noise_sd : float
+        SD of one friction sample, > 0.
+    max_distance, min_normal_force, edge_radius, force_ratio, max_mu
+        Association of samples to points, as in :func:`friction_model.estimate_friction`.
+
+    Returns
+    -------
+    EstimatedCloud
+        Same points, regions and ``explored`` mask; new ``mu`` (>= 0) and ``mu_var``.
+
+    Raises
+    ------
+    InputError
+        Bad parameters, an empty cloud, or no sample near the cloud.
+    """
+    from scipy.linalg import cho_factor, cho_solve
+
+    if not isinstance(estimated, EstimatedCloud):
+        raise InputError(f"estimated: expected an EstimatedCloud, got "
+                         f"{type(estimated).__name__}", field="estimated", code="format")
+    if not isinstance(trace, HapticTrace):
+        raise InputError(f"trace: expected a HapticTrace, got {type(trace).__name__}",
+                         field="trace", code="format")
+    if len(estimated) == 0:
+        raise InputError("estimated: has no points", field="estimated", code="empty")
+    ls = _positive(length_scale, "length_scale")
+    cs = _positive(color_scale, "color_scale")
+    tau = _positive(residual_sd, "residual_sd")
+    sn = _positive(noise_sd, "noise_sd")
+    cloud = estimated.cloud
+    assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
+                      min_normal_force=min_normal_force, edge_radius=edge_radius,
+                      edge_color_jump=DEFAULT_EDGE_COLOR_JUMP, force_ratio=force_ratio,
+                      max_mu=max_mu)
+    if len(assoc) == 0:
+        raise InputError(f"trace: no sample lies within {max_distance} m of the cloud",
+                         field="trace", code="range")
+    labels, ridx = np.unique(estimated.region, return_inverse=True)
+    ridx = ridx.ravel()
+    r = len(labels)
+    cnt = np.bincount(ridx, minlength=r).astype(float)
+    centroid = np.stack([np.bincount(ridx, cloud.xyz[:, a], r) for a in range(3)], 1) / cnt[:, None]
+    colour = np.stack([np.bincount(ridx, cloud.rgb[:, a], r) for a in range(3)], 1) / cnt[:, None]
+    gmr_var = np.bincount(ridx, estimated.mu_var, r) / cnt
+    s = np.sqrt(gmr_var)
+
+    # observations: the mean residual of the samples in each touched region
+    sreg = ridx[assoc.point_index]
+    res = assoc.mu - estimated.mu[assoc.point_index]
+    obs = np.unique(sreg)
+    n_o = np.bincount(sreg, minlength=r)[obs].astype(float)
+    mean_o = np.bincount(sreg, res, r)[obs] / n_o
+    var_o = np.bincount(sreg, res ** 2, r)[obs] / n_o - mean_o ** 2
+    noise = np.maximum(sn ** 2, var_o) / n_o
+
+    def kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        d2 = np.sum((centroid[a, None, :] - centroid[None, b, :]) ** 2, axis=2)
+        c2 = np.sum((colour[a, None, :] - colour[None, b, :]) ** 2, axis=2)
+        amp = s[a, None] * s[None, b] + tau ** 2
+        return amp * np.exp(-0.5 * d2 / ls ** 2 - 0.5 * c2 / cs ** 2)
+
+    K_oo = kernel(obs, obs) + np.diag(noise + _JITTER)
+    allr = np.arange(r)
+    K_ao = kernel(allr, obs)                                  # (r, o)
+    fac = cho_factor(K_oo, lower=True)
+    post_mean = K_ao @ cho_solve(fac, mean_o)
+    prior_var = s ** 2 + tau ** 2
+    post_var = prior_var - np.einsum("ij,ji->i", K_ao, cho_solve(fac, K_ao.T))
+    ratio = np.clip(post_var / prior_var, 0.0, 1.0)
+    mu = np.maximum(estimated.mu + post_mean[ridx], 0.0)
+    var = (estimated.mu_var + tau ** 2) * ratio[ridx]
+    return EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored)

@@ -1,0 +1,237 @@
+"""Tests of the active-exploration loops (robot_bridge.active) on a fake robot.
+
+The fake backend serves a synthetic scene of tests/friction_model/friction_scenes.py:
+``capture`` returns its cloud, ``explore`` samples the ground truth along the
+requested path (and refuses paths off the top face), so the loop logic is
+tested without pybullet.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from friction_model import HapticTrace, InputError
+from robot_bridge.active import (
+    StopReason,
+    active_estimate,
+    explore_to_grasp,
+    random_strokes_estimate,
+)
+from robot_bridge.backend import RobotBackend
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "friction_model"))
+from friction_scenes import (  # noqa: E402
+    bands,
+    box_scene,
+    cork_trivet_scene,
+    three_material_scene,
+)
+
+
+class FakeBackend(RobotBackend):
+    """A synthetic scene behind the RobotBackend interface."""
+
+    def __init__(self, scene, label_fn, *, seed=0, refuse=None):
+        self.scene, self.label_fn = scene, label_fn
+        self.rng = np.random.default_rng(seed)
+        self.refuse = refuse          # refuse(start, end) -> bool: a path the robot cannot run
+        self.paths = []
+        self.captures = 0
+
+    def reset(self, seed=None):
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+
+    def object_pose(self):
+        return np.eye(4)
+
+    def capture(self, views=3):
+        self.captures += 1
+        return self.scene.cloud
+
+    def explore(self, start, end, *, normal_force=5.0):
+        start, end = np.asarray(start, float), np.asarray(end, float)
+        half, h = self.scene.size[:2] / 2, self.scene.size[2]
+        for p in (start, end):
+            if abs(p[2] - h) > 0.01 or np.any(np.abs(p[:2]) > half + 0.002):
+                raise InputError(f"stroke misses the object: {p.round(3).tolist()}",
+                                 field="start", code="range")
+        if self.refuse is not None and self.refuse(start, end):
+            raise InputError("stroke out of reach", field="start", code="range")
+        self.paths.append((start, end))
+        k = max(int(np.linalg.norm(end - start) / 0.0005), 10)
+        xyz = start + np.linspace(0, 1, k)[:, None] * (end - start)
+        xyz[:, 2] = h
+        mu = self.scene.part_mu[np.asarray(self.label_fn(xyz), int)]
+        fn = normal_force * (1 + self.rng.normal(0, 0.03, k))
+        ft = mu * normal_force * (1 + self.rng.normal(0, 0.03, k))
+        return HapticTrace(xyz + self.rng.normal(0, 0.001, (k, 3)), ft, fn,
+                           np.linspace(0, 0.005 * k, k))
+
+    def execute(self, grasp, *, grasp_force=20.0):
+        raise AssertionError("the loops never execute grasps")
+
+    def close(self):
+        pass
+
+
+def _mae(scene, label_fn, est, mask=None):
+    truth = scene.part_mu[np.asarray(label_fn(est.cloud.xyz), int)]
+    err = np.abs(est.mu - truth)
+    return float(err.mean() if mask is None else err[mask].mean())
+
+
+def test_active_estimate_refits_with_every_stroke():
+    scene, _, label_fn = three_material_scene()
+    robot = FakeBackend(scene, label_fn)
+    r = active_estimate(robot, budget=3, sd_threshold=None, seed=0)
+    assert r.stop_reason is StopReason.BUDGET
+    assert len(r.steps) == 3 == len(robot.paths)
+    assert robot.captures == 1
+    used = [s.summary["n_samples_used"] for s in r.steps]
+    assert used[0] < used[1] < used[2]            # refitted with all strokes so far
+    assert [s.summary["n_strokes"] for s in r.steps] == [1, 2, 3]
+    explored = [s.estimated.explored.mean() for s in r.steps]
+    assert explored[0] < explored[1] < explored[2]
+    for (a, b), step in zip(robot.paths, r.steps, strict=True):
+        np.testing.assert_array_equal(a, step.start)
+        np.testing.assert_array_equal(b, step.end)
+    assert r.steps[0].proposal is not None
+    # all three materials touched: every band ends up well estimated
+    assert _mae(scene, label_fn, r.estimated) < 0.05
+    assert len(r.trace) == sum(len(s.trace) for s in r.steps)
+    doc = json.loads(json.dumps(r.to_dict()))
+    assert doc["n_strokes"] == 3
+    assert doc["stop_reason"] == "budget"
+    assert len(doc["area_weighted_sd"]) == 3
+
+
+def test_active_estimate_is_deterministic_for_a_seed():
+    scene, _, label_fn = three_material_scene()
+    a = active_estimate(FakeBackend(scene, label_fn), budget=2, sd_threshold=None, seed=3)
+    b = active_estimate(FakeBackend(scene, label_fn), budget=2, sd_threshold=None, seed=3)
+    for s, t in zip(a.steps, b.steps, strict=True):
+        np.testing.assert_array_equal(s.start, t.start)
+        np.testing.assert_array_equal(s.end, t.end)
+    assert a.area_weighted_sds == b.area_weighted_sds
+
+
+def test_active_estimate_stops_at_the_threshold():
+    scene, trace, label_fn = three_material_scene()
+    first = (trace.contact_xyz[0], trace.contact_xyz[-1])
+    r = active_estimate(FakeBackend(scene, label_fn), budget=4, sd_threshold=10.0,
+                        first_stroke=first)
+    assert r.stop_reason is StopReason.THRESHOLD
+    assert len(r.steps) == 1
+    assert r.steps[0].proposal is None                  # the caller's stroke
+    np.testing.assert_allclose(r.steps[0].start, first[0])
+
+
+def test_active_strokes_lower_the_uncertainty_where_random_ones_do_not_reach():
+    scene, _, label_fn = cork_trivet_scene()
+    act = active_estimate(FakeBackend(scene, label_fn), budget=3, sd_threshold=None, seed=0)
+    sds = act.area_weighted_sds
+    assert sds[-1] < sds[0]
+    rnd = random_strokes_estimate(FakeBackend(scene, label_fn), budget=3, seed=0)
+    assert rnd.method == "random"
+    assert len(rnd.steps) == 3
+    # the baseline is seeded too
+    rnd2 = random_strokes_estimate(FakeBackend(scene, label_fn), budget=3, seed=0)
+    np.testing.assert_array_equal(rnd.steps[2].start, rnd2.steps[2].start)
+    # the colour-only model sees one material on the trivet, whatever the strokes
+    plain = active_estimate(FakeBackend(scene, label_fn), budget=2, sd_threshold=None,
+                            spatial=False)
+    un = ~act.estimated.explored
+    assert _mae(scene, label_fn, act.estimated, un) < _mae(scene, label_fn, plain.estimated,
+                                                           ~plain.estimated.explored)
+
+
+def test_refused_strokes_are_marked_and_another_is_tried():
+    scene, _, label_fn = three_material_scene()
+    # the robot cannot reach x > 0.05 (the green band's far end)
+    robot = FakeBackend(scene, label_fn, refuse=lambda a, b: max(a[0], b[0]) > 0.05)
+    r = active_estimate(robot, budget=3, sd_threshold=None, seed=0)
+    assert len(r.steps) == 3
+    for s in r.steps:
+        assert max(s.start[0], s.end[0]) <= 0.05
+    assert len(r.failed) >= 1
+    assert all("out of reach" in f["error"] for f in r.failed)
+    # nothing can be run: a clear error
+    stuck = FakeBackend(scene, label_fn, refuse=lambda a, b: True)
+    with pytest.raises(InputError, match="no stroke could be run"):
+        active_estimate(stuck, budget=2)
+
+
+def test_loop_errors():
+    scene, _, label_fn = three_material_scene()
+    robot = FakeBackend(scene, label_fn)
+    with pytest.raises(InputError, match=r"budget must be an integer in \[1, 32\]"):
+        active_estimate(robot, budget=0)
+    with pytest.raises(InputError, match="budget must be an integer"):
+        random_strokes_estimate(robot, budget=2.5)
+    with pytest.raises(InputError, match="sd_threshold must be a finite number >= 0"):
+        active_estimate(robot, sd_threshold=-1)
+    with pytest.raises(InputError, match="expected a RobotBackend"):
+        active_estimate(object())
+    with pytest.raises(InputError, match="first_stroke: expected"):
+        active_estimate(robot, first_stroke=[1, 2, 3])
+    with pytest.raises(InputError, match="spatial: expected True, False or a dict"):
+        active_estimate(robot, spatial="yes")
+    with pytest.raises(InputError, match="top must be an integer"):
+        explore_to_grasp(robot, top=0)
+    with pytest.raises(InputError, match="min_gain must be a finite number"):
+        explore_to_grasp(robot, min_gain=float("nan"))
+
+
+@pytest.mark.slow
+def test_explore_to_grasp_plans_after_each_stroke_and_stops():
+    # three bands on a bar 6 cm wide, so the Panda hand (8 cm) can close across it
+    label_fn = bands([-0.03, 0.04])
+    scene = box_scene(label_fn, [[0.8, 0.15, 0.1], [0.1, 0.2, 0.8], [0.15, 0.75, 0.2]],
+                      [0.3, 0.8, 0.5], size=(0.2, 0.06, 0.06), n_object=8000)
+    robot = FakeBackend(scene, label_fn)
+    r = explore_to_grasp(robot, budget=3, k=2.0, top=3, n_samples=300, seed=0,
+                         mesh_options={"depth": 6})
+    n = len(r.steps)
+    assert 1 <= n <= 3
+    assert len(r.best_quality) == len(r.top_quality) == len(r.contact_sd) == n
+    assert r.grasps
+    assert r.grasps[0].quality == pytest.approx(r.best_quality[-1])
+    assert r.friction_mode == "lcb:2"
+    if r.stop_reason is StopReason.CONVERGED:
+        assert r.top_quality[-1] < 1.05 * r.top_quality[-2]
+    elif r.stop_reason is StopReason.CONTACTS_KNOWN:
+        assert r.contact_sd[-1] <= 0.05
+    else:
+        assert r.stop_reason is StopReason.BUDGET
+        assert n == 3
+    # a focused stroke was planned near the uncertain contacts
+    focused = [s.proposal for s in r.steps[1:] if s.proposal is not None]
+    assert all(np.isfinite(p.focus_distance) or np.isnan(p.focus_distance) for p in focused)
+    doc = json.loads(json.dumps(r.to_dict()))
+    assert len(doc["grasps"]) == len(r.grasps)
+    assert doc["stop_reason"] == r.stop_reason.value
+
+
+@pytest.mark.slow
+def test_pybullet_cork_trivet_two_active_strokes():
+    pytest.importorskip("pybullet")
+    from robot_bridge.objects.library import true_friction
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
+
+    with PybulletBackend("cork_trivet", seed=0) as robot:
+        T = robot.object_pose()
+        r = active_estimate(robot, budget=2, sd_threshold=None, seed=0)
+        spec = robot.spec
+    assert len(r.steps) == 2
+    assert r.stop_reason is StopReason.BUDGET
+    assert r.area_weighted_sds[1] < r.area_weighted_sds[0]
+    est = r.estimated
+    truth = true_friction(spec, est.cloud.xyz, world_from_object=T, max_distance=0.01)
+    ok = np.isfinite(truth)
+    # both materials touched: the estimate separates the cork (0.5) from the wallpaper (0.25)
+    assert np.mean(np.abs(est.mu[ok] - truth[ok])) < 0.1
+    json.dumps(r.to_dict())
