@@ -7,7 +7,7 @@ module adds what several strokes do know: where each sample was taken. The
 residual ``r = mu - mu_gmr`` is modelled per region (supervoxel) as a Gaussian
 process over the regions' centroids and mean colours::
 
-    cov(r_i, r_j) = (s_i s_j + tau^2) exp(-d_ij^2 / (2 l^2)) exp(-c_ij^2 / (2 l_c^2))
+    cov(r_i, r_j) = (s_i s_j + tau^2) exp(-d_ij / l) exp(-c_ij^2 / (2 l_c^2))
 
 with ``s_i`` the GMR standard deviation of region i, ``tau`` the spread that
 colour does not explain (``residual_sd``), ``d_ij`` the centroid distance (m),
@@ -19,8 +19,12 @@ every point of the region; each point's variance becomes
 surface far from every stroke keeps at least ``tau^2`` of uncertainty and
 touched surface is as certain as its samples.
 
-Only regions are correlated, never the points inside one, so the cost is one
-Cholesky factorisation of the touched regions (a few hundred at most).
+The spatial factor is the exponential (Matern-1/2) kernel: friction changes in
+steps at material edges, and a smooth squared-exponential kernel extrapolated
+such a field over-confidently (2-SD coverage 0.70 against 0.93 on the
+synthetic cork trivet with three strokes). Only regions are correlated, never
+the points inside one, so the cost is one Cholesky factorisation of the
+touched regions (a few hundred at most).
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ __all__ = ["spatial_update", "DEFAULT_LENGTH_SCALE", "DEFAULT_COLOR_SCALE",
            "DEFAULT_RESIDUAL_SD"]
 
 #: Spatial correlation length (m) of the friction residual.
-DEFAULT_LENGTH_SCALE = 0.06
+DEFAULT_LENGTH_SCALE = 0.08
 #: Colour correlation length (RGB distance in [0, 1]^3).
 DEFAULT_COLOR_SCALE = 0.15
 #: Friction spread (SD) colour does not explain, before any nearby stroke.
@@ -147,7 +151,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         d2 = np.sum((centroid[a, None, :] - centroid[None, b, :]) ** 2, axis=2)
         c2 = np.sum((colour[a, None, :] - colour[None, b, :]) ** 2, axis=2)
         amp = s[a, None] * s[None, b] + tau ** 2
-        return amp * np.exp(-0.5 * d2 / ls ** 2 - 0.5 * c2 / cs ** 2)
+        return amp * np.exp(-np.sqrt(d2) / ls - 0.5 * c2 / cs ** 2)
 
     K_oo = kernel(obs, obs) + np.diag(noise + _JITTER)
     allr = np.arange(r)

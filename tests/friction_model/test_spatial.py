@@ -1,0 +1,86 @@
+"""Tests of the spatial refinement of an estimate (friction_model.spatial)."""
+
+import numpy as np
+import pytest
+from friction_scenes import cork_trivet_scene, stroke, three_material_scene
+from scipy.spatial import cKDTree
+
+from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud, estimate_friction
+from friction_model.active import area_weighted_sd, concatenate_traces
+from friction_model.spatial import spatial_update
+
+
+def _truth(scene, est):
+    idx = cKDTree(scene.cloud.xyz).query(est.cloud.xyz)[1]
+    return scene.mu_true[idx]
+
+
+def _cork(n):
+    scene, trace, label_fn = cork_trivet_scene()
+    traces = [trace] + [stroke(scene, -0.09, 0.09, y=y, label_fn=label_fn, seed=5 + i)
+                        for i, y in enumerate((0.06, -0.06))]
+    tr = concatenate_traces(traces[:n])
+    est, _ = estimate_friction(scene.cloud, tr, seed=0)
+    return scene, tr, est
+
+
+def test_one_colour_two_materials_separated_by_where_samples_lie():
+    scene, tr, est = _cork(3)
+    truth = _truth(scene, est)
+    ok = np.isfinite(truth)
+    ref = spatial_update(est, tr)
+    err_gmr = np.abs(est.mu - truth)[ok & ~est.explored].mean()
+    err = np.abs(ref.mu - truth)[ok & ~ref.explored].mean()
+    assert err_gmr > 0.12          # colour alone: one blended value
+    assert err < 0.05              # three strokes across: each half found
+    # same points, regions and explored mask
+    np.testing.assert_array_equal(ref.region, est.region)
+    np.testing.assert_array_equal(ref.explored, est.explored)
+    # honest: most of the truth lies within two predicted SDs
+    assert np.mean(np.abs(ref.mu - truth)[ok] <= 2 * ref.mu_sd[ok]) > 0.85
+
+
+def test_more_strokes_leave_less_uncertainty():
+    sds = [area_weighted_sd(spatial_update(e, t)) for _, t, e in (_cork(1), _cork(2), _cork(3))]
+    assert sds[0] > sds[1] > sds[2]
+
+
+def test_far_surface_keeps_the_residual_spread():
+    scene, tr, est = _cork(1)       # one stroke along y = 0
+    ref = spatial_update(est, tr, residual_sd=0.1, length_scale=0.02)
+    far = np.abs(ref.cloud.xyz[:, 1]) > 0.08
+    near = np.abs(ref.cloud.xyz[:, 1]) < 0.01
+    # far from the stroke: GMR variance plus tau^2 (nothing learnt there)
+    np.testing.assert_allclose(ref.mu_var[far].min(), (est.mu_var[far] + 0.01).min(), rtol=0.05)
+    assert np.median(ref.mu_sd[near]) < 0.5 * np.median(ref.mu_sd[far])
+
+
+def test_well_explained_colours_are_left_alone():
+    scene, trace, _ = three_material_scene()
+    est, _ = estimate_friction(scene.cloud, trace, seed=0)
+    ref = spatial_update(est, trace)
+    truth = _truth(scene, est)
+    ok = np.isfinite(truth)
+    # the touched colours were right already: the update changes them little
+    touched = ok & (np.abs(truth - 0.5) > 0.01)
+    assert np.abs(ref.mu - est.mu)[touched].mean() < 0.02
+    assert np.all(ref.mu >= 0)
+
+
+def test_spatial_update_errors():
+    scene, tr, est = _cork(1)
+    with pytest.raises(InputError, match="expected an EstimatedCloud"):
+        spatial_update(est.cloud, tr)
+    with pytest.raises(InputError, match="expected a HapticTrace"):
+        spatial_update(est, {"t": []})
+    with pytest.raises(InputError, match="length_scale must be a finite number > 0"):
+        spatial_update(est, tr, length_scale=0)
+    with pytest.raises(InputError, match="residual_sd must be a number"):
+        spatial_update(est, tr, residual_sd="big")
+    far = HapticTrace(tr.contact_xyz + 5.0, tr.f_tangential, tr.f_normal, tr.t)
+    with pytest.raises(InputError, match="no usable sample lies within 0.01 m"):
+        spatial_update(est, far)
+    empty = EstimatedCloud(PointCloud(np.zeros((0, 3)), np.zeros((0, 3))), np.zeros(0),
+                           np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
+    with pytest.raises(InputError, match="has no points"):
+        spatial_update(empty, tr)
