@@ -47,7 +47,7 @@ _MAX_JUMP = 0.0035      # largest height step between neighbouring line samples 
 _MAX_RANGE = 0.006      # largest height range along a stroke (m)
 _COVER_DZ = 0.01        # a covered point lies this close in height to the line (m)
 _RANDOM_BATCH = 128     # random-stroke draws tested at once
-_NEAR_BEST = 0.95       # scores this close to the best count as equal
+_NEAR_BEST = 0.05       # lines within this share of the score spread count as equal
 _CHUNK = 64             # candidates scored per distance matrix
 
 
@@ -404,10 +404,11 @@ class _Gain:
     sd_gain: np.ndarray        # (r,) area-weighted SD removed / total area
     new: np.ndarray            # (r,) bool: not touched yet
     labels: np.ndarray         # (r,) region labels
+    color_id: np.ndarray       # (r,) colour bin of each region
 
 
 def _gains(estimated: EstimatedCloud, touched_xyz, finger_radius, revisit_weight, voxel_size,
-           focus_xyz, focus_weight, focus_radius) -> _Gain:
+           focus_xyz, focus_weight, focus_radius, color_bin=0.15) -> _Gain:
     from scipy.spatial import cKDTree
 
     xyz = estimated.cloud.xyz
@@ -429,9 +430,36 @@ def _gains(estimated: EstimatedCloud, touched_xyz, finger_radius, revisit_weight
     dvar = a * w * np.maximum(var - known, 0.0)
     dsd = a * np.maximum(np.sqrt(var) - math.sqrt(known), 0.0)
     factor = np.where(touched, revisit_weight, 1.0)
+    cnt = np.bincount(ridx, minlength=r)
+    rgb = np.stack([np.bincount(ridx, estimated.cloud.rgb[:, k], r) for k in range(3)], 1)
+    rgb /= np.maximum(cnt, 1)[:, None]
+    _, color_id = np.unique(np.floor(rgb / color_bin).astype(np.int64), axis=0,
+                            return_inverse=True)
     return _Gain(region_index=ridx, var_gain=np.bincount(ridx, dvar, r) * factor,
                  sd_gain=np.bincount(ridx, dsd, r) * factor / a.sum(), new=~touched,
-                 labels=labels)
+                 labels=labels, color_id=color_id.ravel())
+
+
+def _scores(cover: np.ndarray, gain: _Gain, color_weight: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Return (score (c,), expected SD reduction (c,)) of lines crossing ``cover`` (c, r).
+
+    ``(1 - w)`` times the gain of the regions crossed plus ``w`` times the gain of
+    every region whose colour bin the line crosses (touching a colour informs all
+    surface of that colour in the colour model).
+    """
+    c = cover.astype(float)
+    score, sd = c @ gain.var_gain, c @ gain.sd_gain
+    if color_weight > 0:
+        b = int(gain.color_id.max()) + 1
+        onehot = np.zeros((len(gain.color_id), b))
+        onehot[np.arange(len(gain.color_id)), gain.color_id] = 1.0
+        crossed = (c @ onehot) > 0                                        # (c, b)
+        bin_var = np.bincount(gain.color_id, gain.var_gain, b)
+        bin_sd = np.bincount(gain.color_id, gain.sd_gain, b)
+        score = (1 - color_weight) * score + color_weight * (crossed @ bin_var)
+        sd = (1 - color_weight) * sd + color_weight * (crossed @ bin_sd)
+    return score, sd
 
 
 def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04, 0.12),
@@ -440,7 +468,7 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
                    top_angle: float = 30.0, min_region_points: int = 3,
                    revisit_weight: float = 0.0, voxel_size: float = DEFAULT_VOXEL_SIZE,
                    focus_xyz=None, focus_weight: float = 4.0, focus_radius: float = 0.03,
-                   ) -> StrokeProposal:
+                   color_weight: float = 0.5, color_bin: float = 0.15) -> StrokeProposal:
     """Return the straight top-surface stroke that most reduces the expected uncertainty.
 
     Parameters
@@ -483,13 +511,22 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
         lines are kept.
     focus_weight, focus_radius : float
         >= 0 and m > 0.
+    color_weight : float
+        In [0, 1]: the share of the score given to colour coverage. The score
+        is ``(1 - color_weight)`` times the gain of the regions the line
+        crosses plus ``color_weight`` times the gain of every region whose
+        colour bin it crosses (the colour model spreads what one touch of a
+        colour teaches over all surface of that colour, so a first stroke
+        planned from geometry alone crosses the most colours).
+    color_bin : float
+        Edge of the RGB bins (region mean colours) that count as one colour, > 0.
 
     Returns
     -------
     StrokeProposal
-        The valid line of highest score; among lines scoring within 5 % of
-        the best, the one crossing fewest already-touched regions, then the
-        longest.
+        The valid line of highest score; among lines within 5 % (of the
+        spread of the candidates' scores) of the best, the one crossing fewest
+        already-touched regions, then the longest.
 
     Raises
     ------
@@ -503,6 +540,10 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
     if not 0.0 <= float(revisit_weight) <= 1.0:
         raise InputError(f"revisit_weight must be in [0, 1], got {revisit_weight!r}",
                          field="revisit_weight", code="range")
+    if not 0.0 <= float(color_weight) <= 1.0:
+        raise InputError(f"color_weight must be in [0, 1], got {color_weight!r}",
+                         field="color_weight", code="range")
+    _check_positive(color_bin, "color_bin")
     if touched_xyz is not None:
         touched_xyz = check_points(touched_xyz, "touched_xyz", allow_empty=True)
     if focus_xyz is not None:
@@ -513,7 +554,7 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
         _check_positive(focus_radius, "focus_radius")
     surf, lo, hi, reach_box = ctx
     gain = _gains(estimated, touched_xyz, finger_radius, float(revisit_weight), voxel_size,
-                  focus_xyz, float(focus_weight), float(focus_radius))
+                  focus_xyz, float(focus_weight), float(focus_radius), float(color_bin))
     point_gain = gain.var_gain[gain.region_index[surf.top]]
     rng = np.random.default_rng(seed)
     centre, direction, lens = _draw(surf, rng, n_candidates, lo, hi, point_gain)
@@ -529,12 +570,13 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
             valid, focus_d = valid[near], focus_d[near]
     cover = _cover(estimated, surf, start[valid], end[valid], finger_radius, min_region_points,
                    gain)
-    score = cover.astype(float) @ gain.var_gain
-    sd_red = cover.astype(float) @ gain.sd_gain
-    # among the lines within 5 % of the best score, the one re-touching least of what
-    # is known, then the longer, then the first drawn
+    score, sd_red = _scores(cover, gain, float(color_weight))
+    # among the lines near the best score, the one re-touching least of what is
+    # known, then the longer, then the first drawn
     overlap = cover.astype(float) @ (~gain.new).astype(float)
-    near_best = score >= _NEAR_BEST * score.max()
+    # (5 % of the spread between the worst and the best line: a gain every line
+    # shares, such as one colour covering the whole object, does not widen it)
+    near_best = score >= score.max() - _NEAR_BEST * (score.max() - score.min())
     best = int(np.lexsort((-lens[valid], overlap, ~near_best))[0])
     i = valid[best]
     crossed = np.flatnonzero(cover[best])
@@ -557,7 +599,8 @@ def random_stroke(estimated: EstimatedCloud, *, length=(0.04, 0.12), seed: int =
     Centre uniform over the top-surface points, direction uniform, length
     uniform in ``length``; the first of up to ``max_tries`` draws that lies on
     the surface (the tests of :func:`propose_stroke`) is returned, scored as
-    :func:`propose_stroke` would score it (no previous strokes considered).
+    :func:`propose_stroke` would score it with ``color_weight=0`` (no previous
+    strokes considered).
     Draws are tested in batches of 128, so ``n_candidates`` of the result
     counts the draws made and ``n_valid`` the valid ones in the last batch.
 

@@ -252,3 +252,19 @@ def test_prior_cloud_is_the_object_equally_unknown():
     p = propose_stroke(prior, seed=0)
     assert abs(p.start[2] - scene.size[2]) < 0.005
     assert p.length > 0.06
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_first_stroke_from_geometry_crosses_every_colour(seed):
+    scene, _, label_fn = three_material_scene()
+    p = propose_stroke(prior_cloud(scene.cloud), seed=seed)
+    line = p.start + np.linspace(0, 1, 100)[:, None] * (p.end - p.start)
+    assert len(np.unique(label_fn(line))) == 3
+
+
+def test_color_weight_errors():
+    est = _estimated(lambda x: np.full(len(x), 0.01))
+    with pytest.raises(InputError, match=r"color_weight must be in \[0, 1\]"):
+        propose_stroke(est, color_weight=1.5)
+    with pytest.raises(InputError, match="color_bin must be a finite number > 0"):
+        propose_stroke(est, color_bin=0)
