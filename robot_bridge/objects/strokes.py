@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import minimum_filter
 
 from friction_model.checks import InputError, check_pose, check_vector
 
@@ -22,12 +23,14 @@ from .library import ObjectSpec, load_object, raycast, signed_distance
 __all__ = ["StrokeCheck", "choose_stroke", "check_stroke", "surface_normal",
            "MIN_SIDE_HEIGHT"]
 
-#: Lowest world height (m) of a stroke on a vertical face: the Panda hand is
-#: 6.3 cm thick across its fingers, so the fingertips cannot press lower.
-MIN_SIDE_HEIGHT = 0.04
+#: Lowest world height (m) of a stroke on a vertical face: with the hand
+#: horizontal that low the Panda's wrist (links 5 and 6) comes down to the table.
+MIN_SIDE_HEIGHT = 0.055
 _STEP = 0.0025      # sample spacing along a path (m)
 _MAX_JUMP = 0.0035  # largest depth change between neighbouring samples the force loop follows (m)
 _MAX_RANGE = 0.006  # largest depth range along a stroke (m)
+_HAND_ROOM = 0.03   # half-width of the space the closed fingers and hand need (m)
+_MAX_PROUD = 0.015  # how far a neighbouring surface may stand out towards the hand (m)
 
 
 def surface_normal(obj: ObjectSpec, points, *, world_from_object=None) -> np.ndarray:
@@ -148,8 +151,16 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
         pts_img = origins + np.where(hit_img, t_img, 0.0)[:, None] * a
         nrm = np.zeros_like(pts_img)
         nrm[hit_img] = surface_normal(obj, pts_img[hit_img], world_from_object=T)
+        # room for the hand: no surface within a hand's reach around a sample may stand
+        # more than 1.5 cm proud of it towards the finger (rules out a cup's inside
+        # and the foot of a taller part)
+        depth = np.where(hit_img, t_img, np.inf).reshape(n, n)
+        k_room = int(round(_HAND_ROOM / (2 * radius) * (n - 1)))
+        nearest = minimum_filter(depth, size=2 * k_room + 1, mode="constant", cval=np.inf)
+        with np.errstate(invalid="ignore"):
+            room = (depth - nearest).reshape(-1) <= _MAX_PROUD
         # 12 degrees: a line along the edge between two facets of a ring does not count
-        face_img = (nrm @ -a) > math.cos(math.radians(12))
+        face_img = ((nrm @ -a) > math.cos(math.radians(12))) & room
         for phi in np.linspace(0, math.pi, n_angles, endpoint=False):
             cu, cv = math.cos(phi), math.sin(phi)
             su = offsets[:, None] * -cv + along[None, :] * cu

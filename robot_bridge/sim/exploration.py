@@ -262,6 +262,11 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
             panda.command(q, qd)
             panda.step()
             k += 1
+            if k % 10 == 0 and pb.getContactPoints(scene.robot, scene.table,
+                                                   physicsClientId=scene.client):
+                raise InputError(f"stroke from {np.round(p0, 3).tolist()} m: the arm touches "
+                                 f"the table; the path is too low for the hand",
+                                 field="start", code="range")
             f_meas = sensor.read()
             if phase == "slide" and k % params.sample_every == 0 and \
                     k * TIME_STEP - t0 > 0.15:

@@ -23,8 +23,9 @@ __all__ = ["Scene", "build_scene", "object_pose", "pose_to_pb", "pose_from_pb",
 
 #: Physics step (s); pybullet's default, at which the Panda model is tuned.
 TIME_STEP = 1.0 / 240.0
-#: Lateral friction of the table top (its value matters only for objects sliding on it).
-TABLE_FRICTION = 0.5
+#: Lateral friction of the table top: 1.0, so an object part rests on it with its own mu
+#: (at 0.5 a glazed mug skated away from the first finger that touched it).
+TABLE_FRICTION = 1.0
 TABLE_RGB = (0.55, 0.52, 0.48)
 _TABLE_HALF = (0.6, 0.6, 0.025)
 _TABLE_CENTRE = (0.35, 0.0, -0.025)
