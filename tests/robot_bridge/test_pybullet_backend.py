@@ -196,3 +196,13 @@ def test_connections_closed_when_the_world_fails_to_build(monkeypatch):
     assert len([c for c in range(64) if pb.isConnected(c)]) == n0
     with pytest.raises(InputError, match="world_from_object"):
         PybulletBackend("book", world_from_object=np.zeros((4, 4)))
+
+
+def test_stroke_out_of_reach_is_refused_before_moving():
+    with PybulletBackend("black_cup") as cup:
+        pose = cup.object_pose()
+        steps = cup.panda.steps
+        with pytest.raises(InputError, match="out of the arm's reach"):
+            cup.explore(np.array([0.47, 0.008, 0.025]), np.array([0.47, 0.008, 0.06]))
+        assert np.allclose(cup.object_pose(), pose, atol=1e-6)
+        assert cup.panda.steps <= steps + 48    # at most the rebuilt world's settling
