@@ -91,6 +91,8 @@ def test_grasp_on_rubber_holds_same_grasp_on_glaze_slips(mug):
     assert held.success, held.reason
     assert held.stage is FailureStage.NONE
     assert held.displacement < 0.005
+    again = mug.execute(top_grasp(0.5, 0.0, 0.075))       # a fresh world: bit-identical
+    assert again.displacement == held.displacement
     slipped = mug.execute(top_grasp(0.5, 0.0, 0.098))     # same grasp 23 mm higher: glaze
     assert not slipped.success
     assert slipped.stage in (FailureStage.LIFT, FailureStage.ROTATE, FailureStage.HOLD)
