@@ -142,20 +142,23 @@ def run_trial(panda: Panda, scene: Scene, grasp: Grasp, *, grasp_force: float,
               params: TrialParams = TrialParams()) -> TrialResult:
     """Execute ``grasp`` on the scene's object and return the TrialResult.
 
-    The arm must be at :data:`HOME_Q` with the object at rest. Errors in the
-    grasp itself (width above 0.08 m, force out of range) raise InputError;
-    everything physical (out of reach, knocked over, slipped) is a failed
-    TrialResult with its stage and reason.
+    The arm must be at :data:`HOME_Q` with the object at rest. A force out of
+    range raises InputError (a setting, not a grasp); everything about the grasp
+    and the physics (wider than the gripper opens, out of reach, knocked over,
+    slipped) is a failed TrialResult with its stage and reason, so one bad grasp
+    of a batch does not stop the others.
     """
     t_wall = time.perf_counter()
     force = check_grasp_force(grasp_force)
-    if not 0.0 <= grasp.width <= MAX_WIDTH + 1e-9:
-        raise InputError(f"grasp.width: {grasp.width:.4f} m is outside the Panda's opening "
-                         f"[0, {MAX_WIDTH:g}] m", field="grasp.width", code="range")
     mon = _Monitor(panda, scene)
 
     def result(ok: bool, stage: FailureStage, reason: str = "") -> TrialResult:
         return TrialResult(grasp, ok, stage, mon.slip(), reason, time.perf_counter() - t_wall)
+
+    if not 0.0 <= grasp.width <= MAX_WIDTH + 1e-9:
+        return result(False, FailureStage.APPROACH,
+                      f"the grasp is {1000 * grasp.width:.0f} mm wide; the Panda opens "
+                      f"{1000 * MAX_WIDTH:.0f} mm at most; the arm did not move")
 
     T_grasp = np.asarray(grasp.pose, dtype=np.float64)
     approach = T_grasp[:3, 2]

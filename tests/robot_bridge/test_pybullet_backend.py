@@ -113,8 +113,10 @@ def test_unreachable_grasp_fails_without_moving(mug):
 def test_bad_forces_and_widths(mug):
     with pytest.raises(InputError, match=r"grasp_force: must be in \(0, 20\]"):
         mug.execute(top_grasp(0.5, 0, 0.075), grasp_force=40)
-    with pytest.raises(InputError, match="grasp.width"):
-        mug.execute(top_grasp(0.5, 0, 0.075, width=0.12))
+    wide = mug.execute(top_grasp(0.5, 0, 0.075, width=0.12))
+    assert not wide.success
+    assert wide.stage is FailureStage.APPROACH
+    assert "120 mm wide" in wide.reason
 
 
 def test_unknown_object_and_connections_closed():
