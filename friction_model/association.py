@@ -47,7 +47,10 @@ DEFAULT_FORCE_RATIO = 2.0
 DEFAULT_MAX_MU = 3.0
 #: Share of the neighbours across an edge that marks a sample as an edge sample.
 _EDGE_SHARE = 0.1
-_EDGE_K = 24
+#: Neighbours examined around a sample's point: enough to reach ``edge_radius``
+#: in a merged multi-view capture (~2 mm spacing: a 6 mm disc holds ~30 points
+#: per view); with 24, a dense cloud's search stopped at ~4 mm and missed edges.
+_EDGE_K = 96
 
 
 @dataclass(frozen=True, eq=False)
