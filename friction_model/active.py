@@ -41,7 +41,10 @@ __all__ = ["StrokeProposal", "propose_stroke", "random_stroke", "concatenate_tra
 DEFAULT_VOXEL_SIZE = 0.005
 _NORMAL_K = 16          # neighbours of the PCA normal
 _SAMPLE_STEP = 0.0025   # spacing (m) of the support test along a candidate line
-_SUPPORT_RADIUS = 0.004  # a line sample needs a top point this close in x-y (m)
+_SUPPORT_RADIUS = 0.004  # a line sample needs a top point this close in x-y (m), at least
+_LAYER_CELL = 0.005     # x-y cell (m) of the outermost-layer test
+_LAYER_DEPTH = 0.003    # points this far (m) below a cell's highest are behind it
+_AXIS_SPREAD = 10.0     # deg: spread of the candidate directions along the long axis
 _HEIGHT_K = 8           # top points averaged for the height under a line sample
 _MAX_JUMP = 0.0035      # largest height step between neighbouring line samples (m)
 _MAX_RANGE = 0.006      # largest height range along a stroke (m)
@@ -111,18 +114,18 @@ class StrokeProposal:
 
 
 # ---------------------------------------------------------------------- geometry
-def estimate_normals(xyz: np.ndarray, *, k: int = _NORMAL_K, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+def estimate_normals(xyz: np.ndarray, *, k: int = _NORMAL_K) -> np.ndarray:
     """Return (n, 3) unit normals by PCA over each point's ``k`` nearest neighbours.
 
-    The sign is chosen so that each normal has a non-negative component along
-    ``up`` (a camera above the table never sees a face pointing down).
+    Each normal points away from the cloud's centroid (outward on a convex-ish
+    object; so the inside bottom of a cup faces down, not up).
     """
     from scipy.spatial import cKDTree
 
     xyz = np.asarray(xyz, dtype=np.float64)
     n = len(xyz)
     if n < 3:
-        return np.tile(np.asarray(up, float), (n, 1))
+        return np.tile([0.0, 0.0, 1.0], (n, 1))
     k = min(int(k), n)
     _, idx = cKDTree(xyz).query(xyz, k=k)
     nb = xyz[idx]                                           # (n, k, 3)
@@ -130,19 +133,23 @@ def estimate_normals(xyz: np.ndarray, *, k: int = _NORMAL_K, up=(0.0, 0.0, 1.0))
     cov = np.einsum("nki,nkj->nij", nb, nb)                 # (n, 3, 3)
     _, vec = np.linalg.eigh(cov)
     normal = vec[:, :, 0]                                   # smallest eigenvalue
-    up = np.asarray(up, float)
-    return normal * np.where(normal @ up < 0, -1.0, 1.0)[:, None]
+    out = np.einsum("ij,ij->i", normal, xyz - xyz.mean(axis=0))
+    return normal * np.where(out < 0, -1.0, 1.0)[:, None]
 
 
 def top_surface(cloud: PointCloud, *, up=(0.0, 0.0, 1.0), top_angle: float = 30.0
                 ) -> np.ndarray:
     """Return the (n,) bool mask of points whose normal is within ``top_angle`` deg of ``up``.
 
-    Uses the cloud's normals when it has them, else :func:`estimate_normals`.
+    Uses the cloud's normals when it has them (either sign: a captured cloud's
+    normals may face the camera), else the outward :func:`estimate_normals`
+    (so ``up`` may also be a horizontal direction: the face looking that way).
     """
     up = _unit(up, "up")
-    normals = cloud.normals if cloud.normals is not None else estimate_normals(cloud.xyz, up=up)
-    return np.abs(normals @ up) >= math.cos(math.radians(top_angle))
+    cos = math.cos(math.radians(top_angle))
+    if cloud.normals is not None:
+        return np.abs(cloud.normals @ up) >= cos
+    return estimate_normals(cloud.xyz) @ up >= cos
 
 
 def point_areas(xyz: np.ndarray, voxel_size: float = DEFAULT_VOXEL_SIZE) -> np.ndarray:
@@ -299,6 +306,7 @@ class _Surface:
     h: np.ndarray         # (t,) their height along up
     tree: object          # cKDTree over xy
     frame: np.ndarray     # (3, 3) rows: e1, e2, up
+    support: float        # a line sample needs a surface point this close (m)
 
 
 def _surface(estimated: EstimatedCloud, up: np.ndarray, top_angle: float) -> _Surface:
@@ -315,8 +323,21 @@ def _surface(estimated: EstimatedCloud, up: np.ndarray, top_angle: float) -> _Su
     e1 /= np.linalg.norm(e1)
     frame = np.stack([e1, np.cross(up, e1), up])
     local = estimated.cloud.xyz[top] @ frame.T
-    return _Surface(top=top, xy=local[:, :2], h=local[:, 2], tree=cKDTree(local[:, :2]),
-                    frame=frame)
+    # keep the outermost layer seen along up: an inner wall behind a thin outer one
+    # (a cup) faces the same way but is out of the finger's reach
+    cell = np.floor(local[:, :2] / _LAYER_CELL).astype(np.int64)
+    _, inv = np.unique(cell, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    hmax = np.full(inv.max() + 1, -np.inf)
+    np.maximum.at(hmax, inv, local[:, 2])
+    outer = local[:, 2] >= hmax[inv] - _LAYER_DEPTH
+    top, local = top[outer], local[outer]
+    tree = cKDTree(local[:, :2])
+    # a face seen at a grazing angle is sampled sparsely: the support radius grows
+    # with the spacing of its points
+    spacing = float(np.median(tree.query(local[:, :2], k=2)[0][:, 1]))
+    return _Surface(top=top, xy=local[:, :2], h=local[:, 2], tree=tree, frame=frame,
+                    support=max(_SUPPORT_RADIUS, 2.0 * spacing))
 
 
 def _draw(surf: _Surface, rng: np.random.Generator, n: int, lo: float, hi: float,
@@ -330,7 +351,14 @@ def _draw(surf: _Surface, rng: np.random.Generator, n: int, lo: float, hi: float
                             rng.choice(len(surf.xy), n - m)])
     else:
         c = rng.choice(len(surf.xy), n)
+    # half the directions along the surface's long axis (a handle, a blade, the
+    # strip of a cup's side that faces the finger), half uniform
+    cov = np.cov(surf.xy.T)
+    _, v = np.linalg.eigh(cov)
+    axis = math.atan2(v[1, 1], v[0, 1])
     phi = rng.uniform(0.0, math.pi, n)
+    half = n // 2
+    phi[:half] = axis + rng.normal(0.0, math.radians(_AXIS_SPREAD), half)
     length = rng.uniform(lo, hi, n)
     return surf.xy[c], np.column_stack([np.cos(phi), np.sin(phi)]), length
 
@@ -350,7 +378,7 @@ def _validate(surf: _Surface, centre, direction, length, margin: float, reach, f
     pts = centre[:, None, :] + ext[..., None] * direction[:, None, :]
     # the surface height under a sample: mean of its nearest top points (depth noise
     # of a millimetre or two would otherwise look like steps)
-    d, j = surf.tree.query(pts.reshape(-1, 2), k=_HEIGHT_K, distance_upper_bound=_SUPPORT_RADIUS)
+    d, j = surf.tree.query(pts.reshape(-1, 2), k=_HEIGHT_K, distance_upper_bound=surf.support)
     found = np.isfinite(d)
     hk = np.where(found, surf.h[np.minimum(j, len(surf.h) - 1)], 0.0)
     cnt = found.sum(axis=1)
@@ -463,7 +491,7 @@ def _scores(cover: np.ndarray, gain: _Gain, color_weight: float
 
 
 def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04, 0.12),
-                   n_candidates: int = 512, seed: int = 0, up=(0.0, 0.0, 1.0), reach=None,
+                   n_candidates: int = 1024, seed: int = 0, up=(0.0, 0.0, 1.0), reach=None,
                    finger_radius: float = 0.005, margin: float = 0.008,
                    top_angle: float = 30.0, min_region_points: int = 3,
                    revisit_weight: float = 0.0, voxel_size: float = DEFAULT_VOXEL_SIZE,

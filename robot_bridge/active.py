@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import enum
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -45,6 +45,7 @@ from friction_model.pointcloud import PointCloud
 from friction_model.spatial import spatial_update
 
 from .backend import DEFAULT_NORMAL_FORCE, RobotBackend
+from .objects.strokes import MIN_SIDE_HEIGHT
 
 __all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
            "active_estimate", "random_strokes_estimate", "explore_to_grasp",
@@ -54,6 +55,16 @@ __all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
 MAX_BUDGET = 32
 # estimate_friction options that spatial_update shares (sample association)
 _ASSOCIATION_OPTIONS = ("min_normal_force", "edge_radius", "force_ratio", "max_mu")
+# Degrees a side face's normal may turn from the pressing direction: the robot
+# refuses a stroke whose end normals differ by more than 30 degrees.
+_SIDE_ANGLE = 15.0
+# Margin (m) a side stroke keeps from the face's edges (a cup's rim), and how far
+# (m) its ends are set outside the measured face.
+_SIDE_MARGIN = 0.01
+# Shortest side stroke (m): the fingertips cannot press below MIN_SIDE_HEIGHT, so a
+# cup's side leaves only a few centimetres.
+_SIDE_MIN_LENGTH = 0.025
+_SIDE_OFFSET = 0.002
 # Proposals tried again (with the failed path marked touched) when the robot refuses a stroke.
 _RETRIES = 3
 
@@ -244,6 +255,51 @@ def _line_points(start: np.ndarray, end: np.ndarray, step: float = 0.0025) -> np
     return start + np.linspace(0.0, 1.0, k)[:, None] * (end - start)
 
 
+def _side_ups(xyz: np.ndarray) -> list[np.ndarray]:
+    """Return the outward normals of the vertical faces a finger can press from the
+    robot's side (base at the origin): horizontal, within ~45 deg of facing the base."""
+    centre = xyz.mean(axis=0)
+    radial = np.array([centre[0], centre[1], 0.0])
+    norm = float(np.linalg.norm(radial))
+    radial = radial / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
+    ups = [np.array([np.cos(t), np.sin(t), 0.0])
+           for t in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)]
+    return [u for u in ups if u @ radial < -0.7]
+
+
+def _on_faces(fn, base: EstimatedCloud, **kw) -> StrokeProposal:
+    """Return ``fn(base, **kw)`` on the top surface, or, when the object has no top a
+    stroke fits on (a cup, a standing knife), the best on a side face the robot can
+    press, at least :data:`MIN_SIDE_HEIGHT` above the table."""
+    if "up" in kw:
+        return fn(base, **kw)
+    try:
+        return fn(base, **kw)
+    except InputError as exc:
+        first = exc
+    box = np.array([[-1e3, -1e3, MIN_SIDE_HEIGHT], [1e3, 1e3, 1e3]])
+    if kw.get("reach") is not None:
+        user = np.asarray(kw["reach"], float)
+        box = np.stack([np.maximum(box[0], user[0]), np.minimum(box[1], user[1])])
+    lo, hi = kw.get("length", (0.04, 0.12))
+    best = None
+    for up in _side_ups(base.cloud.xyz):
+        try:
+            p = fn(base, **{**kw, "up": up, "reach": box,
+                            "top_angle": min(kw.get("top_angle", _SIDE_ANGLE), _SIDE_ANGLE),
+                            "margin": max(kw.get("margin", _SIDE_MARGIN), _SIDE_MARGIN),
+                            "length": (min(lo, _SIDE_MIN_LENGTH), max(hi, _SIDE_MIN_LENGTH))})
+        except InputError:
+            continue
+        if best is None or p.score > best.score:
+            # ends just outside the measured face: on a thin wall (a cup) depth noise
+            # can put a point nearer the inner surface than the outer one
+            best = replace(p, start=p.start + _SIDE_OFFSET * up, end=p.end + _SIDE_OFFSET * up)
+    if best is None:
+        raise first
+    return best
+
+
 class _Loop:
     """The shared machinery: capture, stroke with retries, estimate with all strokes."""
 
@@ -353,7 +409,10 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
     is below ``sd_threshold`` or ``budget`` strokes are spent, else propose
     the next stroke (:func:`friction_model.propose_stroke`, avoiding every
     point touched so far). A stroke the robot refuses (InputError from
-    ``explore``) is marked touched and the next-best proposal is tried.
+    ``explore``) is marked touched and the next-best proposal is tried. An
+    object with no top surface a stroke fits on gets strokes on its vertical
+    faces that look towards the robot (above :data:`MIN_SIDE_HEIGHT`), unless
+    ``propose_options`` sets ``up``.
 
     Parameters
     ----------
@@ -404,8 +463,8 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
     def choose(attempt: int) -> StrokeProposal:
         i = len(loop.steps)
         base = loop.steps[-1].estimated if loop.steps else loop.prior
-        return propose_stroke(base, touched_xyz=loop.touched(), seed=seed + i + 97 * attempt,
-                              **loop.propose_options)
+        return _on_faces(propose_stroke, base, touched_xyz=loop.touched(),
+                         seed=seed + i + 97 * attempt, **loop.propose_options)
 
     return _run_estimate(loop, choose, first, budget, sd_threshold, "active")
 
@@ -436,7 +495,7 @@ def random_strokes_estimate(backend: RobotBackend, *, budget: int = 4,
     draws = iter(range(10 ** 6))
 
     def choose(attempt: int) -> StrokeProposal:
-        return random_stroke(loop.prior, seed=seed * 100_003 + next(draws), **keep)
+        return _on_faces(random_stroke, loop.prior, seed=seed * 100_003 + next(draws), **keep)
 
     return _run_estimate(loop, choose, None, budget, sd_threshold, "random")
 
@@ -535,8 +594,8 @@ propose_options, spatial
         if focus[0] is not None and len(focus[0]):
             opts.update(focus_xyz=focus[0], focus_weight=focus_weight,
                         focus_radius=focus_radius)
-        return propose_stroke(loop.steps[-1].estimated if loop.steps else loop.prior,
-                              touched_xyz=loop.touched(), seed=seed + i + 97 * attempt, **opts)
+        return _on_faces(propose_stroke, loop.steps[-1].estimated if loop.steps else loop.prior,
+                         touched_xyz=loop.touched(), seed=seed + i + 97 * attempt, **opts)
 
     reason = StopReason.BUDGET
     while len(loop.steps) < budget:

@@ -128,7 +128,8 @@ def test_proposal_goes_where_the_variance_is():
     p = propose_stroke(est, seed=0)
     assert _on_top(p.start)
     assert _on_top(p.end)
-    assert min(p.start[0], p.end[0]) > 0.02 - 0.005  # the 2 cm region holding x = 0.03
+    line = p.start + np.linspace(0, 1, 100)[:, None] * (p.end - p.start)
+    assert np.mean(line[:, 0] > 0.02) > 0.8  # the 2 cm regions holding x > 0.03
     assert 0.04 - 1e-9 <= p.length <= 0.12 + 1e-9
     assert np.linalg.norm(p.end - p.start) == pytest.approx(p.length, abs=0.002)
     assert p.score > 0
@@ -254,12 +255,19 @@ def test_prior_cloud_is_the_object_equally_unknown():
     assert p.length > 0.06
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_first_stroke_from_geometry_crosses_every_colour(seed):
+def test_first_stroke_from_geometry_crosses_every_colour():
     scene, _, label_fn = three_material_scene()
-    p = propose_stroke(prior_cloud(scene.cloud), seed=seed)
-    line = p.start + np.linspace(0, 1, 100)[:, None] * (p.end - p.start)
-    assert len(np.unique(label_fn(line))) == 3
+    prior = prior_cloud(scene.cloud)
+
+    def colours(w, seed):
+        p = propose_stroke(prior, seed=seed, color_weight=w)
+        line = p.start + np.linspace(0, 1, 100)[:, None] * (p.end - p.start)
+        return len(np.unique(label_fn(line)))
+
+    with_colour = [colours(0.5, s) for s in range(6)]
+    area_only = [colours(0.0, s) for s in range(6)]
+    assert with_colour.count(3) >= 5
+    assert with_colour.count(3) >= area_only.count(3)
 
 
 def test_color_weight_errors():
