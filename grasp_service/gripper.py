@@ -39,7 +39,11 @@ class PandaHand:
     wrist_size : (3,) float
         Box for the flange and last link above the palm.
     clearance : float
-        Extra opening each side when approaching (pre-grasp), metres.
+        Extra opening each side when approaching (pre-grasp), metres; the
+        simulated and real executions open to ``width + 2 * clearance``.
+    approach_distance : float
+        The hand comes in along +z from this far back (the pre-grasp
+        stand-off), metres; collision checks cover the whole path.
     """
 
     max_width: float = 0.08
@@ -48,7 +52,8 @@ class PandaHand:
     finger_z: float = -0.017
     palm_size: tuple[float, float, float] = (0.063, 0.204, 0.063)
     wrist_size: tuple[float, float, float] = (0.09, 0.09, 0.11)
-    clearance: float = 0.005
+    clearance: float = 0.01
+    approach_distance: float = 0.10
 
     def __post_init__(self):
         if not (np.isfinite(self.max_width) and 0.0 < self.max_width <= 0.3):
@@ -60,6 +65,10 @@ class PandaHand:
         if not (np.isfinite(self.clearance) and 0.0 <= self.clearance <= 0.05):
             raise InputError(f"clearance: expected [0, 0.05] m, got {self.clearance!r}",
                              field="clearance", code="range")
+        if not (np.isfinite(self.approach_distance) and 0.0 <= self.approach_distance <= 0.5):
+            raise InputError(f"approach_distance: expected [0, 0.5] m, got "
+                             f"{self.approach_distance!r}", field="approach_distance",
+                             code="range")
 
     def finger_offset(self) -> float:
         """Return the finger tip's z extent above the contact point (m)."""
@@ -75,8 +84,13 @@ class PandaHand:
         """Return the z of the wrist box centre."""
         return self.palm_z - self.palm_size[2] / 2 - self.wrist_size[2] / 2
 
-    def boxes(self, opening: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def boxes(self, opening: np.ndarray, *, swept: bool = False
+              ) -> tuple[np.ndarray, np.ndarray]:
         """Return the hand's boxes for finger openings ``opening`` (b,) m.
+
+        With ``swept``, each box is stretched back along -z by
+        :attr:`approach_distance`: the volume it sweeps on the straight approach
+        from the pre-grasp pose.
 
         Returns
         -------
@@ -94,10 +108,13 @@ class PandaHand:
         centers[:, 3, 1], centers[:, 3, 2] = fy, self.finger_z
         half = np.array([self.palm_size, self.wrist_size, self.finger_size,
                          self.finger_size]) / 2
+        if swept:
+            half[:, 2] += self.approach_distance / 2
+            centers[:, :, 2] -= self.approach_distance / 2
         return centers, half
 
     def lowest_point(self, poses: np.ndarray, opening: np.ndarray) -> np.ndarray:
-        """Return the smallest world z reached by the hand at each pose.
+        """Return the smallest world z the hand reaches on its approach to each pose.
 
         Parameters
         ----------
@@ -105,7 +122,7 @@ class PandaHand:
             ``world_from_gripper``.
         opening : (b,) float
         """
-        centers, half = self.boxes(opening)
+        centers, half = self.boxes(opening, swept=True)
         R = poses[:, :3, :3]
         c_world = np.einsum("bij,bkj->bki", R, centers) + poses[:, None, :3, 3]
         # A box's lowest z: centre z minus sum |R_zj| * half_j.
@@ -115,10 +132,10 @@ class PandaHand:
 
 @dataclass(eq=False)
 class GripperCollisionChecker:
-    """Checks hand poses against one object mesh with FCL.
+    """Checks hand poses, and the straight approach to them, against one object mesh (FCL).
 
-    The object's BVH and the hand's box objects are built once; each query
-    only moves the boxes.
+    The object's BVH and the hand's (swept) box objects are built once; each
+    query only moves the boxes.
 
     Parameters
     ----------
@@ -141,12 +158,12 @@ class GripperCollisionChecker:
                         np.asarray(self.faces, dtype=np.int32))
         bvh.endModel()
         self._object = fcl.CollisionObject(bvh, fcl.Transform())
-        _, half = self.hand.boxes(np.zeros(1))
+        _, half = self.hand.boxes(np.zeros(1), swept=True)
         self._boxes = [fcl.CollisionObject(fcl.Box(*(2 * h)), fcl.Transform()) for h in half]
         self._request = fcl.CollisionRequest()
 
     def in_collision(self, poses: np.ndarray, opening: np.ndarray) -> np.ndarray:
-        """Return which hand poses touch the object.
+        """Return which hand poses touch the object, at the pose or on the way to it.
 
         Parameters
         ----------
@@ -164,7 +181,7 @@ class GripperCollisionChecker:
             raise InputError(f"poses: expected (b, 4, 4) array, got {poses.shape}",
                              field="poses", code="shape")
         fcl = self._fcl
-        centers, _ = self.hand.boxes(opening)
+        centers, _ = self.hand.boxes(opening, swept=True)
         R = poses[:, :3, :3]
         c_world = np.einsum("bij,bkj->bki", R, centers) + poses[:, None, :3, 3]
         out = np.zeros(len(poses), dtype=bool)

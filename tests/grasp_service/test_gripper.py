@@ -47,3 +47,19 @@ def test_lowest_point_of_a_top_down_hand():
 def test_hand_dimensions_out_of_range(kwargs, match):
     with pytest.raises(InputError, match=match):
         PandaHand(**kwargs)
+
+
+def test_the_approach_path_is_checked_not_only_the_pose():
+    hand = PandaHand()
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    checker = GripperCollisionChecker(box.vertices, box.faces, hand)
+    T = np.eye(4)
+    # gripper +z (approach) along world +x, its wrist 3 cm past the box: free where it
+    # stands ...
+    T[:3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    T[0, 3] = 0.02 + 0.03 - hand.wrist_z + hand.wrist_size[2] / 2
+    still = PandaHand(approach_distance=0.0)
+    assert not GripperCollisionChecker(box.vertices, box.faces, still).in_collision(
+        T[None], np.array([0.03]))[0]
+    # ... but it came in through the box
+    assert checker.in_collision(T[None], np.array([0.03]))[0]
