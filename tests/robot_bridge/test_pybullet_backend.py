@@ -178,7 +178,7 @@ def test_side_stroke_on_the_cup_and_the_wrist_sensor_reads_the_contacts(monkeypa
         assert np.allclose(cup.object_pose(), pose, atol=1e-3)
         mu, keep = friction_samples(trace)
         truth = true_friction(cup.spec, trace.contact_xyz[keep], world_from_object=pose)
-    for value in (0.25, 0.9):                          # plastic body, rubber band
+    for value in (0.1, 0.9):                           # glazed body, rubber band
         assert (truth == value).sum() > 20
         assert abs(np.median(mu[truth == value]) - value) < 0.05
     touching = [(f, c) for f, c in pairs if np.linalg.norm(c) > 1.0]
