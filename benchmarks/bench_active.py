@@ -26,7 +26,9 @@ rotate-and-hold success of the top ``lcb:2`` grasps after explore-to-grasp
 against those after one library stroke (the paper's colour-only estimate).
 
 Run: .venv/bin/python benchmarks/bench_active.py [--objects a,b] [--seeds 5] [--budget 4]
-Writes benchmarks/results/active.json.
+Writes benchmarks/results/active.json; the grasp study alone:
+.venv/bin/python benchmarks/bench_active.py --objects "" --grasps --seeds 2 \
+    -o benchmarks/results/active_grasps.json
 """
 
 from __future__ import annotations
@@ -191,6 +193,24 @@ def main(argv=None) -> dict:
         fmr = " ".join(f"{x:.3f}" for x in cr)
         print(f"{name:20s} {floor:6.3f} {colour:6.3f} | {fmt} | {fmr} | "
               f"{na}{'+' if ca_cens else ''} / {nr}{'+' if cr_cens else ''}", flush=True)
+    if names:
+        _strokes_summary(res, args, ratios, n_act, n_rnd)
+    if args.grasps:
+        res["grasps"] = grasp_study(args.seeds, args.budget)
+        for name, g in res["grasps"].items():
+            a, b = g["one_stroke"], g["explore_to_grasp"]
+            print(f"grasps {name:14s}: one stroke {a['success']}/{a['trials']}, "
+                  f"explore-to-grasp {b['success']}/{b['trials']} "
+                  f"(strokes {g['strokes']})")
+    res["seconds_total"] = time.perf_counter() - t_start
+    out = pathlib.Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1) + "\n")
+    print(f"wrote {out} ({res['seconds_total']:.0f} s)")
+    return res
+
+
+def _strokes_summary(res, args, ratios, n_act, n_rnd) -> None:
     mean_ratio = float(np.mean(ratios)) if ratios else float("nan")
     ratio_of_means = float(np.mean(n_act) / np.mean(n_rnd)) if n_rnd else float("nan")
     res["strokes_to_floor"] = {"active_mean": float(np.mean(n_act)),
@@ -221,19 +241,6 @@ def main(argv=None) -> dict:
               f"{np.nanmean([x for x in one if x is not None]):.3f} (colour only "
               f"{np.nanmean([x for x in one_c if x is not None]):.3f}); target < 0.05 at 2-3 "
               f"strokes: {'met' if res['cork_trivet']['met'] else 'not met'}")
-    if args.grasps:
-        res["grasps"] = grasp_study(args.seeds, args.budget)
-        for name, g in res["grasps"].items():
-            a, b = g["one_stroke"], g["explore_to_grasp"]
-            print(f"grasps {name:14s}: one stroke {a['success']}/{a['trials']}, "
-                  f"explore-to-grasp {b['success']}/{b['trials']} "
-                  f"(strokes {g['strokes']})")
-    res["seconds_total"] = time.perf_counter() - t_start
-    out = pathlib.Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res, indent=1) + "\n")
-    print(f"wrote {out} ({res['seconds_total']:.0f} s)")
-    return res
 
 
 if __name__ == "__main__":
