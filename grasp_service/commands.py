@@ -41,6 +41,8 @@ def register(subparsers) -> None:
                    help="soft-finger contact patch radius in m (default 0.005)")
     p.add_argument("--support-z", type=_support_z, default=0.0,
                    help="height of the table plane in m, or 'none' (default 0)")
+    p.add_argument("--max-tilt", type=float, default=None, metavar="DEG",
+                   help="largest angle between the approach and straight down (default: any)")
     p.add_argument("--default-mu", type=float, default=None,
                    help="friction for a mesh without a 'mu' face property")
     p.add_argument("--json", action="store_true", help="print JSON to stdout")
@@ -105,7 +107,8 @@ def run_plan(args) -> int:
     mesh = FrictionMesh.from_ply(args.mesh, default_mu=default_mu)
     params = dict(friction=str(mode), n_samples=args.samples, top_k=args.top, seed=args.seed,
                   n_approaches=args.approaches, num_edges=args.edges,
-                  contact_radius=args.contact_radius, support_z=args.support_z)
+                  contact_radius=args.contact_radius, support_z=args.support_z,
+                  max_tilt=None if args.max_tilt is None else float(np.radians(args.max_tilt)))
     if args.remote:
         from .schema import ServiceError
         from .service_commands import make_client, service_failure

@@ -29,8 +29,8 @@ from .sampler import sample_antipodal_pairs
 __all__ = ["PlanResult", "plan", "REJECTION_STAGES", "MAX_SAMPLES"]
 
 #: Rejection stages in pipeline order (keys of ``PlanResult.rejections``).
-REJECTION_STAGES = ("ray_escaped", "outside_cone", "width", "support_plane", "collision",
-                    "no_force_closure", "duplicate")
+REJECTION_STAGES = ("ray_escaped", "outside_cone", "width", "approach_tilt", "support_plane",
+                    "collision", "no_force_closure", "duplicate")
 #: Upper bound on ``n_samples`` for one call.
 MAX_SAMPLES = 200_000
 # Grasps whose contacts both lie within this distance (m) of a better grasp's are duplicates.
@@ -132,8 +132,8 @@ def _check_plan_args(n_samples, top_k, n_approaches):
 def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
          n_samples: int = 1000, top_k: int = 10, seed: int | None = 0, n_approaches: int = 8,
          num_edges: int = DEFAULT_NUM_EDGES, contact_radius: float = DEFAULT_CONTACT_RADIUS,
-         support_z: float | None = 0.0, hand: PandaHand | None = None,
-         progress: bool = False) -> PlanResult:
+         support_z: float | None = 0.0, max_tilt: float | None = None,
+         hand: PandaHand | None = None, progress: bool = False) -> PlanResult:
     """Return ranked parallel-jaw grasps on ``mesh`` planned with per-contact friction.
 
     Parameters
@@ -156,6 +156,10 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     support_z : float or None
         Height (m) of the support plane the object stands on (the hand may
         not reach below it); ``None`` for an object in free space.
+    max_tilt : float or None
+        Largest angle (rad) between the approach and straight down (world
+        -z); ``None`` allows any. Near-vertical approaches keep the closing
+        axis level, so the object hangs below its contacts when lifted.
     hand : PandaHand, optional
     progress : bool
         Show a progress bar on stderr (only when it is a terminal).
@@ -170,6 +174,9 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     mode = FrictionMode.parse(friction)
     _check_plan_args(n_samples, top_k, n_approaches)
     QualityParams(num_edges, contact_radius)
+    if max_tilt is not None and not (np.isfinite(max_tilt) and 0.0 <= max_tilt <= np.pi):
+        raise InputError(f"max_tilt must be an angle in [0, pi] rad or None, got {max_tilt!r}",
+                         field="max_tilt", code="range")
     hand = hand or PandaHand()
     tm = mesh.mesh
     if support_z is not None:
@@ -203,13 +210,18 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     poses[..., 3, 3] = 1.0
     opening = np.minimum(pairs.width + 2.0 * hand.clearance, hand.max_width)
     A = int(n_approaches)
+    allowed = np.ones((b, A), dtype=bool)
+    if max_tilt is not None:
+        allowed = -R[..., 2, 2] >= np.cos(max_tilt) - 1e-12    # approach z vs world -z
+    any_allowed = allowed.any(axis=1)
+    rejections["approach_tilt"] = int((~any_allowed).sum())
     if support_z is not None and b:
         low = hand.lowest_point(poses.reshape(-1, 4, 4), np.repeat(opening, A)).reshape(b, A)
-        above = low >= support_z + _SUPPORT_CLEARANCE
+        above = allowed & (low >= support_z + _SUPPORT_CLEARANCE)
     else:
-        above = np.ones((b, A), dtype=bool)
+        above = allowed
     any_above = above.any(axis=1)
-    rejections["support_plane"] = int((~any_above).sum())
+    rejections["support_plane"] = int((any_allowed & ~any_above).sum())
     timing["approach"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -88,7 +88,7 @@ def _load_mesh(data_dir: str, doc: dict, blob: bytes | None):
 
 
 _PLAN_KEYS = ("n_samples", "top_k", "seed", "n_approaches", "num_edges", "contact_radius",
-              "support_z")
+              "support_z", "max_tilt")
 
 
 def _do_plan(data_dir, doc, blob):

@@ -187,3 +187,15 @@ def test_hollow_cup_gets_rim_and_across_body_grasps():
     # wall pinches (one finger in the cavity) and pinches across the whole cup
     assert np.any(widths < 2 * MUG_WALL)
     assert np.any(widths > 2 * MUG_RADIUS - 0.01)
+
+
+def test_max_tilt_keeps_approaches_near_vertical(box_mesh):
+    tilt = np.radians(30)
+    r = plan(box_mesh, friction="estimated", n_samples=500, top_k=20, seed=0, max_tilt=tilt)
+    assert r.grasps
+    for g in r.grasps:
+        assert -g.pose[2, 2] >= np.cos(tilt) - 1e-9
+    free = plan(box_mesh, friction="estimated", n_samples=500, top_k=20, seed=0)
+    assert r.rejections["approach_tilt"] > free.rejections["approach_tilt"] == 0
+    with pytest.raises(InputError, match="max_tilt"):
+        plan(box_mesh, max_tilt=-0.1)
