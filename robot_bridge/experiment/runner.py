@@ -53,6 +53,10 @@ class RunConfig:
         Grasps executed per mode.
     lcb_k : float
         ``k`` of the ``lcb:<k>`` mode.
+    max_tilt : float or None
+        Largest approach angle from straight down (rad) the planner may use:
+        the rotate-and-hold test starts from a hand pointing down, and a grasp
+        taken from the side turns the object about its contacts on the way there.
     grasp_force : float
         N.
     """
@@ -64,6 +68,7 @@ class RunConfig:
     n_candidates: int = 1000
     top: int = 5
     lcb_k: float = 2.0
+    max_tilt: float | None = 0.6
     grasp_force: float = DEFAULT_GRASP_FORCE
 
 
@@ -189,7 +194,7 @@ def run_object(name: str, client, backend_factory, config: RunConfig) -> ObjectR
         for key, mode in modes.items():
             top_k = _LOW_SIDE_POOL if key == "uniform" else config.top
             doc = client.plan(mesh_reply.data, friction=mode, n_samples=config.n_candidates,
-                              top_k=top_k, seed=config.seed)
+                              top_k=top_k, seed=config.seed, max_tilt=config.max_tilt)
             grasps = grasps_from_dicts(doc)
             if key == "uniform":
                 run.plans["uniform_low_side"] = select_low_side(spec, T, grasps, config.top)
