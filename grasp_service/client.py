@@ -383,6 +383,36 @@ class GraspClient:
                                    replica=replica)
         return self._blob(replies)
 
+    def next_stroke(self, estimated, *, touched_xyz=None, focus_xyz=None, seed: int = 0,
+                    replica: str | None = None, **params) -> dict:
+        """Return the next stroke to make (the next_stroke-reply document: ``start``,
+        ``end`` in m, ``score``, expected SD reduction ...).
+
+        Parameters
+        ----------
+        estimated : EstimatedCloud, PLY bytes or path
+            The current estimate (``fgrasp estimate`` output).
+        touched_xyz : (k, 3) float, optional
+            Contact points of the strokes so far.
+        focus_xyz : (j, 3) float, optional
+            Points the stroke should pass near (e.g. the best grasps' contacts).
+        params
+            ``length`` (min, max), ``n_candidates``, ``reach``, ``finger_radius``.
+        """
+        import numpy as np
+
+        head: dict = {"seed": int(seed), **params}
+        if "length" in head:
+            head["length"] = [float(v) for v in head["length"]]
+        if "reach" in head and head["reach"] is not None:
+            head["reach"] = np.asarray(head["reach"], dtype=float).tolist()
+        for key, pts in (("touched_xyz", touched_xyz), ("focus_xyz", focus_xyz)):
+            if pts is not None:
+                head[key] = np.asarray(pts, dtype=float).reshape(-1, 3).tolist()
+        replies, _ = self._request("next_stroke", "next_stroke", head,
+                                   _read_source(estimated, "estimated"), replica=replica)
+        return self._json(replies)
+
     def objects(self, replica: str | None = None) -> list[dict]:
         """Return the infos (``id``, ``n_faces``, ``bytes``, ``mtime``) of stored objects."""
         replies, _ = self._request("objects", "objects", {}, replica=replica)

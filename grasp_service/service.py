@@ -53,8 +53,8 @@ __all__ = ["ServiceConfig", "GraspService", "OPS", "zenoh_config", "replica_key"
 log = logging.getLogger("grasp_service.service")
 
 #: Operations with a queryable each (``objects`` covers ``objects/**``).
-OPS = ("plan", "compare", "estimate", "mesh", "health", "objects")
-_HEAVY = ("plan", "compare", "estimate", "mesh")
+OPS = ("plan", "compare", "estimate", "mesh", "next_stroke", "health", "objects")
+_HEAVY = ("plan", "compare", "estimate", "mesh", "next_stroke")
 _REPLICA_RE = re.compile(r"[^A-Za-z0-9_.-]+")
 _ENV_LOCK = threading.Lock()
 
@@ -518,6 +518,17 @@ class GraspService:
                 self.store.stat_key(doc["object_id"])  # not_found before taking a worker
             else:
                 check_blob_limits(blob, lim, field="mesh", kind="mesh")
+        elif op == "next_stroke":
+            if blob is None:
+                raise ServiceError(ErrorCode.SCHEMA, "next_stroke: attach the estimated cloud "
+                                   "PLY as the payload (the JSON goes in the attachment)",
+                                   field="cloud", reason="required")
+            check_blob_limits(blob, lim, field="cloud", kind="cloud")
+            k = len(doc.get("touched_xyz", []))
+            if k > lim.max_trace_samples:
+                raise ServiceError(ErrorCode.TOO_LARGE, f"touched_xyz has {k} points, more than "
+                                   f"the limit of {lim.max_trace_samples}", field="touched_xyz",
+                                   reason="trace_samples")
         elif op in ("estimate", "mesh"):
             if blob is None:
                 raise ServiceError(ErrorCode.SCHEMA, f"{op}: attach the point cloud PLY as the "

@@ -140,6 +140,18 @@ def _do_mesh(data_dir, doc, blob):
     return {"n_faces": fm.n_faces, "n_vertices": len(fm.mesh.vertices), "object_id": oid}, ply
 
 
+def _do_next_stroke(data_dir, doc, blob):
+    from friction_model.active import propose_stroke
+    from friction_model.estimated_cloud import EstimatedCloud
+
+    est = EstimatedCloud.from_ply(blob)
+    kw = {k: doc[k] for k in ("touched_xyz", "focus_xyz", "n_candidates", "reach",
+                              "finger_radius", "seed") if k in doc}
+    if "length" in doc:
+        kw["length"] = tuple(doc["length"])
+    return propose_stroke(est, **kw).to_dict(), None
+
+
 def _do_put(data_dir, doc, blob):
     from meshing.friction_mesh import FrictionMesh
 
@@ -150,7 +162,7 @@ def _do_put(data_dir, doc, blob):
 
 
 _JOBS = {"plan": _do_plan, "compare": _do_compare, "estimate": _do_estimate,
-         "mesh": _do_mesh, "put": _do_put}
+         "mesh": _do_mesh, "next_stroke": _do_next_stroke, "put": _do_put}
 
 
 def run_job(op: str, data_dir: str, doc: dict, blob: bytes | None) -> tuple:

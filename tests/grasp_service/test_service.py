@@ -524,3 +524,20 @@ def test_serve_on_a_taken_port_fails_cleanly(replica, tmp_path, capsys):
     assert main(["serve", "--listen", replica.endpoint, "--prefix", "x/y", "--workers", "1",
                  "--data-dir", str(tmp_path)]) == 2
     assert "cannot open the zenoh session" in capsys.readouterr().err
+
+
+def test_next_stroke_round_trip_matches_in_process(client, session):
+    from friction_model import estimate_friction
+    from friction_model.active import propose_stroke
+
+    cloud, trace = _friction_scene()
+    est, _ = estimate_friction(cloud, trace, seed=0)
+    local = propose_stroke(est, touched_xyz=trace.contact_xyz, seed=3).to_dict()
+    remote = client.next_stroke(est, touched_xyz=trace.contact_xyz, seed=3)
+    np.testing.assert_allclose(remote["start"], local["start"], atol=1e-9)
+    np.testing.assert_allclose(remote["end"], local["end"], atol=1e-9)
+    # no cloud attached: a schema error naming the cloud; the service keeps serving
+    err = one_error(session, f"{PREFIX}/next_stroke", doc(seed=0))
+    assert err["code"] == "schema"
+    assert err["field"] == "cloud"
+    assert client.health()["served"]["next_stroke"] >= 1
