@@ -154,10 +154,11 @@ def run_paper(client, backend_factory, out_dir: str, *, objects=None, seed: int 
         metrics["objects"][first.name] = _object_metrics(first, time.perf_counter() - t_obj)
         metrics["repeatability"][first.name] = _repeatability(done)
         _write_object_figures(first, done, out_dir, images)
-        if first.trials:
+        if first.plans:
             metrics["grasp_study"][first.name] = first.study()
             metrics["failures"][first.name] = first.failures()
             metrics["uniform_mu"][first.name] = first.uniform_mu
+            metrics.setdefault("plans", {})[first.name] = first.plan_summaries
         print(_row(first), file=sys.stderr)
     bar.close()
     if metrics["grasp_study"]:

@@ -125,6 +125,13 @@ def write_report(out_dir: str, metrics: dict, *, images: dict[str, list[tuple[st
                 row.append(f"{c['success']}/{c['trials']}" if c else None)
             rows.append(row)
         parts.append(_table(["object"] + list(modes), rows))
+        plans = metrics.get("plans", {})
+        empty = [[name, mode, ", ".join(f"{k}: {v}" for k, v in p["rejections"].items() if v)]
+                 for name, by_mode in plans.items() for mode, p in by_mode.items()
+                 if not p.get("n_valid")]
+        if empty:
+            parts.append("<p>Plans that found no grasp, and where the candidates went:</p>")
+            parts.append(_table(["object", "mode", "rejections"], empty))
         fails = metrics.get("failures", {})
         if fails:
             frows = [[name, mode, ", ".join(f"{k}: {v}" for k, v in stages.items())]

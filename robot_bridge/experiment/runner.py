@@ -88,6 +88,7 @@ class ObjectRun:
     plans: dict[str, list[Grasp]] = field(default_factory=dict)
     trials: dict[str, list[TrialResult]] = field(default_factory=dict)
     uniform_mu: float | None = None
+    plan_summaries: dict[str, dict] = field(default_factory=dict)
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
     def study(self) -> dict:
@@ -165,7 +166,12 @@ def run_object(name: str, client, backend_factory, config: RunConfig) -> ObjectR
 
         t = time.perf_counter()
         start, end = shifted_stroke(spec, T, config.seed)
-        trace = robot.explore(start, end, normal_force=config.normal_force)
+        try:
+            trace = robot.explore(start, end, normal_force=config.normal_force)
+        except InputError:
+            # the arm cannot make the moved stroke (reach, table): make the library's
+            start, end = choose_stroke(spec, T)
+            trace = robot.explore(start, end, normal_force=config.normal_force)
         stages["explore"] = time.perf_counter() - t
 
         t = time.perf_counter()
@@ -196,6 +202,8 @@ def run_object(name: str, client, backend_factory, config: RunConfig) -> ObjectR
             doc = client.plan(mesh_reply.data, friction=mode, n_samples=config.n_candidates,
                               top_k=top_k, seed=config.seed, max_tilt=config.max_tilt)
             grasps = grasps_from_dicts(doc)
+            run.plan_summaries[key] = {"n_valid": doc.get("n_valid"),
+                                       "rejections": doc.get("rejections", {})}
             if key == "uniform":
                 run.plans["uniform_low_side"] = select_low_side(spec, T, grasps, config.top)
                 grasps = grasps[:config.top]
