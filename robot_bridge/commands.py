@@ -12,14 +12,23 @@ __all__ = ["register"]
 
 def register(subparsers) -> None:
     """Add the robot sub-commands to ``fgrasp``."""
-    p = subparsers.add_parser("objects", help="list the object library and its ground truth")
-    p.add_argument("name", nargs="?", help="one object: print its parts and true friction")
+    p = subparsers.add_parser(
+        "objects", help="list the object library and its ground truth; "
+        "'objects validate FILE' checks an object file",
+        description="Without NAME: the library. NAME (a library name or an object JSON "
+        "file): its parts and true friction. 'fgrasp objects validate FILE': check an "
+        "object file before any simulation (exit 1 and one line per problem, else 'ok').")
+    p.add_argument("name", nargs="?", help="one object (name or JSON file), or 'validate'")
+    p.add_argument("file", nargs="?", help="with 'validate': the object JSON file")
+    p.add_argument("--object", dest="object_path", metavar="NAME_OR_FILE",
+                   help="one object, as NAME")
     p.add_argument("--json", action="store_true", help="machine output on stdout")
     p.set_defaults(func=_objects)
 
     p = subparsers.add_parser("explore", help="capture a cloud and run one haptic stroke "
                               "in the simulator")
-    p.add_argument("--object", required=True, help="library object name or JSON file")
+    p.add_argument("--object", required=True,
+                   help="library object name or object JSON file (fgrasp objects validate)")
     p.add_argument("-o", "--output", required=True, help="trace JSON to write")
     p.add_argument("--cloud", required=True, help="point cloud PLY to write")
     p.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "Z"),
@@ -32,7 +41,8 @@ def register(subparsers) -> None:
     p.set_defaults(func=_explore)
 
     p = subparsers.add_parser("trial", help="execute grasps with the rotate-and-hold test")
-    p.add_argument("--object", required=True, help="library object name or JSON file")
+    p.add_argument("--object", required=True,
+                   help="library object name or object JSON file (fgrasp objects validate)")
     p.add_argument("--grasps", required=True, help="GRASPS.json ({'grasps': [...]}, world frame)")
     p.add_argument("--grasp-force", type=float, default=20.0, help="N, at most 20 (default 20)")
     p.add_argument("--seed", type=int, default=0)
@@ -41,11 +51,37 @@ def register(subparsers) -> None:
     p.set_defaults(func=_trial)
 
 
+def _validate(path: str, as_json: bool) -> int:
+    from .objects.validate import validate_object
+
+    result = validate_object(path)
+    if as_json:
+        print(json.dumps(result.to_dict()))
+    elif result.ok:
+        print("ok")
+    else:
+        for problem in result.problems:
+            print(problem.message)
+    return 0 if result.ok else 1
+
+
 def _objects(args) -> int:
     from .objects.library import list_objects, load_object
 
-    if args.name:
-        summary = load_object(args.name).summary()
+    if args.name == "validate":
+        if not args.file:
+            raise InputError("objects validate: give the object FILE to check", field="file",
+                             code="missing")
+        return _validate(args.file, args.json)
+    if args.file:
+        raise InputError(f"objects: unexpected argument {args.file!r} (only 'validate' takes "
+                         f"a FILE)", field="file", code="format")
+    if args.name and args.object_path:
+        raise InputError("objects: give NAME or --object, not both", field="object",
+                         code="format")
+    name = args.name or args.object_path
+    if name:
+        summary = load_object(name).summary()
         if args.json:
             print(json.dumps(summary, indent=1))
             return 0

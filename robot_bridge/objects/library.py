@@ -1,8 +1,11 @@
 """The object library: multi-material objects read from JSON data files.
 
 Each object is a set of parts; each part is one material (colour, true
-friction against the plastic finger, mass) made of one or more primitives
-(box, cylinder, sphere, or a tube built of boxes). The object frame has its
+friction against the plastic finger, mass or density) made of one or more
+primitives (box, cylinder, sphere, a tube built of boxes, or a triangle mesh
+read from an OBJ, STL or PLY file beside the object file; see
+``mesh_parts.py``). One mesh whose faces carry a material property may also
+stand for the whole object, split into one part per material. The object frame has its
 origin on the table top under the object and +z up; the rest pose on the table
 is ``world_from_object``. The JSON format is described in ``README.md`` beside
 this file.
@@ -13,6 +16,7 @@ part nearest to any point, :func:`part_index` which part that is.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -23,8 +27,11 @@ from scipy.spatial.transform import Rotation
 
 from friction_model.checks import InputError, check_points, check_pose
 
+from . import mesh_parts as _mp
+
 __all__ = [
     "FORMAT",
+    "FORMATS",
     "Primitive",
     "Part",
     "ObjectSpec",
@@ -40,9 +47,12 @@ __all__ = [
 
 #: The ``format`` string every object file carries.
 FORMAT = "fgrasp-object-simple/1"
+#: Every accepted ``format``: the library's, and the general one of object files
+#: (the same fields; the name says the file may use meshes).
+FORMATS = (FORMAT, "fgrasp-object/1")
 
 _DIR = Path(__file__).resolve().parent
-_SHAPES = {"box", "cylinder", "sphere", "tube"}
+_SHAPES = {"box", "cylinder", "sphere", "tube", "mesh"}
 #: Largest friction coefficient an object file may give (well above rubber).
 _MU_MAX = 3.0
 
@@ -59,28 +69,65 @@ class Primitive:
     Attributes
     ----------
     kind : str
-        ``"box"``, ``"cylinder"`` (axis local z) or ``"sphere"``.
+        ``"box"``, ``"cylinder"`` (axis local z), ``"sphere"`` or ``"mesh"``.
     size : (3,) float64
-        Box half extents; cylinder ``(radius, half_length, 0)``; sphere ``(radius, 0, 0)``.
+        Box half extents; cylinder ``(radius, half_length, 0)``; sphere ``(radius, 0, 0)``;
+        mesh: half the sides of its box in the shape frame.
     object_from_shape : (4, 4) float64
+    mesh : MeshData or None
+        The triangles of a ``"mesh"`` primitive (shape frame, m).
     """
 
     kind: str
     size: np.ndarray
     object_from_shape: np.ndarray
+    mesh: _mp.MeshData | None = None
 
     @property
     def volume(self) -> float:
-        """Return the volume in m^3."""
+        """Return the volume in m^3 (an open mesh: its convex hull's, for mass sharing)."""
         s = self.size
+        if self.kind == "mesh":
+            if self.mesh.volume is not None:
+                return float(self.mesh.volume)
+            return float(self.mesh.mesh.convex_hull.volume)
         if self.kind == "box":
             return float(8.0 * s[0] * s[1] * s[2])
         if self.kind == "cylinder":
             return float(math.pi * s[0] ** 2 * 2.0 * s[1])
         return float(4.0 / 3.0 * math.pi * s[0] ** 3)
 
+    @property
+    def exact_volume(self) -> float | None:
+        """Return the volume in m^3, None for a mesh that does not enclose one."""
+        return self.mesh.volume if self.kind == "mesh" else self.volume
+
+    @property
+    def area(self) -> float:
+        """Return the surface area in m^2."""
+        s = self.size
+        if self.kind == "mesh":
+            return float(self.mesh.mesh.area)
+        if self.kind == "box":
+            return float(8 * (s[0] * s[1] + s[1] * s[2] + s[0] * s[2]))
+        if self.kind == "cylinder":
+            return float(2 * math.pi * s[0] * (2 * s[1] + s[0]))
+        return float(4 * math.pi * s[0] ** 2)
+
+    def center(self) -> np.ndarray:
+        """Return the (3,) centre of volume in the object frame."""
+        T = self.object_from_shape
+        if self.kind == "mesh":
+            return T[:3, :3] @ self.mesh.center + T[:3, 3]
+        return T[:3, 3].copy()
+
     def corners(self) -> np.ndarray:
         """Return the (8, 3) corners of the primitive's bounding box in the object frame."""
+        if self.kind == "mesh":
+            lo, hi = np.asarray(self.mesh.mesh.bounds)
+            signs = np.array([[sx, sy, sz] for sx in (0, 1) for sy in (0, 1) for sz in (0, 1)])
+            local = lo + signs * (hi - lo)
+            return local @ self.object_from_shape[:3, :3].T + self.object_from_shape[:3, 3]
         if self.kind == "box":
             h = self.size
         elif self.kind == "cylinder":
@@ -123,7 +170,7 @@ class Part:
     def centroid(self) -> np.ndarray:
         """Return the volume-weighted centre (3,) of the part's primitives (object frame)."""
         w = np.array([p.volume for p in self.primitives])
-        c = np.array([p.object_from_shape[:3, 3] for p in self.primitives])
+        c = np.array([p.center() for p in self.primitives])
         return (w[:, None] * c).sum(axis=0) / w.sum()
 
 
@@ -264,12 +311,55 @@ def _tube(d: dict, T: np.ndarray, where: str) -> list[Primitive]:
     return out
 
 
-def _primitives(d: dict, where: str) -> list[Primitive]:
+class _Files:
+    """Mesh files read during one load, by resolved path (one read per file)."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.base = Path(source).resolve().parent if source else Path.cwd()
+        self._read: dict[Path, tuple] = {}
+
+    def path(self, d: dict, where: str) -> Path:
+        f = d.get("file")
+        if not isinstance(f, str) or not f:
+            raise InputError(f"{where}: a mesh needs 'file' (OBJ, STL or PLY, relative to "
+                             f"the object file)", field=f"{where}.file", code="missing")
+        return (self.base / f).resolve()
+
+    def read(self, path: Path, where: str) -> tuple:
+        if path not in self._read:
+            v, f, props, data = _mp.read_mesh_file(path, f"{where}.file")
+            self._read[path] = (v, f, props, hashlib.sha256(data).hexdigest())
+        return self._read[path]
+
+    def scale(self, d: dict, where: str) -> float:
+        units = d.get("units", "m")
+        if units not in _mp.UNITS:
+            raise InputError(f"{where}.units: must be one of {sorted(_mp.UNITS)}, got "
+                             f"{units!r}", field=f"{where}.units", code="format")
+        return _mp.UNITS[units] * _num(d, "scale", where, default=1.0, high=1e6)
+
+    def cache(self, path: Path) -> str:
+        return str(_mp.cache_dir(self.source or None, path))
+
+
+def _mesh_prim(md: _mp.MeshData, T: np.ndarray) -> Primitive:
+    lo, hi = np.asarray(md.mesh.bounds)
+    return Primitive("mesh", (hi - lo) / 2.0, T, md)
+
+
+def _primitives(d: dict, where: str, files: _Files) -> list[Primitive]:
     if not isinstance(d, dict) or d.get("type") not in _SHAPES:
         raise InputError(f"{where}: 'type' must be one of {sorted(_SHAPES)}",
                          field=f"{where}.type", code="format")
     T = _pose(d, where)
     kind = d["type"]
+    if kind == "mesh":
+        path = files.path(d, where)
+        v, f, _, sha = files.read(path, where)
+        md = _mp.mesh_data(v, f, file=str(path), sha256=sha, scale=files.scale(d, where),
+                           cache=files.cache(path), field=f"{where}.file")
+        return [_mesh_prim(md, T)]
     if kind == "box":
         try:
             h = np.asarray(d["half_extents"], dtype=np.float64).reshape(3)
@@ -301,21 +391,104 @@ def _rgb(value, where: str) -> np.ndarray:
     return c
 
 
+def _mass(pd: dict, prims: list[Primitive], pw: str) -> float:
+    """Return the part's mass: ``mass`` as given, or ``density`` times the volume."""
+    if "mass" in pd or "density" not in pd:
+        if "mass" not in pd:
+            raise InputError(f"{pw}: missing 'mass' (kg) or 'density' (kg/m^3)",
+                             field=f"{pw}.mass", code="missing")
+        return _num(pd, "mass", pw, high=20.0)
+    rho = _num(pd, "density", pw, high=30000.0)
+    vols = [p.exact_volume for p in prims]
+    if any(v is None for v in vols):
+        bad = next(p for p, v in zip(prims, vols, strict=True) if v is None)
+        raise InputError(f"{pw}: mesh {Path(bad.mesh.file).name!r} is not watertight, so "
+                         f"it has no volume for 'density': give 'mass' (kg)",
+                         field=f"{pw}.density", code="mesh")
+    mass = rho * float(sum(vols))
+    if not 0 < mass <= 20.0:
+        raise InputError(f"{pw}: density {rho:g} kg/m^3 times the volume "
+                         f"{float(sum(vols)):.3g} m^3 is {mass:.3g} kg, outside (0, 20] kg "
+                         f"(check the units)", field=f"{pw}.density", code="range")
+    return mass
+
+
+def _part(pd: dict, prims: list[Primitive], pw: str, i: int) -> Part:
+    if not isinstance(pd.get("mu_source"), str) or not pd["mu_source"]:
+        raise InputError(f"{pw} ({pd['name']}): 'mu_source' must say where mu comes from",
+                         field=f"parts[{i}].mu_source", code="missing")
+    return Part(
+        name=pd["name"], material=str(pd.get("material", "")),
+        rgb=_rgb(pd.get("rgb"), pw), mu=_num(pd, "mu", pw, high=_MU_MAX),
+        mu_source=pd["mu_source"], mass=_mass(pd, prims, pw),
+        spinning_friction=_num(pd, "spinning_friction", pw, default=0.0, high=1.0,
+                               strict_low=False),
+        primitives=tuple(prims))
+
+
+def _material_parts(data: dict, where: str, files: _Files) -> list[Part]:
+    """Return one part per material of a mesh whose faces carry a material property."""
+    d = data["mesh"]
+    mw = f"{where}: mesh"
+    if not isinstance(d, dict):
+        raise InputError(f"{mw}: expected an object with 'file'", field="mesh", code="format")
+    table = data.get("materials")
+    if not isinstance(table, dict) or not table:
+        raise InputError(f"{where}: a material-split 'mesh' needs a 'materials' table "
+                         f"{{value: {{rgb, mu, mu_source, density or mass}}}}",
+                         field="materials", code="missing")
+    T = _pose(d, mw)
+    path = files.path(d, mw)
+    v, f, props, sha = files.read(path, mw)
+    prop = str(d.get("material_property", "material"))
+    groups = _mp.split_by_material(props, prop, len(f), f"{mw}.file")
+    missing = sorted(set(groups) - set(table))
+    if missing:
+        raise InputError(f"{where}: materials: no entry for face {prop} value(s) "
+                         f"{', '.join(missing)} of {path.name!r}", field="materials",
+                         code="missing")
+    unused = sorted(set(table) - set(groups))
+    if unused:
+        raise InputError(f"{where}: materials: {', '.join(unused)} has no faces in "
+                         f"{path.name!r}", field="materials", code="format")
+    scale, cache = files.scale(d, mw), files.cache(path)
+    whole = _mp.mesh_data(v, f, file=str(path), sha256=sha, scale=scale, cache=cache,
+                          field=f"{mw}.file")
+    parts = []
+    for i, key in enumerate(sorted(groups, key=lambda k: (len(k), k))):
+        pd = table[key]
+        pw = f"{where}: materials[{key}]"
+        if not isinstance(pd, dict):
+            raise InputError(f"{pw}: expected an object", field=f"materials.{key}",
+                             code="format")
+        pd = {"name": f"material_{key}", **pd}
+        md = _mp.mesh_data(v, f[groups[key]], file=str(path), sha256=sha, scale=scale,
+                           cache=cache, field=f"{mw}.file", selector=f"{prop}={key}",
+                           whole=whole)
+        parts.append(_part(pd, [_mesh_prim(md, T)], pw, i))
+    return parts
+
+
 def _from_dict(data: dict, source: str) -> ObjectSpec:
     where = source or "object"
     if not isinstance(data, dict):
         raise InputError(f"{where}: expected a JSON object", field="object", code="format")
-    if data.get("format") != FORMAT:
-        raise InputError(f"{where}: 'format' must be {FORMAT!r}, got {data.get('format')!r}",
-                         field="format", code="format")
+    if data.get("format") not in FORMATS:
+        raise InputError(f"{where}: 'format' must be one of {list(FORMATS)}, got "
+                         f"{data.get('format')!r}", field="format", code="format")
     name = data.get("name")
     if not isinstance(name, str) or not name:
         raise InputError(f"{where}: missing 'name'", field="name", code="missing")
+    files = _Files(source)
     raw_parts = data.get("parts")
-    if not isinstance(raw_parts, list) or not raw_parts:
-        raise InputError(f"{where}: 'parts' must be a non-empty list", field="parts",
-                         code="missing")
-    parts = []
+    if "mesh" in data and raw_parts is None:
+        parts = _material_parts(data, where, files)
+        raw_parts = []
+    elif not isinstance(raw_parts, list) or not raw_parts:
+        raise InputError(f"{where}: 'parts' must be a non-empty list (or give 'mesh' with "
+                         f"a 'materials' table)", field="parts", code="missing")
+    else:
+        parts = []
     for i, pd in enumerate(raw_parts):
         pw = f"{where}: parts[{i}]"
         if not isinstance(pd, dict) or not isinstance(pd.get("name"), str):
@@ -327,17 +500,8 @@ def _from_dict(data: dict, source: str) -> ObjectSpec:
                              field=f"parts[{i}].shapes", code="missing")
         prims = []
         for j, sd in enumerate(shapes):
-            prims.extend(_primitives(sd, f"{pw}.shapes[{j}]"))
-        if not isinstance(pd.get("mu_source"), str) or not pd["mu_source"]:
-            raise InputError(f"{pw} ({pd['name']}): 'mu_source' must say where mu comes from",
-                             field=f"parts[{i}].mu_source", code="missing")
-        parts.append(Part(
-            name=pd["name"], material=str(pd.get("material", "")),
-            rgb=_rgb(pd.get("rgb"), pw), mu=_num(pd, "mu", pw, high=_MU_MAX),
-            mu_source=pd["mu_source"], mass=_num(pd, "mass", pw, high=20.0),
-            spinning_friction=_num(pd, "spinning_friction", pw, default=0.0, high=1.0,
-                                   strict_low=False),
-            primitives=tuple(prims)))
+            prims.extend(_primitives(sd, f"{pw}.shapes[{j}]", files))
+        parts.append(_part(pd, prims, pw, i))
     if len({p.name for p in parts}) != len(parts):
         raise InputError(f"{where}: part names must be unique", field="parts", code="format")
     rest = data.get("rest", {})
@@ -396,6 +560,8 @@ def _local(points: np.ndarray, T: np.ndarray) -> np.ndarray:
 
 def _sdf(prim: Primitive, points: np.ndarray) -> np.ndarray:
     q = _local(points, prim.object_from_shape)
+    if prim.kind == "mesh":
+        return _mp.mesh_sdf(prim.mesh, q)
     s = prim.size
     if prim.kind == "box":
         d = np.abs(q) - s
@@ -405,6 +571,23 @@ def _sdf(prim: Primitive, points: np.ndarray) -> np.ndarray:
         return np.linalg.norm(q, axis=1) - s[0]
     outside = np.linalg.norm(np.maximum(d, 0.0), axis=1)
     return outside + np.minimum(d.max(axis=1), 0.0)
+
+
+def _union_sdf(prims: list[Primitive], points: np.ndarray) -> np.ndarray:
+    """Return the signed distance (n,) to the union of the primitives' solids.
+
+    A material's share of a mesh is an open surface, not a solid: the shares
+    of one mesh stand for their whole mesh here (the union of its shares).
+    """
+    cols, wholes = [], set()
+    for p in prims:
+        whole = p.mesh.whole if p.kind == "mesh" else None
+        if whole is None:
+            cols.append(_sdf(p, points))
+        elif id(whole) not in wholes:
+            wholes.add(id(whole))
+            cols.append(_mp.mesh_sdf(whole, _local(points, p.object_from_shape)))
+    return np.min(np.stack(cols, axis=1), axis=1)
 
 
 def _to_object(obj: ObjectSpec, points, world_from_object) -> np.ndarray:
@@ -465,6 +648,8 @@ def _ray_prim(prim: Primitive, o: np.ndarray, d: np.ndarray) -> np.ndarray:
     T = prim.object_from_shape
     ol = _local(o, T)
     dl = d @ T[:3, :3]
+    if prim.kind == "mesh":
+        return _mp.mesh_raycast(prim.mesh, ol, dl)
     s = prim.size
     inf = np.full(len(o), np.inf)
     if prim.kind == "box" or prim.kind == "cylinder":
@@ -531,7 +716,9 @@ def raycast(obj: ObjectSpec, origins, directions, *, world_from_object=None
 def _sample_prim(prim: Primitive, n: int, rng: np.random.Generator
                  ) -> tuple[np.ndarray, np.ndarray]:
     s = prim.size
-    if prim.kind == "box":
+    if prim.kind == "mesh":
+        q, nrm = _mp.mesh_sample(prim.mesh, n, rng)
+    elif prim.kind == "box":
         areas = np.array([s[1] * s[2], s[0] * s[2], s[0] * s[1]] * 2)
         face = rng.choice(6, size=n, p=areas / areas.sum())
         q = rng.uniform(-1, 1, size=(n, 3)) * s
@@ -568,13 +755,7 @@ def sample_surface(obj: ObjectSpec, n: int, *, seed: int | np.random.Generator =
     """
     rng = np.random.default_rng(seed)
     owner, prims = obj.primitives()
-    areas = []
-    for p in prims:
-        s = p.size
-        areas.append(8 * (s[0] * s[1] + s[1] * s[2] + s[0] * s[2]) if p.kind == "box" else
-                     2 * math.pi * s[0] * (2 * s[1] + s[0]) if p.kind == "cylinder" else
-                     4 * math.pi * s[0] ** 2)
-    areas = np.array(areas)
+    areas = np.array([p.area for p in prims])
     counts = rng.multinomial(n, areas / areas.sum())
     pts, nrms, part = [], [], []
     for i, (p, c) in enumerate(zip(prims, counts, strict=True)):
@@ -587,8 +768,7 @@ def sample_surface(obj: ObjectSpec, n: int, *, seed: int | np.random.Generator =
     # a point just off the surface along its normal must be outside every primitive,
     # else the face is hidden (inside another primitive, or pressed against one)
     probe = pts + 1e-4 * nrms
-    sd = np.stack([_sdf(p, probe) for p in prims], axis=1)
-    keep = (sd > 0.0).all(axis=1)
+    keep = _union_sdf(prims, probe) > 0.0
     pts, nrms, part = pts[keep], nrms[keep], part[keep]
     if world_from_object is not None:
         T = check_pose(world_from_object, "world_from_object")

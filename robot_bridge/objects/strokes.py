@@ -42,9 +42,9 @@ def surface_normal(obj: ObjectSpec, points, *, world_from_object=None) -> np.nda
         pts = (pts - T[:3, 3]) @ T[:3, :3]
     h = 1e-4
     _, prims = obj.primitives()
-    from .library import _sdf  # one shared SDF, not exported
+    from .library import _union_sdf  # one shared SDF, not exported
     def union(q):
-        return np.min(np.stack([_sdf(p, q) for p in prims], axis=1), axis=1)
+        return _union_sdf(prims, q)
     g = np.stack([union(pts + h * e) - union(pts - h * e) for e in np.eye(3)], axis=1)
     g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
     if world_from_object is not None:

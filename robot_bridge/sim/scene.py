@@ -112,16 +112,48 @@ def _shape_args(prims, pb):
 MAX_SHAPES_PER_LINK = 16
 
 
+def _mesh_link(prim, pb, cid: int) -> tuple[int, int]:
+    """Return ``(collision, visual)`` shape ids of one mesh primitive.
+
+    The collision shape is the mesh itself when convex, else its V-HACD pieces
+    (cached beside the object file); the visual is the mesh, coloured later.
+    """
+    from ..objects.mesh_parts import collision_file, visual_file
+
+    md = prim.mesh
+    p, q = pose_to_pb(prim.object_from_shape)
+    scale = [float(md.scale)] * 3
+    col = pb.createCollisionShape(pb.GEOM_MESH, fileName=collision_file(md, pb),
+                                  meshScale=scale, collisionFramePosition=p,
+                                  collisionFrameOrientation=q, physicsClientId=cid)
+    vis = pb.createVisualShape(pb.GEOM_MESH, fileName=visual_file(md), meshScale=scale,
+                               visualFramePosition=p, visualFrameOrientation=q,
+                               physicsClientId=cid)
+    if col < 0 or vis < 0:
+        raise RuntimeError(f"pybullet could not build the mesh {md.file!r} ({md.selector})")
+    return col, vis
+
+
 def _load_object(spec: ObjectSpec, world_from_object: np.ndarray, pb, cid: int
                  ) -> tuple[int, tuple[tuple[int, ...], ...]]:
     coll, vis, masses, com, owner = [], [], [], [], []
     part_links: list[tuple[int, ...]] = []
     for i, part in enumerate(spec.parts):
-        prims = part.primitives
+        # analytic shapes share links (16 a link); every mesh is a link of its own
+        prims = tuple(p for p in part.primitives if p.kind != "mesh")
+        meshes = [p for p in part.primitives if p.kind == "mesh"]
         chunks = [prims[k:k + MAX_SHAPES_PER_LINK]
                   for k in range(0, len(prims), MAX_SHAPES_PER_LINK)]
-        vol = sum(p.volume for p in prims)
+        vol = sum(p.volume for p in part.primitives)
         links = []
+        for prim in meshes:
+            c, v = _mesh_link(prim, pb, cid)
+            coll.append(c)
+            vis.append(v)
+            masses.append(part.mass * prim.volume / vol)
+            com.append(list(map(float, prim.center())))
+            links.append(len(owner))
+            owner.append(i)
         for chunk in chunks:
             kinds, half, radii, lengths, pos, orn = _shape_args(chunk, pb)
             coll.append(pb.createCollisionShapeArray(
