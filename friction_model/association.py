@@ -34,7 +34,7 @@ __all__ = ["Association", "associate", "DEFAULT_MAX_ASSOCIATION_DISTANCE",
 DEFAULT_MAX_ASSOCIATION_DISTANCE = 0.01
 #: Radius (m) around a sample's point searched for a colour edge: the visual
 #: and haptic boundaries were seen up to ~8 mm apart in simulated captures.
-DEFAULT_EDGE_RADIUS = 0.006
+DEFAULT_EDGE_RADIUS = 0.008
 #: RGB distance that counts as a change of material (colour noise is ~0.02-0.05).
 DEFAULT_EDGE_COLOR_JUMP = 0.2
 #: Steady band of a force-controlled stroke: median normal force / 2 .. x 2.

@@ -82,6 +82,11 @@ class GMMRegularization:
         Fixed mixture weight of the background component.
     min_samples_per_material : int
         BIC does not try more materials than ``touched samples // this``.
+    min_material_share : float
+        A fit in which some material holds less than this share of the touched
+        samples is not a candidate: a material is one the stroke felt, and an
+        empty component (a colour cluster of the explored regions with no
+        sample) would report the prior as a friction.
     """
 
     visual_var_floor: float = 2e-4
@@ -92,6 +97,7 @@ class GMMRegularization:
     haptic_prior_count: float = 0.5
     background_weight: float = 0.05
     min_samples_per_material: int = 10
+    min_material_share: float = 0.02
 
 
 #: The regularisation used unless a caller passes its own.
@@ -364,7 +370,9 @@ def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int
             if not issubclass(r.category, ConvergenceWarning):
                 warnings.warn_explicit(r.message, r.category, r.filename, r.lineno)
         bics[n] = g.bic
-        if best is None or g.bic < best.bic:
+        supported = n == 1 or g.weights[:-1].min() >= reg.min_material_share * (
+            1.0 - reg.background_weight)
+        if supported and (best is None or g.bic < best.bic):
             best = g
         elif n >= best.n_materials + 2:
             break

@@ -29,6 +29,9 @@ __all__ = ["run_paper", "QUICK_OBJECTS", "CASE_STUDY_OBJECTS", "evaluate_targets
 CASE_STUDY_OBJECTS = ("black_cup", "yellow_mug")
 #: ``--quick`` runs these.
 QUICK_OBJECTS = CASE_STUDY_OBJECTS
+#: Objects whose materials share one colour: vision cannot separate them, so the
+#: paper (and the issue) expect a high predicted variance there, not a low error.
+SAME_COLOUR_OBJECTS = ("cork_trivet",)
 
 
 def _progress(total: int, desc: str):
@@ -67,11 +70,26 @@ def evaluate_targets(metrics: dict, *, quick: bool) -> list[tuple[str, bool, str
     """Return the issue's targets as ``(statement, met, measured)``."""
     objs = metrics["objects"]
     out = []
-    touched = {n: m for n, m in objs.items() if m["all_materials_touched"]}
+    touched = {n: m for n, m in objs.items()
+               if m["all_materials_touched"] and n not in SAME_COLOUR_OBJECTS}
+    over = {n: m["mae_unexplored"] for n, m in touched.items()
+            if (m["mae_unexplored"] or 0.0) > 0.05}
     worst = max((m["mae_unexplored"] or 0.0 for m in touched.values()), default=0.0)
     out.append(("unexplored-surface MAE <= 0.05 on every object whose materials the stroke "
-                "touched", worst <= 0.05,
-                f"worst {worst:.3f} over {len(touched)} objects"))
+                "touched (same-colour objects are judged by their variance, below)",
+                not over, f"worst {worst:.3f} over {len(touched)} objects"
+                + (f"; over: {', '.join(f'{n} {v:.3f}' for n, v in over.items())}"
+                   if over else "")))
+    others = [m["sd_touched"] for n, m in objs.items()
+              if n not in SAME_COLOUR_OBJECTS and m["sd_touched"] is not None]
+    for name in SAME_COLOUR_OBJECTS:
+        if name in objs and others:
+            sd = objs[name]["sd_touched"] or 0.0
+            ref = float(np.median(others))
+            out.append((f"{name} (one colour, two frictions) flagged by a high predicted SD "
+                        f"(>= 3x the median of the other objects)", sd >= 3 * ref,
+                        f"SD {sd:.3f} vs median {ref:.3f}; its MAE "
+                        f"{objs[name]['mae_unexplored'] or 0.0:.3f}"))
     pts = np.array([m["n_points"] for m in objs.values()], dtype=float)
     w2 = np.array([m["within_2sd"] or 0.0 for m in objs.values()])
     overall = float((pts * w2).sum() / pts.sum()) if pts.sum() else 0.0

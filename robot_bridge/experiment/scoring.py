@@ -49,6 +49,7 @@ class EstimationScore:
     materials_touched : int
         Distinct materials the stroke's samples lie on.
     all_materials_touched : bool
+        Every material with points in the cloud was touched.
     n_points : int
     per_material : list of dict
         For each true material: ``mu_true``, mean ``mu_est``, ``sd``, ``touched``.
@@ -122,6 +123,8 @@ def score_estimate(obj: ObjectSpec, world_from_object: np.ndarray, estimated: Es
                              "touched": bool(m in touched_materials)})
     sd_t, sd_u = _mean(sd[touched_point]), _mean(sd[~touched_point])
     n_true = count_materials(mu_part)
+    # a material the camera never saw (a foot ring under the object) cannot be touched
+    visible = [m for m in range(len(per_material)) if per_material[m]["n_points"] > 0]
     return EstimationScore(
         mae_explored=_mean(err[explored]),
         mae_unexplored=_mean(err[~explored]),
@@ -131,5 +134,5 @@ def score_estimate(obj: ObjectSpec, world_from_object: np.ndarray, estimated: Es
                                    else float("nan")),
         materials_true=n_true, materials_found=int(materials_found),
         materials_touched=int(len(touched_materials)),
-        all_materials_touched=bool(len(touched_materials) == n_true),
+        all_materials_touched=bool(all(m in touched_materials for m in visible)),
         n_points=int(on.sum()), per_material=per_material)
