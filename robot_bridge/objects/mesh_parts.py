@@ -407,28 +407,135 @@ def _quiet_stdout():
         os.close(devnull)
 
 
+#: Largest distance (m) the collision pieces may stand out from the mesh (99th
+#: percentile of samples on their surface) before V-HACD's pieces are replaced by tiles.
+MAX_PROUD = 0.002
+#: Surface tiles: about one per this area (m^2), at most this thick (m).
+TILE_AREA = 0.012 ** 2
+TILE_DEPTH = 0.004
+
+
+def _read_hulls(path: Path) -> list[np.ndarray]:
+    """Return the vertex arrays (file units) of each ``o`` group of an OBJ of hulls."""
+    hulls, cur = [], []
+    for line in path.read_text().splitlines():
+        if line.startswith("o ") and cur:
+            hulls.append(np.array(cur))
+            cur = []
+        elif line.startswith("v "):
+            cur.append([float(x) for x in line.split()[1:4]])
+    if cur:
+        hulls.append(np.array(cur))
+    return hulls
+
+
+def _proud(md: MeshData, hulls: list[np.ndarray]) -> float:
+    """Return the 99th-percentile height (m) of the hulls' surfaces above the mesh."""
+    import trimesh
+
+    rng = np.random.default_rng(0)
+    pts = []
+    for h in hulls:
+        if len(h) >= 4:
+            hull = trimesh.convex.convex_hull(h * md.scale)
+            pts.append(trimesh.sample.sample_surface(hull, 400, seed=rng)[0])
+    if not pts:
+        return np.inf
+    q = np.concatenate(pts)
+    solid = md.whole if md.whole is not None else md
+    return float(np.percentile(mesh_sdf(solid, q), 99))
+
+
+def _tiles(md: MeshData) -> list[np.ndarray]:
+    """Return convex tiles (file units) covering the surface: each the hull of a patch
+    of faces and the patch moved inward by up to :data:`TILE_DEPTH` (less where
+    the object is thinner), so the tiles' outer faces follow the surface."""
+    from scipy.cluster.vq import kmeans2
+
+    mesh = md.mesh
+    cen = np.asarray(mesh.triangles_center)
+    k = int(np.clip(round(float(mesh.area) / TILE_AREA), 8, 256))
+    k = min(k, len(cen))
+    _, label = kmeans2(cen, k, seed=np.random.default_rng(0), minit="++", iter=20)
+    solid = (md.whole if md.whole is not None else md).mesh
+    fn = np.asarray(mesh.face_normals)
+    # thickness under each face: the first surface met going inward
+    o = cen - 1e-5 * fn
+    tri, ray, loc = solid.ray.intersects_id(o, -fn, multiple_hits=True, return_locations=True)
+    depth = np.full(len(cen), np.inf)
+    if len(ray):
+        dist = np.linalg.norm(loc - o[ray], axis=1)
+        ok = dist > 1e-6
+        np.minimum.at(depth, ray[ok], dist[ok])
+    faces = np.asarray(mesh.faces)
+    v = np.asarray(mesh.vertices)
+    out = []
+    for c in range(k):
+        sel = np.flatnonzero(label == c)
+        if len(sel) == 0:
+            continue
+        t = min(TILE_DEPTH, 0.45 * float(depth[sel].min()))
+        n = fn[sel].mean(axis=0)
+        n /= max(float(np.linalg.norm(n)), 1e-12)
+        pts = v[np.unique(faces[sel])]
+        out.append(np.vstack([pts, pts - t * n]) / md.scale)
+    return out
+
+
+def _write_hulls(path: Path, hulls: list[np.ndarray], comment: str) -> None:
+    import trimesh
+
+    lines, base = [f"# {comment}"], 1
+    for i, h in enumerate(hulls):
+        try:
+            hull = trimesh.convex.convex_hull(h)
+        except Exception:  # a flat or degenerate patch: qhull refuses it; skip the tile
+            continue
+        lines.append(f"o hull_{i}")
+        lines += [f"v {a:.9g} {b:.9g} {c:.9g}" for a, b, c in np.asarray(hull.vertices)]
+        lines += [f"f {a} {b} {c}" for a, b, c in np.asarray(hull.faces) + base]
+        base += len(hull.vertices)
+    _atomic_text(path, "\n".join(lines) + "\n")
+
+
 def collision_file(md: MeshData, pb) -> str:
     """Return the OBJ pybullet builds the collision shape from (file units).
 
-    A convex mesh is its own hull (the visual OBJ); a concave one is
-    decomposed by V-HACD once, into ``<hash>-vhacd-<params>.obj`` in the cache.
+    A convex mesh is its own hull (the visual OBJ). A concave one is
+    decomposed by V-HACD once, into ``<hash>-vhacd-<params>.obj`` in the
+    cache; where V-HACD's pieces stand more than :data:`MAX_PROUD` out of the
+    surface (it stops splitting small, thin or open shapes early) they are
+    replaced by surface tiles, saved under the same name, so the check runs
+    once too.
     """
     src = visual_file(md)
     if md.watertight and md.mesh.is_convex:
         return src
     if md.whole is not None:
         src = _slice_file(md)
-    phash = hashlib.sha256(json.dumps(VHACD_PARAMS, sort_keys=True).encode()).hexdigest()[:12]
+    key = json.dumps({"vhacd": VHACD_PARAMS, "max_proud": MAX_PROUD, "tile_area": TILE_AREA,
+                      "tile_depth": TILE_DEPTH}, sort_keys=True)
+    phash = hashlib.sha256(key.encode()).hexdigest()[:12]
     out = Path(md.cache) / f"{md.key}-vhacd-{phash}.obj"
-    if not out.exists():
-        tmp = out.with_name(out.stem + f".tmp{os.getpid()}.obj")
-        log = Path(md.cache) / f"{md.key}-vhacd-{phash}.log"
-        print(f"convex decomposition (V-HACD) of {Path(md.file).name} {md.selector}".rstrip()
-              + f" -> {out}", file=sys.stderr)
-        with _quiet_stdout():
-            pb.vhacd(src, str(tmp), str(log), **VHACD_PARAMS)
-        if not tmp.exists() or tmp.stat().st_size == 0:
-            raise InputError(f"V-HACD found no convex pieces in {Path(md.file).name!r} "
-                             f"(log: {log})", field="file", code="mesh")
-        os.replace(tmp, out)
+    if out.exists():
+        return str(out)
+    tmp = out.with_name(out.stem + f".tmp{os.getpid()}.obj")
+    log = Path(md.cache) / f"{md.key}-vhacd-{phash}.log"
+    print(f"convex decomposition (V-HACD) of {Path(md.file).name} {md.selector}".rstrip()
+          + f" -> {out}", file=sys.stderr)
+    with _quiet_stdout():
+        pb.vhacd(src, str(tmp), str(log), **VHACD_PARAMS)
+    hulls = _read_hulls(tmp) if tmp.exists() else []
+    proud = _proud(md, hulls)
+    if proud > MAX_PROUD:
+        print(f"  V-HACD's {len(hulls)} piece(s) stand {proud * 1000:.1f} mm out of the "
+              f"surface: surface tiles instead", file=sys.stderr)
+        hulls = _tiles(md)
+        _write_hulls(tmp, hulls, f"surface tiles of {Path(md.file).name} {md.selector} "
+                                 f"sha256 {md.sha256} (V-HACD stood {proud * 1000:.1f} mm "
+                                 f"proud)")
+    if not hulls:
+        raise InputError(f"no convex pieces found for {Path(md.file).name!r} (log: {log})",
+                         field="file", code="mesh")
+    os.replace(tmp, out)
     return str(out)
