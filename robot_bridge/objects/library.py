@@ -122,12 +122,16 @@ class Primitive:
         return T[:3, 3].copy()
 
     def corners(self) -> np.ndarray:
-        """Return the (8, 3) corners of the primitive's bounding box in the object frame."""
+        """Return the (8, 3) corners of the primitive's bounding box in the object frame
+        (of a mesh: the axis-aligned box of its vertices there)."""
         if self.kind == "mesh":
-            lo, hi = np.asarray(self.mesh.mesh.bounds)
+            # the box of the placed vertices (a rotated box of the shape frame would put a
+            # tilted mesh's rest pose above the table)
+            T = self.object_from_shape
+            v = np.asarray(self.mesh.mesh.vertices) @ T[:3, :3].T + T[:3, 3]
+            lo, hi = v.min(axis=0), v.max(axis=0)
             signs = np.array([[sx, sy, sz] for sx in (0, 1) for sy in (0, 1) for sz in (0, 1)])
-            local = lo + signs * (hi - lo)
-            return local @ self.object_from_shape[:3, :3].T + self.object_from_shape[:3, 3]
+            return lo + signs * (hi - lo)
         if self.kind == "box":
             h = self.size
         elif self.kind == "cylinder":

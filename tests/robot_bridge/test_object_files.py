@@ -110,6 +110,18 @@ def test_mesh_box_in_millimetres_matches_the_analytic_box(tmp_path):
     assert np.all(signed_distance(o, pts + 1e-3 * nrm)[0] > 0)
 
 
+def test_tilted_mesh_rests_with_its_lowest_vertex_on_the_table(tmp_path):
+    box = _box_stl(tmp_path / "box.stl")
+    part = _box_part("block", "box.stl")
+    part["shapes"][0]["rpy"] = [0.3, 0.2, 0.0]
+    o = load_object(str(_write(tmp_path / "o.json", {"format": "fgrasp-object/1",
+                                                    "name": "tilted", "parts": [part]})))
+    T = o.world_from_object()
+    R = o.parts[0].primitives[0].object_from_shape[:3, :3]
+    world = (box.vertices / 1000.0) @ R.T @ T[:3, :3].T + T[:3, 3]
+    assert world[:, 2].min() == pytest.approx(0.0, abs=1e-12)
+
+
 def test_duck_split_into_two_materials(duck_file):
     o = load_object(str(duck_file))
     assert o.part_names == ["body", "face"]
@@ -335,3 +347,47 @@ def test_duck_end_to_end(duck_file):
         assert result.grasps
         trial = robot.execute(result.grasps[0])
         assert isinstance(trial, TrialResult)
+
+
+def _blocks(tmp_path):
+    """Two 40 x 60 x 40 mm mesh blocks side by side: rubber and steel (an STL in mm)."""
+    _box_stl(tmp_path / "half.stl", half=(20.0, 30.0, 20.0))
+
+    def part(name, mu, rgb, x):
+        return _box_part(name, "half.stl", mu=mu, rgb=rgb, mass=0.1, position=(x, 0, 0.02))
+
+    return _write(tmp_path / "blocks.json", {
+        "format": "fgrasp-object/1", "name": "two_blocks", "rest": {"xy": [0.5, 0.0]},
+        "parts": [part("rubber", 0.9, [0.2, 0.3, 0.8], -0.02),
+                  part("steel", 0.3, [0.7, 0.7, 0.7], 0.02)]})
+
+
+@pytest.mark.slow
+def test_explore_and_trial_commands_take_an_object_file(tmp_path, capsys):
+    import trimesh
+
+    from grasp_service.grasp import grasps_to_dicts
+    from grasp_service.planner import plan
+    from meshing.friction_mesh import FrictionMesh
+
+    f = _blocks(tmp_path)
+    trace, cloud = tmp_path / "t.json", tmp_path / "c.ply"
+    assert main(["explore", "--object", str(f), "-o", str(trace), "--cloud", str(cloud),
+                 "--views", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["object"] == "two_blocks"
+    assert set(out["parts_crossed"]) == {"rubber", "steel"}
+    # a top grasp across the 6 cm side, planned on the true shape
+    spec = load_object(str(f))
+    T = spec.world_from_object()
+    box = trimesh.creation.box(extents=[0.08, 0.06, 0.04])
+    box.apply_translation([0, 0, 0.02])
+    box.apply_transform(T)
+    grasps = plan(FrictionMesh.uniform(box, 0.5), friction="estimated", n_samples=200,
+                  top_k=1, seed=0, max_tilt=0.3).grasps
+    g = tmp_path / "g.json"
+    g.write_text(json.dumps({"grasps": grasps_to_dicts(grasps)}))
+    assert main(["trial", "--object", str(f), "--grasps", str(g), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["object"] == str(f)
+    assert len(doc["trials"]) == 1
