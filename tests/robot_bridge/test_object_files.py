@@ -273,6 +273,60 @@ def test_validate_material_table_and_schema(duck_file, tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- the cache
 
+class _CountingVhacd:
+    """Stands in for pybullet: ``vhacd`` writes the input's hull and counts the calls."""
+
+    def __init__(self):
+        self.calls = []
+
+    def vhacd(self, src, out, log, **params):
+        import trimesh
+
+        self.calls.append((src, params))
+        hull = trimesh.load(src, force="mesh").convex_hull
+        body = "\n".join([f"v {a} {b} {c}" for a, b, c in hull.vertices]
+                         + [f"f {a} {b} {c}" for a, b, c in hull.faces + 1])
+        with open(out, "w") as fh:
+            fh.write("o convex_0\n" + body + "\n")
+
+
+def test_decomposition_runs_once_per_content_and_parameters(tmp_path, monkeypatch):
+    import trimesh
+
+    from robot_bridge.objects import mesh_parts
+
+    # a shallow dish: concave, and its hull stands at most ~1 mm proud, so V-HACD's
+    # (here: the hull's) pieces are kept, not replaced by tiles
+    dish = trimesh.creation.annulus(r_min=0.029, r_max=0.03, height=0.001, sections=24)
+    bottom = trimesh.creation.cylinder(radius=0.03, height=0.002, sections=24)
+    bottom.apply_translation([0, 0, -0.0015])
+    trimesh.util.concatenate([dish, bottom]).export(str(tmp_path / "dish.obj"))
+    f = _write(tmp_path / "dish.json", {"format": "fgrasp-object/1", "name": "dish",
+                                        "parts": [_box_part("dish", "dish.obj", units="m")]})
+    fake = _CountingVhacd()
+
+    def pieces():
+        return mesh_parts.collision_file(load_object(str(f)).parts[0].primitives[0].mesh,
+                                         fake)
+
+    c1 = pieces()
+    assert len(fake.calls) == 1
+    assert pieces() == c1
+    assert len(fake.calls) == 1                       # cached: not decomposed again
+    monkeypatch.setattr(mesh_parts, "VHACD_PARAMS",
+                        {**mesh_parts.VHACD_PARAMS, "resolution": 20000})
+    c2 = pieces()
+    assert c2 != c1                                   # other parameters, other file
+    assert len(fake.calls) == 2
+    assert fake.calls[1][1]["resolution"] == 20000
+    bigger = trimesh.creation.cylinder(radius=0.031, height=0.002, sections=24)
+    trimesh.util.concatenate([dish, bigger]).export(str(tmp_path / "dish.obj"))
+    c3 = pieces()                                     # changed mesh: never the old file
+    assert c3 not in (c1, c2)
+    assert len(fake.calls) == 3
+
+
+@pytest.mark.slow
 def test_vhacd_cache_is_keyed_by_the_mesh_content(tmp_path):
     import pybullet as pb
     import trimesh
@@ -391,3 +445,15 @@ def test_explore_and_trial_commands_take_an_object_file(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["object"] == str(f)
     assert len(doc["trials"]) == 1
+
+
+@pytest.mark.slow
+def test_experiment_runs_an_object_file(tmp_path, capsys):
+    f = _blocks(tmp_path)
+    out = tmp_path / "report"
+    assert main(["experiment", "paper", "--objects", str(f), "--runs", "1", "--no-grasps",
+                 "-o", str(out), "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert list(metrics["objects"]) == ["two_blocks"]
+    assert metrics["objects"]["two_blocks"]["materials_true"] == 2
+    assert (out / "two_blocks_maps.png").exists()
