@@ -16,7 +16,6 @@ part nearest to any point, :func:`part_index` which part that is.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -315,55 +314,16 @@ def _tube(d: dict, T: np.ndarray, where: str) -> list[Primitive]:
     return out
 
 
-class _Files:
-    """Mesh files read during one load, by resolved path (one read per file)."""
-
-    def __init__(self, source: str):
-        self.source = source
-        self.base = Path(source).resolve().parent if source else Path.cwd()
-        self._read: dict[Path, tuple] = {}
-
-    def path(self, d: dict, where: str) -> Path:
-        f = d.get("file")
-        if not isinstance(f, str) or not f:
-            raise InputError(f"{where}: a mesh needs 'file' (OBJ, STL or PLY, relative to "
-                             f"the object file)", field=f"{where}.file", code="missing")
-        return (self.base / f).resolve()
-
-    def read(self, path: Path, where: str) -> tuple:
-        if path not in self._read:
-            v, f, props, data = _mp.read_mesh_file(path, f"{where}.file")
-            self._read[path] = (v, f, props, hashlib.sha256(data).hexdigest())
-        return self._read[path]
-
-    def scale(self, d: dict, where: str) -> float:
-        units = d.get("units", "m")
-        if units not in _mp.UNITS:
-            raise InputError(f"{where}.units: must be one of {sorted(_mp.UNITS)}, got "
-                             f"{units!r}", field=f"{where}.units", code="format")
-        return _mp.UNITS[units] * _num(d, "scale", where, default=1.0, high=1e6)
-
-    def cache(self, path: Path) -> str:
-        return str(_mp.cache_dir(self.source or None, path))
-
-
-def _mesh_prim(md: _mp.MeshData, T: np.ndarray) -> Primitive:
-    lo, hi = np.asarray(md.mesh.bounds)
-    return Primitive("mesh", (hi - lo) / 2.0, T, md)
-
-
-def _primitives(d: dict, where: str, files: _Files) -> list[Primitive]:
+def _primitives(d: dict, where: str, files) -> list[Primitive]:
     if not isinstance(d, dict) or d.get("type") not in _SHAPES:
         raise InputError(f"{where}: 'type' must be one of {sorted(_SHAPES)}",
                          field=f"{where}.type", code="format")
     T = _pose(d, where)
     kind = d["type"]
     if kind == "mesh":
-        path = files.path(d, where)
-        v, f, _, sha = files.read(path, where)
-        md = _mp.mesh_data(v, f, file=str(path), sha256=sha, scale=files.scale(d, where),
-                           cache=files.cache(path), field=f"{where}.file")
-        return [_mesh_prim(md, T)]
+        from .mesh_loading import mesh_primitive
+
+        return [mesh_primitive(d, T, where, files)]
     if kind == "box":
         try:
             h = np.asarray(d["half_extents"], dtype=np.float64).reshape(3)
@@ -430,49 +390,6 @@ def _part(pd: dict, prims: list[Primitive], pw: str, i: int) -> Part:
         primitives=tuple(prims))
 
 
-def _material_parts(data: dict, where: str, files: _Files) -> list[Part]:
-    """Return one part per material of a mesh whose faces carry a material property."""
-    d = data["mesh"]
-    mw = f"{where}: mesh"
-    if not isinstance(d, dict):
-        raise InputError(f"{mw}: expected an object with 'file'", field="mesh", code="format")
-    table = data.get("materials")
-    if not isinstance(table, dict) or not table:
-        raise InputError(f"{where}: a material-split 'mesh' needs a 'materials' table "
-                         f"{{value: {{rgb, mu, mu_source, density or mass}}}}",
-                         field="materials", code="missing")
-    T = _pose(d, mw)
-    path = files.path(d, mw)
-    v, f, props, sha = files.read(path, mw)
-    prop = str(d.get("material_property", "material"))
-    groups = _mp.split_by_material(props, prop, len(f), f"{mw}.file")
-    missing = sorted(set(groups) - set(table))
-    if missing:
-        raise InputError(f"{where}: materials: no entry for face {prop} value(s) "
-                         f"{', '.join(missing)} of {path.name!r}", field="materials",
-                         code="missing")
-    unused = sorted(set(table) - set(groups))
-    if unused:
-        raise InputError(f"{where}: materials: {', '.join(unused)} has no faces in "
-                         f"{path.name!r}", field="materials", code="format")
-    scale, cache = files.scale(d, mw), files.cache(path)
-    whole = _mp.mesh_data(v, f, file=str(path), sha256=sha, scale=scale, cache=cache,
-                          field=f"{mw}.file")
-    parts = []
-    for i, key in enumerate(sorted(groups, key=lambda k: (len(k), k))):
-        pd = table[key]
-        pw = f"{where}: materials[{key}]"
-        if not isinstance(pd, dict):
-            raise InputError(f"{pw}: expected an object", field=f"materials.{key}",
-                             code="format")
-        pd = {"name": f"material_{key}", **pd}
-        md = _mp.mesh_data(v, f[groups[key]], file=str(path), sha256=sha, scale=scale,
-                           cache=cache, field=f"{mw}.file", selector=f"{prop}={key}",
-                           whole=whole)
-        parts.append(_part(pd, [_mesh_prim(md, T)], pw, i))
-    return parts
-
-
 def _from_dict(data: dict, source: str) -> ObjectSpec:
     where = source or "object"
     if not isinstance(data, dict):
@@ -483,10 +400,12 @@ def _from_dict(data: dict, source: str) -> ObjectSpec:
     name = data.get("name")
     if not isinstance(name, str) or not name:
         raise InputError(f"{where}: missing 'name'", field="name", code="missing")
-    files = _Files(source)
+    from .mesh_loading import MeshFiles, material_parts
+
+    files = MeshFiles(source)
     raw_parts = data.get("parts")
     if "mesh" in data and raw_parts is None:
-        parts = _material_parts(data, where, files)
+        parts = material_parts(data, where, files)
         raw_parts = []
     elif not isinstance(raw_parts, list) or not raw_parts:
         raise InputError(f"{where}: 'parts' must be a non-empty list (or give 'mesh' with "
