@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import InputError, check_array, check_points, check_vector
+from .checks import InputError, check_array, check_points, check_positive, check_vector
 from .estimated_cloud import EstimatedCloud
 from .haptics import HapticTrace
 from .pointcloud import PointCloud
@@ -179,7 +179,7 @@ def area_weighted_sd(estimated: EstimatedCloud, *, voxel_size: float = DEFAULT_V
     InputError
         An empty cloud or a non-positive ``voxel_size``.
     """
-    _check_positive(voxel_size, "voxel_size")
+    check_positive(voxel_size, "voxel_size")
     if len(estimated) == 0:
         raise InputError("estimated: has no points", field="estimated", code="empty")
     a = point_areas(estimated.cloud.xyz, voxel_size)
@@ -199,7 +199,7 @@ def prior_cloud(cloud: PointCloud, *, mu_var: float = 1.0, seed: int = 0,
     from .filtering import filter_cloud
     from .supervoxels import supervoxels
 
-    _check_positive(mu_var, "mu_var")
+    check_positive(mu_var, "mu_var")
     filt = filter_cloud(cloud, seed=seed, **filter_kwargs)
     obj = cloud.select(filt.index)
     sv = supervoxels(obj.xyz, obj.rgb, obj.normals, voxel_resolution=voxel_resolution,
@@ -253,18 +253,6 @@ def _unit(v, name: str) -> np.ndarray:
         raise InputError(f"{name}: must be a non-zero vector, got {u.tolist()}",
                          field=name, code="range")
     return u / norm
-
-
-def _check_positive(value, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}", field=name,
-                         code="format") from None
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(f"{name} must be a finite number > 0, got {value!r}", field=name,
-                         code="range")
-    return v
 
 
 def _check_length(length) -> tuple[float, float]:
@@ -571,7 +559,7 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
     if not 0.0 <= float(color_weight) <= 1.0:
         raise InputError(f"color_weight must be in [0, 1], got {color_weight!r}",
                          field="color_weight", code="range")
-    _check_positive(color_bin, "color_bin")
+    check_positive(color_bin, "color_bin")
     if touched_xyz is not None:
         touched_xyz = check_points(touched_xyz, "touched_xyz", allow_empty=True)
     if focus_xyz is not None:
@@ -579,7 +567,7 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
         if not (math.isfinite(float(focus_weight)) and focus_weight >= 0):
             raise InputError(f"focus_weight must be a finite number >= 0, got {focus_weight!r}",
                              field="focus_weight", code="range")
-        _check_positive(focus_radius, "focus_radius")
+        check_positive(focus_radius, "focus_radius")
     surf, lo, hi, reach_box = ctx
     gain = _gains(estimated, touched_xyz, finger_radius, float(revisit_weight), voxel_size,
                   focus_xyz, float(focus_weight), float(focus_radius), float(color_bin))
@@ -681,8 +669,8 @@ def _prepare(estimated, *, length, n_candidates, up, reach, finger_radius, margi
     lo, hi = _check_length(length)
     _check_count(n_candidates, "n_candidates", 1, 1_000_000)
     _check_count(min_region_points, "min_region_points", 1, 1_000_000)
-    _check_positive(finger_radius, "finger_radius")
-    _check_positive(voxel_size, "voxel_size")
+    check_positive(finger_radius, "finger_radius")
+    check_positive(voxel_size, "voxel_size")
     if not (math.isfinite(float(margin)) and margin >= 0):
         raise InputError(f"margin must be a finite number >= 0 m, got {margin!r}",
                          field="margin", code="range")

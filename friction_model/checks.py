@@ -18,6 +18,7 @@ __all__ = [
     "check_vector",
     "check_pose",
     "check_friction",
+    "check_positive",
 ]
 
 
@@ -127,6 +128,19 @@ def check_friction(value, name: str = "mu", n: int | None = None) -> np.ndarray:
         raise InputError(f"{name}: friction coefficients must be >= 0, min is {arr.min():.3g}",
                          field=name, code="range")
     return arr
+
+
+def check_positive(value, name: str) -> float:
+    """Return ``value`` as a finite float > 0 (a length, a force, a scale)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}", field=name,
+                         code="format") from None
+    if not (np.isfinite(v) and v > 0):
+        raise InputError(f"{name} must be a finite number > 0, got {value!r}", field=name,
+                         code="range")
+    return v
 
 
 def check_pose(value, name: str = "pose") -> np.ndarray:

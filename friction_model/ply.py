@@ -206,32 +206,15 @@ def write_ply(vertex: dict[str, np.ndarray], faces: np.ndarray | None = None,
     header = ["ply", "format binary_little_endian 1.0"]
     header += [f"comment {c}" for c in (comments or [])]
     header.append(f"element vertex {n}")
-    vcols = []
-    for key, arr in vertex.items():
-        a = np.asarray(arr)
-        if a.dtype == bool:
-            a = a.astype(np.uint8)
-        code = a.dtype.str[1:]
-        if code not in _NUMPY_TO_PLY:
-            a = a.astype(np.float64) if a.dtype.kind == "f" else a.astype(np.int32)
-            code = a.dtype.str[1:]
-        header.append(f"property {_NUMPY_TO_PLY[code]} {key}")
-        vcols.append((key, "<" + code, a))
+    vcols = _columns(vertex)
+    header += [f"property {_NUMPY_TO_PLY[code[1:]]} {key}" for key, code, _ in vcols]
     fcols = []
     if faces is not None:
         faces = np.asarray(faces, dtype=np.int32).reshape(-1, 3)
         header.append(f"element face {len(faces)}")
         header.append("property list uchar int vertex_indices")
-        for key, arr in (face or {}).items():
-            a = np.asarray(arr)
-            if a.dtype == bool:
-                a = a.astype(np.uint8)
-            code = a.dtype.str[1:]
-            if code not in _NUMPY_TO_PLY:
-                a = a.astype(np.float64) if a.dtype.kind == "f" else a.astype(np.int32)
-                code = a.dtype.str[1:]
-            header.append(f"property {_NUMPY_TO_PLY[code]} {key}")
-            fcols.append((key, "<" + code, a))
+        fcols = _columns(face or {})
+        header += [f"property {_NUMPY_TO_PLY[code[1:]]} {key}" for key, code, _ in fcols]
     header.append("end_header")
     out.write(("\n".join(header) + "\n").encode("ascii"))
     vrec = np.empty(n, dtype=[(k, c) for k, c, _ in vcols])
@@ -250,6 +233,22 @@ def write_ply(vertex: dict[str, np.ndarray], faces: np.ndarray | None = None,
     if path is not None:
         _atomic_write(path, data)
     return data
+
+
+def _columns(props: dict[str, np.ndarray]) -> list[tuple[str, str, np.ndarray]]:
+    """Return ``(name, little-endian dtype code, array)`` per property, in a PLY type.
+
+    Booleans become uchar; types PLY lacks become double (floats) or int.
+    """
+    cols = []
+    for key, arr in props.items():
+        a = np.asarray(arr)
+        if a.dtype == bool:
+            a = a.astype(np.uint8)
+        if a.dtype.str[1:] not in _NUMPY_TO_PLY:
+            a = a.astype(np.float64) if a.dtype.kind == "f" else a.astype(np.int32)
+        cols.append((key, "<" + a.dtype.str[1:], a))
+    return cols
 
 
 def _atomic_write(path, data: bytes) -> None:

@@ -29,8 +29,6 @@ touched regions (a few hundred at most).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .association import (
@@ -41,7 +39,7 @@ from .association import (
     DEFAULT_MAX_MU,
     associate,
 )
-from .checks import InputError
+from .checks import InputError, check_positive
 from .estimated_cloud import EstimatedCloud
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
 
@@ -55,18 +53,6 @@ DEFAULT_COLOR_SCALE = 0.15
 #: Friction spread (SD) colour does not explain, before any nearby stroke.
 DEFAULT_RESIDUAL_SD = 0.1
 _JITTER = 1e-10
-
-
-def _positive(value, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}", field=name,
-                         code="format") from None
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(f"{name} must be a finite number > 0, got {value!r}", field=name,
-                         code="range")
-    return v
 
 
 def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
@@ -117,10 +103,10 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                          field="trace", code="format")
     if len(estimated) == 0:
         raise InputError("estimated: has no points", field="estimated", code="empty")
-    ls = _positive(length_scale, "length_scale")
-    cs = _positive(color_scale, "color_scale")
-    tau = _positive(residual_sd, "residual_sd")
-    sn = _positive(noise_sd, "noise_sd")
+    ls = check_positive(length_scale, "length_scale")
+    cs = check_positive(color_scale, "color_scale")
+    tau = check_positive(residual_sd, "residual_sd")
+    sn = check_positive(noise_sd, "noise_sd")
     cloud = estimated.cloud
     assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
                       min_normal_force=min_normal_force, edge_radius=edge_radius,
