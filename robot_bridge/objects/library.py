@@ -496,6 +496,23 @@ def _sdf(prim: Primitive, points: np.ndarray) -> np.ndarray:
     return outside + np.minimum(d.max(axis=1), 0.0)
 
 
+def _prim_sdfs(prims: list[Primitive], points: np.ndarray) -> list[np.ndarray]:
+    """Return each primitive's signed distance (n,); shares of one mesh take the side of
+    their whole mesh, computed once."""
+    sides: dict[int, np.ndarray] = {}
+    out = []
+    for p in prims:
+        whole = p.mesh.whole if p.kind == "mesh" else None
+        if whole is None:
+            out.append(_sdf(p, points))
+            continue
+        q = _local(points, p.object_from_shape)
+        if id(whole) not in sides:
+            sides[id(whole)] = _mp.mesh_sdf(whole, q) < 0
+        out.append(_mp.mesh_sdf(p.mesh, q, inside=sides[id(whole)]))
+    return out
+
+
 def _union_sdf(prims: list[Primitive], points: np.ndarray) -> np.ndarray:
     """Return the signed distance (n,) to the union of the primitives' solids.
 
@@ -535,7 +552,7 @@ def signed_distance(obj: ObjectSpec, points, *, world_from_object=None
     owner, prims = obj.primitives()
     if len(pts) == 0:
         return np.zeros(0), np.zeros(0, dtype=np.int64)
-    sd = np.stack([_sdf(p, pts) for p in prims], axis=1)          # (n, m)
+    sd = np.stack(_prim_sdfs(prims, pts), axis=1)                 # (n, m)
     k = np.argmin(np.abs(sd), axis=1)
     return sd[np.arange(len(pts)), k], owner[k]
 

@@ -47,6 +47,7 @@ VHACD_PARAMS = {"resolution": 50000, "depth": 20, "concavity": 0.0025,
                 "maxNumVerticesPerCH": 64, "minVolumePerCH": 0.0001}
 _SAMPLES = 20000     # surface samples of the distance tree
 _K = 16              # nearest samples whose triangles are searched exactly
+_BATCH = 16384       # points per exact-distance batch
 _TIE = 1e-7          # closest-point distances within this (m) share the sign vote
 
 
@@ -273,9 +274,23 @@ def split_by_material(face_props: dict, prop: str, n_faces: int, field: str
 
 # ----------------------------------------------------------------------------- queries
 
-def mesh_sdf(md: MeshData, q: np.ndarray) -> np.ndarray:
+def mesh_sdf(md: MeshData, q: np.ndarray, *, inside: np.ndarray | None = None
+             ) -> np.ndarray:
     """Return the signed distance (n,) of shape-frame points ``q`` (n, 3) to the mesh (m,
-    negative inside)."""
+    negative inside).
+
+    ``inside`` (n,) bool, when given, is the side of each point (a material's
+    share takes its whole mesh's; callers that query several shares of one
+    mesh compute it once).
+    """
+    if len(q) > _BATCH:  # bounded memory: k triangles per point are searched exactly
+        return np.concatenate([
+            _mesh_sdf(md, q[i:i + _BATCH], None if inside is None else inside[i:i + _BATCH])
+            for i in range(0, len(q), _BATCH)])
+    return _mesh_sdf(md, q, inside)
+
+
+def _mesh_sdf(md: MeshData, q: np.ndarray, inside: np.ndarray | None) -> np.ndarray:
     from trimesh.triangles import closest_point
 
     if len(q) == 0:
@@ -294,9 +309,11 @@ def mesh_sdf(md: MeshData, q: np.ndarray) -> np.ndarray:
     # faces, a vertex's fan): a pseudo-normal test that holds at edges and corners
     fn = np.asarray(md.mesh.face_normals)[cand]                  # (n, k, 3)
     tie = dist <= dmin[:, None] + _TIE
-    if md.whole is not None:
+    if inside is None and md.whole is not None:
         # a material's share is an open surface: inside and outside are the whole's
-        return np.where(mesh_sdf(md.whole, q) < 0, -dmin, dmin)
+        inside = _mesh_sdf(md.whole, q, None) < 0
+    if inside is not None:
+        return np.where(inside, -dmin, dmin)
     vote = np.where(tie, np.einsum("nkj,nkj->nk", diff, fn), 0.0).sum(axis=1)
     return np.where(vote < 0, -dmin, dmin)
 
