@@ -47,7 +47,8 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--out", required=True, help="output directory for the report")
     p.add_argument("--quick", action="store_true",
                    help="the case-study pair (black cup, yellow mug), two runs each")
-    p.add_argument("--objects", nargs="+", help="library object names (default: all fifteen)")
+    p.add_argument("--objects", nargs="+",
+                   help="library object names or object JSON files (default: all fifteen)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--runs", type=int, default=None,
                    help="runs per object for repeatability (default 5; --quick 2)")
