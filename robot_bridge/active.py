@@ -500,15 +500,24 @@ def random_strokes_estimate(backend: RobotBackend, *, budget: int = 4,
     return _run_estimate(loop, choose, None, budget, sd_threshold, "random")
 
 
+def _advance(loop: _Loop, choose, first) -> bool:
+    """Make the next stroke; return False when none could be made after the first.
+
+    Raises InputError when not even the first stroke could be made.
+    """
+    if loop.stroke(choose, first if not loop.steps else None):
+        return True
+    if not loop.steps:
+        msgs = "; ".join(f["error"] for f in loop.failed)
+        raise InputError(f"no stroke could be run on the object: {msgs}",
+                         field="first_stroke", code="range")
+    return False
+
+
 def _run_estimate(loop: _Loop, choose, first, budget, sd_threshold, method) -> ActiveResult:
     reason = StopReason.BUDGET
     while len(loop.steps) < budget:
-        ok = loop.stroke(choose, first if not loop.steps else None)
-        if not ok:
-            if not loop.steps:
-                msgs = "; ".join(f["error"] for f in loop.failed)
-                raise InputError(f"no stroke could be run on the object: {msgs}",
-                                 field="first_stroke", code="range")
+        if not _advance(loop, choose, first):
             reason = loop.fail_reason()
             break
         if sd_threshold is not None and loop.steps[-1].area_weighted_sd < sd_threshold:
@@ -599,12 +608,7 @@ propose_options, spatial
 
     reason = StopReason.BUDGET
     while len(loop.steps) < budget:
-        ok = loop.stroke(choose, first if not loop.steps else None)
-        if not ok:
-            if not loop.steps:
-                msgs = "; ".join(f["error"] for f in loop.failed)
-                raise InputError(f"no stroke could be run on the object: {msgs}",
-                                 field="first_stroke", code="range")
+        if not _advance(loop, choose, first):
             reason = loop.fail_reason()
             break
         est = loop.steps[-1].estimated
