@@ -37,6 +37,14 @@ def register(subparsers) -> None:
     p.add_argument("--views", type=int, default=3, help="camera views merged (default 3)")
     p.add_argument("--normal-force", type=float, default=5.0, help="N (default 5)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--active", action="store_true",
+                   help="active exploration: stroke, estimate, stroke where the estimate is "
+                        "least certain, until the SD is small or --budget strokes are spent")
+    p.add_argument("--budget", type=int, default=4, help="strokes for --active (default 4)")
+    p.add_argument("--sd-threshold", type=float, default=0.05,
+                   help="stop --active when the area-weighted SD of mu falls below this")
+    p.add_argument("--estimate", metavar="EST.ply",
+                   help="with --active: also write the final estimated cloud")
     p.add_argument("--json", action="store_true", help="machine output on stdout")
     p.set_defaults(func=_explore)
 
@@ -113,6 +121,8 @@ def _explore(args) -> int:
     if (args.start is None) != (args.end is None):
         raise InputError("explore: give both --start and --end, or neither", field="start",
                          code="missing")
+    if args.active:
+        return _explore_active(args, spec)
     with PybulletBackend(spec, seed=args.seed) as robot:
         pose = robot.object_pose()
         if args.start is None:
@@ -135,6 +145,32 @@ def _explore(args) -> int:
     else:
         print(f"{spec.name}: {len(cloud)} points -> {args.cloud}; {len(trace)} samples over "
               f"{', '.join(parts)} -> {args.output}")
+    return 0
+
+
+def _explore_active(args, spec) -> int:
+    """``fgrasp explore --active``: the active-estimation loop of :mod:`robot_bridge.active`."""
+    from .active import active_estimate
+    from .sim.pybullet_backend import PybulletBackend
+
+    first = None if args.start is None else (args.start, args.end)
+    with PybulletBackend(spec, seed=args.seed) as robot:
+        result = active_estimate(robot, budget=args.budget, sd_threshold=args.sd_threshold,
+                                 seed=args.seed, first_stroke=first, views=args.views,
+                                 normal_force=args.normal_force)
+    result.cloud.to_ply(args.cloud)
+    result.trace.to_json(args.output)
+    if args.estimate:
+        result.estimated.to_ply(args.estimate)
+    doc = {"object": spec.name, "trace": args.output, "cloud": args.cloud,
+           "estimate": args.estimate, **result.to_dict()}
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        sds = ", ".join(f"{s.area_weighted_sd:.3f}" for s in result.steps)
+        print(f"{spec.name}: {len(result.steps)} strokes (stopped: "
+              f"{doc.get('stop_reason', '')}); area-weighted SD after each: {sds}; "
+              f"trace -> {args.output}, cloud -> {args.cloud}")
     return 0
 
 
