@@ -43,7 +43,8 @@ def local_service(*, workers: int = 2, prefix: str = "fgrasp/experiment"):
 def register(subparsers) -> None:
     """Add ``experiment`` to the ``fgrasp`` sub-commands."""
     p = subparsers.add_parser("experiment", help="run the paper's experiments, write a report")
-    p.add_argument("which", choices=("paper",), help="the experiment set")
+    p.add_argument("which", choices=("paper", "active"),
+                   help="the experiment set (active: issue 6's active-exploration study)")
     p.add_argument("-o", "--out", required=True, help="output directory for the report")
     p.add_argument("--quick", action="store_true",
                    help="the case-study pair (black cup, yellow mug), two runs each")
@@ -62,10 +63,17 @@ def register(subparsers) -> None:
     p.add_argument("--prefix", default="fgrasp/default", help="service key prefix (--remote)")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     p.set_defaults(func=run_experiment)
+    from .active_commands import register as register_active
+
+    register_active(subparsers)
 
 
 def run_experiment(args) -> int:
-    """Handle ``fgrasp experiment paper``."""
+    """Handle ``fgrasp experiment paper`` (and dispatch ``experiment active``)."""
+    if args.which == "active":
+        from .active_commands import run_active
+
+        return run_active(args)
     from ..objects.library import list_objects
     from ..sim.pybullet_backend import PybulletBackend
     from .paper import run_paper

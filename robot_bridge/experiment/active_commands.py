@@ -1,0 +1,153 @@
+"""``fgrasp experiment active``: issue 6's study (active vs random strokes, explore-to-grasp
+vs one stroke) in pybullet, written as a section of the experiment report.
+
+The ``experiment`` sub-command is one parser (``which`` in ``paper``, ``active``);
+:func:`register` adds this study's options to it (or creates it when the paper's
+module is absent) and :func:`run_active` handles ``which == "active"``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from friction_model.checks import InputError
+
+__all__ = ["register", "add_arguments", "run_active", "format_active_summary",
+           "QUICK_OBJECTS", "QUICK_GRASP_OBJECTS"]
+
+#: ``--quick`` estimation objects: the cork trivet (the target's object) and the hammer.
+QUICK_OBJECTS = ("cork_trivet", "hammer")
+#: ``--quick`` grasp-study objects.
+QUICK_GRASP_OBJECTS = ("hammer",)
+_QUICK_SEEDS, _QUICK_BUDGET = 2, 3
+
+
+def add_arguments(p) -> None:
+    """Add the active study's options to the ``experiment`` parser ``p``."""
+    p.add_argument("--seeds", type=int, default=None,
+                   help="active study: seeds per object and method (default 5; --quick 2)")
+    p.add_argument("--budget", type=int, default=None,
+                   help="active study: strokes per run (default 4; --quick 3)")
+    p.add_argument("--grasp-objects", nargs="+", default=None,
+                   help="active study: objects of the explore-to-grasp study (default "
+                        "cork_trivet brush hammer; --quick hammer)")
+    p.add_argument("--tolerance", type=float, default=0.01,
+                   help="active study: error within this of the one-stroke floor counts "
+                        "as reached")
+
+
+def register(subparsers) -> None:
+    """Add ``experiment active``: extend the ``experiment`` parser when it exists."""
+    p = subparsers.choices.get("experiment") if hasattr(subparsers, "choices") else None
+    if p is None:
+        p = subparsers.add_parser("experiment", help="run the experiments, write a report")
+        p.add_argument("which", choices=("active",), help="the experiment set")
+        p.add_argument("-o", "--out", required=True, help="output directory for the report")
+        p.add_argument("--quick", action="store_true", help="two objects, 2 seeds, 3 strokes")
+        p.add_argument("--objects", nargs="+", help="library object names or JSON files")
+        p.add_argument("--no-grasps", action="store_true", help="estimation only")
+        p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+        p.set_defaults(func=run_active)
+    add_arguments(p)
+
+
+def _check_objects(names, field: str) -> None:
+    from ..objects.library import list_objects
+
+    known = set(list_objects())
+    for name in names:
+        if name not in known and not name.endswith(".json"):
+            raise InputError(f"--{field.replace('_', '-')}: unknown object {name!r}; known: "
+                             f"{', '.join(sorted(known))}", field=field, code="missing")
+
+
+def run_active(args) -> int:
+    """Handle ``fgrasp experiment active``: run the study, write report.html and
+    metrics.json into ``--out``; print a summary (or metrics.json with ``--json``)."""
+    import warnings
+
+    from ..objects.library import list_objects
+    from .active_study import (
+        GRASP_OBJECTS,
+        SECTION,
+        active_targets,
+        run_active_study,
+        write_active_section,
+    )
+    from .report import write_metrics, write_report
+
+    quick = bool(getattr(args, "quick", False))
+    seeds = args.seeds if args.seeds is not None else (_QUICK_SEEDS if quick else 5)
+    budget = args.budget if args.budget is not None else (_QUICK_BUDGET if quick else 4)
+    if not 1 <= seeds <= 20:
+        raise InputError(f"--seeds must be in [1, 20], got {seeds}", field="seeds",
+                         code="range")
+    if not 1 <= budget <= 32:
+        raise InputError(f"--budget must be in [1, 32] strokes, got {budget}", field="budget",
+                         code="range")
+    objects = list(args.objects) if args.objects else \
+        list(QUICK_OBJECTS if quick else list_objects())
+    _check_objects(objects, "objects")
+    if getattr(args, "no_grasps", False):
+        grasp_objects: list = []
+    elif args.grasp_objects:
+        grasp_objects = list(args.grasp_objects)
+        _check_objects(grasp_objects, "grasp_objects")
+    else:
+        grasp_objects = list(QUICK_GRASP_OBJECTS if quick else GRASP_OBJECTS)
+    out_dir = args.out
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out: cannot create directory {out_dir!r}: {exc}", field="out",
+                         code="io") from None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        study = run_active_study(objects, seeds=seeds, budget=budget,
+                                 grasp_objects=grasp_objects, tolerance=args.tolerance,
+                                 progress=sys.stderr.isatty() or not args.json)
+    images = {SECTION: write_active_section(study, out_dir)}
+    targets = active_targets(study)
+    metrics = {"description": (
+        f"Issue 6 in pybullet: active vs random straight strokes on {len(study['objects'])} "
+        f"object(s), {seeds} seed(s) each, budget {budget} strokes; explore-to-grasp vs one "
+        f"stroke on {', '.join(study.get('grasps', {})) or 'no object'}; "
+        f"{study['seconds_total']:.0f} s in all."),
+        "active_study": study,
+        "targets": [{"target": t, "met": bool(ok), "measured": m} for t, ok, m in targets]}
+    write_metrics(metrics, out_dir)
+    metrics["report"] = write_report(out_dir, metrics, images=images, targets=targets)
+    if args.json:
+        print(json.dumps(metrics))
+    else:
+        print(format_active_summary(metrics))
+    return 0
+
+
+def format_active_summary(metrics: dict) -> str:
+    """Return the short table printed at the end of ``fgrasp experiment active``."""
+    study = metrics["active_study"]
+    b = study["budget"]
+
+    def f(v):
+        return "  -  " if v is None else f"{v:.3f}"
+
+    lines = [f"{'object':<20} {'floor':>6} | active MAE after 1..{b} | random MAE after 1..{b}"
+             f" | to floor A / R"]
+    for name, o in study["objects"].items():
+        s = o["summary"]
+        lines.append(f"{name:<20} {s['floor_error']:6.3f} | "
+                     f"{' '.join(f(x) for x in s['active_error'])} | "
+                     f"{' '.join(f(x) for x in s['random_error'])} | "
+                     f"{s['active_strokes_to_floor']}{'+' if s['active_censored'] else ''} / "
+                     f"{s['random_strokes_to_floor']}{'+' if s['random_censored'] else ''}")
+    for name, g in study.get("grasps", {}).items():
+        a, e = g["one_stroke"], g["explore_to_grasp"]
+        lines.append(f"grasps {name}: one stroke {a['success']}/{a['trials']}, "
+                     f"explore-to-grasp {e['success']}/{e['trials']} (strokes {g['strokes']})")
+    for t in metrics.get("targets", []):
+        lines.append(f"[{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['measured']}")
+    lines.append(f"report: {metrics.get('report')}")
+    return "\n".join(lines)
