@@ -118,7 +118,8 @@ def run_active(args) -> int:
         "active_study": study,
         "targets": [{"target": t, "met": bool(ok), "measured": m} for t, ok, m in targets]}
     write_metrics(metrics, out_dir)
-    metrics["report"] = write_report(out_dir, metrics, images=images, targets=targets)
+    metrics["report"] = write_report(out_dir, metrics, images=images, targets=targets,
+                                     title="active haptic exploration (issue 6)")
     if args.json:
         print(json.dumps(metrics))
     else:

@@ -66,7 +66,8 @@ figcaption{font-size:.8em;color:#555;max-width:560px}
 
 
 def write_report(out_dir: str, metrics: dict, *, images: dict[str, list[tuple[str, str]]],
-                 targets: list[tuple[str, bool, str]]) -> str:
+                 targets: list[tuple[str, bool, str]],
+                 title: str = "the paper's experiments, scored against ground truth") -> str:
     """Write ``out_dir/report.html``; return its path.
 
     Parameters
@@ -76,10 +77,12 @@ def write_report(out_dir: str, metrics: dict, *, images: dict[str, list[tuple[st
     images : dict of section -> list of (png path, caption)
     targets : list of (statement, met, measured)
         The issue's targets and whether this run met them.
+    title : str
+        What the page reports, after "friction-grasp: ".
     """
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>friction-grasp: "
-             f"paper experiments</title><style>{_STYLE}</style></head><body>",
-             "<h1>friction-grasp: the paper's experiments, scored against ground truth</h1>",
+             f"{html.escape(title)}</title><style>{_STYLE}</style></head><body>",
+             f"<h1>friction-grasp: {html.escape(title)}</h1>",
              f"<p>{html.escape(metrics.get('description', ''))}</p>"]
     if targets:
         parts.append("<h2>Targets</h2><ul>")
