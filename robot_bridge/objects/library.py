@@ -159,6 +159,9 @@ class Part:
     spinning_friction : float
         pybullet spinning friction of the part's link (m); 0 is pybullet's default.
     primitives : tuple of Primitive
+    texture : str or None
+        Absolute path of an image (PNG/JPEG) drawn on the part in the simulator
+        instead of the flat ``rgb`` (which stays its mean colour).
     """
 
     name: str
@@ -169,6 +172,7 @@ class Part:
     mass: float
     spinning_friction: float
     primitives: tuple[Primitive, ...]
+    texture: str | None = None
 
     def centroid(self) -> np.ndarray:
         """Return the volume-weighted centre (3,) of the part's primitives (object frame)."""
@@ -244,7 +248,7 @@ class ObjectSpec:
             "mass": self.mass, "source": self.source,
             "parts": [{"name": p.name, "material": p.material,
                        "rgb": [float(c) for c in p.rgb], "mu": p.mu,
-                       "mu_source": p.mu_source, "mass": p.mass,
+                       "mu_source": p.mu_source, "mass": p.mass, "texture": p.texture,
                        "spinning_friction": p.spinning_friction} for p in self.parts],
         }
 
@@ -377,7 +381,32 @@ def _mass(pd: dict, prims: list[Primitive], pw: str) -> float:
     return mass
 
 
-def _part(pd: dict, prims: list[Primitive], pw: str, i: int) -> Part:
+def _texture(pd: dict, pw: str, i: int, files) -> str | None:
+    """Return the absolute path of a part's ``texture`` image, checked to load."""
+    name = pd.get("texture")
+    if name is None:
+        return None
+    field = f"parts[{i}].texture"
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{pw}: 'texture' must be an image file name", field=field,
+                         code="format")
+    path = (files.base / name).resolve()
+    if not path.is_file():
+        raise InputError(f"{pw}: texture {name} not found (looked for {path})", field=field,
+                         code="missing")
+    from matplotlib.image import imread
+
+    try:
+        img = imread(str(path))
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise InputError(f"{pw}: texture {name} is not a readable PNG/JPEG image ({exc})",
+                         field=field, code="format") from None
+    if img.ndim < 2 or min(img.shape[:2]) < 1:
+        raise InputError(f"{pw}: texture {name} is empty", field=field, code="empty")
+    return str(path)
+
+
+def _part(pd: dict, prims: list[Primitive], pw: str, i: int, files=None) -> Part:
     if not isinstance(pd.get("mu_source"), str) or not pd["mu_source"]:
         raise InputError(f"{pw} ({pd['name']}): 'mu_source' must say where mu comes from",
                          field=f"parts[{i}].mu_source", code="missing")
@@ -387,7 +416,8 @@ def _part(pd: dict, prims: list[Primitive], pw: str, i: int) -> Part:
         mu_source=pd["mu_source"], mass=_mass(pd, prims, pw),
         spinning_friction=_num(pd, "spinning_friction", pw, default=0.0, high=1.0,
                                strict_low=False),
-        primitives=tuple(prims))
+        primitives=tuple(prims),
+        texture=None if files is None else _texture(pd, pw, i, files))
 
 
 def _from_dict(data: dict, source: str) -> ObjectSpec:
@@ -424,7 +454,7 @@ def _from_dict(data: dict, source: str) -> ObjectSpec:
         prims = []
         for j, sd in enumerate(shapes):
             prims.extend(_primitives(sd, f"{pw}.shapes[{j}]", files))
-        parts.append(_part(pd, prims, pw, i))
+        parts.append(_part(pd, prims, pw, i, files))
     if len({p.name for p in parts}) != len(parts):
         raise InputError(f"{where}: part names must be unique", field="parts", code="format")
     rest = data.get("rest", {})

@@ -105,5 +105,5 @@ def material_parts(data: dict, where: str, files: MeshFiles) -> list[Part]:
         md = _mp.mesh_data(v, f[groups[key]], file=str(path), sha256=sha, scale=scale,
                            cache=cache, field=f"{mw}.file", selector=f"{prop}={key}",
                            whole=whole)
-        parts.append(_part(pd, [_mesh_prim(md, T)], pw, i))
+        parts.append(_part(pd, [_mesh_prim(md, T)], pw, i, files))
     return parts

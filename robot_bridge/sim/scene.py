@@ -189,8 +189,14 @@ def _load_object(spec: ObjectSpec, world_from_object: np.ndarray, pb, cid: int
         pb.changeDynamics(body, link, lateralFriction=part.mu,
                           spinningFriction=part.spinning_friction, rollingFriction=0.0,
                           restitution=0.0, frictionAnchor=True, physicsClientId=cid)
-        pb.changeVisualShape(body, link, rgbaColor=[*map(float, part.rgb), 1.0],
-                             physicsClientId=cid)
+        if part.texture is None:
+            pb.changeVisualShape(body, link, rgbaColor=[*map(float, part.rgb), 1.0],
+                                 physicsClientId=cid)
+        else:
+            # white base colour: the renderer multiplies it with the image
+            tex = pb.loadTexture(part.texture, physicsClientId=cid)
+            pb.changeVisualShape(body, link, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1],
+                                 physicsClientId=cid)
     return body, tuple(part_links)
 
 

@@ -457,3 +457,47 @@ def test_experiment_runs_an_object_file(tmp_path, capsys):
     assert list(metrics["objects"]) == ["two_blocks"]
     assert metrics["objects"]["two_blocks"]["materials_true"] == 2
     assert (out / "two_blocks_maps.png").exists()
+
+
+# ----------------------------------------------------------------------------- textures
+
+def _textured_box_doc(texture):
+    return {"format": "fgrasp-object/1", "name": "wallpapered_block",
+            "parts": [{"name": "block", "material": "wood-textured wallpaper",
+                       "rgb": [0.5, 0.3, 0.5], "mu": 0.5, "mu_source": "test value",
+                       "mass": 0.2, "texture": texture,
+                       "shapes": [{"type": "box", "half_extents": [0.04, 0.03, 0.02]}]}]}
+
+
+def test_a_texture_image_is_what_the_camera_sees(tmp_path):
+    from matplotlib.image import imsave
+
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
+
+    # a red and blue checkerboard of 8 x 8 squares: every face sees both colours
+    checker = (np.add.outer(np.arange(64) // 8, np.arange(64) // 8) % 2).astype(bool)
+    img = np.where(checker[:, :, None], [0.9, 0.1, 0.1], [0.1, 0.1, 0.9])
+    imsave(tmp_path / "stripes.png", img)
+    f = _write(tmp_path / "block.json", _textured_box_doc("stripes.png"))
+    assert validate_object(f).ok
+    spec = load_object(str(f))
+    assert spec.parts[0].texture == str((tmp_path / "stripes.png").resolve())
+    with PybulletBackend(str(f), seed=0) as robot:
+        cloud = robot.capture(1)
+    rgb = cloud.rgb[cloud.extra["part"] == 0]
+    assert len(rgb) > 200
+    red = (rgb[:, 0] > rgb[:, 2] + 0.3).mean()
+    blue = (rgb[:, 2] > rgb[:, 0] + 0.3).mean()
+    assert red > 0.1      # both colours of the image, not the part's flat purple rgb
+    assert blue > 0.1
+
+
+def test_validate_missing_or_broken_texture(tmp_path, capsys):
+    f = _write(tmp_path / "a.json", _textured_box_doc("nowhere.png"))
+    status, problems = _validate_cli(f, capsys)
+    assert status == 1
+    assert any("texture nowhere.png not found" in p["message"] for p in problems)
+    (tmp_path / "broken.png").write_text("not an image")
+    f = _write(tmp_path / "b.json", _textured_box_doc("broken.png"))
+    with pytest.raises(InputError, match="not a readable PNG/JPEG image"):
+        load_object(str(f))
