@@ -195,6 +195,9 @@ class ObjectSpec:
         Rotation about world z at rest (rad).
     source : str
         The file it was read from.
+    stroke : (2, 3) float64 or None
+        The file's own exploration stroke (start, end) in the object frame, m:
+        used by :func:`choose_stroke` instead of searching for a flat face.
     """
 
     name: str
@@ -204,6 +207,7 @@ class ObjectSpec:
     rest_xy: np.ndarray
     rest_yaw: float
     source: str = ""
+    stroke: np.ndarray | None = None
 
     @property
     def part_names(self) -> list[str]:
@@ -464,9 +468,22 @@ def _from_dict(data: dict, source: str) -> ObjectSpec:
     except (AttributeError, TypeError, ValueError):
         raise InputError(f"{where}: 'rest' must be {{'xy': [x, y], 'yaw_deg': a}}",
                          field="rest", code="format") from None
+    stroke = None
+    if data.get("stroke") is not None:
+        sd = data["stroke"]
+        try:
+            stroke = np.array([sd["start"], sd["end"]], dtype=np.float64).reshape(2, 3)
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{where}: 'stroke' must be {{'start': [x, y, z], 'end': "
+                             f"[x, y, z]}} in the object frame (m)", field="stroke",
+                             code="format") from None
+        if not np.isfinite(stroke).all() or not 0.01 <= np.linalg.norm(
+                stroke[1] - stroke[0]) <= 0.3:
+            raise InputError(f"{where}: 'stroke' must be 0.01-0.3 m long with finite ends",
+                             field="stroke", code="range")
     return ObjectSpec(name=name, title=str(data.get("title", name)),
                       description=str(data.get("description", "")), parts=tuple(parts),
-                      rest_xy=rest_xy, rest_yaw=rest_yaw, source=source)
+                      rest_xy=rest_xy, rest_yaw=rest_yaw, source=source, stroke=stroke)
 
 
 def list_objects() -> list[str]:

@@ -114,6 +114,9 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
         Also try the object's vertical faces (pressed horizontally), above
         :data:`MIN_SIDE_HEIGHT`, on the side facing the robot (base at the origin).
 
+    An object file may name its own stroke (``"stroke"``, object frame): then
+    that stroke, moved to the pose, is returned as it is.
+
     Raises
     ------
     InputError
@@ -121,6 +124,9 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
     """
     obj = load_object(obj)
     T = obj.world_from_object() if world_from_object is None else check_pose(world_from_object)
+    if obj.stroke is not None:
+        world = obj.stroke @ T[:3, :3].T + T[:3, 3]
+        return world[0], world[1]
     corners = np.concatenate([p.corners() for p in obj.primitives()[1]]) @ T[:3, :3].T + T[:3, 3]
     centre = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
     radius = float(np.linalg.norm(corners - centre, axis=1).max())

@@ -501,3 +501,23 @@ def test_validate_missing_or_broken_texture(tmp_path, capsys):
     f = _write(tmp_path / "b.json", _textured_box_doc("broken.png"))
     with pytest.raises(InputError, match="not a readable PNG/JPEG image"):
         load_object(str(f))
+
+
+def test_an_object_file_can_name_its_own_stroke(duck_file, tmp_path):
+    from robot_bridge.objects.strokes import choose_stroke
+
+    spec = load_object(str(duck_file))
+    T = spec.world_from_object()
+    with pytest.raises(InputError, match="flat face"):
+        choose_stroke(spec, T)       # the curved duck has no face to search
+    local = [(np.linalg.inv(T) @ np.r_[p, 1.0])[:3].tolist() for p in DUCK_STROKE]
+    doc = {**_duck_doc(), "stroke": {"start": local[0], "end": local[1]}}
+    f = _write(duck_file.parent / "duck_with_stroke.json", doc)
+    assert validate_object(f).ok
+    start, end = choose_stroke(load_object(str(f)), T)
+    np.testing.assert_allclose(start, DUCK_STROKE[0], atol=1e-9)
+    np.testing.assert_allclose(end, DUCK_STROKE[1], atol=1e-9)
+    bad = _write(duck_file.parent / "duck_bad_stroke.json",
+                 {**_duck_doc(), "stroke": {"start": local[0], "end": local[0]}})
+    with pytest.raises(InputError, match="0.01-0.3 m long"):
+        load_object(str(bad))
