@@ -27,6 +27,7 @@ from scipy.spatial.transform import Rotation
 from friction_model.checks import InputError, check_points, check_pose
 
 from . import mesh_parts as _mp
+from .fields import object_stroke, texture_path
 
 __all__ = [
     "FORMAT",
@@ -385,31 +386,6 @@ def _mass(pd: dict, prims: list[Primitive], pw: str) -> float:
     return mass
 
 
-def _texture(pd: dict, pw: str, i: int, files) -> str | None:
-    """Return the absolute path of a part's ``texture`` image, checked to load."""
-    name = pd.get("texture")
-    if name is None:
-        return None
-    field = f"parts[{i}].texture"
-    if not isinstance(name, str) or not name:
-        raise InputError(f"{pw}: 'texture' must be an image file name", field=field,
-                         code="format")
-    path = (files.base / name).resolve()
-    if not path.is_file():
-        raise InputError(f"{pw}: texture {name} not found (looked for {path})", field=field,
-                         code="missing")
-    from matplotlib.image import imread
-
-    try:
-        img = imread(str(path))
-    except (OSError, ValueError, SyntaxError) as exc:
-        raise InputError(f"{pw}: texture {name} is not a readable PNG/JPEG image ({exc})",
-                         field=field, code="format") from None
-    if img.ndim < 2 or min(img.shape[:2]) < 1:
-        raise InputError(f"{pw}: texture {name} is empty", field=field, code="empty")
-    return str(path)
-
-
 def _part(pd: dict, prims: list[Primitive], pw: str, i: int, files=None) -> Part:
     if not isinstance(pd.get("mu_source"), str) or not pd["mu_source"]:
         raise InputError(f"{pw} ({pd['name']}): 'mu_source' must say where mu comes from",
@@ -421,7 +397,7 @@ def _part(pd: dict, prims: list[Primitive], pw: str, i: int, files=None) -> Part
         spinning_friction=_num(pd, "spinning_friction", pw, default=0.0, high=1.0,
                                strict_low=False),
         primitives=tuple(prims),
-        texture=None if files is None else _texture(pd, pw, i, files))
+        texture=None if files is None else texture_path(pd, pw, i, files))
 
 
 def _from_dict(data: dict, source: str) -> ObjectSpec:
@@ -468,19 +444,7 @@ def _from_dict(data: dict, source: str) -> ObjectSpec:
     except (AttributeError, TypeError, ValueError):
         raise InputError(f"{where}: 'rest' must be {{'xy': [x, y], 'yaw_deg': a}}",
                          field="rest", code="format") from None
-    stroke = None
-    if data.get("stroke") is not None:
-        sd = data["stroke"]
-        try:
-            stroke = np.array([sd["start"], sd["end"]], dtype=np.float64).reshape(2, 3)
-        except (KeyError, TypeError, ValueError):
-            raise InputError(f"{where}: 'stroke' must be {{'start': [x, y, z], 'end': "
-                             f"[x, y, z]}} in the object frame (m)", field="stroke",
-                             code="format") from None
-        if not np.isfinite(stroke).all() or not 0.01 <= np.linalg.norm(
-                stroke[1] - stroke[0]) <= 0.3:
-            raise InputError(f"{where}: 'stroke' must be 0.01-0.3 m long with finite ends",
-                             field="stroke", code="range")
+    stroke = object_stroke(data, where)
     return ObjectSpec(name=name, title=str(data.get("title", name)),
                       description=str(data.get("description", "")), parts=tuple(parts),
                       rest_xy=rest_xy, rest_yaw=rest_yaw, source=source, stroke=stroke)
