@@ -28,7 +28,10 @@ def register(subparsers) -> None:
         description="Plan parallel-jaw grasps (Franka Panda hand) on MESH.ply whose faces carry "
                     "mu and mu_var. Quality is Ferrari-Canny L1 with per-contact friction and "
                     "soft-finger contacts.")
-    p.add_argument("mesh", help="friction mesh PLY (face properties mu, mu_var)")
+    p.add_argument("mesh", nargs="?", help="friction mesh PLY (face properties mu, mu_var)")
+    p.add_argument("--object-id", default=None,
+                   help="with --remote: plan an object stored on the service (MESH is then "
+                        "not read)")
     p.add_argument("--friction", default="estimated",
                    help="uniform:<mu> | estimated | lcb:<k> (default: estimated)")
     p.add_argument("--samples", type=int, default=1000, help="candidates sampled (default 1000)")
@@ -87,57 +90,83 @@ def _refuse_overwrite(path: str | None, force: bool, option: str) -> None:
                          field=option.lstrip("-"), code="exists")
 
 
+#: Keys of the plan document, the same in-process and through the service.
+PLAN_KEYS = ("grasps", "rejections", "timing", "friction_mode", "n_samples", "n_candidates",
+             "n_valid")
+
+
 def run_plan(args) -> int:
-    """Handle ``fgrasp plan``."""
+    """Handle ``fgrasp plan`` (in-process, or through the service with ``--remote``).
+
+    ``args`` is the parsed command line; attributes it lacks take the defaults
+    of ``fgrasp plan``, so callers may pass a partial namespace.
+    """
     import numpy as np
 
     from meshing.friction_mesh import FrictionMesh
 
     from .grasp import FrictionMode, grasps_from_dicts
 
-    _refuse_overwrite(args.png, args.force, "--png")
-    _refuse_overwrite(args.export_out, args.force, "--export-out")
-    if args.export and not args.export_out:
+    def opt(name, default=None):
+        return getattr(args, name, default)
+
+    png, export, export_out, force = opt("png"), opt("export"), opt("export_out"), opt("force")
+    remote, object_id = opt("remote", False), opt("object_id")
+    _refuse_overwrite(png, force, "--png")
+    _refuse_overwrite(export_out, force, "--export-out")
+    if export and not export_out:
         raise InputError("--export needs --export-out FILE", field="export_out",
                          code="missing")
-    mode = FrictionMode.parse(args.friction)
-    default_mu = args.default_mu
+    if object_id is not None and not remote:
+        raise InputError("--object-id plans a stored object: it needs --remote",
+                         field="object_id", code="missing")
+    if object_id is None and opt("mesh") is None:
+        raise InputError("plan: give MESH.ply, or --object-id ID with --remote",
+                         field="mesh", code="missing")
+    mode = FrictionMode.parse(opt("friction", "estimated"))
+    default_mu = opt("default_mu")
     if default_mu is None and mode.kind == "uniform":
         default_mu = mode.value
-    mesh = FrictionMesh.from_ply(args.mesh, default_mu=default_mu)
-    params = dict(friction=str(mode), n_samples=args.samples, top_k=args.top, seed=args.seed,
-                  n_approaches=args.approaches, num_edges=args.edges,
-                  contact_radius=args.contact_radius, support_z=args.support_z,
-                  max_tilt=None if args.max_tilt is None else float(np.radians(args.max_tilt)))
-    if args.remote:
+    mesh = None if object_id is not None else FrictionMesh.from_ply(args.mesh,
+                                                                    default_mu=default_mu)
+    max_tilt = opt("max_tilt")
+    params = dict(friction=str(mode), n_samples=opt("samples", 1000), top_k=opt("top", 5),
+                  seed=opt("seed", 0), n_approaches=opt("approaches", 8),
+                  num_edges=opt("edges", 8), contact_radius=opt("contact_radius", 0.005),
+                  support_z=opt("support_z", 0.0),
+                  max_tilt=None if max_tilt is None else float(np.radians(max_tilt)))
+    if remote:
         from .schema import ServiceError
         from .service_commands import make_client, service_failure
 
         try:
             with make_client(args) as client:
-                doc = client.plan(mesh, **params)
+                doc = client.plan(mesh, object_id=object_id, **params)
+                if mesh is None and (png or export):
+                    mesh = client.get_object(object_id)
         except ServiceError as exc:
             return service_failure("plan", exc)
+        doc = {k: doc[k] for k in PLAN_KEYS if k in doc}
     else:
         from .planner import plan
 
         doc = plan(mesh, progress=True, **params).to_dict()
     grasps = grasps_from_dicts(doc)
-    if args.png:
+    if png:
         from .plots import plot_grasps
 
-        plot_grasps(mesh, {str(mode): grasps}, args.png)
-        print(f"wrote {args.png}", file=sys.stderr)
-    if args.export == "moveit":
+        plot_grasps(mesh, {str(mode): grasps}, png)
+        print(f"wrote {png}", file=sys.stderr)
+    if export == "moveit":
         from .exports import to_moveit
 
-        with open(args.export_out, "w") as fh:
+        with open(export_out, "w") as fh:
             json.dump(to_moveit(grasps), fh, indent=1)
-    elif args.export == "graspnet":
+    elif export == "graspnet":
         from .exports import to_graspnet
 
-        np.save(args.export_out, to_graspnet(grasps))
-    if args.json:
+        np.save(export_out, to_graspnet(grasps))
+    if opt("json", False):
         print(json.dumps(doc))
     else:
         print(format_plan_table(doc))

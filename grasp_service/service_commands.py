@@ -224,45 +224,17 @@ def make_client(args):
 def remote_plan(args) -> int:
     """Run ``fgrasp plan --remote``: plan through the service, print what ``fgrasp plan`` prints.
 
-    ``args`` (an argparse namespace) needs ``mesh`` (PLY path) and takes, when
-    present: ``friction`` (default ``estimated``), ``samples`` (1000), ``top``
-    (5), ``seed`` (0), ``approaches`` (8), ``edges`` (8), ``contact_radius``
-    (0.005), ``support_z`` (0.0), ``default_mu`` (None), ``object_id`` (plan a
-    stored object instead of ``mesh``), ``json`` (False), ``prefix``
-    (``fgrasp/default``), ``connect`` (list of endpoints, default
-    ``tcp/127.0.0.1:7447``), ``config`` (zenoh JSON5 path), ``timeout`` (30 s).
-    Returns 0; service errors about the request raise InputError (exit 2),
-    others (busy, timeout, unavailable, internal) print one line and return 1.
+    ``args`` takes the attributes of ``fgrasp plan`` (``mesh`` or ``object_id``,
+    ``friction``, ``samples``, ``top``, ``seed``, ... ``json``) and of the
+    service connection (``prefix``, ``connect``, ``config``, ``timeout``); missing
+    ones take the command's defaults. Returns 0; service errors about the
+    request raise InputError (exit 2), others (busy, timeout, unavailable,
+    internal) print one line and return 1.
     """
-    from meshing.friction_mesh import FrictionMesh
+    from .commands import run_plan
 
-    from .commands import format_plan_table
-    from .grasp import FrictionMode
-    from .schema import ServiceError
-
-    mode = FrictionMode.parse(getattr(args, "friction", "estimated"))
-    params = dict(friction=str(mode), n_samples=getattr(args, "samples", 1000),
-                  top_k=getattr(args, "top", 5), seed=getattr(args, "seed", 0),
-                  n_approaches=getattr(args, "approaches", 8), num_edges=getattr(args, "edges", 8),
-                  contact_radius=getattr(args, "contact_radius", 0.005),
-                  support_z=getattr(args, "support_z", 0.0))
-    object_id = getattr(args, "object_id", None)
-    mesh = None
-    if object_id is None:
-        default_mu = getattr(args, "default_mu", None)
-        if default_mu is None and mode.kind == "uniform":
-            default_mu = mode.value
-        mesh = FrictionMesh.from_ply(args.mesh, default_mu=default_mu)
-    try:
-        with make_client(args) as client:
-            doc = client.plan(mesh, object_id=object_id, **params)
-    except ServiceError as exc:
-        return service_failure("plan", exc)
-    # what `fgrasp plan --json` prints: the PlanResult document without the service's keys
-    service_keys = ("version", "replica", "request_id", "service_timing", "object_id", "n_faces")
-    doc = {k: v for k, v in doc.items() if k not in service_keys}
-    print(json.dumps(doc) if getattr(args, "json", False) else format_plan_table(doc))
-    return 0
+    args.remote = True
+    return run_plan(args)
 
 
 def _plane_param(text):

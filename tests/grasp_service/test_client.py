@@ -314,3 +314,20 @@ def test_fgrasp_estimate_remote_through_the_entry_point(replicas, tmp_path, caps
     a = EstimatedCloud.from_ply(str(tmp_path / "local.ply"))
     b = EstimatedCloud.from_ply(str(tmp_path / "remote.ply"))
     np.testing.assert_allclose(a.mu, b.mu, atol=1e-6)
+
+
+def test_fgrasp_plan_a_stored_object_by_id(replicas, client, mug, tmp_path, capsys):
+    from robot_bridge.cli import main
+
+    client.put_object("mug-by-id", mug)
+    ep = [x for r in replicas[1:] for x in ("--connect", r.endpoint)]
+    png = tmp_path / "g.png"
+    assert main(["plan", "--object-id", "mug-by-id", "--remote", "--prefix", PREFIX, *ep,
+                 "--samples", "150", "--top", "2", "--json", "--png", str(png)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert 1 <= len(doc["grasps"]) <= 2
+    assert png.read_bytes()[:4] == b"\x89PNG"          # the stored mesh was fetched to draw
+    assert main(["plan", "--object-id", "mug-by-id"]) == 2
+    assert "needs --remote" in capsys.readouterr().err
+    assert main(["plan"]) == 2
+    assert "give MESH.ply" in capsys.readouterr().err
