@@ -1,5 +1,6 @@
-"""``fgrasp demo``: the main job on the embedded default, no hardware needed.
+"""``fgrasp demo``: uniform vs estimated friction in seconds, without the simulator.
 
+(``make demo`` runs the whole pipeline instead: ``fgrasp experiment paper --quick``.)
 Plans on the bundled two-material mug (rubber band, glazed ceramic body) with
 a uniform friction guess and with the friction map, prints the two rankings
 side by side - each grasp's quality as planned and as it really is under the
