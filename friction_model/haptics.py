@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .checks import InputError, check_points, check_vector
+from .fileio import atomic_write
 
 __all__ = ["HapticTrace", "DEFAULT_MIN_NORMAL_FORCE", "friction_samples", "read_trace"]
 
@@ -63,8 +64,7 @@ class HapticTrace:
         """Return the trace as JSON text (writing ``path`` when given)."""
         text = json.dumps(self.to_dict())
         if path is not None:
-            with open(path, "w") as fh:
-                fh.write(text)
+            atomic_write(path, text)
         return text
 
     @classmethod

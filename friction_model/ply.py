@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .checks import InputError
+from .fileio import atomic_write
 
 __all__ = ["PlyData", "read_ply", "write_ply"]
 
@@ -231,7 +232,7 @@ def write_ply(vertex: dict[str, np.ndarray], faces: np.ndarray | None = None,
         out.write(frec.tobytes())
     data = out.getvalue()
     if path is not None:
-        _atomic_write(path, data)
+        atomic_write(path, data)
     return data
 
 
@@ -249,13 +250,3 @@ def _columns(props: dict[str, np.ndarray]) -> list[tuple[str, str, np.ndarray]]:
             a = a.astype(np.float64) if a.dtype.kind == "f" else a.astype(np.int32)
         cols.append((key, "<" + a.dtype.str[1:], a))
     return cols
-
-
-def _atomic_write(path, data: bytes) -> None:
-    path = os.fspath(path)
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)

@@ -14,6 +14,7 @@ import signal
 import sys
 
 from friction_model.checks import InputError
+from friction_model.fileio import atomic_write
 
 __all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",
            "remote_estimate_summary", "format_compare_table", "make_client",
@@ -289,7 +290,7 @@ def remote_estimate_summary(args) -> dict:
         reply = client.estimate(cloud_ply, trace, n_materials=n_materials,
                                 seed=getattr(args, "seed", 0), **params)
     if output:
-        _write_atomic(output, reply.data)
+        atomic_write(output, reply.data)
     summary = dict(reply.header.get("summary") or {})
     summary["output"] = output
     summary["replica"] = reply.replica
@@ -340,15 +341,6 @@ def remote_estimate(args) -> int:
     for path in summary.get("png", []):
         print(f"wrote {path}")
     return 0
-
-
-def _write_atomic(path: str, data: bytes) -> None:
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def service_failure(op: str, exc) -> int:

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from friction_model.checks import InputError
+from friction_model.fileio import atomic_write
 
 __all__ = ["ID_PATTERN", "ObjectInfo", "ObjectStore", "check_object_id"]
 
@@ -112,19 +112,7 @@ class ObjectStore:
             from meshing.friction_mesh import FrictionMesh
 
             FrictionMesh.from_ply(bytes(ply))
-        fd, tmp = tempfile.mkstemp(prefix=f".{object_id}.", suffix=".tmp", dir=self.root)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(ply)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            raise
+        atomic_write(target, ply)
         self._sync_dir()
         return self.info(object_id)
 

@@ -11,6 +11,8 @@ import html
 import json
 import os
 
+from friction_model.fileio import atomic_write
+
 __all__ = ["write_report", "write_metrics", "data_uri"]
 
 
@@ -23,10 +25,7 @@ def data_uri(png_path: str) -> str:
 def write_metrics(metrics: dict, out_dir: str) -> str:
     """Write ``out_dir/metrics.json`` atomically; return its path."""
     path = os.path.join(out_dir, "metrics.json")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(metrics, fh, indent=1, allow_nan=False)
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(metrics, indent=1, allow_nan=False))
     return path
 
 
@@ -162,8 +161,5 @@ def write_report(out_dir: str, metrics: dict, *, images: dict[str, list[tuple[st
                  "});</script>")
     parts.append("</body></html>")
     path = os.path.join(out_dir, "report.html")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        fh.write("\n".join(parts))
-    os.replace(tmp, path)
+    atomic_write(path, "\n".join(parts))
     return path

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from friction_model.checks import InputError
+from friction_model.fileio import atomic_write
 
 __all__ = [
     "UNITS", "MAX_EXTENT", "MIN_EXTENT", "VHACD_PARAMS", "MeshData", "read_mesh_file",
@@ -354,9 +355,7 @@ def cache_dir(object_file: str | Path | None, mesh_file: str | Path) -> Path:
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write(path, text)
 
 
 def _writable(md: MeshData) -> Path:
