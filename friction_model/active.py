@@ -29,16 +29,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .checks import InputError, check_array, check_points, check_positive, check_vector
+from .color_classes import DEFAULT_CHROMA_TOLERANCE, color_classes
 from .estimated_cloud import EstimatedCloud
 from .haptics import HapticTrace
 from .pointcloud import PointCloud
 
 __all__ = ["StrokeProposal", "propose_stroke", "random_stroke", "concatenate_traces",
            "area_weighted_sd", "point_areas", "top_surface", "estimate_normals",
-           "prior_cloud", "DEFAULT_VOXEL_SIZE"]
+           "prior_cloud", "DEFAULT_VOXEL_SIZE", "DEFAULT_STROKE_LENGTH"]
 
 #: Edge (m) of the voxel whose area a point stands for (the supervoxels' voxel).
 DEFAULT_VOXEL_SIZE = 0.005
+#: Bounds (m) of a proposed stroke's length (the library strokes are up to 15 cm).
+DEFAULT_STROKE_LENGTH = (0.04, 0.15)
 _NORMAL_K = 16          # neighbours of the PCA normal
 _SAMPLE_STEP = 0.0025   # spacing (m) of the support test along a candidate line
 _SUPPORT_RADIUS = 0.004  # a line sample needs a top point this close in x-y (m), at least
@@ -48,10 +51,17 @@ _AXIS_SPREAD = 10.0     # deg: spread of the candidate directions along the long
 _HEIGHT_K = 8           # top points averaged for the height under a line sample
 _MAX_JUMP = 0.0035      # largest height step between neighbouring line samples (m)
 _MAX_RANGE = 0.006      # largest height range along a stroke (m)
+_MAX_GAP = 0.03         # longest stretch (m) of a stroke with no top point under it
 _COVER_DZ = 0.01        # a covered point lies this close in height to the line (m)
 _RANDOM_BATCH = 128     # random-stroke draws tested at once
 _NEAR_BEST = 0.05       # lines within this share of the score spread count as equal
 _CHUNK = 64             # candidates scored per distance matrix
+_REFINE_ROUNDS = 2      # rounds of local search around the best candidates
+_REFINE_TOP = 32        # best candidates varied per round
+_REFINE_VARIANTS = 8    # variants of each
+_FULL_COLOR_LENGTH = 0.04  # a stroke this long (m) over a colour teaches all it can
+_END_TRIM = 0.003       # start and stop of a stroke (m) whose samples are transients
+_MIN_COLOR_LENGTH = 0.008  # a stroke teaches a colour it runs over this far (m)
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,7 +89,7 @@ class StrokeProposal:
     focus_distance : float
         Smallest distance (m) from the line to a focus point (NaN without focus).
     n_candidates : int
-        Candidate lines drawn.
+        Candidate lines tried (drawn, then varied around the best).
     n_valid : int
         Candidates lying on the top surface, inside ``reach``.
     seed : int
@@ -356,8 +366,9 @@ def _validate(surf: _Surface, centre, direction, length, margin: float, reach, f
     """Return (valid (n,), start (n, 3), end (n, 3)) of candidate lines.
 
     A line is valid when every sample along it, extended by ``margin`` at both
-    ends, has a top point within the support radius, its height profile is
-    smooth (steps and range a finger follows) and both ends lie in ``reach``.
+    ends, has a top point within the support radius (but for gaps of up to
+    :data:`_MAX_GAP`, see :func:`_bridge_gaps`), its height profile is smooth
+    (steps and range a finger follows) and both ends lie in ``reach``.
     """
     n = len(centre)
     m = int(math.ceil((length.max() + 2 * margin) / _SAMPLE_STEP)) + 1
@@ -373,7 +384,7 @@ def _validate(surf: _Surface, centre, direction, length, margin: float, reach, f
     supported = (cnt > 0).reshape(n, m)
     h = np.where(supported, (hk.sum(axis=1) / np.maximum(cnt, 1)).reshape(n, m), np.nan)
     inner = np.abs(ext) <= (length / 2)[:, None] + 1e-12
-    ok = supported.all(axis=1)
+    ok, h = _bridge_gaps(supported, h)
     with np.errstate(invalid="ignore"):
         jump = np.nanmax(np.abs(np.diff(np.where(ok[:, None], h, 0.0), axis=1)), axis=1)
         hi_ = np.nanmax(np.where(inner, h, -np.inf), axis=1)
@@ -393,6 +404,29 @@ def _validate(surf: _Surface, centre, direction, length, margin: float, reach, f
         for p in (start, end):
             ok &= np.all((p >= reach[0]) & (p <= reach[1]), axis=1)
     return ok, start, end
+
+
+def _bridge_gaps(supported: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return (ok (n,), h (n, m) with gaps filled) for line samples ``supported`` (n, m).
+
+    A line stays valid across a stretch of up to :data:`_MAX_GAP` with no top
+    point (a thin blade lies inside the table filter's distance, a shiny
+    face returns no depth) when both its ends are supported; the height
+    there is interpolated linearly, so the step and range tests still apply.
+    """
+    n, m = supported.shape
+    j = np.broadcast_to(np.arange(m), (n, m))
+    last = np.maximum.accumulate(np.where(supported, j, -1), axis=1)
+    nxt = np.minimum.accumulate(np.where(supported, j, m)[:, ::-1], axis=1)[:, ::-1]
+    inside = (last >= 0) & (nxt < m)
+    gap = np.where(supported, 0, nxt - last - 1)
+    ok = (supported | inside).all(axis=1) & ((gap * _SAMPLE_STEP).max(axis=1) <= _MAX_GAP)
+    lo, hi = np.clip(last, 0, m - 1), np.clip(nxt, 0, m - 1)
+    h_lo = np.take_along_axis(h, lo, axis=1)
+    h_hi = np.take_along_axis(h, hi, axis=1)
+    frac = (j - last) / np.maximum(nxt - last, 1)
+    filled = np.where(supported, h, np.where(inside, h_lo + frac * (h_hi - h_lo), np.nan))
+    return ok, filled
 
 
 def _masked_mean(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -420,11 +454,12 @@ class _Gain:
     sd_gain: np.ndarray        # (r,) area-weighted SD removed / total area
     new: np.ndarray            # (r,) bool: not touched yet
     labels: np.ndarray         # (r,) region labels
-    color_id: np.ndarray       # (r,) colour bin of each region
+    color_id: np.ndarray       # (r,) colour class of each region (color_classes)
 
 
 def _gains(estimated: EstimatedCloud, touched_xyz, finger_radius, revisit_weight, voxel_size,
-           focus_xyz, focus_weight, focus_radius, color_bin=0.15) -> _Gain:
+           focus_xyz, focus_weight, focus_radius,
+           color_tolerance=DEFAULT_CHROMA_TOLERANCE) -> _Gain:
     from scipy.spatial import cKDTree
 
     xyz = estimated.cloud.xyz
@@ -446,45 +481,41 @@ def _gains(estimated: EstimatedCloud, touched_xyz, finger_radius, revisit_weight
     dvar = a * w * np.maximum(var - known, 0.0)
     dsd = a * np.maximum(np.sqrt(var) - math.sqrt(known), 0.0)
     factor = np.where(touched, revisit_weight, 1.0)
-    cnt = np.bincount(ridx, minlength=r)
-    rgb = np.stack([np.bincount(ridx, estimated.cloud.rgb[:, k], r) for k in range(3)], 1)
-    rgb /= np.maximum(cnt, 1)[:, None]
-    _, color_id = np.unique(np.floor(rgb / color_bin).astype(np.int64), axis=0,
-                            return_inverse=True)
+    color_id = color_classes(estimated.cloud.rgb, estimated.region,
+                             chroma_tolerance=color_tolerance)
     return _Gain(region_index=ridx, var_gain=np.bincount(ridx, dvar, r) * factor,
                  sd_gain=np.bincount(ridx, dsd, r) * factor / a.sum(), new=~touched,
-                 labels=labels, color_id=color_id.ravel())
+                 labels=labels, color_id=color_id)
 
 
-def _scores(cover: np.ndarray, gain: _Gain, color_weight: float
+def _scores(cover: np.ndarray, taught: np.ndarray, gain: _Gain, color_weight: float
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Return (score (c,), expected SD reduction (c,)) of lines crossing ``cover`` (c, r).
+    """Return (score (c,), expected SD reduction (c,)) of lines crossing ``cover`` (c, r)
+    and teaching the shares ``taught`` (c, k) of the colour classes.
 
     ``(1 - w)`` times the gain of the regions crossed plus ``w`` times the gain of
-    every region whose colour bin the line crosses (touching a colour informs all
-    surface of that colour in the colour model).
+    the regions of each colour class times the share the line teaches of it
+    (touching a colour informs all surface of that colour in the colour model).
     """
     c = cover.astype(float)
     score, sd = c @ gain.var_gain, c @ gain.sd_gain
     if color_weight > 0:
-        b = int(gain.color_id.max()) + 1
-        onehot = np.zeros((len(gain.color_id), b))
-        onehot[np.arange(len(gain.color_id)), gain.color_id] = 1.0
-        crossed = (c @ onehot) > 0                                        # (c, b)
-        bin_var = np.bincount(gain.color_id, gain.var_gain, b)
-        bin_sd = np.bincount(gain.color_id, gain.sd_gain, b)
-        score = (1 - color_weight) * score + color_weight * (crossed @ bin_var)
-        sd = (1 - color_weight) * sd + color_weight * (crossed @ bin_sd)
+        k = taught.shape[1]
+        class_var = np.bincount(gain.color_id, gain.var_gain, k)
+        class_sd = np.bincount(gain.color_id, gain.sd_gain, k)
+        score = (1 - color_weight) * score + color_weight * (taught @ class_var)
+        sd = (1 - color_weight) * sd + color_weight * (taught @ class_sd)
     return score, sd
 
 
-def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04, 0.12),
+def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAULT_STROKE_LENGTH,
                    n_candidates: int = 1024, seed: int = 0, up=(0.0, 0.0, 1.0), reach=None,
                    finger_radius: float = 0.005, margin: float = 0.008,
                    top_angle: float = 30.0, min_region_points: int = 3,
                    revisit_weight: float = 0.0, voxel_size: float = DEFAULT_VOXEL_SIZE,
                    focus_xyz=None, focus_weight: float = 4.0, focus_radius: float = 0.03,
-                   color_weight: float = 0.5, color_bin: float = 0.15) -> StrokeProposal:
+                   color_weight: float = 0.5,
+                   color_tolerance: float = DEFAULT_CHROMA_TOLERANCE) -> StrokeProposal:
     """Return the straight top-surface stroke that most reduces the expected uncertainty.
 
     Parameters
@@ -499,7 +530,9 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
         Bounds of the stroke length, m (within [0.01, 0.3]).
     n_candidates : int
         Candidate lines drawn (centres on the top surface, half of them where
-        the expected gain is, random directions and lengths).
+        the expected gain is; half the directions along the surface's long
+        axis; random lengths). Two rounds of local search then vary the 32
+        best eight ways each (moved along themselves, turned, lengthened).
     seed : int
         Seed of the candidates; same inputs and seed give the same stroke.
     up : (3,) float
@@ -530,12 +563,17 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
     color_weight : float
         In [0, 1]: the share of the score given to colour coverage. The score
         is ``(1 - color_weight)`` times the gain of the regions the line
-        crosses plus ``color_weight`` times the gain of every region whose
-        colour bin it crosses (the colour model spreads what one touch of a
-        colour teaches over all surface of that colour, so a first stroke
-        planned from geometry alone crosses the most colours).
-    color_bin : float
-        Edge of the RGB bins (region mean colours) that count as one colour, > 0.
+        crosses plus ``color_weight`` times the gain of the regions of each
+        colour class (:func:`friction_model.color_classes.color_classes`)
+        times the share of it the line teaches: the length it runs over the
+        class in its inner part (3 mm in from each end) over 4 cm, at most 1,
+        and 0 below 8 mm (the colour model spreads what one touch of a colour
+        teaches over all surface of that colour, so a first stroke planned
+        from geometry alone runs over the most colours; a shorter stretch
+        yields no sample the association keeps).
+    color_tolerance : float
+        Chromaticity difference within which regions link into one colour
+        class, > 0 (shading, which changes brightness, does not split a class).
 
     Returns
     -------
@@ -559,7 +597,7 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
     if not 0.0 <= float(color_weight) <= 1.0:
         raise InputError(f"color_weight must be in [0, 1], got {color_weight!r}",
                          field="color_weight", code="range")
-    check_positive(color_bin, "color_bin")
+    check_positive(color_tolerance, "color_tolerance")
     if touched_xyz is not None:
         touched_xyz = check_points(touched_xyz, "touched_xyz", allow_empty=True)
     if focus_xyz is not None:
@@ -570,23 +608,38 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
         check_positive(focus_radius, "focus_radius")
     surf, lo, hi, reach_box = ctx
     gain = _gains(estimated, touched_xyz, finger_radius, float(revisit_weight), voxel_size,
-                  focus_xyz, float(focus_weight), float(focus_radius), float(color_bin))
+                  focus_xyz, float(focus_weight), float(focus_radius), float(color_tolerance))
     point_gain = gain.var_gain[gain.region_index[surf.top]]
     rng = np.random.default_rng(seed)
-    centre, direction, lens = _draw(surf, rng, n_candidates, lo, hi, point_gain)
-    ok, start, end = _validate(surf, centre, direction, lens, margin, reach_box, surf.frame)
-    valid = np.flatnonzero(ok)
+
+    def evaluate(lines):
+        centre, direction, lens = lines
+        ok, start, end = _validate(surf, centre, direction, lens, margin, reach_box,
+                                   surf.frame)
+        valid = np.flatnonzero(ok)
+        focus_d = np.full(len(valid), np.nan)
+        if len(valid) and focus_xyz is not None and len(focus_xyz):
+            focus_d = _segment_distance(focus_xyz, start[valid], end[valid]).min(axis=1)
+            near = focus_d <= focus_radius
+            if near.any():
+                valid, focus_d = valid[near], focus_d[near]
+        cover, taught = _cover(estimated, surf, start[valid], end[valid], finger_radius,
+                               min_region_points, gain)
+        score, sd_red = _scores(cover, taught, gain, float(color_weight))
+        return ok, start, end, valid, focus_d, cover, score, sd_red
+
+    lines = _draw(surf, rng, n_candidates, lo, hi, point_gain)
+    ok, start, end, valid, focus_d, cover, score, sd_red = evaluate(lines)
     if len(valid) == 0:
         raise _no_line(lo, margin, reach_box)
-    focus_d = np.full(len(valid), np.nan)
-    if focus_xyz is not None and len(focus_xyz):
-        focus_d = _segment_distance(focus_xyz, start[valid], end[valid]).min(axis=1)
-        near = focus_d <= focus_radius
-        if near.any():
-            valid, focus_d = valid[near], focus_d[near]
-    cover = _cover(estimated, surf, start[valid], end[valid], finger_radius, min_region_points,
-                   gain)
-    score, sd_red = _scores(cover, gain, float(color_weight))
+    for _ in range(_REFINE_ROUNDS):
+        # the best lines, shifted along themselves, lengthened and turned a little: a
+        # line across three materials of a hammer fits in a window a few mm wide
+        top = valid[np.argsort(-score, kind="stable")[:_REFINE_TOP]]
+        lines = tuple(np.concatenate([a, b]) for a, b in
+                      zip(lines, _variants(lines, top, rng, lo, hi), strict=True))
+        ok, start, end, valid, focus_d, cover, score, sd_red = evaluate(lines)
+    lens = lines[2]
     # among the lines near the best score, the one re-touching least of what is
     # known, then the longer, then the first drawn
     overlap = cover.astype(float) @ (~gain.new).astype(float)
@@ -603,10 +656,29 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=(0.04,
                           new_regions=tuple(int(x) for x in gain.labels[crossed[
                               gain.new[crossed]]]),
                           length=float(lens[i]), focus_distance=float(focus_d[best]),
-                          n_candidates=int(n_candidates), n_valid=int(ok.sum()), seed=int(seed))
+                          n_candidates=len(lens), n_valid=int(ok.sum()), seed=int(seed))
 
 
-def random_stroke(estimated: EstimatedCloud, *, length=(0.04, 0.12), seed: int = 0,
+def _variants(lines, top: np.ndarray, rng: np.random.Generator, lo: float, hi: float):
+    """Return (centre, direction, length) of :data:`_REFINE_VARIANTS` variants of each
+    line ``top`` indexes: moved along itself by up to 2 cm, turned by up to 3 deg,
+    half of them at the longest length."""
+    centre, direction, lens = (x[top] for x in lines)
+    v = _REFINE_VARIANTS
+    n = len(top) * v
+    c = np.repeat(centre, v, axis=0)
+    d = np.repeat(direction, v, axis=0)
+    L = np.repeat(lens, v)
+    shift = rng.uniform(-0.02, 0.02, n)
+    c = c + shift[:, None] * d
+    turn = rng.normal(0.0, math.radians(1.5), n)
+    cos, sin = np.cos(turn), np.sin(turn)
+    d = np.column_stack([cos * d[:, 0] - sin * d[:, 1], sin * d[:, 0] + cos * d[:, 1]])
+    L = np.where(np.arange(n) % 2 == 0, hi, np.clip(L + rng.uniform(-0.01, 0.02, n), lo, hi))
+    return c, d, L
+
+
+def random_stroke(estimated: EstimatedCloud, *, length=DEFAULT_STROKE_LENGTH, seed: int = 0,
                   up=(0.0, 0.0, 1.0), reach=None, finger_radius: float = 0.005,
                   margin: float = 0.008, top_angle: float = 30.0, max_tries: int = 4096,
                   voxel_size: float = DEFAULT_VOXEL_SIZE) -> StrokeProposal:
@@ -646,7 +718,7 @@ def random_stroke(estimated: EstimatedCloud, *, length=(0.04, 0.12), seed: int =
         raise _no_line(lo, margin, reach_box)
     i = int(np.flatnonzero(ok)[0])
     gain = _gains(estimated, None, finger_radius, 0.0, voxel_size, None, 0.0, 1.0)
-    cover = _cover(estimated, surf, start[i:i + 1], end[i:i + 1], finger_radius, 3, gain)[0]
+    cover = _cover(estimated, surf, start[i:i + 1], end[i:i + 1], finger_radius, 3, gain)[0][0]
     crossed = np.flatnonzero(cover)
     return StrokeProposal(start=start[i], end=end[i], score=float(cover @ gain.var_gain),
                           expected_sd_reduction=float(cover @ gain.sd_gain),
@@ -690,7 +762,8 @@ def _no_line(lo: float, margin: float, reach) -> InputError:
 
 
 def _covered(estimated, surf: _Surface, start, end, finger_radius):
-    """Yield (chunk slice, (c, t) bool) of top points within reach of each line."""
+    """Yield (chunk slice, (c, t) bool, (c, t) float): the top points within reach of
+    each line, and where along it (fraction of its length) each point lies."""
     local_s = start @ surf.frame.T
     local_e = end @ surf.frame.T
     for c0 in range(0, len(start), _CHUNK):
@@ -701,23 +774,48 @@ def _covered(estimated, surf: _Surface, start, end, finger_radius):
         t = np.clip(np.einsum("cpd,cd->cp", surf.xy[None] - a[:, None, :2], ab)
                     / np.maximum(np.einsum("cd,cd->c", ab, ab), 1e-18)[:, None], 0.0, 1.0)
         h_line = a[:, None, 2] + t * (b[:, None, 2] - a[:, None, 2])
-        yield sl, (d <= finger_radius) & (np.abs(surf.h[None] - h_line) <= _COVER_DZ)
+        yield sl, (d <= finger_radius) & (np.abs(surf.h[None] - h_line) <= _COVER_DZ), t
 
 
-def _cover(estimated, surf, start, end, finger_radius, min_region_points, gain: _Gain
-           ) -> np.ndarray:
-    """Return (c, r) bool: the regions each line crosses."""
+def _cover(estimated, surf, start, end, finger_radius, min_region_points, gain: _Gain,
+           min_color_length: float = _MIN_COLOR_LENGTH) -> tuple[np.ndarray, np.ndarray]:
+    """Return (regions (c, r) bool, colours (c, k) float in [0, 1]) of each line.
+
+    A region is crossed when at least ``min_region_points`` of its points are
+    covered. A colour class is taught by the share ``min(1, l /
+    _FULL_COLOR_LENGTH)`` where ``l`` is how far (m) the line runs over it in
+    its inner part (:data:`_END_TRIM` in from each end), and not at all when
+    ``l < min_color_length``: the samples of a shorter stretch fall within the
+    association's edge radius of a colour edge or in the stroke's start and
+    stop, and are dropped; a longer one samples more of the colour's shades.
+    """
     r = len(gain.labels)
+    k = int(gain.color_id.max()) + 1
+    lengths = np.linalg.norm(end - start, axis=1)
+    n_bins = int(math.ceil(float(lengths.max(initial=0.0)) / _SAMPLE_STEP)) + 1
     out = np.zeros((len(start), r), bool)
+    taught = np.zeros((len(start), k))
     top_region = gain.region_index[surf.top]
-    for sl, hit in _covered(estimated, surf, start, end, finger_radius):
+    top_class = gain.color_id[top_region]
+    for sl, hit, t in _covered(estimated, surf, start, end, finger_radius):
+        m = hit.shape[0]
         ci, pi = np.nonzero(hit)
-        counts = np.bincount(ci * r + top_region[pi], minlength=hit.shape[0] * r)
-        out[sl] = counts.reshape(hit.shape[0], r) >= min_region_points
-    return out
+        counts = np.bincount(ci * r + top_region[pi], minlength=m * r)
+        out[sl] = counts.reshape(m, r) >= min_region_points
+        # length along each line over each class: occupied bins of _SAMPLE_STEP
+        L = lengths[sl][ci]
+        along = t[ci, pi] * L
+        inner = (along >= _END_TRIM) & (along <= L - _END_TRIM)
+        key = (ci[inner] * k + top_class[pi[inner]]) * n_bins \
+            + np.floor(along[inner] / _SAMPLE_STEP).astype(np.int64)
+        per = (np.bincount(np.unique(key) // n_bins, minlength=m * k) * _SAMPLE_STEP
+               ).reshape(m, k)
+        taught[sl] = np.where(per >= min_color_length - 1e-9,
+                              np.minimum(per / _FULL_COLOR_LENGTH, 1.0), 0.0)
+    return out, taught
 
 
 def _n_covered(estimated, surf, start, end, finger_radius) -> int:
-    for _, hit in _covered(estimated, surf, start[None], end[None], finger_radius):
+    for _, hit, _ in _covered(estimated, surf, start[None], end[None], finger_radius):
         return int(hit.sum())
     return 0

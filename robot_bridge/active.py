@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from friction_model.active import (
+    DEFAULT_STROKE_LENGTH,
     StrokeProposal,
     area_weighted_sd,
     concatenate_traces,
@@ -65,6 +66,8 @@ _SIDE_MARGIN = 0.01
 # cup's side leaves only a few centimetres.
 _SIDE_MIN_LENGTH = 0.025
 _SIDE_OFFSET = 0.002
+# Degrees the side faces tried turn from facing the robot's base.
+_SIDE_TURN = 15.0
 # Proposals tried again (with the failed path marked touched) when the robot refuses a stroke.
 _RETRIES = 3
 
@@ -257,14 +260,17 @@ def _line_points(start: np.ndarray, end: np.ndarray, step: float = 0.0025) -> np
 
 def _side_ups(xyz: np.ndarray) -> list[np.ndarray]:
     """Return the outward normals of the vertical faces a finger can press from the
-    robot's side (base at the origin): horizontal, within ~45 deg of facing the base."""
+    robot's side (base at the origin): horizontal, facing the base and turned
+    :data:`_SIDE_TURN` deg either way. (Further round a curved side the finger
+    presses it obliquely: its samples on a glazed mug read 0.14 for 0.10 and the
+    association drops them.)"""
     centre = xyz.mean(axis=0)
     radial = np.array([centre[0], centre[1], 0.0])
     norm = float(np.linalg.norm(radial))
     radial = radial / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
-    ups = [np.array([np.cos(t), np.sin(t), 0.0])
-           for t in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)]
-    return [u for u in ups if u @ radial < -0.7]
+    base = np.arctan2(-radial[1], -radial[0])
+    return [np.array([np.cos(t), np.sin(t), 0.0])
+            for t in base + np.radians([0.0, -_SIDE_TURN, _SIDE_TURN])]
 
 
 def _on_faces(fn, base: EstimatedCloud, **kw) -> StrokeProposal:
@@ -281,7 +287,7 @@ def _on_faces(fn, base: EstimatedCloud, **kw) -> StrokeProposal:
     if kw.get("reach") is not None:
         user = np.asarray(kw["reach"], float)
         box = np.stack([np.maximum(box[0], user[0]), np.minimum(box[1], user[1])])
-    lo, hi = kw.get("length", (0.04, 0.12))
+    lo, hi = kw.get("length", DEFAULT_STROKE_LENGTH)
     best = None
     for up in _side_ups(base.cloud.xyz):
         try:

@@ -274,5 +274,5 @@ def test_color_weight_errors():
     est = _estimated(lambda x: np.full(len(x), 0.01))
     with pytest.raises(InputError, match=r"color_weight must be in \[0, 1\]"):
         propose_stroke(est, color_weight=1.5)
-    with pytest.raises(InputError, match="color_bin must be a finite number > 0"):
-        propose_stroke(est, color_bin=0)
+    with pytest.raises(InputError, match="color_tolerance must be a finite number > 0"):
+        propose_stroke(est, color_tolerance=0)

@@ -1,0 +1,110 @@
+"""Colour classes: which regions of a cloud look like one material.
+
+The stroke planner needs to know which surfaces one touch teaches the colour
+model about, before (and between) fits. Shading changes a material's
+brightness across the object by a third or more while its chromaticity stays
+put, and regions cut across a material edge have a mean colour between two
+materials. So :func:`color_classes` works on
+
+- chromaticity ``(r, g) / (r + g + b)`` and log brightness ``ln((r + g + b) / 3)``;
+- *pure* regions (chromaticity SD and log-brightness SD inside the region
+  small) are linked when their mean chromaticities differ by at most
+  ``chroma_tolerance`` and their brightness by at most a factor
+  ``brightness_ratio``; the linked components are the classes (single
+  linkage, so a smooth shading gradient stays one class);
+- a *mixed* region (an edge region) never links classes: it joins the class
+  of the pure region nearest to it in colour.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .checks import InputError, check_positive
+
+__all__ = ["color_classes", "DEFAULT_CHROMA_TOLERANCE", "DEFAULT_BRIGHTNESS_RATIO"]
+
+#: Largest chromaticity difference of two linked regions.
+DEFAULT_CHROMA_TOLERANCE = 0.03
+#: Largest brightness ratio of two linked regions.
+DEFAULT_BRIGHTNESS_RATIO = 1.25
+_MIXED_CHROMA_SD = 0.03       # a region with more chromaticity spread straddles an edge
+_MIXED_LOG_BRIGHTNESS_SD = 0.25  # ... or with more log-brightness spread
+_DARK = 1e-3                  # brightness floor (black has no chromaticity)
+
+
+def _features(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = np.maximum(rgb.sum(axis=1), 3 * _DARK)
+    return rgb[:, :2] / s[:, None], np.log(s / 3.0)
+
+
+def color_classes(rgb, region, *, chroma_tolerance: float = DEFAULT_CHROMA_TOLERANCE,
+                  brightness_ratio: float = DEFAULT_BRIGHTNESS_RATIO) -> np.ndarray:
+    """Return the (r,) colour class of each region, for regions in ``np.unique(region)`` order.
+
+    Parameters
+    ----------
+    rgb : (n, 3) float
+        Point colours in [0, 1].
+    region : (n,) int
+        Region label of each point.
+    chroma_tolerance : float
+        Largest chromaticity difference of two linked regions, > 0.
+    brightness_ratio : float
+        Largest brightness ratio of two linked regions, > 1.
+
+    Returns
+    -------
+    (r,) int64
+        Classes numbered from 0 in order of first appearance.
+
+    Raises
+    ------
+    InputError
+        Mismatched shapes or bad tolerances.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    rgb = np.asarray(rgb, dtype=np.float64)
+    region = np.asarray(region)
+    if rgb.ndim != 2 or rgb.shape[1] != 3 or region.shape != (len(rgb),):
+        raise InputError(f"rgb (n, 3) and region (n,) must match, got {rgb.shape} and "
+                         f"{region.shape}", field="rgb", code="shape")
+    check_positive(chroma_tolerance, "chroma_tolerance")
+    if not (math.isfinite(float(brightness_ratio)) and brightness_ratio > 1.0):
+        raise InputError(f"brightness_ratio must be a finite number > 1, got "
+                         f"{brightness_ratio!r}", field="brightness_ratio", code="range")
+    if len(rgb) == 0:
+        return np.zeros(0, np.int64)
+    _, ridx = np.unique(region, return_inverse=True)
+    ridx = ridx.ravel()
+    r = int(ridx.max()) + 1
+    chroma, logb = _features(rgb)
+    cnt = np.bincount(ridx, minlength=r).astype(float)
+
+    def mean_sd(x):
+        m = np.bincount(ridx, x, r) / cnt
+        v = np.bincount(ridx, x * x, r) / cnt - m * m
+        return m, np.sqrt(np.maximum(v, 0.0))
+
+    (c0, c0_sd), (c1, c1_sd), (lb, lb_sd) = (mean_sd(chroma[:, 0]), mean_sd(chroma[:, 1]),
+                                             mean_sd(logb))
+    pure = (np.maximum(c0_sd, c1_sd) <= _MIXED_CHROMA_SD) & (lb_sd <= _MIXED_LOG_BRIGHTNESS_SD)
+    if not pure.any():
+        pure[:] = True
+    feat = np.column_stack([c0 / chroma_tolerance, c1 / chroma_tolerance,
+                            lb / math.log(brightness_ratio)])        # link when Chebyshev <= 1
+    p = np.flatnonzero(pure)
+    d = np.abs(feat[p, None, :] - feat[None, p, :]).max(axis=2)
+    _, comp = connected_components(d <= 1.0, directed=False)
+    cls = np.empty(r, np.int64)
+    cls[p] = comp
+    mixed = np.flatnonzero(~pure)
+    if len(mixed):
+        dm = np.abs(feat[mixed, None, :] - feat[None, p, :]).max(axis=2)
+        cls[mixed] = comp[np.argmin(dm, axis=1)]
+    values, first = np.unique(cls, return_index=True)
+    rank = np.argsort(np.argsort(first))
+    return rank[np.searchsorted(values, cls)].astype(np.int64)
