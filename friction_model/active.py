@@ -60,6 +60,7 @@ _REFINE_ROUNDS = 2      # rounds of local search around the best candidates
 _REFINE_TOP = 32        # best candidates varied per round
 _REFINE_VARIANTS = 8    # variants of each
 _FULL_COLOR_LENGTH = 0.04  # a stroke this long (m) over a colour teaches all it can
+_EDGE_MU = 0.1          # explored regions of one colour this far apart in mu: an edge
 _END_TRIM = 0.003       # start and stop of a stroke (m) whose samples are transients
 _MIN_COLOR_LENGTH = 0.008  # a stroke teaches a colour it runs over this far (m)
 
@@ -515,7 +516,9 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
                    revisit_weight: float = 0.0, voxel_size: float = DEFAULT_VOXEL_SIZE,
                    focus_xyz=None, focus_weight: float = 4.0, focus_radius: float = 0.03,
                    color_weight: float = 0.5,
-                   color_tolerance: float = DEFAULT_CHROMA_TOLERANCE) -> StrokeProposal:
+                   color_tolerance: float = DEFAULT_CHROMA_TOLERANCE, strokes=None,
+                   direction_diversity: float = 0.5, avoid_xyz=None,
+                   avoid_radius: float = 0.03) -> StrokeProposal:
     """Return the straight top-surface stroke that most reduces the expected uncertainty.
 
     Parameters
@@ -574,6 +577,21 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
     color_tolerance : float
         Chromaticity difference within which regions link into one colour
         class, > 0 (shading, which changes brightness, does not split a class).
+    strokes : (k, 2, 3) float, optional
+        Start and end (m) of the strokes so far.
+    direction_diversity : float
+        In [0, 1]. While no stroke has found two frictions within one colour
+        class (the explored regions of every class agree within 0.1), a
+        line's score is multiplied by ``1 - direction_diversity * |cos a|``,
+        ``a`` its smallest angle to a previous stroke: two materials of one
+        colour differ only in where their edge runs, and a stroke parallel to
+        an earlier one cannot cross an edge parallel to that one either. Once
+        such an edge is found, strokes parallel to the one that crossed it
+        trace it, and the factor is off.
+    avoid_xyz : (a, 3) float, optional
+        End points of strokes the robot refused (out of reach, the arm would
+        touch the table): no line may start or end within ``avoid_radius``
+        (m, > 0) of one.
 
     Returns
     -------
@@ -600,6 +618,13 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
     check_positive(color_tolerance, "color_tolerance")
     if touched_xyz is not None:
         touched_xyz = check_points(touched_xyz, "touched_xyz", allow_empty=True)
+    if not 0.0 <= float(direction_diversity) <= 1.0:
+        raise InputError(f"direction_diversity must be in [0, 1], got {direction_diversity!r}",
+                         field="direction_diversity", code="range")
+    previous = _check_strokes(strokes)
+    if avoid_xyz is not None:
+        avoid_xyz = check_points(avoid_xyz, "avoid_xyz", allow_empty=True)
+    check_positive(avoid_radius, "avoid_radius")
     if focus_xyz is not None:
         focus_xyz = check_points(focus_xyz, "focus_xyz", allow_empty=True)
         if not (math.isfinite(float(focus_weight)) and focus_weight >= 0):
@@ -611,11 +636,17 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
                   focus_xyz, float(focus_weight), float(focus_radius), float(color_tolerance))
     point_gain = gain.var_gain[gain.region_index[surf.top]]
     rng = np.random.default_rng(seed)
+    diversity = float(direction_diversity) if (
+        len(previous) and not _edge_within_a_colour(estimated, gain)) else 0.0
 
     def evaluate(lines):
         centre, direction, lens = lines
         ok, start, end = _validate(surf, centre, direction, lens, margin, reach_box,
                                    surf.frame)
+        if avoid_xyz is not None and len(avoid_xyz):
+            for p in (start, end):
+                d = np.linalg.norm(p[:, None, :] - avoid_xyz[None, :, :], axis=2)
+                ok &= d.min(axis=1) > avoid_radius
         valid = np.flatnonzero(ok)
         focus_d = np.full(len(valid), np.nan)
         if len(valid) and focus_xyz is not None and len(focus_xyz):
@@ -626,6 +657,10 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
         cover, taught = _cover(estimated, surf, start[valid], end[valid], finger_radius,
                                min_region_points, gain)
         score, sd_red = _scores(cover, taught, gain, float(color_weight))
+        if diversity > 0 and len(valid):
+            d = end[valid] - start[valid]
+            d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+            score = score * (1.0 - diversity * np.abs(d @ previous.T).max(axis=1))
         return ok, start, end, valid, focus_d, cover, score, sd_red
 
     lines = _draw(surf, rng, n_candidates, lo, hi, point_gain)
@@ -657,6 +692,48 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
                               gain.new[crossed]]]),
                           length=float(lens[i]), focus_distance=float(focus_d[best]),
                           n_candidates=len(lens), n_valid=int(ok.sum()), seed=int(seed))
+
+
+def _check_strokes(strokes) -> np.ndarray:
+    """Return the (k, 3) unit directions of previous strokes (k, 2, 3); (0, 3) for None."""
+    if strokes is None:
+        return np.zeros((0, 3))
+    try:
+        arr = np.asarray(strokes, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("strokes: expected (k, 2, 3) start and end points in m",
+                         field="strokes", code="format") from None
+    if arr.size == 0:
+        return np.zeros((0, 3))
+    if arr.ndim != 3 or arr.shape[1:] != (2, 3):
+        raise InputError(f"strokes: expected shape (k, 2, 3) (start, end per stroke), got "
+                         f"{arr.shape}", field="strokes", code="shape")
+    if not np.isfinite(arr).all():
+        raise InputError("strokes: contains NaN or infinity", field="strokes", code="range")
+    d = arr[:, 1] - arr[:, 0]
+    n = np.linalg.norm(d, axis=1)
+    if np.any(n < 1e-6):
+        raise InputError("strokes: a stroke starts where it ends", field="strokes",
+                         code="range")
+    return d / n[:, None]
+
+
+def _edge_within_a_colour(estimated: EstimatedCloud, gain: _Gain) -> bool:
+    """Return True when the explored regions of some colour class differ in friction
+    by more than :data:`_EDGE_MU` (region means)."""
+    r = len(gain.labels)
+    ex = np.bincount(gain.region_index, estimated.explored.astype(float), r) > 0
+    if ex.sum() < 2:
+        return False
+    cnt = np.bincount(gain.region_index, minlength=r)
+    mu = np.bincount(gain.region_index, estimated.mu, r) / np.maximum(cnt, 1)
+    cls = gain.color_id[ex]
+    k = int(cls.max()) + 1
+    hi = np.full(k, -np.inf)
+    lo = np.full(k, np.inf)
+    np.maximum.at(hi, cls, mu[ex])
+    np.minimum.at(lo, cls, mu[ex])
+    return bool(np.any(hi - lo > _EDGE_MU))
 
 
 def _variants(lines, top: np.ndarray, rng: np.random.Generator, lo: float, hi: float):

@@ -12,9 +12,12 @@ process over the regions' centroids and mean colours::
 with ``s_i`` the GMR standard deviation of region i, ``tau`` the spread that
 colour does not explain (``residual_sd``), ``d_ij`` the centroid distance (m),
 ``c_ij`` the RGB distance, ``l`` and ``l_c`` the two length scales. Each
-touched region is observed through the mean of its samples (noise
-``max(noise_sd^2, sample variance) / n``). The posterior mean is added to
-every point of the region; each point's variance becomes
+touched region is observed through the median of its samples (noise
+``max(noise_sd^2, robust SD^2) / n``, the robust SD from the median absolute
+deviation, so a few samples associated across a material edge do not shift it).
+A region whose median lies more than three prior SDs (``sqrt(s_i^2 + tau^2)``)
+from the colour model is left out: its samples were taken across an edge. The
+posterior mean is added to every point of the region; each point's variance becomes
 ``(mu_var + tau^2)`` times the region's posterior-to-prior variance ratio, so
 surface far from every stroke keeps at least ``tau^2`` of uncertainty and
 touched surface is as certain as its samples.
@@ -40,6 +43,7 @@ from .association import (
     associate,
 )
 from .checks import InputError, check_positive
+from .color_classes import color_classes as colour_classes_of
 from .estimated_cloud import EstimatedCloud
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
 
@@ -53,12 +57,15 @@ DEFAULT_COLOR_SCALE = 0.15
 #: Friction spread (SD) colour does not explain, before any nearby stroke.
 DEFAULT_RESIDUAL_SD = 0.1
 _JITTER = 1e-10
+_GATE = 3.0  # prior SDs beyond which a region's observation is an association error
+_NEAREST_POWER = 8  # inverse-distance power of the "nearest" mean
 
 
 def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    length_scale: float = DEFAULT_LENGTH_SCALE,
                    color_scale: float = DEFAULT_COLOR_SCALE,
                    residual_sd: float = DEFAULT_RESIDUAL_SD, noise_sd: float = 0.05,
+                   mean: str = "nearest",
                    max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
                    min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
                    edge_radius: float = DEFAULT_EDGE_RADIUS,
@@ -80,6 +87,16 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         > 0, see the module docstring.
     noise_sd : float
         SD of one friction sample, > 0.
+    mean : {"nearest", "gp"}
+        How the residual's mean spreads from the touched regions: ``"nearest"``
+        interpolates it within each colour class
+        (:func:`friction_model.color_classes.color_classes`) with
+        inverse-distance weights ``d^-8``, nearly the nearest touched region's
+        (friction changes in steps at an edge); ``"gp"`` takes the GP
+        posterior mean, which reverts to the colour model between strokes and
+        blurs an edge within one colour (cork trivet, unexplored MAE after
+        three active strokes: 0.054 against 0.038 with ``"nearest"``). The
+        variance is the GP's either way.
     max_distance, min_normal_force, edge_radius, force_ratio, max_mu
         Association of samples to points, as in :func:`friction_model.estimate_friction`.
 
@@ -103,6 +120,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                          field="trace", code="format")
     if len(estimated) == 0:
         raise InputError("estimated: has no points", field="estimated", code="empty")
+    if mean not in ("nearest", "gp"):
+        raise InputError(f"mean must be 'nearest' or 'gp', got {mean!r}", field="mean",
+                         code="range")
     ls = check_positive(length_scale, "length_scale")
     cs = check_positive(color_scale, "color_scale")
     tau = check_positive(residual_sd, "residual_sd")
@@ -124,14 +144,21 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     gmr_var = np.bincount(ridx, estimated.mu_var, r) / cnt
     s = np.sqrt(gmr_var)
 
-    # observations: the mean residual of the samples in each touched region
+    # observations: the median residual of the samples in each touched region (a
+    # few samples taken across a material edge and associated with the wrong side
+    # would shift a mean; the colour model treats them as outliers too)
     sreg = ridx[assoc.point_index]
     res = assoc.mu - estimated.mu[assoc.point_index]
-    obs = np.unique(sreg)
-    n_o = np.bincount(sreg, minlength=r)[obs].astype(float)
-    mean_o = np.bincount(sreg, res, r)[obs] / n_o
-    var_o = np.bincount(sreg, res ** 2, r)[obs] / n_o - mean_o ** 2
-    noise = np.maximum(sn ** 2, var_o) / n_o
+    obs, n_o, mean_o, spread = _grouped_median(sreg, res)
+    # a region whose samples lie further from the colour model than its prior
+    # allows was touched across an edge (the finger on a thicker handle, the
+    # samples associated with the blade beside it): it is left out
+    keep = np.abs(mean_o) <= _GATE * np.sqrt(gmr_var[obs] + tau ** 2)
+    if not keep.any():
+        return EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
+                              estimated.region, estimated.explored)
+    obs, n_o, mean_o, spread = obs[keep], n_o[keep], mean_o[keep], spread[keep]
+    noise = np.maximum(sn ** 2, spread ** 2) / n_o
 
     def kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         d2 = np.sum((centroid[a, None, :] - centroid[None, b, :]) ** 2, axis=2)
@@ -143,10 +170,45 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     allr = np.arange(r)
     K_ao = kernel(allr, obs)                                  # (r, o)
     fac = cho_factor(K_oo, lower=True)
-    post_mean = K_ao @ cho_solve(fac, mean_o)
+    gp_mean = K_ao @ cho_solve(fac, mean_o)
+    post_mean = gp_mean if mean == "gp" else _nearest_mean(
+        centroid, colour_classes_of(cloud.rgb, estimated.region), obs, mean_o)
     prior_var = s ** 2 + tau ** 2
     post_var = prior_var - np.einsum("ij,ji->i", K_ao, cho_solve(fac, K_ao.T))
     ratio = np.clip(post_var / prior_var, 0.0, 1.0)
     mu = np.maximum(estimated.mu + post_mean[ridx], 0.0)
     var = (estimated.mu_var + tau ** 2) * ratio[ridx]
     return EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored)
+
+
+def _nearest_mean(centroid: np.ndarray, classes: np.ndarray, obs: np.ndarray,
+                  value: np.ndarray) -> np.ndarray:
+    """Return (r,) residuals interpolated from the observed regions ``obs`` of each
+    region's colour class, with weights ``d^-_NEAREST_POWER`` (0 for a class none
+    of whose regions was observed)."""
+    d = np.linalg.norm(centroid[:, None, :] - centroid[None, obs, :], axis=2)
+    # relative distances (to the nearest observation) keep the powers finite
+    same = classes[:, None] == classes[None, obs]
+    d_min = np.min(np.where(same, d, np.inf), axis=1, keepdims=True)
+    ratio = np.where(same, np.maximum(d, 1e-4) / np.maximum(d_min, 1e-4), np.inf)
+    w = np.where(same, ratio ** -float(_NEAREST_POWER), 0.0)
+    total = w.sum(axis=1)
+    return np.where(total > 0, (w @ value) / np.where(total > 0, total, 1.0), 0.0)
+
+
+def _grouped_median(group: np.ndarray, x: np.ndarray):
+    """Return (groups (o,), counts (o,), medians (o,), robust SDs (o,)) of ``x`` by ``group``.
+
+    The robust SD is 1.4826 times the median absolute deviation.
+    """
+    order = np.lexsort((x, group))
+    g, xs = group[order], x[order]
+    groups, first, counts = np.unique(g, return_index=True, return_counts=True)
+
+    def median(v):
+        return 0.5 * (v[first + (counts - 1) // 2] + v[first + counts // 2])
+
+    med = median(xs)
+    dev = np.abs(xs - np.repeat(med, counts))
+    dev_sorted = dev[np.lexsort((dev, g))]
+    return groups, counts.astype(float), med, 1.4826 * median(dev_sorted)

@@ -383,8 +383,8 @@ class GraspClient:
                                    replica=replica)
         return self._blob(replies)
 
-    def next_stroke(self, estimated, *, touched_xyz=None, focus_xyz=None, seed: int = 0,
-                    replica: str | None = None, **params) -> dict:
+    def next_stroke(self, estimated, *, touched_xyz=None, strokes=None, focus_xyz=None,
+                    seed: int = 0, replica: str | None = None, **params) -> dict:
         """Return the next stroke to make (the next_stroke-reply document: ``start``,
         ``end`` in m, ``score``, expected SD reduction ...).
 
@@ -394,6 +394,9 @@ class GraspClient:
             The current estimate (``fgrasp estimate`` output).
         touched_xyz : (k, 3) float, optional
             Contact points of the strokes so far.
+        strokes : (k, 2, 3) float, optional
+            Start and end of the strokes so far (turns the next one away from
+            them while no edge within one colour is known).
         focus_xyz : (j, 3) float, optional
             Points the stroke should pass near (e.g. the best grasps' contacts).
         params
@@ -409,6 +412,8 @@ class GraspClient:
         for key, pts in (("touched_xyz", touched_xyz), ("focus_xyz", focus_xyz)):
             if pts is not None:
                 head[key] = np.asarray(pts, dtype=float).reshape(-1, 3).tolist()
+        if strokes is not None:
+            head["strokes"] = np.asarray(strokes, dtype=float).reshape(-1, 2, 3).tolist()
         replies, _ = self._request("next_stroke", "next_stroke", head,
                                    _read_source(estimated, "estimated"), replica=replica)
         return self._json(replies)

@@ -145,7 +145,7 @@ def _do_next_stroke(data_dir, doc, blob):
     from friction_model.estimated_cloud import EstimatedCloud
 
     est = EstimatedCloud.from_ply(blob)
-    kw = {k: doc[k] for k in ("touched_xyz", "focus_xyz", "n_candidates", "reach",
+    kw = {k: doc[k] for k in ("touched_xyz", "strokes", "focus_xyz", "n_candidates", "reach",
                               "finger_radius", "seed") if k in doc}
     if "length" in doc:
         kw["length"] = tuple(doc["length"])

@@ -349,6 +349,15 @@ class _Loop:
                   for f in self.failed]
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 
+    def refused_ends(self) -> np.ndarray:
+        """(a, 3) start and end points of the strokes the robot refused."""
+        ends = [f[k] for f in self.failed for k in ("start", "end") if f.get(k) is not None]
+        return np.array(ends, dtype=float).reshape(-1, 3)
+
+    def strokes(self) -> np.ndarray:
+        """(k, 2, 3) start and end of the strokes run so far."""
+        return np.array([[s.start, s.end] for s in self.steps]).reshape(-1, 2, 3)
+
     def stroke(self, choose, first=None) -> bool:
         """Run one stroke (``first`` or ``choose(attempt)``), refit; False when none worked."""
         for attempt in range(_RETRIES + 1):
@@ -414,8 +423,10 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
     estimate with every stroke so far, stop when the area-weighted predicted SD
     is below ``sd_threshold`` or ``budget`` strokes are spent, else propose
     the next stroke (:func:`friction_model.propose_stroke`, avoiding every
-    point touched so far). A stroke the robot refuses (InputError from
-    ``explore``) is marked touched and the next-best proposal is tried. An
+    point touched so far, turned away from earlier strokes while no edge
+    within one colour is known). A stroke the robot refuses (InputError from
+    ``explore``) is marked touched and the next-best proposal is tried, with
+    no end within 3 cm of a refused stroke's ends. An
     object with no top surface a stroke fits on gets strokes on its vertical
     faces that look towards the robot (above :data:`MIN_SIDE_HEIGHT`), unless
     ``propose_options`` sets ``up``.
@@ -470,6 +481,7 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
         i = len(loop.steps)
         base = loop.steps[-1].estimated if loop.steps else loop.prior
         return _on_faces(propose_stroke, base, touched_xyz=loop.touched(),
+                         strokes=loop.strokes(), avoid_xyz=loop.refused_ends(),
                          seed=seed + i + 97 * attempt, **loop.propose_options)
 
     return _run_estimate(loop, choose, first, budget, sd_threshold, "active")
@@ -610,7 +622,9 @@ propose_options, spatial
             opts.update(focus_xyz=focus[0], focus_weight=focus_weight,
                         focus_radius=focus_radius)
         return _on_faces(propose_stroke, loop.steps[-1].estimated if loop.steps else loop.prior,
-                         touched_xyz=loop.touched(), seed=seed + i + 97 * attempt, **opts)
+                         touched_xyz=loop.touched(), strokes=loop.strokes(),
+                         avoid_xyz=loop.refused_ends(), seed=seed + i + 97 * attempt,
+                         **opts)
 
     reason = StopReason.BUDGET
     while len(loop.steps) < budget:
