@@ -8,7 +8,7 @@ materials. So :func:`color_classes` works on
 
 - chromaticity ``(r, g) / (r + g + b)`` and log brightness ``ln((r + g + b) / 3)``;
 - *pure* regions (chromaticity SD and log-brightness SD inside the region
-  small) are linked when their mean chromaticities differ by at most
+  small; for a dark region only the latter, its chromaticity is noise) are linked when their mean chromaticities differ by at most
   ``chroma_tolerance`` and their brightness by at most a factor
   ``brightness_ratio``; the linked components are the classes (single
   linkage, so a smooth shading gradient stays one class);
@@ -33,6 +33,7 @@ DEFAULT_BRIGHTNESS_RATIO = 1.25
 _MIXED_CHROMA_SD = 0.03       # a region with more chromaticity spread straddles an edge
 _MIXED_LOG_BRIGHTNESS_SD = 0.25  # ... or with more log-brightness spread
 _DARK = 1e-3                  # brightness floor (black has no chromaticity)
+_DIM = 0.2                    # mean brightness below which chromaticity spread is noise
 
 
 def _features(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -91,7 +92,10 @@ def color_classes(rgb, region, *, chroma_tolerance: float = DEFAULT_CHROMA_TOLER
 
     (c0, c0_sd), (c1, c1_sd), (lb, lb_sd) = (mean_sd(chroma[:, 0]), mean_sd(chroma[:, 1]),
                                              mean_sd(logb))
-    pure = (np.maximum(c0_sd, c1_sd) <= _MIXED_CHROMA_SD) & (lb_sd <= _MIXED_LOG_BRIGHTNESS_SD)
+    # (a dark region's point chromaticities are noisy: only its brightness spread counts)
+    dark = lb < math.log(_DIM)
+    pure = ((np.maximum(c0_sd, c1_sd) <= _MIXED_CHROMA_SD) | dark) \
+        & (lb_sd <= _MIXED_LOG_BRIGHTNESS_SD)
     if not pure.any():
         pure[:] = True
     feat = np.column_stack([c0 / chroma_tolerance, c1 / chroma_tolerance,

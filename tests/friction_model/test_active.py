@@ -276,3 +276,81 @@ def test_color_weight_errors():
         propose_stroke(est, color_weight=1.5)
     with pytest.raises(InputError, match="color_tolerance must be a finite number > 0"):
         propose_stroke(est, color_tolerance=0)
+
+
+# ---------------------------------------------------------------------- gaps, directions
+def _without(est, mask):
+    """``est`` with the points of ``mask`` removed."""
+    keep = ~mask
+    c = est.cloud
+    return EstimatedCloud(PointCloud(c.xyz[keep], c.rgb[keep]), est.mu[keep], est.mu_var[keep],
+                          est.region[keep], est.explored[keep])
+
+
+def test_a_short_gap_in_the_cloud_is_bridged_a_long_one_is_not():
+    est = _estimated(lambda x: np.ones(len(x)))
+    top = np.abs(est.cloud.xyz[:, 2] - H) < 0.003
+    # a 2 cm strip of the top unseen (a thin blade inside the table filter's distance)
+    gap2 = _without(est, top & (np.abs(est.cloud.xyz[:, 0]) < 0.01))
+    p = propose_stroke(gap2, length=(0.14, 0.15), seed=0)
+    assert _on_top(p.start) and _on_top(p.end)
+    assert min(p.start[0], p.end[0]) < -0.01 and max(p.start[0], p.end[0]) > 0.01  # across
+    # 6 cm unseen: neither side holds a 14 cm stroke and the gap is too long to cross
+    gap6 = _without(est, top & (np.abs(est.cloud.xyz[:, 0]) < 0.03))
+    with pytest.raises(InputError, match="no straight stroke"):
+        propose_stroke(gap6, length=(0.14, 0.15), seed=0)
+
+
+def _after_stroke_along_x(mu_fn=None):
+    """The box after one stroke along y = 0: that strip explored and known."""
+    def explored(x):
+        return (np.abs(x[:, 1]) < 0.01) & (np.abs(x[:, 2] - H) < 0.003)
+    est = _estimated(lambda x: np.where(explored(x), 1e-4, 0.04), explored)
+    if mu_fn is not None:
+        est = EstimatedCloud(est.cloud, mu_fn(est.cloud.xyz), est.mu_var, est.region,
+                             est.explored)
+    return est, [[[-0.07, 0.0, H], [0.07, 0.0, H]]]
+
+
+def _abs_cos_to_x(p):
+    d = p.end - p.start
+    return abs(d[0]) / np.linalg.norm(d)
+
+
+def test_strokes_turn_away_from_earlier_ones_until_an_edge_within_a_colour_is_found():
+    est, strokes = _after_stroke_along_x()
+    kw = {"touched_xyz": None, "length": (0.04, 0.15), "seed": 0}
+    parallel = propose_stroke(est, **kw)
+    turned = propose_stroke(est, strokes=strokes, direction_diversity=1.0, **kw)
+    assert _abs_cos_to_x(parallel) > 0.9        # the longest untouched strip runs along x
+    assert _abs_cos_to_x(turned) < 0.5
+    assert turned.length < 0.1                   # across the 10 cm width
+    # the first stroke found two frictions on the one colour: trace the edge, do not turn
+    edge, _ = _after_stroke_along_x(lambda x: np.where(x[:, 0] < 0, 0.25, 0.5))
+    again = propose_stroke(edge, strokes=strokes, direction_diversity=1.0, **kw)
+    assert _abs_cos_to_x(again) > 0.9
+
+
+def test_refused_ends_are_avoided():
+    est = _estimated(lambda x: np.ones(len(x)))
+    p = propose_stroke(est, seed=0)
+    avoid = np.vstack([p.start, p.end])
+    q = propose_stroke(est, seed=0, avoid_xyz=avoid, avoid_radius=0.03)
+    for end in (q.start, q.end):
+        assert np.linalg.norm(avoid - end, axis=1).min() > 0.03
+
+
+def test_direction_and_avoid_errors():
+    est = _estimated(lambda x: np.full(len(x), 0.01))
+    with pytest.raises(InputError, match=r"strokes: expected shape \(k, 2, 3\)"):
+        propose_stroke(est, strokes=[[0, 0, H], [0.1, 0, H]])
+    with pytest.raises(InputError, match="strokes: a stroke starts where it ends"):
+        propose_stroke(est, strokes=[[[0, 0, H], [0, 0, H]]])
+    with pytest.raises(InputError, match="strokes: contains NaN"):
+        propose_stroke(est, strokes=[[[0, 0, H], [np.nan, 0, H]]])
+    with pytest.raises(InputError, match=r"direction_diversity must be in \[0, 1\]"):
+        propose_stroke(est, direction_diversity=1.5)
+    with pytest.raises(InputError, match="avoid_xyz: expected"):
+        propose_stroke(est, avoid_xyz=[[0, 0]])
+    with pytest.raises(InputError, match="avoid_radius must be a finite number > 0"):
+        propose_stroke(est, avoid_radius=0)

@@ -84,3 +84,38 @@ def test_spatial_update_errors():
                            np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
     with pytest.raises(InputError, match="has no points"):
         spatial_update(empty, tr)
+
+
+def test_nearest_mean_keeps_a_same_colour_edge_sharper_than_the_gp_mean():
+    scene, tr, est = _cork(2)
+    truth = _truth(scene, est)
+    un = np.isfinite(truth) & ~est.explored
+    err = {m: np.abs(spatial_update(est, tr, mean=m).mu - truth)[un].mean()
+           for m in ("nearest", "gp")}
+    assert err["nearest"] < err["gp"]
+    assert err["nearest"] < 0.05
+    # the variance is the GP's either way
+    np.testing.assert_allclose(spatial_update(est, tr, mean="nearest").mu_var,
+                               spatial_update(est, tr, mean="gp").mu_var)
+
+
+def test_samples_taken_across_an_edge_are_gated_out():
+    scene, trace, label_fn = three_material_scene()
+    est, _ = estimate_friction(scene.cloud, trace, seed=0)
+    # 30 samples reading 1.0 on one spot of the red band (mu 0.3), where the colour
+    # model is sure: a finger on a neighbouring part, associated with the wrong side
+    spot = est.cloud.xyz[np.argmin(np.linalg.norm(est.cloud.xyz[:, :2] - [-0.06, 0.02],
+                                                  axis=1))]
+    k = 30
+    bad = HapticTrace(np.tile(spot, (k, 1)), np.full(k, 5.0), np.full(k, 5.0),
+                      trace.t[-1] + 0.01 * np.arange(1, k + 1))
+    ref = spatial_update(est, concatenate_traces([trace, bad]))
+    near = np.linalg.norm(est.cloud.xyz - spot, axis=1) < 0.01
+    assert label_fn(spot[None])[0] == 0
+    assert np.abs(ref.mu[near] - est.mu[near]).max() < 0.05
+
+
+def test_mean_must_be_nearest_or_gp():
+    scene, tr, est = _cork(1)
+    with pytest.raises(InputError, match="mean must be 'nearest' or 'gp'"):
+        spatial_update(est, tr, mean="kriging")
