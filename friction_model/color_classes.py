@@ -8,7 +8,8 @@ materials. So :func:`color_classes` works on
 
 - chromaticity ``(r, g) / (r + g + b)`` and log brightness ``ln((r + g + b) / 3)``;
 - *pure* regions (chromaticity SD and log-brightness SD inside the region
-  small; for a dark region only the latter, its chromaticity is noise) are linked when their mean chromaticities differ by at most
+  small; for a dark region only the latter, its chromaticity is noise) are
+  linked when their mean chromaticities differ by at most
   ``chroma_tolerance`` and their brightness by at most a factor
   ``brightness_ratio``; the linked components are the classes (single
   linkage, so a smooth shading gradient stays one class);

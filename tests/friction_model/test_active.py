@@ -293,8 +293,9 @@ def test_a_short_gap_in_the_cloud_is_bridged_a_long_one_is_not():
     # a 2 cm strip of the top unseen (a thin blade inside the table filter's distance)
     gap2 = _without(est, top & (np.abs(est.cloud.xyz[:, 0]) < 0.01))
     p = propose_stroke(gap2, length=(0.14, 0.15), seed=0)
-    assert _on_top(p.start) and _on_top(p.end)
-    assert min(p.start[0], p.end[0]) < -0.01 and max(p.start[0], p.end[0]) > 0.01  # across
+    assert _on_top(p.start)
+    assert _on_top(p.end)
+    assert min(p.start[0], p.end[0]) < -0.01 < 0.01 < max(p.start[0], p.end[0])  # across
     # 6 cm unseen: neither side holds a 14 cm stroke and the gap is too long to cross
     gap6 = _without(est, top & (np.abs(est.cloud.xyz[:, 0]) < 0.03))
     with pytest.raises(InputError, match="no straight stroke"):

@@ -29,7 +29,8 @@ def test_different_chromaticity_or_brightness_are_different_classes():
     rgb, region = _regions([red, white, grey, black, red, white])
     cls = color_classes(rgb, region)
     assert len(cls) == 6
-    assert cls[0] == cls[4] and cls[1] == cls[5]
+    assert cls[0] == cls[4]
+    assert cls[1] == cls[5]
     assert len({cls[0], cls[1], cls[2], cls[3]}) == 4      # grey and black differ in brightness
     assert cls.tolist()[:4] == [0, 1, 2, 3]                  # numbered by first appearance
 
