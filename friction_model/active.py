@@ -5,9 +5,13 @@ straight stroke on the object's top surface (points whose normal is within
 ``top_angle`` of ``up``) that most reduces the expected uncertainty: a stroke
 through a region informs the whole region (the estimator marks every point of
 a touched supervoxel explored), so a candidate line scores the area-weighted
-predicted variance of the regions it crosses that no stroke has touched yet.
-Every candidate is scored at once (one distance matrix per chunk of
-candidates); the choice is deterministic for a seed.
+predicted variance of the regions it crosses that no stroke has touched yet,
+plus that of every region of the colour classes it runs over far enough to
+teach them (:mod:`friction_model.color_classes`: the colour model spreads one
+touch of a colour over all of it). While no stroke has found an edge within
+one colour, lines parallel to earlier strokes score less. Every candidate is
+scored at once (one distance matrix per chunk of candidates), then two rounds
+of local search vary the best; the choice is deterministic for a seed.
 
 :func:`random_stroke` draws a straight stroke on the same surface at random
 (the baseline), :func:`concatenate_traces` joins strokes into one trace so the
@@ -738,7 +742,7 @@ def _edge_within_a_colour(estimated: EstimatedCloud, gain: _Gain) -> bool:
 
 def _variants(lines, top: np.ndarray, rng: np.random.Generator, lo: float, hi: float):
     """Return (centre, direction, length) of :data:`_REFINE_VARIANTS` variants of each
-    line ``top`` indexes: moved along itself by up to 2 cm, turned by up to 3 deg,
+    line ``top`` indexes: moved along itself by up to 2 cm, turned by 1.5 deg (SD),
     half of them at the longest length."""
     centre, direction, lens = (x[top] for x in lines)
     v = _REFINE_VARIANTS
