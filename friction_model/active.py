@@ -28,7 +28,7 @@ area-weighted mean is the mean over occupied voxels of the within-voxel mean.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -98,6 +98,8 @@ class StrokeProposal:
     n_valid : int
         Candidates lying on the top surface, inside ``reach``.
     seed : int
+    up : (3,) float64
+        Unit normal of the face the stroke runs on (the finger presses along ``-up``).
     """
 
     start: np.ndarray
@@ -112,6 +114,7 @@ class StrokeProposal:
     n_candidates: int
     n_valid: int
     seed: int
+    up: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
 
     def to_dict(self) -> dict:
         """Return the JSON-ready form (NaN becomes None)."""
@@ -125,7 +128,7 @@ class StrokeProposal:
                 "length": float(self.length),
                 "focus_distance": None if not math.isfinite(fd) else float(fd),
                 "n_candidates": int(self.n_candidates), "n_valid": int(self.n_valid),
-                "seed": int(self.seed)}
+                "seed": int(self.seed), "up": [float(x) for x in self.up]}
 
 
 # ---------------------------------------------------------------------- geometry
@@ -695,7 +698,8 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
                           new_regions=tuple(int(x) for x in gain.labels[crossed[
                               gain.new[crossed]]]),
                           length=float(lens[i]), focus_distance=float(focus_d[best]),
-                          n_candidates=len(lens), n_valid=int(ok.sum()), seed=int(seed))
+                          n_candidates=len(lens), n_valid=int(ok.sum()), seed=int(seed),
+                          up=surf.frame[2].copy())
 
 
 def _check_strokes(strokes) -> np.ndarray:
@@ -809,7 +813,8 @@ def random_stroke(estimated: EstimatedCloud, *, length=DEFAULT_STROKE_LENGTH, se
                           new_regions=tuple(int(x) for x in gain.labels[crossed[
                               gain.new[crossed]]]),
                           length=float(lens[i]), focus_distance=float("nan"),
-                          n_candidates=tried, n_valid=n_ok, seed=int(seed))
+                          n_candidates=tried, n_valid=n_ok, seed=int(seed),
+                          up=surf.frame[2].copy())
 
 
 def _prepare(estimated, *, length, n_candidates, up, reach, finger_radius, margin, top_angle,

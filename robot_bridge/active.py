@@ -57,8 +57,12 @@ MAX_BUDGET = 32
 # estimate_friction options that spatial_update shares (sample association)
 _ASSOCIATION_OPTIONS = ("min_normal_force", "edge_radius", "force_ratio", "max_mu")
 # Degrees a side face's normal may turn from the pressing direction: the robot
-# refuses a stroke whose end normals differ by more than 30 degrees.
-_SIDE_ANGLE = 15.0
+# refuses a stroke whose end normals differ by more than 30 degrees, and captured
+# normals are off by a few degrees, so a band of +-10 keeps the ends well inside.
+_SIDE_ANGLE = 10.0
+# Radius (m) round a refused side stroke's ends that the next proposal keeps off (a
+# cup's side is only a few centimetres high: the top faces' 3 cm would close it).
+_SIDE_AVOID = 0.01
 # Margin (m) a side stroke keeps from the face's edges (a cup's rim), and how far
 # (m) its ends are set outside the measured face.
 _SIDE_MARGIN = 0.01
@@ -68,6 +72,8 @@ _SIDE_MIN_LENGTH = 0.025
 _SIDE_OFFSET = 0.002
 # Degrees the side faces tried turn from facing the robot's base.
 _SIDE_TURN = 15.0
+# Cosine above which two face normals count as one face (45 deg).
+_SAME_FACE = 0.7
 # Proposals tried again (with the failed path marked touched) when the robot refuses a stroke.
 _RETRIES = 3
 
@@ -134,7 +140,7 @@ class ActiveResult:
     cloud : PointCloud
         The captured scene every estimate was made from.
     failed : tuple of dict
-        Strokes the robot refused: ``start``, ``end``, ``error``.
+        Strokes the robot refused: ``start``, ``end``, ``error``, ``up`` (the face normal).
     method : str
         ``"active"`` or ``"random"``.
     """
@@ -273,14 +279,28 @@ def _side_ups(xyz: np.ndarray) -> list[np.ndarray]:
             for t in base + np.radians([0.0, -_SIDE_TURN, _SIDE_TURN])]
 
 
-def _on_faces(fn, base: EstimatedCloud, **kw) -> StrokeProposal:
+def _avoid(refused, up, radius: float | None = None) -> dict:
+    """Return ``{"avoid_xyz": ...}``: the ends of the refused strokes ``refused`` (list
+    of (ends (2, 3), up or None)) made on the face whose normal is ``up`` (and
+    ``avoid_radius`` when given), or {} without ``refused``."""
+    if refused is None:
+        return {}
+    u = np.asarray(up, float)
+    ends = [e for e, f_up in refused if f_up is None or float(np.dot(f_up, u)) > _SAME_FACE]
+    out = {"avoid_xyz": np.concatenate(ends) if ends else np.zeros((0, 3))}
+    return out if radius is None else {**out, "avoid_radius": radius}
+
+
+def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     """Return ``fn(base, **kw)`` on the top surface, or, when the object has no top a
     stroke fits on (a cup, a standing knife), the best on a side face the robot can
-    press, at least :data:`MIN_SIDE_HEIGHT` above the table."""
+    press, at least :data:`MIN_SIDE_HEIGHT` above the table. ``refused`` (see
+    :func:`_avoid`) keeps each face's proposals off the ends of strokes the robot
+    refused on that face."""
     if "up" in kw:
-        return fn(base, **kw)
+        return fn(base, **kw, **_avoid(refused, kw["up"]))
     try:
-        return fn(base, **kw)
+        return fn(base, **kw, **_avoid(refused, (0.0, 0.0, 1.0)))
     except InputError as exc:
         first = exc
     box = np.array([[-1e3, -1e3, MIN_SIDE_HEIGHT], [1e3, 1e3, 1e3]])
@@ -291,7 +311,7 @@ def _on_faces(fn, base: EstimatedCloud, **kw) -> StrokeProposal:
     best = None
     for up in _side_ups(base.cloud.xyz):
         try:
-            p = fn(base, **{**kw, "up": up, "reach": box,
+            p = fn(base, **{**kw, **_avoid(refused, up, _SIDE_AVOID), "up": up, "reach": box,
                             "top_angle": min(kw.get("top_angle", _SIDE_ANGLE), _SIDE_ANGLE),
                             "margin": max(kw.get("margin", _SIDE_MARGIN), _SIDE_MARGIN),
                             "length": (min(lo, _SIDE_MIN_LENGTH), max(hi, _SIDE_MIN_LENGTH))})
@@ -349,10 +369,11 @@ class _Loop:
                   for f in self.failed]
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 
-    def refused_ends(self) -> np.ndarray:
-        """(a, 3) start and end points of the strokes the robot refused."""
-        ends = [f[k] for f in self.failed for k in ("start", "end") if f.get(k) is not None]
-        return np.array(ends, dtype=float).reshape(-1, 3)
+    def refused(self) -> list:
+        """The strokes the robot refused: (ends (2, 3), face normal or None) each."""
+        return [(np.array([f["start"], f["end"]], float),
+                 None if f.get("up") is None else np.asarray(f["up"], float))
+                for f in self.failed if f.get("start") is not None]
 
     def strokes(self) -> np.ndarray:
         """(k, 2, 3) start and end of the strokes run so far."""
@@ -378,7 +399,9 @@ class _Loop:
                 trace = self.backend.explore(start, end, normal_force=self.normal_force)
             except InputError as exc:
                 self.failed.append({"start": [float(x) for x in start],
-                                    "end": [float(x) for x in end], "error": str(exc)})
+                                    "end": [float(x) for x in end], "error": str(exc),
+                                    "up": None if proposal is None
+                                    else [float(x) for x in proposal.up]})
                 continue
             t_exp = time.perf_counter() - t
             self.estimate(start, end, proposal, trace,
@@ -481,7 +504,7 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
         i = len(loop.steps)
         base = loop.steps[-1].estimated if loop.steps else loop.prior
         return _on_faces(propose_stroke, base, touched_xyz=loop.touched(),
-                         strokes=loop.strokes(), avoid_xyz=loop.refused_ends(),
+                         strokes=loop.strokes(), refused=loop.refused(),
                          seed=seed + i + 97 * attempt, **loop.propose_options)
 
     return _run_estimate(loop, choose, first, budget, sd_threshold, "active")
@@ -623,7 +646,7 @@ propose_options, spatial
                         focus_radius=focus_radius)
         return _on_faces(propose_stroke, loop.steps[-1].estimated if loop.steps else loop.prior,
                          touched_xyz=loop.touched(), strokes=loop.strokes(),
-                         avoid_xyz=loop.refused_ends(), seed=seed + i + 97 * attempt,
+                         refused=loop.refused(), seed=seed + i + 97 * attempt,
                          **opts)
 
     reason = StopReason.BUDGET

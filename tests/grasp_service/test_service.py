@@ -536,6 +536,13 @@ def test_next_stroke_round_trip_matches_in_process(client, session):
     remote = client.next_stroke(est, touched_xyz=trace.contact_xyz, seed=3)
     np.testing.assert_allclose(remote["start"], local["start"], atol=1e-9)
     np.testing.assert_allclose(remote["end"], local["end"], atol=1e-9)
+    assert remote["up"] == local["up"]
+    # earlier strokes travel too (they turn the next one), and give the same answer
+    strokes = [[trace.contact_xyz[0], trace.contact_xyz[-1]]]
+    local = propose_stroke(est, touched_xyz=trace.contact_xyz, strokes=strokes,
+                           seed=3).to_dict()
+    remote = client.next_stroke(est, touched_xyz=trace.contact_xyz, strokes=strokes, seed=3)
+    np.testing.assert_allclose(remote["start"], local["start"], atol=1e-9)
     # no cloud attached: a schema error naming the cloud; the service keeps serving
     err = one_error(session, f"{PREFIX}/next_stroke", doc(seed=0))
     assert err["code"] == "schema"

@@ -241,3 +241,36 @@ def test_pybullet_cork_trivet_two_active_strokes():
     # the two halves (cork 0.5, wallpaper 0.25, nearly one colour) told apart
     assert np.mean(est.mu[ok & (truth > 0.4)]) > np.mean(est.mu[ok & (truth < 0.3)]) + 0.1
     json.dumps(r.to_dict())
+
+
+@pytest.mark.parametrize("name", ["hammer", "yellow_mug"])
+def test_pybullet_first_stroke_from_geometry_teaches_every_material(name):
+    """Planned from the cloud alone, one stroke runs over every material it can reach:
+    the hammer's steel head, shaft and rubber grip along its top; the mug's glaze and
+    rubber band on the side that faces the robot (an oblique press round the curve
+    reads glaze 0.14 for 0.10 and its samples are dropped)."""
+    pytest.importorskip("pybullet")
+    from robot_bridge.experiment.active_study import score
+    from robot_bridge.objects.library import true_friction
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
+
+    with PybulletBackend(name, seed=0) as robot:
+        T = robot.object_pose()
+        r = active_estimate(robot, budget=1, sd_threshold=None, seed=0)
+        spec = robot.spec
+    step = r.steps[0]
+    touched = true_friction(spec, step.trace.contact_xyz, world_from_object=T,
+                            max_distance=0.01)
+    every = np.unique(np.round(true_friction(spec, step.estimated.cloud.xyz,
+                                             world_from_object=T, max_distance=0.01), 2))
+    every = every[np.isfinite(every)]
+    assert set(np.round(touched[np.isfinite(touched)], 2)) >= set(every)
+    assert score(spec, T, step.estimated)["error"] < 0.03
+    if name == "yellow_mug":
+        # on the side facing the base: within 30 deg of the radial line from the base
+        # (2 cm aside on the 4 cm radius; faces turned 45 deg put it 2.8 cm aside)
+        centre = T[:2, 3]
+        mid = (step.start[:2] + step.end[:2]) / 2
+        radial = centre / np.linalg.norm(centre)
+        off = mid - centre
+        assert abs(off @ np.array([-radial[1], radial[0]])) < 0.02
