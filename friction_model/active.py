@@ -658,9 +658,6 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
         focus_d = np.full(len(valid), np.nan)
         if len(valid) and focus_xyz is not None and len(focus_xyz):
             focus_d = _segment_distance(focus_xyz, start[valid], end[valid]).min(axis=1)
-            near = focus_d <= focus_radius
-            if near.any():
-                valid, focus_d = valid[near], focus_d[near]
         cover, taught = _cover(estimated, surf, start[valid], end[valid], finger_radius,
                                min_region_points, gain)
         score, sd_red = _scores(cover, taught, gain, float(color_weight))
@@ -670,17 +667,32 @@ def propose_stroke(estimated: EstimatedCloud, *, touched_xyz=None, length=DEFAUL
             score = score * (1.0 - diversity * np.abs(d @ previous.T).max(axis=1))
         return ok, start, end, valid, focus_d, cover, score, sd_red
 
+    def eligible(focus_d):
+        # near a focus point when any line is, else every valid line
+        near = focus_d <= focus_radius
+        return near if near.any() else np.ones(len(focus_d), bool)
+
     lines = _draw(surf, rng, n_candidates, lo, hi, point_gain)
-    ok, start, end, valid, focus_d, cover, score, sd_red = evaluate(lines)
-    if len(valid) == 0:
+    pool = list(evaluate(lines))
+    if len(pool[3]) == 0:
         raise _no_line(lo, margin, reach_box)
     for _ in range(_REFINE_ROUNDS):
         # the best lines, shifted along themselves, lengthened and turned a little: a
-        # line across three materials of a hammer fits in a window a few mm wide
-        top = valid[np.argsort(-score, kind="stable")[:_REFINE_TOP]]
-        lines = tuple(np.concatenate([a, b]) for a, b in
-                      zip(lines, _variants(lines, top, rng, lo, hi), strict=True))
-        ok, start, end, valid, focus_d, cover, score, sd_red = evaluate(lines)
+        # line across three materials of a hammer fits in a window a few mm wide;
+        # only the variants are scored, then joined to the pool
+        valid, focus_d, score = pool[3], pool[4], pool[6]
+        keep = np.flatnonzero(eligible(focus_d))
+        top = valid[keep[np.argsort(-score[keep], kind="stable")[:_REFINE_TOP]]]
+        new = _variants(lines, top, rng, lo, hi)
+        more = evaluate(new)
+        offset = len(lines[0])
+        lines = tuple(np.concatenate([a, b]) for a, b in zip(lines, new, strict=True))
+        pool = [np.concatenate([a, b + offset if k == 3 else b])
+                for k, (a, b) in enumerate(zip(pool, more, strict=True))]
+    ok, start, end, valid, focus_d, cover, score, sd_red = pool
+    keep = eligible(focus_d)
+    valid, focus_d, cover, score, sd_red = (x[keep] for x in (valid, focus_d, cover, score,
+                                                              sd_red))
     lens = lines[2]
     # among the lines near the best score, the one re-touching least of what is
     # known, then the longer, then the first drawn
