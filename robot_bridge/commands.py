@@ -1,4 +1,9 @@
-"""``fgrasp objects``, ``fgrasp explore`` and ``fgrasp trial`` (the simulated robot)."""
+"""``fgrasp objects``, ``fgrasp explore`` and ``fgrasp trial``.
+
+``explore`` and ``trial`` run on the pybullet world by default; ``--robot NAME``
+runs them on a robot driver of that name on the zenoh network instead
+(:class:`robot_bridge.hardware.HardwareBackend`, docs/robot-driver-protocol.md).
+"""
 
 from __future__ import annotations
 
@@ -26,9 +31,10 @@ def register(subparsers) -> None:
     p.set_defaults(func=_objects)
 
     p = subparsers.add_parser("explore", help="capture a cloud and run one haptic stroke "
-                              "in the simulator")
-    p.add_argument("--object", required=True,
-                   help="library object name or object JSON file (fgrasp objects validate)")
+                              "(in the simulator, or on --robot)")
+    p.add_argument("--object",
+                   help="library object name or object JSON file (fgrasp objects validate); "
+                        "required in the simulator")
     p.add_argument("-o", "--output", required=True, help="trace JSON to write")
     p.add_argument("--cloud", required=True, help="point cloud PLY to write")
     p.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "Z"),
@@ -45,18 +51,55 @@ def register(subparsers) -> None:
                    help="stop --active when the area-weighted SD of mu falls below this")
     p.add_argument("--estimate", metavar="EST.ply",
                    help="with --active: also write the final estimated cloud")
+    _robot_arguments(p)
     p.add_argument("--json", action="store_true", help="machine output on stdout")
     p.set_defaults(func=_explore)
 
-    p = subparsers.add_parser("trial", help="execute grasps with the rotate-and-hold test")
-    p.add_argument("--object", required=True,
-                   help="library object name or object JSON file (fgrasp objects validate)")
+    p = subparsers.add_parser("trial", help="execute grasps with the rotate-and-hold test "
+                              "(in the simulator, or on --robot)")
+    p.add_argument("--object",
+                   help="library object name or object JSON file (fgrasp objects validate); "
+                        "required in the simulator")
     p.add_argument("--grasps", required=True, help="GRASPS.json ({'grasps': [...]}, world frame)")
     p.add_argument("--grasp-force", type=float, default=20.0, help="N, at most 20 (default 20)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("-o", "--output", help="write the results JSON here too")
+    _robot_arguments(p)
     p.add_argument("--json", action="store_true", help="machine output on stdout")
     p.set_defaults(func=_trial)
+
+
+def _robot_arguments(p) -> None:
+    from .wire import DEFAULT_DRIVER_ENDPOINT, DEFAULT_PREFIX
+
+    p.add_argument("--robot", metavar="NAME",
+                   help="run on the robot driver NAME (docs/robot-driver-protocol.md) instead "
+                        "of the simulator")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help=f"zenoh endpoint of the driver (repeatable; default "
+                        f"{DEFAULT_DRIVER_ENDPOINT})")
+    p.add_argument("--prefix", default=DEFAULT_PREFIX,
+                   help=f"key prefix of the driver (default {DEFAULT_PREFIX})")
+
+
+def _backend(args, spec):
+    """Return the backend the command runs on: the driver ``--robot`` names, else the
+    pybullet world with ``spec`` (then ``--object`` is required)."""
+    if args.robot is not None:
+        from .hardware import HardwareBackend
+        from .wire import DEFAULT_DRIVER_ENDPOINT
+
+        return HardwareBackend(args.robot, prefix=args.prefix,
+                               connect=args.connect or [DEFAULT_DRIVER_ENDPOINT])
+    if args.connect:
+        raise InputError("--connect needs --robot NAME (the simulator runs in-process)",
+                         field="connect", code="missing")
+    if spec is None:
+        raise InputError("--object is required in the simulator (or give --robot NAME)",
+                         field="object", code="missing")
+    from .sim.pybullet_backend import PybulletBackend
+
+    return PybulletBackend(spec, seed=args.seed)
 
 
 def _validate(path: str, as_json: bool) -> int:
@@ -115,46 +158,51 @@ def _explore(args) -> int:
 
     from .objects.library import load_object
     from .objects.strokes import check_stroke, choose_stroke
-    from .sim.pybullet_backend import PybulletBackend
 
-    spec = load_object(args.object)
+    spec = None if args.object is None else load_object(args.object)
     if (args.start is None) != (args.end is None):
         raise InputError("explore: give both --start and --end, or neither", field="start",
                          code="missing")
+    if args.robot is not None and args.start is None and not args.active:
+        raise InputError("explore --robot: give --start and --end (the stroke is chosen from "
+                         "an object model only in the simulator), or --active",
+                         field="start", code="missing")
     if args.active:
         return _explore_active(args, spec)
-    with PybulletBackend(spec, seed=args.seed) as robot:
-        pose = robot.object_pose()
+    with _backend(args, spec) as robot:
         if args.start is None:
-            start, end = choose_stroke(spec, pose)
+            start, end = choose_stroke(spec, robot.object_pose())
             print(f"stroke chosen: {np.round(start, 3).tolist()} -> "
                   f"{np.round(end, 3).tolist()} m", file=sys.stderr)
         else:
             start, end = np.array(args.start), np.array(args.end)
-        parts = sorted({spec.parts[i].name for i in check_stroke(spec, start, end, pose).part
-                        if i >= 0})
+        parts = None if args.robot is not None else sorted(
+            {spec.parts[i].name for i in check_stroke(spec, start, end,
+                                                      robot.object_pose()).part if i >= 0})
         cloud = robot.capture(args.views)
         trace = robot.explore(start, end, normal_force=args.normal_force)
     cloud.to_ply(args.cloud)
     trace.to_json(args.output)
-    out = {"object": spec.name, "start": [float(v) for v in start],
-           "end": [float(v) for v in end], "parts_crossed": parts, "samples": len(trace),
-           "points": len(cloud), "trace": args.output, "cloud": args.cloud}
+    name = spec.name if args.robot is None else f"robot {args.robot}"
+    out = {"object": None if spec is None else spec.name, "robot": args.robot,
+           "start": [float(v) for v in start], "end": [float(v) for v in end],
+           "parts_crossed": parts, "samples": len(trace), "points": len(cloud),
+           "trace": args.output, "cloud": args.cloud}
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{spec.name}: {len(cloud)} points -> {args.cloud}; {len(trace)} samples over "
-              f"{', '.join(parts)} -> {args.output}")
+        over = "" if parts is None else f" over {', '.join(parts)}"
+        print(f"{name}: {len(cloud)} points -> {args.cloud}; {len(trace)} samples{over} -> "
+              f"{args.output}")
     return 0
 
 
 def _explore_active(args, spec) -> int:
     """``fgrasp explore --active``: the active-estimation loop of :mod:`robot_bridge.active`."""
     from .active import active_estimate
-    from .sim.pybullet_backend import PybulletBackend
 
     first = None if args.start is None else (args.start, args.end)
-    with PybulletBackend(spec, seed=args.seed) as robot:
+    with _backend(args, spec) as robot:
         result = active_estimate(robot, budget=args.budget, sd_threshold=args.sd_threshold,
                                  seed=args.seed, first_stroke=first, views=args.views,
                                  normal_force=args.normal_force)
@@ -162,13 +210,15 @@ def _explore_active(args, spec) -> int:
     result.trace.to_json(args.output)
     if args.estimate:
         result.estimated.to_ply(args.estimate)
-    doc = {"object": spec.name, "trace": args.output, "cloud": args.cloud,
-           "estimate": args.estimate, **result.to_dict()}
+    name = spec.name if args.robot is None else f"robot {args.robot}"
+    doc = {"object": None if spec is None else spec.name, "robot": args.robot,
+           "trace": args.output, "cloud": args.cloud, "estimate": args.estimate,
+           **result.to_dict()}
     if args.json:
         print(json.dumps(doc))
     else:
         sds = ", ".join(f"{s.area_weighted_sd:.3f}" for s in result.steps)
-        print(f"{spec.name}: {len(result.steps)} strokes (stopped: "
+        print(f"{name}: {len(result.steps)} strokes (stopped: "
               f"{doc.get('stop_reason', '')}); area-weighted SD after each: {sds}; "
               f"trace -> {args.output}, cloud -> {args.cloud}")
     return 0
@@ -177,8 +227,8 @@ def _explore_active(args, spec) -> int:
 def _trial(args) -> int:
     from grasp_service.grasp import grasps_from_dicts
 
+    from .objects.library import load_object
     from .sim.execution import check_grasp_force
-    from .sim.pybullet_backend import PybulletBackend
 
     check_grasp_force(args.grasp_force)
     try:
@@ -194,13 +244,14 @@ def _trial(args) -> int:
     if not grasps:
         raise InputError(f"{args.grasps}: holds no grasps", field="grasps", code="empty")
     results = []
-    with PybulletBackend(args.object, seed=args.seed) as robot:
+    spec = None if args.object is None else load_object(args.object)
+    with _backend(args, spec) as robot:
         for i, g in enumerate(grasps):
             r = robot.execute(g, grasp_force=args.grasp_force)
             results.append(r)
             print(f"grasp {i}: {'held' if r.success else 'failed at ' + r.stage.value}"
                   f"{' - ' + r.reason if r.reason else ''} ({r.seconds:.1f} s)", file=sys.stderr)
-    doc_out = {"object": args.object, "grasp_force": args.grasp_force,
+    doc_out = {"object": args.object, "robot": args.robot, "grasp_force": args.grasp_force,
                "successes": sum(r.success for r in results),
                "trials": [r.to_dict() for r in results]}
     if args.output:

@@ -395,3 +395,43 @@ def test_pybullet_driver_end_to_end_matches_in_process_backend(tmp_path):
     assert glaze.success is False
     assert glaze.stage in (FailureStage.ROTATE, FailureStage.HOLD, FailureStage.LIFT)
     assert glaze.displacement > band.displacement
+
+
+# -- the command line on a driver ------------------------------------------------------
+
+def test_explore_and_trial_commands_run_on_a_robot_driver(tmp_path, capsys):
+    import json
+
+    from friction_model import PointCloud
+    from friction_model.haptics import read_trace
+    from grasp_service.grasp import grasps_to_dicts
+    from robot_bridge.cli import main
+
+    backend = P.FakeBackend()
+    port = P.free_port()
+    with serve_driver(backend, name="arm7", listen=[P.endpoint(port)]):
+        robot = ["--robot", "arm7", "--connect", P.endpoint(port)]
+        trace_path, cloud_path = tmp_path / "trace.json", tmp_path / "cloud.ply"
+        assert main(["explore", *robot, "--start", "0.45", "0.1", "0.1", "--end", "0.55",
+                     "0.1", "0.1", "--views", "2", "--normal-force", "6", "-o",
+                     str(trace_path), "--cloud", str(cloud_path), "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["robot"] == "arm7"
+        assert out["samples"] == 40
+        want = P.expected_trace([0.45, 0.1, 0.1], [0.55, 0.1, 0.1], 6.0)
+        np.testing.assert_allclose(read_trace(trace_path).f_normal, want.f_normal)
+        assert len(PointCloud.from_ply(cloud_path)) == len(P.expected_cloud(2, 0))
+        grasps = tmp_path / "grasps.json"
+        grasps.write_text(json.dumps({"grasps": grasps_to_dicts([P.make_grasp(0.5),
+                                                                 P.make_grasp(0.1)])}))
+        assert main(["trial", *robot, "--grasps", str(grasps), "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["successes"] == 1          # the fake holds with mu >= 0.3 only
+        assert [t["success"] for t in out["trials"]] == [True, False]
+    assert [c[0] for c in backend.calls].count("explore") == 1
+    # without a model of the object the stroke must be given
+    assert main(["explore", *robot, "-o", str(trace_path), "--cloud", str(cloud_path)]) == 2
+    assert "give --start and --end" in capsys.readouterr().err
+    # the simulator needs an object
+    assert main(["trial", "--grasps", str(grasps)]) == 2
+    assert "--object is required in the simulator" in capsys.readouterr().err
