@@ -149,15 +149,15 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     # would shift a mean; the colour model treats them as outliers too)
     sreg = ridx[assoc.point_index]
     res = assoc.mu - estimated.mu[assoc.point_index]
-    obs, n_o, mean_o, spread = _grouped_median(sreg, res)
+    obs, n_o, median_o, spread = _grouped_median(sreg, res)
     # a region whose samples lie further from the colour model than its prior
     # allows was touched across an edge (the finger on a thicker handle, the
     # samples associated with the blade beside it): it is left out
-    keep = np.abs(mean_o) <= _GATE * np.sqrt(gmr_var[obs] + tau ** 2)
+    keep = np.abs(median_o) <= _GATE * np.sqrt(gmr_var[obs] + tau ** 2)
     if not keep.any():
         return EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
                               estimated.region, estimated.explored)
-    obs, n_o, mean_o, spread = obs[keep], n_o[keep], mean_o[keep], spread[keep]
+    obs, n_o, median_o, spread = obs[keep], n_o[keep], median_o[keep], spread[keep]
     noise = np.maximum(sn ** 2, spread ** 2) / n_o
 
     def kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -170,9 +170,11 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     allr = np.arange(r)
     K_ao = kernel(allr, obs)                                  # (r, o)
     fac = cho_factor(K_oo, lower=True)
-    gp_mean = K_ao @ cho_solve(fac, mean_o)
-    post_mean = gp_mean if mean == "gp" else _nearest_mean(
-        centroid, colour_classes_of(cloud.rgb, estimated.region), obs, mean_o)
+    if mean == "gp":
+        post_mean = K_ao @ cho_solve(fac, median_o)
+    else:
+        post_mean = _nearest_mean(centroid, colour_classes_of(cloud.rgb, estimated.region),
+                                  obs, median_o)
     prior_var = s ** 2 + tau ** 2
     post_var = prior_var - np.einsum("ij,ji->i", K_ao, cho_solve(fac, K_ao.T))
     ratio = np.clip(post_var / prior_var, 0.0, 1.0)

@@ -298,9 +298,9 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     :func:`_avoid`) keeps each face's proposals off the ends of strokes the robot
     refused on that face."""
     if "up" in kw:
-        return fn(base, **kw, **_avoid(refused, kw["up"]))
+        return fn(base, **{**kw, **_avoid(refused, kw["up"])})
     try:
-        return fn(base, **kw, **_avoid(refused, (0.0, 0.0, 1.0)))
+        return fn(base, **{**kw, **_avoid(refused, (0.0, 0.0, 1.0))})
     except InputError as exc:
         first = exc
     box = np.array([[-1e3, -1e3, MIN_SIDE_HEIGHT], [1e3, 1e3, 1e3]])
