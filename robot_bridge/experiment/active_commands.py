@@ -15,6 +15,7 @@ import sys
 from friction_model.checks import InputError
 
 __all__ = ["register", "add_arguments", "run_active", "format_active_summary",
+           "format_study_table",
            "QUICK_OBJECTS", "QUICK_GRASP_OBJECTS"]
 
 #: ``--quick`` estimation objects: the cork trivet (the target's object) and the hammer.
@@ -127,19 +128,20 @@ def run_active(args) -> int:
     return 0
 
 
-def format_active_summary(metrics: dict) -> str:
-    """Return the short table printed at the end of ``fgrasp experiment active``."""
-    study = metrics["active_study"]
+def format_study_table(study: dict) -> list[str]:
+    """Return the lines of the study's table: per object the one-stroke floor (refined
+    and colour only), the error after each stroke active and random, strokes to the
+    floor; then the grasp study's tallies."""
     b = study["budget"]
 
     def f(v):
         return "  -  " if v is None else f"{v:.3f}"
 
-    lines = [f"{'object':<20} {'floor':>6} | active MAE after 1..{b} | random MAE after 1..{b}"
-             f" | to floor A / R"]
+    lines = [f"{'object':<20} {'floor':>6} {'colour':>6} | active MAE after 1..{b} | "
+             f"random MAE after 1..{b} | to floor A / R"]
     for name, o in study["objects"].items():
         s = o["summary"]
-        lines.append(f"{name:<20} {s['floor_error']:6.3f} | "
+        lines.append(f"{name:<20} {s['floor_error']:6.3f} {s['floor_error_colour_only']:6.3f} | "
                      f"{' '.join(f(x) for x in s['active_error'])} | "
                      f"{' '.join(f(x) for x in s['random_error'])} | "
                      f"{s['active_strokes_to_floor']}{'+' if s['active_censored'] else ''} / "
@@ -148,6 +150,12 @@ def format_active_summary(metrics: dict) -> str:
         a, e = g["one_stroke"], g["explore_to_grasp"]
         lines.append(f"grasps {name}: one stroke {a['success']}/{a['trials']}, "
                      f"explore-to-grasp {e['success']}/{e['trials']} (strokes {g['strokes']})")
+    return lines
+
+
+def format_active_summary(metrics: dict) -> str:
+    """Return the short table printed at the end of ``fgrasp experiment active``."""
+    lines = format_study_table(metrics["active_study"])
     for t in metrics.get("targets", []):
         lines.append(f"[{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['measured']}")
     lines.append(f"report: {metrics.get('report')}")
