@@ -24,10 +24,14 @@ def register(subparsers) -> None:
         "grasp", help="scene cloud + stroke -> ranked grasps (estimate, mesh, plan in one go)",
         description="Estimate friction and its uncertainty from the scene cloud and one haptic "
                     "stroke, reconstruct a friction mesh sized to the hand, and plan "
-                    "parallel-jaw grasps with per-contact friction; prints the best grasps.",
+                    "parallel-jaw grasps with per-contact friction; prints the best grasps "
+                    "with their Ferrari-Canny quality, hold margin and p_hold (ranked by "
+                    "--rank).",
         **with_examples("fgrasp grasp cloud.ply trace.json",
                         "fgrasp grasp cloud.ply trace.json --top 3 --friction estimated --json",
                         "fgrasp grasp cloud.ply trace.json -o mesh.ply --max-tilt 35",
+                        "fgrasp grasp cloud.ply trace.json --rank p_hold --object-mass 0.3   "
+                        "# grasps that hold first",
                         "fgrasp grasp cloud.ply trace.json --remote   # one request to the service",
                         note="cloud.ply and trace.json come from 'fgrasp explore' (or a robot: "
                              "'fgrasp cloud from-bag', 'fgrasp trace from-bag')."))
@@ -42,6 +46,9 @@ def register(subparsers) -> None:
                    help="number of materials (default: chosen by BIC)")
     p.add_argument("--max-tilt", type=float, default=None, metavar="DEG",
                    help="largest angle between the approach and straight down (default: any)")
+    from .commands import add_hold_arguments
+
+    add_hold_arguments(p)
     p.add_argument("--method", choices=("grid", "screened"), default="grid",
                    help="meshing: grid (FFT Poisson, default) or screened (open3d)")
     p.add_argument("--depth", type=int, default=None,
@@ -88,7 +95,7 @@ def run_grasp(args) -> int:
     from friction_model.fileio import check_output
     from friction_model.haptics import read_trace
 
-    from .commands import format_plan_table
+    from .commands import format_plan_table, hold_options
     from .grasp import FrictionMode
 
     output, force = getattr(args, "output", None), getattr(args, "force", False)
@@ -100,6 +107,7 @@ def run_grasp(args) -> int:
             raise InputError(f"--{name}: must be >= 1, got {getattr(args, name)}",
                              field=name, code="range")
     mesh_opts, plan_opts = _options(args)
+    plan_opts.update(hold_options(args))
     timing: dict[str, float] = {}
     trace = read_trace(args.trace)
     t = time.perf_counter()

@@ -1,7 +1,7 @@
 """The zenoh query service: queryables, a bounded process pool, deadlines, replicas.
 
 Queryables under ``<prefix>`` (see docs/service.md for every message):
-``plan``, ``compare``, ``estimate``, ``mesh``, ``next_stroke``, ``grasp``
+``plan``, ``compare``, ``estimate``, ``mesh``, ``next_stroke``, ``hold``, ``grasp``
 (cloud + stroke -> grasps in one request), ``health`` and ``objects/**``,
 declared twice: on the shared keys ``<prefix>/<op>`` (so a plain zenoh ``get``
 gets one answer from some replica) and on this replica's own keys
@@ -56,8 +56,9 @@ __all__ = ["ServiceConfig", "GraspService", "OPS", "zenoh_config", "replica_key"
 log = logging.getLogger("grasp_service.service")
 
 #: Operations with a queryable each (``objects`` covers ``objects/**``).
-OPS = ("plan", "compare", "estimate", "mesh", "next_stroke", "grasp", "health", "objects")
-_HEAVY = ("plan", "compare", "estimate", "mesh", "next_stroke", "grasp")
+OPS = ("plan", "compare", "estimate", "mesh", "next_stroke", "grasp", "hold", "health",
+       "objects")
+_HEAVY = ("plan", "compare", "estimate", "mesh", "next_stroke", "grasp", "hold")
 _REPLICA_RE = re.compile(r"[^A-Za-z0-9_.-]+")
 
 
@@ -208,10 +209,12 @@ class _Pending:
             self.done = True
             try:
                 if data is None:
-                    self.query.reply(self.key, dumps(header), encoding=encoding_for(message))
+                    self.query.reply(self.key, dumps(header),
+                                     encoding=encoding_for(message, version=header["version"]))
                 else:
                     self.query.reply(self.key, data, attachment=dumps(header),
-                                     encoding=encoding_for(message, "application/x-ply"))
+                                     encoding=encoding_for(message, "application/x-ply",
+                                                           header["version"]))
                 self.service._count(self.op, ok=True)
             except Exception as exc:
                 log.error("%s: reply failed: %s", self.op, exc)
@@ -497,7 +500,7 @@ class GraspService:
 
     def _check_request(self, op: str, doc: dict, blob: bytes | None) -> None:
         lim = self.limits
-        if op in ("plan", "compare"):
+        if op in ("plan", "compare", "hold"):
             self._check_plan_size(doc)
             has_id = doc.get("object_id") is not None
             if has_id == (blob is not None):

@@ -14,7 +14,7 @@ ZENOH_OVERRIDES = (("timestamping/enabled", "true"),)
 
 _OPTIONS = ("ros_domain", "ros_name", "ros_node", "ros_distro", "ros_friction",
             "ros_fallback_mu", "ros_frame", "ros_samples", "ros_top", "ros_seed",
-            "ros_tcp_offset", "ros_grasp_force")
+            "ros_tcp_offset", "ros_grasp_force", "ros_rank", "ros_density")
 
 
 def add_ros2_args(p) -> None:
@@ -50,7 +50,14 @@ def add_ros2_args(p) -> None:
                    help="grasp_pose frame to fingertip centre along the approach (default "
                         "0.1034 m: panda_hand)")
     g.add_argument("--ros-grasp-force", type=float, default=None, metavar="N",
-                   help="finger effort and max_contact_force in newtons (default 20)")
+                   help="finger effort, max_contact_force and the hold margin's grip force "
+                        "in newtons (default 20)")
+    g.add_argument("--ros-rank", default=None, choices=("quality", "hold", "p_hold"),
+                   help="what grasps are ranked by and grasp_quality carries: Ferrari-Canny "
+                        "quality (default), the hold margin, or p_hold")
+    g.add_argument("--ros-density", type=float, default=None, metavar="KG_M3",
+                   help="density for the object's mass in the hold margin (mesh volume x "
+                        "density; default 1000)")
 
 
 def ros2_settings(args, *, max_faces: int | None = None):
@@ -74,7 +81,7 @@ def ros2_settings(args, *, max_faces: int | None = None):
              "ros_distro": "distro", "ros_friction": "friction",
              "ros_fallback_mu": "fallback_mu", "ros_frame": "frame", "ros_samples": "n_samples",
              "ros_top": "top_k", "ros_seed": "seed", "ros_tcp_offset": "tcp_offset",
-             "ros_grasp_force": "grasp_force"}
+             "ros_grasp_force": "grasp_force", "ros_rank": "rank", "ros_density": "density"}
     for option, field in names.items():
         value = getattr(args, option, None)
         if value is not None:

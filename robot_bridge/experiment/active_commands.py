@@ -31,7 +31,8 @@ _QUICK_SEEDS, _QUICK_BUDGET = 2, 3
 def add_arguments(p) -> None:
     """Add the active study's options to the ``experiment`` parser ``p``."""
     p.add_argument("--seeds", type=int, default=None,
-                   help="active study: seeds per object and method (default 5; --quick 2)")
+                   help="active and grasps studies: seeds per object and method (default 5; "
+                        "--quick 2, grasps --quick 1)")
     p.add_argument("--budget", type=int, default=None,
                    help="active study: strokes per run (default 4; --quick 3)")
     p.add_argument("--grasp-objects", nargs="+", default=None,
