@@ -239,8 +239,11 @@ def test_mesh_round_trip_and_store(client):
     assert client.get_object_bytes("sphere").data == reply.data
 
 
-def _friction_scene():
-    """Return the friction_model tests' two-material scene (cloud, trace), or skip."""
+def _friction_scene(graspable: bool = False):
+    """Return the friction_model tests' two-material scene (cloud, trace), or skip.
+
+    The scene's 16 x 12 x 6 cm box is wider than the Panda hand opens (8 cm) every
+    way, so it has no grasps; ``graspable`` narrows it to 16 x 6 x 6 cm."""
     import importlib.util
 
     import friction_model
@@ -254,7 +257,13 @@ def _friction_scene():
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod  # dataclasses look their module up
     spec.loader.exec_module(mod)
-    scene, trace, _ = mod.two_material_scene(seed=0)
+    if not graspable:
+        scene, trace, _ = mod.two_material_scene(seed=0)
+        return scene.cloud, trace
+    label_fn = mod.bands([0.02])
+    scene = mod.box_scene(label_fn, [[0.9, 0.55, 0.1], [0.5, 0.1, 0.6]], [0.45, 0.9],
+                          size=(0.16, 0.06, 0.06), seed=0)
+    trace = mod.stroke(scene, -0.07, 0.0, y=0.01, k=200, label_fn=label_fn, seed=1)
     return scene.cloud, trace
 
 
@@ -278,12 +287,13 @@ def test_grasp_round_trip_matches_in_process(client, replica, tmp_path, capsys):
     from grasp_service.grasp_pipeline import grasp_from_cloud
     from robot_bridge.cli import main
 
-    cloud, trace = _friction_scene()
+    cloud, trace = _friction_scene(graspable=True)
     local = grasp_from_cloud(PointCloud.from_ply(cloud.to_ply()), trace, friction="estimated",
                              top_k=3, seed=0, n_samples=400)
     reply = client.grasp(cloud, trace, friction="estimated", top_k=3, n_samples=400,
                          return_mesh=True)
     validate("grasp-reply", reply.header)
+    assert len(reply.header["grasps"]) == 3
     assert [g["quality"] for g in reply.header["grasps"]] == \
         pytest.approx([g.quality for g in local.plan.grasps])
     assert FrictionMesh.from_ply(reply.data).n_faces == reply.header["mesh"]["n_faces"] \
@@ -305,7 +315,7 @@ def test_grasp_round_trip_matches_in_process(client, replica, tmp_path, capsys):
 
 
 def test_grasp_v2_ranks_by_p_hold_and_answers_in_its_version(client, session):
-    cloud, trace = _friction_scene()
+    cloud, trace = _friction_scene(graspable=True)
     reply = client.grasp(cloud, trace, friction="estimated", top_k=3, n_samples=400,
                          rank="p_hold", object_mass=0.3, return_mesh=True)
     validate("grasp-reply", reply.header)

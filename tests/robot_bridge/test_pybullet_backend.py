@@ -112,6 +112,8 @@ def test_grasp_on_rubber_holds_same_grasp_on_glaze_slips(mug):
 def test_fast_trial_settings_agree_with_the_first_release_and_step_less():
     from robot_bridge.sim.execution import LEGACY_TRIAL_PARAMS
 
+    # at 8 N, as above: the band holds the mug, the glaze lets it slip (at the full 20 N
+    # the glaze carries the mug's sourced 0.3 kg too)
     grasps = {"band": (top_grasp(0.5, 0.0, 0.075), True),        # holds
               "glaze": (top_grasp(0.5, 0.0, 0.098), False),      # slips
               "air": (top_grasp(0.5, 0.12, 0.075), False)}       # closes on nothing
@@ -121,7 +123,7 @@ def test_fast_trial_settings_agree_with_the_first_release_and_step_less():
             steps = {}
             for label, robot in (("old", old), ("new", new)):
                 robot.reset(0)
-                r = robot.execute(g)
+                r = robot.execute(g, grasp_force=8.0)
                 assert r.success is ok, (name, label, r.reason)
                 steps[label] = robot.panda.steps
             assert steps["new"] < steps["old"], (name, steps)
