@@ -1,6 +1,6 @@
 """Benchmark active haptic exploration against random strokes on the library objects.
 
-Issue 6's targets, measured in the pybullet simulator (PybulletBackend):
+The active-exploration targets, measured in the pybullet simulator (PybulletBackend):
 - active strokes reach the one-stroke error floor with at most half the
   strokes random straight strokes need, on average over the objects;
 - on the cork trivet, two or three active strokes bring the unexplored MAE
@@ -14,7 +14,7 @@ table printed gives the one-stroke floor refined and colour only, the mean error
 runs after each stroke active and random, strokes to the floor per run (mean, and the
 runs that reached it) and every failed run with its reason.
 
-``--grasps`` adds issue 6's grasp study on the cork trivet, brush and hammer:
+``--grasps`` adds the grasp study on the cork trivet, brush and hammer:
 rotate-and-hold success of the top ``lcb:2`` grasps after explore-to-grasp
 against those after one library stroke (the paper's colour-only estimate).
 

@@ -18,6 +18,7 @@ from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
 from grasp_service.grasp import Grasp, grasps_from_dicts
 from meshing.friction_mesh import FrictionMesh
+from meshing.reconstruct import LEGACY_OPTIONS
 
 from ..backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, TrialResult
 from ..objects.library import ObjectSpec, load_object, true_friction
@@ -59,6 +60,11 @@ class RunConfig:
         taken from the side turns the object about its contacts on the way there.
     grasp_force : float
         N.
+    mesh_options : dict
+        Keywords of :func:`meshing.reconstruct` sent with the mesh request. The
+        study keeps the first release's meshing (``LEGACY_OPTIONS``): the faster
+        default meshing (FFT Poisson, decimated) has not matched its grasp
+        outcomes on the case-study cups yet (benchmarks/bench_meshing_study.py).
     """
 
     seed: int = 0
@@ -70,6 +76,7 @@ class RunConfig:
     lcb_k: float = 2.0
     max_tilt: float | None = 0.6
     grasp_force: float = DEFAULT_GRASP_FORCE
+    mesh_options: dict = field(default_factory=lambda: dict(LEGACY_OPTIONS))
 
 
 @dataclass(eq=False)
@@ -151,7 +158,8 @@ def select_low_side(spec: ObjectSpec, world_from_object: np.ndarray, grasps: lis
     return [g for g, ok in zip(grasps, on_low, strict=True) if ok][:n]
 
 
-def run_object(name: str, client, backend_factory, config: RunConfig) -> ObjectRun:
+def run_object(name: str, client, backend_factory, config: RunConfig, *,
+               on_stage=None) -> ObjectRun:
     """Run one object through capture, stroke, estimate, mesh, plan and trials.
 
     Parameters
@@ -163,15 +171,25 @@ def run_object(name: str, client, backend_factory, config: RunConfig) -> ObjectR
     backend_factory : callable
         ``backend_factory(name, seed) -> RobotBackend`` (a context manager).
     config : RunConfig
+    on_stage : callable, optional
+        ``on_stage(stage)`` is called as each stage starts (``capture``,
+        ``stroke``, ``estimate``, ``mesh``, ``plan``, ``trials``), e.g. for a
+        progress bar.
     """
+    def report(stage: str) -> None:
+        if on_stage is not None:
+            on_stage(stage)
+
     spec = load_object(name)
     stages: dict[str, float] = {}
     with backend_factory(name, config.seed) as robot:
         T = robot.object_pose()
+        report("capture")
         t = time.perf_counter()
         cloud = robot.capture(config.views)
         stages["capture"] = time.perf_counter() - t
 
+        report("stroke")
         t = time.perf_counter()
         # the paper's protocol: a person places the stroke by hand across the materials
         # (from the object model) and presses into the face under it
@@ -186,6 +204,7 @@ def run_object(name: str, client, backend_factory, config: RunConfig) -> ObjectR
                                   press_direction=hand_press_direction(spec, start, end, T))
         stages["explore"] = time.perf_counter() - t
 
+        report("estimate")
         t = time.perf_counter()
         est_reply = client.estimate(cloud.to_ply(), trace, seed=config.seed)
         estimated = EstimatedCloud.from_ply(est_reply.data)
@@ -199,11 +218,13 @@ def run_object(name: str, client, backend_factory, config: RunConfig) -> ObjectR
         if not config.grasps:
             return run
 
+        report("mesh")
         t = time.perf_counter()
-        mesh_reply = client.mesh(est_reply.data)
+        mesh_reply = client.mesh(est_reply.data, **config.mesh_options)
         run.mesh = FrictionMesh.from_ply(mesh_reply.data)
         stages["mesh"] = time.perf_counter() - t
 
+        report("plan")
         t = time.perf_counter()
         # the uniform guess is the highest friction the estimator found; with none found
         # there is no guess (never the true maximum): the uniform modes are not planned
@@ -232,9 +253,14 @@ def run_object(name: str, client, backend_factory, config: RunConfig) -> ObjectR
         stages["plan"] = time.perf_counter() - t
 
         t = time.perf_counter()
+        n_trials = sum(len(run.plans.get(m, [])) for m in ("uniform", "uniform_low_side",
+                                                           "estimated", "lcb"))
+        done = 0
         for mode in ("uniform", "uniform_low_side", "estimated", "lcb"):
             results = []
             for g in run.plans.get(mode, []):
+                done += 1
+                report(f"trial {done}/{n_trials} ({mode})")
                 robot.reset(config.seed)
                 results.append(robot.execute(g, grasp_force=config.grasp_force))
             run.trials[mode] = results

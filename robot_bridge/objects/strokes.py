@@ -21,7 +21,7 @@ from friction_model.checks import InputError, check_pose, check_vector
 from .library import ObjectSpec, load_object, raycast, signed_distance
 
 __all__ = ["StrokeCheck", "choose_stroke", "check_stroke", "surface_normal",
-           "hand_press_direction", "MIN_SIDE_HEIGHT"]
+           "hand_press_direction", "hand_placed_stroke", "MIN_SIDE_HEIGHT"]
 
 #: Lowest world height (m) of a stroke on a vertical face: with the hand
 #: horizontal that low the Panda's wrist (links 5 and 6) comes down to the table.
@@ -306,3 +306,14 @@ def hand_press_direction(obj: ObjectSpec | str, start, end, world_from_object=No
     strokes take their press direction from what it planned on the cloud instead.
     """
     return -check_stroke(obj, start, end, world_from_object).normal
+
+
+def hand_placed_stroke(obj: ObjectSpec | str, world_from_object=None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(start, end, press_direction)``: :func:`choose_stroke`'s stroke and the
+    direction a person placing it presses (:func:`hand_press_direction`), ready for
+    ``robot.explore(start, end, press_direction=press)``. Experimenter's use only."""
+    obj = load_object(obj)
+    T = obj.world_from_object() if world_from_object is None else check_pose(world_from_object)
+    start, end = choose_stroke(obj, T)
+    return start, end, hand_press_direction(obj, start, end, T)

@@ -137,10 +137,11 @@ def capture(scene: Scene, views: int, rng: np.random.Generator, *, K: Intrinsics
     The cameras look at ``target`` (default :func:`camera_target`: the workspace,
     not the object, whose pose a robot does not know) and the cloud is cropped to
     the ``workspace`` box (``[[x, y, z] min, max]``, m). Every point carries
-    ``extra["view"]`` (int32), nothing else: no ground truth leaves the camera.
-    Robot pixels are dropped unless ``keep_robot`` (a robot masks itself with its
-    own model and joint angles), background pixels (nothing within ``K.far``)
-    always.
+    ``extra["view"]`` (int32), the row of the cloud's ``viewpoints`` (the known
+    camera centres, m) of the view that saw it, nothing else: no ground truth
+    leaves the camera. Robot pixels are dropped unless ``keep_robot`` (a robot
+    masks itself with its own model and joint angles), background pixels (nothing
+    within ``K.far``) always.
 
     With ``return_parts`` the result is ``(cloud, part)``: ``part`` (n,) int32 is the
     object part each point shows (``spec.parts`` index, -1 for the table) - the
@@ -153,7 +154,8 @@ def capture(scene: Scene, views: int, rng: np.random.Generator, *, K: Intrinsics
     box_lo, box_hi = np.asarray(workspace, dtype=np.float64)
     v, u = np.mgrid[0:K.height, 0:K.width]
     xyz, rgb, part, view_id = [], [], [], []
-    for k, T in enumerate(camera_poses(target, int(views))):
+    poses = camera_poses(target, int(views))
+    for k, T in enumerate(poses):
         col, depth, seg = render_view(scene, T, K)
         body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
         link = np.where(seg >= 0, (seg >> 24) - 1, -2)
@@ -174,5 +176,6 @@ def capture(scene: Scene, views: int, rng: np.random.Generator, *, K: Intrinsics
         part.append(np.where(is_obj, scene.link_part[np.clip(lk, 0, None)], -1).astype(np.int32))
         view_id.append(np.full(int(near.sum()), k, dtype=np.int32))
     cloud = PointCloud(np.concatenate(xyz), np.concatenate(rgb),
-                       extra={"view": np.concatenate(view_id)})
+                       extra={"view": np.concatenate(view_id)},
+                       viewpoints=np.array([T[:3, 3] for T in poses]))
     return (cloud, np.concatenate(part)) if return_parts else cloud

@@ -194,9 +194,12 @@ def test_validate_missing_and_empty_files(tmp_path, capsys):
     assert any("empty.obj" in m and ("empty" in m or "no triangles" in m) for m in msgs)
     with pytest.raises(InputError, match="does not exist"):
         load_object(str(f))
-    # one line per problem for people
+    # one line per problem for people, on stderr (stdout stays empty), naming the file
     assert main(["objects", "validate", str(f)]) == 1
-    assert len(capsys.readouterr().out.strip().splitlines()) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert len(err.strip().splitlines()) == 2
+    assert all(line.startswith(f"{f}: ") for line in err.strip().splitlines())
 
 
 def test_validate_millimetre_mesh_declared_as_metres(tmp_path, capsys):
@@ -526,3 +529,17 @@ def test_an_object_file_can_name_its_own_stroke(duck_file, tmp_path):
                  {**_duck_doc(), "stroke": {"start": local[0], "end": local[0]}})
     with pytest.raises(InputError, match="0.01-0.3 m long"):
         load_object(str(bad))
+
+
+def test_friction_sources_cite_files_that_are_in_the_repository():
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    cited = set()
+    for name in list_objects():
+        for part in load_object(name).parts:
+            assert "REFERENCES" not in part.mu_source, (name, part.name)
+            cited |= set(re.findall(r"[\w./-]+\.md", part.mu_source))
+    assert cited == {"docs/friction-sources.md"}
+    assert all((root / c).is_file() for c in cited)

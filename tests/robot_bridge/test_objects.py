@@ -9,6 +9,7 @@ from friction_model.checks import InputError
 from robot_bridge.objects import (
     check_stroke,
     choose_stroke,
+    hand_placed_stroke,
     list_objects,
     load_object,
     part_index,
@@ -98,6 +99,22 @@ def test_choose_stroke_crosses_materials():
         chk = check_stroke(o, s, e)
         assert want <= {o.parts[i].name for i in chk.part if i >= 0}
         assert chk.on_object == 1.0
+
+
+def test_hand_placed_stroke_presses_into_the_face_under_it():
+    # the board's stroke runs on its top face: straight down; the mug's down its side:
+    # horizontal, into the side (towards the mug's axis)
+    s, e, press = hand_placed_stroke("sandpaper_board")
+    np.testing.assert_allclose(press, [0.0, 0.0, -1.0], atol=1e-6)
+    mug = load_object("yellow_mug")
+    T = mug.world_from_object()
+    s, e, press = hand_placed_stroke(mug, T)
+    np.testing.assert_array_equal((s, e), choose_stroke(mug, T))
+    assert abs(press[2]) < 0.05
+    assert np.linalg.norm(press) == pytest.approx(1.0)
+    to_axis = T[:2, 3] - s[:2]
+    assert press[:2] @ to_axis / np.linalg.norm(to_axis) > 0.95
+    np.testing.assert_allclose(press, -check_stroke(mug, s, e, T).normal)
 
 
 def test_stroke_that_misses_is_refused():
