@@ -19,9 +19,11 @@ Stored maps are used with the ``friction`` mode of the settings (``estimated``
 or ``lcb:<k>``); a ``uniform:<mu>`` mode ignores maps. Each returned Grasp
 carries ``grasp_pose`` (the pose of the hand's parent-link frame: the fingertip
 centre moved back ``tcp_offset`` along the approach), ``grasp_quality`` (the
-score the plan ranks by), pre-grasp approach and post-grasp / post-place
-retreat along the approach axis, finger postures and the grasp force; the
-``error_code`` says what happened in words too (``message``, Jazzy and later).
+score the plan ranks by, the settings' ``rank``: Ferrari-Canny ``quality``, the
+hold margin ``hold`` for the grasp force, or ``p_hold``), pre-grasp approach and
+post-grasp / post-place retreat along the approach axis, finger postures and the
+grasp force; the ``error_code`` says what happened in words too (``message``,
+Jazzy and later).
 """
 
 from __future__ import annotations
@@ -69,11 +71,19 @@ class Ros2Settings:
         Frame of stored objects and of published friction maps (the robot base).
     n_samples, top_k, seed : int
         Planner parameters.
+    rank : {"quality", "hold", "p_hold"}
+        What the grasps are ranked by, and so what ``grasp_quality`` carries: the
+        Ferrari-Canny L1 epsilon, the hold margin (multiples of the object's weight
+        held through the rotate-and-hold test at ``grasp_force`` per finger) or the
+        probability that it is >= 1 (see :mod:`grasp_service.hold`).
+    density : float or None
+        kg/m^3 for the object's mass in the hold margin (mesh volume x density; a
+        GraspPlanning request carries no mass); None: the planner's default, 1000.
     tcp_offset : float
         Metres from the grasp_pose frame to the fingertip centre along the approach
         (0.1034: Franka's panda_hand to its TCP).
     grasp_force : float
-        Newtons: finger effort and ``max_contact_force``.
+        Newtons: finger effort, ``max_contact_force`` and the hold margin's grip force.
     finger_joints : tuple of str
     transfer_tolerance : float
         Metres: how far a target face may lie from the stored map's nearest face.
@@ -91,6 +101,8 @@ class Ros2Settings:
     n_samples: int = 1000
     top_k: int = 10
     seed: int = 0
+    rank: str = "quality"
+    density: float | None = None
     tcp_offset: float = 0.1034
     grasp_force: float = 20.0
     finger_joints: tuple[str, ...] = ("panda_finger_joint1", "panda_finger_joint2")
@@ -99,6 +111,9 @@ class Ros2Settings:
 
     def __post_init__(self):
         from ..grasp import FrictionMode
+        from ..hold import MAX_GRIP_FORCE
+        from ..hold_scores import RANKINGS
+        from ..object_mass import MAX_DENSITY, check_mass_value
         from .graph import check_ros_name
         from .msgdefs import DISTROS
 
@@ -120,11 +135,21 @@ class Ros2Settings:
             raise InputError(f"--ros-fallback-mu: expected a friction in [0, 10], got "
                              f"{self.fallback_mu!r}", field="ros_fallback_mu", code="range")
         for label, value, lo, hi in (("--ros-tcp-offset", self.tcp_offset, 0.0, 0.5),
-                                     ("--ros-grasp-force", self.grasp_force, 1e-6, 1e4),
+                                     ("--ros-grasp-force", self.grasp_force, 1e-6,
+                                      MAX_GRIP_FORCE),
                                      ("transfer_tolerance", self.transfer_tolerance, 0.0, 1.0)):
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise InputError(f"{label}: expected a value in [{lo:g}, {hi:g}], got "
                                  f"{value!r}", field=label.lstrip("-"), code="range")
+        if self.rank not in RANKINGS:
+            raise InputError(f"--ros-rank: expected one of {', '.join(RANKINGS)}, got "
+                             f"{self.rank!r}", field="ros_rank", code="format")
+        if self.density is not None:
+            try:
+                check_mass_value(self.density, "density", "kg/m^3", MAX_DENSITY)
+            except InputError as exc:
+                raise InputError(f"--ros-density: {exc}", field="ros_density",
+                                 code=exc.code) from None
         if not self.frame or any(c.isspace() for c in self.frame):
             raise InputError(f"--ros-frame: {self.frame!r} is not a frame id",
                              field="ros_frame", code="format")
@@ -362,9 +387,19 @@ def _posture(types, joints, position: float, effort: float | None):
                      joint_names=list(joints), points=[point])
 
 
-def ranking_score(grasp) -> float:
-    """Return the score the planner ranks grasps by (today Ferrari-Canny ``quality``)."""
-    return float(grasp.quality)
+#: What ``grasp_quality`` is, in the response's message, for each ranking.
+_SCORE_WORDS = {"quality": "the Ferrari-Canny L1 epsilon",
+                "hold": "the hold margin (multiples of the object's weight the grip holds "
+                        "through the rotate-and-hold test; >= 1: predicted to hold)",
+                "p_hold": "p_hold (the probability that the hold margin is >= 1)"}
+
+
+def ranking_score(grasp, rank: str = "quality") -> float:
+    """Return the score the plan ranked ``grasp`` by: its ``quality``, ``hold`` or ``p_hold``."""
+    value = getattr(grasp, rank)
+    if value is None:  # a plan without hold scores cannot have been ranked by them
+        raise InputError(f"grasp has no {rank!r} score", field="rank", code="missing")
+    return float(value)
 
 
 def grasp_message(types, grasp, rank: int, oid: str, frame: str, settings: Ros2Settings,
@@ -384,7 +419,7 @@ def grasp_message(types, grasp, rank: int, oid: str, frame: str, settings: Ros2S
         grasp_posture=_posture(types, settings.finger_joints, squeeze, settings.grasp_force),
         grasp_pose=types.new("geometry_msgs/msg/PoseStamped", header=_header(types, frame, ns),
                              pose=_pose_msg(types, hand_pose)),
-        grasp_quality=ranking_score(grasp),
+        grasp_quality=ranking_score(grasp, settings.rank),
         pre_grasp_approach=_translation(types, frame, ns, approach, hand.approach_distance),
         post_grasp_retreat=_translation(types, frame, ns, -approach, hand.approach_distance),
         post_place_retreat=_translation(types, frame, ns, -approach, hand.approach_distance),
@@ -446,7 +481,8 @@ def _plan(types, req, settings: Ros2Settings, data_dir: str):
     mesh, mode, frame, words = resolve_target(req.target, settings, data_dir)
     support_z = float(mesh.mesh.bounds[0, 2]) if req.support_surfaces else None
     result = plan(mesh, friction=mode, n_samples=settings.n_samples, top_k=settings.top_k,
-                  seed=settings.seed, support_z=support_z)
+                  seed=settings.seed, support_z=support_z, rank=settings.rank,
+                  grip_force=settings.grasp_force, density=settings.density)
     notes = []
     if req.candidate_grasps:
         notes.append(f"{len(req.candidate_grasps)} candidate_grasps were not evaluated "
@@ -460,6 +496,6 @@ def _plan(types, req, settings: Ros2Settings, data_dir: str):
     msgs = [grasp_message(types, g, i, oid, frame, settings, hand, ns)
             for i, g in enumerate(result.grasps)]
     message = (f"{len(msgs)} grasps on {words}, planned with {result.friction_mode} friction; "
-               f"grasp_quality is the Ferrari-Canny L1 epsilon; {result.explain()}" +
+               f"grasp_quality is {_SCORE_WORDS[result.rank]}; {result.explain()}" +
                "".join(f"; {n}" for n in notes))
     return "SUCCESS", message, msgs

@@ -53,15 +53,22 @@ def register(subparsers) -> None:
                     "trials), five runs each; --quick: the case-study pair. 'active': "
                     "active strokes against random ones and explore-to-grasp against one "
                     "stroke; the report is rewritten after each object, so a stopped run "
-                    "leaves what it measured. Both print their duration at the end.",
+                    "leaves what it measured. 'grasps': the hold margin calibrated against "
+                    "trials over the whole quality range, and the top five of each ranking "
+                    "(uniform, estimated, lcb:2, p_hold) on every graspable object. All "
+                    "print their duration at the end.",
         **with_examples("fgrasp experiment paper --quick -o demo-out   # what 'make demo' runs",
                         "fgrasp experiment paper -o out --objects yellow_mug black_cup --runs 3",
                         "fgrasp experiment active --quick -o out-active",
                         "fgrasp experiment active -o out-active --objects cork_trivet "
-                        "--grasp-objects brush"))
-    p.add_argument("which", choices=("paper", "active"),
-                   help="the experiment set: 'paper' (the paper's experiments) or 'active' "
-                        "(active exploration against random strokes)")
+                        "--grasp-objects brush",
+                        "fgrasp experiment grasps --quick -o out-grasps",
+                        "fgrasp experiment grasps -o out-grasps --objects hammer brush "
+                        "--seeds 2"))
+    p.add_argument("which", choices=("paper", "active", "grasps"),
+                   help="the experiment set: 'paper' (the paper's experiments), 'active' "
+                        "(active exploration against random strokes) or 'grasps' (the hold "
+                        "margin's calibration and the comparison of rankings)")
     p.add_argument("-o", "--out", required=True, help="output directory for the report")
     p.add_argument("--force", action="store_true",
                    help="write into an output directory that is not empty")
@@ -84,8 +91,10 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     p.set_defaults(func=run_experiment)
     from .active_commands import register as register_active
+    from .grasp_commands import add_arguments as add_grasp_arguments
 
     register_active(subparsers)
+    add_grasp_arguments(p)
 
 
 def run_experiment(args) -> int:
@@ -94,6 +103,10 @@ def run_experiment(args) -> int:
         from .active_commands import run_active
 
         return run_active(args)
+    if args.which == "grasps":
+        from .grasp_commands import run_grasps
+
+        return run_grasps(args)
     from friction_model.fileio import check_output_dir, removing_new_dirs
 
     from ..objects.library import list_objects
