@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     from meshing.reconstruct import LEGACY_OPTIONS, reconstruct_with_report
     from robot_bridge.experiment.runner import shifted_stroke
     from robot_bridge.objects.library import list_objects, load_object
-    from robot_bridge.objects.strokes import choose_stroke
+    from robot_bridge.objects.strokes import hand_placed_stroke, hand_press_direction
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     names = args.objects.split(",") if args.objects else list_objects()
@@ -105,9 +105,11 @@ def main(argv=None) -> int:
                 cloud = robot.capture(3)
                 start, end = shifted_stroke(spec, T, seed)
                 try:
-                    trace = robot.explore(start, end)
+                    trace = robot.explore(start, end, press_direction=hand_press_direction(
+                        spec, start, end, T))
                 except InputError:
-                    trace = robot.explore(*choose_stroke(spec, T))
+                    start, end, press = hand_placed_stroke(spec, T)
+                    trace = robot.explore(start, end, press_direction=press)
                 try:
                     est, summary = estimate_friction(cloud, trace, seed=seed)
                 except InputError as exc:

@@ -69,13 +69,14 @@ def _free_port() -> int:
 
 def scene(tmp: str) -> tuple[str, str]:
     """Write the mug's scene cloud and stroke; return their paths."""
-    from robot_bridge.objects.strokes import choose_stroke
+    from robot_bridge.objects.strokes import hand_placed_stroke
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     with PybulletBackend("yellow_mug", seed=0) as robot:
         T = robot.object_pose()
         cloud = robot.capture(3)
-        trace = robot.explore(*choose_stroke(robot.spec, T))
+        start, end, press = hand_placed_stroke(robot.spec, T)
+        trace = robot.explore(start, end, press_direction=press)
     cloud_path, trace_path = os.path.join(tmp, "cloud.ply"), os.path.join(tmp, "trace.json")
     cloud.to_ply(cloud_path)
     with open(trace_path, "w") as fh:

@@ -94,13 +94,15 @@ def grasp_set(name: str, stroke, per_mode: int) -> list:
     from friction_model.pipeline import estimate_friction
     from grasp_service.planner import plan
     from meshing import reconstruct
-    from robot_bridge.objects.strokes import choose_stroke
+    from robot_bridge.objects.strokes import hand_placed_stroke, hand_press_direction
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     with PybulletBackend(name, seed=0) as robot:
         T = robot.object_pose()
         cloud = robot.capture(3)
-        trace = robot.explore(*(stroke if stroke is not None else choose_stroke(robot.spec, T)))
+        start, end, press = ((*stroke, hand_press_direction(robot.spec, *stroke, T))
+                             if stroke is not None else hand_placed_stroke(robot.spec, T))
+        trace = robot.explore(start, end, press_direction=press)
     est, summary = estimate_friction(cloud, trace, seed=0)
     fm = reconstruct(est, seed=0)
     high = max(m["mu"] for m in summary["materials"])

@@ -41,9 +41,11 @@ from grasp_service.grasp import Grasp
 from ..backend import (
     DEFAULT_GRASP_FORCE,
     DEFAULT_NORMAL_FORCE,
+    DEFAULT_PRESS_DIRECTION,
     FailureStage,
     RobotBackend,
     TrialResult,
+    check_press_direction,
 )
 from ..recordings.bag_trace import split_forces
 from ..wire import RobotUnavailable
@@ -285,11 +287,23 @@ class FrankaBackend(RobotBackend):
                              "bag)", field="views", code="invalid")
         return self.camera(views)
 
-    def explore(self, start, end, *, normal_force: float = DEFAULT_NORMAL_FORCE) -> HapticTrace:
-        """Press ``normal_force`` N at ``start`` and slide to ``end``; return the trace."""
+    def explore(self, start, end, *, normal_force: float = DEFAULT_NORMAL_FORCE,
+                press_direction=None) -> HapticTrace:
+        """Press ``normal_force`` N at ``start`` and slide to ``end``; return the trace.
+
+        The tool points straight down and the force constraint is along the base z,
+        so ``press_direction`` (the :class:`~robot_bridge.backend.RobotBackend`
+        argument) may only be straight down (None or ``[0, 0, -1]``); the forces are
+        split about it. Any other direction is refused before the arm moves.
+        """
         p = self.params
         start = check_vector(start, "start", 3)
         end = check_vector(end, "end", 3)
+        press = check_press_direction(press_direction, start, end)
+        if float(press @ np.asarray(DEFAULT_PRESS_DIRECTION)) < 1.0 - 1e-6:
+            raise InputError(f"press_direction {np.round(press, 3).tolist()}: this Franka "
+                             f"backend presses straight down only (its tool points down)",
+                             field="press_direction", code="invalid")
         length = float(np.linalg.norm(end - start))
         if length < 1e-3:
             raise InputError(f"start and end are {1000 * length:.1f} mm apart; a stroke needs "
@@ -313,7 +327,7 @@ class FrankaBackend(RobotBackend):
         self.robot.recover_from_errors()
         self._move_pose(_translate(self._ee(), np.array([0.0, 0.0, p.hover])))
         trace = assemble_trace(poses, forces, times, bias=bias,
-                               fingertip_offset=p.fingertip_offset)
+                               fingertip_offset=p.fingertip_offset, press_direction=press)
         if np.all(trace.f_normal < 0.5):
             log.warning("stroke: the %s reading stayed under 0.5 N (franky-sim reports "
                         "O_F_ext_hat_K = 0; give the driver an F/T topic)", self.wrench.name)

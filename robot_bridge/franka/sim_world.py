@@ -45,7 +45,7 @@ from scipy.spatial.transform import Rotation
 from friction_model.checks import InputError
 
 from ..objects.library import ObjectSpec, load_object
-from ..sim.scene import CONTACT_RADIUS
+from ..sim.scene import FINGER_FRICTION, FINGER_SPINNING_FRICTION
 from .kinematics import HOME_Q
 
 __all__ = ["FrankySimWorld", "SimObserver", "ObjectObservation", "free_port", "mjcf_object"]
@@ -93,12 +93,17 @@ def mjcf_object(spec: ObjectSpec, world_from_object: np.ndarray, *, name: str = 
             size = {"box": prim.size, "cylinder": prim.size[:2], "sphere": prim.size[:1]}
             T = prim.object_from_shape
             mu = float(part.mu)
+            # torsion as the pybullet world has it: bullet combines the fingers' Hertz
+            # lever with the part's mu and the part's own spinning friction with the
+            # fingers' mu (robot_bridge.sim.scene.FINGER_SPINNING_FRICTION)
+            torsion = (FINGER_SPINNING_FRICTION * mu
+                       + float(part.spinning_friction) * FINGER_FRICTION)
             ET.SubElement(
                 body, "geom", name=f"{name}_p{i}_{j}", type=prim.kind,
                 size=" ".join(f"{v:.9g}" for v in size[prim.kind]),
                 pos=" ".join(f"{v:.9g}" for v in T[:3, 3]), quat=_quat_wxyz(T[:3, :3]),
                 mass=f"{part.mass * prim.volume / volume:.9g}", priority="1", condim="4",
-                friction=f"{mu:.6g} {2.0 / 3.0 * CONTACT_RADIUS * mu:.6g} 0",
+                friction=f"{mu:.6g} {torsion:.6g} 0",
                 rgba=" ".join(f"{c:.4g}" for c in part.rgb) + " 1")
     return body
 

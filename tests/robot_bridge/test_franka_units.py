@@ -105,7 +105,7 @@ def test_mujoco_object_model_keeps_masses_friction_and_shape():
 
     from robot_bridge.franka.sim_world import mjcf_object
     from robot_bridge.objects.library import load_object
-    from robot_bridge.sim.scene import CONTACT_RADIUS
+    from robot_bridge.sim.scene import FINGER_FRICTION, FINGER_SPINNING_FRICTION
 
     spec = load_object("yellow_mug")
     root = ET.Element("mujoco")
@@ -117,8 +117,16 @@ def test_mujoco_object_model_keeps_masses_friction_and_shape():
     assert len(geoms) == sum(len(p.primitives) for p in spec.parts)
     mus = sorted({round(float(m.geom_friction[g, 0]), 6) for g in geoms})
     assert mus == sorted({round(float(p.mu), 6) for p in spec.parts})
-    np.testing.assert_allclose(m.geom_friction[geoms, 1],
-                               2 / 3 * CONTACT_RADIUS * m.geom_friction[geoms, 0], rtol=1e-5)
+    # torsion as bullet combines it in the pybullet world: the fingers' Hertz lever
+    # (0.32 mm, not the planner's r_c) times the part's mu, plus the part's own
+    # spinning friction times the fingers' mu
+    part_of = {f"object_p{i}_{j}": p for i, p in enumerate(spec.parts)
+               for j in range(len(p.primitives))}
+    want = [FINGER_SPINNING_FRICTION * p.mu + p.spinning_friction * FINGER_FRICTION
+            for p in (part_of[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)]
+                      for g in geoms)]
+    np.testing.assert_allclose(m.geom_friction[geoms, 1], want, rtol=1e-5)
+    assert 3.0e-4 < FINGER_SPINNING_FRICTION < 3.4e-4
     assert (m.geom_priority[geoms] == 1).all()
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
@@ -150,3 +158,22 @@ def test_driver_needs_exactly_one_robot():
         pass
     with pytest.raises(InputError, match="one of them"), open_franka(host="x", sim="black_cup"):
         pass
+
+
+def test_franka_explore_presses_straight_down_only():
+    """The tool points down and the force constraint is along z: a side press is refused
+    with its field before any motion (no robot is touched: the arm is not connected)."""
+    from robot_bridge.franka.backend import FrankaBackend, FrankaParams
+
+    class _NoArm:
+        def __getattr__(self, name):
+            raise AssertionError(f"the arm was used ({name}) before the press was checked")
+
+    b = FrankaBackend.__new__(FrankaBackend)
+    b.params, b.robot, b.gripper = FrankaParams(), _NoArm(), _NoArm()
+    start, end = np.array([0.45, 0.0, 0.05]), np.array([0.45, 0.0, 0.10])
+    with pytest.raises(InputError, match="press_direction .*straight down only") as e:
+        b.explore(start, end, press_direction=[1.0, 0.0, 0.0])
+    assert e.value.field == "press_direction"
+    with pytest.raises(InputError, match="runs along it"):
+        b.explore(start, end, press_direction=[0.0, 0.0, -1.0])   # vertical path, down press

@@ -120,6 +120,10 @@ def test_driver_reported_bad_input_is_input_error_with_field(rig):
     assert exc.value.field == "path"
     with pytest.raises(InputError, match=r"views: 40 is outside \[1, 16\]"):
         hw.capture(40)
+    # the press direction crosses the wire; this backend presses straight down only
+    with pytest.raises(InputError, match="presses straight down only") as exc:
+        hw.explore([0.45, 0.1, 0.1], [0.55, 0.1, 0.1], press_direction=[0.0, 1.0, 0.0])
+    assert exc.value.field == "press_direction"
     assert hw.state()["busy"] is False  # still serving
 
 
@@ -129,6 +133,8 @@ def test_local_input_checks_send_nothing(rig):
         hw.explore([0.1, 0.2], [0.1, 0.2, 0.3])
     with pytest.raises(InputError, match="normal_force: must be finite"):
         hw.explore([0.1, 0.2, 0.3], [0.2, 0.2, 0.3], normal_force=float("nan"))
+    with pytest.raises(InputError, match=r"press_direction \[1.0, 0.0, 0.0\]: the path runs"):
+        hw.explore([0.1, 0.2, 0.3], [0.2, 0.2, 0.3], press_direction=[2.0, 0.0, 0.0])
     with pytest.raises(InputError, match="grasp: expected a Grasp, got dict"):
         hw.execute(P.make_grasp().to_dict())
     with pytest.raises(InputError, match="views: expected an integer"):
@@ -330,7 +336,7 @@ def _session(robot: RobotBackend, *, as_on_the_wire: bool = False):
     simulated rotate test is sensitive to its last bits).
     """
     from robot_bridge.objects.library import load_object
-    from robot_bridge.objects.strokes import choose_stroke
+    from robot_bridge.objects.strokes import choose_stroke, hand_press_direction
 
     rest = load_object(MUG).world_from_object()
     grasps = [mug_side_grasp(rest, 0.07, 0.0355),   # rubber band, mu 0.9
@@ -340,7 +346,8 @@ def _session(robot: RobotBackend, *, as_on_the_wire: bool = False):
     T = robot.object_pose()
     cloud = robot.capture(3)
     start, end = choose_stroke(MUG, rest)
-    trace = robot.explore(start, end, normal_force=5.0)
+    trace = robot.explore(start, end, normal_force=5.0,
+                          press_direction=hand_press_direction(MUG, start, end, rest))
     band, glaze = (robot.execute(g) for g in grasps)
     return T, cloud, trace, band, glaze
 
@@ -360,7 +367,8 @@ def test_pybullet_driver_end_to_end_matches_in_process_backend(tmp_path):
 
             # the backend's own refusals cross the wire with their field; it keeps serving
             with pytest.raises(InputError, match="normal_force") as exc:
-                hw.explore(trace.contact_xyz[0], trace.contact_xyz[-1], normal_force=25.0)
+                hw.explore(trace.contact_xyz[0], trace.contact_xyz[-1], normal_force=25.0,
+                           press_direction=[1.0, 0.0, 0.0])   # up the mug's side
             assert exc.value.field == "normal_force"
             far = T[:3, 3] + [0.0, 0.3, 0.05]
             with pytest.raises(InputError):
@@ -375,7 +383,8 @@ def test_pybullet_driver_end_to_end_matches_in_process_backend(tmp_path):
     assert len(cloud) == len(cloud0) > 10_000
     np.testing.assert_array_equal(cloud.xyz, cloud0.xyz)
     np.testing.assert_allclose(cloud.rgb, cloud0.rgb, atol=1e-12)
-    np.testing.assert_array_equal(cloud.extra["part"], cloud0.extra["part"])
+    np.testing.assert_array_equal(cloud.extra["view"], cloud0.extra["view"])
+    assert set(cloud.extra) == {"view"}    # no ground truth travels with a capture
     np.testing.assert_array_equal(trace.contact_xyz, trace0.contact_xyz)
     np.testing.assert_array_equal(trace.f_normal, trace0.f_normal)
     np.testing.assert_array_equal(trace.f_tangential, trace0.f_tangential)
@@ -386,7 +395,7 @@ def test_pybullet_driver_end_to_end_matches_in_process_backend(tmp_path):
 
     # and it is physics, not a script: the trace carries measured forces, the band
     # grasp holds, the same grasp on the glaze slips under the rotation (the paper's case)
-    assert cloud.extra["part"].max() >= 1  # object points, labelled by part
+    assert (cloud.xyz[:, 2] > 0.05).sum() > 1000   # the mug stands out of the table plane
     assert len(trace) >= 1
     assert np.isfinite(trace.f_normal).all()
     assert np.abs(trace.f_normal).max() > 0.5
