@@ -39,7 +39,7 @@ from friction_model.checks import InputError
 from grasp_service.grasp import Grasp, grasps_from_dicts
 
 from ..objects.library import load_object
-from ..objects.strokes import choose_stroke
+from ..objects.strokes import hand_placed_stroke, hand_press_direction
 from .grasp_stats import reliability_bins, roc_auc, stratified_sample, success_cell
 from .runner import select_low_side, shifted_stroke
 
@@ -145,11 +145,12 @@ def _perceive(robot, spec, client, seed: int, config: StudyConfig):
     T = robot.object_pose()
     cloud = robot.capture(config.views)
     start, end = shifted_stroke(spec, T, seed)
-    try:
-        trace = robot.explore(start, end)
+    try:   # the experimenter's stroke, pressed into the face under it
+        trace = robot.explore(start, end,
+                              press_direction=hand_press_direction(spec, start, end, T))
     except InputError:  # the jittered stroke is out of reach: the library's own
-        start, end = choose_stroke(spec, T)
-        trace = robot.explore(start, end)
+        start, end, press = hand_placed_stroke(spec, T)
+        trace = robot.explore(start, end, press_direction=press)
     est = client.estimate(cloud.to_ply(), trace, seed=seed)
     mesh = client.mesh(est.data)
     return T, mesh.data, est.header.get("summary", {}).get("materials", [])

@@ -111,13 +111,13 @@ def test_qhull_failure_is_its_own_stage_logged_once_with_the_count(box_mesh, mon
                                                                    caplog):
     from grasp_service import quality
 
-    honest = plan(box_mesh, friction="estimated", n_samples=300, top_k=5, seed=1)
+    honest = plan(box_mesh, friction="estimated", n_samples=500, top_k=5, seed=1)
     scored = (honest.rejections["no_force_closure"] + honest.rejections["duplicate"]
               + honest.n_valid)           # the candidates that reached the quality stage
     assert scored > 50
     monkeypatch.setattr(quality, "ConvexHull", _failing_hull(fail_joggled_only=False))
     with caplog.at_level("WARNING", logger="grasp_service.planner"):
-        r = plan(box_mesh, friction="estimated", n_samples=300, top_k=5, seed=1)
+        r = plan(box_mesh, friction="estimated", n_samples=500, top_k=5, seed=1)
     assert r.rejections["qhull_failed"] == scored
     assert r.rejections["no_force_closure"] == 0      # unknown is not "no closure"
     assert r.grasps == ()
