@@ -55,11 +55,17 @@ def _true_quality(mesh, grasp, faces) -> float:
 
 def run_demo(args) -> int:
     """Handle ``fgrasp demo``."""
+    from friction_model.checks import InputError
     from friction_model.fileio import check_output_dir
-    from grasp_service.planner import plan
+    from grasp_service.planner import MAX_SAMPLES, plan
     from grasp_service.plots import plot_grasps
     from meshing.examples import two_material_mug
 
+    # the flags by their own names, before anything is written
+    for flag, value, hi in (("--samples", args.samples, MAX_SAMPLES), ("--top", args.top, 10_000)):
+        if not 1 <= value <= hi:
+            raise InputError(f"{flag} must be an integer in [1, {hi}], got {value}",
+                             field=flag.lstrip("-"), code="range")
     check_output_dir(args.out, force=args.force, option="-o")
     mesh = two_material_mug()
     modes = (f"uniform:{args.uniform:g}", "estimated")

@@ -40,7 +40,10 @@ def test_progress_shows_the_stage_on_a_terminal(capsys):
 def test_demo_that_fails_leaves_no_folder(tmp_path, capsys):
     out = tmp_path / "demo-out"
     assert main(["demo", "--samples", "0", "-o", str(out)]) == 2
-    assert "n_samples" in capsys.readouterr().err
+    assert "--samples must be an integer in [1, 200000], got 0" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["demo", "--top", "0", "-o", str(out)]) == 2
+    assert "--top must be an integer" in capsys.readouterr().err   # the flag, not top_k
     assert not out.exists()
 
 
