@@ -27,14 +27,15 @@ def test_experiment_on_one_object_writes_metrics_and_report(tmp_path, capsys):
     assert m["within_2sd"] > 0.85
     study = metrics["grasp_study"]["yellow_mug"]
     assert set(study) == {"uniform", "uniform_low_side", "estimated", "lcb"}
-    # two grasps asked for and run per mode; every failed trial has its stage; the
-    # uniform grasps on the low-friction side (the glaze) do not hold
+    # two grasps asked for and run per mode; every failed trial has its stage. Whether
+    # the uniform grasps on the low-friction side (the glaze) hold is not asserted: at the
+    # trial's 20 N the glaze carries the mug's sourced 0.3 kg (test_pybullet_backend's
+    # 8 N grasps show the slip), so it depends on the grasp's lever about its axis
     fails = metrics["failures"]["yellow_mug"]
     for mode, c in study.items():
         assert (c["requested"], c["trials"]) == (2, 2)
         assert sum(fails[mode].values()) == c["trials"] - c["success"]
         assert c["rate"] == c["success"] / 2
-    assert study["uniform_low_side"]["success"] == 0
     assert metrics["repeatability"]["yellow_mug"]["runs"] == 2
     assert metrics["mesh_options"] == {}          # the fast meshing's defaults
     html = (out / "report.html").read_text()
