@@ -20,7 +20,15 @@ from dataclasses import dataclass
 
 from friction_model.checks import InputError
 
-from .schema import VERSION, ErrorCode, ServiceError, dumps, encoding_for
+from .schema import (
+    PLAN_V2_FIELDS,
+    PLAN_VERSION,
+    VERSION,
+    ErrorCode,
+    ServiceError,
+    dumps,
+    encoding_for,
+)
 from .store import check_object_id
 
 __all__ = ["GraspClient", "BlobReply", "client_config"]
@@ -62,8 +70,11 @@ class BlobReply:
 def client_config(connect=None, config: str | None = None):
     """Return the zenoh config of a client session: the file ``config`` unchanged (with
     ``connect`` endpoints when given), else a peer that listens nowhere, with multicast
-    scouting off, connected to ``connect`` (default ``tcp/127.0.0.1:7447``)."""
+    scouting off, connected to ``connect`` (default: :func:`default_endpoint`,
+    ``$FGRASP_ENDPOINT`` or ``tcp/127.0.0.1:7447``)."""
     import zenoh
+
+    from .zenoh_session import default_endpoint
 
     if config:
         from .service import zenoh_config
@@ -74,7 +85,7 @@ def client_config(connect=None, config: str | None = None):
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("listen/endpoints", "[]")
     conf.insert_json5("connect/endpoints",
-                      json.dumps(list(connect) if connect else ["tcp/127.0.0.1:7447"]))
+                      json.dumps(list(connect) if connect else [default_endpoint()]))
     return conf
 
 
@@ -112,7 +123,7 @@ class GraspClient:
     prefix : str
         Key prefix the replicas serve (``fgrasp serve --prefix``).
     connect : list of str, optional
-        Zenoh endpoints (default ``tcp/127.0.0.1:7447``).
+        Zenoh endpoints (default ``$FGRASP_ENDPOINT``, else ``tcp/127.0.0.1:7447``).
     config : str, optional
         Path of a zenoh JSON5 config for the client session.
     timeout : float
@@ -171,6 +182,25 @@ class GraspClient:
         """Return the ids of the replicas whose liveliness tokens are alive."""
         with self._lock:
             return sorted(self._live)
+
+    def settle(self, quiet: float = 0.3, timeout: float = 3.0) -> list[str]:
+        """Wait until no new replica token has arrived for ``quiet`` seconds (at most
+        ``timeout``); return the live replicas.
+
+        A new client hears the replicas' tokens one by one; call this before
+        :meth:`put_object` or :meth:`delete_object` from a short-lived client
+        (a command line) so that they reach every replica, not only the first.
+        """
+        deadline = time.monotonic() + timeout
+        seen, since = self.replicas(), time.monotonic()
+        while time.monotonic() < deadline:
+            time.sleep(0.05)
+            now = self.replicas()
+            if now != seen:
+                seen, since = now, time.monotonic()
+            elif time.monotonic() - since >= quiet:
+                break
+        return seen
 
     def _candidates(self) -> list[str | None]:
         now = time.monotonic()
@@ -240,6 +270,7 @@ class GraspClient:
         if header is not None:
             header = {"version": VERSION, "request_id": uuid.uuid4().hex,
                       "deadline_ms": max(1, int(timeout * 1000)), **header}
+            header = {"version": header.pop("version"), **header}
         if blob is None:
             payload, attachment = (dumps(header) if header else b""), None
             encoding = encoding_for(f"{op}-request")
@@ -319,7 +350,7 @@ class GraspClient:
         return {}, _read_source(mesh, "mesh")
 
     def plan(self, mesh=None, *, object_id: str | None = None, friction: str = "estimated",
-             n_samples: int = 1000, top_k: int = 10, seed: int = 0,
+             n_samples: int = 1000, top_k: int = 5, seed: int = 0,
              replica: str | None = None, **params) -> dict:
         """Return the plan-reply document: ``grasps`` (Grasp JSON forms, best first),
         ``rejections``, ``timing``, ``friction_mode``, ``replica``.
@@ -330,12 +361,40 @@ class GraspClient:
             Sent inline; or give ``object_id`` of a stored object.
         params
             ``n_approaches``, ``num_edges``, ``contact_radius``, ``support_z``,
-            ``default_mu`` (friction for a PLY without face mu).
+            ``default_mu`` (friction for a PLY without face mu), ``max_tilt``; and
+            the ``fgrasp/2`` fields ``rank`` (``quality``, ``hold``, ``p_hold``),
+            ``object_mass`` (kg), ``density`` (kg/m^3), ``grip_force`` (N). The
+            request is sent as ``fgrasp/2`` when one of those is given, else as
+            ``fgrasp/1`` (which a service of either version answers).
         """
         head, blob = self._object_args(mesh, object_id)
         head.update(friction=str(friction), n_samples=int(n_samples), top_k=int(top_k),
                     seed=int(seed), **params)
+        if any(k in params for k in PLAN_V2_FIELDS):
+            head["version"] = PLAN_VERSION
         replies, _ = self._request("plan", "plan", head, blob, replica=replica,
+                                   retry_not_found=object_id is not None)
+        return self._json(replies)
+
+    def hold(self, grasps, mesh=None, *, object_id: str | None = None,
+             replica: str | None = None, **params) -> dict:
+        """Return the hold-reply document: the grasps with ``hold`` and ``p_hold``,
+        ``object_mass`` (the mass and centre of mass used) and ``hold_summary``.
+
+        Parameters
+        ----------
+        grasps : sequence of Grasp or of their JSON forms
+        mesh : FrictionMesh, PLY bytes or path, optional
+            Sent inline; or give ``object_id`` of a stored object.
+        params
+            ``friction`` (default each grasp's own mode), ``object_mass`` (kg),
+            ``density`` (kg/m^3), ``grip_force`` (N), ``support_z`` (m),
+            ``default_mu``.
+        """
+        head, blob = self._object_args(mesh, object_id)
+        head.update(version=PLAN_VERSION, **params,
+                    grasps=[g.to_dict() if hasattr(g, "to_dict") else g for g in grasps])
+        replies, _ = self._request("hold", "hold", head, blob, replica=replica,
                                    retry_not_found=object_id is not None)
         return self._json(replies)
 
@@ -370,18 +429,67 @@ class GraspClient:
                                    replica=replica)
         return self._blob(replies)
 
-    def mesh(self, cloud, *, depth: int = 8, density_quantile: float = 0.05,
-             store_as: str | None = None, replica: str | None = None, **params) -> BlobReply:
+    def mesh(self, cloud, *, store_as: str | None = None, replica: str | None = None,
+             **params) -> BlobReply:
         """Return the FrictionMesh PLY (``data``) reconstructed from an estimated cloud.
 
-        ``store_as`` also stores it as ``objects/<id>`` on the replica that meshed it.
+        ``params`` are keywords of :func:`meshing.reconstruct` (``method``,
+        ``depth``, ``feature_size``, ``max_faces``, ``density_quantile``,
+        ``max_gap``, ``default_mu``, ``seed``); omitted ones take its defaults (a
+        depth sized to the object, decimated). ``store_as`` also stores the mesh
+        as ``objects/<id>`` on the replica that meshed it.
         """
-        head = {"depth": int(depth), "density_quantile": float(density_quantile), **params}
+        head = dict(params)
         if store_as is not None:
             head["store_as"] = check_object_id(store_as, "store_as")
         replies, _ = self._request("mesh", "mesh", head, _read_source(cloud, "cloud"),
                                    replica=replica)
         return self._blob(replies)
+
+    def grasp(self, cloud, trace, *, friction: str = "lcb:2", n_samples: int = 1000,
+              top_k: int = 5, seed: int = 0, n_materials: int | None = None,
+              return_mesh: bool = False, store_as: str | None = None,
+              estimate_params: dict | None = None, replica: str | None = None,
+              **params) -> BlobReply:
+        """Return grasps for the object in a scene cloud after one stroke, in one request.
+
+        The service estimates, meshes and plans (:func:`grasp_service.grasp_from_cloud`).
+        ``header`` is the grasp-reply document (``grasps`` best first, ``rejections``,
+        ``materials``, ``mesh``, ``timing`` and ``stage_timing`` in s); ``data`` is the
+        friction mesh PLY with ``return_mesh``, else empty.
+
+        Parameters
+        ----------
+        cloud : PointCloud, PLY bytes or path
+        trace : HapticTrace or its JSON dict
+        estimate_params : dict, optional
+            Further keywords of ``friction_model.estimate_friction``.
+        params
+            Meshing (``method``, ``depth``, ``feature_size``, ``max_faces``,
+            ``density_quantile``, ``max_gap``) and planning (``n_approaches``,
+            ``num_edges``, ``contact_radius``, ``support_z``, ``max_tilt``) keywords;
+            and the ``fgrasp/2`` fields of :meth:`plan` (``rank``, ``object_mass``,
+            ``density``, ``grip_force``, ``torsion_radius``, ``patch_radius``), which
+            send the request as ``fgrasp/2``.
+        """
+        tdict = trace.to_dict() if hasattr(trace, "to_dict") else trace
+        head = {"trace": tdict, "n_materials": n_materials, "seed": int(seed),
+                "friction": str(friction), "n_samples": int(n_samples), "top_k": int(top_k),
+                **params}
+        if any(k in params for k in PLAN_V2_FIELDS):
+            head["version"] = PLAN_VERSION
+        if return_mesh:
+            head["return_mesh"] = True
+        if estimate_params:
+            head["params"] = dict(estimate_params)
+        if store_as is not None:
+            head["store_as"] = check_object_id(store_as, "store_as")
+        replies, _ = self._request("grasp", "grasp", head, _read_source(cloud, "cloud"),
+                                   replica=replica)
+        r = replies[0]
+        if r[3]:                                   # the mesh PLY, the JSON as attachment
+            return BlobReply(r[2], json.loads(r[3]))
+        return BlobReply(b"", json.loads(r[2]))
 
     def next_stroke(self, estimated, *, touched_xyz=None, strokes=None, focus_xyz=None,
                     seed: int = 0, replica: str | None = None, **params) -> dict:

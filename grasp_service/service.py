@@ -1,7 +1,8 @@
 """The zenoh query service: queryables, a bounded process pool, deadlines, replicas.
 
 Queryables under ``<prefix>`` (see docs/service.md for every message):
-``plan``, ``compare``, ``estimate``, ``mesh``, ``health`` and ``objects/**``,
+``plan``, ``compare``, ``estimate``, ``mesh``, ``next_stroke``, ``hold``, ``grasp``
+(cloud + stroke -> grasps in one request), ``health`` and ``objects/**``,
 declared twice: on the shared keys ``<prefix>/<op>`` (so a plain zenoh ``get``
 gets one answer from some replica) and on this replica's own keys
 ``<prefix>/replica/<id>/<op>`` (so a client can choose the replica). A
@@ -55,8 +56,9 @@ __all__ = ["ServiceConfig", "GraspService", "OPS", "zenoh_config", "replica_key"
 log = logging.getLogger("grasp_service.service")
 
 #: Operations with a queryable each (``objects`` covers ``objects/**``).
-OPS = ("plan", "compare", "estimate", "mesh", "next_stroke", "health", "objects")
-_HEAVY = ("plan", "compare", "estimate", "mesh", "next_stroke")
+OPS = ("plan", "compare", "estimate", "mesh", "next_stroke", "grasp", "hold", "health",
+       "objects")
+_HEAVY = ("plan", "compare", "estimate", "mesh", "next_stroke", "grasp", "hold")
 _REPLICA_RE = re.compile(r"[^A-Za-z0-9_.-]+")
 
 
@@ -81,7 +83,7 @@ class ServiceConfig:
         Key-expression prefix of every queryable (no wildcards).
     listen, connect : tuple of str
         Zenoh endpoints; ``None`` keeps what ``zenoh_config`` says (or the
-        embedded default: listen on ``tcp/127.0.0.1:7447``).
+        embedded default: listen on ``$FGRASP_ENDPOINT``, else ``tcp/127.0.0.1:7447``).
     zenoh_config : str, optional
         Path of a zenoh JSON5 config, used unchanged apart from explicit
         ``listen`` / ``connect``.
@@ -150,7 +152,8 @@ class ServiceConfig:
 
 def zenoh_config(path: str | None = None, *, listen=None, connect=None, mode: str | None = None):
     """Return a ``zenoh.Config``: the file at ``path`` unchanged, else the embedded
-    default (a peer, multicast scouting off, listening on ``tcp/127.0.0.1:7447``),
+    default (a peer, multicast scouting off, listening on :func:`default_endpoint`:
+    ``$FGRASP_ENDPOINT``, else ``tcp/127.0.0.1:7447``),
     with ``listen`` / ``connect`` endpoints and ``mode`` set when given."""
     import zenoh
 
@@ -170,7 +173,9 @@ def zenoh_config(path: str | None = None, *, listen=None, connect=None, mode: st
         conf.insert_json5("mode", json.dumps(mode or "peer"))
         conf.insert_json5("scouting/multicast/enabled", "false")
         if listen is None and (mode or "peer") != "client":
-            listen = ["tcp/127.0.0.1:7447"]
+            from .zenoh_session import default_endpoint
+
+            listen = [default_endpoint()]
     if mode and path:
         conf.insert_json5("mode", json.dumps(mode))
     if listen is not None:
@@ -204,10 +209,12 @@ class _Pending:
             self.done = True
             try:
                 if data is None:
-                    self.query.reply(self.key, dumps(header), encoding=encoding_for(message))
+                    self.query.reply(self.key, dumps(header),
+                                     encoding=encoding_for(message, version=header["version"]))
                 else:
                     self.query.reply(self.key, data, attachment=dumps(header),
-                                     encoding=encoding_for(message, "application/x-ply"))
+                                     encoding=encoding_for(message, "application/x-ply",
+                                                           header["version"]))
                 self.service._count(self.op, ok=True)
             except Exception as exc:
                 log.error("%s: reply failed: %s", self.op, exc)
@@ -305,8 +312,10 @@ class GraspService:
         except InputError:
             raise
         except Exception as exc:  # zenoh.ZError: bad endpoint, port in use, bad config
-            raise InputError(f"cannot open the zenoh session: {exc}", field="listen",
-                             code="format") from None
+            from .zenoh_session import session_error_message
+
+            raise InputError(session_error_message(exc, listen=c.listen, connect=c.connect),
+                             field="listen", code="format") from None
         self._pool = self._new_pool()
         try:
             self._pool.start(timeout=120)
@@ -479,16 +488,20 @@ class GraspService:
             if not handed_on:
                 self._release(p, sem)
 
+    def _check_plan_size(self, doc: dict) -> None:
+        lim = self.limits
+        if doc.get("n_samples", 0) > lim.max_samples:
+            raise ServiceError(ErrorCode.TOO_LARGE, f"n_samples {doc['n_samples']} is above "
+                               f"the limit of {lim.max_samples}", field="n_samples",
+                               reason="samples")
+        if doc.get("top_k", 0) > lim.max_top_k:
+            raise ServiceError(ErrorCode.TOO_LARGE, f"top_k {doc['top_k']} is above the "
+                               f"limit of {lim.max_top_k}", field="top_k", reason="top_k")
+
     def _check_request(self, op: str, doc: dict, blob: bytes | None) -> None:
         lim = self.limits
-        if op in ("plan", "compare"):
-            if doc.get("n_samples", 0) > lim.max_samples:
-                raise ServiceError(ErrorCode.TOO_LARGE, f"n_samples {doc['n_samples']} is above "
-                                   f"the limit of {lim.max_samples}", field="n_samples",
-                                   reason="samples")
-            if doc.get("top_k", 0) > lim.max_top_k:
-                raise ServiceError(ErrorCode.TOO_LARGE, f"top_k {doc['top_k']} is above the "
-                                   f"limit of {lim.max_top_k}", field="top_k", reason="top_k")
+        if op in ("plan", "compare", "hold"):
+            self._check_plan_size(doc)
             has_id = doc.get("object_id") is not None
             if has_id == (blob is not None):
                 raise ServiceError(ErrorCode.SCHEMA, f"{op}: give either object_id or an "
@@ -510,13 +523,15 @@ class GraspService:
                 raise ServiceError(ErrorCode.TOO_LARGE, f"touched_xyz has {k} points, more than "
                                    f"the limit of {lim.max_trace_samples}", field="touched_xyz",
                                    reason="trace_samples")
-        elif op in ("estimate", "mesh"):
+        elif op in ("estimate", "mesh", "grasp"):
+            if op == "grasp":
+                self._check_plan_size(doc)
             if blob is None:
                 raise ServiceError(ErrorCode.SCHEMA, f"{op}: attach the point cloud PLY as the "
                                    f"payload (the JSON goes in the attachment)", field="cloud",
                                    reason="required")
             check_blob_limits(blob, lim, field="cloud", kind="cloud")
-            if op == "estimate":
+            if op in ("estimate", "grasp"):
                 k = max(len(doc["trace"].get(f, [])) for f in ("contact_xyz", "f_normal", "t"))
                 if k > lim.max_trace_samples:
                     raise ServiceError(ErrorCode.TOO_LARGE, f"trace has {k} samples, more than "

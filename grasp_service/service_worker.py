@@ -38,7 +38,8 @@ def worker_init(threads: int) -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
     from . import (
-        planner,  # noqa: F401  (import once, not on the first request)
+        grasp_pipeline,  # noqa: F401  (import once, not on the first request)
+        planner,  # noqa: F401
         quality,
     )
 
@@ -83,16 +84,40 @@ def _load_mesh(data_dir: str, doc: dict, blob: bytes | None):
 
 _PLAN_KEYS = ("n_samples", "top_k", "seed", "n_approaches", "num_edges", "contact_radius",
               "support_z", "max_tilt")
+_HOLD_KEYS = ("rank", "object_mass", "density", "grip_force", "torsion_radius",
+              "patch_radius")
 
 
 def _do_plan(data_dir, doc, blob):
     from .planner import plan
 
     mesh = _load_mesh(data_dir, doc, blob)
-    kw = {k: doc[k] for k in _PLAN_KEYS if k in doc}
+    kw = {k: doc[k] for k in (*_PLAN_KEYS, *_HOLD_KEYS) if k in doc}
     res = plan(mesh, friction=doc.get("friction", "estimated"), **kw)
-    return {**res.to_dict(), "object_id": doc.get("object_id"), "n_faces": mesh.n_faces,
-            "mesh_reoriented": mesh.reoriented}, None
+    return {**res.to_dict(), "version": doc["version"], "object_id": doc.get("object_id"),
+            "n_faces": mesh.n_faces, "mesh_reoriented": mesh.reoriented}, None
+
+
+def _do_hold(data_dir, doc, blob):
+    from .grasp import grasps_from_dicts
+    from .hold import DEFAULT_GRIP_FORCE, HoldParams
+    from .hold_scores import hold_summary, score_grasps
+
+    grasps = grasps_from_dicts(doc["grasps"])
+    if not grasps:  # before the mesh is read: the request is wrong whatever the mesh
+        raise InputError("grasps: the list is empty; give at least one grasp",
+                         field="grasps", code="empty")
+    params = HoldParams(grip_force=doc.get("grip_force", DEFAULT_GRIP_FORCE),
+                        patch_radius=doc.get("patch_radius", 0.0),
+                        **({"contact_radius": doc["torsion_radius"]}
+                           if "torsion_radius" in doc else {}))
+    mesh = _load_mesh(data_dir, doc, blob)
+    scored, mass = score_grasps(mesh, grasps, friction=doc.get("friction"),
+                                object_mass=doc.get("object_mass"), density=doc.get("density"),
+                                support_z=doc.get("support_z", 0.0), params=params)
+    return {"version": doc["version"], "object_id": doc.get("object_id"),
+            "grasps": [g.to_dict() for g in scored], "object_mass": mass.to_dict(),
+            "hold_summary": hold_summary(scored, "given")}, None
 
 
 def _do_compare(data_dir, doc, blob):
@@ -139,18 +164,47 @@ def _do_estimate(data_dir, doc, blob):
             "summary": jsonable(summary)}, est.to_ply()
 
 
+_MESH_KEYS = ("method", "depth", "feature_size", "max_faces", "density_quantile", "max_gap",
+              "orient", "k_normals")
+
+
 def _do_mesh(data_dir, doc, blob):
     from friction_model.pointcloud import PointCloud
     from meshing import reconstruct
 
     cloud = PointCloud.from_ply(blob)
-    kw = {k: doc[k] for k in ("depth", "density_quantile", "default_mu", "seed") if k in doc}
+    kw = {k: doc[k] for k in (*_MESH_KEYS, "default_mu", "seed") if k in doc}
     fm = reconstruct(cloud, **kw)
     ply = fm.to_ply()
     oid = doc.get("store_as")
     if oid is not None:
         ObjectStore(data_dir).put(oid, ply, validate=False)
     return {"n_faces": fm.n_faces, "n_vertices": len(fm.mesh.vertices), "object_id": oid}, ply
+
+
+def _do_grasp(data_dir, doc, blob):
+    from friction_model.haptics import HapticTrace
+    from friction_model.pointcloud import PointCloud
+
+    from .grasp_pipeline import PLAN_OPTIONS, grasp_from_cloud
+
+    params = _estimate_params(doc.get("params", {}))
+    cloud = PointCloud.from_ply(blob)
+    trace = HapticTrace.from_dict(doc["trace"])
+    res = grasp_from_cloud(cloud, trace, friction=doc.get("friction", "lcb:2"),
+                           n_samples=doc.get("n_samples", 1000), top_k=doc.get("top_k", 5),
+                           seed=doc.get("seed", 0), n_materials=doc.get("n_materials"),
+                           estimate_options=params,
+                           mesh_options={k: doc[k] for k in _MESH_KEYS if k in doc},
+                           plan_options={k: doc[k] for k in PLAN_OPTIONS if k in doc})
+    header = jsonable(res.to_dict())
+    header["version"] = doc["version"]  # an fgrasp/2 request gets an fgrasp/2 reply
+    oid = doc.get("store_as")
+    ply = res.mesh.to_ply() if doc.get("return_mesh") or oid is not None else None
+    if oid is not None:
+        ObjectStore(data_dir).put(oid, ply, validate=False)
+    header["object_id"] = oid
+    return header, ply if doc.get("return_mesh") else None
 
 
 def _do_next_stroke(data_dir, doc, blob):
@@ -175,7 +229,8 @@ def _do_put(data_dir, doc, blob):
 
 
 _JOBS = {"plan": _do_plan, "compare": _do_compare, "estimate": _do_estimate,
-         "mesh": _do_mesh, "next_stroke": _do_next_stroke, "put": _do_put}
+         "mesh": _do_mesh, "next_stroke": _do_next_stroke, "grasp": _do_grasp, "put": _do_put,
+         "hold": _do_hold}
 
 
 def run_job(op: str, data_dir: str, doc: dict, blob: bytes | None) -> tuple:

@@ -1,5 +1,5 @@
-"""Issue 6's evidence: active haptic exploration against random strokes, and
-explore-to-grasp against one stroke, measured in the pybullet simulator.
+"""The evidence for active exploration: active haptic exploration against random
+strokes, and explore-to-grasp against one stroke, measured in the pybullet simulator.
 
 For every object and seed: one capture (shared by all methods), then
 - ``one_stroke``: the library's stroke across the most materials
@@ -30,13 +30,13 @@ trials per method; grasps not planned and runs that failed count as failed trial
 
 :func:`run_active_study` returns a JSON-ready dict; :func:`write_active_section`
 draws its figures for the experiment report; :func:`active_targets` evaluates
-the issue's targets on it.
+the study's targets on it.
 """
 
 from __future__ import annotations
 
+import copy
 import os
-import sys
 import time
 
 import numpy as np
@@ -52,10 +52,10 @@ from .study_stats import (
 __all__ = ["run_active_study", "write_active_section", "active_targets", "score",
            "GRASP_OBJECTS", "SECTION", "METHODS"]
 
-#: Objects where one stroke was not enough (issue 6's grasp study).
+#: Objects where one stroke was not enough (the grasp study's objects).
 GRASP_OBJECTS = ("cork_trivet", "brush", "hammer")
 #: The report section the figures go under.
-SECTION = "Active exploration (issue 6)"
+SECTION = "Active exploration"
 #: The compared stroke methods.
 METHODS = ("active", "random")
 _COLOURS = {"active": "#2ca02c", "random": "#ff7f0e", "floor": "#555555"}
@@ -109,25 +109,20 @@ def _one_stroke(robot, cloud, spec, T, seed):
     from friction_model import estimate_friction
     from friction_model.spatial import spatial_update
 
-    from ..objects.strokes import choose_stroke, hand_press_direction
+    from ..objects.strokes import hand_placed_stroke
 
     # the hand-placed reference stroke: placed and pressed as a person would, from the model
-    start, end = choose_stroke(spec, T)
-    trace = robot.explore(start, end, press_direction=hand_press_direction(spec, start, end, T))
+    start, end, press = hand_placed_stroke(spec, T)
+    trace = robot.explore(start, end, press_direction=press)
     est, _ = estimate_friction(cloud, trace, seed=seed)
     return est, spatial_update(est, trace)
-
-
-def _log(progress: bool, msg: str) -> None:
-    if progress:
-        print(msg, file=sys.stderr, flush=True)
 
 
 def _err(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def _run_object(name: str, seeds: int, budget: int, progress: bool) -> tuple[str, dict]:
+def _run_object(name: str, seeds: int, budget: int, bar) -> tuple[str, dict]:
     from ..active import active_estimate, random_strokes_estimate
     from ..sim.pybullet_backend import PybulletBackend
 
@@ -136,6 +131,7 @@ def _run_object(name: str, seeds: int, budget: int, progress: bool) -> tuple[str
     for seed in range(seeds):
         t0 = time.perf_counter()
         row: dict = {"seed": seed}
+        bar.stage(f"{name} seed {seed}: capture, one library stroke")
         with PybulletBackend(name, seed=seed) as robot:
             spec, T = robot.spec, robot.object_pose()      # for scoring only
             key = spec.name
@@ -145,8 +141,9 @@ def _run_object(name: str, seeds: int, budget: int, progress: bool) -> tuple[str
                 row["error"] = _err(exc)
                 for method in METHODS:
                     row[method] = {"error": f"no capture: {row['error']}"}
-                _log(progress, f"  {key} seed {seed}: {row['error']}")
+                bar.write(f"  {key} seed {seed}: {row['error']}")
                 out["seeds"].append(row)
+                bar.advance()
                 continue
             refined = ref_un = None
             try:
@@ -157,12 +154,13 @@ def _run_object(name: str, seeds: int, budget: int, progress: bool) -> tuple[str
             except Exception as exc:  # no floor for this seed: the methods still run
                 row["one_stroke"] = None
                 row["reference_error"] = _err(exc)
-                _log(progress, f"  {key} seed {seed}: reference stroke: {_err(exc)}")
+                bar.write(f"  {key} seed {seed}: reference stroke: {_err(exc)}")
             for method, fn in (("active", active_estimate), ("random", random_strokes_estimate)):
                 robot.reset(seed)
                 kw = {"sd_threshold": None} if method == "active" else {}
                 try:
-                    res = fn(robot, budget=budget, seed=seed, cloud=cloud, **kw)
+                    res = fn(robot, budget=budget, seed=seed, cloud=cloud,
+                             on_stage=bar.callback(f"{key} seed {seed} {method}", budget), **kw)
                     for step in res.steps:
                         _same_points(refined, step.estimated)
                 except Exception as exc:  # a failed run is kept, with its reason
@@ -175,7 +173,8 @@ def _run_object(name: str, seeds: int, budget: int, progress: bool) -> tuple[str
                                "failed_strokes": len(res.failed)}
         row["seconds"] = time.perf_counter() - t0
         out["seeds"].append(row)
-        _log(progress, f"  {key} seed {seed}: {row['seconds']:.1f} s")
+        bar.advance()
+        bar.write(f"  {key} seed {seed}: {row['seconds']:.1f} s")
     return key, out
 
 
@@ -218,7 +217,7 @@ def _summary(rows, budget: int, tolerance: float) -> dict:
     return s
 
 
-def _grasp_study(names, seeds: int, budget: int, progress: bool, top: int = 5) -> dict:
+def _grasp_study(names, seeds: int, budget: int, bar, top: int = 5) -> dict:
     from grasp_service.planner import plan
     from meshing import reconstruct
 
@@ -233,6 +232,8 @@ def _grasp_study(names, seeds: int, budget: int, progress: bool, top: int = 5) -
         strokes: list = []
         key = name
         for seed in range(seeds):
+            label = f"grasps {name} seed {seed}"
+            bar.stage(f"{label}: capture, one stroke, mesh and plan")
             with PybulletBackend(name, seed=seed) as robot:
                 key = robot.spec.name
                 planned: dict = {}
@@ -245,7 +246,9 @@ def _grasp_study(names, seeds: int, budget: int, progress: bool, top: int = 5) -
                                                  seed=seed).grasps
                     robot.reset(seed)
                     e2g = explore_to_grasp(robot, budget=budget, top=top, seed=seed,
-                                           cloud=cloud)
+                                           cloud=cloud,
+                                           on_stage=bar.callback(f"{label} explore-to-grasp",
+                                                                 budget))
                     planned["explore_to_grasp"] = e2g.grasps
                     strokes.append(len(e2g.steps))
                 except Exception as exc:  # counted: every trial of a failed run fails
@@ -253,23 +256,28 @@ def _grasp_study(names, seeds: int, budget: int, progress: bool, top: int = 5) -
                         if m not in planned:
                             tallies[m]["failed_runs"].append({"seed": seed, "reason": _err(exc)})
                     strokes.append(None)
+                    bar.write(f"  {label}: {_err(exc)}")
                 for m in modes:
                     grasps = planned.get(m, ())
                     t = tallies[m]
                     t["trials"] += top
                     t["not_planned"] += top - len(grasps) if m in planned else 0
-                    for g in grasps:
+                    for i, g in enumerate(grasps):
+                        bar.stage(f"{label}: {m.replace('_', '-')} trial {i + 1}/{len(grasps)}")
                         t["success"] += int(robot.execute(g).success)
                         t["executed"] += 1
-            _log(progress, f"  grasps {key} seed {seed}")
+            bar.advance()
+            bar.write(f"  {label}: " + ", ".join(
+                f"{m.replace('_', '-')} {tallies[m]['success']}/{tallies[m]['trials']}"
+                for m in modes) + " so far")
         out[key] = {**tallies, "strokes": strokes}
     return out
 
 
 def run_active_study(objects, *, seeds: int = 5, budget: int = 4,
                      grasp_objects=GRASP_OBJECTS, tolerance: float = 0.01,
-                     progress: bool = True) -> dict:
-    """Run issue 6's study in pybullet; return it JSON-ready.
+                     progress: bool = True, on_object=None) -> dict:
+    """Run the active-exploration study in pybullet; return it JSON-ready.
 
     Parameters
     ----------
@@ -285,7 +293,13 @@ def run_active_study(objects, *, seeds: int = 5, budget: int = 4,
     tolerance : float
         An error within this of the one-stroke floor counts as reached.
     progress : bool
-        Print one line per object seed to stderr.
+        Print one line per object seed to stderr, under a progress bar (drawn
+        only when stderr is a terminal) naming the object, seed, method, stroke
+        and stage in progress.
+    on_object : callable, optional
+        ``on_object(partial)`` after each object of the estimation study, with the
+        result so far (the same keys, ``partial`` True, failed runs counted as in
+        the final result), e.g. to write a partial report.
 
     Returns
     -------
@@ -302,17 +316,29 @@ def run_active_study(objects, *, seeds: int = 5, budget: int = 4,
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
             raise InputError(f"{nm} must be an integer in [{lo}, {hi}], got {v!r}", field=nm,
                              code="range")
+    from ..progress import StageProgress
+
     t_start = time.perf_counter()
     res: dict = {"backend": "pybullet", "seeds": int(seeds), "budget": int(budget),
                  "tolerance": float(tolerance), "objects": {}}
-    for name in objects:
-        key, data = _run_object(name, seeds, budget, progress)
-        data["summary"] = _summary(data["seeds"], budget, tolerance)
-        res["objects"][key] = data
-    if res["objects"]:
-        _strokes_summary(res)
-    if grasp_objects:
-        res["grasps"] = _grasp_study(list(grasp_objects), seeds, budget, progress)
+    n_runs = (len(objects) + len(grasp_objects or ())) * seeds
+
+    def partial() -> None:
+        res["seconds_total"] = time.perf_counter() - t_start
+        if on_object is not None:   # a snapshot: later objects do not change it
+            on_object(copy.deepcopy({**res, "partial": True}))
+
+    with StageProgress(n_runs, "active study", "run", enabled=None if progress else False,
+                       lines=progress) as bar:
+        for name in objects:
+            # every seed is kept, a failed one with its reason: it counts as a failure
+            key, data = _run_object(name, seeds, budget, bar)
+            data["summary"] = _summary(data["seeds"], budget, tolerance)
+            res["objects"][key] = data
+            _strokes_summary(res)
+            partial()
+        if grasp_objects:
+            res["grasps"] = _grasp_study(list(grasp_objects), seeds, budget, bar)
     res["seconds_total"] = time.perf_counter() - t_start
     return res
 
@@ -367,7 +393,7 @@ def _strokes_summary(res: dict) -> None:
 
 # ---------------------------------------------------------------------- targets
 def active_targets(study: dict) -> list[tuple[str, bool, str]]:
-    """Return issue 6's targets on ``study`` as ``(statement, met, measured)``."""
+    """Return the study's targets on ``study`` as ``(statement, met, measured)``."""
     out = []
     stf = study.get("strokes_to_floor")
     text = ("active strokes reach the one-stroke error floor with at most half the strokes "

@@ -42,10 +42,37 @@ def local_service(*, workers: int = 2, prefix: str = "fgrasp/experiment"):
 
 def register(subparsers) -> None:
     """Add ``experiment`` to the ``fgrasp`` sub-commands."""
-    p = subparsers.add_parser("experiment", help="run the paper's experiments, write a report")
-    p.add_argument("which", choices=("paper", "active", "generalise"),
-                   help="the experiment set (active: issue 6's active-exploration study; "
-                        "generalise: held-out generated objects, issue 12)")
+    from friction_model.cli_support import with_examples
+
+    p = subparsers.add_parser(
+        "experiment", help="run the paper's experiments, write a report",
+        description="Run an experiment set in the pybullet simulator and write "
+                    "OUT/report.html (self-contained), OUT/metrics.json and the PNGs. "
+                    "'paper': every library object through the loopback service (capture, "
+                    "one stroke, estimate, mesh, plan uniform / estimated / lcb, grasp "
+                    "trials), five runs each; --quick: the case-study pair. 'active': "
+                    "active strokes against random ones and explore-to-grasp against one "
+                    "stroke; the report is rewritten after each object, so a stopped run "
+                    "leaves what it measured. 'grasps': the hold margin calibrated against "
+                    "trials over the whole quality range, and the top five of each ranking "
+                    "(uniform, estimated, lcb:2, p_hold) on every graspable object. "
+                    "'generalise': held-out generated objects nobody tuned for, explored "
+                    "(active, budget 2), estimated and scored against their truth. All "
+                    "print their duration at the end.",
+        **with_examples("fgrasp experiment paper --quick -o demo-out   # what 'make demo' runs",
+                        "fgrasp experiment paper -o out --objects yellow_mug black_cup --runs 3",
+                        "fgrasp experiment active --quick -o out-active",
+                        "fgrasp experiment active -o out-active --objects cork_trivet "
+                        "--grasp-objects brush",
+                        "fgrasp experiment grasps --quick -o out-grasps",
+                        "fgrasp experiment grasps -o out-grasps --objects hammer brush "
+                        "--seeds 2",
+                        "fgrasp experiment generalise -o out-gen --n 10"))
+    p.add_argument("which", choices=("paper", "active", "grasps", "generalise"),
+                   help="the experiment set: 'paper' (the paper's experiments), 'active' "
+                        "(active exploration against random strokes), 'grasps' (the hold "
+                        "margin's calibration and the comparison of rankings) or 'generalise' "
+                        "(held-out generated objects)")
     p.add_argument("-o", "--out", required=True, help="output directory for the report")
     p.add_argument("--force", action="store_true",
                    help="write into an output directory that is not empty")
@@ -70,8 +97,10 @@ def register(subparsers) -> None:
     p.set_defaults(func=run_experiment)
     from .active_commands import register as register_active
     from .generalise_commands import add_arguments as add_generalise
+    from .grasp_commands import add_arguments as add_grasp_arguments
 
     register_active(subparsers)
+    add_grasp_arguments(p)
     add_generalise(p)
 
 
@@ -85,6 +114,10 @@ def run_experiment(args) -> int:
         from .generalise_commands import run_generalise_command
 
         return run_generalise_command(args)
+    if args.which == "grasps":
+        from .grasp_commands import run_grasps
+
+        return run_grasps(args)
     from friction_model.fileio import check_output_dir, removing_new_dirs
 
     from ..objects.library import list_objects
@@ -150,6 +183,8 @@ def format_summary(metrics: dict) -> str:
     for t in metrics.get("targets", []):
         lines.append(f"[{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['measured']}")
     lines.append(f"report: {metrics.get('report')}")
+    if metrics.get("seconds_total") is not None:
+        lines.append(f"took {metrics['seconds_total']:.0f} s")
     return "\n".join(lines)
 
 

@@ -76,11 +76,11 @@ def write_report(out_dir: str, metrics: dict, *, images: dict[str, list[tuple[st
         The content of metrics.json (``objects``, ``grasp_study``, ``repeatability``...).
     images : dict of section -> list of (png path, caption)
     targets : list of (statement, met, measured)
-        The issue's targets and whether this run met them.
+        The experiment's targets and whether this run met them.
     title : str
         What the page reports, after "friction-grasp: ".
     tables : dict of section -> (headers, rows), optional
-        More tables, each under its own heading after the targets.
+        More tables, each under its own heading, after the targets.
     """
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>friction-grasp: "
              f"{html.escape(title)}</title><style>{_STYLE}</style></head><body>",

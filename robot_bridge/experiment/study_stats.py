@@ -1,6 +1,6 @@
 """Statistics of the studies: per run first, then over runs; every failure counted.
 
-Rules every study follows (issue 19):
+Rules every study follows:
 - a run that failed (an exception, or no stroke could be run) is kept, with its
   reason, and counts as a failure in every mean and rate it belongs to (in
   strokes-to-floor it never reaches the floor: ``budget + 1``);
@@ -75,15 +75,19 @@ def strokes_to_floor_runs(rows, method: str, budget: int, tolerance: float,
     its own seed's one-stroke floor: ``{"seed", "strokes", "reached", "reason"}``.
 
     A run that failed or stopped before reaching the floor counts ``budget + 1`` with
-    the reason (its error, its stop reason, or :data:`NEVER_REASON`). Rows without a
-    floor (the reference stroke failed) are skipped: there is nothing to reach.
+    the reason (its error, its stop reason, or :data:`NEVER_REASON`). A failed run
+    counts so even on a seed without a floor (the capture or the reference stroke
+    failed); a run that ran on such a seed is skipped: there is nothing to reach.
     """
     out = []
     for r in rows:
         floor = (r.get("one_stroke") or {}).get(key)
-        if floor is None:
-            continue
         run = r.get(method) or {}
+        if floor is None:
+            if "error" in run:
+                out.append({"seed": r.get("seed"), "strokes": budget + 1, "reached": False,
+                            "reason": run["error"]})
+            continue
         per = run.get("per_stroke") or []
         n, censored = strokes_to([p.get(key) for p in per][:budget], floor + tolerance)
         reason = ""

@@ -115,7 +115,7 @@ def test_strokes_to_floor_per_run_counts_failures_as_never():
 
 
 def test_the_issue_counts_1_27_vs_2_33_from_the_old_benchmark():
-    """Issue 19: counted per run from benchmarks/results/active.json of 034dd0e (the
+    """Counted per run from benchmarks/results/active.json of 034dd0e (the
     failed black-cup run as never), 1.27 vs 2.33 strokes, ratio 0.54, not 0.38."""
     old = json.loads((DATA / "active_study_034dd0e.json").read_text())
     runs = {m: [r for o in old["objects"].values()
@@ -278,4 +278,53 @@ def test_end_to_end_one_object(tmp_path, capsys):
     assert len(metrics["targets"]) == 2
     text = (out / "report.html").read_text()
     assert text.count("data:image/png;base64,") == 2   # the object, strokes to floor
-    assert "Active exploration (issue 6)" in text
+    assert "Active exploration" in text
+
+
+def test_partial_reports_count_failed_runs_and_failed_objects(monkeypatch):
+    """The study's partial result after each object carries the same failure
+    accounting as the final one: a run with no stroke counts as never reaching the
+    floor, and an object whose capture failed on every seed stays in, failed."""
+    objs = {
+        "cork_trivet": _rows([[0.12, 0.04, 0.03], None],
+                             [[0.13, 0.11, 0.09], [0.12, 0.10, 0.08]], [0.08, 0.06]),
+        "hammer": [{"seed": s, "error": "RuntimeError: no capture",
+                    "active": {"error": "no capture: RuntimeError: no capture"},
+                    "random": {"error": "no capture: RuntimeError: no capture"}}
+                   for s in range(2)],
+    }
+    stages = []
+
+    def run_object(name, seeds, budget, bar):
+        bar.stage(f"{name}: capture")
+        stages.append(name)
+        bar.advance(seeds)
+        return name, {"seeds": objs[name]}
+
+    monkeypatch.setattr(st, "_run_object", run_object)
+    partials = []
+    res = st.run_active_study(["cork_trivet", "hammer"], seeds=2, budget=3, grasp_objects=(),
+                              progress=False, on_object=partials.append)
+    assert stages == ["cork_trivet", "hammer"]
+    assert [list(p["objects"]) for p in partials] == [["cork_trivet"],
+                                                       ["cork_trivet", "hammer"]]
+    assert all(p["partial"] for p in partials)
+    assert "partial" not in res
+    first = partials[0]["strokes_to_floor"]
+    assert first["runs"] == {"active": 2, "random": 2}
+    assert first["failed"] == {"active": 1, "random": 0}
+    assert partials[0]["cork_trivet"]["best_of_2_3_per_run"][1] is None
+    assert not partials[0]["cork_trivet"]["met"]
+    final = res["strokes_to_floor"]
+    # the hammer's two failed captures: both methods' runs fail, each counted as never
+    assert final["runs"] == {"active": 4, "random": 4}
+    assert final["failed"] == {"active": 3, "random": 2}
+    h = res["objects"]["hammer"]["summary"]
+    assert [f["seed"] for f in h["failed_seeds"]] == [0, 1]
+    assert h["floor_error"] is None
+    assert h["ratio"] == 1.0                          # never / never
+    assert {r["reason"] for r in h["active_strokes_to_floor_runs"]} == {
+        "no capture: RuntimeError: no capture"}
+    assert [r["strokes"] for r in h["active_strokes_to_floor_runs"]] == [4, 4]
+    assert partials[1]["strokes_to_floor"] == final
+    json.dumps(res, allow_nan=False)

@@ -101,7 +101,7 @@ class _NoMaterialClient:
     def estimate(self, cloud, trace, *, seed):
         return _Reply(self.est, {"summary": {"materials": []}})
 
-    def mesh(self, data):
+    def mesh(self, data, **options):
         return _Reply(self.mesh_ply)
 
     def plan(self, data, *, friction, n_samples, top_k, seed, max_tilt):

@@ -20,8 +20,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 TRUTH_NAMES = {"true_friction", "part_index", "load_object", "choose_stroke", "check_stroke",
-               "surface_normal", "hand_press_direction", "signed_distance", "raycast",
-               "ObjectSpec", "object_pose", "spec"}
+               "surface_normal", "hand_press_direction", "hand_placed_stroke",
+               "signed_distance", "raycast", "ObjectSpec", "object_pose", "spec"}
 
 
 def _imports(path: Path, source: str | None = None) -> list[str]:
