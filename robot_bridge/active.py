@@ -39,6 +39,7 @@ from friction_model.active import (
 )
 from friction_model.association import DEFAULT_MAX_ASSOCIATION_DISTANCE
 from friction_model.checks import InputError, check_vector
+from friction_model.color_classes import color_classes
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
 from friction_model.params import SIDE
@@ -47,7 +48,7 @@ from friction_model.pointcloud import PointCloud
 from friction_model.spatial import spatial_update
 
 from .backend import DEFAULT_NORMAL_FORCE, RobotBackend, check_press_direction
-from .objects.strokes import MIN_SIDE_HEIGHT
+from .objects.strokes import LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT
 
 __all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
            "active_estimate", "random_strokes_estimate", "explore_to_grasp",
@@ -295,31 +296,51 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     press, at least :data:`MIN_SIDE_HEIGHT` above the table, or failing both a short
     top stroke (curved objects: a bent tube, a scanned animal). ``refused`` (see
     :func:`_avoid`) keeps each face's proposals off the ends of strokes the robot
-    refused on that face."""
+    refused on that face.
+
+    On a side face a stroke above :data:`LEVEL_HAND_HEIGHT` (pressed with the hand
+    level, the flat of the fingertip on the face) is preferred to one reaching lower
+    (the hand pitched, its rim on the face) unless the lower one runs over more colour
+    classes (:func:`_side_key`): on the library mug a 2-10 cm stroke over glaze, band
+    and glaze read the upper glaze 15 % low and scored 0.035 against 0.024 for the
+    5.7-10 cm one over the same colours."""
     if "up" in kw:
         return fn(base, **{**kw, **_avoid(refused, kw["up"])})
     try:
         return fn(base, **{**kw, **_avoid(refused, (0.0, 0.0, 1.0))})
     except InputError as exc:
         first = exc
-    box = np.array([[-1e3, -1e3, MIN_SIDE_HEIGHT], [1e3, 1e3, 1e3]])
-    if kw.get("reach") is not None:
-        user = np.asarray(kw["reach"], float)
-        box = np.stack([np.maximum(box[0], user[0]), np.minimum(box[1], user[1])])
     lo, hi = kw.get("length", DEFAULT_STROKE_LENGTH)
-    best = None
-    for up in _side_ups(base.cloud.xyz):
-        try:
-            p = fn(base, **{**kw, **_avoid(refused, up, _SIDE_AVOID), "up": up, "reach": box,
-                            "top_angle": min(kw.get("top_angle", _SIDE_ANGLE), _SIDE_ANGLE),
-                            "margin": max(kw.get("margin", _SIDE_MARGIN), _SIDE_MARGIN),
-                            "length": (min(lo, _SIDE_MIN_LENGTH), max(hi, _SIDE_MIN_LENGTH))})
-        except InputError:
-            continue
-        if best is None or p.score > best.score:
-            # ends just outside the measured face: on a thin wall (a cup) depth noise
-            # can put a point nearer the inner surface than the outer one
-            best = replace(p, start=p.start + _SIDE_OFFSET * up, end=p.end + _SIDE_OFFSET * up)
+    colours = None
+    best, best_key = None, None
+    for floor in (LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT):
+        box = np.array([[-1e3, -1e3, floor], [1e3, 1e3, 1e3]])
+        if kw.get("reach") is not None:
+            user = np.asarray(kw["reach"], float)
+            box = np.stack([np.maximum(box[0], user[0]), np.minimum(box[1], user[1])])
+        for up in _side_ups(base.cloud.xyz):
+            try:
+                p = fn(base, **{**kw, **_avoid(refused, up, _SIDE_AVOID), "up": up,
+                                "reach": box,
+                                "top_angle": min(kw.get("top_angle", _SIDE_ANGLE), _SIDE_ANGLE),
+                                "margin": max(kw.get("margin", _SIDE_MARGIN), _SIDE_MARGIN),
+                                "length": (min(lo, _SIDE_MIN_LENGTH),
+                                           max(hi, _SIDE_MIN_LENGTH))})
+            except InputError:
+                continue
+            if fn is random_stroke:
+                key = (floor >= LEVEL_HAND_HEIGHT, 0.0)
+            else:
+                if colours is None:
+                    colours = _region_colours(base, kw.get("color_tolerance"))
+                key = _side_key(p, colours, floor >= LEVEL_HAND_HEIGHT)
+            if best is None or key > best_key:
+                # ends just outside the measured face: on a thin wall (a cup) depth noise
+                # can put a point nearer the inner surface than the outer one
+                best, best_key = replace(p, start=p.start + _SIDE_OFFSET * up,
+                                         end=p.end + _SIDE_OFFSET * up), key
+        if best is not None and fn is random_stroke:
+            break  # the baseline draws where it can, level first; no colour preference
     if best is None and lo > _SHORT_LENGTH:
         # a curved object with neither a flat top nor a flat side (a bent tube lying, a
         # duck): a short stroke along the top still fits where a 4 cm chord leaves it
@@ -331,6 +352,20 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     if best is None:
         raise first
     return best
+
+
+def _region_colours(base: EstimatedCloud, color_tolerance=None) -> dict:
+    """Return ``{region label: colour class}`` of the cloud's regions."""
+    labels = np.unique(base.region)
+    opts = {} if color_tolerance is None else {"chroma_tolerance": color_tolerance}
+    return dict(zip(labels.tolist(),
+                    color_classes(base.cloud.rgb, base.region, **opts).tolist(), strict=True))
+
+
+def _side_key(p: StrokeProposal, colours: dict, level: bool) -> tuple:
+    """Return the preference of a side proposal: colour classes it runs over, then a
+    level hand, then its score."""
+    return (len({colours.get(int(r)) for r in p.regions}), level, p.score)
 
 
 class _Loop:
