@@ -12,15 +12,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import InputError, check_points, check_vector
+from .checks import InputError, check_array, check_points, check_vector
 from .fileio import atomic_write
 from .params import ASSOCIATION
 
-__all__ = ["HapticTrace", "DEFAULT_MIN_NORMAL_FORCE", "friction_samples", "read_trace"]
+__all__ = ["HapticTrace", "DEFAULT_MIN_NORMAL_FORCE", "friction_samples", "read_trace",
+           "split_on_surface", "SURFACE_NORMAL_MIN_ANGLE", "SURFACE_NORMAL_MAX_ANGLE"]
 
 #: Normal force (N) below which a sample is dropped: the paper's strokes press
 #: with several newtons, and at under 0.5 N sensor noise (~0.05 N) is >10 % of f_n.
 DEFAULT_MIN_NORMAL_FORCE = ASSOCIATION.min_normal_force
+#: Degrees between the cloud's normal at a contact and the press direction below
+#: which the press split stands (the cloud cannot tell a smaller tilt from noise).
+SURFACE_NORMAL_MIN_ANGLE = ASSOCIATION.surface_normal_min_angle
+#: Degrees beyond which the cloud's normal is not believed (an edge, a stray point).
+SURFACE_NORMAL_MAX_ANGLE = ASSOCIATION.surface_normal_max_angle
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,12 +43,17 @@ class HapticTrace:
         Normal force in newtons.
     t : (k,) float64
         Sample times in seconds.
+    force : (k, 3) float64 or None
+        The measured contact force on the finger (N, base frame) when the robot
+        recorded it: :func:`split_on_surface` splits it again about the captured
+        cloud's normal at each contact (a curved face).
     """
 
     contact_xyz: np.ndarray
     f_tangential: np.ndarray
     f_normal: np.ndarray
     t: np.ndarray
+    force: np.ndarray | None = None
 
     def __post_init__(self):
         xyz = check_points(self.contact_xyz, "contact_xyz", allow_empty=True)
@@ -51,15 +62,21 @@ class HapticTrace:
         for name in ("f_tangential", "f_normal", "t"):
             object.__setattr__(self, name,
                                check_vector(getattr(self, name), name, k, allow_empty=True))
+        if self.force is not None:
+            object.__setattr__(self, "force", check_array(self.force, "force", (k, 3),
+                                                          allow_empty=True))
 
     def __len__(self) -> int:
         return len(self.contact_xyz)
 
     def to_dict(self) -> dict:
         """Return the JSON-ready form ``{"contact_xyz": [[x,y,z],...], ...}``."""
-        return {"contact_xyz": self.contact_xyz.tolist(),
-                "f_tangential": self.f_tangential.tolist(),
-                "f_normal": self.f_normal.tolist(), "t": self.t.tolist()}
+        out = {"contact_xyz": self.contact_xyz.tolist(),
+               "f_tangential": self.f_tangential.tolist(),
+               "f_normal": self.f_normal.tolist(), "t": self.t.tolist()}
+        if self.force is not None:
+            out["force"] = self.force.tolist()
+        return out
 
     def to_json(self, path=None) -> str:
         """Return the trace as JSON text (writing ``path`` when given)."""
@@ -78,7 +95,8 @@ class HapticTrace:
             raise InputError(f"{where}: missing field(s) {', '.join(missing)}",
                              field=missing[0], code="missing")
         try:
-            return cls(data["contact_xyz"], data["f_tangential"], data["f_normal"], data["t"])
+            return cls(data["contact_xyz"], data["f_tangential"], data["f_normal"], data["t"],
+                       data.get("force"))
         except InputError as exc:
             raise InputError(f"{where}: {exc}", field=exc.field, code=exc.code) from None
 
@@ -124,3 +142,67 @@ def friction_samples(trace: HapticTrace, *, min_normal_force: float = DEFAULT_MI
     keep = fn >= min_normal_force
     mu = np.abs(trace.f_tangential[keep]) / fn[keep]
     return mu, keep
+
+
+def split_on_surface(trace: HapticTrace, xyz, press_direction, *,
+                     max_distance: float = 0.01, radius: float = 0.008,
+                     min_angle: float = SURFACE_NORMAL_MIN_ANGLE,
+                     max_angle: float = SURFACE_NORMAL_MAX_ANGLE) -> HapticTrace:
+    """Return ``trace`` with ``f_normal`` / ``f_tangential`` split about the captured
+    surface's normal at each contact instead of the press direction.
+
+    On a curved face a fixed press direction is not the face's normal: a 20-degree
+    tilt turns 0.3 into 0.74 when the finger slides uphill. The normal at a contact
+    is the plane fitted to the cloud points within ``radius`` of the cloud point
+    nearest to it (what the camera saw, never the object model), turned to face
+    ``-press_direction``. Samples keep the press split when the trace has no
+    ``force``, no cloud point lies within ``max_distance``, the fitted normal is
+    within ``min_angle`` deg of the press (noise) or beyond ``max_angle`` (an edge).
+
+    Parameters
+    ----------
+    trace : HapticTrace
+    xyz : (n, 3) float
+        The captured cloud's points (m, base frame).
+    press_direction : (3,) float
+        The direction the finger pressed (into the surface).
+
+    Returns
+    -------
+    HapticTrace
+        A new trace (the same one when nothing changes).
+    """
+    from scipy.spatial import cKDTree
+
+    if trace.force is None or len(trace) == 0:
+        return trace
+    pts = check_points(xyz, "xyz")
+    press = check_vector(press_direction, "press_direction", 3)
+    norm = float(np.linalg.norm(press))
+    if norm < 1e-9:
+        raise InputError("press_direction: must be non-zero", field="press_direction",
+                         code="range")
+    out_dir = -press / norm
+    tree = cKDTree(pts)
+    d, near = tree.query(trace.contact_xyz)
+    fn = trace.f_normal.copy()
+    ft = trace.f_tangential.copy()
+    cos_min = np.cos(np.radians(min_angle))
+    cos_max = np.cos(np.radians(max_angle))
+    for i in np.flatnonzero(d <= max_distance):
+        idx = tree.query_ball_point(pts[near[i]], radius)
+        if len(idx) < 6:
+            continue
+        q = pts[idx] - pts[idx].mean(axis=0)
+        n = np.linalg.svd(q, full_matrices=False)[2][-1]
+        c = float(n @ out_dir)
+        if c < 0:
+            n, c = -n, -c
+        if c > cos_min or c < cos_max:
+            continue
+        f = trace.force[i]
+        fn[i] = float(f @ n)
+        ft[i] = float(np.linalg.norm(f - fn[i] * n))
+    if np.array_equal(fn, trace.f_normal):
+        return trace
+    return HapticTrace(trace.contact_xyz, ft, fn, trace.t, trace.force)

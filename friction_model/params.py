@@ -64,6 +64,13 @@ class AssociationParams:
         "physics")
     edge_share: float = _p(
         0.1, "share of the neighbours across a colour edge that marks a sample as an edge one")
+    surface_normal_min_angle: float = _p(
+        8.0, "deg between the cloud's fitted normal at a contact and the press below which "
+        "the press split stands: the plane fitted over 8 mm of a 3-view capture is off by a "
+        "few degrees on a flat face, and a 3-degree error moves mu by ~0.05", "physics")
+    surface_normal_max_angle: float = _p(
+        50.0, "deg beyond which the fitted normal is an edge or a stray point, not the face "
+        "the finger pressed (the robot presses no face tilted more than 40 deg)", "physics")
     edge_k: int = _p(
         96, "neighbours searched round a sample: reaches edge_radius in a merged 3-view "
         "capture (~2 mm spacing); 24 stopped at ~4 mm and missed edges")
@@ -185,6 +192,11 @@ class SideStrokeParams:
     level_hand_height: float = _p(
         0.055, "m: below it the wrist (link 7, 4.4 cm round the flange axis) needs the hand "
         "pitched; hand-placed strokes prefer to stay above it", "physics")
+    max_press_tilt: float = _p(
+        40.0, "deg the surface under a stroke may tilt from the press direction: uphill at "
+        "tilt t a Coulomb ratio mu loads the finger sideways by tan(t + atan(mu)) times the "
+        "press, 4x at 40 deg and mu 0.5, where the 20 N jam limit of a 5 N stroke stops it",
+        "physics")
     side_angle: float = _p(
         10.0, "deg a side face's normal may turn from the press: the robot refuses ends 30 "
         "deg apart and captured normals are off by a few degrees")

@@ -23,7 +23,7 @@ from .library import ObjectSpec, load_object, raycast, signed_distance
 
 __all__ = ["StrokeCheck", "choose_stroke", "check_stroke", "surface_normal",
            "hand_press_direction", "hand_placed_stroke", "check_file_stroke", "MIN_SIDE_HEIGHT",
-           "LEVEL_HAND_HEIGHT"]
+           "LEVEL_HAND_HEIGHT", "MAX_PRESS_TILT"]
 
 #: Lowest world height (m) of a stroke on a vertical face. The hand presses a side
 #: face with its closing axis horizontal, pitched down until the arm clears the table
@@ -36,6 +36,9 @@ MIN_SIDE_HEIGHT = SIDE.min_side_height
 #: flange axis) needs the hand pitched. :func:`choose_stroke` prefers strokes above it
 #: when they cross as many materials.
 LEVEL_HAND_HEIGHT = SIDE.level_hand_height
+#: Largest angle (deg) between the surface under a stroke and the direction the finger
+#: presses that the force loop follows (:func:`check_stroke` with a press direction).
+MAX_PRESS_TILT = SIDE.max_press_tilt
 _STEP = 0.0025      # sample spacing along a path (m)
 _MAX_JUMP = 0.0035  # largest depth change between neighbouring samples the force loop follows (m)
 _MAX_RANGE = 0.006  # largest depth range along a stroke (m)
@@ -270,15 +273,26 @@ class StrokeCheck:
 
 
 def check_stroke(obj: ObjectSpec | str, start, end, world_from_object=None, *,
-                 min_on_object: float = 0.9, max_length: float = 0.3) -> StrokeCheck:
+                 min_on_object: float = 0.9, max_length: float = 0.3,
+                 press_direction=None) -> StrokeCheck:
     """Return the StrokeCheck of the path ``start -> end`` (world frame, m).
+
+    Without ``press_direction`` the path must lie on one face: the surface normals
+    at its ends within 30 deg of each other. With it ((3,) world, into the surface)
+    a curved path is allowed as long as the finger pressing along it can follow the
+    surface: the normal at each end, and at most of the path, within
+    :data:`MAX_PRESS_TILT` deg of ``-press_direction`` (the force loop follows the
+    depth along the press; the robot splits the force about the captured cloud's
+    normal, :func:`friction_model.haptics.split_on_surface`).
 
     Raises
     ------
     InputError
         Bad points, a path shorter than 1 cm or longer than ``max_length``, or a
         path that misses the object (less than ``min_on_object`` of it within
-        1 cm of the surface, or its ends not on the same face).
+        1 cm of the surface, its ends not on the same face, or, with a press
+        direction, a surface tilted more than :data:`MAX_PRESS_TILT` deg from it:
+        the message names where and by how much).
     """
     obj = load_object(obj)
     T = obj.world_from_object() if world_from_object is None else check_pose(world_from_object)
@@ -300,11 +314,26 @@ def check_stroke(obj: ObjectSpec | str, start, end, world_from_object=None, *,
             field="start", code="range")
     # the ends lie on the surface; the line between them may dip under a raised band
     n_ends = surface_normal(obj, np.stack([p0, p1]), world_from_object=T)
-    if n_ends[0] @ n_ends[1] < math.cos(math.radians(30)):
-        raise InputError(f"stroke on {obj.name!r} is not on one face: the surface normals at "
-                         f"its ends differ by more than 30 degrees", field="start", code="range")
-    normal = n_ends.sum(axis=0)
-    normal /= np.linalg.norm(normal)
+    if press_direction is None:
+        if n_ends[0] @ n_ends[1] < math.cos(math.radians(30)):
+            raise InputError(f"stroke on {obj.name!r} is not on one face: the surface normals "
+                             f"at its ends differ by more than 30 degrees", field="start",
+                             code="range")
+        normal = n_ends.sum(axis=0)
+        normal /= np.linalg.norm(normal)
+        limit = 30.0
+    else:
+        normal = -check_vector(press_direction, "press_direction", 3)
+        normal /= np.linalg.norm(normal)
+        tilt = np.degrees(np.arccos(np.clip(n_ends @ normal, -1.0, 1.0)))
+        if tilt.max() > MAX_PRESS_TILT:
+            which = "start" if tilt[0] >= tilt[1] else "end"
+            raise InputError(f"stroke on {obj.name!r}: the surface at its {which} is tilted "
+                             f"{tilt.max():.0f} deg from the press direction; a finger "
+                             f"pressing along it follows at most {MAX_PRESS_TILT:g} deg "
+                             f"(press along the face's normal there, or shorten the stroke)",
+                             field=which, code="range")
+        limit = MAX_PRESS_TILT
     if abs(normal @ (p1 - p0)) / length > 0.2:
         raise InputError("stroke: the path runs into the surface, not along it",
                          field="end", code="range")
@@ -314,9 +343,10 @@ def check_stroke(obj: ObjectSpec | str, start, end, world_from_object=None, *,
     pts = line + (0.02 - np.where(on, t, 0.02))[:, None] * normal
     # edges of small steps (a band's rim) have slanted normals: allow a few
     facing = surface_normal(obj, pts[on], world_from_object=T) @ normal
-    if on.sum() == 0 or np.mean(facing >= math.cos(math.radians(30))) < 0.6:
+    if on.sum() == 0 or np.mean(facing >= math.cos(math.radians(limit))) < 0.6:
         raise InputError(f"stroke on {obj.name!r} is not on one face: the surface normal turns "
-                         f"by more than 30 degrees along it", field="start", code="range")
+                         f"by more than {limit:g} degrees along it", field="start",
+                         code="range")
     return StrokeCheck(normal, pts, np.where(on, part, -1), float(on.mean()))
 
 

@@ -182,7 +182,7 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
     p1 = check_vector(end, "end", 3)
     press = check_press_direction(press_direction, p0, p1)
     # refuses a path off the object; its face normal is deliberately not used
-    check_stroke(scene.spec, p0, p1, object_pose(scene))
+    check_stroke(scene.spec, p0, p1, object_pose(scene), press_direction=press)
     n = -press
     d = (p1 - p0) - ((p1 - p0) @ n) * n
     length = float(np.linalg.norm(d))
@@ -310,7 +310,8 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
                                 hops, len(samples))
                     break
                 elif k >= k_quiet and abs(float(f_meas @ n) - f_set) < 0.5 * f_set:
-                    samples.append((tip_now, ft, float(f_meas @ n), k * TIME_STEP))
+                    samples.append((tip_now, ft, float(f_meas @ n), k * TIME_STEP,
+                                    f_meas.copy()))
             if phase == "slide" and s >= length:
                 break
         if not contact or not samples:
@@ -329,4 +330,5 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
         pb.changeConstraint(scene.gear, maxForce=50, physicsClientId=scene.client)
     xyz = np.array([s_[0] for s_ in samples])
     return HapticTrace(xyz, np.array([s_[1] for s_ in samples]),
-                       np.array([s_[2] for s_ in samples]), np.array([s_[3] for s_ in samples]))
+                       np.array([s_[2] for s_ in samples]), np.array([s_[3] for s_ in samples]),
+                       force=np.array([s_[4] for s_ in samples]))

@@ -97,3 +97,57 @@ def test_implausible_friction_dropped_or_refused():
     mn = HapticTrace(cloud[:20], np.full(20, 2000.0), np.full(20, 5.0), np.arange(20) * 0.01)
     with pytest.raises(InputError, match="are f_tangential and f_normal both in newtons"):
         associate(mn, cloud, max_mu=3.0)
+
+
+def _tilted_plane(deg: float, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Points of a plane through the origin tilted ``deg`` about y, and its normal."""
+    a = np.radians(deg)
+    n = np.array([np.sin(a), 0.0, np.cos(a)])
+    u = np.array([np.cos(a), 0.0, -np.sin(a)])
+    v = np.array([0.0, 1.0, 0.0])
+    st = rng.uniform(-0.03, 0.03, (3000, 2))
+    return st[:, :1] * u + st[:, 1:] * v + rng.normal(0, 2e-4, (3000, 1)) * n, n
+
+
+def _trace_on(n: np.ndarray, mu: float, press, k: int = 20) -> HapticTrace:
+    """A trace sliding along the plane's tangent ``t`` (x-ward), normal load 5 N."""
+    t = np.cross([0.0, 1.0, 0.0], n)                       # tangent in the x-z plane
+    f = 5.0 * n - mu * 5.0 * t                             # friction opposes the motion
+    force = np.tile(f, (k, 1))
+    xyz = np.linspace(-0.01, 0.01, k)[:, None] * t
+    p = -np.asarray(press, float)
+    fn = force @ p
+    ft = np.linalg.norm(force - fn[:, None] * p, axis=1)
+    return HapticTrace(xyz, ft, fn, np.arange(k) * 0.01, force)
+
+
+def test_force_split_about_the_clouds_normal_recovers_mu_on_a_tilted_face():
+    from friction_model.haptics import friction_samples, split_on_surface
+
+    rng = np.random.default_rng(3)
+    xyz, n = _tilted_plane(25.0, rng)
+    trace = _trace_on(n, 0.3, [0.0, 0.0, -1.0])            # pressed straight down
+    assert abs(np.median(friction_samples(trace)[0]) - 0.3) > 0.1   # about the press
+    split = split_on_surface(trace, xyz, [0.0, 0.0, -1.0])
+    assert np.allclose(friction_samples(split)[0], 0.3, atol=0.02)
+    assert np.allclose(split.f_normal, 5.0, atol=0.1)
+    # the JSON form keeps the force
+    assert np.allclose(HapticTrace.from_dict(split.to_dict()).force, split.force)
+
+
+def test_force_split_keeps_the_press_on_a_flat_face_and_without_force():
+    from friction_model.haptics import split_on_surface
+
+    rng = np.random.default_rng(4)
+    xyz, n = _tilted_plane(3.0, rng)                       # within noise of the press
+    trace = _trace_on(n, 0.5, [0.0, 0.0, -1.0])
+    assert split_on_surface(trace, xyz, [0.0, 0.0, -1.0]) is trace
+    bare = HapticTrace(trace.contact_xyz, trace.f_tangential, trace.f_normal, trace.t)
+    xyz25, _ = _tilted_plane(25.0, rng)
+    assert split_on_surface(bare, xyz25, [0.0, 0.0, -1.0]) is bare
+    far = HapticTrace(trace.contact_xyz + [0.0, 0.0, 0.05], trace.f_tangential,
+                      trace.f_normal, trace.t, trace.force)
+    assert split_on_surface(far, xyz25, [0.0, 0.0, -1.0]) is far     # no point within 1 cm
+    with pytest.raises(InputError, match="force"):
+        HapticTrace(trace.contact_xyz, trace.f_tangential, trace.f_normal, trace.t,
+                    np.zeros((3, 3)))

@@ -123,3 +123,25 @@ def test_stroke_that_misses_is_refused():
         check_stroke(o, [0.9, 0.3, 0.03], [0.9, 0.4, 0.03])
     with pytest.raises(InputError, match="length"):
         check_stroke(o, [0.5, 0.0, 0.033], [0.5, 0.0, 0.033])
+
+
+def _mug_side(deg: float, z: float = 0.07) -> np.ndarray:
+    """A point on the library mug's outer wall (radius 3.3 cm, at (0.5, 0)), ``deg``
+    round from the side facing the robot's base."""
+    a = np.radians(deg)
+    return np.array([0.5 - 0.033 * np.cos(a), 0.033 * np.sin(a), z])
+
+
+def test_a_chord_round_a_curved_side_is_made_when_pressed_within_the_tilt_limit():
+    from robot_bridge.objects.strokes import MAX_PRESS_TILT
+
+    mug = load_object("yellow_mug")
+    start, end = _mug_side(-24.0), _mug_side(24.0)       # on facets 60 deg apart (12-gon)
+    with pytest.raises(InputError, match="ends differ by more than 30"):
+        check_stroke(mug, start, end)                     # no press: one face only
+    c = check_stroke(mug, start, end, press_direction=[1.0, 0.0, 0.0])
+    assert np.allclose(c.normal, [-1.0, 0.0, 0.0])        # the press, not the model
+    assert MAX_PRESS_TILT < 45.0
+    with pytest.raises(InputError, match=r"tilted 60 deg from the press direction; a "
+                                         r"finger pressing along it follows at most 40"):
+        check_stroke(mug, _mug_side(-52.0), _mug_side(52.0), press_direction=[1.0, 0, 0])
