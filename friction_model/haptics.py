@@ -151,8 +151,13 @@ def split_on_surface(trace: HapticTrace, xyz, press_direction, *,
     """Return ``trace`` with ``f_normal`` / ``f_tangential`` split about the captured
     surface's normal at each contact instead of the press direction.
 
-    On a curved face a fixed press direction is not the face's normal: a 20-degree
-    tilt turns 0.3 into 0.74 when the finger slides uphill. The normal at a contact
+    For a rounded fingertip on a curved face: the contact normal is the face's, not
+    the press direction, and a 20-degree tilt turns 0.3 into 0.74 when the finger
+    slides uphill. (A flat fingertip pad held square to the press, as the simulated
+    Panda's, touches a convex face where its normal is the press direction: there the
+    press split is the right one, and this split read a mug's band 2.2 for 0.9 where
+    the press split read 1.01; the active loop therefore keeps the press split.)
+    The normal at a contact
     is the plane fitted to the cloud points within ``radius`` of the cloud point
     nearest to it (what the camera saw, never the object model), turned to face
     ``-press_direction``. Samples keep the press split when the trace has no

@@ -70,7 +70,9 @@ class AssociationParams:
         "few degrees on a flat face, and a 3-degree error moves mu by ~0.05", "physics")
     surface_normal_max_angle: float = _p(
         50.0, "deg beyond which the fitted normal is an edge or a stray point, not the face "
-        "the finger pressed (the robot presses no face tilted more than 40 deg)", "physics")
+        "the finger pressed (the robot presses no face tilted more than 40 deg); both are for "
+        "split_on_surface, which a rounded fingertip needs and the simulated flat pad does "
+        "not", "physics")
     edge_k: int = _p(
         96, "neighbours searched round a sample: reaches edge_radius in a merged 3-view "
         "capture (~2 mm spacing); 24 stopped at ~4 mm and missed edges")

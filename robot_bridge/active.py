@@ -41,7 +41,7 @@ from friction_model.association import DEFAULT_MAX_ASSOCIATION_DISTANCE
 from friction_model.checks import InputError, check_vector
 from friction_model.color_classes import color_classes
 from friction_model.estimated_cloud import EstimatedCloud
-from friction_model.haptics import HapticTrace, split_on_surface
+from friction_model.haptics import HapticTrace
 from friction_model.params import SIDE
 from friction_model.pipeline import estimate_friction
 from friction_model.pointcloud import PointCloud
@@ -458,9 +458,6 @@ class _Loop:
                                     else [float(x) for x in proposal.up]})
                 continue
             t_exp = time.perf_counter() - t
-            # on a curved face the press direction is not the face's normal: split the
-            # measured force about the captured cloud's normal at each contact
-            trace = split_on_surface(trace, self.prior.cloud.xyz, press)
             self.estimate(start, end, proposal, trace,
                           {"explore": t_exp, **({"propose": t_prop} if proposal else {})})
             return True
