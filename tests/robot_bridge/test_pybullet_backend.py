@@ -294,3 +294,21 @@ def test_stroke_out_of_reach_is_refused_before_moving():
         with pytest.raises(InputError, match="out of the arm's reach"):
             cup.explore(side + [0, 0, 0.06], side + [0, 0, 0.09], press_direction=radial)
         assert cup.panda.steps <= steps + 48
+
+
+@pytest.mark.slow
+def test_a_stroke_round_the_mugs_curved_side_is_made_and_measured(mug):
+    """A horizontal chord round the band (end normals 60 deg apart on the 12-sided
+    model) was refused as 'not on one face'; pressed radially it is made, and the band
+    reads its 0.9 (the flat pad touches where the face's normal is the press), with the
+    force recorded for every sample."""
+    def side(deg):
+        a = np.radians(deg)
+        return np.array([0.5 - 0.0335 * np.cos(a), 0.0335 * np.sin(a), 0.07])
+
+    trace = mug.explore(side(-25.0), side(25.0), press_direction=[1.0, 0.0, 0.0])
+    mu = friction_samples(trace)[0]
+    assert len(mu) > 20
+    assert abs(np.median(mu) - 0.9) < 0.15
+    assert trace.force.shape == (len(trace), 3)
+    assert np.allclose(trace.force @ [-1.0, 0.0, 0.0], trace.f_normal)
