@@ -215,6 +215,17 @@ class SideStrokeParams:
     short_length: float = _p(0.025, "m: the shortest top stroke, tried when nothing longer "
                                     "fits (a 2.5 cm chord of a 6 cm bend leaves its ridge by "
                                     "1.3 mm)")
+    shortest_length: float = _p(0.02, "m: the last resort on a small curved object (a 4.5 cm "
+                                      "bunny): a 2 cm stroke over 5 mm margins")
+    shortest_margin: float = _p(0.005, "m margins of the shortest stroke: the fingertip's "
+                                       "half width")
+    wide_turns: tuple = _p((45.0, -45.0, 90.0, -90.0, 135.0, -135.0), "deg from facing the "
+                           "base of the side faces tried when none facing it fits (a small "
+                           "curved object's flank); the arm's posture check refuses those it "
+                           "cannot press, and the loop tries the next")
+    wide_side_angle: float = _p(20.0, "deg band of normals on those faces when side_angle's "
+                                      "finds none: the robot follows a face up to "
+                                      "max_press_tilt (40) from the press")
 
 
 ASSOCIATION = AssociationParams()

@@ -47,7 +47,12 @@ from friction_model.pipeline import estimate_friction
 from friction_model.pointcloud import PointCloud
 from friction_model.spatial import spatial_update
 
-from .backend import DEFAULT_NORMAL_FORCE, RobotBackend, check_press_direction
+from .backend import (
+    DEFAULT_NORMAL_FORCE,
+    MAX_PRESS_ALONG_PATH,
+    RobotBackend,
+    check_press_direction,
+)
 from .objects.strokes import LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT
 
 __all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
@@ -65,6 +70,10 @@ _SIDE_MARGIN = SIDE.side_margin
 _SIDE_MIN_LENGTH = SIDE.side_min_length
 _SIDE_OFFSET = SIDE.side_offset
 _SHORT_LENGTH = SIDE.short_length
+_SHORTEST_LENGTH = SIDE.shortest_length
+_SHORTEST_MARGIN = SIDE.shortest_margin
+_WIDE_TURNS = SIDE.wide_turns
+_WIDE_SIDE_ANGLE = SIDE.wide_side_angle
 _SIDE_TURN = SIDE.side_turn
 _SAME_FACE = SIDE.same_face
 _RETRIES = SIDE.retries
@@ -263,19 +272,19 @@ def _line_points(start: np.ndarray, end: np.ndarray, step: float = 0.0025) -> np
     return start + np.linspace(0.0, 1.0, k)[:, None] * (end - start)
 
 
-def _side_ups(xyz: np.ndarray) -> list[np.ndarray]:
+def _side_ups(xyz: np.ndarray, turns=None) -> list[np.ndarray]:
     """Return the outward normals of the vertical faces a finger can press from the
     robot's side (base at the origin): horizontal, facing the base and turned
-    :data:`_SIDE_TURN` deg either way. (Further round a curved side the finger
-    presses it obliquely: its samples on a glazed mug read 0.14 for 0.10 and the
-    association drops them.)"""
+    :data:`_SIDE_TURN` deg either way, or ``turns`` (deg) from facing it. (Further
+    round a curved side the finger presses it obliquely: its samples on a glazed mug
+    read 0.14 for 0.10 and the association drops them.)"""
     centre = xyz.mean(axis=0)
     radial = np.array([centre[0], centre[1], 0.0])
     norm = float(np.linalg.norm(radial))
     radial = radial / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
     base = np.arctan2(-radial[1], -radial[0])
-    return [np.array([np.cos(t), np.sin(t), 0.0])
-            for t in base + np.radians([0.0, -_SIDE_TURN, _SIDE_TURN])]
+    turns = [0.0, -_SIDE_TURN, _SIDE_TURN] if turns is None else turns
+    return [np.array([np.cos(t), np.sin(t), 0.0]) for t in base + np.radians(turns)]
 
 
 def _avoid(refused, up, radius: float | None = None) -> dict:
@@ -313,45 +322,73 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     lo, hi = kw.get("length", DEFAULT_STROKE_LENGTH)
     colours = None
     best, best_key = None, None
-    for floor in (LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT):
-        box = np.array([[-1e3, -1e3, floor], [1e3, 1e3, 1e3]])
-        if kw.get("reach") is not None:
-            user = np.asarray(kw["reach"], float)
-            box = np.stack([np.maximum(box[0], user[0]), np.minimum(box[1], user[1])])
-        for up in _side_ups(base.cloud.xyz):
-            try:
-                p = fn(base, **{**kw, **_avoid(refused, up, _SIDE_AVOID), "up": up,
-                                "reach": box,
-                                "top_angle": min(kw.get("top_angle", _SIDE_ANGLE), _SIDE_ANGLE),
-                                "margin": max(kw.get("margin", _SIDE_MARGIN), _SIDE_MARGIN),
-                                "length": (min(lo, _SIDE_MIN_LENGTH),
-                                           max(hi, _SIDE_MIN_LENGTH))})
-            except InputError:
-                continue
-            if fn is random_stroke:
-                key = (floor >= LEVEL_HAND_HEIGHT, 0.0)
-            else:
-                if colours is None:
-                    colours = _region_colours(base, kw.get("color_tolerance"))
-                key = _side_key(p, colours, floor >= LEVEL_HAND_HEIGHT)
-            if best is None or key > best_key:
-                # ends just outside the measured face: on a thin wall (a cup) depth noise
-                # can put a point nearer the inner surface than the outer one
-                best, best_key = replace(p, start=p.start + _SIDE_OFFSET * up,
-                                         end=p.end + _SIDE_OFFSET * up), key
-        if best is not None and fn is random_stroke:
-            break  # the baseline draws where it can, level first; no colour preference
+    # the faces looking at the base first, pressed square; failing them (a small curved
+    # object: a duck, a lying bent tube) the faces further round, with a wider band of
+    # normals (the robot follows a face up to MAX_PRESS_TILT from the press)
+    top = float(base.cloud.xyz[:, 2].max())
+    for turns, angle in ((None, _SIDE_ANGLE), (_WIDE_TURNS, _SIDE_ANGLE),
+                         (_WIDE_TURNS, _WIDE_SIDE_ANGLE)):
+        if best is not None:
+            break
+        for floor in (LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT):
+            if top < floor + _SIDE_MIN_LENGTH:
+                continue  # no side stroke fits above this floor
+            box = np.array([[-1e3, -1e3, floor], [1e3, 1e3, 1e3]])
+            if kw.get("reach") is not None:
+                user = np.asarray(kw["reach"], float)
+                box = np.stack([np.maximum(box[0], user[0]), np.minimum(box[1], user[1])])
+            for up in _side_ups(base.cloud.xyz, turns):
+                try:
+                    p = fn(base, **{**kw, **_avoid(refused, up, _SIDE_AVOID), "up": up,
+                                    "reach": box,
+                                    "top_angle": min(kw.get("top_angle", angle), angle),
+                                    "margin": max(kw.get("margin", _SIDE_MARGIN), _SIDE_MARGIN),
+                                    "length": (min(lo, _SIDE_MIN_LENGTH),
+                                               max(hi, _SIDE_MIN_LENGTH))})
+                except InputError:
+                    continue
+                if fn is random_stroke:
+                    key = (floor >= LEVEL_HAND_HEIGHT, 0.0)
+                else:
+                    if colours is None:
+                        colours = _region_colours(base, kw.get("color_tolerance"))
+                    key = _side_key(p, colours, floor >= LEVEL_HAND_HEIGHT)
+                if best is None or key > best_key:
+                    # ends just outside the measured face: on a thin wall (a cup) depth
+                    # noise can put a point nearer the inner surface than the outer one
+                    best, best_key = replace(p, start=p.start + _SIDE_OFFSET * up,
+                                             end=p.end + _SIDE_OFFSET * up), key
+            if best is not None and fn is random_stroke:
+                break  # the baseline draws where it can, level first; no colour preference
     if best is None and lo > _SHORT_LENGTH:
         # a curved object with neither a flat top nor a flat side (a bent tube lying, a
-        # duck): a short stroke along the top still fits where a 4 cm chord leaves it
-        try:
-            return fn(base, **{**kw, **_avoid(refused, (0.0, 0.0, 1.0)),
-                               "length": (_SHORT_LENGTH, max(hi, _SHORT_LENGTH))})
-        except InputError:
-            pass
+        # duck): a short stroke along the top still fits where a 4 cm chord leaves it,
+        # and failing that a 2 cm one with 5 mm margins
+        for short, margin in ((_SHORT_LENGTH, None), (_SHORTEST_LENGTH, _SHORTEST_MARGIN)):
+            try:
+                return fn(base, **{**kw, **_avoid(refused, (0.0, 0.0, 1.0)),
+                                   "length": (short, max(hi, short)),
+                                   **({} if margin is None else {"margin": margin})})
+            except InputError:
+                pass
     if best is None:
         raise first
     return best
+
+
+def _press_of(p: StrokeProposal) -> np.ndarray:
+    """Return the press direction of a proposal: into its face (``-up``), or, where the
+    path climbs the face's normal more steeply than the robot slides (a frustum's
+    slanted flank: 7 mm over 2.8 cm), square to the path in the plane of the path and
+    ``up`` (the face under a climbing path leans the same way)."""
+    press = -np.asarray(p.up, float)
+    d = np.asarray(p.end, float) - np.asarray(p.start, float)
+    length = float(np.linalg.norm(d))
+    if length == 0 or abs(float(press @ d)) / length <= MAX_PRESS_ALONG_PATH:
+        return press
+    d /= length
+    square = press - (press @ d) * d
+    return square / np.linalg.norm(square)
 
 
 def _region_colours(base: EstimatedCloud, color_tolerance=None) -> dict:
@@ -445,7 +482,7 @@ class _Loop:
                     return False
                 t_prop = time.perf_counter() - t
                 # the finger presses into the face the planner found in the cloud
-                start, end, press = proposal.start, proposal.end, -proposal.up
+                start, end, press = proposal.start, proposal.end, _press_of(proposal)
             self.report("stroke")
             t = time.perf_counter()
             try:

@@ -18,7 +18,8 @@ from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
 
 __all__ = ["FailureStage", "TrialResult", "RobotBackend", "DEFAULT_GRASP_FORCE",
-           "DEFAULT_NORMAL_FORCE", "DEFAULT_PRESS_DIRECTION", "check_press_direction"]
+           "DEFAULT_NORMAL_FORCE", "DEFAULT_PRESS_DIRECTION", "MAX_PRESS_ALONG_PATH",
+           "check_press_direction"]
 
 #: Grasp force (N) the paper closes with.
 DEFAULT_GRASP_FORCE = 20.0
@@ -27,9 +28,9 @@ DEFAULT_NORMAL_FORCE = 5.0
 #: Direction (base frame) a stroke presses along when the caller names none: straight
 #: down, onto a top surface.
 DEFAULT_PRESS_DIRECTION = (0.0, 0.0, -1.0)
-# Largest |cos| between the press direction and the path: a path that runs into the
-# surface rather than along it is refused (about 78 degrees or more between them).
-_MAX_PRESS_ALONG_PATH = 0.2
+#: Largest |cos| between the press direction and the path: a path that runs into the
+#: surface rather than along it is refused (about 78 degrees or more between them).
+MAX_PRESS_ALONG_PATH = 0.2
 
 
 def check_press_direction(press_direction, start: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -56,7 +57,7 @@ def check_press_direction(press_direction, start: np.ndarray, end: np.ndarray) -
     v = v / norm
     path = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
     length = float(np.linalg.norm(path))
-    if length > 0 and abs(float(v @ path)) / length > _MAX_PRESS_ALONG_PATH:
+    if length > 0 and abs(float(v @ path)) / length > MAX_PRESS_ALONG_PATH:
         raise InputError(f"press_direction {np.round(v, 3).tolist()}: the path runs along it "
                          f"(into the surface), not across it; a stroke slides across the "
                          f"direction it presses", field="press_direction", code="range")
