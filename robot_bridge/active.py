@@ -326,8 +326,9 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     # object: a duck, a lying bent tube) the faces further round, with a wider band of
     # normals (the robot follows a face up to MAX_PRESS_TILT from the press)
     top = float(base.cloud.xyz[:, 2].max())
-    for turns, angle in ((None, _SIDE_ANGLE), (_WIDE_TURNS, _SIDE_ANGLE),
-                         (_WIDE_TURNS, _WIDE_SIDE_ANGLE)):
+    facing = (0.0, -_SIDE_TURN, _SIDE_TURN)
+    for turns, angle in ((facing, _SIDE_ANGLE), (_WIDE_TURNS, _SIDE_ANGLE),
+                         (facing + tuple(_WIDE_TURNS), _WIDE_SIDE_ANGLE)):
         if best is not None:
             break
         for floor in (LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT):

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from friction_model import HapticTrace, InputError
+from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud
 from robot_bridge.active import (
     StopReason,
     active_estimate,
@@ -299,3 +299,62 @@ def test_pybullet_first_stroke_from_geometry_teaches_every_material(name):
         radial = centre / np.linalg.norm(centre)
         off = mid - centre
         assert abs(off @ np.array([-radial[1], radial[0]])) < 0.02
+
+
+def _standing_plate(n=12000, seed=0):
+    """An EstimatedCloud of a thin plate standing on the table along the line to the
+    base (x 0.45-0.55, y 0, 8 cm tall), seen as its two flat faces (they look along
+    +-y, 90 deg round from the base; its edges are too thin for the camera)."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.45, 0.55, n)
+    z = rng.uniform(0.004, 0.08, n)
+    y = rng.choice([-0.0015, 0.0015], n)
+    xyz = np.c_[x, y, z] + rng.normal(0, 3e-4, (n, 3))
+    region = (np.floor((xyz[:, 0] - 0.45) / 0.02) * 10 + np.floor(xyz[:, 2] / 0.02)
+              + 100 * (xyz[:, 1] > 0)).astype(int)
+    k = len(xyz)
+    return EstimatedCloud(PointCloud(xyz, np.full((k, 3), 0.5)), np.full(k, 0.4),
+                          np.full(k, 0.2), region, np.zeros(k, bool))
+
+
+def test_an_object_with_nothing_to_stroke_facing_the_base_gets_one_on_its_flank():
+    """Neither the top nor the faces within 15 deg of facing the base hold a stroke (a
+    plate standing edge-on to the robot): the faces further round are tried, and the
+    stroke runs on a flat face, pressed along its normal."""
+    from friction_model.active import propose_stroke
+    from robot_bridge.active import _on_faces, _press_of
+    from robot_bridge.backend import check_press_direction
+    from robot_bridge.objects.strokes import MIN_SIDE_HEIGHT
+
+    est = _standing_plate()
+    with pytest.raises(InputError, match="fits on the object's top surface"):
+        propose_stroke(est, seed=0)
+    p = _on_faces(propose_stroke, est, seed=0)
+    assert abs(abs(p.up[1]) - 1.0) < 0.05                     # a flat face, +-y
+    assert min(p.start[2], p.end[2]) >= MIN_SIDE_HEIGHT - 1e-9
+    assert abs(abs(p.start[1]) - 0.0015) < 0.004                # on it
+    press = _press_of(p)
+    assert np.allclose(check_press_direction(press, p.start, p.end), press)
+    assert press @ -p.up > 0.99
+
+
+def test_a_press_is_turned_square_to_a_path_that_climbs_its_face():
+    from friction_model.active import StrokeProposal
+    from robot_bridge.active import _press_of
+    from robot_bridge.backend import MAX_PRESS_ALONG_PATH
+
+    def proposal(end):
+        return StrokeProposal(np.array([0.5, 0.0, 0.02]), np.asarray(end, float), 1.0, 0.1,
+                              10, (), (), 0.03, float("nan"), 1, 1, 0,
+                              up=np.array([-1.0, 0.0, 0.0]))
+
+    flat = proposal([0.5, 0.0, 0.05])                          # square already
+    assert np.allclose(_press_of(flat), [1.0, 0.0, 0.0])
+    slight = proposal([0.5 - 0.1 * 0.03, 0.0, 0.05])            # within the robot's slide
+    assert np.allclose(_press_of(slight), [1.0, 0.0, 0.0])
+    climb = proposal([0.5 - 0.3 * 0.03, 0.0, 0.05])              # climbs 0.3 of its length
+    d = np.array([-0.3, 0.0, 1.0]) / np.hypot(0.3, 1.0)
+    press = _press_of(climb)
+    assert abs(press @ d) < 1e-12
+    assert press @ [1.0, 0.0, 0.0] > np.cos(np.radians(20))
+    assert 0.3 / np.hypot(0.3, 1.0) > MAX_PRESS_ALONG_PATH
