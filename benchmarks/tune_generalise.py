@@ -49,7 +49,8 @@ sys.path.insert(0, str(ROOT))
 GRID = {"background_mu_sd": (0.25, 0.35, 0.45),
         "residual_sd": (0.1, 0.15, 0.2),
         "length_scale": (0.04, 0.08),
-        "noise_sd": (0.05, 0.1)}
+        "noise_sd": (0.05, 0.1),
+        "unexplained_sd": (0.0, 0.3, 0.45, 0.6)}
 
 
 def _summary(scores: list) -> dict:
@@ -86,6 +87,9 @@ def main() -> int:
                                          "tune_generalise.json"))
     ap.add_argument("--rescore", metavar="JSON",
                     help="choose again from the candidates of an earlier output (no runs)")
+    ap.add_argument("--vary", action="append", choices=sorted(GRID), metavar="NAME",
+                    help="vary only this parameter (repeatable; the others stay at the "
+                         "values in force); default: the whole grid")
     ap.add_argument("--list", action="store_true",
                     help="print every parameter of friction_model.params with its reason")
     args = ap.parse_args()
@@ -108,10 +112,17 @@ def main() -> int:
     from friction_model.active import concatenate_traces
     from friction_model.gmm import DEFAULT_REGULARIZATION
     from friction_model.pipeline import estimate_friction
-    from friction_model.spatial import spatial_update
+    from friction_model.spatial import DEFAULT_UNEXPLAINED_SD, spatial_update
     from robot_bridge.experiment.generalise import load_run, run_generalise, score_run
     from robot_bridge.objects.library import load_object
 
+    current = {"background_mu_sd": DEFAULT_REGULARIZATION.background_mu_sd,
+               "residual_sd": params.SPATIAL.residual_sd,
+               "length_scale": params.SPATIAL.length_scale,
+               "noise_sd": params.SPATIAL.noise_sd,
+               "unexplained_sd": DEFAULT_UNEXPLAINED_SD}
+    grid = {k: (v if not args.vary or k in args.vary else (current[k],))
+            for k, v in GRID.items()}
     seeds = list(params.TUNING_SEEDS)
     t0 = time.perf_counter()
     rows_path = Path(args.runs) / "tuning_rows.json"
@@ -138,10 +149,10 @@ def main() -> int:
     # the truth of every point of the object (the filtered cloud is the same for every
     # candidate: filtering does not depend on the grid)
     truth: dict = {}
-    names = list(GRID)
+    names = list(grid)
     results = []
     t1 = time.perf_counter()
-    for bg in GRID["background_mu_sd"]:
+    for bg in grid["background_mu_sd"]:
         reg = replace(DEFAULT_REGULARIZATION, background_mu_sd=bg)
         base = []
         for run in runs:
@@ -154,8 +165,8 @@ def main() -> int:
             except Exception:  # the estimator refused: a failure for this candidate
                 est = None
             base.append(est)
-        for rs, ls, ns in itertools.product(GRID["residual_sd"], GRID["length_scale"],
-                                            GRID["noise_sd"]):
+        for rs, ls, ns, us in itertools.product(grid["residual_sd"], grid["length_scale"],
+                                                grid["noise_sd"], grid["unexplained_sd"]):
             scores = []
             for run, est in zip(runs, base, strict=True):
                 if run is None or est is None:
@@ -163,36 +174,34 @@ def main() -> int:
                     continue
                 spec, T, cloud, trace, seed = run
                 ref = spatial_update(est, trace, residual_sd=rs, length_scale=ls,
-                                     noise_sd=ns)
+                                     noise_sd=ns, unexplained_sd=us)
                 key = (seed, len(ref.cloud))
                 if key not in truth:
                     truth[key] = part_index(spec, ref.cloud.xyz, world_from_object=T,
                                             max_distance=0.01)
                 scores.append(score_run(spec, T, ref, trace, part=truth[key]))
-            cand = dict(zip(names, (bg, rs, ls, ns), strict=True))
+            cand = dict(zip(names, (bg, rs, ls, ns, us), strict=True))
             results.append({"params": cand, **_summary(scores)})
     t_grid = time.perf_counter() - t1
-    current = {"background_mu_sd": DEFAULT_REGULARIZATION.background_mu_sd,
-               "residual_sd": params.SPATIAL.residual_sd,
-               "length_scale": params.SPATIAL.length_scale,
-               "noise_sd": params.SPATIAL.noise_sd}
     best = min(results, key=lambda c: _objective(c))
     base_row = next((c for c in results if c["params"] == current), None)
 
     def f(v):
         return "  inf" if v is None else f"{v:.3f}"
 
-    print(f"{'bg sd':>6} {'res sd':>6} {'len':>5} {'noise':>5} | {'median':>6} {'p90':>6} "
+    print(f"{'bg sd':>6} {'res sd':>6} {'len':>5} {'noise':>5} {'unexp':>5} | {'median':>6} "
+          f"{'p90':>6} "
           f"{'med ok':>6} {'in2SD':>6} {'untouched >=3x':>14}")
     for c in sorted(results, key=_objective):
         p = c["params"]
         mark = " <- chosen" if c is best else (" <- in force" if c is base_row else "")
         print(f"{p['background_mu_sd']:6.2f} {p['residual_sd']:6.2f} {p['length_scale']:5.2f} "
-              f"{p['noise_sd']:5.2f} | {f(c['median'])} {f(c['p90'])} {f(c['median_ok'])} "
+              f"{p['noise_sd']:5.2f} {p['unexplained_sd']:5.2f} | {f(c['median'])} "
+              f"{f(c['p90'])} {f(c['median_ok'])} "
               f"{c['within_2sd_mean']:6.3f} {c['untouched_n_meeting']:>6}/{c['untouched_n']:<6}"
               f"{mark}")
     out = {"tuning_seeds": [seeds[0], seeds[-1] + 1], "n_objects": len(rows),
-           "n_failed_runs": sum(r is None for r in runs), "grid": GRID,
+           "n_failed_runs": sum(r is None for r in runs), "grid": grid,
            "in_force": current, "in_force_figures": base_row, "chosen": best,
            "candidates": results, "seconds": {"study": t_study, "grid": t_grid},
            "note": ("re-estimation of the strokes the study made with the parameters in "

@@ -119,6 +119,13 @@ class SpatialParams:
     noise_sd: float = _p(
         0.1, "SD of one friction sample: sensor noise and the finger's edge effects; tuned "
         "on seeds 0-29 over 0.05 / 0.1 (strokes on curved faces read 10-30 % off)", "tuned")
+    unexplained_sd: float = _p(
+        0.6, "friction SD at least given to a colour class no stroke touched (the colour "
+        "model lends it the nearest learned material's variance); tuned on seeds 0-29 over "
+        "0 / 0.3 / 0.45 / 0.6 (0.6: two SDs span the generator's whole 0.1-1.2 from any "
+        "estimate): within-2-SD 0.531 for all, 6 of 11 never-touched materials at 3x the "
+        "touched SD against 5 (the touched materials' median SD is 0.16-0.33: most of "
+        "their surface is far from the stroke, residual_sd 0.2)", "tuned")
     gate: float = _p(
         3.0, "prior SDs beyond which a region's median sample is an association error (taken "
         "across an edge) and is left out")

@@ -48,8 +48,8 @@ from .estimated_cloud import EstimatedCloud
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
 from .params import SPATIAL
 
-__all__ = ["spatial_update", "DEFAULT_LENGTH_SCALE", "DEFAULT_COLOR_SCALE",
-           "DEFAULT_RESIDUAL_SD"]
+__all__ = ["spatial_update", "unexplained_colour_floor", "DEFAULT_LENGTH_SCALE",
+           "DEFAULT_COLOR_SCALE", "DEFAULT_RESIDUAL_SD", "DEFAULT_UNEXPLAINED_SD"]
 
 #: Spatial correlation length (m) of the friction residual.
 DEFAULT_LENGTH_SCALE = SPATIAL.length_scale
@@ -57,6 +57,9 @@ DEFAULT_LENGTH_SCALE = SPATIAL.length_scale
 DEFAULT_COLOR_SCALE = SPATIAL.color_scale
 #: Friction spread (SD) colour does not explain, before any nearby stroke.
 DEFAULT_RESIDUAL_SD = SPATIAL.residual_sd
+#: Friction SD of surface whose colour class no stroke touched (see
+#: :func:`unexplained_colour_floor`).
+DEFAULT_UNEXPLAINED_SD = SPATIAL.unexplained_sd
 _JITTER = 1e-10
 _GATE = SPATIAL.gate  # prior SDs beyond which an observation is an association error
 _NEAREST_POWER = SPATIAL.nearest_power  # inverse-distance power of the "nearest" mean
@@ -66,7 +69,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    length_scale: float = DEFAULT_LENGTH_SCALE,
                    color_scale: float = DEFAULT_COLOR_SCALE,
                    residual_sd: float = DEFAULT_RESIDUAL_SD, noise_sd: float = SPATIAL.noise_sd,
-                   mean: str = "nearest",
+                   mean: str = "nearest", unexplained_sd: float = DEFAULT_UNEXPLAINED_SD,
                    max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
                    min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
                    edge_radius: float = DEFAULT_EDGE_RADIUS,
@@ -98,6 +101,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         blurs an edge within one colour (cork trivet, unexplored MAE after
         three active strokes: 0.054 against 0.038 with ``"nearest"``). The
         variance is the GP's either way.
+    unexplained_sd : float
+        Friction SD at least given to every colour class no stroke touched
+        (:func:`unexplained_colour_floor`; 0 leaves the GP's).
     max_distance, min_normal_force, edge_radius, force_ratio, max_mu
         Association of samples to points, as in :func:`friction_model.estimate_friction`.
 
@@ -128,6 +134,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     cs = check_positive(color_scale, "color_scale")
     tau = check_positive(residual_sd, "residual_sd")
     sn = check_positive(noise_sd, "noise_sd")
+    _check_unexplained_sd(unexplained_sd)
     cloud = estimated.cloud
     assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
                       min_normal_force=min_normal_force, edge_radius=edge_radius,
@@ -156,8 +163,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     # samples associated with the blade beside it): it is left out
     keep = np.abs(median_o) <= _GATE * np.sqrt(gmr_var[obs] + tau ** 2)
     if not keep.any():
-        return EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
-                              estimated.region, estimated.explored)
+        return unexplained_colour_floor(
+            EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
+                           estimated.region, estimated.explored), unexplained_sd)
     obs, n_o, median_o, spread = obs[keep], n_o[keep], median_o[keep], spread[keep]
     noise = np.maximum(sn ** 2, spread ** 2) / n_o
 
@@ -181,7 +189,55 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     ratio = np.clip(post_var / prior_var, 0.0, 1.0)
     mu = np.maximum(estimated.mu + post_mean[ridx], 0.0)
     var = (estimated.mu_var + tau ** 2) * ratio[ridx]
-    return EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored)
+    return unexplained_colour_floor(
+        EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored),
+        unexplained_sd)
+
+
+def _check_unexplained_sd(sd) -> None:
+    if isinstance(sd, bool) or not isinstance(sd, int | float) or not np.isfinite(sd) \
+            or sd < 0:
+        raise InputError(f"unexplained_sd must be a finite number >= 0, got {sd!r}",
+                         field="unexplained_sd", code="range")
+
+
+def unexplained_colour_floor(estimated: EstimatedCloud,
+                             sd: float = DEFAULT_UNEXPLAINED_SD) -> EstimatedCloud:
+    """Return ``estimated`` with the friction SD of every colour class no stroke touched
+    raised to at least ``sd``.
+
+    The colour model predicts such a colour from the nearest material it learned (a
+    grey of steel for a grey of rubber), with that material's small variance; but a
+    colour no sample explains may be any material. Each region's colour class is
+    :func:`friction_model.color_classes.color_classes`; a class with no explored
+    region is unexplained and its points get ``mu_var >= sd^2`` (their ``mu`` is
+    kept). Nothing changes without an explored region (a prior) or with ``sd`` 0.
+
+    Parameters
+    ----------
+    estimated : EstimatedCloud
+    sd : float
+        >= 0, friction SD.
+
+    Returns
+    -------
+    EstimatedCloud
+    """
+    _check_unexplained_sd(sd)
+    if sd == 0 or not estimated.explored.any():
+        return estimated
+    labels, ridx = np.unique(estimated.region, return_inverse=True)
+    ridx = ridx.ravel()
+    cls = colour_classes_of(estimated.cloud.rgb, estimated.region)
+    explored_region = np.bincount(ridx, estimated.explored.astype(float), len(labels)) > 0
+    touched = np.zeros(int(cls.max()) + 1, bool)
+    touched[cls[explored_region]] = True
+    unexplained = ~touched[cls[ridx]]
+    if not unexplained.any():
+        return estimated
+    var = np.where(unexplained, np.maximum(estimated.mu_var, sd ** 2), estimated.mu_var)
+    return EstimatedCloud(estimated.cloud, estimated.mu, var, estimated.region,
+                          estimated.explored)
 
 
 def _nearest_mean(centroid: np.ndarray, classes: np.ndarray, obs: np.ndarray,

@@ -119,3 +119,29 @@ def test_mean_must_be_nearest_or_gp():
     scene, tr, est = _cork(1)
     with pytest.raises(InputError, match="mean must be 'nearest' or 'gp'"):
         spatial_update(est, tr, mean="kriging")
+
+
+def test_a_colour_no_stroke_touched_gets_at_least_the_unexplained_sd():
+
+    from friction_model.spatial import unexplained_colour_floor
+
+    rng = np.random.default_rng(0)
+    n = 400
+    xyz = rng.uniform(0, 0.1, (n, 3))
+    red = xyz[:, 0] < 0.05
+    rgb = np.where(red[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    region = (xyz[:, 0] // 0.025).astype(int)                 # 4 regions, 2 of each colour
+    var = np.full(n, 0.01)
+    explored = region == 0                                    # one red region touched
+    est = EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), var, region, explored)
+    out = unexplained_colour_floor(est, 0.6)
+    assert np.allclose(out.mu_var[red], 0.01)                 # red is explained, all of it
+    assert np.allclose(out.mu_var[~red], 0.36)                # blue was never touched
+    assert np.array_equal(out.mu, est.mu)
+    wide = EstimatedCloud(est.cloud, est.mu, np.full(n, 0.5), region, explored)
+    assert np.allclose(unexplained_colour_floor(wide, 0.6).mu_var, 0.5)   # only raised
+    prior = EstimatedCloud(est.cloud, est.mu, var, region, np.zeros(n, bool))
+    assert unexplained_colour_floor(prior, 0.6) is prior
+    assert unexplained_colour_floor(est, 0.0) is est
+    with pytest.raises(InputError, match="unexplained_sd must be a finite number >= 0"):
+        unexplained_colour_floor(est, -0.1)
