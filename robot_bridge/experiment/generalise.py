@@ -42,7 +42,7 @@ __all__ = ["run_generalise", "score_run", "summarise", "generalise_targets", "lo
            "UNTOUCHED_SD_RATIO"]
 
 #: The report section of this study.
-SECTION = "Generalisation to generated objects (issue 12)"
+SECTION = "Generalisation to generated objects"
 DEFAULT_N = 30
 DEFAULT_BUDGET = 2
 #: A sample within this distance (m) of a material's surface touched it (the
@@ -303,7 +303,7 @@ def _q(v: np.ndarray, q: float) -> float | None:
 
 
 def generalise_targets(study: dict) -> list[tuple[str, bool, str]]:
-    """Return issue 12's targets on ``study`` as ``(statement, met, measured)``."""
+    """Return the generalisation targets on ``study`` as ``(statement, met, measured)``."""
     s = study["summary"]
     b = study["budget"]
     m = s[f"mae_unexplored_after_{b}"]

@@ -57,7 +57,7 @@ def run_generalise_command(args) -> int:
     s = study["summary"]
     metrics = {
         "description": (
-            f"Issue 12: {n} generated objects (seeds {study['seeds'][0]}-"
+            f"Generalisation: {n} generated objects (seeds {study['seeds'][0]}-"
             f"{study['seeds'][1] - 1}, {'held out' if study['held_out'] else 'NOT held out'}"
             f"), active exploration with {budget} strokes each in pybullet, scored against "
             f"the generated truth; {s['n_failed']} failed; {study['seconds_total']:.0f} s."),
