@@ -53,7 +53,7 @@ from .backend import (
     RobotBackend,
     check_press_direction,
 )
-from .objects.strokes import LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT
+from .objects.strokes import MIN_SIDE_HEIGHT
 
 __all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
            "active_estimate", "random_strokes_estimate", "explore_to_grasp",
@@ -65,6 +65,8 @@ MAX_BUDGET = 32
 _ASSOCIATION_OPTIONS = ("min_normal_force", "edge_radius", "force_ratio", "max_mu")
 # Side strokes and short strokes: the values and their reasons are friction_model.params.SIDE
 _SIDE_ANGLE = SIDE.side_angle
+# the lowest side stroke the hand presses level (robot_bridge.objects.LEVEL_HAND_HEIGHT)
+_LEVEL_HAND_HEIGHT = SIDE.level_hand_height
 _SIDE_AVOID = SIDE.side_avoid
 _SIDE_MARGIN = SIDE.side_margin
 _SIDE_MIN_LENGTH = SIDE.side_min_length
@@ -307,7 +309,8 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     :func:`_avoid`) keeps each face's proposals off the ends of strokes the robot
     refused on that face.
 
-    On a side face a stroke above :data:`LEVEL_HAND_HEIGHT` (pressed with the hand
+    On a side face a stroke above
+    :data:`robot_bridge.objects.strokes.LEVEL_HAND_HEIGHT` (pressed with the hand
     level, the flat of the fingertip on the face) is preferred to one reaching lower
     (the hand pitched, its rim on the face) unless the lower one runs over more colour
     classes (:func:`_side_key`): on the library mug a 2-10 cm stroke over glaze, band
@@ -331,7 +334,7 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
                          (facing + tuple(_WIDE_TURNS), _WIDE_SIDE_ANGLE)):
         if best is not None:
             break
-        for floor in (LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT):
+        for floor in (_LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT):
             if top < floor + _SIDE_MIN_LENGTH:
                 continue  # no side stroke fits above this floor
             box = np.array([[-1e3, -1e3, floor], [1e3, 1e3, 1e3]])
@@ -349,11 +352,11 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
                 except InputError:
                     continue
                 if fn is random_stroke:
-                    key = (floor >= LEVEL_HAND_HEIGHT, 0.0)
+                    key = (floor >= _LEVEL_HAND_HEIGHT, 0.0)
                 else:
                     if colours is None:
                         colours = _region_colours(base, kw.get("color_tolerance"))
-                    key = _side_key(p, colours, floor >= LEVEL_HAND_HEIGHT)
+                    key = _side_key(p, colours, floor >= _LEVEL_HAND_HEIGHT)
                 if best is None or key > best_key:
                     # ends just outside the measured face: on a thin wall (a cup) depth
                     # noise can put a point nearer the inner surface than the outer one
