@@ -23,6 +23,7 @@ from .estimated_cloud import EstimatedCloud
 from .estimator import FrictionEstimator
 from .filtering import TABLE_PLANE, filter_cloud
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
+from .params import SEGMENTATION
 from .pointcloud import PointCloud
 from .supervoxels import supervoxels
 
@@ -104,20 +105,23 @@ def check_estimate_params(params: dict) -> None:
 
 def estimate_friction(cloud: PointCloud, trace: HapticTrace, *,
                       n_materials: int | None = None, seed: int = 0,
-                      plane=TABLE_PLANE, plane_distance: float = 0.005,
+                      plane=TABLE_PLANE, plane_distance: float = SEGMENTATION.plane_distance,
                       max_distance: float = 1.5, origin=(0.0, 0.0, 0.0),
-                      outlier_k: int = 8, outlier_std: float = 2.5,
-                      voxel_resolution: float = 0.005, seed_resolution: float = 0.03,
-                      color_importance: float = 0.2, spatial_importance: float = 0.4,
-                      normal_importance: float = 1.0,
+                      outlier_k: int = SEGMENTATION.outlier_k,
+                      outlier_std: float = SEGMENTATION.outlier_std,
+                      voxel_resolution: float = SEGMENTATION.voxel_resolution,
+                      seed_resolution: float = SEGMENTATION.seed_resolution,
+                      color_importance: float = SEGMENTATION.color_importance,
+                      spatial_importance: float = SEGMENTATION.spatial_importance,
+                      normal_importance: float = SEGMENTATION.normal_importance,
                       max_association_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
                       min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
                       edge_radius: float = DEFAULT_EDGE_RADIUS,
                       edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
                       force_ratio: float | None = DEFAULT_FORCE_RATIO,
                       max_mu: float | None = DEFAULT_MAX_MU,
-                      max_materials: int = 4, max_iter: int = 200,
-                      ) -> tuple[EstimatedCloud, dict]:
+                      max_materials: int = SEGMENTATION.max_materials, max_iter: int = 200,
+                      regularization=None) -> tuple[EstimatedCloud, dict]:
     """Return friction and its variance on the object's points, and a summary.
 
     Parameters
@@ -149,6 +153,9 @@ normal_importance
         Samples with a larger friction ratio are dropped as implausible.
     max_materials, max_iter
         See :class:`FrictionEstimator`.
+    regularization : GMMRegularization, optional
+        The mixture's floors and background (default
+        :data:`friction_model.gmm.DEFAULT_REGULARIZATION`).
 
     Returns
     -------
@@ -192,7 +199,9 @@ normal_importance
                             min_normal_force=min_normal_force, edge_radius=edge_radius,
                             edge_color_jump=edge_color_jump, force_ratio=force_ratio,
                             max_mu=max_mu,
-                            random_state=seed)
+                            random_state=seed,
+                            **({} if regularization is None
+                               else {"regularization": regularization}))
     try:
         est.fit(obj, sv.labels, trace)
     except np.linalg.LinAlgError as exc:

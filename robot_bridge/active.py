@@ -39,13 +39,20 @@ from friction_model.active import (
 )
 from friction_model.association import DEFAULT_MAX_ASSOCIATION_DISTANCE
 from friction_model.checks import InputError, check_vector
+from friction_model.color_classes import color_classes
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
+from friction_model.params import SIDE
 from friction_model.pipeline import estimate_friction
 from friction_model.pointcloud import PointCloud
 from friction_model.spatial import spatial_update
 
-from .backend import DEFAULT_NORMAL_FORCE, RobotBackend, check_press_direction
+from .backend import (
+    DEFAULT_NORMAL_FORCE,
+    MAX_PRESS_ALONG_PATH,
+    RobotBackend,
+    check_press_direction,
+)
 from .objects.strokes import MIN_SIDE_HEIGHT
 
 __all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
@@ -56,26 +63,22 @@ __all__ = ["StopReason", "StrokeStep", "ActiveResult", "ExploreToGraspResult",
 MAX_BUDGET = 32
 # estimate_friction options that spatial_update shares (sample association)
 _ASSOCIATION_OPTIONS = ("min_normal_force", "edge_radius", "force_ratio", "max_mu")
-# Degrees a side face's normal may turn from the pressing direction: the robot
-# refuses a stroke whose end normals differ by more than 30 degrees, and captured
-# normals are off by a few degrees, so a band of +-10 keeps the ends well inside.
-_SIDE_ANGLE = 10.0
-# Radius (m) round a refused side stroke's ends that the next proposal keeps off (a
-# cup's side is only a few centimetres high: the top faces' 3 cm would close it).
-_SIDE_AVOID = 0.01
-# Margin (m) a side stroke keeps from the face's edges (a cup's rim), and how far
-# (m) its ends are set outside the measured face.
-_SIDE_MARGIN = 0.01
-# Shortest side stroke (m): the fingertips cannot press below MIN_SIDE_HEIGHT, so a
-# cup's side leaves only a few centimetres.
-_SIDE_MIN_LENGTH = 0.025
-_SIDE_OFFSET = 0.002
-# Degrees the side faces tried turn from facing the robot's base.
-_SIDE_TURN = 15.0
-# Cosine above which two face normals count as one face (45 deg).
-_SAME_FACE = 0.7
-# Proposals tried again (with the failed path marked touched) when the robot refuses a stroke.
-_RETRIES = 3
+# Side strokes and short strokes: the values and their reasons are friction_model.params.SIDE
+_SIDE_ANGLE = SIDE.side_angle
+# the lowest side stroke the hand presses level (robot_bridge.objects.LEVEL_HAND_HEIGHT)
+_LEVEL_HAND_HEIGHT = SIDE.level_hand_height
+_SIDE_AVOID = SIDE.side_avoid
+_SIDE_MARGIN = SIDE.side_margin
+_SIDE_MIN_LENGTH = SIDE.side_min_length
+_SIDE_OFFSET = SIDE.side_offset
+_SHORT_LENGTH = SIDE.short_length
+_SHORTEST_LENGTH = SIDE.shortest_length
+_SHORTEST_MARGIN = SIDE.shortest_margin
+_WIDE_TURNS = SIDE.wide_turns
+_WIDE_SIDE_ANGLE = SIDE.wide_side_angle
+_SIDE_TURN = SIDE.side_turn
+_SAME_FACE = SIDE.same_face
+_RETRIES = SIDE.retries
 
 
 class StopReason(enum.Enum):
@@ -271,19 +274,19 @@ def _line_points(start: np.ndarray, end: np.ndarray, step: float = 0.0025) -> np
     return start + np.linspace(0.0, 1.0, k)[:, None] * (end - start)
 
 
-def _side_ups(xyz: np.ndarray) -> list[np.ndarray]:
+def _side_ups(xyz: np.ndarray, turns=None) -> list[np.ndarray]:
     """Return the outward normals of the vertical faces a finger can press from the
     robot's side (base at the origin): horizontal, facing the base and turned
-    :data:`_SIDE_TURN` deg either way. (Further round a curved side the finger
-    presses it obliquely: its samples on a glazed mug read 0.14 for 0.10 and the
-    association drops them.)"""
+    :data:`_SIDE_TURN` deg either way, or ``turns`` (deg) from facing it. (Further
+    round a curved side the finger presses it obliquely: its samples on a glazed mug
+    read 0.14 for 0.10 and the association drops them.)"""
     centre = xyz.mean(axis=0)
     radial = np.array([centre[0], centre[1], 0.0])
     norm = float(np.linalg.norm(radial))
     radial = radial / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
     base = np.arctan2(-radial[1], -radial[0])
-    return [np.array([np.cos(t), np.sin(t), 0.0])
-            for t in base + np.radians([0.0, -_SIDE_TURN, _SIDE_TURN])]
+    turns = [0.0, -_SIDE_TURN, _SIDE_TURN] if turns is None else turns
+    return [np.array([np.cos(t), np.sin(t), 0.0]) for t in base + np.radians(turns)]
 
 
 def _avoid(refused, up, radius: float | None = None) -> dict:
@@ -301,36 +304,109 @@ def _avoid(refused, up, radius: float | None = None) -> dict:
 def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     """Return ``fn(base, **kw)`` on the top surface, or, when the object has no top a
     stroke fits on (a cup, a standing knife), the best on a side face the robot can
-    press, at least :data:`MIN_SIDE_HEIGHT` above the table. ``refused`` (see
+    press, at least :data:`MIN_SIDE_HEIGHT` above the table, or failing both a short
+    top stroke (curved objects: a bent tube, a scanned animal). ``refused`` (see
     :func:`_avoid`) keeps each face's proposals off the ends of strokes the robot
-    refused on that face."""
+    refused on that face.
+
+    On a side face a stroke above
+    :data:`robot_bridge.objects.strokes.LEVEL_HAND_HEIGHT` (pressed with the hand
+    level, the flat of the fingertip on the face) is preferred to one reaching lower
+    (the hand pitched, its rim on the face) unless the lower one runs over more colour
+    classes (:func:`_side_key`): on the library mug a 2-10 cm stroke over glaze, band
+    and glaze read the upper glaze 15 % low and scored 0.035 against 0.024 for the
+    5.7-10 cm one over the same colours."""
     if "up" in kw:
         return fn(base, **{**kw, **_avoid(refused, kw["up"])})
     try:
         return fn(base, **{**kw, **_avoid(refused, (0.0, 0.0, 1.0))})
     except InputError as exc:
         first = exc
-    box = np.array([[-1e3, -1e3, MIN_SIDE_HEIGHT], [1e3, 1e3, 1e3]])
-    if kw.get("reach") is not None:
-        user = np.asarray(kw["reach"], float)
-        box = np.stack([np.maximum(box[0], user[0]), np.minimum(box[1], user[1])])
     lo, hi = kw.get("length", DEFAULT_STROKE_LENGTH)
-    best = None
-    for up in _side_ups(base.cloud.xyz):
-        try:
-            p = fn(base, **{**kw, **_avoid(refused, up, _SIDE_AVOID), "up": up, "reach": box,
-                            "top_angle": min(kw.get("top_angle", _SIDE_ANGLE), _SIDE_ANGLE),
-                            "margin": max(kw.get("margin", _SIDE_MARGIN), _SIDE_MARGIN),
-                            "length": (min(lo, _SIDE_MIN_LENGTH), max(hi, _SIDE_MIN_LENGTH))})
-        except InputError:
-            continue
-        if best is None or p.score > best.score:
-            # ends just outside the measured face: on a thin wall (a cup) depth noise
-            # can put a point nearer the inner surface than the outer one
-            best = replace(p, start=p.start + _SIDE_OFFSET * up, end=p.end + _SIDE_OFFSET * up)
+    colours = None
+    best, best_key = None, None
+    # the faces looking at the base first, pressed square; failing them (a small curved
+    # object: a duck, a lying bent tube) the faces further round, with a wider band of
+    # normals (the robot follows a face up to MAX_PRESS_TILT from the press)
+    top = float(base.cloud.xyz[:, 2].max())
+    facing = (0.0, -_SIDE_TURN, _SIDE_TURN)
+    for turns, angle in ((facing, _SIDE_ANGLE), (_WIDE_TURNS, _SIDE_ANGLE),
+                         (facing + tuple(_WIDE_TURNS), _WIDE_SIDE_ANGLE)):
+        if best is not None:
+            break
+        for floor in (_LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT):
+            if top < floor + _SIDE_MIN_LENGTH:
+                continue  # no side stroke fits above this floor
+            box = np.array([[-1e3, -1e3, floor], [1e3, 1e3, 1e3]])
+            if kw.get("reach") is not None:
+                user = np.asarray(kw["reach"], float)
+                box = np.stack([np.maximum(box[0], user[0]), np.minimum(box[1], user[1])])
+            for up in _side_ups(base.cloud.xyz, turns):
+                try:
+                    p = fn(base, **{**kw, **_avoid(refused, up, _SIDE_AVOID), "up": up,
+                                    "reach": box,
+                                    "top_angle": min(kw.get("top_angle", angle), angle),
+                                    "margin": max(kw.get("margin", _SIDE_MARGIN), _SIDE_MARGIN),
+                                    "length": (min(lo, _SIDE_MIN_LENGTH),
+                                               max(hi, _SIDE_MIN_LENGTH))})
+                except InputError:
+                    continue
+                if fn is random_stroke:
+                    key = (floor >= _LEVEL_HAND_HEIGHT, 0.0)
+                else:
+                    if colours is None:
+                        colours = _region_colours(base, kw.get("color_tolerance"))
+                    key = _side_key(p, colours, floor >= _LEVEL_HAND_HEIGHT)
+                if best is None or key > best_key:
+                    # ends just outside the measured face: on a thin wall (a cup) depth
+                    # noise can put a point nearer the inner surface than the outer one
+                    best, best_key = replace(p, start=p.start + _SIDE_OFFSET * up,
+                                             end=p.end + _SIDE_OFFSET * up), key
+            if best is not None and fn is random_stroke:
+                break  # the baseline draws where it can, level first; no colour preference
+    if best is None and lo > _SHORT_LENGTH:
+        # a curved object with neither a flat top nor a flat side (a bent tube lying, a
+        # duck): a short stroke along the top still fits where a 4 cm chord leaves it,
+        # and failing that a 2 cm one with 5 mm margins
+        for short, margin in ((_SHORT_LENGTH, None), (_SHORTEST_LENGTH, _SHORTEST_MARGIN)):
+            try:
+                return fn(base, **{**kw, **_avoid(refused, (0.0, 0.0, 1.0)),
+                                   "length": (short, max(hi, short)),
+                                   **({} if margin is None else {"margin": margin})})
+            except InputError:
+                pass
     if best is None:
         raise first
     return best
+
+
+def _press_of(p: StrokeProposal) -> np.ndarray:
+    """Return the press direction of a proposal: into its face (``-up``), or, where the
+    path climbs the face's normal more steeply than the robot slides (a frustum's
+    slanted flank: 7 mm over 2.8 cm), square to the path in the plane of the path and
+    ``up`` (the face under a climbing path leans the same way)."""
+    press = -np.asarray(p.up, float)
+    d = np.asarray(p.end, float) - np.asarray(p.start, float)
+    length = float(np.linalg.norm(d))
+    if length == 0 or abs(float(press @ d)) / length <= MAX_PRESS_ALONG_PATH:
+        return press
+    d /= length
+    square = press - (press @ d) * d
+    return square / np.linalg.norm(square)
+
+
+def _region_colours(base: EstimatedCloud, color_tolerance=None) -> dict:
+    """Return ``{region label: colour class}`` of the cloud's regions."""
+    labels = np.unique(base.region)
+    opts = {} if color_tolerance is None else {"chroma_tolerance": color_tolerance}
+    return dict(zip(labels.tolist(),
+                    color_classes(base.cloud.rgb, base.region, **opts).tolist(), strict=True))
+
+
+def _side_key(p: StrokeProposal, colours: dict, level: bool) -> tuple:
+    """Return the preference of a side proposal: colour classes it runs over, then a
+    level hand, then its score."""
+    return (len({colours.get(int(r)) for r in p.regions}), level, p.score)
 
 
 class _Loop:
@@ -410,7 +486,7 @@ class _Loop:
                     return False
                 t_prop = time.perf_counter() - t
                 # the finger presses into the face the planner found in the cloud
-                start, end, press = proposal.start, proposal.end, -proposal.up
+                start, end, press = proposal.start, proposal.end, _press_of(proposal)
             self.report("stroke")
             t = time.perf_counter()
             try:

@@ -55,7 +55,9 @@ def register(subparsers) -> None:
                     "stroke; the report is rewritten after each object, so a stopped run "
                     "leaves what it measured. 'grasps': the hold margin calibrated against "
                     "trials over the whole quality range, and the top five of each ranking "
-                    "(uniform, estimated, lcb:2, p_hold) on every graspable object. All "
+                    "(uniform, estimated, lcb:2, p_hold) on every graspable object. "
+                    "'generalise': held-out generated objects nobody tuned for, explored "
+                    "(active, budget 2), estimated and scored against their truth. All "
                     "print their duration at the end.",
         **with_examples("fgrasp experiment paper --quick -o demo-out   # what 'make demo' runs",
                         "fgrasp experiment paper -o out --objects yellow_mug black_cup --runs 3",
@@ -65,11 +67,13 @@ def register(subparsers) -> None:
                         "--grasp-objects brush",
                         "fgrasp experiment grasps --quick -o out-grasps",
                         "fgrasp experiment grasps -o out-grasps --objects hammer brush "
-                        "--seeds 2"))
-    p.add_argument("which", choices=("paper", "active", "grasps"),
+                        "--seeds 2",
+                        "fgrasp experiment generalise -o out-gen --n 10"))
+    p.add_argument("which", choices=("paper", "active", "grasps", "generalise"),
                    help="the experiment set: 'paper' (the paper's experiments), 'active' "
-                        "(active exploration against random strokes) or 'grasps' (the hold "
-                        "margin's calibration and the comparison of rankings)")
+                        "(active exploration against random strokes), 'grasps' (the hold "
+                        "margin's calibration and the comparison of rankings) or 'generalise' "
+                        "(held-out generated objects)")
     p.add_argument("-o", "--out", required=True, help="output directory for the report")
     p.add_argument("--force", action="store_true",
                    help="write into an output directory that is not empty")
@@ -77,8 +81,9 @@ def register(subparsers) -> None:
                    help="the case-study pair (black cup, yellow mug), two runs each")
     p.add_argument("--objects", nargs="+",
                    help="library object names or object JSON files (default: all fifteen)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="paper: run i of an object uses seed + i (default 0)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="paper: seed of the first run (default 0); generalise: seed of the "
+                        "first generated object (default: the held-out range's first)")
     p.add_argument("--runs", type=int, default=None,
                    help="runs per object for repeatability (default 5; --quick 2)")
     p.add_argument("--candidates", type=int, default=1000, help="grasp candidates per mode")
@@ -96,10 +101,12 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     p.set_defaults(func=run_experiment)
     from .active_commands import register as register_active
+    from .generalise_commands import add_arguments as add_generalise
     from .grasp_commands import add_arguments as add_grasp_arguments
 
     register_active(subparsers)
     add_grasp_arguments(p)
+    add_generalise(p)
 
 
 def run_experiment(args) -> int:
@@ -108,6 +115,10 @@ def run_experiment(args) -> int:
         from .active_commands import run_active
 
         return run_active(args)
+    if args.which == "generalise":
+        from .generalise_commands import run_generalise_command
+
+        return run_generalise_command(args)
     if args.which == "grasps":
         from .grasp_commands import run_grasps
 
@@ -144,7 +155,8 @@ def run_experiment(args) -> int:
     else:
         ctx = local_service(workers=args.workers)
     with removing_new_dirs(args.out), ctx as client:
-        metrics = run_paper(client, backend, args.out, objects=args.objects, seed=args.seed,
+        metrics = run_paper(client, backend, args.out, objects=args.objects,
+                            seed=0 if args.seed is None else args.seed,
                             runs=runs, quick=args.quick,
                             grasp_objects=[] if args.no_grasps else None, config=config)
     if args.json:

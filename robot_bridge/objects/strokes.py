@@ -17,15 +17,28 @@ import numpy as np
 from scipy.ndimage import minimum_filter
 
 from friction_model.checks import InputError, check_pose, check_vector
+from friction_model.params import SIDE
 
 from .library import ObjectSpec, load_object, raycast, signed_distance
 
 __all__ = ["StrokeCheck", "choose_stroke", "check_stroke", "surface_normal",
-           "hand_press_direction", "hand_placed_stroke", "MIN_SIDE_HEIGHT"]
+           "hand_press_direction", "hand_placed_stroke", "check_file_stroke", "MIN_SIDE_HEIGHT",
+           "LEVEL_HAND_HEIGHT", "MAX_PRESS_TILT"]
 
-#: Lowest world height (m) of a stroke on a vertical face: with the hand
-#: horizontal that low the Panda's wrist (links 5 and 6) comes down to the table.
-MIN_SIDE_HEIGHT = 0.055
+#: Lowest world height (m) of a stroke on a vertical face. The hand presses a side
+#: face with its closing axis horizontal, pitched down until the arm clears the table
+#: (``robot_bridge.sim.stroke_posture``): at 2 cm the fingertip's own rim is the lowest
+#: part, 7 mm above the table (an 8 cm mug at the library's rest point, pitch 20 deg);
+#: held horizontal, the wrist reached the table below 5.5 cm.
+MIN_SIDE_HEIGHT = SIDE.min_side_height
+#: Lowest world height (m) of a side stroke the hand presses level (square to the face,
+#: the flat of the fingertip on it): below it the wrist (link 7, 4.4 cm round the
+#: flange axis) needs the hand pitched. :func:`choose_stroke` prefers strokes above it
+#: when they cross as many materials.
+LEVEL_HAND_HEIGHT = SIDE.level_hand_height
+#: Largest angle (deg) between the surface under a stroke and the direction the finger
+#: presses that the force loop follows (:func:`check_stroke` with a press direction).
+MAX_PRESS_TILT = SIDE.max_press_tilt
 _STEP = 0.0025      # sample spacing along a path (m)
 _MAX_JUMP = 0.0035  # largest depth change between neighbouring samples the force loop follows (m)
 _MAX_RANGE = 0.006  # largest depth range along a stroke (m)
@@ -112,7 +125,9 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
         Path directions tried on each face.
     side_strokes : bool
         Also try the object's vertical faces (pressed horizontally), above
-        :data:`MIN_SIDE_HEIGHT`, on the side facing the robot (base at the origin).
+        :data:`MIN_SIDE_HEIGHT`, on the side facing the robot (base at the origin);
+        a window above :data:`LEVEL_HAND_HEIGHT` is preferred to a lower one that
+        crosses no more materials.
 
     An object file may name its own stroke (``"stroke"``, object frame): then
     that stroke, moved to the pose, is returned as it is.
@@ -126,6 +141,7 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
     T = obj.world_from_object() if world_from_object is None else check_pose(world_from_object)
     if obj.stroke is not None:
         world = obj.stroke @ T[:3, :3].T + T[:3, 3]
+        check_file_stroke(obj, T)
         return world[0], world[1]
     corners = np.concatenate([p.corners() for p in obj.primitives()[1]]) @ T[:3, :3].T + T[:3, 3]
     centre = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
@@ -190,25 +206,36 @@ def choose_stroke(obj: ObjectSpec | str, world_from_object=None, *, max_length: 
                 dt = np.abs(np.diff(t, axis=1))
             jump[:, 1:] = np.nan_to_num(dt, nan=np.inf, posinf=np.inf)
             valid = facing & (jump <= _MAX_JUMP)
-            high = pts[..., 2] >= (MIN_SIDE_HEIGHT if k > 0 else -np.inf)
-            for row in np.flatnonzero((valid & high).sum(axis=1) * _STEP >= min_length):
-                for i0, i1, n_parts, rng in _windows(
-                        valid[row], np.where(valid[row], part[row], -1), t[row],
-                        int(max_length / _STEP), int(min_length / _STEP),
-                        int(math.ceil(margin / _STEP)), high[row]):
-                    if rng > _MAX_RANGE:
-                        continue
-                    length = (i1 - i0) * _STEP
-                    key = (n_parts, k == 0, round(length, 3), -rng)
-                    if best is None or key > best[0]:
-                        # the exact line (not the grid) between the two chosen samples
-                        p0 = centre + su[row, i0] * u + sv[row, i0] * v - (radius + 0.05) * a
-                        p1 = centre + su[row, i1] * u + sv[row, i1] * v - (radius + 0.05) * a
-                        best = (key, p0 + (radius + 0.05) * a, p1, t[row, i0], t[row, i1], a,
-                                t[row, i0:i1 + 1].copy())
+            # a side face: windows from MIN_SIDE_HEIGHT up, and (preferred when they cross
+            # as many materials) from the height where the hand can stay horizontal
+            floors = (-np.inf,) if k == 0 else (MIN_SIDE_HEIGHT, LEVEL_HAND_HEIGHT)
+            for floor in floors:
+                high = pts[..., 2] >= floor
+                level = k == 0 or floor >= LEVEL_HAND_HEIGHT
+                for row in np.flatnonzero((valid & high).sum(axis=1) * _STEP >= min_length):
+                    for i0, i1, n_parts, rng in _windows(
+                            valid[row], np.where(valid[row], part[row], -1), t[row],
+                            int(max_length / _STEP), int(min_length / _STEP),
+                            int(math.ceil(margin / _STEP)), high[row]):
+                        if rng > _MAX_RANGE:
+                            continue
+                        length = (i1 - i0) * _STEP
+                        key = (n_parts, k == 0, level, round(length, 3), -rng)
+                        if best is None or key > best[0]:
+                            # the exact line (not the grid) between the two chosen samples
+                            p0 = (centre + su[row, i0] * u + sv[row, i0] * v
+                                  - (radius + 0.05) * a)
+                            p1 = (centre + su[row, i1] * u + sv[row, i1] * v
+                                  - (radius + 0.05) * a)
+                            best = (key, p0 + (radius + 0.05) * a, p1, t[row, i0],
+                                    t[row, i1], a, t[row, i0:i1 + 1].copy())
     if best is None:
-        raise InputError(f"object {obj.name!r}: no flat face is {min_length:g} m long for a "
-                         f"stroke", field="object", code="range")
+        size = np.ptp(corners, axis=0)
+        raise InputError(f"object {obj.name!r} is too small or too curved to stroke: no flat "
+                         f"face is {min_length:g} m long with room for the hand (the object "
+                         f"is {size[0]:.3f} x {size[1]:.3f} x {size[2]:.3f} m); give the "
+                         f"object file a 'stroke' (start, end in the object frame) or a "
+                         f"stroke on the command line", field="object", code="range")
     _, p0, p1, t0, t1, a, profile = best
     # put the ends on the surface with one exact ray each
     o = np.stack([p0 - (radius + 0.05) * a, p1])
@@ -246,15 +273,26 @@ class StrokeCheck:
 
 
 def check_stroke(obj: ObjectSpec | str, start, end, world_from_object=None, *,
-                 min_on_object: float = 0.9, max_length: float = 0.3) -> StrokeCheck:
+                 min_on_object: float = 0.9, max_length: float = 0.3,
+                 press_direction=None) -> StrokeCheck:
     """Return the StrokeCheck of the path ``start -> end`` (world frame, m).
+
+    Without ``press_direction`` the path must lie on one face: the surface normals
+    at its ends within 30 deg of each other. With it ((3,) world, into the surface)
+    a curved path is allowed as long as the finger pressing along it can follow the
+    surface: the normal at each end, and at most of the path, within
+    :data:`MAX_PRESS_TILT` deg of ``-press_direction`` (the force loop follows the
+    depth along the press; the robot splits the force about the captured cloud's
+    normal, :func:`friction_model.haptics.split_on_surface`).
 
     Raises
     ------
     InputError
         Bad points, a path shorter than 1 cm or longer than ``max_length``, or a
         path that misses the object (less than ``min_on_object`` of it within
-        1 cm of the surface, or its ends not on the same face).
+        1 cm of the surface, its ends not on the same face, or, with a press
+        direction, a surface tilted more than :data:`MAX_PRESS_TILT` deg from it:
+        the message names where and by how much).
     """
     obj = load_object(obj)
     T = obj.world_from_object() if world_from_object is None else check_pose(world_from_object)
@@ -276,11 +314,26 @@ def check_stroke(obj: ObjectSpec | str, start, end, world_from_object=None, *,
             field="start", code="range")
     # the ends lie on the surface; the line between them may dip under a raised band
     n_ends = surface_normal(obj, np.stack([p0, p1]), world_from_object=T)
-    if n_ends[0] @ n_ends[1] < math.cos(math.radians(30)):
-        raise InputError(f"stroke on {obj.name!r} is not on one face: the surface normals at "
-                         f"its ends differ by more than 30 degrees", field="start", code="range")
-    normal = n_ends.sum(axis=0)
-    normal /= np.linalg.norm(normal)
+    if press_direction is None:
+        if n_ends[0] @ n_ends[1] < math.cos(math.radians(30)):
+            raise InputError(f"stroke on {obj.name!r} is not on one face: the surface normals "
+                             f"at its ends differ by more than 30 degrees", field="start",
+                             code="range")
+        normal = n_ends.sum(axis=0)
+        normal /= np.linalg.norm(normal)
+        limit = 30.0
+    else:
+        normal = -check_vector(press_direction, "press_direction", 3)
+        normal /= np.linalg.norm(normal)
+        tilt = np.degrees(np.arccos(np.clip(n_ends @ normal, -1.0, 1.0)))
+        if tilt.max() > MAX_PRESS_TILT:
+            which = "start" if tilt[0] >= tilt[1] else "end"
+            raise InputError(f"stroke on {obj.name!r}: the surface at its {which} is tilted "
+                             f"{tilt.max():.0f} deg from the press direction; a finger "
+                             f"pressing along it follows at most {MAX_PRESS_TILT:g} deg "
+                             f"(press along the face's normal there, or shorten the stroke)",
+                             field=which, code="range")
+        limit = MAX_PRESS_TILT
     if abs(normal @ (p1 - p0)) / length > 0.2:
         raise InputError("stroke: the path runs into the surface, not along it",
                          field="end", code="range")
@@ -290,10 +343,33 @@ def check_stroke(obj: ObjectSpec | str, start, end, world_from_object=None, *,
     pts = line + (0.02 - np.where(on, t, 0.02))[:, None] * normal
     # edges of small steps (a band's rim) have slanted normals: allow a few
     facing = surface_normal(obj, pts[on], world_from_object=T) @ normal
-    if on.sum() == 0 or np.mean(facing >= math.cos(math.radians(30))) < 0.6:
+    if on.sum() == 0 or np.mean(facing >= math.cos(math.radians(limit))) < 0.6:
         raise InputError(f"stroke on {obj.name!r} is not on one face: the surface normal turns "
-                         f"by more than 30 degrees along it", field="start", code="range")
+                         f"by more than {limit:g} degrees along it", field="start",
+                         code="range")
     return StrokeCheck(normal, pts, np.where(on, part, -1), float(on.mean()))
+
+
+def check_file_stroke(obj: ObjectSpec | str, world_from_object=None) -> StrokeCheck | None:
+    """Return the StrokeCheck of the object file's own ``stroke`` (None without one).
+
+    Raises
+    ------
+    InputError
+        ``field="stroke"``: the file's stroke misses the object, leaves one face or
+        runs into it (the message of :func:`check_stroke`, prefixed with the field).
+    """
+    obj = load_object(obj)
+    if obj.stroke is None:
+        return None
+    T = obj.world_from_object() if world_from_object is None else check_pose(world_from_object)
+    world = obj.stroke @ T[:3, :3].T + T[:3, 3]
+    try:
+        return check_stroke(obj, world[0], world[1], T)
+    except InputError as exc:
+        raise InputError(f"stroke: the object file's stroke {obj.stroke.round(4).tolist()} "
+                         f"(object frame, m) is unusable: {exc}", field="stroke",
+                         code=exc.code or "range") from None
 
 
 def hand_press_direction(obj: ObjectSpec | str, start, end, world_from_object=None

@@ -176,8 +176,9 @@ def validate_object(path: str | Path, *, touch_tolerance: float = TOUCH_TOLERANC
     Nothing is simulated. The checks, in order (a stage runs when the ones
     before found nothing): the JSON (read within bounds: size, nesting, no NaN
     or Infinity) and its schema; the mesh files (exist, load, have faces);
-    loading (ranges, mesh scale, units, a mass where a mesh has no volume);
-    parts touching.
+    loading (ranges, mesh scale, units, a mass where a mesh has no volume, a
+    material with no faces); parts touching; the file's own stroke lying on the
+    object.
     """
     from friction_model.jsonio import read_json
 
@@ -200,4 +201,12 @@ def validate_object(path: str | Path, *, touch_tolerance: float = TOUCH_TOLERANC
     except InputError as exc:
         return Validation(str(p), (Problem(exc.field or "object", exc.code or "load",
                                            str(exc)),), None)
-    return Validation(str(p), tuple(_touch_problems(spec, touch_tolerance)), spec)
+    problems = _touch_problems(spec, touch_tolerance)
+    if spec.stroke is not None:
+        from .strokes import check_file_stroke
+
+        try:
+            check_file_stroke(spec)
+        except InputError as exc:
+            problems.append(Problem("stroke", exc.code or "range", str(exc)))
+    return Validation(str(p), tuple(problems), spec)

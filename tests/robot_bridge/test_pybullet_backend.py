@@ -8,7 +8,7 @@ from friction_model.checks import InputError
 from friction_model.haptics import friction_samples
 from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage
-from robot_bridge.objects import signed_distance, true_friction
+from robot_bridge.objects import load_object, signed_distance, true_friction
 from robot_bridge.sim.pybullet_backend import PybulletBackend
 
 
@@ -270,13 +270,47 @@ def test_connections_closed_when_the_world_fails_to_build(monkeypatch):
         PybulletBackend("book", world_from_object=np.zeros((4, 4)))
 
 
-def test_stroke_out_of_reach_is_refused_before_moving():
+def test_stroke_too_low_for_the_arm_is_refused_before_moving():
     with PybulletBackend("black_cup") as cup:
         pose = cup.object_pose()
         steps = cup.panda.steps
-        with pytest.raises(InputError, match="out of the arm's reach"):
-            # pressed into the cup's side (the normal there points 12.5 deg off -x)
-            cup.explore(np.array([0.47, 0.008, 0.025]), np.array([0.47, 0.008, 0.06]),
+        # pressed into the cup's side (the normal there points 12.5 deg off -x), 8 mm up
+        # the fingertip's own rim would scrape the table whatever the pitch
+        with pytest.raises(InputError, match=r"at 0\.008 m above the table: the arm's "
+                           r"panda_(left|right)finger would (come within|reach) \d+ mm (of|into) "
+                           r"the table .* the lowest path height that works here is "
+                           r"0\.0[1-3]\d m"):
+            cup.explore(np.array([0.47, 0.008, 0.008]), np.array([0.47, 0.008, 0.06]),
                         press_direction=[0.9762, -0.2169, 0.0])
         assert np.allclose(cup.object_pose(), pose, atol=1e-6)
         assert cup.panda.steps <= steps + 48    # at most the rebuilt world's settling
+
+
+def test_stroke_out_of_reach_is_refused_before_moving():
+    far = load_object("black_cup").world_from_object()
+    far[:2, 3] = [0.88, 0.5]                  # on the table's corner, 1.01 m from the base
+    radial = far[:3, 3] * [1, 1, 0] / np.linalg.norm(far[:2, 3])
+    with PybulletBackend("black_cup", world_from_object=far) as cup:
+        side = cup.object_pose()[:3, 3] * [1, 1, 0] - 0.03 * radial
+        steps = cup.panda.steps
+        with pytest.raises(InputError, match="out of the arm's reach"):
+            cup.explore(side + [0, 0, 0.06], side + [0, 0, 0.09], press_direction=radial)
+        assert cup.panda.steps <= steps + 48
+
+
+@pytest.mark.slow
+def test_a_stroke_round_the_mugs_curved_side_is_made_and_measured(mug):
+    """A horizontal chord round the band (end normals 60 deg apart on the 12-sided
+    model) was refused as 'not on one face'; pressed radially it is made, and the band
+    reads its 0.9 (the flat pad touches where the face's normal is the press), with the
+    force recorded for every sample."""
+    def side(deg):
+        a = np.radians(deg)
+        return np.array([0.5 - 0.0335 * np.cos(a), 0.0335 * np.sin(a), 0.07])
+
+    trace = mug.explore(side(-25.0), side(25.0), press_direction=[1.0, 0.0, 0.0])
+    mu = friction_samples(trace)[0]
+    assert len(mu) > 20
+    assert abs(np.median(mu) - 0.9) < 0.15
+    assert trace.force.shape == (len(trace), 3)
+    assert np.allclose(trace.force @ [-1.0, 0.0, 0.0], trace.f_normal)
