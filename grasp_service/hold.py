@@ -43,8 +43,11 @@ the trial's 1.5 rad/s) are not modelled. ``hold`` is exactly inversely
 proportional to the mass: a 10 % heavier object has a 10 % smaller margin, and
 ranking by ``hold`` on one object does not depend on the mass at all.
 
-LPs are solved with scipy's HiGHS (dual simplex, presolve off: ~0.15 ms a
-block) as block-diagonal programmes of :data:`_CHUNK` blocks.
+LPs are solved by the batched tableau simplex of :mod:`grasp_service.hold_simplex`
+(all of a batch in lockstep in numpy, each answer verified optimal on the
+original data: ~0.04 ms a block); the rare block it does not verify goes to
+scipy's HiGHS (dual simplex, presolve off: ~0.15 ms a block) in block-diagonal
+programmes of :data:`_CHUNK` blocks.
 """
 
 from __future__ import annotations
@@ -276,26 +279,30 @@ def _solve(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
            ) -> tuple[np.ndarray, np.ndarray]:
     """Return the LP value ``s (B,)`` and its dual ``u (B, 6)`` of every block.
 
-    Chunks of :data:`_CHUNK` blocks are solved one after the other. A chunk HiGHS
-    cannot solve is retried with
-    presolve, then block by block; a block that still fails gets ``s = 0`` (no
-    claim that it holds) and no dual.
+    All blocks go to the batched simplex of :mod:`grasp_service.hold_simplex`
+    first; the few it does not verify optimal are solved with HiGHS, in chunks of
+    :data:`_CHUNK` blocks. A chunk HiGHS cannot solve is retried with presolve,
+    then block by block; a block that still fails gets ``s = 0`` (no claim that
+    it holds) and no dual.
     """
+    from .hold_simplex import solve_hold_blocks
+
     B = len(cols)
     s = np.zeros(B)
     u = np.full((B, 6), np.nan)
-    starts = list(range(0, B, _CHUNK))
-
-    def one(a: int):
-        sl = slice(a, min(B, a + _CHUNK))
-        return sl, (_solve_chunk(cols[sl], gw[sl], force, False, nf)
-                    or _solve_chunk(cols[sl], gw[sl], force, True, nf))
-
+    if not B:
+        return s, u
+    s_fast, u_fast, ok = solve_hold_blocks(cols, gw, force, nf)
+    s[ok], u[ok] = s_fast[ok], u_fast[ok]
+    rest = np.flatnonzero(~ok)
     # serially: scipy's HiGHS wrapper holds the GIL for much of a solve, and two threads
     # took 1.7x as long as one here (812 blocks: 0.205 s vs 0.118 s)
-    for sl, out in map(one, starts):
+    for a in range(0, len(rest), _CHUNK):
+        sl = rest[a:a + _CHUNK]
+        out = (_solve_chunk(cols[sl], gw[sl], force, False, nf)
+               or _solve_chunk(cols[sl], gw[sl], force, True, nf))
         if out is None:
-            for i in range(sl.start, sl.stop):
+            for i in sl:
                 single = _solve_chunk(cols[i:i + 1], gw[i:i + 1], force, True, nf)
                 if single is not None:
                     s[i], u[i] = single[0][0], single[1][0]

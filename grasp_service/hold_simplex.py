@@ -1,0 +1,148 @@
+"""A batched dense simplex for the hold LPs: thousands of tiny LPs in lockstep, in numpy.
+
+Each hold LP (:mod:`grasp_service.hold`) has 6 equality rows (the wrench
+balance), one row per finger bounding its normal force by ``F`` (and, with a
+flat pad, one more bounding its pad moments by its normal force), and about 20
+columns. HiGHS spends ~0.15 ms on each (most of it per-call set-up); here every
+LP of a batch is one slice of a ``(B, rows, columns)`` tableau and each simplex
+pivot is a few array operations over all of them, so a batch of a thousand
+costs a few milliseconds.
+
+The method is the textbook tableau simplex (Dantzig's rule, then Bland's rule
+against cycling): the origin is feasible (``x = 0, s = 0``), so there is no
+phase one; artificial columns on the equality rows start in the basis at zero
+and leave it by degenerate pivots, never to re-enter. Nothing is taken on
+trust: every block's answer is checked against the original data (primal
+feasibility, dual feasibility and a zero duality gap, all to :data:`_TOL`);
+a block that fails the check, or is not finished after :data:`_MAX_PIVOTS`
+pivots, is reported as not solved and the caller solves it with HiGHS. So
+the value and the dual are those of an optimal basis, as HiGHS's are (the
+value is unique; the dual may be another optimal one where the LP is
+degenerate, and any optimal dual is a valid certificate).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["solve_hold_blocks"]
+
+# Pivot, optimality and verification tolerance (the data are O(1): unit normal force
+# columns, torque rows scaled by a length of the object's size, gravity wrenches
+# divided by the grip force).
+_TOL = 1e-9
+# Pivots after which the entering rule turns from Dantzig's to Bland's (no cycling).
+_BLAND_AFTER = 40
+_MAX_PIVOTS = 200
+
+
+def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Solve ``B`` hold LPs ``max s : sum x_j w_j + s gw = 0, finger limits, x >= 0``.
+
+    Parameters
+    ----------
+    cols : (B, 2k, 6) float
+        Each contact's ``k`` columns (contact 1's, then contact 2's); the first
+        ``nf`` of a contact carry unit normal force, the rest are pad moments.
+    gw : (B, 6) float
+        The gravity wrench of each LP.
+    force : float
+        Grip force ``F`` (N).
+    nf : int
+
+    Returns
+    -------
+    s : (B,) float
+        LP value (where ``ok``).
+    u : (B, 6) float
+        The equality rows' duals, in ``scipy.optimize.linprog``'s sign (``eqlin.marginals``
+        of the minimisation of ``-s``), where ``ok``.
+    ok : (B,) bool
+        Solved and verified optimal.
+    """
+    cols = np.asarray(cols, dtype=np.float64)
+    B, kk, _ = cols.shape
+    k = kk // 2
+    pad = k > nf
+    n_ub = 4 if pad else 2
+    m = 6 + n_ub
+    n_x = kk + 1                        # contact columns, then s
+    n_cols = n_x + n_ub + 6             # then slacks, then artificials
+    # the LP in the unit of the grip force: x' = x / F, s' = s (gw / F)
+    A = np.zeros((B, m, n_cols))
+    A[:, :6, :kk] = cols.transpose(0, 2, 1)
+    A[:, :6, kk] = gw / force
+    finger = np.repeat(np.arange(2), k)
+    friction = np.tile(np.arange(k) < nf, 2)
+    for f in range(2):
+        A[:, 6 + f, :kk] = (finger == f) & friction
+        if pad:
+            A[:, 8 + f, :kk] = np.where(finger == f, np.where(friction, -1.0, 1.0), 0.0)
+    A[:, 6:, n_x:n_x + n_ub] = np.eye(n_ub)
+    A[:, :6, n_x + n_ub:] = np.eye(6)
+    rhs = np.zeros(m)
+    rhs[6:8] = 1.0
+    cost = np.zeros(n_cols)
+    cost[kk] = -1.0
+
+    T = np.empty((B, m + 1, n_cols + 1))
+    T[:, :m, :n_cols] = A
+    T[:, :m, n_cols] = rhs
+    T[:, m, :n_cols] = cost
+    T[:, m, n_cols] = 0.0
+    basis = np.broadcast_to(np.r_[np.arange(n_x + n_ub, n_cols), np.arange(n_x, n_x + n_ub)],
+                            (B, m)).copy()
+    n_enter = n_x + n_ub                # artificials never enter
+    active = np.arange(B)               # blocks still pivoting; W, Wb: their tableaux, bases
+    W, Wb = T.copy(), basis.copy()
+    for it in range(_MAX_PIVOTS):
+        if not len(active):
+            break
+        a = np.arange(len(active))
+        red = W[:, m, :n_enter]
+        e = np.argmin(red, axis=1) if it < _BLAND_AFTER else np.argmax(red < -_TOL, axis=1)
+        improving = red[a, e] < -_TOL
+        col = W[a, :m, e]                                              # (a, m)
+        val = np.maximum(W[:, :m, n_cols], 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(col > _TOL, val / col, np.inf)
+        # an artificial still in the basis (at zero) leaves first, whatever the sign
+        ratio = np.where((Wb >= n_enter) & (np.abs(col) > _TOL), -1.0, ratio)
+        if it >= _BLAND_AFTER:  # ties to the smallest basic index
+            best = ratio.min(axis=1, keepdims=True)
+            tie = ratio <= best + _TOL * np.maximum(1.0, np.abs(best))
+            leave = np.argmin(np.where(tie, Wb, n_cols + 1), axis=1)
+        else:
+            leave = np.argmin(ratio, axis=1)
+        go = improving & np.isfinite(ratio[a, leave])   # improving and unbounded: not ours
+        if not go.all():  # store the finished blocks, carry on with the rest
+            stop = ~go
+            T[active[stop]], basis[active[stop]] = W[stop], Wb[stop]
+            W, Wb, active = W[go], Wb[go], active[go]
+            e, leave = e[go], leave[go]
+            a = np.arange(len(active))
+        prow = W[a, leave] / W[a, leave, e][:, None]                  # (a, n + 1)
+        W -= W[a, :, e][:, :, None] * prow[:, None, :]
+        W[a, leave] = prow
+        Wb[a, leave] = e
+    finished = np.ones(B, dtype=bool)
+    finished[active] = False
+    if len(active):
+        T[active], basis[active] = W, Wb
+
+    # read the basic solution and the duals, then check them on the original data
+    x = np.zeros((B, n_cols))
+    np.put_along_axis(x, basis, np.maximum(T[:, :m, n_cols], 0.0), axis=1)
+    y = -T[:, m, n_x + n_ub:n_cols]                                   # eq duals (min problem)
+    y_ub = -T[:, m, n_x:n_x + n_ub]
+    y_all = np.concatenate([y, y_ub], axis=1)                     # (B, m)
+    primal = np.abs(np.einsum("bmn,bn->bm", A[:, :, :n_x + n_ub], x[:, :n_x + n_ub])
+                    - rhs).max(axis=1)
+    reduced = cost[None, :n_enter] - np.einsum("bmn,bm->bn", A[:, :, :n_enter], y_all)
+    obj = -x[:, kk]
+    gap = np.abs(obj - y_all @ rhs)
+    ok = (finished & (primal <= _TOL * 10) & (reduced.min(axis=1) >= -_TOL * 10)
+          & (x[:, n_enter:].max(axis=1) <= _TOL * 10) & (gap <= _TOL * 10))
+    # back to the caller's units: s is unchanged, and the equality rows were divided by F
+    return x[:, kk], y / force, ok
