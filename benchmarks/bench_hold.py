@@ -9,7 +9,11 @@ the other, variance 0.003), in one process:
 - ``rank="quality"``: hold and p_hold for the returned ten only;
 
 each at the default density (hold far above 1: p_hold is decided by two LPs) and
-with a 2 kg mass (hold near 1 on the low-friction side: many grasps need probes).
+with a 2 kg mass (hold near 1 on the low-friction side: many grasps need probes);
+1000 samples leave about 200 valid candidates, so the p_hold ranking is also
+timed with 5000 samples (about 1000 valid candidates, every one scored). The
+target is judged on the hold stage's own clock (``timing["hold"]``): the rest of
+the plan is the same code with or without it.
 The figures are medians of 5 seeds; the ratio is to the baseline in the same
 process, so a loaded machine still gives an honest ratio.
 
@@ -31,12 +35,14 @@ except ImportError:  # run from the repository root
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results", "hold.json")
 SEEDS = range(5)
+# Samples that leave about 1000 valid candidates on the sphere.
+BIG_SAMPLES = 5000
 
 
-def _median_plan(mesh, **kw) -> tuple[float, float, int]:
+def _median_plan(mesh, n_samples=1000, **kw) -> tuple[float, float, int]:
     totals, holds, valid = [], [], []
     for seed in SEEDS:
-        r = plan(mesh, friction="estimated", n_samples=1000, top_k=10, seed=seed, **kw)
+        r = plan(mesh, friction="estimated", n_samples=n_samples, top_k=10, seed=seed, **kw)
         totals.append(r.timing["total"])
         holds.append(r.timing.get("hold", 0.0))
         valid.append(r.n_valid)
@@ -55,8 +61,22 @@ def main() -> dict:
             figures["cases"][f"{label}/rank_{rank}"] = {
                 "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
                 "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3)}
-    worst = max(c["added_s"] for c in figures["cases"].values())
-    figures["worst_added_s"] = worst
+    # 1000 samples leave ~200 valid candidates; also score ~1000 valid ones (p_hold ranking)
+    base_big, _, n_big = _median_plan(mesh, n_samples=BIG_SAMPLES, score_hold=False)
+    figures["plan_without_hold_big_s"] = round(base_big, 4)
+    figures["valid_candidates_big"] = n_big
+    for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
+        total, hold, _ = _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold",
+                                      object_mass=mass)
+        figures["cases"][f"{label}/rank_p_hold/{n_big}_valid"] = {
+            "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
+            "added_s": round(total - base_big, 4),
+            "ratio_to_plan_without": round(total / base_big, 3)}
+    # the hold stage's own clock is the added work (the rest of the plan is the same code);
+    # the difference of two plan totals is also shown, but on a loaded machine it is noise
+    worst = max(c["hold_stage_s"] for c in figures["cases"].values())
+    figures["worst_hold_stage_s"] = worst
+    figures["worst_added_s"] = max(c["added_s"] for c in figures["cases"].values())
     figures["target_met"] = bool(worst <= 0.3)
     figures["load_average_1min"] = round(os.getloadavg()[0], 2)
     for k, v in figures.items():

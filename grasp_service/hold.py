@@ -84,6 +84,9 @@ PANDA_START_ROTATION = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -
 STAGES = ("lift", "return", "rotate")
 # Blocks per linprog call: 25-200 cost about the same per block (50 the least, measured).
 _CHUNK = 50
+# Blocks per batched-simplex call: its tableau then stays in cache (512-1000 were
+# 1.5x faster per block than 5000 in one call, measured).
+_SIMPLEX_CHUNK = 512
 # Two gravity directions closer than this (rad) are one orientation.
 _SAME_DIRECTION = 1e-4
 
@@ -292,8 +295,11 @@ def _solve(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     u = np.full((B, 6), np.nan)
     if not B:
         return s, u
-    s_fast, u_fast, ok = solve_hold_blocks(cols, gw, force, nf)
-    s[ok], u[ok] = s_fast[ok], u_fast[ok]
+    ok = np.zeros(B, dtype=bool)
+    for a in range(0, B, _SIMPLEX_CHUNK):
+        sl = slice(a, min(B, a + _SIMPLEX_CHUNK))
+        s[sl], u[sl], ok[sl] = solve_hold_blocks(cols[sl], gw[sl], force, nf)
+    u[~ok] = np.nan
     rest = np.flatnonzero(~ok)
     # serially: scipy's HiGHS wrapper holds the GIL for much of a solve, and two threads
     # took 1.7x as long as one here (812 blocks: 0.205 s vs 0.118 s)

@@ -158,6 +158,7 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
     s, u = at_mean if at_mean is not None else problem.solve(m)
     every = np.arange(b)
     ev = _Evidence(draws)
+    order = order_of = None
     mean_holds = s.min(axis=1) >= 1.0
     a, bb, c, den = problem.certificate(u, every)
     ev.add(every, m[:, None, :], s.min(axis=1)[:, None],
@@ -173,7 +174,11 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
                               draws[todo].max(axis=1))
             pts = corner[:, None, :]
         else:
-            pts = _probe_points(draws[todo], ev.open[todo])                   # (t, K, 2)
+            if order is None:  # the draws' partial order, once: [g, i, j] = draw j <= draw i
+                order_of = np.full(b, -1)
+                order_of[todo] = np.arange(len(todo))
+                order = np.all(draws[todo][:, None, :, :] <= draws[todo][:, :, None, :], axis=-1)
+            pts = _probe_points(draws[todo], ev.open[todo], order[order_of[todo]])  # (t, K, 2)
         t, K = pts.shape[:2]
         gi = np.repeat(todo, K)
         s_k, u_k = problem.solve(pts.reshape(-1, 2), gi)
@@ -235,14 +240,15 @@ class _Evidence:
         return out
 
 
-def _probe_points(draws, open_) -> np.ndarray:
+def _probe_points(draws, open_, below) -> np.ndarray:
     """Return ``(t, K, 2)`` frictions to solve next, for grasps with undecided draws:
     :data:`_PROBES` undecided draws with no undecided draw below them (both
     contacts), spread along the band between "holds" and "fails" by ``mu_1 - mu_2``.
     If one holds, so does every draw above it; if it fails, every draw below it
-    fails and its certificate is tight on the band."""
-    below = np.all(draws[:, None, :, :] <= draws[:, :, None, :], axis=-1)   # [g, i, j]: j <= i
-    below &= open_[:, None, :]
+    fails and its certificate is tight on the band. ``below (t, D, D)``: ``[g, i, j]``,
+    draw ``j`` <= draw ``i`` (both contacts), computed once per call of
+    :func:`hold_probability`."""
+    below = below & open_[:, None, :]
     np.einsum("gii->gi", below)[...] = False
     minimal = open_ & ~below.any(axis=2)
     along = np.where(minimal, draws[..., 0] - draws[..., 1], np.inf)

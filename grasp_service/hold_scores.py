@@ -18,7 +18,12 @@ from meshing.friction_mesh import FrictionMesh
 
 from .grasp import FrictionMode, Grasp
 from .hold import STAGES, HoldParams, HoldProblem
-from .hold_probability import first_order_p_hold, hold_probability
+from .hold_probability import (
+    classify_draws,
+    first_order_p_hold,
+    friction_draws,
+    hold_probability,
+)
 from .object_mass import MassEstimate, estimate_mass
 
 __all__ = ["RANKINGS", "HoldScores", "check_rank", "score_contacts", "score_grasps",
@@ -48,11 +53,15 @@ class HoldScores:
         Probability of ``hold >= 1`` under the estimated friction (None: not computed).
     stage : (b,) int
         Index into :data:`grasp_service.hold.STAGES` of the limiting orientation.
+    p_full : (b,) bool or None
+        Which ``p_hold`` are the full estimate (the others, ranked by ``contenders``,
+        are first-order; None: all are full or none computed).
     """
 
     hold: np.ndarray
     p_hold: np.ndarray | None
     stage: np.ndarray
+    p_full: np.ndarray | None = None
 
     def stage_names(self) -> list[str]:
         return [STAGES[i] for i in self.stage]
@@ -76,10 +85,9 @@ def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
     probability : bool
         Also compute p_hold.
     contenders : int, optional
-        To rank by p_hold: every grasp gets the first-order estimate of
-        :func:`first_order_p_hold` (no LP beyond the hold margin's own), and the
-        best ``contenders`` by it get the full estimate; the others keep the
-        first-order one (they are not returned).
+        To rank by p_hold: only grasps that can be among the best ``contenders``
+        by (p_hold, hold) get the full estimate (see :func:`_p_hold_of_contenders`);
+        the others keep the first-order one (``p_full`` False).
     """
     prob = HoldProblem(points, normals, world_from_gripper, mass.com, mass.mass, params)
     mu = np.asarray(mu, dtype=np.float64).reshape(prob.b, 2)
@@ -87,19 +95,54 @@ def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
     s, u = prob.solve(mu)
     worst = np.argmin(s, axis=1) if prob.b else np.zeros(0, dtype=np.int64)
     hold = s[np.arange(prob.b), worst] if prob.b else np.zeros(0)
-    p = None
+    p = full = None
     if probability and prob.b:
         s_m, u_m = (s, u) if np.array_equal(mu, mu_mean) else prob.solve(mu_mean)
         if contenders is None or prob.b <= contenders:
             p = hold_probability(prob, mu_mean, mu_var, at_mean=(s_m, u_m))
         else:
-            p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
-            sel = np.lexsort((-s_m.min(axis=1), -p))[:contenders]
-            p[sel] = hold_probability(prob.subset(sel), mu_mean[sel], mu_var[sel],
-                                      at_mean=(s_m[sel], u_m[sel]))
+            p, full = _p_hold_of_contenders(prob, s_m, u_m, mu_mean, np.asarray(mu_var),
+                                            hold, contenders)
     elif probability:
         p = np.zeros(0)
-    return HoldScores(hold, p, prob.stage[worst] if prob.b else np.zeros(0, dtype=np.int64))
+    return HoldScores(hold, p, prob.stage[worst] if prob.b else np.zeros(0, dtype=np.int64),
+                      full)
+
+
+def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
+                          contenders: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return p_hold ``(b,)`` and which are full estimates, for ranking by (p_hold, hold).
+
+    Branch and bound: each grasp's p_hold is at most ``hi``, the fraction of its
+    draws that the LPs at the mean do not prove to fail (their certificates and
+    monotonicity; no new LP). The best ``contenders`` by the first-order estimate
+    get the full one; then every grasp whose ``(hi, hold)`` beats the
+    ``contenders``-th best full ``(p_hold, hold)`` gets it too (best first-order
+    first, ``contenders`` at a time), until none does. So a grasp left with the
+    first-order estimate provably cannot enter the best ``contenders``.
+    """
+    b = prob.b
+    p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
+    draws = friction_draws(mu_mean, mu_var, prob.params.n_draws, prob.params.seed)
+    every = np.arange(b)
+    a, bb, c, den = prob.certificate(u_m, every)
+    _, fails = classify_draws(draws, (a[:, None], bb[:, None], c[:, None], den[:, None]),
+                              mu_mean[:, None, :], (s_m.min(axis=1) >= 1.0)[:, None])
+    hi = (~fails).sum(axis=1) / prob.params.n_draws
+    full = np.zeros(b, dtype=bool)
+    sel = np.lexsort((-hold, -p))[:contenders]
+    while len(sel):
+        p[sel] = hold_probability(prob.subset(sel), mu_mean[sel], mu_var[sel],
+                                  at_mean=(s_m[sel], u_m[sel]))
+        full[sel] = True
+        done = np.flatnonzero(full)
+        kth = done[np.lexsort((-hold[done], -p[done]))[:contenders]][-1]
+        if full.sum() < contenders:
+            break
+        can = ~full & ((hi > p[kth]) | ((hi == p[kth]) & (hold > hold[kth])))
+        cand = np.flatnonzero(can)
+        sel = cand[np.lexsort((-hold[cand], -p[cand]))][:contenders]
+    return p, full
 
 
 def score_grasps(mesh: FrictionMesh, grasps, *, friction: str | FrictionMode | None = None,

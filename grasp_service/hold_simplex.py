@@ -86,14 +86,16 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     cost = np.zeros(n_cols)
     cost[kk] = -1.0
 
-    T = np.empty((B, m + 1, n_cols + 1))
-    T[:, :m, :n_cols] = A
-    T[:, :m, n_cols] = rhs
-    T[:, m, :n_cols] = cost
-    T[:, m, n_cols] = 0.0
+    # the tableau carries the columns that may enter (not the artificials: the duals are
+    # recovered from the final basis) and the right-hand side
+    n_enter = n_x + n_ub                # artificials never enter
+    T = np.empty((B, m + 1, n_enter + 1))
+    T[:, :m, :n_enter] = A[:, :, :n_enter]
+    T[:, :m, n_enter] = rhs
+    T[:, m, :n_enter] = cost[:n_enter]
+    T[:, m, n_enter] = 0.0
     basis = np.broadcast_to(np.r_[np.arange(n_x + n_ub, n_cols), np.arange(n_x, n_x + n_ub)],
                             (B, m)).copy()
-    n_enter = n_x + n_ub                # artificials never enter
     active = np.arange(B)               # blocks still pivoting; W, Wb: their tableaux, bases
     W, Wb = T.copy(), basis.copy()
     for it in range(_MAX_PIVOTS):
@@ -104,7 +106,7 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
         e = np.argmin(red, axis=1) if it < _BLAND_AFTER else np.argmax(red < -_TOL, axis=1)
         improving = red[a, e] < -_TOL
         col = W[a, :m, e]                                              # (a, m)
-        val = np.maximum(W[:, :m, n_cols], 0.0)
+        val = np.maximum(W[:, :m, n_enter], 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(col > _TOL, val / col, np.inf)
         # an artificial still in the basis (at zero) leaves first, whatever the sign
@@ -112,7 +114,7 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
         if it >= _BLAND_AFTER:  # ties to the smallest basic index
             best = ratio.min(axis=1, keepdims=True)
             tie = ratio <= best + _TOL * np.maximum(1.0, np.abs(best))
-            leave = np.argmin(np.where(tie, Wb, n_cols + 1), axis=1)
+            leave = np.argmin(np.where(tie, Wb, n_cols), axis=1)
         else:
             leave = np.argmin(ratio, axis=1)
         go = improving & np.isfinite(ratio[a, leave])   # improving and unbounded: not ours
@@ -131,12 +133,17 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     if len(active):
         T[active], basis[active] = W, Wb
 
-    # read the basic solution and the duals, then check them on the original data
+    # read the basic solution, solve B^T y = c_B for the duals, check both on the data
     x = np.zeros((B, n_cols))
-    np.put_along_axis(x, basis, np.maximum(T[:, :m, n_cols], 0.0), axis=1)
-    y = -T[:, m, n_x + n_ub:n_cols]                                   # eq duals (min problem)
-    y_ub = -T[:, m, n_x:n_x + n_ub]
-    y_all = np.concatenate([y, y_ub], axis=1)                     # (B, m)
+    np.put_along_axis(x, basis, np.maximum(T[:, :m, n_enter], 0.0), axis=1)
+    basic = np.take_along_axis(A, basis[:, None, :], axis=2)             # (B, m, m)
+    c_basic = cost[basis]
+    y_all = np.full((B, m), np.nan)
+    regular = np.abs(np.linalg.det(basic)) > 1e-12
+    if regular.any():
+        y_all[regular] = np.linalg.solve(basic[regular].transpose(0, 2, 1),
+                                         c_basic[regular][:, :, None])[:, :, 0]
+    y = y_all[:, :6]
     primal = np.abs(np.einsum("bmn,bn->bm", A[:, :, :n_x + n_ub], x[:, :n_x + n_ub])
                     - rhs).max(axis=1)
     reduced = cost[None, :n_enter] - np.einsum("bmn,bm->bn", A[:, :, :n_enter], y_all)

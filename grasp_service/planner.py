@@ -333,14 +333,14 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     t = time.perf_counter()
     var = mesh.face_mu_var[pairs.faces]
     est_mu = mesh.face_mu[pairs.faces]
-    hold = p_hold = None
+    hold = p_hold = p_full = None
     t_hold = time.perf_counter()
     if rank != "quality":  # every valid candidate is scored to be ranked
         scores = score_contacts(pairs.points[idx], pairs.normals[idx], pairs.mu[idx],
                                 est_mu[idx], var[idx], poses[idx, chosen[idx]], mass,
                                 hold_params, probability=rank == "p_hold",
                                 contenders=top_k + _P_HOLD_MARGIN)
-        hold, p_hold = scores.hold, scores.p_hold
+        hold, p_hold, p_full = scores.hold, scores.p_hold, scores.p_full
     t_hold = time.perf_counter() - t_hold
     order = rank_order(quality, hold, p_hold, rank)
     idx, quality = idx[order], quality[order]
@@ -349,6 +349,8 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     picked = idx[keep]
     kept_hold = None if hold is None else hold[order][keep]
     kept_p = None if p_hold is None else p_hold[order][keep]
+    if p_full is not None and not p_full[order][keep].all():
+        kept_p = None  # a returned grasp (past duplicates) has only the first-order p_hold
     if score_hold and len(keep) and (kept_hold is None or kept_p is None):
         t_kept = time.perf_counter()
         scores = score_contacts(pairs.points[picked], pairs.normals[picked], pairs.mu[picked],
@@ -356,6 +358,9 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
                                 mass, hold_params)
         kept_hold = scores.hold if kept_hold is None else kept_hold
         kept_p = scores.p_hold
+        if rank == "p_hold":  # the full estimates may reorder them
+            perm = rank_order(quality[keep], kept_hold, kept_p, rank)
+            keep, kept_hold, kept_p = [keep[n] for n in perm], kept_hold[perm], kept_p[perm]
         t_hold += time.perf_counter() - t_kept
     timing["hold"] = t_hold
     grasps = []

@@ -79,3 +79,25 @@ def test_negative_variance_is_refused():
     prob = _problem(rng, b=2)
     with pytest.raises(InputError, match="mu_var"):
         hold_probability(prob, np.full((2, 2), 0.5), np.full((2, 2), -0.1))
+
+
+def test_ranking_by_contenders_equals_ranking_every_grasp_fully():
+    # branch and bound: a grasp left with the first-order estimate cannot be in the top 4
+    from grasp_service.hold_scores import score_contacts
+    from grasp_service.object_mass import MassEstimate
+
+    rng = np.random.default_rng(11)
+    p, n, T = _random_grasps(rng, 40)
+    mean = rng.uniform(0.15, 0.9, size=(40, 2))
+    var = rng.uniform(0.0, 0.02, size=(40, 2))
+    mass = MassEstimate(0.35, "object_mass", None, 1e-3, COM, "support_plane")
+    params = HoldParams(n_draws=128)
+    every = score_contacts(p, n, mean, mean, var, T, mass, params)
+    some = score_contacts(p, n, mean, mean, var, T, mass, params, contenders=4)
+    strict = (every.p_hold > 0) & (every.p_hold < 1)
+    assert strict.sum() >= 6                      # uncertain grasps, not all 0 or 1
+    best = np.lexsort((-every.hold, -every.p_hold))[:4]
+    np.testing.assert_array_equal(np.lexsort((-some.hold, -some.p_hold))[:4], best)
+    np.testing.assert_array_equal(some.p_hold[best], every.p_hold[best])
+    assert some.p_full[best].all()
+    assert not some.p_full.all()

@@ -35,7 +35,8 @@ def test_batched_simplex_matches_highs_and_its_dual_is_a_tight_certificate(patch
     ref = np.concatenate([_solve_chunk(cols[a:a + 50], gw[a:a + 50], force, False, nf)[0]
                           for a in range(0, len(cols), 50)])
     assert np.abs(s[ok] - ref[ok]).max() <= 1e-8 * max(1.0, ref.max())
-    assert (ref > 0.05).mean() > 0.5 and (ref < 2.0).any()   # a spread of margins, not all 0
+    assert (ref > 0.05).mean() > 0.5
+    assert (ref < 2.0).any()
     # weak duality: s <= F sum_i max(0, max_j u.w_ij [+ pad]) / (-u.gw), equal at the optimum
     k = cols.shape[1] // 2
     uw = np.einsum("bj,bcj->bc", u, cols).reshape(len(cols), 2, k)
