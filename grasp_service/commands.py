@@ -10,7 +10,8 @@ from friction_model.checks import InputError
 from friction_model.cli_support import check_output_suffix, with_examples
 from friction_model.fileio import check_output
 
-__all__ = ["register", "format_plan_table", "add_hold_arguments", "hold_options"]
+__all__ = ["register", "format_plan_table", "add_hold_arguments", "hold_options",
+           "warn_if_none_holds"]
 
 
 def _support_z(text: str) -> float | None:
@@ -149,6 +150,14 @@ def format_plan_table(result_dict: dict) -> str:
     return "\n".join(lines)
 
 
+def warn_if_none_holds(result_dict: dict) -> None:
+    """Print ``warning: ...`` on stderr when the reply says no returned grasp is
+    predicted to hold (``hold_summary.none_predicted_to_hold``)."""
+    summary = result_dict.get("hold_summary") or {}
+    if summary.get("none_predicted_to_hold"):
+        print(f"warning: {summary['warning']}", file=sys.stderr)
+
+
 #: Keys of the plan document, the same in-process and through the service.
 PLAN_KEYS = ("grasps", "rejections", "timing", "friction_mode", "n_samples", "n_candidates",
              "n_valid", "rank", "object_mass", "hold_summary")
@@ -274,6 +283,7 @@ def run_plan(args) -> int:
         from .exports import to_graspnet
 
         np.save(export_out, to_graspnet(grasps))
+    warn_if_none_holds(doc)
     if opt("json", False):
         print(json.dumps(doc))
     else:

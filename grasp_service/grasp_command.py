@@ -95,7 +95,7 @@ def run_grasp(args) -> int:
     from friction_model.fileio import check_output
     from friction_model.haptics import read_trace
 
-    from .commands import format_plan_table, hold_options
+    from .commands import format_plan_table, hold_options, warn_if_none_holds
     from .grasp import FrictionMode
 
     output, force = getattr(args, "output", None), getattr(args, "force", False)
@@ -135,6 +135,7 @@ def run_grasp(args) -> int:
     timing["total"] = time.perf_counter() - t0
     doc["timing"] = {**doc.get("timing", {}), **{k: round(v, 6) for k, v in timing.items()}}
     doc["output"] = output
+    warn_if_none_holds(doc)
     if args.json:
         print(json.dumps(doc))
     else:

@@ -26,7 +26,7 @@ from .hold_probability import (
 )
 from .object_mass import MassEstimate, estimate_mass
 
-__all__ = ["RANKINGS", "HoldScores", "check_rank", "score_contacts", "score_grasps",
+__all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "check_rank", "score_contacts", "score_grasps",
            "rank_order", "hold_summary"]
 
 #: What a plan may be ranked by.
@@ -221,20 +221,52 @@ def rank_order(quality: np.ndarray, hold: np.ndarray | None, p_hold: np.ndarray 
     return np.lexsort((q, -np.asarray(hold), -np.asarray(p_hold)))
 
 
+#: p_hold at or above which a grasp is counted as predicted to hold (ranked by p_hold,
+#: quality or given grasps); ranked by hold, ``hold >= 1`` is the criterion.
+P_HOLD_PREDICTS = 0.5
+
+
 def hold_summary(grasps, rank: str) -> dict:
-    """Return the ``hold_summary`` of a plan reply: counts and a sentence."""
+    """Return the ``hold_summary`` of a plan reply: counts, a flag and a sentence.
+
+    A grasp is *predicted to hold* when ``p_hold >= 0.5`` (:data:`P_HOLD_PREDICTS`),
+    or, ranked by ``hold`` (or when no p_hold was computed), when ``hold >= 1``.
+    ``none_predicted_to_hold`` is true when grasps were returned and none is;
+    ``warning`` then carries the sentence (else None), which ``fgrasp plan`` and
+    ``fgrasp grasp`` also print on stderr.
+
+    Returns
+    -------
+    dict
+        ``rank``, ``criterion``, ``predicted_to_hold`` (count), ``hold_at_mean``
+        (count of ``hold >= 1``), ``best_hold``, ``best_p_hold``,
+        ``none_predicted_to_hold``, ``warning``, ``message``.
+    """
     holds = [g.hold for g in grasps if g.hold is not None]
     probs = [g.p_hold for g in grasps if g.p_hold is not None]
-    n_hold = int(sum(h >= 1.0 for h in holds))
+    n_mean = int(sum(h >= 1.0 for h in holds))
+    by_p = rank != "hold" and len(probs) == len(grasps) and bool(grasps)
+    criterion = f"p_hold >= {P_HOLD_PREDICTS:g}" if by_p else "hold >= 1"
+    n_hold = int(sum(p >= P_HOLD_PREDICTS for p in probs)) if by_p else n_mean
     best_h = max(holds) if holds else None
     best_p = max(probs) if probs else None
+    none = bool(grasps) and bool(holds) and n_hold == 0
+    warning = None
     if not grasps:
         message = "no grasp to score"
-    elif n_hold == 0:
-        message = (f"none of the {len(grasps)} grasps is predicted to hold: the best carries "
-                   f"{best_h:.2f} times the weight (p_hold {best_p:.2f}); the grip cannot "
-                   f"resist the object's weight and torque here")
+    elif not holds:
+        message = f"{len(grasps)} grasps; no hold scores computed"
+    elif none:
+        best = (f"the best carries {best_h:.2f} times the weight at the mean friction"
+                + (f", and the likeliest holds with probability {best_p:.2f}"
+                   if best_p is not None else ""))
+        why = ("the grip cannot resist the object's weight and torque here" if n_mean == 0
+               else f"{n_mean} would hold at the mean friction, but none is likely to "
+                    f"under the friction's uncertainty")
+        message = warning = (f"none of the {len(grasps)} grasps is predicted to hold "
+                             f"({criterion}): {best}; {why}")
     else:
-        message = f"{n_hold} of {len(grasps)} grasps predicted to hold (hold >= 1)"
-    return {"rank": rank, "predicted_to_hold": n_hold, "best_hold": best_h,
-            "best_p_hold": best_p, "message": message}
+        message = f"{n_hold} of {len(grasps)} grasps predicted to hold ({criterion})"
+    return {"rank": rank, "criterion": criterion, "predicted_to_hold": n_hold,
+            "hold_at_mean": n_mean, "best_hold": best_h, "best_p_hold": best_p,
+            "none_predicted_to_hold": none, "warning": warning, "message": message}

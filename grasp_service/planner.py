@@ -102,6 +102,14 @@ class PlanResult:
             doc["hold_summary"] = hold_summary(self.grasps, self.rank)
         return doc
 
+    @property
+    def hold_warning(self) -> str | None:
+        """The sentence saying no returned grasp is predicted to hold, else None
+        (``hold_summary``'s ``warning``; None without hold scores)."""
+        if self.object_mass is None:
+            return None
+        return hold_summary(self.grasps, self.rank)["warning"]
+
     def explain(self) -> str:
         """Return one sentence saying where the candidates went."""
         parts = [f"{v} {k.replace('_', ' ')}" for k, v in self.rejections.items() if v]

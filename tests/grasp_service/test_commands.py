@@ -26,6 +26,18 @@ def test_plan_json_document(mesh_file, capsys):
     assert len(doc["grasps"][0]["pose"]["orientation"]) == 4
 
 
+def test_plan_says_on_stderr_when_no_grasp_is_predicted_to_hold(mesh_file, capsys):
+    assert main(["plan", mesh_file, "--samples", "300", "--top", "3", "--rank", "p_hold",
+                 "--object-mass", "60", "--json"]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert doc["hold_summary"]["none_predicted_to_hold"] is True
+    assert f"warning: {doc['hold_summary']['warning']}" in captured.err
+    assert main(["plan", mesh_file, "--samples", "300", "--top", "3", "--rank", "p_hold",
+                 "--object-mass", "0.05", "--json"]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
 def test_plan_table_png_and_exports(mesh_file, tmp_path, capsys):
     png = tmp_path / "g.png"
     out = tmp_path / "g.json"

@@ -43,11 +43,20 @@ def test_reply_carries_the_mass_and_says_when_nothing_holds(box_mesh):
                ).to_dict()
     assert doc["object_mass"]["kg"] == 60.0
     assert doc["object_mass"]["source"] == "object_mass"
-    assert doc["hold_summary"]["predicted_to_hold"] == 0
-    assert "none of the 3 grasps is predicted to hold" in doc["hold_summary"]["message"]
-    light = plan(box_mesh, n_samples=300, top_k=3, seed=2, density=100.0).to_dict()
-    assert light["object_mass"]["source"] == "density"
-    assert light["hold_summary"]["predicted_to_hold"] == 3
+    summary = doc["hold_summary"]
+    assert summary["predicted_to_hold"] == 0
+    assert summary["criterion"] == "hold >= 1"
+    assert summary["none_predicted_to_hold"] is True
+    assert "none of the 3 grasps is predicted to hold (hold >= 1)" in summary["warning"]
+    assert summary["message"] == summary["warning"]
+    heavy = plan(box_mesh, n_samples=300, top_k=3, seed=2, rank="p_hold", object_mass=60.0)
+    assert heavy.hold_warning.startswith("none of the 3 grasps is predicted to hold "
+                                         "(p_hold >= 0.5)")
+    light = plan(box_mesh, n_samples=300, top_k=3, seed=2, density=100.0)
+    assert light.object_mass.source == "density"
+    assert light.to_dict()["hold_summary"]["predicted_to_hold"] == 3
+    assert light.to_dict()["hold_summary"]["none_predicted_to_hold"] is False
+    assert light.hold_warning is None
 
 
 def test_heavier_means_proportionally_smaller_hold(box_mesh):
@@ -91,3 +100,30 @@ def test_rank_order_breaks_ties():
     assert rank_order(q, hold, None, "hold").tolist() == [2, 0, 1, 3]
     assert rank_order(q, hold, p, "p_hold").tolist() == [2, 0, 1, 3]
     assert hold_summary([], "p_hold")["message"] == "no grasp to score"
+    assert hold_summary([], "p_hold")["none_predicted_to_hold"] is False
+
+
+def _scored(hold, p_hold):
+    from grasp_service.grasp import Grasp
+
+    return Grasp(pose=np.eye(4), width=0.05, contacts=np.zeros((2, 3)), normals=np.eye(3)[:2],
+                 contact_mu=np.full(2, 0.5), contact_mu_var=np.zeros(2), quality=0.01,
+                 friction_mode="estimated", hold=hold, p_hold=p_hold)
+
+
+def test_a_grasp_that_holds_at_the_mean_but_is_unlikely_to_is_not_predicted_to_hold():
+    grasps = [_scored(1.05, 0.3), _scored(0.8, 0.1)]
+    by_p = hold_summary(grasps, "p_hold")
+    assert by_p["criterion"] == "p_hold >= 0.5"
+    assert (by_p["predicted_to_hold"], by_p["hold_at_mean"]) == (0, 1)
+    assert by_p["none_predicted_to_hold"] is True
+    assert "1 would hold at the mean friction, but none is likely to" in by_p["warning"]
+    assert "probability 0.30" in by_p["warning"]
+    by_hold = hold_summary(grasps, "hold")      # ranked by hold: hold >= 1 is the criterion
+    assert by_hold["criterion"] == "hold >= 1"
+    assert by_hold["predicted_to_hold"] == 1
+    assert by_hold["none_predicted_to_hold"] is False
+    assert by_hold["warning"] is None
+    one_likely = hold_summary([_scored(0.95, 0.5), _scored(2.0, 0.2)], "quality")
+    assert one_likely["predicted_to_hold"] == 1     # p_hold 0.5 counts
+    assert one_likely["none_predicted_to_hold"] is False
