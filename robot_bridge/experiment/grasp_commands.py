@@ -137,7 +137,9 @@ def _cell(c: dict) -> str:
 
 def _tables(metrics: dict, labels: list[str]) -> dict:
     auc, reach, hand = metrics["auc"], metrics["auc_reachable"], metrics["auc_in_hand"]
-    names = {"p_hold": "p_hold (identified finger)", "hold": "hold (identified finger)",
+    names = {"p_hold": "p_hold (identified finger)",
+             "p_hold_ranking": "p_hold, ties broken by hold (the p_hold ranking's order)",
+             "hold": "hold (identified finger)",
              "p_hold_soft": "p_hold (soft point finger, r_c 5 mm)",
              "hold_soft": "hold (soft point finger)", "ferrari_canny": "Ferrari-Canny L1"}
     tables = {"AUC over the calibration trials": (
@@ -186,7 +188,9 @@ def format_grasp_summary(metrics: dict) -> str:
         return "  -  " if v is None else f"{v:.3f}"
 
     lines = [f"AUC over {metrics['trials']} calibration trials: p_hold {f(auc['p_hold'])}, "
-             f"hold {f(auc['hold'])}, Ferrari-Canny {f(auc['ferrari_canny'])}",
+             f"hold {f(auc['hold'])}, Ferrari-Canny {f(auc['ferrari_canny'])}; p_hold ties "
+             f"broken by hold {f(auc.get('p_hold_ranking'))}, trials with p_hold 0 or 1: "
+             f"{f(auc.get('p_hold_decided'))}",
              f"{'object':<20} " + " ".join(f"{lab:>14}" for lab in labels)]
     for name, o in metrics["per_object"].items():
         lines.append(f"{name:<20} " + " ".join(

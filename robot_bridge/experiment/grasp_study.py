@@ -129,7 +129,8 @@ def _key(g: Grasp) -> tuple:
 
 def _row(g: Grasp, trial, soft: Grasp | None = None) -> dict:
     row = {"quality": float(g.quality), "hold": g.hold, "p_hold": g.p_hold,
-           "mu": [float(v) for v in g.contact_mu], "success": bool(trial.success),
+           "mu": [float(v) for v in g.contact_mu],
+           "mu_var": [float(v) for v in g.contact_mu_var], "success": bool(trial.success),
            "stage": trial.stage.value, "reason": trial.reason,
            "displacement": float(trial.displacement),
            "position": [float(v) for v in g.pose[:3, 3]],
@@ -317,11 +318,22 @@ def _run_line(run: dict) -> str:
 
 
 def _auc_block(rows) -> dict:
+    """AUCs of the scores, and ``p_hold_ranking``: of the order the p_hold ranking uses
+    (p_hold, ties broken by hold); ``p_hold_decided``: the share of trials whose
+    p_hold is 0 or 1 (ties the plain AUC counts half)."""
     y = [r["success"] for r in rows]
     out = {k: roc_auc([r[key] for r in rows], y)
            for k, key in (("hold", "hold"), ("p_hold", "p_hold"), ("ferrari_canny", "quality"),
                           ("hold_soft", "hold_soft"), ("p_hold_soft", "p_hold_soft"))
            if all(key in r for r in rows)}
+    if rows and all(r.get("p_hold") is not None and r.get("hold") is not None for r in rows):
+        p = np.array([r["p_hold"] for r in rows], dtype=np.float64)
+        h = np.array([r["hold"] for r in rows], dtype=np.float64)
+        from scipy.stats import rankdata
+
+        key = rankdata(p, "dense") * (len(rows) + 1) + rankdata(h, "dense")  # (p, hold) order
+        out["p_hold_ranking"] = roc_auc(key, y)
+        out["p_hold_decided"] = float(np.mean((p == 0.0) | (p == 1.0)))
     return {**out, "n_success": int(sum(y)), "n_fail": int(len(y) - sum(y))}
 
 

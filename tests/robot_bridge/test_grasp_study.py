@@ -137,3 +137,16 @@ def test_grasps_command_keeps_a_folder_it_was_not_told_to_overwrite(tmp_path, ca
     # a refused option leaves no new folder behind
     assert main(["experiment", "grasps", "-o", str(tmp_path / "new"), "--seeds", "0"]) == 2
     assert not (tmp_path / "new").exists()
+
+
+def test_the_p_hold_ranking_auc_breaks_p_hold_ties_by_hold():
+    from robot_bridge.experiment.grasp_study import _auc_block
+
+    rows = [dict(success=s, hold=h, p_hold=p, quality=0.1)
+            for s, h, p in [(True, 2.0, 1.0), (False, 1.5, 1.0), (True, 1.5, 1.0),
+                            (False, 0.5, 0.0), (True, 0.9, 0.3)]]
+    auc = _auc_block(rows)
+    # pairs (held, dropped): 1, 1 | 0.5 (equal p and hold), 1 | 0, 1  -> 4.5 / 6
+    assert auc["p_hold_ranking"] == pytest.approx(4.5 / 6)
+    assert auc["p_hold"] == pytest.approx(4.0 / 6)   # p ties at 1.0 count half
+    assert auc["p_hold_decided"] == pytest.approx(0.8)
