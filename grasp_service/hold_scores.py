@@ -26,8 +26,8 @@ from .hold_probability import (
 )
 from .object_mass import MassEstimate, estimate_mass
 
-__all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "check_rank", "score_contacts", "score_grasps",
-           "rank_order", "hold_summary"]
+__all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "check_rank", "score_contacts",
+           "score_grasps", "rank_order", "hold_summary"]
 
 #: What a plan may be ranked by.
 RANKINGS = ("quality", "hold", "p_hold")
