@@ -114,8 +114,8 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
     """Return p_hold ``(b,)`` and which are full estimates, for ranking by (p_hold, hold).
 
     Branch and bound: each grasp's p_hold is at most ``hi``, the fraction of its
-    draws that the LPs at the mean do not prove to fail (their certificates and
-    monotonicity; no new LP). The best ``contenders`` by the first-order estimate
+    draws that the LP at the mean does not prove to fail (the certificate of its
+    limiting orientation, and monotonicity; no new LP). The best ``contenders`` by the first-order estimate
     get the full one; then every grasp whose ``(hi, hold)`` beats the
     ``contenders``-th best full ``(p_hold, hold)`` gets it too (best first-order
     first, ``contenders`` at a time), until none does. So a grasp left with the
@@ -124,10 +124,13 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
     b = prob.b
     p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
     draws = friction_draws(mu_mean, mu_var, prob.params.n_draws, prob.params.seed)
+    # the certificate of each grasp's limiting orientation at the mean (one orientation:
+    # a weaker bound than all of them, as valid, and five times cheaper)
     every = np.arange(b)
-    a, bb, c, den = prob.certificate(u_m, every)
-    _, fails = classify_draws(draws, (a[:, None], bb[:, None], c[:, None], den[:, None]),
-                              mu_mean[:, None, :], (s_m.min(axis=1) >= 1.0)[:, None])
+    worst = np.argmin(s_m, axis=1)
+    a, bb, c, den = (t[every, worst][:, None, None] for t in prob.certificate(u_m, every))
+    _, fails = classify_draws(draws, (a, bb, c, den), mu_mean[:, None, :],
+                              (s_m.min(axis=1) >= 1.0)[:, None])
     hi = (~fails).sum(axis=1) / prob.params.n_draws
     full = np.zeros(b, dtype=bool)
     sel = np.lexsort((-hold, -p))[:contenders]
