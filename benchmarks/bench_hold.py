@@ -13,7 +13,9 @@ with a 2 kg mass (hold near 1 on the low-friction side: many grasps need probes)
 1000 samples leave about 200 valid candidates, so the p_hold ranking is also
 timed with 5000 samples (about 1000 valid candidates, every one scored). The
 target is judged on the hold stage's own clock (``timing["hold"]``): the rest of
-the plan is the same code with or without it.
+the plan is the same code with or without it. ``hold_stage_cpu_s`` is the CPU
+time of the planner's hold stage (``score_contacts``, single-threaded): on a
+loaded machine the wall clocks grow with the load, the CPU time much less.
 The figures are medians of 5 seeds; the ratio is to the baseline in the same
 process, so a loaded machine still gives an honest ratio.
 
@@ -25,7 +27,9 @@ from __future__ import annotations
 import json
 import os
 import statistics
+import time
 
+import grasp_service.planner as planner_module
 from grasp_service.planner import plan
 
 try:
@@ -39,44 +43,68 @@ SEEDS = range(5)
 BIG_SAMPLES = 5000
 
 
-def _median_plan(mesh, n_samples=1000, **kw) -> tuple[float, float, int]:
-    totals, holds, valid = [], [], []
+_HOLD_CPU = [0.0]
+
+
+def _timed_score_contacts(*args, **kw):
+    """The planner's hold stage (score_contacts), its thread CPU time added to _HOLD_CPU."""
+    c0 = time.thread_time()
+    try:
+        return _score_contacts(*args, **kw)
+    finally:
+        _HOLD_CPU[0] += time.thread_time() - c0
+
+
+_score_contacts = planner_module.score_contacts
+planner_module.score_contacts = _timed_score_contacts
+
+
+def _median_plan(mesh, n_samples=1000, **kw) -> tuple[float, float, int, float]:
+    """Median plan wall time, hold-stage wall time, valid candidates and hold-stage CPU."""
+    totals, holds, valid, cpu = [], [], [], []
     for seed in SEEDS:
+        _HOLD_CPU[0] = 0.0
         r = plan(mesh, friction="estimated", n_samples=n_samples, top_k=10, seed=seed, **kw)
+        cpu.append(_HOLD_CPU[0])
         totals.append(r.timing["total"])
         holds.append(r.timing.get("hold", 0.0))
         valid.append(r.n_valid)
-    return statistics.median(totals), statistics.median(holds), int(statistics.median(valid))
+    return (statistics.median(totals), statistics.median(holds), int(statistics.median(valid)),
+            statistics.median(cpu))
 
 
 def main() -> dict:
     mesh = sphere_on_table()
     plan(mesh, n_samples=50, seed=99, rank="p_hold")  # warm-up: BVH, embree, pools, HiGHS
-    base, _, n_valid = _median_plan(mesh, score_hold=False)
+    base, _, n_valid, _ = _median_plan(mesh, score_hold=False)
     figures = {"mesh_faces": int(mesh.n_faces), "valid_candidates": n_valid,
                "plan_without_hold_s": round(base, 4), "target_added_s": 0.3, "cases": {}}
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
         for rank in ("p_hold", "quality"):
-            total, hold, _ = _median_plan(mesh, rank=rank, object_mass=mass)
+            total, hold, _, cpu = _median_plan(mesh, rank=rank, object_mass=mass)
             figures["cases"][f"{label}/rank_{rank}"] = {
                 "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
-                "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3)}
+                "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3),
+                "hold_stage_cpu_s": round(cpu, 4)}
     # 1000 samples leave ~200 valid candidates; also score ~1000 valid ones (p_hold ranking)
-    base_big, _, n_big = _median_plan(mesh, n_samples=BIG_SAMPLES, score_hold=False)
+    base_big, _, n_big, _ = _median_plan(mesh, n_samples=BIG_SAMPLES, score_hold=False)
     figures["plan_without_hold_big_s"] = round(base_big, 4)
     figures["valid_candidates_big"] = n_big
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
-        total, hold, _ = _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold",
-                                      object_mass=mass)
+        total, hold, _, cpu = _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold",
+                                           object_mass=mass)
         figures["cases"][f"{label}/rank_p_hold/{n_big}_valid"] = {
             "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
             "added_s": round(total - base_big, 4),
-            "ratio_to_plan_without": round(total / base_big, 3)}
+            "ratio_to_plan_without": round(total / base_big, 3),
+            "hold_stage_cpu_s": round(cpu, 4)}
     # the hold stage's own clock is the added work (the rest of the plan is the same code);
     # the difference of two plan totals is also shown, but on a loaded machine it is noise
     worst = max(c["hold_stage_s"] for c in figures["cases"].values())
     figures["worst_hold_stage_s"] = worst
     figures["worst_added_s"] = max(c["added_s"] for c in figures["cases"].values())
+    figures["worst_hold_stage_cpu_s"] = max(c["hold_stage_cpu_s"]
+                                            for c in figures["cases"].values())
     figures["target_met"] = bool(worst <= 0.3)
     figures["load_average_1min"] = round(os.getloadavg()[0], 2)
     for k, v in figures.items():
@@ -84,7 +112,8 @@ def main() -> dict:
             print(f"{k:>28}: {v}")
     for k, c in figures["cases"].items():
         print(f"{k:>28}: plan {c['plan_s']:.3f} s (hold stage {c['hold_stage_s']:.3f} s), "
-              f"+{c['added_s']:.3f} s, {c['ratio_to_plan_without']:.2f}x the plan without")
+              f"+{c['added_s']:.3f} s, {c['ratio_to_plan_without']:.2f}x the plan without; "
+              f"hold stage CPU {c['hold_stage_cpu_s']:.3f} s")
     os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
     with open(RESULTS, "w") as fh:
         json.dump(figures, fh, indent=1)
