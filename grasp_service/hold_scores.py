@@ -115,11 +115,12 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
 
     Branch and bound: each grasp's p_hold is at most ``hi``, the fraction of its
     draws that the LP at the mean does not prove to fail (the certificate of its
-    limiting orientation, and monotonicity; no new LP). The best ``contenders`` by the first-order estimate
-    get the full one; then every grasp whose ``(hi, hold)`` beats the
-    ``contenders``-th best full ``(p_hold, hold)`` gets it too (best first-order
-    first, ``contenders`` at a time), until none does. So a grasp left with the
-    first-order estimate provably cannot enter the best ``contenders``.
+    limiting orientation, and monotonicity; no new LP). The best ``contenders``
+    by the first-order estimate get the full one; then every grasp whose
+    ``(hi, hold)`` beats the ``contenders``-th best full ``(p_hold, hold)`` gets
+    it too (best first-order first, ``contenders`` at a time), until none does.
+    A full estimate lies in ``[0, hi]``, so a grasp left with the first-order
+    estimate provably cannot enter the best ``contenders``.
     """
     b = prob.b
     p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
