@@ -3,15 +3,16 @@
 Each hold LP (:mod:`grasp_service.hold`) has 6 equality rows (the wrench
 balance), one row per finger bounding its normal force by ``F`` (and, with a
 flat pad, one more bounding its pad moments by its normal force), and about 20
-columns. HiGHS spends ~0.15 ms on each (most of it per-call set-up); here every
-LP of a batch is one slice of a ``(B, rows, columns)`` tableau and each simplex
-pivot is a few array operations over all of them, so a batch of a thousand
-costs a few milliseconds.
+columns. HiGHS through ``scipy.optimize.linprog`` spends ~0.15 ms on each (60 %
+of it input checks and set-up, measured); here every LP of a batch is one slice
+of a ``(B, rows, columns)`` tableau and each simplex pivot is a few array
+operations over all of them: ~0.02-0.04 ms a block (CPU), 15-40 pivots.
 
 The method is the textbook tableau simplex (Dantzig's rule, then Bland's rule
 against cycling): the origin is feasible (``x = 0, s = 0``), so there is no
-phase one; artificial columns on the equality rows start in the basis at zero
-and leave it by degenerate pivots, never to re-enter. Nothing is taken on
+phase one; artificial variables on the equality rows start in the basis at zero
+and leave it by degenerate pivots, never to re-enter (their columns are not
+carried: the duals are solved from the final basis, ``B^T y = c_B``). Nothing is taken on
 trust: every block's answer is checked against the original data (primal
 feasibility, dual feasibility and a zero duality gap, all to :data:`_TOL`);
 a block that fails the check, or is not finished after :data:`_MAX_PIVOTS`
