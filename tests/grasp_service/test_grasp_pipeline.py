@@ -141,6 +141,15 @@ def test_command_ranks_by_p_hold(files, scene, capsys):
     assert "x 600 kg/m^3" in text
 
 
+def test_command_warns_on_stderr_when_no_grasp_is_predicted_to_hold(files, capsys):
+    assert main(["grasp", str(files / "cloud.ply"), str(files / "trace.json"), "--rank",
+                 "p_hold", "--object-mass", "80", "--top", "3"]) == 0
+    captured = capsys.readouterr()
+    assert "warning: none of the" in captured.err
+    assert "predicted to hold (p_hold >= 0.5)" in captured.err
+    assert "none of the" in captured.out              # the table's hold line says it too
+
+
 @pytest.mark.parametrize(("flag", "value"), [
     ("--object-mass", "0"), ("--density", "nan"), ("--grip-force", "-5"),
     ("--torsion-radius", "1")])
