@@ -18,11 +18,16 @@ from meshing.friction_mesh import FrictionMesh
 
 from .grasp import FrictionMode, Grasp
 from .hold import STAGES, HoldParams, HoldProblem
-from .hold_probability import first_order_p_hold, hold_probability
+from .hold_probability import (
+    classify_draws,
+    first_order_p_hold,
+    friction_draws,
+    hold_probability,
+)
 from .object_mass import MassEstimate, estimate_mass
 
-__all__ = ["RANKINGS", "HoldScores", "check_rank", "score_contacts", "score_grasps",
-           "rank_order", "hold_summary"]
+__all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "check_rank", "score_contacts",
+           "score_grasps", "rank_order", "hold_summary"]
 
 #: What a plan may be ranked by.
 RANKINGS = ("quality", "hold", "p_hold")
@@ -48,11 +53,15 @@ class HoldScores:
         Probability of ``hold >= 1`` under the estimated friction (None: not computed).
     stage : (b,) int
         Index into :data:`grasp_service.hold.STAGES` of the limiting orientation.
+    p_full : (b,) bool or None
+        Which ``p_hold`` are the full estimate (the others, ranked by ``contenders``,
+        are first-order; None: all are full or none computed).
     """
 
     hold: np.ndarray
     p_hold: np.ndarray | None
     stage: np.ndarray
+    p_full: np.ndarray | None = None
 
     def stage_names(self) -> list[str]:
         return [STAGES[i] for i in self.stage]
@@ -76,10 +85,9 @@ def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
     probability : bool
         Also compute p_hold.
     contenders : int, optional
-        To rank by p_hold: every grasp gets the first-order estimate of
-        :func:`first_order_p_hold` (no LP beyond the hold margin's own), and the
-        best ``contenders`` by it get the full estimate; the others keep the
-        first-order one (they are not returned).
+        To rank by p_hold: only grasps that can be among the best ``contenders``
+        by (p_hold, hold) get the full estimate (see :func:`_p_hold_of_contenders`);
+        the others keep the first-order one (``p_full`` False).
     """
     prob = HoldProblem(points, normals, world_from_gripper, mass.com, mass.mass, params)
     mu = np.asarray(mu, dtype=np.float64).reshape(prob.b, 2)
@@ -87,19 +95,58 @@ def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
     s, u = prob.solve(mu)
     worst = np.argmin(s, axis=1) if prob.b else np.zeros(0, dtype=np.int64)
     hold = s[np.arange(prob.b), worst] if prob.b else np.zeros(0)
-    p = None
+    p = full = None
     if probability and prob.b:
         s_m, u_m = (s, u) if np.array_equal(mu, mu_mean) else prob.solve(mu_mean)
         if contenders is None or prob.b <= contenders:
             p = hold_probability(prob, mu_mean, mu_var, at_mean=(s_m, u_m))
         else:
-            p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
-            sel = np.lexsort((-s_m.min(axis=1), -p))[:contenders]
-            p[sel] = hold_probability(prob.subset(sel), mu_mean[sel], mu_var[sel],
-                                      at_mean=(s_m[sel], u_m[sel]))
+            p, full = _p_hold_of_contenders(prob, s_m, u_m, mu_mean, np.asarray(mu_var),
+                                            hold, contenders)
     elif probability:
         p = np.zeros(0)
-    return HoldScores(hold, p, prob.stage[worst] if prob.b else np.zeros(0, dtype=np.int64))
+    return HoldScores(hold, p, prob.stage[worst] if prob.b else np.zeros(0, dtype=np.int64),
+                      full)
+
+
+def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
+                          contenders: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return p_hold ``(b,)`` and which are full estimates, for ranking by (p_hold, hold).
+
+    Branch and bound: each grasp's p_hold is at most ``hi``, the fraction of its
+    draws that the LP at the mean does not prove to fail (the certificate of its
+    limiting orientation, and monotonicity; no new LP). The best ``contenders``
+    by the first-order estimate get the full one; then every grasp whose
+    ``(hi, hold)`` beats the ``contenders``-th best full ``(p_hold, hold)`` gets
+    it too (best first-order first, ``contenders`` at a time), until none does.
+    A full estimate lies in ``[0, hi]``, so a grasp left with the first-order
+    estimate provably cannot enter the best ``contenders``.
+    """
+    b = prob.b
+    p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
+    draws = friction_draws(mu_mean, mu_var, prob.params.n_draws, prob.params.seed)
+    # the certificate of each grasp's limiting orientation at the mean (one orientation:
+    # a weaker bound than all of them, as valid, and five times cheaper)
+    every = np.arange(b)
+    worst = np.argmin(s_m, axis=1)
+    a, bb, c, den = (t[every, worst][:, None, None] for t in prob.certificate(u_m, every))
+    _, fails = classify_draws(draws, (a, bb, c, den), mu_mean[:, None, :],
+                              (s_m.min(axis=1) >= 1.0)[:, None])
+    hi = (~fails).sum(axis=1) / prob.params.n_draws
+    full = np.zeros(b, dtype=bool)
+    sel = np.lexsort((-hold, -p))[:contenders]
+    while len(sel):
+        p[sel] = hold_probability(prob.subset(sel), mu_mean[sel], mu_var[sel],
+                                  at_mean=(s_m[sel], u_m[sel]))
+        full[sel] = True
+        done = np.flatnonzero(full)
+        kth = done[np.lexsort((-hold[done], -p[done]))[:contenders]][-1]
+        if full.sum() < contenders:
+            break
+        can = ~full & ((hi > p[kth]) | ((hi == p[kth]) & (hold > hold[kth])))
+        cand = np.flatnonzero(can)
+        sel = cand[np.lexsort((-hold[cand], -p[cand]))][:contenders]
+    return p, full
 
 
 def score_grasps(mesh: FrictionMesh, grasps, *, friction: str | FrictionMode | None = None,
@@ -178,20 +225,52 @@ def rank_order(quality: np.ndarray, hold: np.ndarray | None, p_hold: np.ndarray 
     return np.lexsort((q, -np.asarray(hold), -np.asarray(p_hold)))
 
 
+#: p_hold at or above which a grasp is counted as predicted to hold (ranked by p_hold,
+#: quality or given grasps); ranked by hold, ``hold >= 1`` is the criterion.
+P_HOLD_PREDICTS = 0.5
+
+
 def hold_summary(grasps, rank: str) -> dict:
-    """Return the ``hold_summary`` of a plan reply: counts and a sentence."""
+    """Return the ``hold_summary`` of a plan reply: counts, a flag and a sentence.
+
+    A grasp is *predicted to hold* when ``p_hold >= 0.5`` (:data:`P_HOLD_PREDICTS`),
+    or, ranked by ``hold`` (or when no p_hold was computed), when ``hold >= 1``.
+    ``none_predicted_to_hold`` is true when grasps were returned and none is;
+    ``warning`` then carries the sentence (else None), which ``fgrasp plan`` and
+    ``fgrasp grasp`` also print on stderr.
+
+    Returns
+    -------
+    dict
+        ``rank``, ``criterion``, ``predicted_to_hold`` (count), ``hold_at_mean``
+        (count of ``hold >= 1``), ``best_hold``, ``best_p_hold``,
+        ``none_predicted_to_hold``, ``warning``, ``message``.
+    """
     holds = [g.hold for g in grasps if g.hold is not None]
     probs = [g.p_hold for g in grasps if g.p_hold is not None]
-    n_hold = int(sum(h >= 1.0 for h in holds))
+    n_mean = int(sum(h >= 1.0 for h in holds))
+    by_p = rank != "hold" and len(probs) == len(grasps) and bool(grasps)
+    criterion = f"p_hold >= {P_HOLD_PREDICTS:g}" if by_p else "hold >= 1"
+    n_hold = int(sum(p >= P_HOLD_PREDICTS for p in probs)) if by_p else n_mean
     best_h = max(holds) if holds else None
     best_p = max(probs) if probs else None
+    none = bool(grasps) and bool(holds) and n_hold == 0
+    warning = None
     if not grasps:
         message = "no grasp to score"
-    elif n_hold == 0:
-        message = (f"none of the {len(grasps)} grasps is predicted to hold: the best carries "
-                   f"{best_h:.2f} times the weight (p_hold {best_p:.2f}); the grip cannot "
-                   f"resist the object's weight and torque here")
+    elif not holds:
+        message = f"{len(grasps)} grasps; no hold scores computed"
+    elif none:
+        best = (f"the best carries {best_h:.2f} times the weight at the mean friction"
+                + (f", and the likeliest holds with probability {best_p:.2f}"
+                   if best_p is not None else ""))
+        why = ("the grip cannot resist the object's weight and torque here" if n_mean == 0
+               else f"{n_mean} would hold at the mean friction, but none is likely to "
+                    f"under the friction's uncertainty")
+        message = warning = (f"none of the {len(grasps)} grasps is predicted to hold "
+                             f"({criterion}): {best}; {why}")
     else:
-        message = f"{n_hold} of {len(grasps)} grasps predicted to hold (hold >= 1)"
-    return {"rank": rank, "predicted_to_hold": n_hold, "best_hold": best_h,
-            "best_p_hold": best_p, "message": message}
+        message = f"{n_hold} of {len(grasps)} grasps predicted to hold ({criterion})"
+    return {"rank": rank, "criterion": criterion, "predicted_to_hold": n_hold,
+            "hold_at_mean": n_mean, "best_hold": best_h, "best_p_hold": best_p,
+            "none_predicted_to_hold": none, "warning": warning, "message": message}
