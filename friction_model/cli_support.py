@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from .checks import InputError
+from .errors import InputError
 
 __all__ = ["ExamplesHelpFormatter", "with_examples", "check_output_suffix"]
 

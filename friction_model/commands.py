@@ -11,8 +11,8 @@ from __future__ import annotations
 import json
 import sys
 
-from .checks import InputError
 from .cli_support import check_output_suffix, with_examples
+from .errors import InputError
 from .fileio import check_output
 
 __all__ = ["register", "check_estimate_outputs", "format_estimate_summary"]

@@ -16,7 +16,7 @@ import stat
 import tempfile
 import threading
 
-from .checks import InputError
+from .errors import InputError
 
 __all__ = ["atomic_write", "check_output", "check_output_dir", "removing_new_dirs"]
 

@@ -1,51 +1,32 @@
 """grasp_service: gripper model, friction cones, antipodal sampling, Ferrari-Canny L1
 with per-contact friction, the planner, and the zenoh service."""
 
-from .grasp import (
-    FrictionMode,
-    Grasp,
-    grasps_from_dicts,
-    grasps_to_dicts,
-    pose_from_msg,
-    pose_to_msg,
-)
-from .gripper import GripperCollisionChecker, PandaHand
-from .planner import REJECTION_STAGES, PlanResult, plan
-from .quality import ferrari_canny_l1, ferrari_canny_l1_batch
+from friction_model.lazy import lazy_exports
 
-# The service side loads zenoh and process pools: imported on first use only.
-_LAZY = {"GraspClient": "client", "GraspService": "service", "ServiceConfig": "service",
-         "ServiceError": "schema", "compare_modes": "compare",
-         "grasp_from_cloud": "grasp_pipeline", "PlanningCache": "planning_cache"}
+# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# ``import grasp_service`` loads none of them.
+_WHERE = {
+    "FrictionMode": ".grasp",
+    "GraspClient": ".client",
+    "GraspService": ".service",
+    "ServiceConfig": ".service",
+    "ServiceError": ".schema",
+    "compare_modes": ".compare",
+    "grasp_from_cloud": ".grasp_pipeline",
+    "Grasp": ".grasp",
+    "GripperCollisionChecker": ".gripper",
+    "PandaHand": ".gripper",
+    "PlanResult": ".planner",
+    "PlanningCache": ".planning_cache",
+    "REJECTION_STAGES": ".planner",
+    "ferrari_canny_l1": ".quality",
+    "ferrari_canny_l1_batch": ".quality",
+    "grasps_from_dicts": ".grasp",
+    "grasps_to_dicts": ".grasp",
+    "plan": ".planner",
+    "pose_from_msg": ".grasp",
+    "pose_to_msg": ".grasp",
+}
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-__all__ = [
-    "FrictionMode",
-    "GraspClient",
-    "GraspService",
-    "ServiceConfig",
-    "ServiceError",
-    "compare_modes",
-    "grasp_from_cloud",
-    "Grasp",
-    "GripperCollisionChecker",
-    "PandaHand",
-    "PlanResult",
-    "PlanningCache",
-    "REJECTION_STAGES",
-    "ferrari_canny_l1",
-    "ferrari_canny_l1_batch",
-    "grasps_from_dicts",
-    "grasps_to_dicts",
-    "plan",
-    "pose_from_msg",
-    "pose_to_msg",
-]
+__all__ = list(_WHERE)
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

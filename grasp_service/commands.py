@@ -6,8 +6,8 @@ import argparse
 import json
 import sys
 
-from friction_model.checks import InputError
 from friction_model.cli_support import check_output_suffix, with_examples
+from friction_model.errors import InputError
 from friction_model.fileio import check_output
 
 __all__ = ["register", "format_plan_table", "add_hold_arguments", "hold_options"]
@@ -158,21 +158,23 @@ def hold_options(args) -> dict:
     """Return the hold options of ``fgrasp plan`` / ``fgrasp grasp`` that differ from the
     defaults (so a plain request stays ``fgrasp/1``), checked here so a bad value fails
     before any work."""
-    import numpy as np
-
-    from .hold import MAX_GRIP_FORCE
-    from .object_mass import MAX_DENSITY, MAX_MASS, check_mass_value
+    import math
 
     out = {}
     rank = getattr(args, "rank", "quality") or "quality"
     if rank != "quality":
         out["rank"] = rank
-    for name, flag, unit, upper in (("object_mass", "--object-mass", "kg", MAX_MASS),
-                                    ("density", "--density", "kg/m^3", MAX_DENSITY),
-                                    ("grip_force", "--grip-force", "N", MAX_GRIP_FORCE)):
+    for name, flag, unit in (("object_mass", "--object-mass", "kg"),
+                             ("density", "--density", "kg/m^3"),
+                             ("grip_force", "--grip-force", "N")):
         value = getattr(args, name, None)
         if value is None or (name == "grip_force" and value == 20.0):
             continue
+        from .hold import MAX_GRIP_FORCE  # the hold model loads only when an option is given
+        from .object_mass import MAX_DENSITY, MAX_MASS, check_mass_value
+
+        upper = {"object_mass": MAX_MASS, "density": MAX_DENSITY,
+                 "grip_force": MAX_GRIP_FORCE}[name]
         try:
             out[name] = check_mass_value(value, name, unit, upper)
         except InputError as exc:
@@ -181,7 +183,7 @@ def hold_options(args) -> dict:
         value = getattr(args, name, None)
         if value is None:
             continue
-        if not (np.isfinite(value) and 0.0 <= value <= 0.05):
+        if not (math.isfinite(value) and 0.0 <= value <= 0.05):
             raise InputError(f"{flag}: must be a length in [0, 0.05] m, got {value!r}",
                              field=name, code="range")
         out[name] = float(value)

@@ -13,7 +13,6 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from friction_model.checks import InputError, check_array, check_pose
 
@@ -77,6 +76,8 @@ class FrictionMode:
 
 def pose_to_msg(world_from_gripper: np.ndarray) -> dict:
     """Return ``{"position": [x,y,z], "orientation": [qx,qy,qz,qw]}`` for a 4x4 pose."""
+    from scipy.spatial.transform import Rotation  # scipy loads on first use, not at start-up
+
     q_xyzw = Rotation.from_matrix(world_from_gripper[:3, :3]).as_quat()
     if q_xyzw[3] < 0:  # one canonical sign, so equal poses give equal messages
         q_xyzw = -q_xyzw
@@ -96,6 +97,8 @@ def pose_from_msg(msg: dict, field: str = "pose") -> np.ndarray:
         raise InputError(f"{field}.orientation: quaternion (x, y, z, w) must have unit norm, "
                          f"got {norm:.4g}", field=f"{field}.orientation", code="range")
     T = np.eye(4)
+    from scipy.spatial.transform import Rotation
+
     T[:3, :3] = Rotation.from_quat(q_xyzw / norm).as_matrix()
     T[:3, 3] = p
     return T

@@ -12,8 +12,8 @@ import json
 import sys
 import time
 
-from friction_model.checks import InputError
 from friction_model.cli_support import with_examples
+from friction_model.errors import InputError
 
 __all__ = ["register", "run_grasp"]
 

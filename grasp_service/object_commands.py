@@ -15,8 +15,8 @@ import os
 import sys
 import time
 
-from friction_model.checks import InputError
 from friction_model.cli_support import check_output_suffix
+from friction_model.errors import InputError
 from friction_model.fileio import check_output
 
 __all__ = ["STORE_ACTIONS", "add_store_arguments", "run_store_action", "STORE_EXAMPLES"]

@@ -28,11 +28,14 @@ centroid are used instead (``com_source = "convex_hull"``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from friction_model.checks import InputError
-from meshing.friction_mesh import FrictionMesh
+
+if TYPE_CHECKING:  # trimesh loads with the mesh, not with the limits the CLI checks
+    from meshing.friction_mesh import FrictionMesh
 
 __all__ = ["MassEstimate", "estimate_mass", "check_mass_value", "DEFAULT_DENSITY",
            "MAX_MASS", "MAX_DENSITY"]

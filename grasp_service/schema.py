@@ -19,7 +19,7 @@ from enum import StrEnum
 from functools import cache
 from importlib import resources
 
-from friction_model.checks import MAX_MESSAGE_CHARS, clip
+from friction_model.errors import MAX_MESSAGE_CHARS, clip
 
 __all__ = [
     "VERSION",

@@ -13,8 +13,8 @@ import os
 import signal
 import sys
 
-from friction_model.checks import InputError
 from friction_model.cli_support import with_examples
+from friction_model.errors import InputError
 from friction_model.fileio import atomic_write, removing_new_dirs
 
 __all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",

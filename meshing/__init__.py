@@ -1,16 +1,18 @@
 """meshing: normals, screened Poisson reconstruction and per-face friction transfer."""
 
-from .friction_mesh import FrictionMesh, check_mesh_scale
-from .normals import estimate_normals
-from .reconstruct import ReconstructReport, reconstruct, reconstruct_with_report
-from .transfer import nearest_transfer
+from friction_model.lazy import lazy_exports
 
-__all__ = [
-    "FrictionMesh",
-    "check_mesh_scale",
-    "estimate_normals",
-    "nearest_transfer",
-    "reconstruct",
-    "reconstruct_with_report",
-    "ReconstructReport",
-]
+# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# ``import meshing`` loads none of them.
+_WHERE = {
+    "FrictionMesh": ".friction_mesh",
+    "check_mesh_scale": ".friction_mesh",
+    "estimate_normals": ".normals",
+    "nearest_transfer": ".transfer",
+    "reconstruct": ".reconstruct",
+    "reconstruct_with_report": ".reconstruct",
+    "ReconstructReport": ".reconstruct",
+}
+
+__all__ = list(_WHERE)
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

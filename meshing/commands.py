@@ -7,8 +7,8 @@ import os
 import sys
 import time
 
-from friction_model.checks import InputError
 from friction_model.cli_support import check_output_suffix, with_examples
+from friction_model.errors import InputError
 from friction_model.fileio import check_output
 
 __all__ = ["register", "run_mesh", "mesh_summary"]

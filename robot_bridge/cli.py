@@ -16,7 +16,7 @@ import importlib
 import logging
 import sys
 
-from friction_model.checks import InputError
+from friction_model.errors import InputError
 
 __all__ = ["main", "build_parser"]
 
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _one_line(exc: BaseException) -> str:
     """Return the exception's message on one line, at most 2000 characters."""
-    from friction_model.checks import clip
+    from friction_model.errors import clip
 
     return clip(" ".join(str(exc).split()), 2000)
 

@@ -11,8 +11,8 @@ import json
 import os
 import sys
 
-from friction_model.checks import InputError
 from friction_model.cli_support import with_examples
+from friction_model.errors import InputError
 from friction_model.fileio import atomic_write, check_output
 
 __all__ = ["register"]
@@ -119,7 +119,7 @@ def register(subparsers) -> None:
 
 
 def _robot_arguments(p) -> None:
-    from .wire import DEFAULT_DRIVER_ENDPOINT, DEFAULT_PREFIX
+    from .endpoints import DEFAULT_DRIVER_ENDPOINT, DEFAULT_PREFIX
 
     p.add_argument("--robot", metavar="NAME",
                    help="run on the robot driver NAME (docs/robot-driver-protocol.md) instead "

@@ -28,6 +28,7 @@ from friction_model.checks import InputError, check_vector
 from grasp_service.grasp import Grasp
 
 from .backend import check_press_direction
+from .endpoints import DEFAULT_DRIVER_ENDPOINT, DEFAULT_PREFIX
 
 __all__ = [
     "SCHEMA",
@@ -66,9 +67,6 @@ SCHEMA = "fgrasp.robot/1"
 OPS = ("state", "reset", "object_pose", "capture", "explore", "execute")
 #: Operations that touch the robot: serialised on the driver's one worker.
 MOTION_OPS = ("reset", "object_pose", "capture", "explore", "execute")
-DEFAULT_PREFIX = "fgrasp/default"
-#: Where a driver listens by default (the grasp service takes 7447).
-DEFAULT_DRIVER_ENDPOINT = "tcp/127.0.0.1:7448"
 JSON_ENCODING = "application/json"
 PLY_ENCODING = "application/octet-stream;ply"
 

@@ -9,19 +9,26 @@ attachments), ``cdr`` (CDR through rosbags), ``pointcloud2`` (friction maps),
 running GraspService), ``commands`` (the ``--ros-*`` options).
 """
 
-from .graph import data_key, decode_attachment, encode_attachment, gid_of, liveliness_token
-from .grasp_planning import SERVICE, Ros2Settings, answer_request, error_codes
-from .msgdefs import DISTROS, load_library
-from .typehash import rihs01, type_hash_for
+from friction_model.lazy import lazy_exports
 
-__all__ = ["SERVICE", "DISTROS", "Ros2Settings", "Ros2Bridge", "answer_request", "error_codes",
-           "data_key", "decode_attachment", "encode_attachment", "gid_of", "liveliness_token",
-           "load_library", "rihs01", "type_hash_for"]
+# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# ``import grasp_service.ros2`` loads none of them.
+_WHERE = {
+    "SERVICE": ".grasp_planning",
+    "DISTROS": ".msgdefs",
+    "Ros2Settings": ".grasp_planning",
+    "Ros2Bridge": ".server",
+    "answer_request": ".grasp_planning",
+    "error_codes": ".grasp_planning",
+    "data_key": ".graph",
+    "decode_attachment": ".graph",
+    "encode_attachment": ".graph",
+    "gid_of": ".graph",
+    "liveliness_token": ".graph",
+    "load_library": ".msgdefs",
+    "rihs01": ".typehash",
+    "type_hash_for": ".typehash",
+}
 
-
-def __getattr__(name: str):
-    if name == "Ros2Bridge":  # zenoh and the service load on first use only
-        from .server import Ros2Bridge
-
-        return Ros2Bridge
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__all__ = list(_WHERE)
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

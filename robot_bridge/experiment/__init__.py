@@ -1,6 +1,16 @@
 """The paper's experiments: every object through the service, scored against ground truth."""
 
-from .runner import ObjectRun, RunConfig, run_object
-from .scoring import EstimationScore, score_estimate
+from friction_model.lazy import lazy_exports
 
-__all__ = ["EstimationScore", "ObjectRun", "RunConfig", "run_object", "score_estimate"]
+# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# ``import robot_bridge.experiment`` loads none of them.
+_WHERE = {
+    "EstimationScore": ".scoring",
+    "ObjectRun": ".runner",
+    "RunConfig": ".runner",
+    "run_object": ".runner",
+    "score_estimate": ".scoring",
+}
+
+__all__ = list(_WHERE)
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

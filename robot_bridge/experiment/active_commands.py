@@ -15,7 +15,7 @@ import json
 import os
 import sys
 
-from friction_model.checks import InputError
+from friction_model.errors import InputError
 
 __all__ = ["register", "add_arguments", "run_active", "format_active_summary",
            "format_study_table",

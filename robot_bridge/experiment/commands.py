@@ -7,7 +7,7 @@ import json
 import socket
 import tempfile
 
-from friction_model.checks import InputError
+from friction_model.errors import InputError
 
 __all__ = ["register", "local_service", "free_port"]
 

@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from friction_model.checks import InputError
+from friction_model.errors import InputError
 
 __all__ = ["add_arguments", "run_grasps", "format_grasp_summary", "write_grasp_report"]
 

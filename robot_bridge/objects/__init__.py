@@ -1,32 +1,30 @@
 """The object library: multi-material objects with known friction (JSON data files)."""
 
-from .library import (
-    FORMAT,
-    ObjectSpec,
-    Part,
-    Primitive,
-    list_objects,
-    load_object,
-    object_dir,
-    part_index,
-    raycast,
-    sample_surface,
-    signed_distance,
-    true_friction,
-)
-from .strokes import (
-    MIN_SIDE_HEIGHT,
-    StrokeCheck,
-    check_stroke,
-    choose_stroke,
-    hand_placed_stroke,
-    hand_press_direction,
-    surface_normal,
-)
+from friction_model.lazy import lazy_exports
 
-__all__ = [
-    "FORMAT", "ObjectSpec", "Part", "Primitive", "list_objects", "load_object", "object_dir",
-    "part_index", "raycast", "sample_surface", "signed_distance", "true_friction",
-    "MIN_SIDE_HEIGHT", "StrokeCheck", "check_stroke", "choose_stroke", "surface_normal",
-    "hand_press_direction", "hand_placed_stroke",
-]
+# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# ``import robot_bridge.objects`` loads none of them.
+_WHERE = {
+    "FORMAT": ".library",
+    "ObjectSpec": ".library",
+    "Part": ".library",
+    "Primitive": ".library",
+    "list_objects": ".library",
+    "load_object": ".library",
+    "object_dir": ".library",
+    "part_index": ".library",
+    "raycast": ".library",
+    "sample_surface": ".library",
+    "signed_distance": ".library",
+    "true_friction": ".library",
+    "MIN_SIDE_HEIGHT": ".strokes",
+    "StrokeCheck": ".strokes",
+    "check_stroke": ".strokes",
+    "choose_stroke": ".strokes",
+    "surface_normal": ".strokes",
+    "hand_press_direction": ".strokes",
+    "hand_placed_stroke": ".strokes",
+}
+
+__all__ = list(_WHERE)
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

@@ -4,11 +4,9 @@ Everything here imports pybullet lazily, inside functions, so importing the
 package stays cheap.
 """
 
-__all__ = ["PybulletBackend"]
+from friction_model.lazy import lazy_exports
 
+_WHERE = {"PybulletBackend": ".pybullet_backend"}
 
-def __getattr__(name):
-    if name == "PybulletBackend":
-        from .pybullet_backend import PybulletBackend
-        return PybulletBackend
-    raise AttributeError(name)
+__all__ = list(_WHERE)
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)
