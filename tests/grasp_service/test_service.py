@@ -314,6 +314,31 @@ def test_grasp_round_trip_matches_in_process(client, replica, tmp_path, capsys):
     assert FrictionMesh.from_ply(str(tmp_path / "m.ply")).n_faces == doc["mesh"]["n_faces"]
 
 
+def test_grasp_remote_command_loads_only_the_client(replica, tmp_path):
+    """``fgrasp grasp --remote`` in a fresh interpreter: the grasps come back, and no
+    meshing, planning or simulation stack was imported (only numpy and zenoh)."""
+    cloud, trace = _friction_scene(graspable=True)
+    cloud.to_ply(str(tmp_path / "c.ply"))
+    (tmp_path / "t.json").write_text(json.dumps(trace.to_dict()))
+    argv = ["grasp", str(tmp_path / "c.ply"), str(tmp_path / "t.json"), "--remote",
+            "--connect", replica.endpoint, "--prefix", PREFIX, "--top", "2", "--samples",
+            "200", "--json"]
+    code = ("import json, sys\nfrom robot_bridge.cli import main\n"
+            f"status = main({argv!r})\n"
+            "print(json.dumps([status, sorted({m.split('.')[0] for m in sys.modules})]))")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "PYTHONPATH": root})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = proc.stdout.splitlines()
+    status, loaded = json.loads(lines[-1])
+    assert status == 0
+    assert len(json.loads(lines[-2])["grasps"]) == 2
+    assert {"zenoh", "numpy"} <= set(loaded)
+    heavy = {"scipy", "trimesh", "open3d", "pybullet", "matplotlib", "fcl"} & set(loaded)
+    assert not heavy, f"fgrasp grasp --remote imported {sorted(heavy)}"
+
+
 def test_grasp_v2_ranks_by_p_hold_and_answers_in_its_version(client, session):
     cloud, trace = _friction_scene(graspable=True)
     reply = client.grasp(cloud, trace, friction="estimated", top_k=3, n_samples=400,
