@@ -23,6 +23,10 @@ Endpoints: the README's service commands use the default endpoint, which
 sets it to a free port; endpoints the README writes out (``tcp/127.0.0.1:7447``
 for the service, ``tcp/127.0.0.1:7448`` for the driver) are rewritten to the
 same free ports before a block runs.
+
+Test-sized runs: the experiments the README runs in minutes run here with fewer
+seeds or runs (:data:`TEST_SIZED`, the same command with one option added; README.md's
+Development section says so). Everything else runs as written.
 """
 
 from __future__ import annotations
@@ -44,6 +48,18 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 _MARK = re.compile(r"^<!--\s*readme-test:\s*(run|slow|skip)\b(.*?)-->\s*$")
 _FENCE = re.compile(r"^```(\w*)\s*$")
+
+
+#: README commands run test-sized: (what the README says, what the test runs). Each is the
+#: README's command with one option added that only makes it smaller: the paper study with
+#: one estimation run per object instead of --quick's two (the grasp study is on the first
+#: run either way), the active study with one seed per object and method instead of two.
+TEST_SIZED = (
+    ("fgrasp experiment paper --quick -o out",
+     "fgrasp experiment paper --quick --runs 1 -o out"),
+    ("fgrasp experiment active --quick -o out-active",
+     "fgrasp experiment active --quick --seeds 1 -o out-active"),
+)
 
 
 def readme_blocks(text: str) -> list[dict]:
@@ -100,6 +116,8 @@ class ReadmeRunner:
         self.log: list[str] = []
 
     def rewrite(self, code: str) -> str:
+        for readme, test_sized in TEST_SIZED:
+            code = code.replace(readme, test_sized)
         return (code.replace("127.0.0.1:7447", f"127.0.0.1:{self.service_port}")
                 .replace("127.0.0.1:7448", f"127.0.0.1:{self.driver_port}"))
 
@@ -165,15 +183,20 @@ class ReadmeRunner:
                 proc.wait(10)
 
 
-def _run_readme(tmp_path, marks: set[str], timeout: float) -> list[str]:
-    runner = ReadmeRunner(tmp_path, timeout=timeout)
+@pytest.fixture(scope="module")
+def readme_folder(tmp_path_factory):
+    """A :class:`ReadmeRunner` that has run every block marked ``run``, in README order,
+    in one folder; its background processes live until the module's tests end. The long
+    test continues in the same folder with the ``slow`` blocks, so the ``run`` blocks run
+    once for both tests."""
+    runner = ReadmeRunner(tmp_path_factory.mktemp("readme"), timeout=300)
     try:
         for block in readme_blocks(README.read_text()):
-            if block["mark"] in marks:
+            if block["mark"] == "run":
                 runner.run(block)
+        yield runner
     finally:
         runner.close()
-    return runner.log
 
 
 def test_every_readme_block_says_how_it_is_tested():
@@ -200,23 +223,47 @@ def test_block_parser_reads_marks_continuations_and_background():
     assert blocks[2]["why"] == "(why)"
 
 
+def test_every_test_sized_command_is_in_a_slow_block():
+    # a README edit that drops or respells one must not silently run it full-sized (or not
+    # at all): each appears once, in a block the long test runs
+    slow = "\n".join(b["code"] for b in readme_blocks(README.read_text()) if b["mark"] == "slow")
+    for readme, test_sized in TEST_SIZED:
+        assert slow.count(readme) == 1, f"README.md: {readme!r} is not in a slow block"
+        assert test_sized.split() == [*readme.split()[:4], *test_sized.split()[4:6],
+                                      *readme.split()[4:]], "a test-sized run adds one option"
+
+
+def test_slow_blocks_come_after_every_run_block():
+    # the long test runs the ``slow`` blocks after all ``run`` blocks (readme_folder):
+    # that is README order only while no ``run`` block follows a ``slow`` one
+    marks = [b["mark"] for b in readme_blocks(README.read_text()) if b["mark"] in ("run", "slow")]
+    assert "slow" in marks
+    assert "run" not in marks[marks.index("slow"):], \
+        "README.md: a readme-test: run block after a slow one; mark it slow or move it up"
+
+
 @pytest.mark.slow
-def test_readme_first_hour(tmp_path):
+def test_readme_first_hour(readme_folder):
     """The blocks marked ``run``: example mesh, planning, the service and its store,
     the snippets, compare, demo (about a minute)."""
-    log = _run_readme(tmp_path, {"run"}, timeout=300)
-    assert (tmp_path / "mug.ply").is_file()
-    assert (tmp_path / "grasps.png").is_file()
-    assert (tmp_path / "grasps.npy").is_file()
-    assert (tmp_path / "demo-out" / "demo_grasps.png").is_file()
-    print("\n".join(log))
+    folder = readme_folder.folder
+    assert (folder / "mug.ply").is_file()
+    assert (folder / "grasps.png").is_file()
+    assert (folder / "grasps.npy").is_file()
+    assert (folder / "demo-out" / "demo_grasps.png").is_file()
+    print("\n".join(readme_folder.log))
 
 
 @pytest.mark.slow
-def test_readme_everything(tmp_path):
-    """Every block marked ``run`` or ``slow``, in order (the experiments take minutes)."""
-    log = _run_readme(tmp_path, {"run", "slow"}, timeout=1800)
-    assert (tmp_path / "out" / "report.html").is_file()
-    assert (tmp_path / "out-active" / "report.html").is_file()
-    assert (tmp_path / "est-remote.ply").is_file()
-    print("\n".join(log))
+def test_readme_everything(readme_folder):
+    """Every block marked ``run`` (readme_folder) and then ``slow``, in order, in the
+    same folder (the experiments take minutes)."""
+    readme_folder.timeout = 1800
+    for block in readme_blocks(README.read_text()):
+        if block["mark"] == "slow":
+            readme_folder.run(block)
+    folder = readme_folder.folder
+    assert (folder / "out" / "report.html").is_file()
+    assert (folder / "out-active" / "report.html").is_file()
+    assert (folder / "est-remote.ply").is_file()
+    print("\n".join(readme_folder.log))
