@@ -12,8 +12,10 @@ STAMP := $(VENV)/.installed
 demo: setup
 	$(VENV)/bin/fgrasp experiment paper --quick --force -o demo-out
 
+# -n 2 --dist loadfile: the suite on both cores (pytest-xdist), each test file on one worker so
+# a file's module fixtures (a service, a pybullet world, the README's run blocks) start once.
 test: setup browser
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q -n 2 --dist loadfile
 
 # Hostile input: PLY, traces, object files and their meshes, grasp files, zenoh configs and
 # service requests, each over FUZZ_N mutated inputs; exits 1 on any crash or hang (> 5 s).
