@@ -6,7 +6,7 @@ from .lazy import lazy_exports
 # Each public name -> the module defining it, imported on first use (friction_model.lazy):
 # ``import friction_model`` loads none of them.
 _WHERE = {
-    "InputError": ".checks",
+    "InputError": ".errors",
     "PointCloud": ".pointcloud",
     "read_cloud": ".pointcloud",
     "write_cloud": ".pointcloud",

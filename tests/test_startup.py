@@ -58,6 +58,14 @@ with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
     assert not loaded & set(HEAVY), f"fgrasp --help imported {sorted(loaded & set(HEAVY))}"
 
 
+def test_the_error_class_loads_without_numpy():
+    loaded = _imported_after("from friction_model import InputError\n"
+                             "from friction_model.checks import InputError as Same\n"
+                             "assert InputError is Same")
+    assert "numpy" in loaded  # friction_model.checks needs it; the next line does not
+    assert not _imported_after("from friction_model import InputError") & set(HEAVY)
+
+
 def test_the_check_can_see_a_heavy_import():
     # the same check on a script that does import numpy: it must be caught
     assert "numpy" in _imported_after("import friction_model.checks")
