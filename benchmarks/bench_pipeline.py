@@ -140,11 +140,14 @@ def command_line(cloud_path: str, trace_path: str, tmp: str, repeats: int) -> di
                    "--depth", "8", "--max-faces", "none", "--orient", "outward"])
         return t + _run([*FGRASP, "plan", mesh, "--friction", "lcb:2", "--top", "5"])
     grasp = [*FGRASP, "grasp", cloud_path, trace_path, "--top", "5", "--json"]
+    # interleaved, so a change of the machine's load hits both sides of a ratio alike
+    helps, numpys = [], []
+    for _ in range(max(repeats, 5)):
+        helps.append(_run([*FGRASP, "--help"]))
+        numpys.append(_run([sys.executable, "-c", "import numpy"]))
     return {"grasp_s": float(np.median([_run(grasp) for _ in range(repeats)])),
             "three_commands_old_s": float(np.median([three() for _ in range(repeats)])),
-            "help_s": float(np.median([_run([*FGRASP, "--help"]) for _ in range(repeats)])),
-            "import_numpy_s": float(np.median([_run([sys.executable, "-c", "import numpy"])
-                                               for _ in range(repeats)]))}
+            "help_s": float(np.median(helps)), "import_numpy_s": float(np.median(numpys))}
 
 
 def over_zenoh(cloud_path: str, trace_path: str, tmp: str, repeats: int) -> dict:
@@ -165,10 +168,16 @@ def over_zenoh(cloud_path: str, trace_path: str, tmp: str, repeats: int) -> dict
         client.grasp(ply, trace)                                      # warm the workers
         client.grasp(ply, trace)
         t_client, reply = _median(lambda: client.grasp(ply, trace), repeats)
-        cmd = [*FGRASP, "grasp", cloud_path, trace_path, "--top", "5", "--json", "--remote",
-               "--connect", endpoint, "--prefix", prefix]
-        t_cli = float(np.median([_run(cmd) for _ in range(repeats)]))
+        local = [*FGRASP, "grasp", cloud_path, trace_path, "--top", "5", "--json"]
+        cmd = [*local, "--remote", "--connect", endpoint, "--prefix", prefix]
+        # the local command interleaved with the remote one: their ratio on the same load
+        t_local, t_remote = [], []
+        for _ in range(max(repeats, 5)):
+            t_remote.append(_run(cmd))
+            t_local.append(_run(local))
+        t_cli = float(np.median(t_remote))
     return {"client_grasp_s": t_client, "cli_remote_s": t_cli,
+            "cli_local_interleaved_s": float(np.median(t_local)),
             "worker_timing_s": reply.header.get("timing"),
             "service_timing_s": reply.header.get("service_timing")}
 
@@ -201,7 +210,7 @@ def main(argv=None) -> int:
     ratios = {
         "fgrasp_grasp_over_poisson_d8": cli["grasp_s"] / base,
         "three_old_commands_over_poisson_d8": cli["three_commands_old_s"] / base,
-        "remote_cli_over_local_cli": zen["cli_remote_s"] / cli["grasp_s"],
+        "remote_cli_over_local_cli": zen["cli_remote_s"] / zen["cli_local_interleaved_s"],
         "remote_cli_over_poisson_d8": zen["cli_remote_s"] / base,
         "in_process_new_over_old": stages["new"]["total_s"] / stages["old"]["total_s"],
         "mesh_new_over_old": stages["new"]["mesh_s"] / stages["old"]["mesh_s"],
@@ -237,7 +246,8 @@ def main(argv=None) -> int:
     print(f"command line: fgrasp grasp {cli['grasp_s']:.3f} s; old estimate+mesh+plan "
           f"{cli['three_commands_old_s']:.3f} s; --help {cli['help_s']:.3f} s vs import numpy "
           f"{cli['import_numpy_s']:.3f} s")
-    print(f"zenoh: fgrasp grasp --remote {zen['cli_remote_s']:.3f} s; GraspClient.grasp "
+    print(f"zenoh: fgrasp grasp --remote {zen['cli_remote_s']:.3f} s (local, interleaved with "
+          f"it: {zen['cli_local_interleaved_s']:.3f} s); GraspClient.grasp "
           f"{zen['client_grasp_s']:.3f} s")
     for k, v in ratios.items():
         print(f"  {k:<36} {v:.3f}")
