@@ -132,7 +132,9 @@ def run_experiment(args) -> int:
                                  f"{', '.join(sorted(known))}", field="objects",
                                  code="missing")
     mesh_options = dict(LEGACY_OPTIONS) if args.meshing == "first-release" else {}
-    config = RunConfig(n_candidates=args.candidates, top=args.top, mesh_options=mesh_options)
+    # the trials in two pybullet worlds at once: same outcomes, about half the time
+    config = RunConfig(n_candidates=args.candidates, top=args.top, mesh_options=mesh_options,
+                       trial_processes=2)
 
     def backend(name, seed):
         return PybulletBackend(name, seed=seed)

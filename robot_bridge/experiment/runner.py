@@ -73,6 +73,12 @@ class RunConfig:
         meshes (``fgrasp experiment paper --meshing first-release``); over the
         library's objects both hold the same share of grasps
         (benchmarks/bench_meshing_study.py).
+    trial_processes : int
+        1: the trials run one after another on the run's robot. 2 (pybullet only):
+        every other trial runs at the same time in a second pybullet world of the
+        same object built with the same seed; each trial starts from the settled
+        world either way, so the outcomes are the same (tests/robot_bridge/
+        test_experiment.py checks it) in about half the time on two cores.
     """
 
     seed: int = 0
@@ -85,6 +91,11 @@ class RunConfig:
     max_tilt: float | None = 0.6
     grasp_force: float = DEFAULT_GRASP_FORCE
     mesh_options: dict = field(default_factory=dict)
+    trial_processes: int = 1
+
+
+#: The grasp study's modes, in the order their trials run.
+_MODES = ("uniform", "uniform_low_side", "estimated", "lcb")
 
 
 @dataclass(eq=False)
@@ -300,16 +311,59 @@ def run_object(name: str, client, backend_factory, config: RunConfig, *,
         stages["plan"] = time.perf_counter() - t
 
         t = time.perf_counter()
-        n_trials = sum(len(run.plans.get(m, [])) for m in ("uniform", "uniform_low_side",
-                                                           "estimated", "lcb"))
-        done = 0
-        for mode in ("uniform", "uniform_low_side", "estimated", "lcb"):
-            results = []
-            for g in run.plans.get(mode, []):
-                done += 1
-                report(f"trial {done}/{n_trials} ({mode})")
-                robot.reset(config.seed)
-                results.append(robot.execute(g, grasp_force=config.grasp_force))
-            run.trials[mode] = results
+        jobs = [(mode, g) for mode in _MODES for g in run.plans.get(mode, [])]
+        results = _run_trials(name, robot, jobs, config, report)
+        for mode in _MODES:
+            run.trials[mode] = [r for (m, _), r in zip(jobs, results, strict=True) if m == mode]
         stages["trials"] = time.perf_counter() - t
     return run
+
+
+def _run_trials(name: str, robot, jobs: list[tuple[str, Grasp]], config: RunConfig,
+                report) -> list[TrialResult]:
+    """Execute ``jobs`` ((mode, grasp) pairs) from the settled world; return their results
+    in order. With ``config.trial_processes == 2`` on a pybullet robot, the odd-numbered
+    ones run meanwhile in a second world (:func:`_trial_batch`, a spawned process)."""
+    from ..sim.pybullet_backend import PybulletBackend
+
+    def here(batch):
+        out = []
+        for i, (mode, g) in batch:
+            report(f"trial {i + 1}/{len(jobs)} ({mode})")
+            robot.reset(config.seed)
+            out.append(robot.execute(g, grasp_force=config.grasp_force))
+        return out
+
+    numbered = list(enumerate(jobs))
+    if config.trial_processes < 2 or len(jobs) < 4 or not isinstance(robot, PybulletBackend):
+        return here(numbered)
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    theirs = numbered[1::2]
+    # spawn, not fork: this process holds zenoh and the service's threads
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        future = pool.submit(_trial_batch, name, config.seed, [g for _, (_, g) in theirs],
+                             config.grasp_force, robot.trial_params)
+        mine = here(numbered[0::2])
+        other = future.result()
+    results: list = [None] * len(jobs)
+    for (i, _), r in zip(numbered[0::2], mine, strict=True):
+        results[i] = r
+    for (i, _), r in zip(theirs, other, strict=True):
+        results[i] = r
+    return results
+
+
+def _trial_batch(name: str, seed: int, grasps: list[Grasp], grasp_force: float,
+                 trial_params) -> list[TrialResult]:
+    """Run ``grasps`` in a new pybullet world of ``name`` (seed ``seed``), each from the
+    settled world, as :func:`run_object` does; in a worker process."""
+    from ..sim.pybullet_backend import PybulletBackend
+
+    with PybulletBackend(name, seed=seed, trial_params=trial_params) as robot:
+        out = []
+        for g in grasps:
+            robot.reset(seed)
+            out.append(robot.execute(g, grasp_force=grasp_force))
+    return out

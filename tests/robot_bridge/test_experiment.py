@@ -278,3 +278,29 @@ def test_low_side_grasps_keep_both_pads_off_other_materials():
     assert band in pad_parts(spec, T, on_band)
     assert select_low_side(spec, T, [on_band, edge, high], 5) == [high]
     assert select_low_side(spec, T, [on_band, edge, high], 0) == []
+
+
+@pytest.mark.slow
+def test_trials_in_two_worlds_give_the_outcomes_of_one():
+    """RunConfig(trial_processes=2) runs every other trial in a second pybullet world:
+    each outcome (held or the stage that failed, the slip) is that of the trials run one
+    after another on the robot that captured first."""
+    from robot_bridge.experiment.runner import RunConfig, _run_trials
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
+    from tests.robot_bridge.test_pybullet_backend import top_grasp
+
+    jobs = [("estimated", top_grasp(0.5, 0.0, 0.075)), ("estimated", top_grasp(0.5, 0.0, 0.098)),
+            ("lcb", top_grasp(0.5, 0.12, 0.075)), ("lcb", top_grasp(0.5, 0.0, 0.080)),
+            ("uniform", top_grasp(0.5, 0.005, 0.095))]
+    outcomes = []
+    with PybulletBackend("yellow_mug", seed=0) as robot:
+        robot.capture(1)        # the world has been used before the trials, as in a run
+        for processes in (1, 2):
+            cfg = RunConfig(seed=0, grasp_force=8.0, trial_processes=processes)
+            outcomes.append(_run_trials("yellow_mug", robot, jobs, cfg, lambda stage: None))
+    one, two = outcomes
+    assert [r.grasp is g for r, (_, g) in zip(one, jobs, strict=True)] == [True] * len(jobs)
+    assert [(r.success, r.stage) for r in one] == [(r.success, r.stage) for r in two]
+    np.testing.assert_allclose([r.displacement for r in one], [r.displacement for r in two],
+                               atol=1e-9)
+    assert [r.success for r in one][:3] == [True, False, False]   # band, glaze, air
