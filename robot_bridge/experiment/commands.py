@@ -7,7 +7,7 @@ import json
 import socket
 import tempfile
 
-from friction_model.checks import InputError
+from friction_model.errors import InputError
 
 __all__ = ["register", "local_service", "free_port"]
 
@@ -143,7 +143,9 @@ def run_experiment(args) -> int:
                                  f"{', '.join(sorted(known))}", field="objects",
                                  code="missing")
     mesh_options = dict(LEGACY_OPTIONS) if args.meshing == "first-release" else {}
-    config = RunConfig(n_candidates=args.candidates, top=args.top, mesh_options=mesh_options)
+    # the trials in two pybullet worlds at once: same outcomes, about half the time
+    config = RunConfig(n_candidates=args.candidates, top=args.top, mesh_options=mesh_options,
+                       trial_processes=2)
 
     def backend(name, seed):
         return PybulletBackend(name, seed=seed)
