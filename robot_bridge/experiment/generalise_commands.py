@@ -11,7 +11,7 @@ import json
 import os
 import warnings
 
-from friction_model.checks import InputError
+from friction_model.errors import InputError
 
 __all__ = ["add_arguments", "run_generalise_command", "format_generalise_summary"]
 

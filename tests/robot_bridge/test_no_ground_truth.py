@@ -169,7 +169,9 @@ def test_trace_is_the_same_when_the_model_normal_is_falsified(monkeypatch):
     monkeypatch.setattr(exploration, "check_stroke", lying)
     with PybulletBackend("sandpaper_board", seed=3) as b:
         lied = b.explore(start, end)
-    assert set(lied.to_dict()) == {"contact_xyz", "f_tangential", "f_normal", "t"}
+    # what the wrist measures, nothing of the model: the force vector is the sensor's
+    assert set(lied.to_dict()) == {"contact_xyz", "f_tangential", "f_normal", "t", "force"}
+    np.testing.assert_array_equal(lied.force, honest.force)
     np.testing.assert_array_equal(lied.contact_xyz, honest.contact_xyz)
     np.testing.assert_array_equal(lied.f_tangential, honest.f_tangential)
     np.testing.assert_array_equal(lied.f_normal, honest.f_normal)

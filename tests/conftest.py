@@ -1,0 +1,37 @@
+"""Suite-wide pytest configuration: the longest test files are collected first.
+
+``make test`` runs the suite on two workers with ``--dist loadfile``: each file goes whole
+to one worker, in collection order. The README test alone runs for minutes, so collected
+last (its place in path order) it would start when the other worker has nothing left to
+take. Starting the longest files first (longest-processing-time-first scheduling) keeps both
+workers busy to the end. Only the order changes; every test still runs.
+"""
+
+from __future__ import annotations
+
+#: Test files that take the longest (wall, seconds on an idle 2-core machine, measured with
+#: ``pytest --durations``), longest first. A file not listed keeps its place after these.
+LONGEST_FIRST = (
+    "tests/test_readme.py",
+    "tests/robot_bridge/test_active_study.py",
+    "tests/robot_bridge/test_franka_sim.py",
+    "tests/robot_bridge/test_experiment.py",
+    "tests/robot_bridge/test_object_files.py",
+    "tests/robot_bridge/test_active.py",
+    "tests/robot_bridge/test_hardware.py",
+    "tests/robot_bridge/test_pybullet_backend.py",
+    "tests/grasp_service/test_service.py",
+    "tests/grasp_service/test_client.py",
+)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {path: i for i, path in enumerate(LONGEST_FIRST)}
+    root = str(config.rootpath)
+
+    def key(item):
+        path = str(item.path)
+        rel = path[len(root) + 1:] if path.startswith(root) else path
+        return rank.get(rel, len(LONGEST_FIRST))
+
+    items.sort(key=key)   # stable: tests keep their order inside a file and among the rest
