@@ -25,8 +25,8 @@ for the service, ``tcp/127.0.0.1:7448`` for the driver) are rewritten to the
 same free ports before a block runs.
 
 Test-sized runs: the experiments the README runs in minutes run here with fewer
-seeds or runs (:data:`TEST_SIZED`, the same command with one option added; README.md's
-Development section says so). Everything else runs as written.
+seeds, runs, grasps or strokes (:data:`TEST_SIZED`, the same command with size options
+added; README.md's Development section says so). Everything else runs as written.
 """
 
 from __future__ import annotations
@@ -51,15 +51,18 @@ _FENCE = re.compile(r"^```(\w*)\s*$")
 
 
 #: README commands run test-sized: (what the README says, what the test runs). Each is the
-#: README's command with one option added that only makes it smaller: the paper study with
-#: one estimation run per object instead of --quick's two (the grasp study is on the first
-#: run either way), the active study with one seed per object and method instead of two.
+#: README's command with options added that only make it smaller (:data:`SIZE_OPTIONS`):
+#: the paper study with one estimation run per object instead of --quick's two and two
+#: grasps per mode instead of five, the active study with one seed per object and method
+#: instead of two and two strokes instead of three.
 TEST_SIZED = (
     ("fgrasp experiment paper --quick -o out",
-     "fgrasp experiment paper --quick --runs 1 -o out"),
+     "fgrasp experiment paper --quick --runs 1 --top 2 -o out"),
     ("fgrasp experiment active --quick -o out-active",
-     "fgrasp experiment active --quick --seeds 1 -o out-active"),
+     "fgrasp experiment active --quick --seeds 1 --budget 2 -o out-active"),
 )
+#: The options a test-sized run may add: how much it runs, never what.
+SIZE_OPTIONS = ("--runs", "--seeds", "--top", "--budget")
 
 
 def readme_blocks(text: str) -> list[dict]:
@@ -229,8 +232,11 @@ def test_every_test_sized_command_is_in_a_slow_block():
     slow = "\n".join(b["code"] for b in readme_blocks(README.read_text()) if b["mark"] == "slow")
     for readme, test_sized in TEST_SIZED:
         assert slow.count(readme) == 1, f"README.md: {readme!r} is not in a slow block"
-        assert test_sized.split() == [*readme.split()[:4], *test_sized.split()[4:6],
-                                      *readme.split()[4:]], "a test-sized run adds one option"
+        added = test_sized.split()[4:len(test_sized.split()) - len(readme.split()) + 4]
+        assert test_sized.split() == [*readme.split()[:4], *added, *readme.split()[4:]], \
+            "a test-sized run only adds options"
+        assert added[::2] and set(added[::2]) <= set(SIZE_OPTIONS), added
+        assert all(v.isdigit() for v in added[1::2]), added
 
 
 def test_slow_blocks_come_after_every_run_block():
