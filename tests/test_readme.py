@@ -235,7 +235,8 @@ def test_every_test_sized_command_is_in_a_slow_block():
         added = test_sized.split()[4:len(test_sized.split()) - len(readme.split()) + 4]
         assert test_sized.split() == [*readme.split()[:4], *added, *readme.split()[4:]], \
             "a test-sized run only adds options"
-        assert added[::2] and set(added[::2]) <= set(SIZE_OPTIONS), added
+        assert added[::2], "a test-sized run adds at least one option"
+        assert set(added[::2]) <= set(SIZE_OPTIONS), added
         assert all(v.isdigit() for v in added[1::2]), added
 
 
