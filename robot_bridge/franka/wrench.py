@@ -21,6 +21,7 @@ into magnitudes (``robot_bridge.recordings.bag_trace.split_forces``).
 
 from __future__ import annotations
 
+import abc
 import threading
 import time
 
@@ -33,15 +34,15 @@ __all__ = ["WrenchSource", "ExternalWrenchEstimate", "WrenchTopic", "WRENCH_TYPE
 WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
 
 
-class WrenchSource:
+class WrenchSource(abc.ABC):
     """A force reading in the base frame at the time of the call."""
 
     #: A name for messages (``"O_F_ext_hat_K"``, the topic key, ...).
     name = "wrench"
 
+    @abc.abstractmethod
     def read(self, robot_state) -> np.ndarray:
         """Return the latest contact force (3,) N in the base frame."""
-        raise NotImplementedError
 
     def close(self) -> None:
         """Release what the source holds."""
