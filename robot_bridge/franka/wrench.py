@@ -44,8 +44,8 @@ class WrenchSource(abc.ABC):
     def read(self, robot_state) -> np.ndarray:
         """Return the latest contact force (3,) N in the base frame."""
 
-    def close(self) -> None:
-        """Release what the source holds."""
+    def close(self) -> None:  # noqa: B027 (optional hook: most sources hold nothing)
+        """Release what the source holds (nothing, unless a subclass says otherwise)."""
 
 
 class ExternalWrenchEstimate(WrenchSource):
