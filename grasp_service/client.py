@@ -240,6 +240,12 @@ class GraspClient:
                                         encoding=encoding, timeout=timeout,
                                         cancellation_token=waiter.token)
             items = [_convert(r) for r in handler]
+        except self._zenoh.ZError:
+            # zenoh raises "Query was cancelled" from the channel when the replica's token
+            # goes mid-answer and this client cancels the get: a lost replica, not an error
+            if not waiter.lost:
+                raise
+            items = []
         finally:
             if rid is not None:
                 self._drop_waiter(rid, waiter)

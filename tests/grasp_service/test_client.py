@@ -366,3 +366,60 @@ def test_fgrasp_plan_a_stored_object_by_id(replicas, client, mug, tmp_path, caps
     assert main(["plan"]) == 2
     assert "give MESH.ply" in capsys.readouterr().err
 
+
+
+class _CancellingSession:
+    """A zenoh session stand-in whose get is cancelled mid-answer: the replica's token
+    goes (the client marks its waiters lost and cancels them), then the channel raises
+    zenoh's "Query was cancelled"."""
+
+    def __init__(self, client, rid, *, lose: bool = True):
+        self.client, self.rid, self.lose = client, rid, lose
+
+    def get(self, key, **kwargs):
+        import zenoh
+
+        if self.lose:
+            with self.client._lock:
+                self.client._live.pop(self.rid, None)
+                waiters = list(self.client._waiters.get(self.rid, ()))
+            for w in waiters:
+                w.lost = True
+                w.token.cancel()
+
+        def channel():
+            raise zenoh.ZError("Query was cancelled")
+            yield
+        return channel()
+
+
+def _bare_client(rid):
+    import itertools
+    import threading
+
+    import zenoh
+
+    from grasp_service.client import GraspClient
+
+    c = object.__new__(GraspClient)
+    c.prefix, c.timeout, c._zenoh = PREFIX, 1.0, zenoh
+    c._lock, c._live, c._suspect, c._waiters = threading.Lock(), {rid: 0.0}, {}, {}
+    c._rr = itertools.count()
+    return c
+
+
+def test_a_get_cancelled_because_its_replica_went_is_a_lost_replica():
+    c = _bare_client("rep-a")
+    c._session = _CancellingSession(c, "rep-a")
+    kind, reason = c._get_once("k", "rep-a", b"", None, "application/json", 1.0)
+    assert (kind, reason) == ("lost", "replica rep-a went away while answering")
+    assert c._waiters["rep-a"] == set()          # the waiter is dropped either way
+
+
+def test_a_cancelled_get_the_client_did_not_cancel_is_raised():
+    import zenoh
+
+    c = _bare_client("rep-a")
+    c._session = _CancellingSession(c, "rep-a", lose=False)
+    with pytest.raises(zenoh.ZError, match="cancelled"):
+        c._get_once("k", "rep-a", b"", None, "application/json", 1.0)
