@@ -5,7 +5,7 @@ The definitions the bridge speaks are data files under ``interfaces/`` (see
 message text into its fields the way rosidl does for hashing: constants are
 dropped (they are not part of a type description), ``char`` is ``uint8`` and
 ``byte`` is ``octet`` (rosidl_adapter's mapping), relative type names resolve
-into the package, and a message without fields gets rosidl's placeholder member
+into the package, and a message without fields gets rosidl's stand-in member
 ``uint8 structure_needs_at_least_one_member``.
 """
 
