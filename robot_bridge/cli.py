@@ -14,11 +14,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 
 from friction_model.errors import InputError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "flag_for_field"]
+
+#: The library's name of a parameter -> the command-line flag that sets it, where the two
+#: differ (an error raised by the library names its own parameter; the user typed the flag).
+LIBRARY_FIELD_FLAGS = {
+    "n_samples": "--samples", "top_k": "--top", "n_materials": "--materials",
+    "n_approaches": "--approaches", "n_edges": "--edges", "n_candidates": "--candidates",
+    "n_views": "--views", "n_runs": "--runs", "n_seeds": "--seeds",
+}
 
 COMMAND_MODULES = (
     "friction_model.commands",
@@ -92,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         status = args.func(args)
     except InputError as exc:
-        print(f"fgrasp {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        flag = flag_for_field(parser, args.command, exc.field)
+        print(f"fgrasp {args.command}: error: {_one_line(exc, flag)}", file=sys.stderr)
         return 2
     except OSError as exc:  # a file or folder the user named cannot be read or written
         where = f"{exc.filename}: " if exc.filename else ""
@@ -114,11 +124,36 @@ def main(argv: list[str] | None = None) -> int:
     return int(status or 0)
 
 
-def _one_line(exc: BaseException) -> str:
-    """Return the exception's message on one line, at most 2000 characters."""
+def flag_for_field(parser: argparse.ArgumentParser, command: str, field: str) -> str | None:
+    """Return the flag of ``fgrasp COMMAND`` that sets the library parameter ``field``.
+
+    ``None`` when the command has no such flag or the flag already is the field's name
+    (``--grip-force`` for ``grip_force``), so the message needs no translation.
+    """
+    flag = LIBRARY_FIELD_FLAGS.get(field)
+    if flag is None:
+        return None
+    for action in parser._actions:  # argparse keeps its sub-parsers only here
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            options = {o for a in action.choices[command]._actions for o in a.option_strings}
+            return flag if flag in options else None
+    return None
+
+
+def _one_line(exc: BaseException, flag: str | None = None) -> str:
+    """Return the exception's message on one line, at most 2000 characters.
+
+    With ``flag``, the library's parameter name (``exc.field``) is replaced by the flag
+    the user typed: ``n_samples must be ...`` reads ``--samples must be ...``.
+    """
     from friction_model.errors import clip
 
-    return clip(" ".join(str(exc).split()), 2000)
+    text = " ".join(str(exc).split())
+    if flag is not None and flag not in text:
+        field = exc.field
+        text = (re.sub(rf"\b{re.escape(field)}\b", flag, text) if field in text
+                else f"{flag}: {text}")
+    return clip(text, 2000)
 
 
 if __name__ == "__main__":

@@ -70,7 +70,9 @@ def test_plan_errors_exit_2_with_a_message(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert all(np.allclose(g["contact_mu"], 0.6) for g in doc["grasps"])
     assert main(["plan", str(plain), "--friction", "uniform:0.6", "--samples", "0"]) == 2
-    assert "n_samples" in capsys.readouterr().err
+    err = capsys.readouterr().err  # the flag the user typed, not the library's name
+    assert "--samples must be an integer" in err
+    assert "n_samples" not in err
 
 
 def test_plan_ranks_by_hold_with_a_given_mass(mesh_file, capsys):
