@@ -20,6 +20,17 @@ property, and a ``materials`` table), so the simulator, the scoring and
 - a friction per material drawn uniformly in :data:`MU_RANGE`, and a density
   (or, for an open scan, a mass).
 
+``uneven_density=True`` (opt-in, off by default) gives every material its own
+density: the seed's density times a factor log-uniform in
+:data:`UNEVEN_DENSITY_RATIO` (as wood against steel, a hammer's handle against its
+head), normalised so that the area-weighted mean factor is 1 (the object weighs
+about what the default one does, so it stays liftable). The factors come from a
+stream of their own, so the mesh
+and everything else about the seed are those of the default object; the files
+go to ``gen_<seed>u/``. These are the tuning objects of the hold model's
+centre-of-mass spread (``benchmarks/tune_hold.py``): the true centre of mass is
+then not the uniform-density one the planner assumes.
+
 Everything is drawn from ``numpy.random.default_rng(seed)``: the same seed
 gives the same files, byte for byte.
 """
@@ -38,7 +49,8 @@ from friction_model.checks import InputError
 from friction_model.fileio import atomic_write
 
 __all__ = ["GeneratedObject", "generate_object", "generate_objects", "SHAPE_KINDS",
-           "SCAN_FILES", "MU_RANGE", "SIMILAR_COLOUR_SHARE", "GENERATOR_VERSION"]
+           "SCAN_FILES", "MU_RANGE", "SIMILAR_COLOUR_SHARE", "GENERATOR_VERSION",
+           "UNEVEN_DENSITY_RATIO"]
 
 #: Written into every generated file; a change of the generator changes the objects.
 GENERATOR_VERSION = "fgrasp-generator/1"
@@ -60,6 +72,9 @@ _DISTINCT = 0.35            # least RGB distance between other materials
 _DENSITY = (200.0, 1200.0)  # kg/m^3
 _OPEN_MASS = (0.05, 0.5)    # kg, for an open scan
 _REST_XY = (0.5, 0.0)       # where generated objects stand (m), jittered by +-2 cm
+#: ``uneven_density``: range of the per-material density factors (log-uniform); 1 to 13
+#: is pine (~600 kg/m^3) to steel (~7850 kg/m^3), a hammer's handle to its head.
+UNEVEN_DENSITY_RATIO = (1.0, 13.0)
 
 
 @dataclass(frozen=True)
@@ -100,14 +115,18 @@ class GeneratedObject:
     rgb: tuple
     similar_colours: tuple = ()
     area_share: tuple = field(default_factory=tuple)
+    density: tuple = ()
 
     def to_dict(self) -> dict:
-        """Return the JSON-ready record."""
-        return {"seed": self.seed, "name": self.name, "kind": self.kind, "shape": self.shape,
-                "split": self.split, "file": self.file, "mesh_file": self.mesh_file,
-                "mu": list(self.mu), "rgb": [list(c) for c in self.rgb],
-                "similar_colours": list(self.similar_colours),
-                "area_share": list(self.area_share)}
+        """Return the JSON-ready record (``density`` only for ``uneven_density`` objects)."""
+        out = {"seed": self.seed, "name": self.name, "kind": self.kind, "shape": self.shape,
+               "split": self.split, "file": self.file, "mesh_file": self.mesh_file,
+               "mu": list(self.mu), "rgb": [list(c) for c in self.rgb],
+               "similar_colours": list(self.similar_colours),
+               "area_share": list(self.area_share)}
+        if self.density:
+            out["density"] = list(self.density)
+        return out
 
 
 # ---------------------------------------------------------------------- shapes
@@ -434,7 +453,7 @@ def _colours(rng: np.random.Generator, n: int) -> tuple[np.ndarray, tuple]:
 
 # ---------------------------------------------------------------------- files
 def generate_object(seed: int, out_dir: str | os.PathLike, *, kind: str | None = None,
-                    force: bool = False) -> GeneratedObject:
+                    force: bool = False, uneven_density: bool = False) -> GeneratedObject:
     """Write the object of ``seed`` into ``out_dir/gen_<seed>/``; return its record.
 
     Parameters
@@ -447,6 +466,9 @@ def generate_object(seed: int, out_dir: str | os.PathLike, *, kind: str | None =
         Force a shape family of :data:`SHAPE_KINDS` (default: drawn from the seed).
     force : bool
         Overwrite the object's files when they exist with other content.
+    uneven_density : bool
+        Give each material its own density (see the module's docstring); the
+        default object's files are not changed by this option's existence.
 
     Raises
     ------
@@ -485,6 +507,12 @@ def generate_object(seed: int, out_dir: str | os.PathLike, *, kind: str | None =
     dens = rng.uniform(*_DENSITY)
     total_mass = rng.uniform(*_OPEN_MASS)
     name = f"gen_{int(seed):05d}"
+    per_material = None
+    if uneven_density:  # its own stream: the default object's draws are untouched
+        lo_d, hi_d = np.log(UNEVEN_DENSITY_RATIO)
+        factor = np.exp(np.random.default_rng([int(seed), 12, 1]).uniform(lo_d, hi_d, n_mat))
+        per_material = dens * factor / float(np.dot(share, factor))
+        name += "u"
     folder = Path(out_dir) / name
     folder.mkdir(parents=True, exist_ok=True)
     ply = folder / f"{name}.ply"
@@ -498,15 +526,24 @@ def generate_object(seed: int, out_dir: str | os.PathLike, *, kind: str | None =
                  "rgb": [float(c) for c in rgb[k]], "mu": float(mu[k]),
                  "mu_source": f"generated: uniform in [{MU_RANGE[0]}, {MU_RANGE[1]}] "
                               f"({GENERATOR_VERSION}, seed {int(seed)})"}
-        if closed:
+        if per_material is not None and closed:
+            entry["density"] = round(float(per_material[k]), 1)
+        elif per_material is not None:   # an open scan: the mass shared by area x density
+            w = np.asarray(share) * per_material
+            entry["mass"] = round(float(total_mass * w[k] / w.sum()), 4)
+        elif closed:
             entry["density"] = round(float(dens), 1)
         else:
             entry["mass"] = round(float(total_mass * share[k]), 4)
+        if per_material is not None:
+            entry["mass_source"] = (f"generated: uneven density, factor log-uniform in "
+                                       f"{list(UNEVEN_DENSITY_RATIO)} per material")
         materials[str(k)] = entry
     doc = {"format": "fgrasp-object/1", "name": name,
            "title": f"generated {kind}: {shape}, {n_mat} materials by {split}",
            "description": (f"{GENERATOR_VERSION}, seed {int(seed)}: {shape}; materials split "
-                           f"by {split}; similar colours: {list(pair) or 'none'}"),
+                           f"by {split}; similar colours: {list(pair) or 'none'}"
+                           + ("; uneven density per material" if uneven_density else "")),
            "rest": {"xy": [round(_REST_XY[0] + float(rng.uniform(-0.02, 0.02)), 4),
                            round(_REST_XY[1] + float(rng.uniform(-0.02, 0.02)), 4)],
                     "yaw_deg": round(float(rng.uniform(0, 360)), 1)},
@@ -525,9 +562,13 @@ def generate_object(seed: int, out_dir: str | os.PathLike, *, kind: str | None =
                            mu=tuple(float(x) for x in mu),
                            rgb=tuple(tuple(float(c) for c in row) for row in rgb),
                            similar_colours=pair,
-                           area_share=tuple(round(float(s), 3) for s in share))
+                           area_share=tuple(round(float(s), 3) for s in share),
+                           density=() if per_material is None else
+                           tuple(round(float(d), 1) for d in per_material))
 
 
-def generate_objects(seeds, out_dir, *, force: bool = False) -> list[GeneratedObject]:
+def generate_objects(seeds, out_dir, *, force: bool = False,
+                     uneven_density: bool = False) -> list[GeneratedObject]:
     """Return the records of :func:`generate_object` for every seed in ``seeds``."""
-    return [generate_object(int(s), out_dir, force=force) for s in seeds]
+    return [generate_object(int(s), out_dir, force=force, uneven_density=uneven_density)
+            for s in seeds]

@@ -1,0 +1,210 @@
+"""Choose p_hold's centre-of-mass spread and friction model-error term on tuning objects.
+
+The planner assumes a uniform density over the mesh it built; a real object's
+density is not uniform (a hammer's steel head, a brush's wooden back), and the
+friction estimate's variance does not cover the model's whole error (the
+linearised cone, the finger model, the simulator's contact). p_hold marginalises
+over both (``grasp_service/hold_probability.py``): centre-of-mass offsets scaled
+by the object's extent along its principal axes (``com_spread``) and a
+model-error standard deviation added to each contact's friction
+(``mu_model_sd``). This script chooses the two on generated objects of **uneven
+per-material density** (``generate_object(..., uneven_density=True)``) of one
+seed range, never on the library or on the held-out seeds:
+
+``collect``: generate the objects, identify the finger (as the grasp study
+does), and for each object run the study's perception (capture, one stroke,
+estimate, mesh), plan with ``estimated``, and execute a sample stratified over
+the Ferrari-Canny range. The mesh and every executed grasp with its outcome are
+written to ``DIR`` (``trials.jsonl``, ``meshes/``).
+
+``sweep``: re-score the executed grasps with every ``(com_spread, mu_model_sd)``
+of the grid (no new trials: the outcomes do not depend on the model), and print
+the mean log loss (the criterion: a proper scoring rule, so it rewards
+calibration, not only ranking), the Brier score, the AUC and the share of
+p_hold exactly 0 or 1 of each; the chosen pair is the one of least log loss.
+``--at SPREAD SD`` reports one pair (the held-out seeds, with the chosen values).
+
+Usage::
+
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py collect -o tune --seeds 0-29
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep tune
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py collect -o held --seeds 1000-1029
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep held --at 0.1 0.1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+#: The grid swept (the chosen values are in grasp_service/hold.py).
+SPREADS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
+MODEL_SDS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3)
+# Executed grasps per object (stratified over the Ferrari-Canny range), and plan options
+# as the grasp study's (robot_bridge/experiment/grasp_study.py).
+_CALIBRATION = 12
+_STRATA = 6
+_EPS = 1e-3   # p_hold is clipped to [eps, 1 - eps] in the log loss
+
+
+def _seeds(text: str) -> list[int]:
+    lo, _, hi = text.partition("-")
+    return list(range(int(lo), int(hi or lo) + 1))
+
+
+def collect(out: str, seeds: list[int], calibration: int = _CALIBRATION) -> None:
+    """Run the trials on the uneven-density generated objects of ``seeds``; write ``out``."""
+    from grasp_service.grasp import grasps_from_dicts
+    from robot_bridge.experiment.commands import local_service
+    from robot_bridge.experiment.finger_check import finger_check
+    from robot_bridge.experiment.grasp_stats import stratified_sample
+    from robot_bridge.experiment.grasp_study import StudyConfig, _perceive
+    from robot_bridge.objects.generator import generate_object
+    from robot_bridge.objects.library import load_object
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
+
+    root = Path(out)
+    (root / "meshes").mkdir(parents=True, exist_ok=True)
+    config = StudyConfig()
+    finger = finger_check(mus=(0.3, 0.6), grasp_force=config.grasp_force)["fitted_finger"]
+    config = replace(config, **finger)
+    (root / "finger.json").write_text(json.dumps(finger))
+    print(f"finger: {finger}", file=sys.stderr)
+    log = open(root / "trials.jsonl", "w")
+    with warnings.catch_warnings(), local_service(workers=2) as client:
+        warnings.simplefilter("ignore")
+        for seed in seeds:
+            t0 = time.perf_counter()
+            try:
+                obj = generate_object(seed, root / "objects", uneven_density=True, force=True)
+                spec = load_object(obj.file)
+                with PybulletBackend(obj.file, seed=0) as robot:
+                    _, mesh_ply, _ = _perceive(robot, spec, client, 0, config)
+                    doc = client.plan(mesh_ply, friction="estimated", top_k=200,
+                                      n_samples=config.n_candidates, seed=0,
+                                      max_tilt=config.max_tilt, object_mass=spec.mass,
+                                      grip_force=config.grasp_force, **config.finger())
+                    pool = grasps_from_dicts(doc)
+                    rng = np.random.default_rng([seed, 18])
+                    pick = stratified_sample([g.quality for g in pool], calibration, _STRATA,
+                                             rng) if pool else []
+                    rows = []
+                    for i in pick:
+                        robot.reset(0)
+                        trial = robot.execute(pool[i], grasp_force=config.grasp_force)
+                        rows.append({"grasp": doc["grasps"][i], "success": bool(trial.success),
+                                     "stage": trial.stage.value, "reason": trial.reason})
+            except Exception as exc:  # every failed run is counted, with its reason
+                log.write(json.dumps({"seed": seed, "failed": f"{type(exc).__name__}: {exc}"})
+                          + "\n")
+                log.flush()
+                print(f"seed {seed}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+                continue
+            mesh_file = root / "meshes" / f"{obj.name}.ply"
+            mesh_file.write_bytes(mesh_ply)
+            m = np.array([p.mass for p in spec.parts])
+            c = np.array([p.centroid() for p in spec.parts])
+            log.write(json.dumps({"seed": seed, "object": obj.name, "mass": spec.mass,
+                                  "true_com": list(map(float, (m[:, None] * c).sum(0) / m.sum())),
+                                  "assumed_com": doc.get("object_mass", {}).get("com"),
+                                  "mesh": str(mesh_file.name), "n_valid": doc.get("n_valid"),
+                                  "trials": rows}) + "\n")
+            log.flush()
+            print(f"seed {seed} {obj.name}: {doc.get('n_valid')} valid, "
+                  f"{sum(r['success'] for r in rows)}/{len(rows)} held "
+                  f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    log.close()
+
+
+def _load(folder: str):
+    root = Path(folder)
+    finger = json.loads((root / "finger.json").read_text())
+    runs = [json.loads(line) for line in open(root / "trials.jsonl")]
+    return root, finger, runs
+
+
+def score(folder: str, pairs) -> list[dict]:
+    """Return, per ``(com_spread, mu_model_sd)`` pair, the calibration of p_hold on the
+    executed grasps of ``folder``."""
+    from grasp_service.grasp import grasps_from_dicts
+    from grasp_service.hold import HoldParams
+    from grasp_service.hold_scores import score_grasps
+    from meshing.friction_mesh import FrictionMesh
+    from robot_bridge.experiment.grasp_stats import roc_auc
+
+    root, finger, runs = _load(folder)
+    runs = [r for r in runs if "trials" in r and r["trials"]]
+    meshes = {r["object"]: FrictionMesh.from_ply((root / "meshes" / r["mesh"]).read_bytes())
+              for r in runs}
+    out = []
+    for spread, sd in pairs:
+        params = HoldParams(grip_force=20.0, contact_radius=finger["torsion_radius"],
+                            patch_radius=finger["patch_radius"], com_spread=spread,
+                            mu_model_sd=sd)
+        p, y = [], []
+        for r in runs:
+            grasps = grasps_from_dicts([t["grasp"] for t in r["trials"]])
+            scored, _ = score_grasps(meshes[r["object"]], grasps, object_mass=r["mass"],
+                                     params=params)
+            p += [g.p_hold for g in scored]
+            y += [t["success"] for t in r["trials"]]
+        p, y = np.asarray(p), np.asarray(y, dtype=float)
+        q = np.clip(p, _EPS, 1 - _EPS)
+        out.append({"com_spread": spread, "mu_model_sd": sd,
+                    "log_loss": float(-np.mean(y * np.log(q) + (1 - y) * np.log(1 - q))),
+                    "brier": float(np.mean((p - y) ** 2)), "auc": roc_auc(p, y),
+                    "extreme": float(np.mean((p == 0) | (p == 1))),
+                    "mean_p": float(p.mean()), "rate": float(y.mean()), "n": int(len(y)),
+                    "objects": len(runs)})
+    return out
+
+
+def _line(r: dict) -> str:
+    auc = "n/a" if r["auc"] is None else f"{r['auc']:.3f}"
+    return (f"com_spread {r['com_spread']:<5g} mu_model_sd {r['mu_model_sd']:<5g} "
+            f"log loss {r['log_loss']:.3f}  Brier {r['brier']:.3f}  AUC {auc}  "
+            f"p in {{0,1}} {r['extreme']:.0%}  mean p {r['mean_p']:.2f} vs rate {r['rate']:.2f}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("collect")
+    c.add_argument("-o", "--out", required=True)
+    c.add_argument("--seeds", default="0-29")
+    c.add_argument("--calibration", type=int, default=_CALIBRATION)
+    s = sub.add_parser("sweep")
+    s.add_argument("folder")
+    s.add_argument("--at", nargs=2, type=float, metavar=("SPREAD", "SD"),
+                   help="report one pair instead of the grid")
+    args = ap.parse_args(argv)
+    if args.cmd == "collect":
+        collect(args.out, _seeds(args.seeds), args.calibration)
+        return 0
+    pairs = [tuple(args.at)] if args.at else [(a, b) for a in SPREADS for b in MODEL_SDS]
+    t0 = time.perf_counter()
+    rows = score(args.folder, pairs)
+    for r in rows:
+        print(_line(r))
+    best = min(rows, key=lambda r: r["log_loss"])
+    base = next((r for r in rows if r["com_spread"] == 0 and r["mu_model_sd"] == 0), None)
+    print(f"{rows[0]['n']} trials on {rows[0]['objects']} objects ({args.folder}), "
+          f"{time.perf_counter() - t0:.0f} s")
+    if base is not None:
+        print("without the terms: " + _line(base))
+    print("chosen (least log loss): " + _line(best))
+    Path(args.folder, "sweep.json").write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONWARNINGS", "ignore")
+    sys.exit(main())
