@@ -69,7 +69,8 @@ from .quality import (
 )
 
 __all__ = ["HoldParams", "HoldProblem", "path_gravity", "hold_margin", "DEFAULT_GRIP_FORCE",
-           "MAX_GRIP_FORCE", "GRAVITY", "PANDA_START_ROTATION", "STAGES"]
+           "MAX_GRIP_FORCE", "GRAVITY", "PANDA_START_ROTATION", "STAGES", "DEFAULT_COM_SPREAD",
+           "DEFAULT_MU_MODEL_SD", "DEFAULT_N_COM"]
 
 #: Grip force (N) of the trial (the paper's 20 N, the Panda's finger limit).
 DEFAULT_GRIP_FORCE = 20.0
@@ -80,6 +81,20 @@ GRAVITY = 9.81
 #: ``world_from_gripper`` rotation of the Panda hand at the trial's start pose
 #: (``robot_bridge.sim.panda.HOME_Q``): approach straight down, last joint vertical.
 PANDA_START_ROTATION = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+#: p_hold's centre-of-mass uncertainty: the standard deviation of the centre of mass
+#: about the uniform-density one, as a fraction of the object's half extent along each
+#: of its principal axes (:func:`grasp_service.object_mass.com_offsets`). Chosen by
+#: ``benchmarks/tune_hold.py`` on generated objects of uneven per-material density,
+#: seeds 0-29 (least log loss of p_hold against the trials); see the README.
+DEFAULT_COM_SPREAD = 0.0
+#: p_hold's model error of the friction, added in quadrature to each contact's estimated
+#: standard deviation (the estimate's variance does not cover the linearised cone, the
+#: finger model, the simulator's contact). Chosen with :data:`DEFAULT_COM_SPREAD`.
+DEFAULT_MU_MODEL_SD = 0.0
+#: Centre-of-mass hypotheses p_hold's draws are shared among (draw ``d`` takes
+#: hypothesis ``d mod n_com``): each hypothesis costs LPs, and 8 x 32 draws kept the
+#: estimate within the exactness checks (tests/grasp_service/test_hold_probability.py).
+DEFAULT_N_COM = 8
 #: Stage labels of the sampled orientations.
 STAGES = ("lift", "return", "rotate")
 # Blocks per linprog call: 25-200 cost about the same per block (50 the least, measured).
@@ -121,6 +136,15 @@ class HoldParams:
         Friction draws of :func:`grasp_service.hold_probability.hold_probability`.
     seed : int
         Seed of those draws (the same draws for every grasp).
+    com_spread : float
+        p_hold's centre-of-mass uncertainty, a fraction of the half extents
+        (:data:`DEFAULT_COM_SPREAD`); 0: the uniform-density centre of mass is trusted.
+    mu_model_sd : float
+        p_hold's friction model error (:data:`DEFAULT_MU_MODEL_SD`), added in
+        quadrature to each contact's standard deviation.
+    n_com : int
+        Centre-of-mass hypotheses the draws share (:data:`DEFAULT_N_COM`; one when
+        ``com_spread`` is 0).
     """
 
     grip_force: float = DEFAULT_GRIP_FORCE
@@ -133,6 +157,9 @@ class HoldParams:
     patch_radius: float = 0.0
     n_draws: int = 256
     seed: int = 0
+    com_spread: float = DEFAULT_COM_SPREAD
+    mu_model_sd: float = DEFAULT_MU_MODEL_SD
+    n_com: int = DEFAULT_N_COM
 
     def __post_init__(self):
         object.__setattr__(self, "grip_force",
@@ -140,7 +167,8 @@ class HoldParams:
         QualityParams(self.num_edges, self.contact_radius)
         for name, lo, hi in (("patch_radius", 0.0, 0.05),
                              ("rotate_angle", -2 * math.pi, 2 * math.pi),
-                             ("path_step", 1e-3, math.pi), ("gravity", 1e-3, 100.0)):
+                             ("path_step", 1e-3, math.pi), ("gravity", 1e-3, 100.0),
+                             ("com_spread", 0.0, 2.0), ("mu_model_sd", 0.0, 2.0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
                     or not lo <= v <= hi:
@@ -155,6 +183,10 @@ class HoldParams:
                 or not 1 <= self.n_draws <= 10_000:
             raise InputError(f"n_draws: must be an integer in [1, 10000], got "
                              f"{self.n_draws!r}", field="n_draws", code="range")
+        if isinstance(self.n_com, bool) or not isinstance(self.n_com, int | np.integer) \
+                or not 1 <= self.n_com <= min(64, self.n_draws):
+            raise InputError(f"n_com: must be an integer in [1, min(64, n_draws)], got "
+                             f"{self.n_com!r}", field="n_com", code="range")
 
 
 def _rot_z(theta: np.ndarray) -> np.ndarray:
@@ -339,6 +371,11 @@ class HoldProblem:
     params : HoldParams
     scale : float
         Torque rows are divided by this length (m) for conditioning only.
+    com_offsets : (K, 3) float, optional
+        Centre-of-mass hypotheses, metres from ``com`` (default: ``com`` alone).
+        Contact columns take torques about ``com``; a hypothesis only moves the
+        weight's torque, ``delta x W``, which is linear in ``delta`` (so one LP's
+        dual bounds the margin at every hypothesis).
 
     Attributes
     ----------
@@ -350,7 +387,7 @@ class HoldProblem:
     """
 
     def __init__(self, points, normals, world_from_gripper, com, mass: float,
-                 params: HoldParams = HoldParams(), *, scale: float = 0.1):
+                 params: HoldParams = HoldParams(), *, scale: float = 0.1, com_offsets=None):
         p = check_array(points, "points", (None, 2, 3), allow_empty=True)
         b = len(p)
         n = check_array(normals, "normals", (b, 2, 3), allow_empty=True)
@@ -377,6 +414,9 @@ class HoldProblem:
         weight = self.mass * params.gravity
         self._gw = np.concatenate([weight * self.directions,
                                    np.zeros(self.directions.shape)], axis=-1)   # (b, n, 6)
+        self.com_offsets = np.zeros((1, 3)) if com_offsets is None else \
+            check_array(com_offsets, "com_offsets", (None, 3))
+        self._scale = float(scale)
 
     def subset(self, grasps) -> HoldProblem:
         """Return the problem of some of the grasps (``grasps (g,)`` int), sharing the maths."""
@@ -392,7 +432,17 @@ class HoldProblem:
         per_col = np.repeat(mu, self._k, axis=1)                        # (g, 2k)
         return self._N[grasps] + per_col[..., None] * self._U[grasps]
 
-    def solve(self, mu, grasps=None) -> tuple[np.ndarray, np.ndarray]:
+    def gravity_wrench(self, grasps: np.ndarray, orientations: np.ndarray,
+                       com=None) -> np.ndarray:
+        """Return the weight's wrench ``(m, 6)`` of ``grasps``/``orientations`` ``(m,)`` int,
+        at centre-of-mass hypotheses ``com (m,)`` int (None: ``com`` itself)."""
+        gw = self._gw[grasps, orientations]
+        if com is None:
+            return gw
+        torque = np.cross(self.com_offsets[com], gw[:, :3]) / self._scale
+        return np.concatenate([gw[:, :3], torque], axis=1)
+
+    def solve(self, mu, grasps=None, com=None) -> tuple[np.ndarray, np.ndarray]:
         """Return the margin at every sampled orientation and the LP duals.
 
         Parameters
@@ -401,6 +451,9 @@ class HoldProblem:
             Friction of each contact of the grasps solved.
         grasps : (g,) int, optional
             Which grasps of the batch (default: all, in order).
+        com : (g,) int, optional
+            Centre-of-mass hypothesis (row of ``com_offsets``) of each LP (default:
+            ``com`` itself).
 
         Returns
         -------
@@ -418,12 +471,14 @@ class HoldProblem:
             return s, u
         gi, oi = np.nonzero(self.distinct[grasps])
         cols = self.columns(mu, grasps)[gi]
-        vals, duals = _solve(cols, self._gw[grasps[gi], oi], self.params.grip_force,
-                             self._friction)
+        hyp = None if com is None else np.asarray(com, dtype=np.int64)[gi]
+        vals, duals = _solve(cols, self.gravity_wrench(grasps[gi], oi, hyp),
+                             self.params.grip_force, self._friction)
         s[gi, oi], u[gi, oi] = vals, duals
         return s, u
 
-    def certificate(self, u: np.ndarray, grasps: np.ndarray) -> tuple[np.ndarray, ...]:
+    def certificate(self, u: np.ndarray, grasps: np.ndarray, *, every_com: bool = False
+                    ) -> tuple[np.ndarray, ...]:
         """Return the terms of the upper bound each dual ``u`` proves, for any friction.
 
         A finger's wrenches are ``sum_j x_j w_j(mu) + sum_k y_k m_k`` with
@@ -440,11 +495,16 @@ class HoldProblem:
         ----------
         u : (g, n, 6) float
         grasps : (g,) int
+        every_com : bool
+            Give the denominator at every centre-of-mass hypothesis: the weight's
+            wrench is linear in the offset ``delta``, ``W(delta) = W + [0; delta x W]``,
+            so ``-u . W(delta) = -u . W - delta . (W_f x u_t)``; the bound holds
+            for any ``u`` wherever that is positive.
 
         Returns
         -------
         a, b, c : (g, n, 2) float
-        denominator : (g, n) float
+        denominator : (g, n) float, or (g, n, K) with ``every_com``
             ``-u . W / F``; NaN duals and non-positive values give ``+inf`` bounds.
         """
         k, nf = self._k, self._friction
@@ -456,8 +516,14 @@ class HoldProblem:
             c = np.maximum(0.0, np.einsum("gnj,gimj->gnim", u, N[:, :, nf:]).max(axis=-1))
         else:
             c = np.zeros(a.shape)
-        den = -np.einsum("gnj,gnj->gn", u, self._gw[grasps]) / self.params.grip_force
-        bad = ~np.isfinite(den) | (den <= 1e-12) | ~np.isfinite(a).all(axis=-1)
+        gw = self._gw[grasps]
+        den = -np.einsum("gnj,gnj->gn", u, gw) / self.params.grip_force
+        if every_com:
+            lever = np.cross(gw[..., :3], u[..., 3:]) / (self._scale * self.params.grip_force)
+            den = den[..., None] - np.einsum("gnj,kj->gnk", lever, self.com_offsets)
+            bad = ~np.isfinite(den) | (den <= 1e-12) | ~np.isfinite(a).all(axis=-1)[..., None]
+        else:
+            bad = ~np.isfinite(den) | (den <= 1e-12) | ~np.isfinite(a).all(axis=-1)
         den = np.where(bad, np.inf, den)
         return np.nan_to_num(a), np.nan_to_num(np.maximum(bb, 0.0)), np.nan_to_num(c), den
 

@@ -28,6 +28,18 @@ the last round take the outcome of the nearest solved point. The proved bracket
 (draws proved to hold, and not proved to fail) always contains the exact
 fraction; ``tests/grasp_service/test_hold_probability.py`` checks the estimate
 against one LP per draw.
+
+**Centre of mass and model error.** A robot does not know how the density is
+spread inside what it picks up, so each draw also takes one of ``n_com``
+centre-of-mass hypotheses (:func:`grasp_service.object_mass.com_offsets`;
+draw ``d`` takes hypothesis ``d mod n_com``), and each contact's friction
+variance gains the model error ``mu_model_sd ** 2``. The two facts still hold:
+monotonicity at a fixed centre of mass (a point proves only the draws of its
+own hypothesis), and the certificate for every hypothesis at once (the weight's
+torque is linear in the offset, :meth:`HoldProblem.certificate`). The first
+round solves a corner for each hypothesis; probes are taken within
+hypotheses. With ``com_spread = 0`` there is one hypothesis, the uniform
+centre of mass, and the computation is the one above.
 """
 
 from __future__ import annotations
@@ -38,7 +50,8 @@ from friction_model.checks import InputError, check_array
 
 from .hold import HoldParams, HoldProblem
 
-__all__ = ["hold_probability", "first_order_p_hold", "friction_draws", "classify_draws"]
+__all__ = ["hold_probability", "first_order_p_hold", "friction_draws", "classify_draws",
+           "draw_com"]
 
 # Rounds of probe LPs, and undecided draws solved per grasp in each (see _probe_points):
 # against one LP per draw on the library's meshes, max error 0.04, rms 0.003.
@@ -50,14 +63,21 @@ _BOUND_TOL = 1e-7
 
 
 def friction_draws(mu_mean: np.ndarray, mu_var: np.ndarray, n_draws: int,
-                   seed: int = 0) -> np.ndarray:
-    """Return friction draws ``(b, n_draws, 2)``: ``max(0, m + sqrt(v) z)``, ``z`` shared."""
+                   seed: int = 0, model_sd: float = 0.0) -> np.ndarray:
+    """Return friction draws ``(b, n_draws, 2)``: ``max(0, m + sqrt(v + model_sd^2) z)``,
+    ``z`` shared by every grasp."""
     z = np.random.default_rng(seed).standard_normal((n_draws, 2))
-    sd = np.sqrt(np.maximum(mu_var, 0.0))
+    sd = np.sqrt(np.maximum(mu_var, 0.0) + float(model_sd) ** 2)
     return np.maximum(0.0, mu_mean[:, None, :] + sd[:, None, :] * z[None, :, :])
 
 
-def classify_draws(draws, certificate, points, outcome) -> tuple[np.ndarray, np.ndarray]:
+def draw_com(n_draws: int, n_com: int) -> np.ndarray:
+    """Return the centre-of-mass hypothesis ``(n_draws,)`` int of each draw: ``d mod n_com``."""
+    return np.arange(int(n_draws)) % max(1, int(n_com))
+
+
+def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Return which draws the LPs solved at ``points`` prove to hold, and to fail.
 
     Parameters
@@ -70,6 +90,10 @@ def classify_draws(draws, certificate, points, outcome) -> tuple[np.ndarray, np.
         The frictions the LPs were solved at.
     outcome : (g, K) bool
         Whether the grasp holds there (at every orientation).
+    com : (D,) int, optional
+        Each draw's centre-of-mass hypothesis; then ``den`` is ``(g, K, n, H)`` (at every
+        hypothesis, ``HoldProblem.certificate(..., every_com=True)``) and a point
+        proves by monotonicity only the draws of its own hypothesis ``point_com (g, K)``.
 
     Returns
     -------
@@ -81,13 +105,21 @@ def classify_draws(draws, certificate, points, outcome) -> tuple[np.ndarray, np.
     a, bb, c, den = certificate
     fails = np.zeros(draws.shape[:2], dtype=bool)
     for k in range(den.shape[1]):
-        d = den[:, None, k]                                                   # (g, 1, n)
+        if com is None:
+            d = den[:, None, k]                                               # (g, 1, n)
+        else:
+            d = np.swapaxes(den[:, k][:, :, com], 1, 2)                       # (g, D, n)
         terms = np.maximum(0.0, a[:, None, k] + draws[:, :, None, :] * bb[:, None, k]
                            + c[:, None, k])
-        ub = np.where(np.isfinite(d), terms.sum(axis=-1) / d, np.inf)        # (g, D, n)
+        with np.errstate(invalid="ignore"):
+            ub = np.where(np.isfinite(d), terms.sum(axis=-1) / d, np.inf)    # (g, D, n)
         fails |= np.any(ub < 1.0 - _BOUND_TOL, axis=2)
     above = np.all(draws[:, :, None, :] >= points[:, None, :, :], axis=-1)   # (g, D, K)
     below = np.all(draws[:, :, None, :] <= points[:, None, :, :], axis=-1)
+    if com is not None:
+        same = com[None, :, None] == np.asarray(point_com)[:, None, :]
+        above &= same
+        below &= same
     holds = np.any(above & outcome[:, None, :], axis=2)
     fails |= np.any(below & ~outcome[:, None, :], axis=2)
     return holds, fails & ~holds
@@ -100,12 +132,14 @@ def first_order_p_hold(problem: HoldProblem, s: np.ndarray, u: np.ndarray, mu_me
     At the limiting orientation the dual's bound gives ``d hold / d mu_i`` (``F b_i /
     (-u . W)`` where the contact's term is active), so ``hold(mu)`` is roughly
     normal with that spread and ``p = Phi((hold - 1) / sd)``. A cheap ranking of
-    candidates, not the answer: it ignores the bends of ``hold(mu)``.
+    candidates, not the answer: it ignores the bends of ``hold(mu)`` and the centre
+    of mass's uncertainty.
     """
     from scipy.special import ndtr
 
     m = np.asarray(mu_mean, dtype=np.float64)
-    sd = np.sqrt(np.maximum(np.asarray(mu_var, dtype=np.float64), 0.0))
+    sd = np.sqrt(np.maximum(np.asarray(mu_var, dtype=np.float64), 0.0)
+                 + problem.params.mu_model_sd ** 2)
     a, bb, c, den = problem.certificate(u, np.arange(problem.b))
     o = np.argmin(s, axis=1)
     rows = np.arange(problem.b)
@@ -154,39 +188,51 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
         return (np.zeros(0),) * 3 if bounds else np.zeros(0)
     if m.min() < 0 or v.min() < 0:
         raise InputError("mu_mean and mu_var must be >= 0", field="mu_var", code="range")
-    draws = friction_draws(m, v, params.n_draws, params.seed)        # (b, D, 2)
+    draws = friction_draws(m, v, params.n_draws, params.seed, params.mu_model_sd)  # (b, D, 2)
+    v = v + params.mu_model_sd ** 2
+    H = len(problem.com_offsets)
+    com = draw_com(params.n_draws, H)                                  # (D,)
+    # the LP at the mean is solved at the uniform centre of mass: one of the hypotheses
+    # only when it is the only one (com_spread 0)
+    mean_com = 0 if H == 1 and not np.any(problem.com_offsets) else -1
     s, u = at_mean if at_mean is not None else problem.solve(m)
     every = np.arange(b)
-    ev = _Evidence(draws)
+    ev = _Evidence(draws, com)
     order = order_of = None
     mean_holds = s.min(axis=1) >= 1.0
-    a, bb, c, den = problem.certificate(u, every)
+    a, bb, c, den = problem.certificate(u, every, every_com=True)
     ev.add(every, m[:, None, :], s.min(axis=1)[:, None],
-           (a[:, None], bb[:, None], c[:, None], den[:, None]))
+           (a[:, None], bb[:, None], c[:, None], den[:, None]), np.full((b, 1), mean_com))
     for r in range(rounds + 1):
         todo = np.flatnonzero(ev.open.any(axis=1))
         if not len(todo):
             break
         if r == 0:
-            # the corner of the draws opposite the mean's outcome: when the grasp fails
-            # at the largest draws (holds at the smallest), it fails (holds) at every draw
-            corner = np.where(mean_holds[todo, None], draws[todo].min(axis=1),
-                              draws[todo].max(axis=1))
-            pts = corner[:, None, :]
+            # per hypothesis, the corner of its draws opposite the mean's outcome: when the
+            # grasp fails at the largest draws (holds at the smallest), it fails (holds)
+            # at every draw of that hypothesis
+            d = draws[todo]
+            lo = np.stack([d[:, com == h].min(axis=1) for h in range(H)], axis=1)
+            hi = np.stack([d[:, com == h].max(axis=1) for h in range(H)], axis=1)
+            pts = np.where(mean_holds[todo, None, None], lo, hi)        # (t, H, 2)
+            pcom = np.broadcast_to(np.arange(H), (len(todo), H))
         else:
             if order is None:  # the draws' partial order, once: [g, i, j] = draw j <= draw i
                 order_of = np.full(b, -1)
                 order_of[todo] = np.arange(len(todo))
                 order = np.all(draws[todo][:, None, :, :] <= draws[todo][:, :, None, :], axis=-1)
-            pts = _probe_points(draws[todo], ev.open[todo], order[order_of[todo]])  # (t, K, 2)
+                order &= (com[:, None] == com[None, :])[None]
+            pick = _probe_points(draws[todo], ev.open[todo], order[order_of[todo]], com)
+            pts = draws[todo[:, None], pick]
+            pcom = com[pick]
         t, K = pts.shape[:2]
         gi = np.repeat(todo, K)
-        s_k, u_k = problem.solve(pts.reshape(-1, 2), gi)
-        a, bb, c, den = problem.certificate(u_k, gi)
-        n = den.shape[-1]
+        s_k, u_k = problem.solve(pts.reshape(-1, 2), gi, pcom.reshape(-1))
+        a, bb, c, den = problem.certificate(u_k, gi, every_com=True)
+        n = den.shape[1]
         ev.add(todo, pts, s_k.min(axis=1).reshape(t, K),
                (a.reshape(t, K, n, 2), bb.reshape(t, K, n, 2), c.reshape(t, K, n, 2),
-                den.reshape(t, K, n)))
+                den.reshape(t, K, n, H)), np.asarray(pcom).reshape(t, K))
     lo = ev.holds.sum(axis=1) / params.n_draws
     hi = (~ev.fails).sum(axis=1) / params.n_draws
     p = lo + (ev.nearest_outcome(v) / params.n_draws if ev.open.any() else 0.0)
@@ -196,65 +242,74 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
 class _Evidence:
     """What the LPs solved so far prove about each draw, updated as LPs are added."""
 
-    def __init__(self, draws: np.ndarray):
+    def __init__(self, draws: np.ndarray, com: np.ndarray):
         self.draws = draws
+        self.com = com
         b, D = draws.shape[:2]
         self.holds = np.zeros((b, D), dtype=bool)
         self.fails = np.zeros((b, D), dtype=bool)
-        self.points: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.points: list[tuple[np.ndarray, ...]] = []
 
     @property
     def open(self) -> np.ndarray:
         """(b, D) bool: draws neither proved to hold nor to fail."""
         return ~(self.holds | self.fails)
 
-    def add(self, grasps, pts, margin, cert) -> None:
-        """Record LPs of ``grasps (t,)`` at ``pts (t, K, 2)`` with margins ``margin (t, K)``
-        (min over orientations) and certificate terms ``(a, b, c (t, K, n, 2), den (t, K, n))``."""
-        h, f = classify_draws(self.draws[grasps], cert, pts, margin >= 1.0)
+    def add(self, grasps, pts, margin, cert, pcom) -> None:
+        """Record LPs of ``grasps (t,)`` at ``pts (t, K, 2)`` and centre-of-mass hypotheses
+        ``pcom (t, K)`` with margins ``margin (t, K)`` (min over orientations) and
+        certificate terms ``(a, b, c (t, K, n, 2), den (t, K, n, H))``."""
+        h, f = classify_draws(self.draws[grasps], cert, pts, margin >= 1.0, com=self.com,
+                              point_com=pcom)
         self.holds[grasps] |= h
         self.fails[grasps] |= f
         self.fails &= ~self.holds
-        self.points.append((grasps, pts, margin))
+        self.points.append((grasps, pts, margin, pcom))
 
     def nearest_outcome(self, var) -> np.ndarray:
-        """Return per grasp how many undecided draws hold at the nearest solved point
-        (distance in standard deviations)."""
+        """Return per grasp how many undecided draws hold at the nearest solved point of the
+        same centre-of-mass hypothesis (distance in standard deviations)."""
         b = len(self.draws)
         K = sum(p[1].shape[1] for p in self.points)
         pts = np.full((b, K, 2), np.inf)
         margin = np.zeros((b, K))
+        hyp = np.full((b, K), -1)
         c = 0
-        for grasps, p, mg in self.points:
+        for grasps, p, mg, pc in self.points:
             pts[grasps, c:c + p.shape[1]] = p
             margin[grasps, c:c + p.shape[1]] = mg
+            hyp[grasps, c:c + p.shape[1]] = pc
             c += p.shape[1]
         open_ = self.open
         sel = np.flatnonzero(open_.any(axis=1))
         sd = np.sqrt(np.maximum(var[sel], 1e-18))[:, None, None, :]
         d = np.linalg.norm((self.draws[sel, :, None, :] - pts[sel, None, :, :]) / sd, axis=-1)
-        d = np.where(np.isfinite(d), d, np.inf)                               # (s, D, E)
+        same = self.com[None, :, None] == hyp[sel][:, None, :]
+        d = np.where(np.isfinite(d) & same, d, np.inf)                        # (s, D, E)
         won = np.take_along_axis(margin[sel], np.argmin(d, axis=2), axis=1) >= 1.0
         out = np.zeros(b)
         out[sel] = np.sum(open_[sel] & won, axis=1)
         return out
 
 
-def _probe_points(draws, open_, below) -> np.ndarray:
-    """Return ``(t, K, 2)`` frictions to solve next, for grasps with undecided draws:
-    :data:`_PROBES` undecided draws with no undecided draw below them (both
-    contacts), spread along the band between "holds" and "fails" by ``mu_1 - mu_2``.
-    If one holds, so does every draw above it; if it fails, every draw below it
-    fails and its certificate is tight on the band. ``below (t, D, D)``: ``[g, i, j]``,
-    draw ``j`` <= draw ``i`` (both contacts), computed once per call of
-    :func:`hold_probability`."""
+def _probe_points(draws, open_, below, com) -> np.ndarray:
+    """Return the ``(t, K)`` indices of the draws to solve next, for grasps with undecided
+    draws: :data:`_PROBES` (at least one per centre-of-mass hypothesis) undecided draws
+    with no undecided draw of their hypothesis below them (both contacts), spread over
+    the hypotheses and, within one, along the band between "holds" and "fails" by
+    ``mu_1 - mu_2``. If one holds, so does every draw of its hypothesis above it; if it
+    fails, every draw below it fails and its certificate is tight on the band.
+    ``below (t, D, D)``: ``[g, i, j]``, draw ``j`` <= draw ``i`` (both contacts, same
+    hypothesis), computed once per call of :func:`hold_probability`; ``com (D,)``."""
     below = below & open_[:, None, :]
     np.einsum("gii->gi", below)[...] = False
     minimal = open_ & ~below.any(axis=2)
-    along = np.where(minimal, draws[..., 0] - draws[..., 1], np.inf)
+    spread = draws[..., 0] - draws[..., 1]
+    key = com[None, :] * (2.0 * np.abs(spread).max() + 1.0) + spread
+    along = np.where(minimal, key, np.inf)
     order = np.argsort(along, axis=1, kind="stable")
     count = np.maximum(minimal.sum(axis=1), 1)
-    q = (np.arange(_PROBES) + 0.5) / _PROBES
+    n_probe = max(_PROBES, int(com.max()) + 1)
+    q = (np.arange(n_probe) + 0.5) / n_probe
     rank = np.minimum((q[None, :] * count[:, None]).astype(np.int64), count[:, None] - 1)
-    pick = np.take_along_axis(order, rank, axis=1)
-    return draws[np.arange(len(draws))[:, None], pick]
+    return np.take_along_axis(order, rank, axis=1)

@@ -20,11 +20,12 @@ from .grasp import FrictionMode, Grasp
 from .hold import STAGES, HoldParams, HoldProblem
 from .hold_probability import (
     classify_draws,
+    draw_com,
     first_order_p_hold,
     friction_draws,
     hold_probability,
 )
-from .object_mass import MassEstimate, estimate_mass
+from .object_mass import MassEstimate, com_offsets, estimate_mass
 
 __all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "check_rank", "score_contacts",
            "score_grasps", "rank_order", "hold_summary"]
@@ -89,7 +90,9 @@ def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
         by (p_hold, hold) get the full estimate (see :func:`_p_hold_of_contenders`);
         the others keep the first-order one (``p_full`` False).
     """
-    prob = HoldProblem(points, normals, world_from_gripper, mass.com, mass.mass, params)
+    offsets = com_offsets(mass, params.com_spread, params.n_com, params.seed)
+    prob = HoldProblem(points, normals, world_from_gripper, mass.com, mass.mass, params,
+                       com_offsets=offsets)
     mu = np.asarray(mu, dtype=np.float64).reshape(prob.b, 2)
     mu_mean = np.asarray(mu_mean, dtype=np.float64).reshape(prob.b, 2)
     s, u = prob.solve(mu)
@@ -124,14 +127,22 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
     """
     b = prob.b
     p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
-    draws = friction_draws(mu_mean, mu_var, prob.params.n_draws, prob.params.seed)
+    params = prob.params
+    draws = friction_draws(mu_mean, mu_var, params.n_draws, params.seed, params.mu_model_sd)
     # the certificate of each grasp's limiting orientation at the mean (one orientation:
-    # a weaker bound than all of them, as valid, and five times cheaper)
+    # a weaker bound than all of them, as valid, and five times cheaper), at every
+    # centre-of-mass hypothesis; the mean's point proves by monotonicity only with one
+    # hypothesis, the uniform centre of mass itself
     every = np.arange(b)
     worst = np.argmin(s_m, axis=1)
-    a, bb, c, den = (t[every, worst][:, None, None] for t in prob.certificate(u_m, every))
+    a, bb, c, den = (t[every, worst][:, None, None]
+                     for t in prob.certificate(u_m, every, every_com=True))
+    H = len(prob.com_offsets)
+    mean_com = 0 if H == 1 and not np.any(prob.com_offsets) else -1
     _, fails = classify_draws(draws, (a, bb, c, den), mu_mean[:, None, :],
-                              (s_m.min(axis=1) >= 1.0)[:, None])
+                              (s_m.min(axis=1) >= 1.0)[:, None],
+                              com=draw_com(params.n_draws, H),
+                              point_com=np.full((b, 1), mean_com))
     hi = (~fails).sum(axis=1) / prob.params.n_draws
     full = np.zeros(b, dtype=bool)
     sel = np.lexsort((-hold, -p))[:contenders]

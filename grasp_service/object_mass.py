@@ -23,6 +23,15 @@ rule). A closed mesh gives its true volume whatever ``z0`` is. When the faces'
 orientation makes that volume implausible (not positive, or outside
 ``[0.02, 1.05]`` times the convex hull's), the convex hull's volume and
 centroid are used instead (``com_source = "convex_hull"``).
+
+Centre-of-mass uncertainty (:func:`com_offsets`). The uniform-density centre
+of mass is a guess: p_hold marginalises over hypotheses
+``delta = A diag(spread h) z`` about it, ``A`` the principal axes of the
+reconstructed solid (its convex hull's inertia), ``h`` its half extents along
+them, ``z`` standard normal in antithetic pairs (``z``, ``-z``: the hypotheses'
+mean is the uniform centre of mass), each pulled back towards the centre onto
+the convex hull when it falls outside (a centre of mass lies in the hull of its
+body, whatever the density).
 """
 
 from __future__ import annotations
@@ -37,8 +46,8 @@ from friction_model.checks import InputError
 if TYPE_CHECKING:  # trimesh loads with the mesh, not with the limits the CLI checks
     from meshing.friction_mesh import FrictionMesh
 
-__all__ = ["MassEstimate", "estimate_mass", "check_mass_value", "DEFAULT_DENSITY",
-           "MAX_MASS", "MAX_DENSITY"]
+__all__ = ["MassEstimate", "estimate_mass", "check_mass_value", "com_offsets",
+           "DEFAULT_DENSITY", "MAX_MASS", "MAX_DENSITY"]
 
 #: Density (kg/m^3) used when neither a mass nor a density is given: water, as MuJoCo.
 DEFAULT_DENSITY = 1000.0
@@ -70,6 +79,12 @@ class MassEstimate:
     com_source : str
         ``"support_plane"`` (surface closed by the support plane or a closed
         mesh) or ``"convex_hull"``.
+    axes : (3, 3) float or None
+        Principal axes (columns) of the solid, for :func:`com_offsets`.
+    half_extent : (3,) float or None
+        Half extents (m) of the solid along ``axes``.
+    hull_planes : (P, 4) float or None
+        The convex hull's facets ``n . x + d <= 0`` inside (None: no hull).
     """
 
     mass: float
@@ -78,6 +93,9 @@ class MassEstimate:
     volume: float
     com: np.ndarray
     com_source: str
+    axes: np.ndarray | None = None
+    half_extent: np.ndarray | None = None
+    hull_planes: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         """Return the ``object_mass`` block of a plan reply."""
@@ -169,8 +187,69 @@ def estimate_mass(mesh: FrictionMesh, *, object_mass: float | None = None,
                              field="mesh", code="range")
         volume, com = hull_volume, np.asarray(hull.center_mass, dtype=np.float64)
         com_source = "convex_hull"
+    geometry = _principal_geometry(np.asarray(tm.vertices, dtype=np.float64), hull)
     if object_mass is not None:
-        return MassEstimate(object_mass, "object_mass", None, volume, com, com_source)
+        return MassEstimate(object_mass, "object_mass", None, volume, com, com_source,
+                            *geometry)
     source = "density" if density is not None else "default_density"
     rho = DEFAULT_DENSITY if density is None else density
-    return MassEstimate(rho * volume, source, rho, volume, com, com_source)
+    return MassEstimate(rho * volume, source, rho, volume, com, com_source, *geometry)
+
+
+def _principal_geometry(vertices: np.ndarray, hull):
+    """Return ``(axes (3, 3), half_extent (3,), hull_planes (P, 4) or None)`` of the solid:
+    the axes of the hull's inertia (of the vertices' covariance without a hull)."""
+    planes = None
+    axes = None
+    if hull is not None:
+        try:
+            axes = np.asarray(hull.principal_inertia_vectors, dtype=np.float64).T
+            n = np.asarray(hull.face_normals, dtype=np.float64)
+            d = -np.einsum("fi,fi->f", n, np.asarray(hull.triangles)[:, 0])
+            planes = np.concatenate([n, d[:, None]], axis=1)
+            pts = np.asarray(hull.vertices, dtype=np.float64)
+        except Exception:  # a degenerate hull: the vertices' own axes, no clipping
+            axes, planes = None, None
+    if axes is None or not np.all(np.isfinite(axes)):
+        pts = vertices
+        _, _, vt = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)
+        axes = vt.T
+    proj = pts @ axes
+    return axes, 0.5 * (proj.max(axis=0) - proj.min(axis=0)), planes
+
+
+def com_offsets(mass: MassEstimate, spread: float, n_com: int, seed: int = 0) -> np.ndarray:
+    """Return centre-of-mass hypotheses ``(n_com, 3)``, metres from ``mass.com``.
+
+    ``delta = axes diag(spread * half_extent) z`` for standard-normal ``z`` in antithetic
+    pairs, each shrunk towards ``mass.com`` onto the convex hull when outside it. One
+    zero offset when ``spread`` is 0.
+
+    Raises
+    ------
+    InputError
+        ``spread`` not a finite number >= 0 (field ``com_spread``), or a spread with
+        a MassEstimate that carries no geometry.
+    """
+    if isinstance(spread, bool) or not isinstance(spread, int | float | np.floating) \
+            or not np.isfinite(spread) or spread < 0:
+        raise InputError(f"com_spread: must be a finite number >= 0, got {spread!r}",
+                         field="com_spread", code="range")
+    if spread == 0:
+        return np.zeros((1, 3))
+    if mass.axes is None or mass.half_extent is None:
+        raise InputError("com_spread: this mass estimate carries no object geometry to scale "
+                         "the centre of mass's spread by; use estimate_mass or com_spread 0",
+                         field="com_spread", code="missing")
+    n_com = int(n_com)
+    z = np.random.default_rng([int(seed), 18]).standard_normal(((n_com + 1) // 2, 3))
+    z = np.concatenate([z, -z])[:n_com]
+    delta = (z * (spread * mass.half_extent)) @ mass.axes.T
+    if mass.hull_planes is not None:
+        n, d = mass.hull_planes[:, :3], mass.hull_planes[:, 3]
+        room = -(n @ mass.com + d)                                    # (P,) >= 0 inside
+        toward = delta @ n.T                                          # (K, P)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(toward > 1e-15, np.maximum(room, 0.0)[None] / toward, np.inf)
+        delta *= np.minimum(1.0, t.min(axis=1))[:, None]
+    return delta
