@@ -74,11 +74,14 @@ def collect(out: str, seeds: list[int], calibration: int = _CALIBRATION) -> None
     root = Path(out)
     (root / "meshes").mkdir(parents=True, exist_ok=True)
     config = StudyConfig()
-    finger = finger_check(mus=(0.3, 0.6), grasp_force=config.grasp_force)["fitted_finger"]
+    if (root / "finger.json").exists():   # identified by an earlier collect into this folder
+        finger = json.loads((root / "finger.json").read_text())
+    else:
+        finger = finger_check(mus=(0.3, 0.6), grasp_force=config.grasp_force)["fitted_finger"]
+        (root / "finger.json").write_text(json.dumps(finger))
     config = replace(config, **finger)
-    (root / "finger.json").write_text(json.dumps(finger))
     print(f"finger: {finger}", file=sys.stderr)
-    log = open(root / "trials.jsonl", "w")
+    log = open(root / "trials.jsonl", "a")
     with warnings.catch_warnings(), local_service(workers=2) as client:
         warnings.simplefilter("ignore")
         for seed in seeds:
@@ -87,7 +90,7 @@ def collect(out: str, seeds: list[int], calibration: int = _CALIBRATION) -> None
                 obj = generate_object(seed, root / "objects", uneven_density=True, force=True)
                 spec = load_object(obj.file)
                 with PybulletBackend(obj.file, seed=0) as robot:
-                    _, mesh_ply, _ = _perceive(robot, spec, client, 0, config)
+                    mesh_ply = _perceive_any(robot, spec, client, config)
                     doc = client.plan(mesh_ply, friction="estimated", top_k=200,
                                       n_samples=config.n_candidates, seed=0,
                                       max_tilt=config.max_tilt, object_mass=spec.mass,
@@ -122,6 +125,24 @@ def collect(out: str, seeds: list[int], calibration: int = _CALIBRATION) -> None
                   f"{sum(r['success'] for r in rows)}/{len(rows)} held "
                   f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
     log.close()
+
+
+def _perceive_any(robot, spec, client, config) -> bytes:
+    """Return the mesh PLY of the study's perception (the experimenter's stroke); for an
+    object with no face that stroke fits on, one active stroke planned from the cloud
+    (as ``fgrasp experiment generalise``'s first), estimated through the service."""
+    from friction_model.checks import InputError
+    from robot_bridge.active import active_estimate
+    from robot_bridge.experiment.grasp_study import _perceive
+
+    try:
+        return _perceive(robot, spec, client, 0, config)[1]
+    except InputError:
+        robot.reset(0)
+        cloud = robot.capture(config.views)
+        res = active_estimate(robot, budget=1, sd_threshold=None, seed=0, cloud=cloud)
+        est = client.estimate(cloud.to_ply(), res.steps[-1].trace, seed=0)
+        return client.mesh(est.data).data
 
 
 def _load(folder: str):

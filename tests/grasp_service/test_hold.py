@@ -190,3 +190,38 @@ def test_no_grasps_give_empty_results():
                               np.zeros((0, 4, 4)), np.zeros(3), 1.0)
     assert hold.shape == (0,)
     assert stage.shape == (0,)
+
+
+def test_a_centre_of_mass_offset_along_the_box_costs_what_the_torque_arm_predicts():
+    """A box gripped across its width at the assumed centre of mass, the hand vertical (so
+    every orientation of the test sees gravity along -z): with the true centre of mass
+    ``x`` along the box, each finger carries half the weight tangentially and half the
+    torque ``s m g x`` as torsion, and the linearised soft finger
+    ``|f_t| / mu + |tau| / gamma <= F`` (an edge along z) gives
+    ``s = 2 F / (m g (1 / mu + x / gamma))``, ``gamma = (2/3) mu r_c``."""
+    T = np.eye(4)
+    T[:3, :3] = PANDA_START_ROTATION
+    T[:3, 3] = [0.0, 0.0, 0.03]
+    points = np.array([[[0.0, -0.02, 0.03], [0.0, 0.02, 0.03]]])
+    normals = np.array([[[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]])
+    params = HoldParams(num_edges=8)
+    xs = np.array([0.0, 0.005, 0.01, 0.02, 0.04])
+    offsets = np.stack([xs, np.zeros(5), np.zeros(5)], axis=1)
+    prob = HoldProblem(points, normals, T[None], [0.0, 0.0, 0.03], 0.4, params,
+                       com_offsets=offsets)
+    mu, F, m = 0.5, params.grip_force, 0.4 * params.gravity
+    gamma = 2.0 / 3.0 * mu * params.contact_radius
+    s, _ = prob.solve(np.full((5, 2), mu), np.zeros(5, dtype=int), np.arange(5))
+    np.testing.assert_allclose(s.min(axis=1), 2 * F / (m * (1 / mu + xs / gamma)), rtol=1e-6)
+    # the same as moving the centre of mass itself (contact torques about the new one)
+    for x, v in zip(xs, s.min(axis=1), strict=True):
+        h, _ = hold_margin(points, normals, np.full((1, 2), mu), T[None], [x, 0.0, 0.03], 0.4,
+                           params)
+        assert h[0] == pytest.approx(v, rel=1e-6)
+    # and the dual of the LP at the assumed centre of mass bounds every offset
+    s0, u0 = prob.solve(np.full((1, 2), mu))
+    a, b, c, den = prob.certificate(u0, np.zeros(1, dtype=int), every_com=True)
+    assert prob.distinct[0].sum() == 1      # every orientation sees the same gravity
+    bound = np.maximum(0, a + mu * b + c).sum(-1)[0, 0] / den[0, 0]         # (5,)
+    assert np.all(bound >= s.min(axis=1) - 1e-6)
+    assert bound[0] == pytest.approx(s0.min(), rel=1e-6)

@@ -101,3 +101,91 @@ def test_ranking_by_contenders_equals_ranking_every_grasp_fully():
     np.testing.assert_array_equal(some.p_hold[best], every.p_hold[best])
     assert some.p_full[best].all()
     assert not some.p_full.all()
+
+
+def _com_problem(rng, b, mass, spread, params=None, n_com=8):
+    from grasp_service.object_mass import MassEstimate, com_offsets
+
+    p, n, T = _random_grasps(rng, b)
+    geo = MassEstimate(mass, "object_mass", None, 1e-3, COM, "support_plane",
+                       np.eye(3), np.array([0.06, 0.03, 0.02]), None)
+    params = params or HoldParams(n_draws=128, com_spread=spread, n_com=n_com)
+    offsets = com_offsets(geo, spread, params.n_com, params.seed)
+    return HoldProblem(p, n, T, COM, mass, params, com_offsets=offsets)
+
+
+def _exact_com(prob, mean, var):
+    """One LP per (mu, centre of mass) draw."""
+    from grasp_service.hold_probability import draw_com
+
+    par = prob.params
+    d = friction_draws(mean, var, par.n_draws, par.seed, par.mu_model_sd)
+    com = draw_com(par.n_draws, len(prob.com_offsets))
+    out = []
+    for i in range(prob.b):
+        s, _ = prob.solve(d[i], np.full(len(d[i]), i), com)
+        out.append(np.mean(s.min(axis=1) >= 1.0))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("spread,model_sd", [(0.3, 0.0), (0.5, 0.1)])
+def test_com_draws_match_one_lp_per_draw_within_the_bracket(spread, model_sd):
+    rng = np.random.default_rng(11)
+    params = HoldParams(n_draws=128, com_spread=spread, mu_model_sd=model_sd, n_com=8,
+                        patch_radius=0.01)
+    prob = _com_problem(rng, 16, 1.0, spread, params)
+    assert np.ptp(prob.com_offsets, axis=0).max() > 0.005
+    mean = rng.uniform(0.3, 0.9, size=(prob.b, 2))
+    var = rng.uniform(0.005, 0.03, size=(prob.b, 2))
+    p, lo, hi = hold_probability(prob, mean, var, bounds=True)
+    exact = _exact_com(prob, mean, var)
+    assert np.any((exact > 0) & (exact < 1))
+    assert np.all(lo <= exact + 1e-12)
+    assert np.all(exact <= hi + 1e-12)
+    assert np.abs(p - exact).max() <= 0.08
+    assert np.abs(p - exact).mean() <= 0.015
+
+
+def test_com_spread_zero_is_the_uniform_centre_of_mass_p_hold():
+    rng = np.random.default_rng(7)
+    prob_old = _problem(np.random.default_rng(7), b=16, mass=1.2)
+    prob_new = _com_problem(rng, 16, 1.2, 0.0)
+    assert len(prob_new.com_offsets) == 1 and not prob_new.com_offsets.any()
+    mean = np.random.default_rng(3).uniform(0.3, 0.9, size=(16, 2))
+    var = np.full((16, 2), 0.02)
+    np.testing.assert_array_equal(hold_probability(prob_old, mean, var),
+                                  hold_probability(prob_new, mean, var))
+
+
+def test_model_sd_is_added_in_quadrature_to_the_draws():
+    m, v = np.array([[0.5, 0.4]]), np.array([[0.03, 0.0]])
+    d0 = friction_draws(m, v + 0.1 ** 2, 400, seed=2)
+    d1 = friction_draws(m, v, 400, seed=2, model_sd=0.1)
+    np.testing.assert_allclose(d0, d1)
+
+
+def test_p_hold_falls_as_the_com_spread_grows_for_a_grasp_off_the_com():
+    """A box gripped 1 cm along its long axis from its centre of mass, where it holds
+    (hold 1.27): each hypothesis moves out along its own ray as the spread grows, and the
+    set of centres of mass the grasp carries is convex and contains the assumed one, so
+    p_hold can only fall; at no spread it is 1."""
+    from grasp_service.object_mass import MassEstimate, com_offsets
+
+    T = np.eye(4)
+    T[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
+    T[:3, 3] = [0.01, 0.0, 0.03]
+    points = np.array([[[0.01, -0.02, 0.03], [0.01, 0.02, 0.03]]])
+    normals = np.array([[[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]])
+    com = np.array([0.0, 0.0, 0.03])
+    geo = MassEstimate(0.4, "object_mass", None, 1e-3, com, "support_plane", np.eye(3),
+                       np.array([0.1, 0.02, 0.03]), None)
+    mean, var = np.full((1, 2), 0.5), np.zeros((1, 2))
+    ps = []
+    for spread in (0.0, 0.05, 0.1, 0.2, 0.4, 0.8):
+        par = HoldParams(n_draws=256, com_spread=spread, n_com=16)
+        prob = HoldProblem(points, normals, T[None], com, 0.4, par,
+                           com_offsets=com_offsets(geo, spread, 16))
+        ps.append(float(hold_probability(prob, mean, var)[0]))
+    assert ps[0] == 1.0
+    assert all(a >= b for a, b in zip(ps, ps[1:], strict=False)), ps
+    assert ps[-1] <= 0.5, ps
