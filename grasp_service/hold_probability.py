@@ -103,17 +103,23 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         orientation, or the draw is <= a point that fails.
     """
     a, bb, c, den = certificate
+    # orientations with no certificate anywhere (repeated directions) bound nothing
+    finite = np.isfinite(den)
+    cols = np.flatnonzero(finite.reshape(finite.shape[:3] + (-1,)).any(axis=(0, 1, 3)))
+    a, bb, c, den = a[:, :, cols], bb[:, :, cols], c[:, :, cols], den[:, :, cols]
+    # a draw fails where sum_i max(0, a_i + mu_i b_i + c_i) < (1 - tol) den (den finite)
+    thr = np.where(np.isfinite(den), (1.0 - _BOUND_TOL) * den, -np.inf)
     fails = np.zeros(draws.shape[:2], dtype=bool)
     for k in range(den.shape[1]):
         if com is None:
-            d = den[:, None, k]                                               # (g, 1, n)
+            t = thr[:, None, k]                                               # (g, 1, n)
         else:
-            d = np.swapaxes(den[:, k][:, :, com], 1, 2)                       # (g, D, n)
-        terms = np.maximum(0.0, a[:, None, k] + draws[:, :, None, :] * bb[:, None, k]
-                           + c[:, None, k])
-        with np.errstate(invalid="ignore"):
-            ub = np.where(np.isfinite(d), terms.sum(axis=-1) / d, np.inf)    # (g, D, n)
-        fails |= np.any(ub < 1.0 - _BOUND_TOL, axis=2)
+            t = np.swapaxes(thr[:, k], 1, 2)[:, com]                          # (g, D, n)
+        terms = np.maximum(0.0, a[:, None, k, :, 0] + draws[:, :, None, 0] * bb[:, None, k, :, 0]
+                           + c[:, None, k, :, 0])
+        terms += np.maximum(0.0, a[:, None, k, :, 1] + draws[:, :, None, 1] * bb[:, None, k, :, 1]
+                            + c[:, None, k, :, 1])
+        fails |= np.any(terms < t, axis=2)
     above = np.all(draws[:, :, None, :] >= points[:, None, :, :], axis=-1)   # (g, D, K)
     below = np.all(draws[:, :, None, :] <= points[:, None, :, :], axis=-1)
     if com is not None:
@@ -131,26 +137,30 @@ def first_order_p_hold(problem: HoldProblem, s: np.ndarray, u: np.ndarray, mu_me
 
     At the limiting orientation the dual's bound gives ``d hold / d mu_i`` (``F b_i /
     (-u . W)`` where the contact's term is active), so ``hold(mu)`` is roughly
-    normal with that spread and ``p = Phi((hold - 1) / sd)``. A cheap ranking of
-    candidates, not the answer: it ignores the bends of ``hold(mu)`` and the centre
-    of mass's uncertainty.
+    normal with that spread and ``p = Phi((hold - 1) / sd)``; at a centre-of-mass
+    hypothesis the same bound, with its own denominator, stands for the margin, and
+    ``p`` is the mean over the hypotheses. A cheap ranking of candidates, not the
+    answer: it ignores the bends of ``hold(mu)``.
     """
     from scipy.special import ndtr
 
     m = np.asarray(mu_mean, dtype=np.float64)
     sd = np.sqrt(np.maximum(np.asarray(mu_var, dtype=np.float64), 0.0)
                  + problem.params.mu_model_sd ** 2)
-    a, bb, c, den = problem.certificate(u, np.arange(problem.b))
+    a, bb, c, den = problem.certificate(u, np.arange(problem.b), every_com=True)
     o = np.argmin(s, axis=1)
     rows = np.arange(problem.b)
-    a, bb, c, den = a[rows, o], bb[rows, o], c[rows, o], den[rows, o]
+    a, bb, c, den = a[rows, o], bb[rows, o], c[rows, o], den[rows, o]     # den (b, H)
     active = a + m * bb + c > 0
-    grad = np.where(active & np.isfinite(den)[:, None], bb / den[:, None], 0.0)
-    spread = np.sqrt(np.sum((grad * sd) ** 2, axis=1))
-    hold = s[rows, o]
+    num = np.sum(np.maximum(0.0, a + m * bb + c), axis=1)                # (b,)
     with np.errstate(divide="ignore", invalid="ignore"):
+        hold = np.where(np.isfinite(den), num[:, None] / den, np.inf)     # (b, H)
+        grad = np.where(active[:, None, :] & np.isfinite(den)[..., None],
+                        bb[:, None, :] / den[..., None], 0.0)             # (b, H, 2)
+        spread = np.sqrt(np.sum((grad * sd[:, None, :]) ** 2, axis=2))
         z = (hold - 1.0) / spread
-    return np.where(spread > 1e-12, ndtr(z), (hold >= 1.0).astype(np.float64))
+    p = np.where(spread > 1e-12, ndtr(z), (hold >= 1.0).astype(np.float64))
+    return p.mean(axis=1)
 
 
 def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
