@@ -68,6 +68,13 @@ class HoldScores:
         return [STAGES[i] for i in self.stage]
 
 
+# p_hold margin within which the branch and bound of _p_hold_of_contenders treats two grasps
+# as tied: 2/256 = two draws, below the draws' sampling error (0.01 at p = 0.97, 0.03 at
+# p = 0.8, n_draws 256). Without it a plan with many grasps near p_hold 1 under the
+# centre-of-mass spread computed the full estimate of 135 of 190 grasps (0.6 -> 4.4 s).
+_RANK_TOL = 2.0 / 256
+
+
 def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
                    mass: MassEstimate, params: HoldParams, *, probability: bool = True,
                    contenders: int | None = None) -> HoldScores:
@@ -122,8 +129,13 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
     by the first-order estimate get the full one; then every grasp whose
     ``(hi, hold)`` beats the ``contenders``-th best full ``(p_hold, hold)`` gets
     it too (best first-order first, ``contenders`` at a time), until none does.
-    A full estimate lies in ``[0, hi]``, so a grasp left with the first-order
-    estimate provably cannot enter the best ``contenders``.
+    Once, before more full estimates, ``hi`` of every grasp still in the race is
+    tightened to the bracket of the LPs at the mean and at one corner per
+    centre-of-mass hypothesis. A full estimate lies in ``[0, hi]``, so a grasp left
+    with the first-order
+    estimate provably cannot beat the ``contenders``-th best by more than
+    :data:`_RANK_TOL` (a grasp within that of it may be left out: a tie within
+    the draws' own sampling error).
     """
     b = prob.b
     p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
@@ -145,6 +157,7 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
                               point_com=np.full((b, 1), mean_com))
     hi = (~fails).sum(axis=1) / prob.params.n_draws
     full = np.zeros(b, dtype=bool)
+    refined = False
     sel = np.lexsort((-hold, -p))[:contenders]
     while len(sel):
         p[sel] = hold_probability(prob.subset(sel), mu_mean[sel], mu_var[sel],
@@ -154,7 +167,17 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
         kth = done[np.lexsort((-hold[done], -p[done]))[:contenders]][-1]
         if full.sum() < contenders:
             break
-        can = ~full & ((hi > p[kth]) | ((hi == p[kth]) & (hold > hold[kth])))
+        can = ~full & (hi > p[kth] + _RANK_TOL)
+        if can.any() and not refined:
+            # once: every remaining contender's proved bracket from the mean and one corner
+            # per centre-of-mass hypothesis (no probes), which tightens hi
+            cand = np.flatnonzero(can)
+            _, _, hi0 = hold_probability(prob.subset(cand), mu_mean[cand], mu_var[cand],
+                                         at_mean=(s_m[cand], u_m[cand]), rounds=0,
+                                         bounds=True)
+            hi[cand] = np.minimum(hi[cand], hi0)
+            refined = True
+            can = ~full & (hi > p[kth] + _RANK_TOL)
         cand = np.flatnonzero(can)
         sel = cand[np.lexsort((-hold[cand], -p[cand]))][:contenders]
     return p, full
@@ -277,7 +300,7 @@ def hold_summary(grasps, rank: str) -> dict:
                    if best_p is not None else ""))
         why = ("the grip cannot resist the object's weight and torque here" if n_mean == 0
                else f"{n_mean} would hold at the mean friction, but none is likely to "
-                    f"under the friction's uncertainty")
+                    f"under the uncertainty of the friction and of the centre of mass")
         message = warning = (f"none of the {len(grasps)} grasps is predicted to hold "
                              f"({criterion}): {best}; {why}")
     else:
