@@ -225,3 +225,17 @@ def test_a_centre_of_mass_offset_along_the_box_costs_what_the_torque_arm_predict
     bound = np.maximum(0, a + mu * b + c).sum(-1)[0, 0] / den[0, 0]         # (5,)
     assert np.all(bound >= s.min(axis=1) - 1e-6)
     assert bound[0] == pytest.approx(s0.min(), rel=1e-6)
+
+
+@pytest.mark.parametrize("field", ["com_spread", "mu_model_sd"])
+@pytest.mark.parametrize("value", [-0.1, float("nan"), float("inf"), "0.2", True])
+def test_bad_com_spread_or_model_error_is_refused_naming_the_field(field, value):
+    with pytest.raises(InputError, match=field) as e:
+        HoldParams(**{field: value})
+    assert e.value.field == field
+
+
+@pytest.mark.parametrize("value", [0, -1, 2.5, 10_000])
+def test_bad_number_of_com_hypotheses_is_refused(value):
+    with pytest.raises(InputError, match="n_com"):
+        HoldParams(n_com=value)

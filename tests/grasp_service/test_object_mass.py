@@ -83,3 +83,45 @@ def test_a_flat_sheet_has_no_volume():
     sheet = trimesh.Trimesh([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], [[0, 1, 2]])
     with pytest.raises(InputError, match="no volume"):
         estimate_mass(_fm(sheet))
+
+
+def test_com_offsets_follow_the_principal_axes_and_stay_in_the_hull():
+    """A 20 x 4 x 4 cm box: the hypotheses spread along its long axis 5x as far as across,
+    come in antithetic pairs (mean: the uniform centre of mass), and never leave the box."""
+    import trimesh
+
+    from grasp_service.object_mass import com_offsets
+    from meshing.friction_mesh import FrictionMesh
+
+    box = trimesh.creation.box(extents=(0.2, 0.04, 0.04))
+    box.apply_translation([0.0, 0.0, 0.02])
+    est = estimate_mass(FrictionMesh.uniform(box, 0.5), object_mass=0.3)
+    np.testing.assert_allclose(sorted(est.half_extent), [0.02, 0.02, 0.1], atol=1e-9)
+    d = com_offsets(est, 0.2, 64)
+    assert d.shape == (64, 3)
+    np.testing.assert_allclose(d.mean(axis=0), 0.0, atol=1e-12)
+    sd = d.std(axis=0)
+    assert sd[0] > 3 * max(sd[1], sd[2])
+    big = com_offsets(est, 2.0, 64) + est.com
+    assert np.all(np.abs(big[:, 0]) <= 0.1 + 1e-9) and np.all(np.abs(big[:, 1]) <= 0.02 + 1e-9)
+    assert np.all((big[:, 2] >= -1e-9) & (big[:, 2] <= 0.04 + 1e-9))
+    assert np.abs(big[:, 0]).max() > 0.09          # pulled onto the hull, not dropped
+    np.testing.assert_array_equal(com_offsets(est, 0.0, 8), np.zeros((1, 3)))
+    np.testing.assert_array_equal(com_offsets(est, 0.2, 8, seed=1), com_offsets(est, 0.2, 8, 1))
+
+
+@pytest.mark.parametrize("spread", [-0.1, float("nan"), "x"])
+def test_com_offsets_refuse_a_bad_spread(spread):
+    from grasp_service.object_mass import MassEstimate, com_offsets
+
+    est = MassEstimate(1.0, "object_mass", None, 1e-3, np.zeros(3), "support_plane")
+    with pytest.raises(InputError, match="com_spread"):
+        com_offsets(est, spread, 8)
+
+
+def test_com_offsets_need_the_objects_geometry():
+    from grasp_service.object_mass import MassEstimate, com_offsets
+
+    est = MassEstimate(1.0, "object_mass", None, 1e-3, np.zeros(3), "support_plane")
+    with pytest.raises(InputError, match="no object geometry"):
+        com_offsets(est, 0.1, 8)

@@ -94,3 +94,57 @@ def test_bad_arguments_and_files_that_differ(tmp_path):
     with pytest.raises(InputError, match="exists with other content.*--force"):
         generate_object(1, tmp_path)
     generate_object(1, tmp_path, force=True)
+
+
+# sha256 of the object JSON + PLY bytes of the default generator (fgrasp-generator/1), as
+# written before the uneven-density option existed: the option must not move them (the
+# held-out seeds are scored on these objects). A deliberate change of the generator bumps
+# GENERATOR_VERSION and these.
+_DEFAULT_BYTES = {13: "e4fe5aa2813bebed0d6c899c9a795737c0398530bc108872318f59b7247e4bba",
+                  1000: "ddea6d6c541f74165a37802af7ef69fa133e940b48c65ddd113dddc6faeb6158"}
+
+
+@pytest.mark.parametrize("seed", sorted(_DEFAULT_BYTES))
+def test_the_default_objects_bytes_are_unchanged_by_the_uneven_density_option(tmp_path, seed):
+    import hashlib
+    from pathlib import Path
+
+    g = generate_object(seed, tmp_path)
+    blob = Path(g.file).read_bytes() + Path(g.mesh_file).read_bytes()
+    assert hashlib.sha256(blob).hexdigest() == _DEFAULT_BYTES[seed]
+    assert "density" not in g.to_dict()
+
+
+def test_uneven_density_is_reproducible_and_moves_only_the_densities(tmp_path):
+    from pathlib import Path
+
+    from robot_bridge.objects.generator import UNEVEN_DENSITY_RATIO
+
+    base = generate_object(6, tmp_path / "a")
+    one = generate_object(6, tmp_path / "a", uneven_density=True)
+    two = generate_object(6, tmp_path / "b", uneven_density=True)
+    assert one.name == base.name + "u" and Path(one.file).parent.name == one.name
+    assert Path(one.file).read_bytes() == Path(two.file).read_bytes()
+    assert Path(one.mesh_file).read_bytes() == Path(base.mesh_file).read_bytes()
+    da, db = json.loads(Path(base.file).read_text()), json.loads(Path(one.file).read_text())
+    assert da["rest"] == db["rest"]
+    for k, m in da["materials"].items():
+        u = db["materials"][k]
+        assert (u["mu"], u["rgb"]) == (m["mu"], m["rgb"])
+        assert "uneven" in u["mass_source"]
+    dens = np.array(one.density)
+    assert len(dens) == len(base.mu) and np.ptp(dens) > 0
+    assert dens.max() / dens.min() <= UNEVEN_DENSITY_RATIO[1] * (1 + 1e-3)
+    # the area-weighted mean factor is 1: the density of the default object on average
+    assert np.dot(one.area_share, dens) == pytest.approx(db_default_density(da), rel=2e-2)
+    a, b = load_object(base.file), load_object(one.file)
+
+    def com(spec):
+        m = np.array([p.mass for p in spec.parts])
+        return (m[:, None] * np.array([p.centroid() for p in spec.parts])).sum(0) / m.sum()
+
+    assert np.linalg.norm(com(a) - com(b)) > 1e-3     # 1.4 cm on this cylinder minus box
+
+
+def db_default_density(doc: dict) -> float:
+    return float(next(iter(doc["materials"].values()))["density"])
