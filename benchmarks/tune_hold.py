@@ -66,7 +66,7 @@ def collect(out: str, seeds: list[int], calibration: int = _CALIBRATION) -> None
     from robot_bridge.experiment.commands import local_service
     from robot_bridge.experiment.finger_check import finger_check
     from robot_bridge.experiment.grasp_stats import stratified_sample
-    from robot_bridge.experiment.grasp_study import StudyConfig, _perceive
+    from robot_bridge.experiment.grasp_study import StudyConfig
     from robot_bridge.objects.generator import generate_object
     from robot_bridge.objects.library import load_object
     from robot_bridge.sim.pybullet_backend import PybulletBackend

@@ -128,7 +128,7 @@ def _exact_com(prob, mean, var):
     return np.array(out)
 
 
-@pytest.mark.parametrize("spread,model_sd", [(0.3, 0.0), (0.5, 0.1)])
+@pytest.mark.parametrize(("spread", "model_sd"), [(0.3, 0.0), (0.5, 0.1)])
 def test_com_draws_match_one_lp_per_draw_within_the_bracket(spread, model_sd):
     rng = np.random.default_rng(11)
     params = HoldParams(n_draws=128, com_spread=spread, mu_model_sd=model_sd, n_com=8,
@@ -150,7 +150,8 @@ def test_com_spread_zero_is_the_uniform_centre_of_mass_p_hold():
     rng = np.random.default_rng(7)
     prob_old = _problem(np.random.default_rng(7), b=16, mass=1.2)
     prob_new = _com_problem(rng, 16, 1.2, 0.0)
-    assert len(prob_new.com_offsets) == 1 and not prob_new.com_offsets.any()
+    assert len(prob_new.com_offsets) == 1
+    assert not prob_new.com_offsets.any()
     mean = np.random.default_rng(3).uniform(0.3, 0.9, size=(16, 2))
     var = np.full((16, 2), 0.02)
     np.testing.assert_array_equal(hold_probability(prob_old, mean, var),

@@ -103,7 +103,8 @@ def test_com_offsets_follow_the_principal_axes_and_stay_in_the_hull():
     sd = d.std(axis=0)
     assert sd[0] > 3 * max(sd[1], sd[2])
     big = com_offsets(est, 2.0, 64) + est.com
-    assert np.all(np.abs(big[:, 0]) <= 0.1 + 1e-9) and np.all(np.abs(big[:, 1]) <= 0.02 + 1e-9)
+    assert np.all(np.abs(big[:, 0]) <= 0.1 + 1e-9)
+    assert np.all(np.abs(big[:, 1]) <= 0.02 + 1e-9)
     assert np.all((big[:, 2] >= -1e-9) & (big[:, 2] <= 0.04 + 1e-9))
     assert np.abs(big[:, 0]).max() > 0.09          # pulled onto the hull, not dropped
     np.testing.assert_array_equal(com_offsets(est, 0.0, 8), np.zeros((1, 3)))

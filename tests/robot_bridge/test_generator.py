@@ -123,7 +123,8 @@ def test_uneven_density_is_reproducible_and_moves_only_the_densities(tmp_path):
     base = generate_object(6, tmp_path / "a")
     one = generate_object(6, tmp_path / "a", uneven_density=True)
     two = generate_object(6, tmp_path / "b", uneven_density=True)
-    assert one.name == base.name + "u" and Path(one.file).parent.name == one.name
+    assert one.name == base.name + "u"
+    assert Path(one.file).parent.name == one.name
     assert Path(one.file).read_bytes() == Path(two.file).read_bytes()
     assert Path(one.mesh_file).read_bytes() == Path(base.mesh_file).read_bytes()
     da, db = json.loads(Path(base.file).read_text()), json.loads(Path(one.file).read_text())
@@ -133,7 +134,8 @@ def test_uneven_density_is_reproducible_and_moves_only_the_densities(tmp_path):
         assert (u["mu"], u["rgb"]) == (m["mu"], m["rgb"])
         assert "uneven" in u["mass_source"]
     dens = np.array(one.density)
-    assert len(dens) == len(base.mu) and np.ptp(dens) > 0
+    assert len(dens) == len(base.mu)
+    assert np.ptp(dens) > 0
     assert dens.max() / dens.min() <= UNEVEN_DENSITY_RATIO[1] * (1 + 1e-3)
     # the area-weighted mean factor is 1: the density of the default object on average
     assert np.dot(one.area_share, dens) == pytest.approx(db_default_density(da), rel=2e-2)
