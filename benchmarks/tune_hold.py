@@ -46,8 +46,8 @@ from pathlib import Path
 import numpy as np
 
 #: The grid swept (the chosen values are in grasp_service/hold.py).
-SPREADS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
-MODEL_SDS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3)
+SPREADS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6)
+MODEL_SDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
 # Executed grasps per object (stratified over the Ferrari-Canny range), and plan options
 # as the grasp study's (robot_bridge/experiment/grasp_study.py).
 _CALIBRATION = 12

@@ -304,6 +304,11 @@ def run_grasp_study(client, backend_factory, objects, config: StudyConfig = Stud
     metrics = summarise(runs, failed, config)
     metrics["skipped_runs"] = skipped
     metrics["finger_check"] = finger
+    from grasp_service.hold import HoldParams
+
+    hp = HoldParams()   # the service's p_hold model (chosen by benchmarks/tune_hold.py)
+    metrics["p_hold_model"] = {"com_spread": hp.com_spread, "mu_model_sd": hp.mu_model_sd,
+                               "n_com": hp.n_com, "n_draws": hp.n_draws}
     metrics["seconds_total"] = round(time.perf_counter() - t_all, 1)
     return metrics
 
@@ -320,7 +325,8 @@ def _run_line(run: dict) -> str:
 def _auc_block(rows) -> dict:
     """AUCs of the scores, and ``p_hold_ranking``: of the order the p_hold ranking uses
     (p_hold, ties broken by hold); ``p_hold_decided``: the share of trials whose
-    p_hold is 0 or 1 (ties the plain AUC counts half)."""
+    p_hold is 0 or 1 (ties the plain AUC counts half); ``p_hold_brier`` and
+    ``p_hold_log_loss`` (p_hold clipped to [0.001, 0.999]): its calibration."""
     y = [r["success"] for r in rows]
     out = {k: roc_auc([r[key] for r in rows], y)
            for k, key in (("hold", "hold"), ("p_hold", "p_hold"), ("ferrari_canny", "quality"),
@@ -334,6 +340,10 @@ def _auc_block(rows) -> dict:
         key = rankdata(p, "dense") * (len(rows) + 1) + rankdata(h, "dense")  # (p, hold) order
         out["p_hold_ranking"] = roc_auc(key, y)
         out["p_hold_decided"] = float(np.mean((p == 0.0) | (p == 1.0)))
+        yy = np.asarray(y, dtype=np.float64)
+        q = np.clip(p, 1e-3, 1 - 1e-3)
+        out["p_hold_brier"] = float(np.mean((p - yy) ** 2))
+        out["p_hold_log_loss"] = float(-np.mean(yy * np.log(q) + (1 - yy) * np.log(1 - q)))
     return {**out, "n_success": int(sum(y)), "n_fail": int(len(y) - sum(y))}
 
 
