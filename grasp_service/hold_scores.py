@@ -73,6 +73,12 @@ class HoldScores:
 # p = 0.8, n_draws 256). Without it a plan with many grasps near p_hold 1 under the
 # centre-of-mass spread computed the full estimate of 135 of 190 grasps (0.6 -> 4.4 s).
 _RANK_TOL = 2.0 / 256
+# Batches of full estimates after the first and the refinement: with many grasps of similar
+# p_hold (a wide friction or centre-of-mass spread) the bound prunes few of them, and every
+# batch costs about one more full estimate per grasp. Past the cap the ranking of the rest is
+# by their bound-clipped first-order estimate; a returned grasp still gets the full one
+# (the planner re-scores any it returns without).
+_EXTRA_BATCHES = 2
 
 
 def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
@@ -125,17 +131,17 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
 
     Branch and bound: each grasp's p_hold is at most ``hi``, the fraction of its
     draws that the LP at the mean does not prove to fail (the certificate of its
-    limiting orientation, and monotonicity; no new LP). The best ``contenders``
-    by the first-order estimate get the full one; then every grasp whose
-    ``(hi, hold)`` beats the ``contenders``-th best full ``(p_hold, hold)`` gets
-    it too (best first-order first, ``contenders`` at a time), until none does.
-    Once, before more full estimates, ``hi`` of every grasp still in the race is
-    tightened to the bracket of the LPs at the mean and at one corner per
-    centre-of-mass hypothesis. A full estimate lies in ``[0, hi]``, so a grasp left
-    with the first-order
-    estimate provably cannot beat the ``contenders``-th best by more than
-    :data:`_RANK_TOL` (a grasp within that of it may be left out: a tie within
-    the draws' own sampling error).
+    limiting orientation at every centre-of-mass hypothesis, and monotonicity; no
+    new LP). The best ``contenders`` by the first-order estimate get the full one;
+    then, once, ``hi`` of every grasp still in the race is tightened to the bracket
+    of the LPs at the mean and at one corner per centre-of-mass hypothesis; then
+    every grasp whose ``hi`` beats the ``contenders``-th best full p_hold by more
+    than :data:`_RANK_TOL` gets it too (best first-order first, ``contenders`` at a
+    time), until none does or :data:`_EXTRA_BATCHES` more batches are done. A full
+    estimate lies in ``[0, hi]``, so a grasp left with the first-order estimate
+    cannot beat the ``contenders``-th best by more than :data:`_RANK_TOL` (a tie
+    within the draws' own sampling error) unless the cap stopped the search; the
+    rest keep their first-order estimates clipped to ``hi``.
     """
     b = prob.b
     p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
@@ -159,7 +165,9 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
     full = np.zeros(b, dtype=bool)
     refined = False
     sel = np.lexsort((-hold, -p))[:contenders]
-    while len(sel):
+    for _ in range(1 + _EXTRA_BATCHES):
+        if not len(sel):
+            break
         p[sel] = hold_probability(prob.subset(sel), mu_mean[sel], mu_var[sel],
                                   at_mean=(s_m[sel], u_m[sel]))
         full[sel] = True
@@ -180,6 +188,8 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
             can = ~full & (hi > p[kth] + _RANK_TOL)
         cand = np.flatnonzero(can)
         sel = cand[np.lexsort((-hold[cand], -p[cand]))][:contenders]
+    # past the cap, a grasp keeps its first-order estimate, never above its proved bound
+    p = np.where(full, p, np.minimum(p, hi))
     return p, full
 
 
