@@ -357,8 +357,21 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     picked = idx[keep]
     kept_hold = None if hold is None else hold[order][keep]
     kept_p = None if p_hold is None else p_hold[order][keep]
-    if p_full is not None and not p_full[order][keep].all():
-        kept_p = None  # a returned grasp (past duplicates) has only the first-order p_hold
+    # returned grasps (past duplicates) with only the first-order p_hold get the full one
+    first = None if p_full is None else np.flatnonzero(~p_full[order][keep])
+    if score_hold and len(keep) and kept_hold is not None and first is not None \
+            and 0 < len(first) < len(keep):
+        t_kept = time.perf_counter()
+        some = picked[first]
+        kept_p = kept_p.copy()
+        kept_p[first] = score_contacts(pairs.points[some], pairs.normals[some], pairs.mu[some],
+                                       est_mu[some], var[some], poses[some, chosen[some]],
+                                       mass, hold_params).p_hold
+        perm = rank_order(quality[keep], kept_hold, kept_p, rank)
+        keep, kept_hold, kept_p = [keep[n] for n in perm], kept_hold[perm], kept_p[perm]
+        t_hold += time.perf_counter() - t_kept
+    elif first is not None and len(first):
+        kept_p = None
     if score_hold and len(keep) and (kept_hold is None or kept_p is None):
         t_kept = time.perf_counter()
         scores = score_contacts(pairs.points[picked], pairs.normals[picked], pairs.mu[picked],
