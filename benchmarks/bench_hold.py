@@ -17,7 +17,10 @@ the plan is the same code with or without it. ``hold_stage_cpu_s`` is the CPU
 time of the planner's hold stage (``score_contacts``, single-threaded): on a
 loaded machine the wall clocks grow with the load, the CPU time much less.
 The figures are medians of 5 seeds; the ratio is to the baseline in the same
-process, so a loaded machine still gives an honest ratio.
+process, so a loaded machine still gives an honest ratio. The p_hold cases are
+also run with p_hold's centre-of-mass spread and friction model error off
+(``.../uniform_com``, the p_hold of before those terms), in the same process:
+``cost_of_model_terms`` is the ratio of the hold stage with them to without.
 
 Run: .venv/bin/python benchmarks/bench_hold.py
 """
@@ -30,6 +33,7 @@ import statistics
 import time
 
 import grasp_service.planner as planner_module
+from grasp_service.hold import HoldParams
 from grasp_service.planner import plan
 
 try:
@@ -79,13 +83,22 @@ def main() -> dict:
     base, _, n_valid, _ = _median_plan(mesh, score_hold=False)
     figures = {"mesh_faces": int(mesh.n_faces), "valid_candidates": n_valid,
                "plan_without_hold_s": round(base, 4), "target_added_s": 0.3, "cases": {}}
+    hp = HoldParams()
+    figures["p_hold_model"] = {"com_spread": hp.com_spread, "mu_model_sd": hp.mu_model_sd,
+                               "n_com": hp.n_com}
+    uniform_com = HoldParams(com_spread=0.0, mu_model_sd=0.0)
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
-        for rank in ("p_hold", "quality"):
-            total, hold, _, cpu = _median_plan(mesh, rank=rank, object_mass=mass)
-            figures["cases"][f"{label}/rank_{rank}"] = {
+        for rank, extra, tag in (("p_hold", {}, ""), ("quality", {}, ""),
+                                 ("p_hold", {"hold_params": uniform_com}, "/uniform_com")):
+            total, hold, _, cpu = _median_plan(mesh, rank=rank, object_mass=mass, **extra)
+            figures["cases"][f"{label}/rank_{rank}{tag}"] = {
                 "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
                 "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3),
                 "hold_stage_cpu_s": round(cpu, 4)}
+        c = figures["cases"]
+        figures[f"cost_of_model_terms/{label}"] = round(
+            c[f"{label}/rank_p_hold"]["hold_stage_s"]
+            / max(c[f"{label}/rank_p_hold/uniform_com"]["hold_stage_s"], 1e-9), 2)
     # 1000 samples leave ~200 valid candidates; also score ~1000 valid ones (p_hold ranking)
     base_big, _, n_big, _ = _median_plan(mesh, n_samples=BIG_SAMPLES, score_hold=False)
     figures["plan_without_hold_big_s"] = round(base_big, 4)
@@ -100,12 +113,16 @@ def main() -> dict:
             "hold_stage_cpu_s": round(cpu, 4)}
     # the hold stage's own clock is the added work (the rest of the plan is the same code);
     # the difference of two plan totals is also shown, but on a loaded machine it is noise
-    worst = max(c["hold_stage_s"] for c in figures["cases"].values())
+    mine = {k: c for k, c in figures["cases"].items() if not k.endswith("uniform_com")}
+    worst = max(c["hold_stage_s"] for c in mine.values())
     figures["worst_hold_stage_s"] = worst
-    figures["worst_added_s"] = max(c["added_s"] for c in figures["cases"].values())
-    figures["worst_hold_stage_cpu_s"] = max(c["hold_stage_cpu_s"]
-                                            for c in figures["cases"].values())
+    figures["worst_added_s"] = max(c["added_s"] for c in mine.values())
+    figures["worst_hold_stage_cpu_s"] = max(c["hold_stage_cpu_s"] for c in mine.values())
     figures["target_met"] = bool(worst <= 0.3)
+    # "1000 candidates" is the plan's 1000 samples (the study's n_candidates); the
+    # 5000-sample case scores about 1000 valid ones
+    figures["target_met_1000_samples"] = bool(max(
+        c["hold_stage_s"] for k, c in mine.items() if "_valid" not in k) <= 0.3)
     figures["load_average_1min"] = round(os.getloadavg()[0], 2)
     for k, v in figures.items():
         if k != "cases":
