@@ -188,6 +188,61 @@ def score(folder: str, pairs) -> list[dict]:
     return out
 
 
+def moments(folder: str) -> dict:
+    """Return each term calibrated against what it models, on the objects of ``folder``:
+
+    - ``com_spread``: the RMS, over objects and principal axes, of the true centre of mass's
+      offset from the one the planner assumes (uniform density over the reconstructed mesh),
+      in half extents of the reconstructed solid along its axes (what
+      :func:`grasp_service.object_mass.com_offsets` draws ``z`` in);
+    - ``mu_model_sd``: the model error that makes the estimate's standardised error at the
+      executed grasps' contacts, ``(mu_est - mu_true) / sqrt(mu_var + sd^2)``, of unit
+      mean square (0 when it already is at most 1).
+    """
+    from grasp_service.object_mass import estimate_mass
+    from meshing.friction_mesh import FrictionMesh
+    from robot_bridge.objects.library import load_object, true_friction
+
+    root, _, runs = _load(folder)
+    z, err, var = [], [], []
+    for r in runs:
+        if "mesh" not in r:
+            continue
+        spec = load_object(root / "objects" / r["object"] / f"{r['object']}.json")
+        T = spec.world_from_object()   # the pose it rests at (the simulator settles ~1 mm)
+        est = estimate_mass(FrictionMesh.from_ply((root / "meshes" / r["mesh"]).read_bytes()),
+                            object_mass=r["mass"])
+        true_com = T[:3, :3] @ np.asarray(r["true_com"]) + T[:3, 3]
+        z.append((est.axes.T @ (true_com - est.com)) / est.half_extent)
+        for t in r["trials"]:
+            g = t["grasp"]
+            pts = np.asarray(g["contacts"], dtype=np.float64)
+            truth = true_friction(spec, pts, world_from_object=T)
+            err += list(np.asarray(g["contact_mu"]) - truth)
+            var += list(g["contact_mu_var"])
+    z, err, var = np.asarray(z), np.asarray(err), np.asarray(var)
+    ok = np.isfinite(err)
+    err, var = err[ok], var[ok]
+
+    def msz(sd: float) -> float:
+        return float(np.mean(err ** 2 / np.maximum(var + sd ** 2, 1e-12)))
+
+    lo, hi = 0.0, 2.0
+    if msz(0.0) <= 1.0:
+        sd = 0.0
+    else:
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if msz(mid) > 1.0 else (lo, mid)
+        sd = 0.5 * (lo + hi)
+    return {"com_spread": float(np.sqrt(np.mean(z ** 2))),
+            "com_z_rms_per_axis": [float(v) for v in np.sqrt(np.mean(z ** 2, axis=0))],
+            "com_offset_max_half_extents": float(np.abs(z).max()),
+            "objects": int(len(z)), "contacts": int(len(err)),
+            "mu_abs_error_mean": float(np.mean(np.abs(err))),
+            "mean_square_z_without": msz(0.0), "mu_model_sd": float(sd)}
+
+
 def _line(r: dict) -> str:
     auc = "n/a" if r["auc"] is None else f"{r['auc']:.3f}"
     return (f"com_spread {r['com_spread']:<5g} mu_model_sd {r['mu_model_sd']:<5g} "
@@ -202,6 +257,8 @@ def main(argv=None) -> int:
     c.add_argument("-o", "--out", required=True)
     c.add_argument("--seeds", default="0-29")
     c.add_argument("--calibration", type=int, default=_CALIBRATION)
+    m = sub.add_parser("moments")
+    m.add_argument("folder")
     s = sub.add_parser("sweep")
     s.add_argument("folder")
     s.add_argument("--at", nargs=2, type=float, metavar=("SPREAD", "SD"),
@@ -209,6 +266,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.cmd == "collect":
         collect(args.out, _seeds(args.seeds), args.calibration)
+        return 0
+    if args.cmd == "moments":
+        out = moments(args.folder)
+        print(json.dumps(out, indent=1))
+        Path(args.folder, "moments.json").write_text(json.dumps(out, indent=1))
         return 0
     pairs = [tuple(args.at)] if args.at else [(a, b) for a in SPREADS for b in MODEL_SDS]
     t0 = time.perf_counter()

@@ -83,14 +83,16 @@ GRAVITY = 9.81
 PANDA_START_ROTATION = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 #: p_hold's centre-of-mass uncertainty: the standard deviation of the centre of mass
 #: about the uniform-density one, as a fraction of the object's half extent along each
-#: of its principal axes (:func:`grasp_service.object_mass.com_offsets`). Chosen by
-#: ``benchmarks/tune_hold.py`` on generated objects of uneven per-material density,
-#: seeds 0-29 (least log loss of p_hold against the trials); see the README.
-DEFAULT_COM_SPREAD = 0.0
+#: of its principal axes (:func:`grasp_service.object_mass.com_offsets`). Calibrated by
+#: ``benchmarks/tune_hold.py moments`` on the tuning objects (generated, uneven
+#: per-material density, seeds 0-29): the RMS of the true centre of mass's offset from the
+#: assumed one, in those units, over 28 objects, was 0.080 (largest 0.30). See the README.
+DEFAULT_COM_SPREAD = 0.08
 #: p_hold's model error of the friction, added in quadrature to each contact's estimated
-#: standard deviation (the estimate's variance does not cover the linearised cone, the
-#: finger model, the simulator's contact). Chosen with :data:`DEFAULT_COM_SPREAD`.
-DEFAULT_MU_MODEL_SD = 0.0
+#: standard deviation. Calibrated with :data:`DEFAULT_COM_SPREAD`: the value that gives the
+#: estimate's standardised error at the tuning trials' 576 contacts a unit mean square
+#: (3.3 without it: the map's variance is over-confident), 0.133.
+DEFAULT_MU_MODEL_SD = 0.13
 #: Centre-of-mass hypotheses p_hold's draws are shared among (draw ``d`` takes
 #: hypothesis ``d mod n_com``): each hypothesis costs LPs, and 8 x 32 draws kept the
 #: estimate within the exactness checks (tests/grasp_service/test_hold_probability.py).

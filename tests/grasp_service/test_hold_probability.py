@@ -12,12 +12,14 @@ COM = np.array([0.0, 0.003, -0.012])
 
 def _problem(rng, b=24, mass=0.6, params=None):
     p, n, T = _random_grasps(rng, b)
-    return HoldProblem(p, n, T, COM, mass, params or HoldParams(n_draws=128))
+    return HoldProblem(p, n, T, COM, mass,
+                       params or HoldParams(n_draws=128, com_spread=0.0, mu_model_sd=0.0))
 
 
 def _exact(prob, mean, var):
     """One LP per draw: the fraction of draws that hold at every orientation."""
-    d = friction_draws(mean, var, prob.params.n_draws, prob.params.seed)
+    d = friction_draws(mean, var, prob.params.n_draws, prob.params.seed,
+                       prob.params.mu_model_sd)
     out = []
     for i in range(prob.b):
         s, _ = prob.solve(d[i], np.full(len(d[i]), i))
@@ -91,7 +93,7 @@ def test_ranking_by_contenders_equals_ranking_every_grasp_fully():
     mean = rng.uniform(0.15, 0.9, size=(40, 2))
     var = rng.uniform(0.0, 0.02, size=(40, 2))
     mass = MassEstimate(0.35, "object_mass", None, 1e-3, COM, "support_plane")
-    params = HoldParams(n_draws=128)
+    params = HoldParams(n_draws=128, com_spread=0.0, mu_model_sd=0.0)
     every = score_contacts(p, n, mean, mean, var, T, mass, params)
     some = score_contacts(p, n, mean, mean, var, T, mass, params, contenders=4)
     strict = (every.p_hold > 0) & (every.p_hold < 1)
@@ -109,7 +111,7 @@ def _com_problem(rng, b, mass, spread, params=None, n_com=8):
     p, n, T = _random_grasps(rng, b)
     geo = MassEstimate(mass, "object_mass", None, 1e-3, COM, "support_plane",
                        np.eye(3), np.array([0.06, 0.03, 0.02]), None)
-    params = params or HoldParams(n_draws=128, com_spread=spread, n_com=n_com)
+    params = params or HoldParams(n_draws=128, com_spread=spread, mu_model_sd=0.0, n_com=n_com)
     offsets = com_offsets(geo, spread, params.n_com, params.seed)
     return HoldProblem(p, n, T, COM, mass, params, com_offsets=offsets)
 
@@ -183,7 +185,7 @@ def test_p_hold_falls_as_the_com_spread_grows_for_a_grasp_off_the_com():
     mean, var = np.full((1, 2), 0.5), np.zeros((1, 2))
     ps = []
     for spread in (0.0, 0.05, 0.1, 0.2, 0.4, 0.8):
-        par = HoldParams(n_draws=256, com_spread=spread, n_com=16)
+        par = HoldParams(n_draws=256, com_spread=spread, mu_model_sd=0.0, n_com=16)
         prob = HoldProblem(points, normals, T[None], com, 0.4, par,
                            com_offsets=com_offsets(geo, spread, 16))
         ps.append(float(hold_probability(prob, mean, var)[0]))
