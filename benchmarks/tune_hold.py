@@ -7,7 +7,7 @@ linearised cone, the finger model, the simulator's contact). p_hold marginalises
 over both (``grasp_service/hold_probability.py``): centre-of-mass offsets scaled
 by the object's extent along its principal axes (``com_spread``) and a
 model-error standard deviation added to each contact's friction
-(``mu_model_sd``). This script chooses the two on generated objects of **uneven
+(``mu_model_sd``). This script calibrates the two on generated objects of **uneven
 per-material density** (``generate_object(..., uneven_density=True)``) of one
 seed range, never on the library or on the held-out seeds:
 
@@ -17,19 +17,32 @@ estimate, mesh), plan with ``estimated``, and execute a sample stratified over
 the Ferrari-Canny range. The mesh and every executed grasp with its outcome are
 written to ``DIR`` (``trials.jsonl``, ``meshes/``).
 
+``moments``: calibrate each term against what it models, on the same runs:
+``com_spread`` is the RMS of the true centre of mass's offset from the assumed
+one (uniform density over the reconstructed mesh) in half extents along the
+reconstructed solid's principal axes; ``mu_model_sd`` the model error that
+gives the estimate's standardised friction error at the executed contacts a
+unit mean square. **These are the chosen values** (``grasp_service/hold.py``).
+
 ``sweep``: re-score the executed grasps with every ``(com_spread, mu_model_sd)``
 of the grid (no new trials: the outcomes do not depend on the model), and print
-the mean log loss (the criterion: a proper scoring rule, so it rewards
-calibration, not only ranking), the Brier score, the AUC and the share of
-p_hold exactly 0 or 1 of each; the chosen pair is the one of least log loss.
-``--at SPREAD SD`` reports one pair (the held-out seeds, with the chosen values).
+the mean log loss (a proper scoring rule, so it rewards calibration, not only
+ranking), the Brier score, the AUC and the share of p_hold exactly 0 or 1 of
+each; ``--at SPREAD SD`` scores one pair (the chosen values; the held-out seeds).
+The grid's least log loss is not the choice: on the tuning objects it runs to
+the grid's edge (0.6, 0.6), where p_hold is flattened towards the base rate,
+because most failures there are not what either term models (the AUC is
+0.58-0.64 over the whole grid; see the README).
 
 Usage::
 
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py collect -o tune --seeds 0-29
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py moments tune
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep tune
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep tune --at 0.08 0.13
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py collect -o held --seeds 1000-1029
-    nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep held --at 0.1 0.1
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep held --at 0.08 0.13
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep held --at 0 0
 """
 
 from __future__ import annotations
@@ -277,13 +290,15 @@ def main(argv=None) -> int:
     rows = score(args.folder, pairs)
     for r in rows:
         print(_line(r))
-    best = min(rows, key=lambda r: r["log_loss"])
-    base = next((r for r in rows if r["com_spread"] == 0 and r["mu_model_sd"] == 0), None)
     print(f"{rows[0]['n']} trials on {rows[0]['objects']} objects ({args.folder}), "
           f"{time.perf_counter() - t0:.0f} s")
-    if base is not None:
-        print("without the terms: " + _line(base))
-    print("chosen (least log loss): " + _line(best))
+    if args.at:
+        Path(args.folder, "sweep_at.json").write_text(json.dumps(rows, indent=1))
+        return 0
+    best = min(rows, key=lambda r: r["log_loss"])
+    base = next(r for r in rows if r["com_spread"] == 0 and r["mu_model_sd"] == 0)
+    print("without the terms: " + _line(base))
+    print("least log loss on the grid: " + _line(best))
     Path(args.folder, "sweep.json").write_text(json.dumps(rows, indent=1))
     return 0
 
