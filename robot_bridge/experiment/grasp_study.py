@@ -134,7 +134,10 @@ def _row(g: Grasp, trial, soft: Grasp | None = None) -> dict:
            "stage": trial.stage.value, "reason": trial.reason,
            "displacement": float(trial.displacement),
            "position": [float(v) for v in g.pose[:3, 3]],
-           "approach": [float(v) for v in g.pose[:3, 2]]}
+           "approach": [float(v) for v in g.pose[:3, 2]],
+           # enough to re-score the grasp offline with another hold model (same trial)
+           "contacts": np.round(g.contacts, 6).tolist(), "normals": np.round(g.normals, 6).tolist(),
+           "pose": np.round(g.pose, 6).tolist()}
     if soft is not None:
         row["hold_soft"], row["p_hold_soft"] = soft.hold, soft.p_hold
     return row
