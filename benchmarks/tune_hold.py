@@ -43,6 +43,7 @@ Usage::
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py collect -o held --seeds 1000-1029
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep held --at 0.08 0.13
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep held --at 0 0
+    .venv/bin/python benchmarks/tune_hold.py rescore-study out-grasps   # same trials, old p_hold
 """
 
 from __future__ import annotations
@@ -256,6 +257,51 @@ def moments(folder: str) -> dict:
             "mean_square_z_without": msz(0.0), "mu_model_sd": float(sd)}
 
 
+def rescore_study(folder: str, spread: float = 0.0, sd: float = 0.0) -> dict:
+    """Return the calibration of p_hold on a grasp study's own calibration trials
+    (``folder/runs.jsonl`` of ``fgrasp experiment grasps``) re-scored with another
+    ``(com_spread, mu_model_sd)`` (default: without the terms, the p_hold of before),
+    next to the study's own p_hold: the same trials, two models. Only a spread of 0 is
+    possible offline (the rows carry the assumed centre of mass, not the mesh)."""
+    from grasp_service.hold import HoldParams
+    from grasp_service.hold_scores import score_contacts
+    from grasp_service.object_mass import MassEstimate
+    from robot_bridge.experiment.grasp_stats import roc_auc
+
+    if spread:
+        raise SystemExit("rescore-study: only --spread 0 (the rows carry no mesh)")
+    finger, rows = None, []
+    for line in open(Path(folder, "runs.jsonl")):
+        doc = json.loads(line)
+        if doc["kind"] == "finger_check":
+            finger = doc["doc"]["fitted_finger"]
+        elif doc["kind"] == "run":
+            rows += [(doc["doc"], r) for r in doc["doc"]["calibration"]]
+    params = HoldParams(grip_force=20.0, com_spread=0.0, mu_model_sd=sd,
+                        contact_radius=finger["torsion_radius"],
+                        patch_radius=finger["patch_radius"])
+    old, new, y = [], [], []
+    for run, r in rows:
+        om = run["object_mass"]
+        mass = MassEstimate(om["kg"], om["source"], om["density"], om["volume_m3"],
+                            np.asarray(om["com"]), om["com_source"])
+        mu, var = np.asarray([r["mu"]]), np.asarray([r["mu_var"]])
+        sc = score_contacts(np.asarray([r["contacts"]]), np.asarray([r["normals"]]), mu, mu,
+                            var, np.asarray([r["pose"]]), mass, params)
+        old.append(float(sc.p_hold[0]))
+        new.append(r["p_hold"])
+        y.append(bool(r["success"]))
+    out = {}
+    for label, p in (("study", new), (f"spread 0, mu_model_sd {sd:g}", old)):
+        p, yy = np.asarray(p), np.asarray(y, dtype=float)
+        q = np.clip(p, _EPS, 1 - _EPS)
+        out[label] = {"auc": roc_auc(p, yy),
+                      "log_loss": float(-np.mean(yy * np.log(q) + (1 - yy) * np.log(1 - q))),
+                      "brier": float(np.mean((p - yy) ** 2)),
+                      "extreme": float(np.mean((p == 0) | (p == 1))), "n": len(p)}
+    return out
+
+
 def _line(r: dict) -> str:
     auc = "n/a" if r["auc"] is None else f"{r['auc']:.3f}"
     return (f"com_spread {r['com_spread']:<5g} mu_model_sd {r['mu_model_sd']:<5g} "
@@ -270,6 +316,9 @@ def main(argv=None) -> int:
     c.add_argument("-o", "--out", required=True)
     c.add_argument("--seeds", default="0-29")
     c.add_argument("--calibration", type=int, default=_CALIBRATION)
+    rs = sub.add_parser("rescore-study")
+    rs.add_argument("folder")
+    rs.add_argument("--sd", type=float, default=0.0)
     m = sub.add_parser("moments")
     m.add_argument("folder")
     s = sub.add_parser("sweep")
@@ -279,6 +328,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.cmd == "collect":
         collect(args.out, _seeds(args.seeds), args.calibration)
+        return 0
+    if args.cmd == "rescore-study":
+        print(json.dumps(rescore_study(args.folder, sd=args.sd), indent=1))
         return 0
     if args.cmd == "moments":
         out = moments(args.folder)
