@@ -154,7 +154,8 @@ def first_order_p_hold(problem: HoldProblem, s: np.ndarray, u: np.ndarray, mu_me
     active = a + m * bb + c > 0
     num = np.sum(np.maximum(0.0, a + m * bb + c), axis=1)                # (b,)
     with np.errstate(divide="ignore", invalid="ignore"):
-        hold = np.where(np.isfinite(den), num[:, None] / den, np.inf)     # (b, H)
+        # no certificate (an LP with no dual): the margin solved, at every hypothesis
+        hold = np.where(np.isfinite(den), num[:, None] / den, s[rows, o][:, None])  # (b, H)
         grad = np.where(active[:, None, :] & np.isfinite(den)[..., None],
                         bb[:, None, :] / den[..., None], 0.0)             # (b, H, 2)
         spread = np.sqrt(np.sum((grad * sd[:, None, :]) ** 2, axis=2))
