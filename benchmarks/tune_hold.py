@@ -257,9 +257,10 @@ def moments(folder: str) -> dict:
             "mean_square_z_without": msz(0.0), "mu_model_sd": float(sd)}
 
 
-def rescore_study(folder: str, spread: float = 0.0, sd: float = 0.0) -> dict:
+def rescore_study(folders, spread: float = 0.0, sd: float = 0.0) -> dict:
     """Return the calibration of p_hold on a grasp study's own calibration trials
-    (``folder/runs.jsonl`` of ``fgrasp experiment grasps``) re-scored with another
+    (``runs.jsonl`` of ``fgrasp experiment grasps``, pooled over ``folders``) re-scored
+    with another
     ``(com_spread, mu_model_sd)`` (default: without the terms, the p_hold of before),
     next to the study's own p_hold: the same trials, two models. Only a spread of 0 is
     possible offline (the rows carry the assumed centre of mass, not the mesh)."""
@@ -270,13 +271,17 @@ def rescore_study(folder: str, spread: float = 0.0, sd: float = 0.0) -> dict:
 
     if spread:
         raise SystemExit("rescore-study: only --spread 0 (the rows carry no mesh)")
-    finger, rows = None, []
-    for line in open(Path(folder, "runs.jsonl")):
-        doc = json.loads(line)
-        if doc["kind"] == "finger_check":
-            finger = doc["doc"]["fitted_finger"]
-        elif doc["kind"] == "run":
-            rows += [(doc["doc"], r) for r in doc["doc"]["calibration"]]
+    finger, rows, sets = None, [], {}
+    for folder in [folders] if isinstance(folders, str) else folders:
+        for line in open(Path(folder, "runs.jsonl")):
+            doc = json.loads(line)
+            if doc["kind"] == "finger_check":
+                finger = doc["doc"]["fitted_finger"]
+            elif doc["kind"] == "run":
+                rows += [(doc["doc"], r) for r in doc["doc"]["calibration"]]
+                for label, got in doc["doc"]["sets"].items():
+                    k, n = sets.get(label, (0, 0))
+                    sets[label] = (k + sum(r["success"] for r in got), n + len(got))
     params = HoldParams(grip_force=20.0, com_spread=0.0, mu_model_sd=sd,
                         contact_radius=finger["torsion_radius"],
                         patch_radius=finger["patch_radius"])
@@ -299,6 +304,9 @@ def rescore_study(folder: str, spread: float = 0.0, sd: float = 0.0) -> dict:
                       "log_loss": float(-np.mean(yy * np.log(q) + (1 - yy) * np.log(1 - q))),
                       "brier": float(np.mean((p - yy) ** 2)),
                       "extreme": float(np.mean((p == 0) | (p == 1))), "n": len(p)}
+    out["study_hold_auc"] = roc_auc([r["hold"] for _, r in rows], y)
+    out["study_ferrari_canny_auc"] = roc_auc([r["quality"] for _, r in rows], y)
+    out["top_five"] = {k: f"{a}/{b}" for k, (a, b) in sets.items()}
     return out
 
 
@@ -317,7 +325,7 @@ def main(argv=None) -> int:
     c.add_argument("--seeds", default="0-29")
     c.add_argument("--calibration", type=int, default=_CALIBRATION)
     rs = sub.add_parser("rescore-study")
-    rs.add_argument("folder")
+    rs.add_argument("folders", nargs="+")
     rs.add_argument("--sd", type=float, default=0.0)
     m = sub.add_parser("moments")
     m.add_argument("folder")
@@ -330,7 +338,7 @@ def main(argv=None) -> int:
         collect(args.out, _seeds(args.seeds), args.calibration)
         return 0
     if args.cmd == "rescore-study":
-        print(json.dumps(rescore_study(args.folder, sd=args.sd), indent=1))
+        print(json.dumps(rescore_study(args.folders, sd=args.sd), indent=1))
         return 0
     if args.cmd == "moments":
         out = moments(args.folder)
