@@ -20,11 +20,12 @@ from .grasp import FrictionMode, Grasp
 from .hold import STAGES, HoldParams, HoldProblem
 from .hold_probability import (
     classify_draws,
+    draw_com,
     first_order_p_hold,
     friction_draws,
     hold_probability,
 )
-from .object_mass import MassEstimate, estimate_mass
+from .object_mass import MassEstimate, com_offsets, estimate_mass
 
 __all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "check_rank", "score_contacts",
            "score_grasps", "rank_order", "hold_summary"]
@@ -67,6 +68,19 @@ class HoldScores:
         return [STAGES[i] for i in self.stage]
 
 
+# p_hold margin within which the branch and bound of _p_hold_of_contenders treats two grasps
+# as tied: 2/256 = two draws, below the draws' sampling error (0.01 at p = 0.97, 0.03 at
+# p = 0.8, n_draws 256). Without it a plan with many grasps near p_hold 1 under the
+# centre-of-mass spread computed the full estimate of 135 of 190 grasps (0.6 -> 4.4 s).
+_RANK_TOL = 2.0 / 256
+# Batches of full estimates after the first and the refinement: with many grasps of similar
+# p_hold (a wide friction or centre-of-mass spread) the bound prunes few of them, and every
+# batch costs about one more full estimate per grasp. Past the cap the ranking of the rest is
+# by their bound-clipped first-order estimate; a returned grasp still gets the full one
+# (the planner re-scores any it returns without).
+_EXTRA_BATCHES = 2
+
+
 def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
                    mass: MassEstimate, params: HoldParams, *, probability: bool = True,
                    contenders: int | None = None) -> HoldScores:
@@ -89,7 +103,9 @@ def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
         by (p_hold, hold) get the full estimate (see :func:`_p_hold_of_contenders`);
         the others keep the first-order one (``p_full`` False).
     """
-    prob = HoldProblem(points, normals, world_from_gripper, mass.com, mass.mass, params)
+    offsets = com_offsets(mass, params.com_spread, params.n_com, params.seed)
+    prob = HoldProblem(points, normals, world_from_gripper, mass.com, mass.mass, params,
+                       com_offsets=offsets)
     mu = np.asarray(mu, dtype=np.float64).reshape(prob.b, 2)
     mu_mean = np.asarray(mu_mean, dtype=np.float64).reshape(prob.b, 2)
     s, u = prob.solve(mu)
@@ -115,27 +131,43 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
 
     Branch and bound: each grasp's p_hold is at most ``hi``, the fraction of its
     draws that the LP at the mean does not prove to fail (the certificate of its
-    limiting orientation, and monotonicity; no new LP). The best ``contenders``
-    by the first-order estimate get the full one; then every grasp whose
-    ``(hi, hold)`` beats the ``contenders``-th best full ``(p_hold, hold)`` gets
-    it too (best first-order first, ``contenders`` at a time), until none does.
-    A full estimate lies in ``[0, hi]``, so a grasp left with the first-order
-    estimate provably cannot enter the best ``contenders``.
+    limiting orientation at every centre-of-mass hypothesis, and monotonicity; no
+    new LP). The best ``contenders`` by the first-order estimate get the full one;
+    then, once, ``hi`` of every grasp still in the race is tightened to the bracket
+    of the LPs at the mean and at one corner per centre-of-mass hypothesis; then
+    every grasp whose ``hi`` beats the ``contenders``-th best full p_hold by more
+    than :data:`_RANK_TOL` gets it too (best first-order first, ``contenders`` at a
+    time), until none does or :data:`_EXTRA_BATCHES` more batches are done. A full
+    estimate lies in ``[0, hi]``, so a grasp left with the first-order estimate
+    cannot beat the ``contenders``-th best by more than :data:`_RANK_TOL` (a tie
+    within the draws' own sampling error) unless the cap stopped the search; the
+    rest keep their first-order estimates clipped to ``hi``.
     """
     b = prob.b
     p = first_order_p_hold(prob, s_m, u_m, mu_mean, mu_var)
-    draws = friction_draws(mu_mean, mu_var, prob.params.n_draws, prob.params.seed)
+    params = prob.params
+    draws = friction_draws(mu_mean, mu_var, params.n_draws, params.seed, params.mu_model_sd)
     # the certificate of each grasp's limiting orientation at the mean (one orientation:
-    # a weaker bound than all of them, as valid, and five times cheaper)
+    # a weaker bound than all of them, as valid, and five times cheaper), at every
+    # centre-of-mass hypothesis; the mean's point proves by monotonicity only with one
+    # hypothesis, the uniform centre of mass itself
     every = np.arange(b)
     worst = np.argmin(s_m, axis=1)
-    a, bb, c, den = (t[every, worst][:, None, None] for t in prob.certificate(u_m, every))
+    a, bb, c, den = (t[every, worst][:, None, None]
+                     for t in prob.certificate(u_m, every, every_com=True))
+    H = len(prob.com_offsets)
+    mean_com = 0 if H == 1 and not np.any(prob.com_offsets) else -1
     _, fails = classify_draws(draws, (a, bb, c, den), mu_mean[:, None, :],
-                              (s_m.min(axis=1) >= 1.0)[:, None])
+                              (s_m.min(axis=1) >= 1.0)[:, None],
+                              com=draw_com(params.n_draws, H),
+                              point_com=np.full((b, 1), mean_com))
     hi = (~fails).sum(axis=1) / prob.params.n_draws
     full = np.zeros(b, dtype=bool)
+    refined = False
     sel = np.lexsort((-hold, -p))[:contenders]
-    while len(sel):
+    for _ in range(1 + _EXTRA_BATCHES):
+        if not len(sel):
+            break
         p[sel] = hold_probability(prob.subset(sel), mu_mean[sel], mu_var[sel],
                                   at_mean=(s_m[sel], u_m[sel]))
         full[sel] = True
@@ -143,9 +175,21 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
         kth = done[np.lexsort((-hold[done], -p[done]))[:contenders]][-1]
         if full.sum() < contenders:
             break
-        can = ~full & ((hi > p[kth]) | ((hi == p[kth]) & (hold > hold[kth])))
+        can = ~full & (hi > p[kth] + _RANK_TOL)
+        if can.any() and not refined:
+            # once: every remaining contender's proved bracket from the mean and one corner
+            # per centre-of-mass hypothesis (no probes), which tightens hi
+            cand = np.flatnonzero(can)
+            _, _, hi0 = hold_probability(prob.subset(cand), mu_mean[cand], mu_var[cand],
+                                         at_mean=(s_m[cand], u_m[cand]), rounds=0,
+                                         bounds=True)
+            hi[cand] = np.minimum(hi[cand], hi0)
+            refined = True
+            can = ~full & (hi > p[kth] + _RANK_TOL)
         cand = np.flatnonzero(can)
         sel = cand[np.lexsort((-hold[cand], -p[cand]))][:contenders]
+    # past the cap, a grasp keeps its first-order estimate, never above its proved bound
+    p = np.where(full, p, np.minimum(p, hi))
     return p, full
 
 
@@ -266,7 +310,7 @@ def hold_summary(grasps, rank: str) -> dict:
                    if best_p is not None else ""))
         why = ("the grip cannot resist the object's weight and torque here" if n_mean == 0
                else f"{n_mean} would hold at the mean friction, but none is likely to "
-                    f"under the friction's uncertainty")
+                    f"under the uncertainty of the friction and of the centre of mass")
         message = warning = (f"none of the {len(grasps)} grasps is predicted to hold "
                              f"({criterion}): {best}; {why}")
     else:
