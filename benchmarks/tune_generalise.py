@@ -24,6 +24,17 @@ Usage::
    (to 3 decimals) go to the candidate with more never-touched materials whose
    SD is 3x the touched materials'.
 
+``--estimator RUNS`` tunes the estimator's round-two constants instead, on the
+kept runs of ``fgrasp experiment generalise -o RUNS --n 30 --seed 0`` (refused
+unless every seed of RUNS is a tuning seed), re-estimated offline from the cache
+of ``benchmarks/diagnose_generalise.py`` (no simulator): stage 1 the mixture's
+material count cap and slope ridge (``GMMRegularization.min_samples_per_material``,
+``slope_ridge``), stage 2 at stage 1's choice the colour classes' chromaticity
+tolerance (``COLOUR.chroma_tolerance``, with ``mixed_chroma_sd`` at half of it),
+the prior weight of unexplained colours, the residual SD and the unexplained SD
+(``SPATIAL``). Same objective as above; failed runs of RUNS count as failures.
+Writes ``benchmarks/results/tune_estimator.json``.
+
 Prints the table and writes ``benchmarks/results/tune_generalise.json`` (the seeds,
 the grid, every candidate's figures, the choice). The chosen values are then
 written into ``friction_model/params.py`` / ``friction_model/gmm.py`` by hand,
@@ -79,6 +90,120 @@ def _objective(s: dict) -> tuple:
     return (0 if meets else 1, main, -s["untouched_n_meeting"])
 
 
+ESTIMATOR_STAGE1 = {"min_samples_per_material": (10, 5, 3), "slope_ridge": (2e-4, 1e-2)}
+ESTIMATOR_STAGE2 = {"chroma_tolerance": (0.03, 0.02, 0.01, 0.007),
+                    "unexplained_prior_weight": (0.0, 0.5, 1.0),
+                    "residual_sd": (0.1, 0.15, 0.2),
+                    "unexplained_sd": (0.45, 0.6)}
+
+
+def _estimator_cases(runs_dir: str):
+    """Return (cases, specs, n_failed) of a generalise run on the tuning seeds."""
+    from diagnose_generalise import build_cache, load_cases
+
+    from friction_model import params
+    from robot_bridge.objects.library import load_object
+
+    metrics = json.loads((Path(runs_dir) / "metrics.json").read_text())
+    rows = metrics["generalise"]["rows"]
+    outside = sorted({r["seed"] for r in rows} - set(params.TUNING_SEEDS))
+    if outside:
+        raise SystemExit(f"--estimator: {runs_dir} holds seeds outside the tuning range "
+                         f"{params.TUNING_SEEDS.start}-{params.TUNING_SEEDS.stop - 1}: "
+                         f"{outside[:5]}; tune on tuning seeds only")
+    cases = load_cases(build_cache(runs_dir, os.path.join(runs_dir, "diagnose-cache")))
+    specs = [load_object(c["spec_file"]) for c in cases]
+    return cases, specs, sum(not r.get("ok") for r in rows)
+
+
+def _score_estimator(cases, specs, n_failed, fits, colour, spatial_kw) -> dict:
+    """Summary (:func:`_summary`) of the spatial refinement of ``fits`` with the given
+    colour-class and spatial parameters; ``n_failed`` runs count as failures."""
+    import friction_model.color_classes as cc
+    from friction_model.spatial import spatial_update
+    from robot_bridge.experiment.generalise import score_run
+
+    saved = (cc.color_classes.__kwdefaults__["chroma_tolerance"], cc._MIXED_CHROMA_SD)
+    cc.color_classes.__kwdefaults__["chroma_tolerance"] = colour
+    cc._MIXED_CHROMA_SD = colour / 2
+    try:
+        scores = [None] * n_failed
+        for c, spec, (est, trace) in zip(cases, specs, fits, strict=True):
+            ref = spatial_update(est, trace, **spatial_kw)
+            scores.append(score_run(spec, c["T"], ref, trace, part=c["part"]))
+    finally:
+        cc.color_classes.__kwdefaults__["chroma_tolerance"], cc._MIXED_CHROMA_SD = saved
+    return _summary(scores)
+
+
+def tune_estimator(runs_dir: str, out: str) -> int:
+    """The ``--estimator`` mode (module docstring); returns the exit status."""
+    import warnings
+
+    from diagnose_generalise import fit_case
+
+    from friction_model import params
+    from friction_model.gmm import DEFAULT_REGULARIZATION
+
+    cases, specs, n_failed = _estimator_cases(runs_dir)
+    in_force = {"min_samples_per_material": DEFAULT_REGULARIZATION.min_samples_per_material,
+                "slope_ridge": DEFAULT_REGULARIZATION.slope_ridge,
+                "chroma_tolerance": params.COLOUR.chroma_tolerance,
+                "unexplained_prior_weight": params.SPATIAL.unexplained_prior_weight,
+                "residual_sd": params.SPATIAL.residual_sd,
+                "unexplained_sd": params.SPATIAL.unexplained_sd}
+    t0 = time.perf_counter()
+
+    def fits_for(p):
+        reg = replace(DEFAULT_REGULARIZATION, **{k: p[k] for k in ESTIMATOR_STAGE1})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return [fit_case(c, len(c["traces"]), regularization=reg) for c in cases]
+
+    def evaluate(p, fits):
+        kw = {k: p[k] for k in ("unexplained_prior_weight", "residual_sd", "unexplained_sd")}
+        return {"params": dict(p), **_score_estimator(cases, specs, n_failed, fits,
+                                                      p["chroma_tolerance"], kw)}
+
+    results = []
+    for vals in itertools.product(*ESTIMATOR_STAGE1.values()):
+        p = {**in_force, **dict(zip(ESTIMATOR_STAGE1, vals, strict=True))}
+        results.append({"stage": 1, **evaluate(p, fits_for(p))})
+        print(_row(results[-1]), file=sys.stderr, flush=True)
+    best1 = min(results, key=_objective)["params"]
+    fits = fits_for(best1)
+    for vals in itertools.product(*ESTIMATOR_STAGE2.values()):
+        p = {**best1, **dict(zip(ESTIMATOR_STAGE2, vals, strict=True))}
+        results.append({"stage": 2, **evaluate(p, fits)})
+    best = min(results, key=_objective)
+    base = next((c for c in results if c["params"] == in_force), None)
+    for c in sorted(results, key=_objective)[:25]:
+        print(_row(c) + (" <- chosen" if c is best else (" <- in force" if c is base else "")))
+    doc = {"tuning_seeds": [params.TUNING_SEEDS.start, params.TUNING_SEEDS.stop],
+           "runs": runs_dir, "n_objects": len(cases) + n_failed, "n_failed_runs": n_failed,
+           "stage1": ESTIMATOR_STAGE1, "stage2": ESTIMATOR_STAGE2, "in_force": in_force,
+           "in_force_figures": base, "chosen": best, "candidates": results,
+           "seconds": time.perf_counter() - t0,
+           "note": "re-estimation (offline, from the cache) of the strokes the tuning-seed "
+                   "study made; held-out seeds are never used here"}
+    Path(out).write_text(json.dumps(doc, indent=1))
+    print(f"chosen: {best['params']} -> {out}")
+    return 0
+
+
+def _row(c: dict) -> str:
+    p = c["params"]
+
+    def f(v):
+        return "  inf" if v is None else f"{v:.3f}"
+
+    return (f"msp {p['min_samples_per_material']:>2} ridge {p['slope_ridge']:<6g} chroma "
+            f"{p['chroma_tolerance']:<5g} prior_w {p['unexplained_prior_weight']:<3g} res "
+            f"{p['residual_sd']:<4g} unexp {p['unexplained_sd']:<4g} | median {f(c['median'])} "
+            f"p90 {f(c['p90'])} in2SD {c['within_2sd_mean']:.3f} untouched>=3x "
+            f"{c['untouched_n_meeting']}/{c['untouched_n']}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", default=str(ROOT / "benchmarks" / "results" / "tune-runs"),
@@ -90,6 +215,9 @@ def main() -> int:
     ap.add_argument("--vary", action="append", choices=sorted(GRID), metavar="NAME",
                     help="vary only this parameter (repeatable; the others stay at the "
                          "values in force); default: the whole grid")
+    ap.add_argument("--estimator", metavar="RUNS",
+                    help="tune the estimator's round-two constants on the kept runs of a "
+                         "tuning-seed study in RUNS, offline (see the module docstring)")
     ap.add_argument("--list", action="store_true",
                     help="print every parameter of friction_model.params with its reason")
     args = ap.parse_args()
@@ -101,6 +229,11 @@ def main() -> int:
             print(f"{row['group']:<13} {row['name']:<24} {row['value']!s:<14} "
                   f"[{row['chosen']}] {row['why']}")
         return 0
+    if args.estimator:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        out = args.out if args.out != ap.get_default("out") else str(
+            ROOT / "benchmarks" / "results" / "tune_estimator.json")
+        return tune_estimator(args.estimator, out)
     if args.rescore:
         saved = json.loads(Path(args.rescore).read_text())
         saved["chosen"] = min(saved["candidates"], key=_objective)

@@ -14,7 +14,12 @@ materials. So :func:`color_classes` works on
   ``brightness_ratio``; the linked components are the classes (single
   linkage, so a smooth shading gradient stays one class);
 - a *mixed* region (an edge region) never links classes: it joins the class
-  of the pure region nearest to it in colour.
+  of the pure region nearest to it in colour;
+- both tolerances are at least ``noise_factor`` times the median chromaticity
+  spread inside a region (the camera's colour noise): the simulated camera has
+  none (8-bit quantisation only, a region's spread ~0.001), so two materials
+  0.01 apart in chromaticity stay apart there, while a camera with 0.01 colour
+  noise per channel gets the library's 0.03.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ _MIXED_CHROMA_SD = COLOUR.mixed_chroma_sd  # more chromaticity spread: an edge r
 _MIXED_LOG_BRIGHTNESS_SD = COLOUR.mixed_log_brightness_sd  # ... or more log-brightness
 _DARK = 1e-3                  # brightness floor (black has no chromaticity)
 _DIM = COLOUR.dim  # mean brightness below which chromaticity spread is noise
+_NOISE_FACTOR = COLOUR.noise_factor  # tolerances >= this times the median region spread
 
 
 def _features(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -54,7 +60,8 @@ def color_classes(rgb, region, *, chroma_tolerance: float = DEFAULT_CHROMA_TOLER
     region : (n,) int
         Region label of each point.
     chroma_tolerance : float
-        Largest chromaticity difference of two linked regions, > 0.
+        Largest chromaticity difference of two linked regions, > 0 (widened to the
+        camera's noise, see the module docstring).
     brightness_ratio : float
         Largest brightness ratio of two linked regions, > 1.
 
@@ -96,11 +103,17 @@ def color_classes(rgb, region, *, chroma_tolerance: float = DEFAULT_CHROMA_TOLER
                                              mean_sd(logb))
     # (a dark region's point chromaticities are noisy: only its brightness spread counts)
     dark = lb < math.log(_DIM)
-    pure = ((np.maximum(c0_sd, c1_sd) <= _MIXED_CHROMA_SD) | dark) \
-        & (lb_sd <= _MIXED_LOG_BRIGHTNESS_SD)
+    chroma_sd = np.maximum(c0_sd, c1_sd)
+    # the camera's own chromaticity noise (the typical spread inside a region) widens
+    # both tolerances: a pure region of a noisy camera spreads as much as an edge
+    # region of a clean one
+    noise = _NOISE_FACTOR * float(np.median(chroma_sd[~dark])) if (~dark).any() else 0.0
+    mixed_sd = max(_MIXED_CHROMA_SD, noise)
+    tol = max(float(chroma_tolerance), noise)
+    pure = ((chroma_sd <= mixed_sd) | dark) & (lb_sd <= _MIXED_LOG_BRIGHTNESS_SD)
     if not pure.any():
         pure[:] = True
-    feat = np.column_stack([c0 / chroma_tolerance, c1 / chroma_tolerance,
+    feat = np.column_stack([c0 / tol, c1 / tol,
                             lb / math.log(brightness_ratio)])        # link when Chebyshev <= 1
     p = np.flatnonzero(pure)
     d = np.abs(feat[p, None, :] - feat[None, p, :]).max(axis=2)

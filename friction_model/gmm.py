@@ -85,6 +85,11 @@ class GMMRegularization:
         Fixed mixture weight of the background component.
     min_samples_per_material : int
         BIC does not try more materials than ``touched samples // this``.
+    slope_ridge : float
+        Ridge (colour variance, RGB^2) added to the touched samples' colour
+        covariance in the regression of friction on colour: the slope of a
+        material's friction over its colour is shrunk towards 0 unless the
+        samples span a colour range well beyond ``sqrt(slope_ridge)``.
     min_material_share : float
         A fit in which some material holds less than this share of the touched
         samples is not a candidate: a material is one the stroke felt, and an
@@ -100,6 +105,7 @@ class GMMRegularization:
     haptic_prior_count: float = 0.5
     background_weight: float = 0.05
     min_samples_per_material: int = 10
+    slope_ridge: float = 2e-4
     min_material_share: float = 0.02
 
 
@@ -208,7 +214,7 @@ def _m_step(va, rA, b, rB, reg: GMMRegularization):
     # construction). Carried onto A's colour covariance, the joint block keeps
     # exactly that conditional and is positive definite.
     b_vv, b_vh, b_hh = cb[:, :3, :3], cb[:, :3, 3], cb[:, 3, 3]
-    beta = np.linalg.solve(b_vv + reg.visual_var_floor * np.eye(3), b_vh[:, :, None])[:, :, 0]
+    beta = np.linalg.solve(b_vv + reg.slope_ridge * np.eye(3), b_vh[:, :, None])[:, :, 0]
     s2 = (b_hh - 2.0 * (beta * b_vh).sum(axis=1)
           + np.einsum("ci,cij,cj->c", beta, b_vv, beta))
     # conjugate (inverse-gamma) prior: nu0 pseudo-samples at the background's

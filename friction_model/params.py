@@ -126,6 +126,13 @@ class SpatialParams:
         "estimate): within-2-SD 0.531 for all, 6 of 11 never-touched materials at 3x the "
         "touched SD against 5 (the touched materials' median SD is 0.16-0.33: most of "
         "their surface is far from the stroke, residual_sd 0.2)", "tuned")
+    unexplained_prior_weight: float = _p(
+        0.0, "how far the friction of a colour class no stroke touched moves from the colour "
+        "model's (the nearest learned material's) towards prior_mu", "tuned")
+    prior_mu: float = _p(
+        0.65, "friction of a material nothing is known about: the middle of the household "
+        "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "
+        "minimises the expected absolute error under a uniform prior", "physics")
     gate: float = _p(
         3.0, "prior SDs beyond which a region's median sample is an association error (taken "
         "across an edge) and is left out")
@@ -147,6 +154,11 @@ class ColourParams:
                                       "edge")
     mixed_log_brightness_sd: float = _p(0.25, "log-brightness spread of an edge region")
     dim: float = _p(0.2, "mean brightness below which a region's chromaticity is noise")
+    noise_factor: float = _p(
+        3.0, "both chromaticity tolerances are at least this times the median chromaticity "
+        "SD inside a region (the camera's colour noise): three SDs, so with 0.01 colour "
+        "noise per channel (chromaticity SD ~0.009) they are the library's 0.03, and on the "
+        "noiseless simulated camera (SD ~0.001) the tuned values govern", "physics")
 
 
 @dataclass(frozen=True)

@@ -49,7 +49,8 @@ from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
 from .params import SPATIAL
 
 __all__ = ["spatial_update", "unexplained_colour_floor", "DEFAULT_LENGTH_SCALE",
-           "DEFAULT_COLOR_SCALE", "DEFAULT_RESIDUAL_SD", "DEFAULT_UNEXPLAINED_SD"]
+           "DEFAULT_COLOR_SCALE", "DEFAULT_RESIDUAL_SD", "DEFAULT_UNEXPLAINED_SD",
+           "DEFAULT_UNEXPLAINED_PRIOR_WEIGHT", "DEFAULT_PRIOR_MU"]
 
 #: Spatial correlation length (m) of the friction residual.
 DEFAULT_LENGTH_SCALE = SPATIAL.length_scale
@@ -60,6 +61,10 @@ DEFAULT_RESIDUAL_SD = SPATIAL.residual_sd
 #: Friction SD of surface whose colour class no stroke touched (see
 #: :func:`unexplained_colour_floor`).
 DEFAULT_UNEXPLAINED_SD = SPATIAL.unexplained_sd
+#: Weight of the prior's friction on surface whose colour class no stroke touched.
+DEFAULT_UNEXPLAINED_PRIOR_WEIGHT = SPATIAL.unexplained_prior_weight
+#: Friction of a material nothing is known about.
+DEFAULT_PRIOR_MU = SPATIAL.prior_mu
 _JITTER = 1e-10
 _GATE = SPATIAL.gate  # prior SDs beyond which an observation is an association error
 _NEAREST_POWER = SPATIAL.nearest_power  # inverse-distance power of the "nearest" mean
@@ -70,6 +75,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    color_scale: float = DEFAULT_COLOR_SCALE,
                    residual_sd: float = DEFAULT_RESIDUAL_SD, noise_sd: float = SPATIAL.noise_sd,
                    mean: str = "nearest", unexplained_sd: float = DEFAULT_UNEXPLAINED_SD,
+                   unexplained_prior_weight: float = DEFAULT_UNEXPLAINED_PRIOR_WEIGHT,
                    max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
                    min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
                    edge_radius: float = DEFAULT_EDGE_RADIUS,
@@ -104,6 +110,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     unexplained_sd : float
         Friction SD at least given to every colour class no stroke touched
         (:func:`unexplained_colour_floor`; 0 leaves the GP's).
+    unexplained_prior_weight : float
+        In [0, 1]: how far such a class's friction moves towards the prior's
+        (:func:`unexplained_colour_floor`; 0 keeps the colour model's).
     max_distance, min_normal_force, edge_radius, force_ratio, max_mu
         Association of samples to points, as in :func:`friction_model.estimate_friction`.
 
@@ -135,6 +144,8 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     tau = check_positive(residual_sd, "residual_sd")
     sn = check_positive(noise_sd, "noise_sd")
     _check_unexplained_sd(unexplained_sd)
+    _check_fraction(unexplained_prior_weight, "unexplained_prior_weight")
+    floor = {"sd": unexplained_sd, "prior_weight": unexplained_prior_weight}
     cloud = estimated.cloud
     assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
                       min_normal_force=min_normal_force, edge_radius=edge_radius,
@@ -165,7 +176,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     if not keep.any():
         return unexplained_colour_floor(
             EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
-                           estimated.region, estimated.explored), unexplained_sd)
+                           estimated.region, estimated.explored), **floor)
     obs, n_o, median_o, spread = obs[keep], n_o[keep], median_o[keep], spread[keep]
     noise = np.maximum(sn ** 2, spread ** 2) / n_o
 
@@ -190,8 +201,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     mu = np.maximum(estimated.mu + post_mean[ridx], 0.0)
     var = (estimated.mu_var + tau ** 2) * ratio[ridx]
     return unexplained_colour_floor(
-        EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored),
-        unexplained_sd)
+        EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored), **floor)
 
 
 def _check_unexplained_sd(sd) -> None:
@@ -202,29 +212,48 @@ def _check_unexplained_sd(sd) -> None:
 
 
 def unexplained_colour_floor(estimated: EstimatedCloud,
-                             sd: float = DEFAULT_UNEXPLAINED_SD) -> EstimatedCloud:
+                             sd: float = DEFAULT_UNEXPLAINED_SD, *,
+                             prior_weight: float = DEFAULT_UNEXPLAINED_PRIOR_WEIGHT,
+                             prior_mu: float = DEFAULT_PRIOR_MU) -> EstimatedCloud:
     """Return ``estimated`` with the friction SD of every colour class no stroke touched
-    raised to at least ``sd``.
+    raised to at least ``sd`` and its friction drawn towards the prior's.
 
     The colour model predicts such a colour from the nearest material it learned (a
     grey of steel for a grey of rubber), with that material's small variance; but a
     colour no sample explains may be any material. Each region's colour class is
     :func:`friction_model.color_classes.color_classes`; a class with no explored
-    region is unexplained and its points get ``mu_var >= sd^2`` (their ``mu`` is
-    kept). Nothing changes without an explored region (a prior) or with ``sd`` 0.
+    region is unexplained and its points get ``mu_var >= sd^2`` and ``mu = (1 - w)
+    mu + w prior_mu`` (``w = prior_weight``; 0 keeps the colour model's ``mu``).
+    Nothing changes without an explored region (a prior), or with ``sd`` and ``w`` 0.
 
     Parameters
     ----------
     estimated : EstimatedCloud
     sd : float
         >= 0, friction SD.
+    prior_weight : float
+        In [0, 1]: how far an unexplained colour's friction moves from the colour
+        model's towards ``prior_mu``.
+    prior_mu : float
+        >= 0, the friction of a material nothing is known about (the median of the
+        household range, :data:`DEFAULT_PRIOR_MU`).
 
     Returns
     -------
     EstimatedCloud
+
+    Raises
+    ------
+    InputError
+        ``sd`` negative, ``prior_weight`` outside [0, 1], ``prior_mu`` negative.
     """
     _check_unexplained_sd(sd)
-    if sd == 0 or not estimated.explored.any():
+    w = _check_fraction(prior_weight, "prior_weight")
+    if isinstance(prior_mu, bool) or not isinstance(prior_mu, int | float) \
+            or not np.isfinite(prior_mu) or prior_mu < 0:
+        raise InputError(f"prior_mu must be a finite number >= 0, got {prior_mu!r}",
+                         field="prior_mu", code="range")
+    if (sd == 0 and w == 0) or not estimated.explored.any():
         return estimated
     labels, ridx = np.unique(estimated.region, return_inverse=True)
     ridx = ridx.ravel()
@@ -236,8 +265,16 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
     if not unexplained.any():
         return estimated
     var = np.where(unexplained, np.maximum(estimated.mu_var, sd ** 2), estimated.mu_var)
-    return EstimatedCloud(estimated.cloud, estimated.mu, var, estimated.region,
-                          estimated.explored)
+    mu = np.where(unexplained, (1.0 - w) * estimated.mu + w * prior_mu, estimated.mu)
+    return EstimatedCloud(estimated.cloud, mu, var, estimated.region, estimated.explored)
+
+
+def _check_fraction(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) \
+            or not 0.0 <= float(value) <= 1.0:
+        raise InputError(f"{name} must be a number in [0, 1], got {value!r}", field=name,
+                         code="range")
+    return float(value)
 
 
 def _nearest_mean(centroid: np.ndarray, classes: np.ndarray, obs: np.ndarray,
