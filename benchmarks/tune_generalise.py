@@ -22,7 +22,8 @@ Usage::
    the one with the smallest mean of the median and the 90th percentile of the
    unexplored MAE; when none reaches 0.9, the one with the largest share; ties
    (to 3 decimals) go to the candidate with more never-touched materials whose
-   SD is 3x the touched materials'.
+   SD is 3x the touched materials', then to the smaller mean of the median and
+   the 90th percentile of the unexplored MAE.
 
 ``--estimator RUNS`` tunes the estimator's round-two constants instead, on the
 kept runs of ``fgrasp experiment generalise -o RUNS --n 30 --seed 0`` (refused
@@ -87,7 +88,7 @@ def _objective(s: dict) -> tuple:
     p90 = s["p90"] if s["p90"] is not None else 9.0
     meets = s["within_2sd_mean"] >= 0.9
     main = round(0.5 * (med + p90), 3) if meets else -round(s["within_2sd_mean"], 3)
-    return (0 if meets else 1, main, -s["untouched_n_meeting"])
+    return (0 if meets else 1, main, -s["untouched_n_meeting"], round(0.5 * (med + p90), 3))
 
 
 ESTIMATOR_STAGE1 = {"min_samples_per_material": (10, 5, 3), "slope_ridge": (2e-4, 1e-2)}

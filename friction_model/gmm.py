@@ -84,12 +84,21 @@ class GMMRegularization:
     background_weight : float
         Fixed mixture weight of the background component.
     min_samples_per_material : int
-        BIC does not try more materials than ``touched samples // this``.
+        BIC does not try more materials than ``touched samples // this``. Tuned
+        on the generated objects of seeds 0-29 over 10 / 5 / 3
+        (``benchmarks/tune_generalise.py --estimator``): 5. With the library's
+        10, a 20-sample stroke over two colours (a dark and a light version of
+        one shade) could only be one material, and GMR drew a line through the
+        two: unexplored MAE 0.106 against 0.015 with two materials.
     slope_ridge : float
         Ridge (colour variance, RGB^2) added to the touched samples' colour
         covariance in the regression of friction on colour: the slope of a
         material's friction over its colour is shrunk towards 0 unless the
-        samples span a colour range well beyond ``sqrt(slope_ridge)``.
+        samples span a colour range well beyond ``sqrt(slope_ridge)``. Tuned on
+        seeds 0-29 over 2e-4 (the visual floor, the library's) / 1e-2: 1e-2 (a
+        stroke sees a narrow band of a material's shading, and the slope of its
+        few noisy samples, extrapolated over the rest, put 0.26-0.66 on one
+        material of 0.37).
     min_material_share : float
         A fit in which some material holds less than this share of the touched
         samples is not a candidate: a material is one the stroke felt, and an
@@ -104,8 +113,8 @@ class GMMRegularization:
     background_mu_sd: float = 0.45
     haptic_prior_count: float = 0.5
     background_weight: float = 0.05
-    min_samples_per_material: int = 10
-    slope_ridge: float = 2e-4
+    min_samples_per_material: int = 5
+    slope_ridge: float = 1e-2
     min_material_share: float = 0.02
 
 

@@ -115,7 +115,8 @@ class SpatialParams:
     residual_sd: float = _p(
         0.2, "friction spread colour does not explain, before any nearby stroke; tuned on "
         "seeds 0-29 over 0.1 / 0.15 / 0.2 (two generated materials of one colour differ by "
-        "up to 1.1): mean within-2-SD 0.531 against 0.467 with the library's 0.1", "tuned")
+        "up to 1.1): mean within-2-SD 0.531 against 0.467 with the library's 0.1; round two "
+        "(tune_generalise.py --estimator) over 0.1 / 0.15 / 0.2 again: 0.2", "tuned")
     noise_sd: float = _p(
         0.1, "SD of one friction sample: sensor noise and the finger's edge effects; tuned "
         "on seeds 0-29 over 0.05 / 0.1 (strokes on curved faces read 10-30 % off)", "tuned")
@@ -125,10 +126,13 @@ class SpatialParams:
         "0 / 0.3 / 0.45 / 0.6 (0.6: two SDs span the generator's whole 0.1-1.2 from any "
         "estimate): within-2-SD 0.531 for all, 6 of 11 never-touched materials at 3x the "
         "touched SD against 5 (the touched materials' median SD is 0.16-0.33: most of "
-        "their surface is far from the stroke, residual_sd 0.2)", "tuned")
+        "their surface is far from the stroke, residual_sd 0.2); round two over 0.45 / 0.6: "
+        "0.6", "tuned")
     unexplained_prior_weight: float = _p(
-        0.0, "how far the friction of a colour class no stroke touched moves from the colour "
-        "model's (the nearest learned material's) towards prior_mu", "tuned")
+        0.5, "how far the friction of a colour class no stroke touched moves from the colour "
+        "model's (the nearest learned material's) towards prior_mu; tuned on seeds 0-29 over "
+        "0 / 0.5 / 1: 0.5 (median unexplored MAE 0.152 against 0.157 with 0 and 0.164 with 1, "
+        "coverage equal)", "tuned")
     prior_mu: float = _p(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "
@@ -147,11 +151,18 @@ class ColourParams:
     (:mod:`friction_model.color_classes`)."""
 
     chroma_tolerance: float = _p(
-        0.03, "largest chromaticity difference of two linked regions: shading keeps the "
-        "chromaticity of a material within ~0.01-0.02 in the simulated camera")
+        0.01, "largest chromaticity difference of two linked regions (at least noise_factor "
+        "times the camera's chromaticity noise); tuned on seeds 0-29 over 0.03 (the "
+        "library's) / 0.02 / 0.01 / 0.007 with mixed_chroma_sd at half of it: 0.01 gives 11 "
+        "of 16 never-touched materials 3x the touched SD against 9 (neighbouring regions of "
+        "one material differ by <= 0.005 in the simulated camera, the generator's "
+        "similar-colour pairs by 0.007-0.055)", "tuned")
     brightness_ratio: float = _p(1.25, "largest brightness ratio of two linked regions")
-    mixed_chroma_sd: float = _p(0.03, "chromaticity spread above which a region straddles an "
-                                      "edge")
+    mixed_chroma_sd: float = _p(
+        0.005, "chromaticity spread above which a region straddles an edge (at least "
+        "noise_factor times the camera's noise): half of chroma_tolerance, tuned with it on "
+        "seeds 0-29; a region of one material spreads ~0.001 in the simulated camera, one "
+        "across a similar-colour edge 0.008-0.03", "tuned")
     mixed_log_brightness_sd: float = _p(0.25, "log-brightness spread of an edge region")
     dim: float = _p(0.2, "mean brightness below which a region's chromaticity is noise")
     noise_factor: float = _p(

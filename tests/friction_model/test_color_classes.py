@@ -59,3 +59,19 @@ def test_color_classes_errors():
     with pytest.raises(InputError, match="brightness_ratio must be a finite number > 1"):
         color_classes(rgb, region, brightness_ratio=1.0)
     assert color_classes(np.zeros((0, 3)), np.zeros(0, np.int64)).shape == (0,)
+
+
+def test_two_materials_of_nearly_one_colour_are_two_classes_on_a_clean_camera():
+    # the generator's similar pair: each channel within 0.05, chromaticity 0.02 apart,
+    # each shaded over a third of its brightness; quantised to 8 bits, no other noise
+    a, b = np.array([0.794, 0.712, 0.418]), np.array([0.827, 0.68, 0.385])
+    shades = np.linspace(0.8, 1.05, 5)
+    rgb, region = _regions([c * s for c in (a, b) for s in shades], noise=0.0)
+    rgb = np.round(rgb * 255) / 255
+    cls = color_classes(rgb, region)
+    assert len(set(cls[:5])) == 1 and len(set(cls[5:])) == 1
+    assert cls[0] != cls[5]
+    # the same pair seen through 0.02 colour noise per channel (chromaticity SD ~0.009
+    # inside a region): the tolerance widens to three times that and they are one class
+    noisy, region = _regions([c * s for c in (a, b) for s in shades], noise=0.02)
+    assert len(np.unique(color_classes(noisy, region))) == 1

@@ -122,3 +122,44 @@ def test_bic_sweep_passes_on_only_the_chosen_fits_warning(recwarn):
     assert len(conv) == (0 if g.converged else 1)
     if conv:
         assert f"EM with {g.n_materials} material(s)" in str(conv[0].message)
+
+
+def test_few_samples_over_two_colours_still_give_two_materials():
+    # two strokes of a few samples each over two colours of one shade (a dark and a
+    # light version): BIC may try, and picks, one material per colour, as long as
+    # each has min_samples_per_material samples
+    rng = np.random.default_rng(7)
+    reg = GMMRegularization()
+    k = reg.min_samples_per_material
+    data = _data(rng, [[0.35, 0.25, 0.31], [0.84, 0.67, 0.60]], [1.14, 0.37], n_touch=k)
+    g, bics = select_gmm(*data, data[0], rng=np.random.default_rng(0))
+    assert 2 in bics
+    assert g.n_materials == 2
+    np.testing.assert_allclose(np.sort(g.means[:2, 3]), [0.37, 1.14], atol=0.02)
+    # one sample fewer than the cap allows and the fit may not try two
+    fewer = _data(rng, [[0.35, 0.25, 0.31], [0.84, 0.67, 0.60]], [1.14, 0.37], n_touch=k)
+    cut = (fewer[0], fewer[1][: 2 * k - 1], fewer[2][: 2 * k - 1])
+    _, bics = select_gmm(*cut, cut[0], rng=np.random.default_rng(0))
+    assert 2 not in bics
+
+
+def test_slope_ridge_shrinks_a_spurious_colour_slope():
+    # one material of one friction, shaded from 0.7x to 1.3x; its few samples carry
+    # noise that happens to correlate with brightness. With no ridge GMR extrapolates
+    # that slope across the material; the ridge keeps the prediction flat.
+    from friction_model.gmr import condition
+
+    rng = np.random.default_rng(8)
+    base = np.array([0.6, 0.3, 0.2])
+    va = base * rng.uniform(0.7, 1.3, (800, 1))
+    f = rng.uniform(0.95, 1.05, (8, 1))                 # the stroke saw a narrow band
+    vb = base * f
+    mb = 0.5 + 2.0 * (f[:, 0] - 1.0) + rng.normal(0, 0.005, 8)   # +-0.1 of "slope"
+    spread = {}
+    for ridge in (1e-8, 1e-1):
+        g = fit_gmm(va, vb, mb, va, 1, rng=np.random.default_rng(0),
+                    reg=GMMRegularization(slope_ridge=ridge))
+        m = condition(va, g.weights, g.means, g.covariances).mean
+        spread[ridge] = float(np.percentile(m, 95) - np.percentile(m, 5))
+    assert spread[1e-8] > 0.3          # the slope taken from 8 samples, extrapolated
+    assert spread[1e-1] < 0.02         # shrunk to the material's one friction

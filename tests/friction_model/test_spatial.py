@@ -134,14 +134,47 @@ def test_a_colour_no_stroke_touched_gets_at_least_the_unexplained_sd():
     var = np.full(n, 0.01)
     explored = region == 0                                    # one red region touched
     est = EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), var, region, explored)
-    out = unexplained_colour_floor(est, 0.6)
+    out = unexplained_colour_floor(est, 0.6, prior_weight=0.0)
     assert np.allclose(out.mu_var[red], 0.01)                 # red is explained, all of it
     assert np.allclose(out.mu_var[~red], 0.36)                # blue was never touched
     assert np.array_equal(out.mu, est.mu)
     wide = EstimatedCloud(est.cloud, est.mu, np.full(n, 0.5), region, explored)
-    assert np.allclose(unexplained_colour_floor(wide, 0.6).mu_var, 0.5)   # only raised
+    assert np.allclose(unexplained_colour_floor(wide, 0.6, prior_weight=0.0).mu_var,
+                       0.5)                                   # only raised
     prior = EstimatedCloud(est.cloud, est.mu, var, region, np.zeros(n, bool))
     assert unexplained_colour_floor(prior, 0.6) is prior
-    assert unexplained_colour_floor(est, 0.0) is est
+    assert unexplained_colour_floor(est, 0.0, prior_weight=0.0) is est
     with pytest.raises(InputError, match="unexplained_sd must be a finite number >= 0"):
         unexplained_colour_floor(est, -0.1)
+
+
+def test_an_unexplained_colour_moves_towards_the_prior_friction():
+    from friction_model.spatial import spatial_update, unexplained_colour_floor
+
+    rng = np.random.default_rng(1)
+    n = 400
+    xyz = rng.uniform(0, 0.1, (n, 3))
+    red = xyz[:, 0] < 0.05
+    rgb = np.where(red[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    region = (xyz[:, 0] // 0.025).astype(int)
+    est = EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.3), np.full(n, 0.01), region,
+                         region == 0)
+    # blue was never touched: the colour model lends it red's 0.3; w = 1 takes the
+    # prior's friction instead, w = 0.5 half way; red keeps its own either way
+    full = unexplained_colour_floor(est, 0.6, prior_weight=1.0, prior_mu=0.65)
+    assert np.allclose(full.mu[~red], 0.65) and np.allclose(full.mu[red], 0.3)
+    half = unexplained_colour_floor(est, 0.6, prior_weight=0.5, prior_mu=0.65)
+    assert np.allclose(half.mu[~red], 0.475)
+    assert np.allclose(half.mu_var[~red], 0.36)
+    for kw, match in (({"prior_weight": 1.5}, r"prior_weight must be a number in \[0, 1\]"),
+                      ({"prior_weight": True}, "prior_weight must be a number"),
+                      ({"prior_mu": -0.1}, "prior_mu must be a finite number >= 0"),
+                      ({"prior_mu": float("nan")}, "prior_mu must be a finite number")):
+        with pytest.raises(InputError, match=match) as info:
+            unexplained_colour_floor(est, 0.6, **kw)
+        assert info.value.field == next(iter(kw))
+    scene, trace, _ = three_material_scene()
+    e, _ = estimate_friction(scene.cloud, trace, seed=0)
+    with pytest.raises(InputError, match="unexplained_prior_weight must be a number") as info:
+        spatial_update(e, trace, unexplained_prior_weight=-1)
+    assert info.value.field == "unexplained_prior_weight"
