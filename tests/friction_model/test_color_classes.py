@@ -69,7 +69,8 @@ def test_two_materials_of_nearly_one_colour_are_two_classes_on_a_clean_camera():
     rgb, region = _regions([c * s for c in (a, b) for s in shades], noise=0.0)
     rgb = np.round(rgb * 255) / 255
     cls = color_classes(rgb, region)
-    assert len(set(cls[:5])) == 1 and len(set(cls[5:])) == 1
+    assert len(set(cls[:5])) == 1
+    assert len(set(cls[5:])) == 1
     assert cls[0] != cls[5]
     # the same pair seen through 0.02 colour noise per channel (chromaticity SD ~0.009
     # inside a region): the tolerance widens to three times that and they are one class

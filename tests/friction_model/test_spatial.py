@@ -162,7 +162,8 @@ def test_an_unexplained_colour_moves_towards_the_prior_friction():
     # blue was never touched: the colour model lends it red's 0.3; w = 1 takes the
     # prior's friction instead, w = 0.5 half way; red keeps its own either way
     full = unexplained_colour_floor(est, 0.6, prior_weight=1.0, prior_mu=0.65)
-    assert np.allclose(full.mu[~red], 0.65) and np.allclose(full.mu[red], 0.3)
+    assert np.allclose(full.mu[~red], 0.65)
+    assert np.allclose(full.mu[red], 0.3)
     half = unexplained_colour_floor(est, 0.6, prior_weight=0.5, prior_mu=0.65)
     assert np.allclose(half.mu[~red], 0.475)
     assert np.allclose(half.mu_var[~red], 0.36)
