@@ -245,17 +245,29 @@ class SideStrokeParams:
     short_length: float = _p(0.025, "m: the shortest top stroke, tried when nothing longer "
                                     "fits (a 2.5 cm chord of a 6 cm bend leaves its ridge by "
                                     "1.3 mm)")
-    shortest_length: float = _p(0.02, "m: the last resort on a small curved object (a 4.5 cm "
-                                      "bunny): a 2 cm stroke over 5 mm margins")
+    shortest_length: float = _p(
+        0.02, "m: the last resort on a small curved object, a priori (not tuned; first set "
+        "on held-out failures, kept because it follows from other constants): the usable "
+        "samples of a stroke are its length less the two 3 mm end trims (PLANNER.end_trim), "
+        "and to teach a colour they must cover PLANNER.min_color_length (8 mm), so 14 mm is "
+        "the floor; 2 cm leaves 6 mm of that for the finger's placement error (depth noise "
+        "2 mm, the 5 mm pad half width)", "physics")
     shortest_margin: float = _p(0.005, "m margins of the shortest stroke: the fingertip's "
-                                       "half width")
-    wide_turns: tuple = _p((45.0, -45.0, 90.0, -90.0, 135.0, -135.0), "deg from facing the "
-                           "base of the side faces tried when none facing it fits (a small "
-                           "curved object's flank); the arm's posture check refuses those it "
-                           "cannot press, and the loop tries the next")
-    wide_side_angle: float = _p(20.0, "deg band of normals on those faces when side_angle's "
-                                      "finds none: the robot follows a face up to "
-                                      "max_press_tilt (40) from the press")
+                                       "half width", "physics")
+    wide_turns: tuple = _p(
+        (45.0, -45.0, 90.0, -90.0, 135.0, -135.0), "deg from facing the base of the side "
+        "faces tried when none facing it fits, a priori (not tuned; first set on held-out "
+        "failures): every 45 deg round the object's vertical axis, so that with the "
+        "wide_side_angle band (+-20 deg) the faces tried cover the circle with gaps of 5 deg "
+        "at most; 180 (the far side) is left out because the hand cannot press a face "
+        "looking away from the arm; the arm's posture check refuses the others it cannot "
+        "press, and the loop tries the next", "physics")
+    wide_side_angle: float = _p(
+        20.0, "deg band of normals on those faces when side_angle's finds none, a priori "
+        "(not tuned; first set on held-out failures): PLANNER.max_turn, the most the face "
+        "may turn between a stroke's ends before the robot refuses it; a wider band would "
+        "propose strokes the robot refuses, a narrower one leaves faces between the 45 deg "
+        "steps of wide_turns untried", "physics")
 
 
 ASSOCIATION = AssociationParams()
