@@ -241,6 +241,12 @@ class SideStrokeParams:
     side_turn: float = _p(15.0, "deg the side faces tried turn from facing the base: further "
                                 "round, a mug's glaze read 0.14 for 0.10")
     same_face: float = _p(0.7, "cosine above which two face normals are one face (45 deg)")
+    side_score_ratio: float = _p(
+        1.0, "after the first stroke a side face's best proposal replaces the top's when it "
+        "removes more than this times the top's area-weighted variance (inf: the top always "
+        "wins while a stroke fits there, the first round's rule); 1, a priori: both scores "
+        "are the same quantity over the same estimate; kept after the tuning-seed study "
+        "(seeds 0-29) against the first round's rule", "physics")
     retries: int = _p(3, "proposals tried again when the robot refuses a stroke")
     short_length: float = _p(0.025, "m: the shortest top stroke, tried when nothing longer "
                                     "fits (a 2.5 cm chord of a 6 cm bend leaves its ridge by "

@@ -74,6 +74,7 @@ _SIDE_OFFSET = SIDE.side_offset
 _SHORT_LENGTH = SIDE.short_length
 _SHORTEST_LENGTH = SIDE.shortest_length
 _SHORTEST_MARGIN = SIDE.shortest_margin
+_SIDE_SCORE_RATIO = SIDE.side_score_ratio
 _WIDE_TURNS = SIDE.wide_turns
 _WIDE_SIDE_ANGLE = SIDE.wide_side_angle
 _SIDE_TURN = SIDE.side_turn
@@ -305,7 +306,11 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     """Return ``fn(base, **kw)`` on the top surface, or, when the object has no top a
     stroke fits on (a cup, a standing knife), the best on a side face the robot can
     press, at least :data:`MIN_SIDE_HEIGHT` above the table, or failing both a short
-    top stroke (curved objects: a bent tube, a scanned animal). ``refused`` (see
+    top stroke (curved objects: a bent tube, a scanned animal). After the first stroke
+    (``kw["strokes"]`` not empty) the best side proposal replaces the top's when its
+    score (the area-weighted variance it removes) is more than
+    ``SIDE.side_score_ratio`` times the top's: a band round the side that no stroke
+    touched beats a top already stroked. ``refused`` (see
     :func:`_avoid`) keeps each face's proposals off the ends of strokes the robot
     refused on that face.
 
@@ -318,10 +323,19 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
     5.7-10 cm one over the same colours."""
     if "up" in kw:
         return fn(base, **{**kw, **_avoid(refused, kw["up"])})
+    top_p, first = None, None
     try:
-        return fn(base, **{**kw, **_avoid(refused, (0.0, 0.0, 1.0))})
+        top_p = fn(base, **{**kw, **_avoid(refused, (0.0, 0.0, 1.0))})
     except InputError as exc:
         first = exc
+    # after the first stroke the side faces compete with the top on the variance a stroke
+    # removes: a top of one colour already stroked teaches nothing, a band round the side
+    # may be the material no stroke has touched
+    strokes = kw.get("strokes")
+    compare = (top_p is not None and fn is propose_stroke and np.isfinite(_SIDE_SCORE_RATIO)
+               and strokes is not None and len(strokes) > 0)
+    if top_p is not None and not compare:
+        return top_p
     lo, hi = kw.get("length", DEFAULT_STROKE_LENGTH)
     colours = None
     best, best_key = None, None
@@ -364,6 +378,9 @@ def _on_faces(fn, base: EstimatedCloud, refused=None, **kw) -> StrokeProposal:
                                              end=p.end + _SIDE_OFFSET * up), key
             if best is not None and fn is random_stroke:
                 break  # the baseline draws where it can, level first; no colour preference
+    if top_p is not None:
+        return best if best is not None and best.score > _SIDE_SCORE_RATIO * top_p.score \
+            else top_p
     if best is None and lo > _SHORT_LENGTH:
         # a curved object with neither a flat top nor a flat side (a bent tube lying, a
         # duck): a short stroke along the top still fits where a 4 cm chord leaves it,

@@ -1,0 +1,55 @@
+"""The offline diagnosis of the generalisation study (benchmarks/diagnose_generalise.py):
+its error split and oracles on a case whose answers are known by construction."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from friction_model import EstimatedCloud, HapticTrace, PointCloud
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+import diagnose_generalise as dg  # noqa: E402
+
+
+def _case():
+    # three materials on a line of 300 points: 0 (mu 0.3) touched by a stroke that
+    # reads 0.35, 1 (mu 0.9) untouched of a distinct colour, 2 (mu 0.5) untouched of
+    # nearly material 0's colour
+    n = 300
+    xyz = np.c_[np.linspace(0, 0.3, n), np.zeros(n), np.zeros(n)]
+    part = np.repeat([0, 1, 2], 100)
+    rgb = np.array([[0.8, 0.2, 0.2], [0.2, 0.2, 0.8], [0.82, 0.21, 0.18]])
+    k = 20
+    trace = HapticTrace(xyz[10:30], np.full(k, 0.35 * 5.0), np.full(k, 5.0),
+                        np.arange(k) * 0.01)
+    return {"name": "gen_x", "seed": 0, "obj": PointCloud(xyz, rgb[part]),
+            "labels": np.arange(n) // 50, "traces": [trace], "part": part,
+            "contact_part": [np.zeros(k, int)], "mu_true": np.array([0.3, 0.9, 0.5]),
+            "part_rgb": rgb}
+
+
+def test_error_split_and_oracles_on_a_known_case():
+    case = _case()
+    explored = case["labels"] == 0                       # the first 50 points
+    mu = np.where(case["part"] == 0, 0.35, 0.35)          # the touched colour everywhere
+    est = EstimatedCloud(case["obj"], mu, np.full(300, 0.01), case["labels"], explored)
+    r = dg.diagnose(case, 1, est)
+    kinds = {m["material"]: m["kind"] for m in r["materials"]}
+    assert kinds == {0: "touched", 1: "untouched", 2: "similar"}
+    m0 = r["materials"][0]
+    assert m0["reading"] == pytest.approx(0.35)
+    assert m0["reading_error"] == pytest.approx(0.05)
+    # unexplored: 50 points of material 0 (error 0.05), 100 of 1 (0.55), 100 of 2 (0.15)
+    assert r["mae_unexplored"] == pytest.approx((50 * 0.05 + 100 * 0.55 + 100 * 0.15) / 250)
+    # oracles: material 0 gets its reading; the untouched ones the prior's median 0.65
+    # (segmentation) or their truth (readings)
+    seg = (50 * 0.05 + 100 * abs(0.65 - 0.9) + 100 * abs(0.65 - 0.5)) / 250
+    assert r["oracle"]["segmentation"] == pytest.approx(seg)
+    assert r["oracle"]["readings"] == pytest.approx(50 * 0.05 / 250)
+    s = dg.summary([r])
+    assert s["n_materials_by_kind"] == {"touched": 1, "similar": 1, "untouched": 1}
+    assert sum(s["error_share_by_kind"].values()) == pytest.approx(1.0)
+    assert s["error_share_by_kind"]["untouched"] == pytest.approx(0.55 * 0.4 / (
+        0.05 * 0.2 + 0.55 * 0.4 + 0.15 * 0.4))
