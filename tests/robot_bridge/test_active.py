@@ -183,7 +183,11 @@ def test_refused_strokes_are_marked_and_another_is_tried():
     for s in r.steps:
         assert max(s.start[0], s.end[0]) <= 0.07
     assert len(r.failed) >= 1
-    assert all("out of reach" in f["error"] for f in r.failed)
+    # (this fake robot strokes only the top: a side stroke the planner proposes once the
+    # reachable top is known "misses the object" for it, and the next is tried too)
+    assert all("out of reach" in f["error"] or "misses the object" in f["error"]
+               for f in r.failed)
+    assert any("out of reach" in f["error"] for f in r.failed)
     # nothing can be run: a clear error
     stuck = FakeBackend(scene, label_fn, refuse=lambda a, b: True)
     with pytest.raises(InputError, match="no stroke could be run"):
@@ -358,3 +362,48 @@ def test_a_press_is_turned_square_to_a_path_that_climbs_its_face():
     assert abs(press @ d) < 1e-12
     assert press @ [1.0, 0.0, 0.0] > np.cos(np.radians(20))
     assert 0.3 / np.hypot(0.3, 1.0) > MAX_PRESS_ALONG_PATH
+
+
+def _box_known_top(n=16000, seed=0):
+    """An EstimatedCloud of a 10 cm box 9 cm tall at x 0.5 whose top (red) one stroke
+    has made known (SD 0.01) and whose sides (a blue band no stroke touched) are not
+    (SD 0.6); and that stroke, along the top."""
+    rng = np.random.default_rng(seed)
+    top = np.c_[rng.uniform(0.45, 0.55, n // 2), rng.uniform(-0.05, 0.05, n // 2),
+                np.full(n // 2, 0.09)]
+    k = n // 8
+    side = []
+    for axis, value in ((0, 0.45), (0, 0.55), (1, -0.05), (1, 0.05)):
+        p = np.c_[rng.uniform(0.45, 0.55, k), rng.uniform(-0.05, 0.05, k),
+                  rng.uniform(0.004, 0.088, k)]
+        p[:, axis] = value
+        side.append(p)
+    xyz = np.vstack([top, *side]) + rng.normal(0, 3e-4, (n, 3))
+    on_top = np.r_[np.ones(n // 2, bool), np.zeros(n - n // 2, bool)]
+    rgb = np.where(on_top[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    region = (np.floor(xyz[:, 0] / 0.02) * 1000 + np.floor(xyz[:, 1] / 0.02) * 10
+              + np.floor(xyz[:, 2] / 0.02) + 5000 * on_top).astype(int)
+    est = EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.4),
+                         np.where(on_top, 1e-4, 0.36), region, on_top)
+    stroke = np.array([[[0.46, 0.0, 0.09], [0.54, 0.0, 0.09]]])
+    return est, stroke
+
+
+def test_after_a_stroke_a_side_face_no_stroke_touched_beats_a_known_top(monkeypatch):
+    import robot_bridge.active as active_mod
+    from friction_model.active import propose_stroke
+    from robot_bridge.active import _on_faces
+
+    est, stroke = _box_known_top()
+    touched = np.linspace(stroke[0, 0], stroke[0, 1], 40)
+    # the first stroke (none before it) stays on the top when one fits there
+    first = _on_faces(propose_stroke, est, seed=0)
+    assert first.up[2] > 0.99
+    # after it the top teaches nothing more: the blue side is stroked, pressed sideways
+    second = _on_faces(propose_stroke, est, strokes=stroke, touched_xyz=touched, seed=0)
+    assert abs(second.up[2]) < 0.2
+    assert min(second.start[2], second.end[2]) < 0.085      # below the top's edge
+    # the first round's rule (side_score_ratio inf): the top while a stroke fits there
+    monkeypatch.setattr(active_mod, "_SIDE_SCORE_RATIO", float("inf"))
+    old = _on_faces(propose_stroke, est, strokes=stroke, touched_xyz=touched, seed=0)
+    assert old.up[2] > 0.99
