@@ -63,6 +63,8 @@ def build_cache(runs_dir: str, cache_dir: str) -> list[str]:
     out = []
     for folder in sorted(glob.glob(os.path.join(runs_dir, "runs", "gen_*"))):
         name = os.path.basename(folder)
+        if not os.path.exists(os.path.join(folder, "run.json")):
+            continue  # a run still being written
         path = os.path.join(cache_dir, name + ".pkl")
         out.append(path)
         if os.path.exists(path):
