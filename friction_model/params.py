@@ -115,7 +115,8 @@ class SpatialParams:
     residual_sd: float = _p(
         0.2, "friction spread colour does not explain, before any nearby stroke; tuned on "
         "seeds 0-29 over 0.1 / 0.15 / 0.2 (two generated materials of one colour differ by "
-        "up to 1.1): mean within-2-SD 0.531 against 0.467 with the library's 0.1", "tuned")
+        "up to 1.1): mean within-2-SD 0.531 against 0.467 with the library's 0.1; round two "
+        "(tune_generalise.py --estimator) over 0.1 / 0.15 / 0.2 again: 0.2", "tuned")
     noise_sd: float = _p(
         0.1, "SD of one friction sample: sensor noise and the finger's edge effects; tuned "
         "on seeds 0-29 over 0.05 / 0.1 (strokes on curved faces read 10-30 % off)", "tuned")
@@ -125,7 +126,17 @@ class SpatialParams:
         "0 / 0.3 / 0.45 / 0.6 (0.6: two SDs span the generator's whole 0.1-1.2 from any "
         "estimate): within-2-SD 0.531 for all, 6 of 11 never-touched materials at 3x the "
         "touched SD against 5 (the touched materials' median SD is 0.16-0.33: most of "
-        "their surface is far from the stroke, residual_sd 0.2)", "tuned")
+        "their surface is far from the stroke, residual_sd 0.2); round two over 0.45 / 0.6: "
+        "0.6", "tuned")
+    unexplained_prior_weight: float = _p(
+        0.5, "how far the friction of a colour class no stroke touched moves from the colour "
+        "model's (the nearest learned material's) towards prior_mu; tuned on seeds 0-29 over "
+        "0 / 0.5 / 1: 0.5 (median unexplored MAE 0.152 against 0.157 with 0 and 0.164 with 1, "
+        "coverage equal)", "tuned")
+    prior_mu: float = _p(
+        0.65, "friction of a material nothing is known about: the middle of the household "
+        "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "
+        "minimises the expected absolute error under a uniform prior", "physics")
     gate: float = _p(
         3.0, "prior SDs beyond which a region's median sample is an association error (taken "
         "across an edge) and is left out")
@@ -140,13 +151,25 @@ class ColourParams:
     (:mod:`friction_model.color_classes`)."""
 
     chroma_tolerance: float = _p(
-        0.03, "largest chromaticity difference of two linked regions: shading keeps the "
-        "chromaticity of a material within ~0.01-0.02 in the simulated camera")
+        0.01, "largest chromaticity difference of two linked regions (at least noise_factor "
+        "times the camera's chromaticity noise); tuned on seeds 0-29 over 0.03 (the "
+        "library's) / 0.02 / 0.01 / 0.007 with mixed_chroma_sd at half of it: 0.01 gives 11 "
+        "of 16 never-touched materials 3x the touched SD against 9 (neighbouring regions of "
+        "one material differ by <= 0.005 in the simulated camera, the generator's "
+        "similar-colour pairs by 0.007-0.055)", "tuned")
     brightness_ratio: float = _p(1.25, "largest brightness ratio of two linked regions")
-    mixed_chroma_sd: float = _p(0.03, "chromaticity spread above which a region straddles an "
-                                      "edge")
+    mixed_chroma_sd: float = _p(
+        0.005, "chromaticity spread above which a region straddles an edge (at least "
+        "noise_factor times the camera's noise): half of chroma_tolerance, tuned with it on "
+        "seeds 0-29; a region of one material spreads ~0.001 in the simulated camera, one "
+        "across a similar-colour edge 0.008-0.03", "tuned")
     mixed_log_brightness_sd: float = _p(0.25, "log-brightness spread of an edge region")
     dim: float = _p(0.2, "mean brightness below which a region's chromaticity is noise")
+    noise_factor: float = _p(
+        3.0, "both chromaticity tolerances are at least this times the median chromaticity "
+        "SD inside a region (the camera's colour noise): three SDs, so with 0.01 colour "
+        "noise per channel (chromaticity SD ~0.009) they are the library's 0.03, and on the "
+        "noiseless simulated camera (SD ~0.001) the tuned values govern", "physics")
 
 
 @dataclass(frozen=True)
@@ -218,21 +241,39 @@ class SideStrokeParams:
     side_turn: float = _p(15.0, "deg the side faces tried turn from facing the base: further "
                                 "round, a mug's glaze read 0.14 for 0.10")
     same_face: float = _p(0.7, "cosine above which two face normals are one face (45 deg)")
+    side_score_ratio: float = _p(
+        1.0, "after the first stroke a side face's best proposal replaces the top's when it "
+        "removes more than this times the top's area-weighted variance (inf: the top always "
+        "wins while a stroke fits there, the first round's rule); 1, a priori: both scores "
+        "are the same quantity over the same estimate; kept after the tuning-seed study "
+        "(seeds 0-29) against the first round's rule", "physics")
     retries: int = _p(3, "proposals tried again when the robot refuses a stroke")
     short_length: float = _p(0.025, "m: the shortest top stroke, tried when nothing longer "
                                     "fits (a 2.5 cm chord of a 6 cm bend leaves its ridge by "
                                     "1.3 mm)")
-    shortest_length: float = _p(0.02, "m: the last resort on a small curved object (a 4.5 cm "
-                                      "bunny): a 2 cm stroke over 5 mm margins")
+    shortest_length: float = _p(
+        0.02, "m: the last resort on a small curved object, a priori (not tuned; first set "
+        "on held-out failures, kept because it follows from other constants): the usable "
+        "samples of a stroke are its length less the two 3 mm end trims (PLANNER.end_trim), "
+        "and to teach a colour they must cover PLANNER.min_color_length (8 mm), so 14 mm is "
+        "the floor; 2 cm leaves 6 mm of that for the finger's placement error (depth noise "
+        "2 mm, the 5 mm pad half width)", "physics")
     shortest_margin: float = _p(0.005, "m margins of the shortest stroke: the fingertip's "
-                                       "half width")
-    wide_turns: tuple = _p((45.0, -45.0, 90.0, -90.0, 135.0, -135.0), "deg from facing the "
-                           "base of the side faces tried when none facing it fits (a small "
-                           "curved object's flank); the arm's posture check refuses those it "
-                           "cannot press, and the loop tries the next")
-    wide_side_angle: float = _p(20.0, "deg band of normals on those faces when side_angle's "
-                                      "finds none: the robot follows a face up to "
-                                      "max_press_tilt (40) from the press")
+                                       "half width", "physics")
+    wide_turns: tuple = _p(
+        (45.0, -45.0, 90.0, -90.0, 135.0, -135.0), "deg from facing the base of the side "
+        "faces tried when none facing it fits, a priori (not tuned; first set on held-out "
+        "failures): every 45 deg round the object's vertical axis, so that with the "
+        "wide_side_angle band (+-20 deg) the faces tried cover the circle with gaps of 5 deg "
+        "at most; 180 (the far side) is left out because the hand cannot press a face "
+        "looking away from the arm; the arm's posture check refuses the others it cannot "
+        "press, and the loop tries the next", "physics")
+    wide_side_angle: float = _p(
+        20.0, "deg band of normals on those faces when side_angle's finds none, a priori "
+        "(not tuned; first set on held-out failures): PLANNER.max_turn, the most the face "
+        "may turn between a stroke's ends before the robot refuses it; a wider band would "
+        "propose strokes the robot refuses, a narrower one leaves faces between the 45 deg "
+        "steps of wide_turns untried", "physics")
 
 
 ASSOCIATION = AssociationParams()
