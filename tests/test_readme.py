@@ -1,189 +1,27 @@
 """README.md's own commands and snippets, run in order in a temporary folder, as a new
-user would run them. The blocks are read from README.md, so the two cannot drift.
-
-How README.md marks its code blocks: an HTML comment on the line before the fence
-(GitHub does not show it)::
-
-    <!-- readme-test: run -->          run it
-    <!-- readme-test: slow -->         run it only in the long test (minutes)
-    <!-- readme-test: skip (why) -->   never run it, and say why
-
-Every ``sh`` and ``python`` block must carry one, so a new block cannot go
-untested by accident.
-
-How the blocks run: in one temporary folder, in README order, with ``.venv``
-linked to this checkout's and ``PYTHONPATH`` set to this checkout. Each line of
-an ``sh`` block (a trailing ``\\`` joins lines) runs with bash and must exit 0;
-a line ending in ``&`` starts in the background, the test waits until it
-prints a line containing ``ready`` (``fgrasp serve`` and the robot driver do),
-and stops it when the test ends. A ``python`` block runs as one script.
-
-Endpoints: the README's service commands use the default endpoint, which
-``FGRASP_ENDPOINT`` moves (see :mod:`grasp_service.zenoh_session`), so the test
-sets it to a free port; endpoints the README writes out (``tcp/127.0.0.1:7447``
-for the service, ``tcp/127.0.0.1:7448`` for the driver) are rewritten to the
-same free ports before a block runs.
-
-Test-sized runs: the experiments the README runs in minutes run here with fewer
-seeds, runs, grasps or strokes (:data:`TEST_SIZED`, the same command with size options
-added; README.md's Development section says so). Everything else runs as written.
-"""
+user would run them (how: :mod:`tests.readme_blocks`). This file runs every ``run`` block
+and then the ``slow`` ones that are not standalone; the two standalone experiments run in
+``tests/test_readme_paper.py`` and ``tests/test_readme_active.py``, so that ``make test``'s
+two workers share the README."""
 
 from __future__ import annotations
 
-import os
-import queue
 import re
-import signal
-import socket
-import subprocess
-import sys
-import threading
-import time
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-README = ROOT / "README.md"
-_MARK = re.compile(r"^<!--\s*readme-test:\s*(run|slow|skip)\b(.*?)-->\s*$")
-_FENCE = re.compile(r"^```(\w*)\s*$")
-
-
-#: README commands run test-sized: (what the README says, what the test runs). Each is the
-#: README's command with options added that only make it smaller (:data:`SIZE_OPTIONS`):
-#: the paper study with one estimation run per object instead of --quick's two and two
-#: grasps per mode instead of five, the active study with one seed per object and method
-#: instead of two and two strokes instead of three.
-TEST_SIZED = (
-    ("fgrasp experiment paper --quick -o out",
-     "fgrasp experiment paper --quick --runs 1 --top 2 -o out"),
-    ("fgrasp experiment active --quick -o out-active",
-     "fgrasp experiment active --quick --seeds 1 --budget 2 -o out-active"),
+from .readme_blocks import (
+    README,
+    ROOT,
+    SIZE_OPTIONS,
+    STANDALONE_FILES,
+    TEST_SIZED,
+    ReadmeRunner,
+    _commands,
+    readme_blocks,
+    standalone_blocks,
+    standalone_command,
 )
-#: The options a test-sized run may add: how much it runs, never what.
-SIZE_OPTIONS = ("--runs", "--seeds", "--top", "--budget")
-
-
-def readme_blocks(text: str) -> list[dict]:
-    """Return the fenced code blocks of ``text``: ``lang``, ``code``, ``mark`` (run / slow /
-    skip, or None when unmarked), ``why`` and ``line`` (1-based, of the fence)."""
-    lines = text.splitlines()
-    blocks, i = [], 0
-    while i < len(lines):
-        m = _FENCE.match(lines[i])
-        if not m or not m.group(1):
-            i += 1
-            continue
-        j = i + 1
-        while j < len(lines) and lines[j].strip() != "```":
-            j += 1
-        prev = next((lines[k] for k in range(i - 1, -1, -1) if lines[k].strip()), "")
-        mark = _MARK.match(prev.strip())
-        blocks.append({"lang": m.group(1), "code": "\n".join(lines[i + 1:j]), "line": i + 1,
-                       "mark": mark.group(1) if mark else None,
-                       "why": mark.group(2).strip() if mark else ""})
-        i = j + 1
-    return blocks
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _commands(code: str) -> list[str]:
-    """The shell lines of a block, continuations joined, blank lines dropped."""
-    out, cur = [], ""
-    for line in code.splitlines():
-        cur += line[:-1] + " " if line.rstrip().endswith("\\") else line
-        if not line.rstrip().endswith("\\"):
-            if cur.strip():
-                out.append(cur.strip())
-            cur = ""
-    return out
-
-
-class ReadmeRunner:
-    """Runs README blocks in one folder, keeping background processes until :meth:`close`."""
-
-    def __init__(self, folder: Path, *, timeout: float):
-        self.folder = folder
-        self.timeout = timeout
-        self.service_port, self.driver_port = _free_port(), _free_port()
-        (folder / ".venv").symlink_to(ROOT / ".venv")
-        self.env = {**os.environ, "PYTHONPATH": str(ROOT),
-                    "FGRASP_ENDPOINT": f"tcp/127.0.0.1:{self.service_port}"}
-        self.background: list[subprocess.Popen] = []
-        self.log: list[str] = []
-
-    def rewrite(self, code: str) -> str:
-        for readme, test_sized in TEST_SIZED:
-            code = code.replace(readme, test_sized)
-        return (code.replace("127.0.0.1:7447", f"127.0.0.1:{self.service_port}")
-                .replace("127.0.0.1:7448", f"127.0.0.1:{self.driver_port}"))
-
-    def run(self, block: dict) -> None:
-        code = self.rewrite(block["code"])
-        where = f"README.md line {block['line']}"
-        if block["lang"] == "python":
-            script = self.folder / f"readme_{block['line']}.py"
-            script.write_text(code + "\n")
-            self._run([sys.executable, str(script)], f"{where} (python block)")
-            return
-        assert block["lang"] in ("sh", "bash"), f"{where}: cannot run a {block['lang']} block"
-        for cmd in _commands(code):
-            if re.search(r"&\s*(#.*)?$", cmd):
-                self._start(re.sub(r"&\s*(#.*)?$", "", cmd), where)
-            else:
-                self._run(["bash", "-o", "pipefail", "-c", cmd], f"{where}: {cmd}")
-
-    def _run(self, argv: list[str], what: str) -> None:
-        t0 = time.monotonic()
-        proc = subprocess.run(argv, cwd=self.folder, env=self.env, capture_output=True,
-                              text=True, timeout=self.timeout)
-        self.log.append(f"{time.monotonic() - t0:6.1f} s  {what}")
-        assert proc.returncode == 0, (f"{what} exited {proc.returncode}\n--- stdout\n"
-                                      f"{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}")
-
-    def _start(self, cmd: str, where: str) -> None:
-        proc = subprocess.Popen(["bash", "-c", f"exec {cmd}"], cwd=self.folder, env=self.env,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                start_new_session=True)
-        self.background.append(proc)
-        lines: queue.Queue = queue.Queue()
-        seen: list[str] = []
-
-        def drain():
-            for line in proc.stdout:
-                seen.append(line)
-                lines.put(line)
-            lines.put(None)
-
-        threading.Thread(target=drain, daemon=True).start()
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                line = lines.get(timeout=max(deadline - time.monotonic(), 0.1))
-            except queue.Empty:
-                line = None
-            if line is not None and "ready" in line:
-                self.log.append(f"   bg   {where}: {cmd}")
-                return
-            if line is None or time.monotonic() > deadline:
-                raise AssertionError(f"{where}: {cmd!r} did not get ready:\n{''.join(seen)}")
-
-    def close(self) -> None:
-        for proc in self.background:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGTERM)
-        for proc in self.background:
-            try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(10)
 
 
 @pytest.fixture(scope="module")
@@ -240,6 +78,24 @@ def test_every_test_sized_command_is_in_a_slow_block():
         assert all(v.isdigit() for v in added[1::2]), added
 
 
+def test_each_test_sized_experiment_runs_standalone_in_its_own_file():
+    # the standalone blocks leave the in-order run to tests/test_readme_*.py: each of them
+    # holds one test-sized experiment, and each such experiment has its own test file that
+    # runs exactly that block
+    text = README.read_text()
+    assert set(STANDALONE_FILES) == {readme for readme, _ in TEST_SIZED}
+    for readme, path in STANDALONE_FILES.items():
+        assert len(standalone_blocks(text, readme)) == 1, readme
+        source = (ROOT / path).read_text()
+        assert f"run_standalone(tmp_path, {readme!r})" in source, (path, readme)
+    assert any(b["mark"] == "slow" and standalone_command(b) is None
+               for b in readme_blocks(text)), "the in-order run has no slow block left"
+    with pytest.raises(AssertionError, match="two experiments in one block"):
+        standalone_command({"mark": "slow", "line": 1,
+                            "code": "\n".join(readme for readme, _ in TEST_SIZED)})
+    assert standalone_command({"mark": "run", "line": 1, "code": TEST_SIZED[0][0]}) is None
+
+
 def test_slow_blocks_come_after_every_run_block():
     # the long test runs the ``slow`` blocks after all ``run`` blocks (readme_folder):
     # that is README order only while no ``run`` block follows a ``slow`` one
@@ -264,13 +120,12 @@ def test_readme_first_hour(readme_folder):
 @pytest.mark.slow
 def test_readme_everything(readme_folder):
     """Every block marked ``run`` (readme_folder) and then ``slow``, in order, in the
-    same folder (the experiments take minutes)."""
+    same folder, but for the standalone experiments (their own files)."""
     readme_folder.timeout = 1800
     for block in readme_blocks(README.read_text()):
-        if block["mark"] == "slow":
+        if block["mark"] == "slow" and standalone_command(block) is None:
             readme_folder.run(block)
     folder = readme_folder.folder
-    assert (folder / "out" / "report.html").is_file()
-    assert (folder / "out-active" / "report.html").is_file()
     assert (folder / "est-remote.ply").is_file()
+    assert (folder / "grasps.json").is_file()
     print("\n".join(readme_folder.log))
