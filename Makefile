@@ -14,8 +14,10 @@ demo: setup
 
 # -n 2 --dist loadfile: the suite on both cores (pytest-xdist), each test file on one worker so
 # a file's module fixtures (a service, a pybullet world, the README's run blocks) start once.
+# --no-loadscope-reorder: the files go out longest first (tests/conftest.py), not re-sorted
+# by their number of tests (xdist's default, which put the README test last).
 test: setup browser
-	$(VPY) -m pytest -q -n 2 --dist loadfile
+	$(VPY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 # Hostile input: PLY, traces, object files and their meshes, grasp files, zenoh configs and
 # service requests, each over FUZZ_N mutated inputs; exits 1 on any crash or hang (> 5 s).

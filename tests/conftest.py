@@ -5,6 +5,11 @@ to one worker, in collection order. The README test alone runs for minutes, so c
 last (its place in path order) it would start when the other worker has nothing left to
 take. Starting the longest files first (longest-processing-time-first scheduling) keeps both
 workers busy to the end. Only the order changes; every test still runs.
+
+pytest-xdist re-sorts the files by their number of tests before it hands them out
+(``--loadscope-reorder``, its default), which would undo this order: the README test, with
+few tests, came near the end, so one worker ran it alone for minutes. ``pytest_configure``
+turns that off (``--no-loadscope-reorder``), so the files go out in the order below.
 """
 
 from __future__ import annotations
@@ -23,6 +28,12 @@ LONGEST_FIRST = (
     "tests/grasp_service/test_service.py",
     "tests/grasp_service/test_client.py",
 )
+
+
+def pytest_configure(config):
+    # the controller hands the files out in collection order (see the module docstring)
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
 
 
 def pytest_collection_modifyitems(session, config, items):
