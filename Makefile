@@ -16,7 +16,11 @@ demo: setup
 # a file's module fixtures (a service, a pybullet world, the README's run blocks) start once.
 # --no-loadscope-reorder: the files go out longest first (tests/conftest.py), not re-sorted
 # by their number of tests (xdist's default, which put the README test last).
+# compileall first: where PYTHONDONTWRITEBYTECODE is set (as on the dev machine) Python never caches
+# the packages' bytecode, so each of the suite's fgrasp, service and worker processes would
+# compile them again (~0.4 s of CPU a process); compileall writes it once (git ignores it).
 test: setup browser
+	$(VPY) -m compileall -q friction_model meshing grasp_service robot_bridge tests
 	$(VPY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 # Hostile input: PLY, traces, object files and their meshes, grasp files, zenoh configs and
@@ -46,6 +50,9 @@ browser:
 $(VPY):
 	$(PYTHON) -m venv $(VENV)
 
+# pip compiles the installed libraries' bytecode (~35 s of CPU): with --no-compile, and
+# PYTHONDONTWRITEBYTECODE set, every later process compiles what it imports from source
+# (numpy, scipy, trimesh, matplotlib, zenoh, open3d, pybullet: 8 s of CPU instead of 3 s).
 $(STAMP): pyproject.toml | $(VPY)
 	$(VPY) -m pip install -q --upgrade pip
 	$(VPY) -m pip install -q -e '.[dev]'
