@@ -16,9 +16,10 @@ demo: setup
 # a file's module fixtures (a service, a pybullet world, the README's run blocks) start once.
 # --no-loadscope-reorder: the files go out longest first (tests/conftest.py), not re-sorted
 # by their number of tests (xdist's default, which put the README test last).
-# compileall first: where PYTHONDONTWRITEBYTECODE is set (as on the dev machine) Python never caches
-# the packages' bytecode, so each of the suite's fgrasp, service and worker processes would
-# compile them again (~0.4 s of CPU a process); compileall writes it once (git ignores it).
+# compileall first: where PYTHONDONTWRITEBYTECODE is set (as on the development machine)
+# Python never caches the packages' bytecode, so each of the suite's fgrasp, service and
+# worker processes would compile them again (~0.4 s of CPU a process); compileall writes it
+# once (git ignores __pycache__).
 test: setup browser
 	$(VPY) -m compileall -q friction_model meshing grasp_service robot_bridge tests
 	$(VPY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
