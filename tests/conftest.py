@@ -14,19 +14,33 @@ turns that off (``--no-loadscope-reorder``), so the files go out in the order be
 
 from __future__ import annotations
 
-#: Test files that take the longest (wall, seconds on an idle 2-core machine, measured with
-#: ``pytest --durations``), longest first. A file not listed keeps its place after these.
+from pathlib import Path
+
+#: The repository's root: LONGEST_FIRST's paths are relative to it.
+ROOT_FILES = Path(__file__).resolve().parents[1]
+
+#: Test files that take the longest (wall, seconds on a 2-core machine, measured with
+#: ``pytest --durations`` under load and halved), longest first. A file not listed keeps its
+#: place after these. The README's two experiments run in files of their own
+#: (``tests/readme_blocks.py``), so no one file holds a worker for minutes.
 LONGEST_FIRST = (
-    "tests/test_readme.py",
-    "tests/robot_bridge/test_active_study.py",
-    "tests/robot_bridge/test_franka_sim.py",
-    "tests/robot_bridge/test_experiment.py",
-    "tests/robot_bridge/test_object_files.py",
-    "tests/robot_bridge/test_active.py",
-    "tests/robot_bridge/test_hardware.py",
-    "tests/robot_bridge/test_pybullet_backend.py",
-    "tests/grasp_service/test_service.py",
-    "tests/grasp_service/test_client.py",
+    "tests/test_readme.py",                              # ~110 s: run blocks, trials
+    "tests/test_readme_active.py",                       # ~100 s
+    "tests/robot_bridge/test_pybullet_backend.py",       # ~80 s
+    "tests/robot_bridge/test_active.py",                 # ~70 s
+    "tests/robot_bridge/test_object_files.py",           # ~65 s
+    "tests/robot_bridge/test_experiment.py",             # ~60 s
+    "tests/robot_bridge/test_active_study.py",           # ~55 s
+    "tests/robot_bridge/test_stroke_posture.py",         # ~45 s
+    "tests/test_readme_paper.py",                        # ~40 s
+    "tests/robot_bridge/test_franka_sim.py",             # ~35 s
+    "tests/grasp_service/test_service.py",               # ~30 s
+    "tests/robot_bridge/test_generator.py",              # ~25 s
+    "tests/robot_bridge/test_hardware.py",               # ~25 s
+    "tests/friction_model/test_active.py",               # ~20 s
+    "tests/grasp_service/test_grasp_pipeline.py",        # ~20 s
+    "tests/fuzz/test_fuzz.py",                           # ~20 s
+    "tests/grasp_service/test_client.py",                # ~15 s
 )
 
 
