@@ -360,9 +360,11 @@ def test_pybullet_driver_end_to_end_matches_in_process_backend(tmp_path):
                           "--name", "sim", "--listen", P.endpoint(port), tmp_path=tmp_path,
                           ready_timeout=60) as (dp, ready):
         assert ready["backend"] == "PybulletBackend"
+        # generous timeouts: a stroke took over 30 s with both cores shared by 6 jobs; what
+        # is tested is that the wire gives what the simulator gives, not how fast
         with HardwareBackend("sim", connect=[P.endpoint(port)],
-                             timeouts={"connect": 10, "capture": 30, "explore": 30,
-                                       "execute": 30}) as hw:
+                             timeouts={"connect": 10, "capture": 120, "explore": 120,
+                                       "execute": 120}) as hw:
             T, cloud, trace, band, glaze = _session(hw)
 
             # the backend's own refusals cross the wire with their field; it keeps serving
