@@ -102,7 +102,7 @@ def readme_blocks(text: str) -> list[dict]:
 
 def standalone_command(block: dict) -> str | None:
     """The test-sized experiment command (README spelling) a ``slow`` block runs, which makes
-    it a block that runs on its own folder; None for every other block."""
+    it a block that runs on its own, in a folder of its own; None for every other block."""
     if block["mark"] != "slow":
         return None
     found = [readme for readme, _ in TEST_SIZED if readme in block["code"]]
