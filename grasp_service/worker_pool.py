@@ -8,6 +8,10 @@ supervisor thread hands jobs to idle workers in order, and when a job's
 deadline passes it kills that worker (SIGKILL: the job may be deep in C code)
 and starts a fresh one, so only that job is lost. A worker that dies for any
 other reason (out of memory, a crash) fails only its own job and is replaced.
+A worker acknowledges each job before it runs it; a job whose worker died before
+the acknowledgement never started (the worker was already dead, or killed, when
+the job was handed over), so it goes back to the front of the queue for the
+next worker instead of failing (at most :data:`MAX_HANDOVERS` times).
 
 Workers die with their parent, busy or idle, even on ``kill -9`` of the parent:
 on Linux the kernel sends them SIGKILL (``PR_SET_PDEATHSIG``, set through
@@ -34,6 +38,10 @@ __all__ = ["WorkerPool", "JobTimeout", "WorkerDied", "die_with_parent"]
 log = logging.getLogger("grasp_service.worker_pool")
 
 _PR_SET_PDEATHSIG = 1
+
+#: Times a job may be handed to a worker that dies before acknowledging it, before the
+#: job fails with :class:`WorkerDied` (workers dying at start-up over and over).
+MAX_HANDOVERS = 3
 _ENV_LOCK = threading.Lock()
 
 
@@ -82,6 +90,10 @@ def _worker_main(conn, parent_pid: int, initializer, initargs) -> None:
             break
         job_id, fn, args = msg
         try:
+            conn.send(("started", job_id))
+        except (OSError, ValueError):
+            break
+        try:
             out = ("ok", fn(*args))
         except BaseException as exc:  # a job must never take its worker down with it
             out = ("exc", f"{type(exc).__name__}: {exc}"[:2000])
@@ -93,20 +105,22 @@ def _worker_main(conn, parent_pid: int, initializer, initargs) -> None:
 
 
 class _Job:
-    __slots__ = ("id", "fn", "args", "future", "deadline")
+    __slots__ = ("id", "fn", "args", "future", "deadline", "handovers")
 
     def __init__(self, job_id, fn, args, deadline):
         self.id, self.fn, self.args, self.deadline = job_id, fn, args, deadline
         self.future: Future = Future()
+        self.handovers = 0  # times handed to a worker (set running on the first)
 
 
 class _Worker:
-    __slots__ = ("proc", "conn", "ready", "job", "started")
+    __slots__ = ("proc", "conn", "ready", "job", "acknowledged", "started")
 
     def __init__(self, proc, conn):
         self.proc, self.conn = proc, conn
         self.ready = False
         self.job: _Job | None = None
+        self.acknowledged = False  # the worker said it started ``job``
         self.started = time.monotonic()
 
 
@@ -281,15 +295,21 @@ class WorkerPool:
             if w.ready and w.job is None and w.proc.is_alive():
                 with self._lock:
                     job = self._queue.popleft()
-                if not job.future.set_running_or_notify_cancel():
+                if job.handovers == 0 and not job.future.set_running_or_notify_cancel():
                     continue
+                job.handovers += 1
                 try:
                     w.conn.send((job.id, job.fn, job.args))
                 except (OSError, ValueError, EOFError) as exc:
-                    job.future.set_exception(WorkerDied(f"cannot hand the job to a worker: {exc}"))
+                    if job.handovers < MAX_HANDOVERS:  # never reached it: the next worker
+                        with self._lock:
+                            self._queue.appendleft(job)
+                    else:
+                        job.future.set_exception(
+                            WorkerDied(f"cannot hand the job to a worker: {exc}"))
                     self._retire(w, kill=True)
                     return
-                w.job = job
+                w.job, w.acknowledged = job, False
 
     def _receive(self, w: _Worker) -> None:
         try:
@@ -300,6 +320,9 @@ class WorkerPool:
         if msg[0] == "ready":
             w.ready = True
             self._failures = 0
+            return
+        if msg[0] == "started":
+            w.acknowledged = w.job is not None and w.job.id == msg[1]
             return
         job_id, (kind, value) = msg
         job, w.job = w.job, None
@@ -321,8 +344,13 @@ class WorkerPool:
                 log.error("worker processes die while starting (exit code %s)", code)
                 self._stopping = True
                 self._ready.set()
-        if job is not None and not job.future.done():
-            job.future.set_exception(WorkerDied(f"the worker process died (exit code {code})"))
+        if job is None or job.future.done():
+            return
+        if not w.acknowledged and job.handovers < MAX_HANDOVERS:
+            with self._lock:  # it never started: the next worker takes it first
+                self._queue.appendleft(job)
+            return
+        job.future.set_exception(WorkerDied(f"the worker process died (exit code {code})"))
 
     def _expire(self, now: float) -> None:
         late = [j for j in self._queue if j.deadline <= now]

@@ -128,3 +128,26 @@ def test_workers_die_with_their_parent_on_kill_9(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+def test_a_job_handed_to_a_worker_that_dies_before_starting_it_runs_on_the_next(pool):
+    """A stopped worker takes the job into its pipe but never acknowledges it; when it
+    is killed the job has not started, so the replacement worker runs it."""
+    t_end = time.monotonic() + 30
+    while pool.ready_workers() < 2 and time.monotonic() < t_end:
+        time.sleep(0.1)
+    busy = pool.submit(nap, 1.5, deadline=30)  # keeps the other worker away from the job
+    time.sleep(0.3)
+    pids = pool.pids()
+    running = busy.running()
+    assert running
+    for pid in pids:
+        os.kill(pid, signal.SIGSTOP)
+    job = pool.submit(nap, 0.0, deadline=60)
+    time.sleep(0.5)  # handed over to the stopped idle worker (its pipe takes it)
+    for pid in pids:
+        os.kill(pid, signal.SIGKILL)
+    with pytest.raises(WorkerDied):  # this one had started: it fails, it is not re-run
+        busy.result(timeout=30)
+    assert job.result(timeout=60) not in pids  # ran, on a fresh worker
+    assert set(pool.pids()).isdisjoint(pids)
