@@ -51,12 +51,15 @@ browser:
 $(VPY):
 	$(PYTHON) -m venv $(VENV)
 
-# pip compiles the installed libraries' bytecode (~35 s of CPU): with --no-compile, and
-# PYTHONDONTWRITEBYTECODE set, every later process compiles what it imports from source
-# (numpy, scipy, trimesh, matplotlib, zenoh, open3d, pybullet: 8 s of CPU instead of 3 s).
+# uv installs the same packages as pip in a third of the time (a fresh venv on this 2-core
+# machine: pip 102 s with a warm pip cache, uv 37 s with an empty uv cache, downloads
+# included), so `make test` from a fresh clone spends its time on the tests. It still
+# compiles the libraries' bytecode (--compile-bytecode, in parallel): with PYTHONDONTWRITEBYTECODE
+# set, every later process would compile what it imports from source (numpy, scipy,
+# trimesh, matplotlib, zenoh, open3d, pybullet: 8 s of CPU instead of 3 s).
 $(STAMP): pyproject.toml | $(VPY)
-	$(VPY) -m pip install -q --upgrade pip
-	$(VPY) -m pip install -q -e '.[dev]'
+	$(VPY) -m pip install -q uv
+	$(VENV)/bin/uv pip install -q --python $(VPY) --compile-bytecode -e '.[dev]'
 	touch $(STAMP)
 
 lint: setup
