@@ -56,10 +56,11 @@ $(VPY):
 # included), so `make test` from a fresh clone spends its time on the tests. It still
 # compiles the libraries' bytecode (--compile-bytecode, in parallel): with PYTHONDONTWRITEBYTECODE
 # set, every later process would compile what it imports from source (numpy, scipy,
-# trimesh, matplotlib, zenoh, open3d, pybullet: 8 s of CPU instead of 3 s).
+# trimesh, matplotlib, zenoh, open3d, pybullet: 8 s of CPU instead of 3 s). --native-tls: the
+# system's certificates, as pip uses them. Where uv cannot be had or fails, pip does the install.
 $(STAMP): pyproject.toml | $(VPY)
-	$(VPY) -m pip install -q uv
-	$(VENV)/bin/uv pip install -q --python $(VPY) --compile-bytecode -e '.[dev]'
+	($(VPY) -m pip install -q uv && $(VENV)/bin/uv pip install -q --native-tls \
+	  --python $(VPY) --compile-bytecode -e '.[dev]') || $(VPY) -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
 lint: setup
