@@ -357,7 +357,8 @@ class WorkerPool:
         for job in late:
             with self._lock:
                 self._queue.remove(job)
-            if job.future.set_running_or_notify_cancel():
+            # a job back in the queue after a handover is running already
+            if job.handovers > 0 or job.future.set_running_or_notify_cancel():
                 job.future.set_exception(JobTimeout("the job waited past its deadline"))
         for w in list(self._workers):
             job = w.job

@@ -130,12 +130,20 @@ def test_workers_die_with_their_parent_on_kill_9(tmp_path):
             pass
 
 
-def test_a_job_handed_to_a_worker_that_dies_before_starting_it_runs_on_the_next(pool):
-    """A stopped worker takes the job into its pipe but never acknowledges it; when it
-    is killed the job has not started, so the replacement worker runs it."""
+def _warm(pool) -> None:
+    """Wait for both workers, and have each import this module (unpickling ``nap`` does),
+    so a job handed to either is acknowledged at once."""
     t_end = time.monotonic() + 30
     while pool.ready_workers() < 2 and time.monotonic() < t_end:
         time.sleep(0.1)
+    pids = {f.result(timeout=30) for f in [pool.submit(nap, 0.3, deadline=30) for _ in range(2)]}
+    assert len(pids) == 2
+
+
+def test_a_job_handed_to_a_worker_that_dies_before_starting_it_runs_on_the_next(pool):
+    """A stopped worker takes the job into its pipe but never acknowledges it; when it
+    is killed the job has not started, so the replacement worker runs it."""
+    _warm(pool)
     busy = pool.submit(nap, 1.5, deadline=30)  # keeps the other worker away from the job
     time.sleep(0.3)
     pids = pool.pids()
@@ -151,3 +159,28 @@ def test_a_job_handed_to_a_worker_that_dies_before_starting_it_runs_on_the_next(
         busy.result(timeout=30)
     assert job.result(timeout=60) not in pids  # ran, on a fresh worker
     assert set(pool.pids()).isdisjoint(pids)
+
+
+def test_a_handed_back_job_that_waits_past_its_deadline_times_out():
+    """A job handed back to the queue (its worker died before starting it) is running as
+    far as its Future knows; when it waits past its deadline for a new worker (these take
+    2 s to start) it gets JobTimeout, and the pool goes on serving."""
+    slow = WorkerPool(2, initializer=time.sleep, initargs=(2.0,)).start(timeout=60)
+    try:
+        _warm(slow)
+        busy = slow.submit(nap, 3.0, deadline=30)
+        time.sleep(0.3)
+        stopped = slow.pids()
+        for pid in stopped:
+            os.kill(pid, signal.SIGSTOP)
+        late = slow.submit(nap, 0.0, deadline=1.5)
+        time.sleep(0.3)  # handed to the stopped idle worker
+        for pid in stopped:
+            os.kill(pid, signal.SIGKILL)
+        with pytest.raises(WorkerDied):
+            busy.result(timeout=30)
+        with pytest.raises(JobTimeout, match="waited past its deadline"):
+            late.result(timeout=30)
+        assert slow.submit(nap, 0.0, deadline=60).result(timeout=60) not in stopped
+    finally:
+        slow.shutdown()
