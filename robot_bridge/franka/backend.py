@@ -196,18 +196,41 @@ class FrankaBackend(RobotBackend):
         self.observer = observer
         self.camera = camera
         self.wrench = wrench if wrench is not None else ExternalWrenchEstimate()
-        rt = franky.RealtimeConfig.Enforce if realtime else franky.RealtimeConfig.Ignore
-        try:
-            self.robot = franky.Robot(host, realtime_config=rt)
-            self.gripper = franky.Gripper(host)
-        except franky.Exception as exc:
-            raise RobotUnavailable(f"cannot connect to the Franka at {host!r} ({exc}); is the "
-                                   f"arm on, FCI enabled in Desk, and the address right?"
-                                   ) from None
-        self.robot.recover_from_errors()
+        self._realtime = franky.RealtimeConfig.Enforce if realtime else franky.RealtimeConfig.Ignore
+        self._connect()
         self._model = self.robot.model
         state = self.robot.state
         self._F_T_EE, self._EE_T_K = state.F_T_EE, state.EE_T_K
+
+    def _connect(self) -> None:
+        """Open the arm's and the hand's connections (and clear a reflex).
+
+        Raises
+        ------
+        RobotUnavailable
+            The arm does not answer at ``host``.
+        """
+        f = self._franky
+        try:
+            self.robot = f.Robot(self.host, realtime_config=self._realtime)
+            self.gripper = f.Gripper(self.host)
+            self.robot.recover_from_errors()
+        except f.Exception as exc:
+            raise RobotUnavailable(f"cannot connect to the Franka at {self.host!r} ({exc}); is "
+                                   f"the arm on, FCI enabled in Desk, and the address right?"
+                                   ) from None
+
+    def _reconnect(self, exc: Exception) -> None:
+        """Replace connections libfranka has given up on (``NetworkException``).
+
+        libfranka drops the connection when the arm's 1 kHz state stops arriving for
+        a second; every later command then fails, so the driver connects again
+        instead of failing for good. Raises RobotUnavailable when the arm is gone.
+        """
+        log.warning("the connection to the Franka at %r dropped (%s); connecting again",
+                    self.host, exc)
+        self.robot = self.gripper = None
+        self._connect()
 
     # -- kinematics -----------------------------------------------------------------------
 
@@ -265,11 +288,18 @@ class FrankaBackend(RobotBackend):
         """Open the hand, move the arm to the start pose, put the object back (simulation)."""
         if seed is not None:
             self.seed = int(seed)
+        try:
+            self._go_home()
+        except self._franky.NetworkException as exc:  # reset is safe to repeat
+            self._reconnect(exc)
+            self._go_home()
+        if self.observer is not None and hasattr(self.observer, "reset_object"):
+            self.observer.reset_object()
+
+    def _go_home(self) -> None:
         self.robot.recover_from_errors()
         self.gripper.move(MAX_WIDTH, self.params.gripper_speed)
         self._move_joints(HOME_Q)
-        if self.observer is not None and hasattr(self.observer, "reset_object"):
-            self.observer.reset_object()
 
     def object_pose(self) -> np.ndarray:
         """Return the object's pose from the observer (a bare arm cannot see it)."""
@@ -475,6 +505,10 @@ class FrankaBackend(RobotBackend):
                 if not ok:
                     return self._end(result(False, stage, f"{when} {why}"))
             return self._end(result(True, FailureStage.NONE))
+        except self._franky.NetworkException as exc:
+            self._reconnect(exc)
+            return self._end(result(False, stage, f"the connection to the arm dropped ({exc}); "
+                                                  f"the driver connected again"))
         except self._franky.Exception as exc:
             self.robot.recover_from_errors()
             return self._end(result(False, stage, f"the robot stopped: {exc}"))

@@ -223,6 +223,7 @@ class FrankySimWorld:
         self._obs: ObjectObservation | None = None
         self._reset_request = threading.Event()
         self._reset_done = threading.Event()
+        self._drop_request = threading.Event()
         self._steps = 0
         self._sim = self._server = self._session = self._publisher = None
         self._typestore = None
@@ -342,6 +343,11 @@ class FrankySimWorld:
     # -- the simulation thread ------------------------------------------------------------
 
     def _pre_step(self, sim) -> None:
+        if self._drop_request.is_set():
+            # closes the libfranka TCP and UDP sockets, as a cable pulled out would; the
+            # server accepts the next connection (between two steps: no send is cut short)
+            self._server.robot_servers[0].reset_state()
+            self._drop_request.clear()
         if self._reset_request.is_set():
             if self._qadr is None:  # clamped: it never moves
                 self._reset_request.clear()
@@ -414,6 +420,19 @@ class FrankySimWorld:
         if not self._reset_done.wait(timeout):
             raise RuntimeError("franky-sim did not step within 5 s (is the server running?)")
         time.sleep(3 * OBSERVE_EVERY * 1e-3)  # let the observer see the new state
+
+    def drop_connection(self, timeout: float = 5.0) -> None:
+        """Close the arm's libfranka connection from the robot's side (a network fault).
+
+        The client's next command fails with libfranka's ``NetworkException``; the
+        server takes the next connection as a real arm does after a fault.
+        """
+        self._drop_request.set()
+        t_end = time.monotonic() + timeout
+        while self._drop_request.is_set():
+            if time.monotonic() > t_end:
+                raise RuntimeError("franky-sim did not step within 5 s (is the server running?)")
+            time.sleep(0.005)
 
     def observer(self) -> SimObserver:
         """Return a scoring observer of this world's object."""

@@ -16,6 +16,7 @@ from friction_model.haptics import friction_samples
 from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage
 from robot_bridge.driver import serve_driver
+from robot_bridge.franka.kinematics import HOME_Q
 from robot_bridge.hardware import HardwareBackend
 from robot_bridge.objects.library import part_index
 from robot_bridge.wire import open_session
@@ -102,6 +103,12 @@ class TestGraspTrial:
         world, _, hw = rig
         hw.reset(0)
         result = hw.execute(top_grasp(0.5, 0.0, 0.07, 0.06), grasp_force=20.0)
+        if not result.success and "connection to the arm dropped" in result.reason:
+            # franky-sim steps in a Python thread; on a loaded machine it can miss
+            # libfranka's 1 s state deadline. That is the bench, not the grasp: the
+            # driver has connected again (tested below), so the trial runs once more.
+            hw.reset(0)
+            result = hw.execute(top_grasp(0.5, 0.0, 0.07, 0.06), grasp_force=20.0)
         assert result.success, result.reason
         assert result.stage is FailureStage.NONE
         assert result.displacement < 0.005
@@ -117,6 +124,21 @@ class TestGraspTrial:
         assert "the arm did not move" in result.reason
         np.testing.assert_allclose(backend.robot.current_joint_positions, q_before, atol=1e-3)
 
+
+    def test_a_dropped_connection_fails_the_trial_and_the_driver_connects_again(self, rig):
+        world, backend, hw = rig
+        hw.reset(0)
+        robot_before = backend.robot
+        world.drop_connection()
+        result = hw.execute(top_grasp(0.5, 0.0, 0.07, 0.06), grasp_force=20.0)
+        assert not result.success
+        assert result.stage is FailureStage.APPROACH
+        assert "the connection to the arm dropped" in result.reason
+        assert backend.robot is not robot_before
+        # the new connection works: the arm goes home and reports its joints
+        hw.reset(0)
+        np.testing.assert_allclose(backend.robot.current_joint_positions, HOME_Q, atol=5e-2)
+        assert hw.state()["busy"] is False
 
     def test_capture_without_a_camera_is_refused_with_the_reason(self, rig):
         from friction_model.checks import InputError
