@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 import sys
 
-from .cli_support import check_output_suffix, with_examples
-from .errors import InputError
-from .fileio import check_output
+from fgrasp_core.cli_support import check_output_suffix, with_examples
+from fgrasp_core.errors import InputError
+from fgrasp_core.fileio import check_output
 
 __all__ = ["register", "check_estimate_outputs", "format_estimate_summary"]
 
@@ -73,7 +73,7 @@ def check_estimate_outputs(args) -> None:
     see :func:`friction_model.plots.save_pngs`) before any work, unless ``--force``."""
     force = bool(getattr(args, "force", False))
     if getattr(args, "output", None):
-        check_output_suffix(args.output, (".ply",), "-o", "a PLY point cloud")
+        check_output_suffix(args.output, ("fgrasp_core.ply",), "-o", "a PLY point cloud")
         check_output(args.output, force=force, option="-o")
     png = getattr(args, "png", None)
     if png:

@@ -18,7 +18,8 @@ import time
 import uuid
 from dataclasses import dataclass
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
+from fgrasp_core.zenoh import default_endpoint, zenoh_config
 
 from .schema import (
     PLAN_V2_FIELDS,
@@ -72,21 +73,9 @@ def client_config(connect=None, config: str | None = None):
     ``connect`` endpoints when given), else a peer that listens nowhere, with multicast
     scouting off, connected to ``connect`` (default: :func:`default_endpoint`,
     ``$FGRASP_ENDPOINT`` or ``tcp/127.0.0.1:7447``)."""
-    import zenoh
-
-    from .zenoh_session import default_endpoint
-
     if config:
-        from .service import zenoh_config
-
         return zenoh_config(config, connect=connect)
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", "[]")
-    conf.insert_json5("connect/endpoints",
-                      json.dumps(list(connect) if connect else [default_endpoint()]))
-    return conf
+    return zenoh_config(listen=[], connect=list(connect) if connect else [default_endpoint()])
 
 
 def _read_source(src, what: str) -> bytes:

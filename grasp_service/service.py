@@ -33,7 +33,8 @@ import uuid
 from concurrent.futures import CancelledError, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
-from friction_model.checks import InputError, clip
+from fgrasp_core.checks import InputError, clip
+from fgrasp_core.zenoh import default_endpoint, zenoh_config
 
 from .schema import (
     VERSION,
@@ -50,7 +51,7 @@ from .service_worker import THREAD_ENV, jsonable, run_job, worker_init
 from .store import ObjectStore, check_object_id
 from .worker_pool import JobTimeout, WorkerDied, WorkerPool
 
-__all__ = ["ServiceConfig", "GraspService", "OPS", "zenoh_config", "replica_key",
+__all__ = ["ServiceConfig", "GraspService", "OPS", "replica_listen", "replica_key",
            "default_replica_id"]
 
 log = logging.getLogger("grasp_service.service")
@@ -150,39 +151,13 @@ class ServiceConfig:
         return self.workers + (2 * self.workers if self.queue is None else self.queue)
 
 
-def zenoh_config(path: str | None = None, *, listen=None, connect=None, mode: str | None = None):
-    """Return a ``zenoh.Config``: the file at ``path`` unchanged, else the embedded
-    default (a peer, multicast scouting off, listening on :func:`default_endpoint`:
-    ``$FGRASP_ENDPOINT``, else ``tcp/127.0.0.1:7447``),
-    with ``listen`` / ``connect`` endpoints and ``mode`` set when given."""
-    import zenoh
-
-    if path:
-        from friction_model.jsonio import check_json5_file
-
-        check_json5_file(path, "config")  # size, UTF-8, nesting: before zenoh's parser
-        try:
-            conf = zenoh.Config.from_file(str(path))
-        except (KeyboardInterrupt, SystemExit):
-            raise
-        except BaseException as exc:  # zenoh's ZError, or a Rust panic (a BaseException)
-            raise InputError(f"config {path}: cannot load zenoh config "
-                             f"({clip(str(exc), 300)})", field="config", code="format") from None
-    else:
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps(mode or "peer"))
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        if listen is None and (mode or "peer") != "client":
-            from .zenoh_session import default_endpoint
-
-            listen = [default_endpoint()]
-    if mode and path:
-        conf.insert_json5("mode", json.dumps(mode))
-    if listen is not None:
-        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    if connect is not None:
-        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    return conf
+def replica_listen(config: ServiceConfig) -> list[str] | None:
+    """Return the endpoints a replica listens on: ``config.listen``; without it and
+    without a zenoh config file, :func:`~fgrasp_core.zenoh.default_endpoint`
+    (``$FGRASP_ENDPOINT``, else ``tcp/127.0.0.1:7447``); None keeps the file's."""
+    if config.listen is None and not config.zenoh_config:
+        return [default_endpoint()]
+    return None if config.listen is None else list(config.listen)
 
 
 # ---------------------------------------------------------------- service side
@@ -304,17 +279,18 @@ class GraspService:
         import zenoh
 
         c = self.config
+        listen = replica_listen(c)
         try:
-            conf = zenoh_config(c.zenoh_config, listen=c.listen, connect=c.connect)
+            conf = zenoh_config(c.zenoh_config, listen=listen, connect=c.connect)
             for path, value in c.zenoh_overrides:
                 conf.insert_json5(path, value)
             self._session = zenoh.open(conf)
         except InputError:
             raise
         except Exception as exc:  # zenoh.ZError: bad endpoint, port in use, bad config
-            from .zenoh_session import session_error_message
+            from fgrasp_core.zenoh import session_error_message
 
-            raise InputError(session_error_message(exc, listen=c.listen, connect=c.connect),
+            raise InputError(session_error_message(exc, listen=listen, connect=c.connect),
                              field="listen", code="format") from None
         self._pool = self._new_pool()
         try:

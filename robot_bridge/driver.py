@@ -33,7 +33,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
+from fgrasp_core.zenoh import check_endpoints, open_session
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import pose_to_msg
@@ -54,14 +55,12 @@ from .wire import (
     PLY_ENCODING,
     SCHEMA,
     DriverLimits,
-    check_endpoints,
     check_name,
     check_prefix,
     decode_request,
     encode_json,
     error_body,
     op_key,
-    open_session,
     parse_capture,
     parse_execute,
     parse_explore,
@@ -143,8 +142,8 @@ class RobotDriver:
 
         self._zenoh = zenoh
         if self._session is None:
-            self._session = open_session(listen=self.listen, connect=self.connect,
-                                         config=self._config)
+            self._session = open_session(self._config, listen=list(self.listen) or None,
+                                         connect=list(self.connect) or None)
         self._started = time.monotonic()
         self._worker = threading.Thread(target=self._work, name=f"driver-{self.name}",
                                         daemon=True)
@@ -425,7 +424,7 @@ def load_backend(spec: str) -> Callable[..., RobotBackend]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from friction_model.cli_support import with_examples
+    from fgrasp_core.cli_support import with_examples
 
     p = argparse.ArgumentParser(
         prog="python -m robot_bridge.driver",

@@ -30,7 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError, check_vector
+from fgrasp_core.checks import InputError, check_vector
+from fgrasp_core.zenoh import check_endpoints, open_session
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp, pose_from_msg
@@ -50,12 +51,10 @@ from .wire import (
     RobotBusy,
     RobotDriverError,
     RobotUnavailable,
-    check_endpoints,
     check_name,
     check_prefix,
     encode_json,
     op_key,
-    open_session,
     raise_for_error,
 )
 
@@ -184,7 +183,7 @@ class HardwareBackend(RobotBackend):
         self.listen = tuple(check_endpoints(listen, "listen"))
         self._own_session = session is None
         self._session = session if session is not None else open_session(
-            listen=self.listen, connect=self.connect, config=config)
+            config, listen=list(self.listen) or None, connect=list(self.connect) or None)
         self._closed = False
         if wait:
             try:

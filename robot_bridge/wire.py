@@ -12,7 +12,8 @@ definition. The protocol itself is written down in
   for ``capture`` a binary PLY cloud (encoding ``application/octet-stream;ply``).
 - Errors: ``reply_err`` with a JSON body ``{"schema", "code", "message", "field"}``.
 
-zenoh is imported only inside :func:`open_session`, so this module imports fast.
+Sessions are opened with :func:`fgrasp_core.zenoh.open_session`; this module
+imports no zenoh.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError, check_vector
+from fgrasp_core.checks import InputError, check_vector
 from grasp_service.grasp import Grasp
 
 from .backend import check_press_direction
@@ -55,9 +56,6 @@ __all__ = [
     "parse_capture",
     "parse_explore",
     "parse_execute",
-    "check_endpoints",
-    "zenoh_config",
-    "open_session",
 ]
 
 #: Schema tag carried by every request and reply; the number after the slash is
@@ -223,7 +221,7 @@ def decode_request(payload: bytes, *, max_bytes: int = 1 << 20) -> dict:
                          f"{max_bytes}", field="payload", code="too_large")
     if not payload.strip():
         return {"schema": SCHEMA}
-    from friction_model.jsonio import loads_bounded
+    from fgrasp_core.jsonio import loads_bounded
 
     try:  # bounded: nesting, string and number lengths, no NaN / overflow / duplicate keys
         body = loads_bounded(payload, "request", field="payload", max_bytes=max_bytes)
@@ -348,89 +346,3 @@ def parse_execute(body: dict, limits: DriverLimits, default_force: float):
     return grasp, force
 
 
-_ENDPOINT_RE = re.compile(r"(?P<proto>[a-z][a-z0-9\-]*)/(?P<addr>[^#?]+)(?P<rest>[#?].*)?")
-_PORTED = ("tcp", "udp", "tls", "quic", "ws")
-
-
-def check_endpoints(endpoints, field: str) -> list[str]:
-    """Return ``endpoints`` as a list if each reads ``<proto>/<address>`` (with a
-    port for tcp, udp, tls, quic, ws), e.g. ``tcp/127.0.0.1:7448``.
-
-    zenoh checks a listen endpoint when the session opens but a connect
-    endpoint only when it dials, so a typo would otherwise look like a
-    missing driver.
-    """
-    if isinstance(endpoints, str):
-        raise InputError(f"{field}: expected a list of endpoints, got one string "
-                         f"{endpoints!r}", field=field, code="format")
-    out = []
-    for e in endpoints:
-        m = _ENDPOINT_RE.fullmatch(e) if isinstance(e, str) else None
-        port = m.group("addr").rpartition(":")[2] if m else ""
-        if m is None or (m.group("proto") in _PORTED and not (
-                port.isdigit() and 0 < int(port) < 65536)):
-            raise InputError(f"{field}: {e!r} is not a zenoh endpoint like "
-                             f"'tcp/127.0.0.1:7448'", field=field, code="format")
-        out.append(e)
-    return out
-
-
-def zenoh_config(*, listen=(), connect=(), config=None):
-    """Return a ``zenoh.Config``: peer mode, multicast scouting off, the endpoints.
-
-    Parameters
-    ----------
-    listen, connect : sequence of str
-        Endpoints such as ``tcp/127.0.0.1:7448``.
-    config : str, path, dict or None
-        A zenoh JSON5 config (file path, JSON5 text or dict) to start from;
-        ``listen`` / ``connect`` given here replace its endpoints.
-    """
-    import zenoh
-
-    listen = check_endpoints(listen, "listen")
-    connect = check_endpoints(connect, "connect")
-    if config is None:
-        base: dict = {"mode": "peer", "scouting": {"multicast": {"enabled": False}}}
-        conf = zenoh.Config.from_json5(json.dumps(base))
-    elif isinstance(config, dict):
-        conf = zenoh.Config.from_json5(json.dumps(config))
-    else:
-        from friction_model.jsonio import check_json5_file
-
-        text = str(config)
-        try:
-            if text.lstrip().startswith("{"):
-                conf = zenoh.Config.from_json5(text)
-            else:
-                check_json5_file(text, "config")  # bounded before zenoh's parser
-                conf = zenoh.Config.from_file(text)
-        except (KeyboardInterrupt, SystemExit, InputError):
-            raise
-        except BaseException as exc:  # zenoh's ZError, or a Rust panic (a BaseException)
-            raise InputError(f"zenoh config {text[:80]!r}: {str(exc)[:300]}", field="config",
-                             code="format") from None
-    if listen:
-        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    if connect:
-        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    return conf
-
-
-def open_session(*, listen=(), connect=(), config=None):
-    """Return an open zenoh session (see :func:`zenoh_config`); close it when done.
-
-    Raises InputError naming the endpoints when zenoh refuses them (bad address,
-    port in use).
-    """
-    import zenoh
-
-    conf = zenoh_config(listen=listen, connect=connect, config=config)
-    listen, connect = list(listen), list(connect)
-    try:
-        return zenoh.open(conf)
-    except zenoh.ZError as exc:
-        from grasp_service.zenoh_session import session_error_message
-
-        raise InputError(session_error_message(exc, listen=listen, connect=connect),
-                         field="endpoints", code="invalid") from None

@@ -25,7 +25,8 @@ import signal
 import sys
 import threading
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
+from fgrasp_core.zenoh import open_session
 
 from ..driver import serve_driver
 from ..wire import (
@@ -36,7 +37,6 @@ from ..wire import (
     RobotUnavailable,
     check_name,
     check_prefix,
-    open_session,
 )
 
 __all__ = ["main", "open_franka"]

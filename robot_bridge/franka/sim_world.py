@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from ..objects.library import ObjectSpec, load_object
 from ..sim.scene import FINGER_FRICTION, FINGER_SPINNING_FRICTION
@@ -303,8 +303,7 @@ class FrankySimWorld:
     def _open_publisher(self) -> None:
         from rosbags.typesys import Stores, get_typestore
 
-        from ..wire import open_session
-
+        from fgrasp_core.zenoh import open_session
         self._typestore = get_typestore(Stores.ROS2_HUMBLE)
         self.ft_endpoint = f"tcp/127.0.0.1:{free_port()}"
         self._session = open_session(listen=[self.ft_endpoint])

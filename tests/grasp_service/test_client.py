@@ -14,7 +14,7 @@ import uuid
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.client import GraspClient, client_config
 from grasp_service.schema import VERSION, ErrorCode, ServiceError, dumps
 
@@ -93,7 +93,7 @@ def test_failover_when_a_replica_does_not_answer(replicas):
     goes to a real replica, and skips the silent one afterwards."""
     import zenoh
 
-    from grasp_service.service import zenoh_config
+    from fgrasp_core.zenoh import zenoh_config
 
     # peers do not relay for each other: the client must reach the fake directly
     fake_ep = f"tcp/127.0.0.1:{free_port()}"

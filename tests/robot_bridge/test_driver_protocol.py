@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
+from fgrasp_core.zenoh import open_session
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp, pose_from_msg
@@ -35,7 +36,6 @@ from robot_bridge.wire import (
     RobotBusy,
     RobotDriverError,
     RobotUnavailable,
-    open_session,
     raise_for_error,
 )
 

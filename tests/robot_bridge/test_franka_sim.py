@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fgrasp_core.zenoh import open_session
 from friction_model.haptics import friction_samples
 from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage
@@ -19,7 +20,6 @@ from robot_bridge.driver import serve_driver
 from robot_bridge.franka.kinematics import HOME_Q
 from robot_bridge.hardware import HardwareBackend
 from robot_bridge.objects.library import part_index
-from robot_bridge.wire import open_session
 
 from .test_driver_protocol import free_port
 
@@ -141,7 +141,7 @@ class TestGraspTrial:
         assert hw.state()["busy"] is False
 
     def test_capture_without_a_camera_is_refused_with_the_reason(self, rig):
-        from friction_model.checks import InputError
+        from fgrasp_core.checks import InputError
 
         _, _, hw = rig
         with pytest.raises(InputError, match="no camera source; capture is unavailable"):

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
+from fgrasp_core.zenoh import open_session
 from friction_model.haptics import friction_samples
 from robot_bridge.franka.backend import assemble_trace
 from robot_bridge.franka.wrench import ExternalWrenchEstimate, WrenchTopic
-from robot_bridge.wire import RobotUnavailable, open_session
+from robot_bridge.wire import RobotUnavailable
 
 from .bag_fixtures import typestore
 from .test_driver_protocol import free_port

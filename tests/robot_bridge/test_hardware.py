@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
+from fgrasp_core.zenoh import open_session
 from friction_model.haptics import friction_samples
 from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage, RobotBackend
@@ -28,7 +29,7 @@ from robot_bridge.hardware import (
     Timeouts,
     list_drivers,
 )
-from robot_bridge.wire import DriverLimits, open_session
+from robot_bridge.wire import DriverLimits
 
 
 def _load_protocol_helpers():

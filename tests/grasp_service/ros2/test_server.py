@@ -41,7 +41,7 @@ def session(replica):
     """A zenoh peer, as an rmw_zenoh node's session is, connected to the replica."""
     import zenoh
 
-    from grasp_service.service import zenoh_config
+    from fgrasp_core.zenoh import zenoh_config
 
     s = zenoh.open(zenoh_config(mode="peer", listen=[], connect=[replica.endpoint]))
     time.sleep(0.5)
