@@ -44,6 +44,15 @@ _JSON5_MESSAGE = re.compile(r'msg:\s*"(?P<msg>[^"]*)"')
 _BOUND_TO = re.compile(r"bound to (?P<endpoint>[a-z0-9]+/\S+?):\s")
 
 
+def _cause(exc: BaseException) -> str:
+    """Return zenoh's error text without Rust source paths or a JSON5 error's dump."""
+    text = _RUST_LOCATION.sub("", str(exc)).strip()
+    json5 = _JSON5_MESSAGE.search(text)
+    if json5:
+        text = json5.group("msg")
+    return _RUST_LOCATION.sub("", text).strip().rstrip(".")
+
+
 def session_error_message(exc: BaseException, *, listen=None, connect=None,
                           listen_flag: str = "--listen") -> str:
     """Return one line saying why a zenoh session did not open and what to do.
@@ -57,11 +66,7 @@ def session_error_message(exc: BaseException, *, listen=None, connect=None,
     listen_flag : str
         The option that sets the listen endpoint, for the advice.
     """
-    text = _RUST_LOCATION.sub("", str(exc)).strip()
-    json5 = _JSON5_MESSAGE.search(text)
-    if json5:
-        text = json5.group("msg")
-    text = _RUST_LOCATION.sub("", text).strip().rstrip(".")
+    text = _cause(exc)
     if "Address already in use" in text:
         m = _BOUND_TO.search(text)
         endpoint = m.group("endpoint") if m else ", ".join(listen or []) or "the endpoint"
@@ -152,8 +157,9 @@ def zenoh_config(config=None, *, mode: str | None = None, listen=None, connect=N
             raise
         except BaseException as exc:  # zenoh's ZError, or a Rust panic (a BaseException)
             where = "the inline config" if inline else text
-            raise InputError(f"config {clip(where, 80)}: cannot load zenoh config "
-                             f"({clip(str(exc), 300)})", field="config", code="format") from None
+            raise InputError(f"config {clip(where, 300)}: cannot load zenoh config "
+                             f"({clip(_cause(exc), 300)})", field="config",
+                             code="format") from None
         if mode:
             conf.insert_json5("mode", json.dumps(mode))
     if listen is not None:

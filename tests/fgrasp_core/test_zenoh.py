@@ -59,6 +59,7 @@ def test_a_config_zenoh_cannot_load_names_the_file(tmp_path):
     with pytest.raises(InputError, match=r"config .*bad.json5: cannot load zenoh config") as err:
         zenoh_config(str(bad))
     assert err.value.field == "config"
+    assert "unknown variant `nonsense`" in str(err.value) and ".rs:" not in str(err.value)
     with pytest.raises(InputError, match="cannot read|no such file|does not exist"):
         zenoh_config(str(tmp_path / "missing.json5"))
     with pytest.raises(InputError, match="the inline config: cannot load zenoh config"):
