@@ -73,7 +73,7 @@ def check_estimate_outputs(args) -> None:
     see :func:`friction_model.plots.save_pngs`) before any work, unless ``--force``."""
     force = bool(getattr(args, "force", False))
     if getattr(args, "output", None):
-        check_output_suffix(args.output, ("fgrasp_core.ply",), "-o", "a PLY point cloud")
+        check_output_suffix(args.output, (".ply",), "-o", "a PLY point cloud")
         check_output(args.output, force=force, option="-o")
     png = getattr(args, "png", None)
     if png:
