@@ -54,7 +54,6 @@ SIMILAR = 0.05
 def build_cache(runs_dir: str, cache_dir: str) -> list[str]:
     """Write one pickle per kept run of ``runs_dir`` into ``cache_dir``; return the paths."""
     from friction_model.filtering import filter_cloud
-    from friction_model.params import SEGMENTATION
     from friction_model.supervoxels import supervoxels
     from robot_bridge.experiment.generalise import TOUCH_DISTANCE, load_run
     from robot_bridge.objects.library import load_object, part_index
@@ -74,12 +73,7 @@ def build_cache(runs_dir: str, cache_dir: str) -> list[str]:
         spec = load_object(os.path.join(runs_dir, "objects", name, name + ".json"))
         filt = filter_cloud(cloud, seed=seed)
         obj = cloud.select(filt.index)
-        sv = supervoxels(obj.xyz, obj.rgb, obj.normals,
-                         voxel_resolution=SEGMENTATION.voxel_resolution,
-                         seed_resolution=SEGMENTATION.seed_resolution,
-                         color_importance=SEGMENTATION.color_importance,
-                         spatial_importance=SEGMENTATION.spatial_importance,
-                         normal_importance=SEGMENTATION.normal_importance)
+        sv = supervoxels(obj.xyz, obj.rgb, obj.normals)  # the defaults, as estimate_friction
         part = part_index(spec, obj.xyz, world_from_object=T, max_distance=0.01)
         contact = [part_index(spec, t.contact_xyz, world_from_object=T,
                               max_distance=TOUCH_DISTANCE) for t in traces]

@@ -13,7 +13,6 @@ _WHERE = {
     "HapticTrace": ".haptics",
     "read_trace": ".haptics",
     "friction_samples": ".haptics",
-    "DEFAULT_MIN_NORMAL_FORCE": ".haptics",
     "TABLE_PLANE": ".filtering",
     "FilterResult": ".filtering",
     "filter_cloud": ".filtering",

@@ -36,7 +36,7 @@ from .checks import InputError, check_array, check_points, check_positive, check
 from .color_classes import DEFAULT_CHROMA_TOLERANCE, color_classes
 from .estimated_cloud import EstimatedCloud
 from .haptics import HapticTrace
-from .params import PLANNER, SEGMENTATION
+from .params import PLANNER, SUPERVOXELS
 from .pointcloud import PointCloud
 
 __all__ = ["StrokeProposal", "propose_stroke", "random_stroke", "concatenate_traces",
@@ -209,7 +209,8 @@ def area_weighted_sd(estimated: EstimatedCloud, *, voxel_size: float = DEFAULT_V
 
 
 def prior_cloud(cloud: PointCloud, *, mu_var: float = 1.0, seed: int = 0,
-                voxel_resolution: float | None = None, seed_resolution: float | None = None,
+                voxel_resolution: float = SUPERVOXELS.voxel_resolution,
+                seed_resolution: float = SUPERVOXELS.seed_resolution,
                 **filter_kwargs) -> EstimatedCloud:
     """Return the object points before any stroke: regions, every point equally unknown.
 
@@ -222,13 +223,6 @@ def prior_cloud(cloud: PointCloud, *, mu_var: float = 1.0, seed: int = 0,
     from .supervoxels import supervoxels
 
     check_positive(mu_var, "mu_var")
-    voxel_resolution = SEGMENTATION.voxel_resolution if voxel_resolution is None \
-        else voxel_resolution
-    seed_resolution = SEGMENTATION.seed_resolution if seed_resolution is None \
-        else seed_resolution
-    filter_kwargs = {"plane_distance": SEGMENTATION.plane_distance,
-                     "outlier_k": SEGMENTATION.outlier_k,
-                     "outlier_std": SEGMENTATION.outlier_std, **filter_kwargs}
     filt = filter_cloud(cloud, seed=seed, **filter_kwargs)
     obj = cloud.select(filt.index)
     sv = supervoxels(obj.xyz, obj.rgb, obj.normals, voxel_resolution=voxel_resolution,

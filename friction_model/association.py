@@ -23,35 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .checks import InputError
-from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace, friction_samples
+from .haptics import HapticTrace, friction_samples
 from .params import ASSOCIATION
 
-__all__ = ["Association", "associate", "DEFAULT_MAX_ASSOCIATION_DISTANCE",
-           "DEFAULT_EDGE_RADIUS", "DEFAULT_EDGE_COLOR_JUMP", "DEFAULT_FORCE_RATIO",
-           "DEFAULT_MAX_MU"]
-
-#: Largest contact-to-point distance (m) for a sample to be used: depth noise
-#: (a few mm) plus the point spacing of a 5 mm voxel grid, with margin.
-DEFAULT_MAX_ASSOCIATION_DISTANCE = ASSOCIATION.max_distance
-#: Radius (m) around a sample's point searched for a colour edge: the visual
-#: and haptic boundaries were seen up to ~8 mm apart in simulated captures.
-DEFAULT_EDGE_RADIUS = ASSOCIATION.edge_radius
-#: RGB distance that counts as a change of material (colour noise is ~0.02-0.05).
-DEFAULT_EDGE_COLOR_JUMP = ASSOCIATION.edge_color_jump
-#: Steady band of a force-controlled stroke: median normal force / 2 .. x 2.
-#: A 5 N stroke in the simulator shows 4.3-5.2 N steady, 0-1.3 N at lift-off
-#: over a step and 17-26 N at the impact that follows.
-DEFAULT_FORCE_RATIO = ASSOCIATION.force_ratio
-#: Largest believable Coulomb ratio: household materials on a plastic finger
-#: stay below ~2 (rubber-rubber 2.0 in the GraspIt! table); a larger ratio is
-#: a snag on an edge, a rolling part or a sensor glitch.
-DEFAULT_MAX_MU = ASSOCIATION.max_mu
-#: Share of the neighbours across an edge that marks a sample as an edge sample.
-_EDGE_SHARE = ASSOCIATION.edge_share
-#: Neighbours examined around a sample's point: enough to reach ``edge_radius``
-#: in a merged multi-view capture (~2 mm spacing: a 6 mm disc holds ~30 points
-#: per view); with 24, a dense cloud's search stopped at ~4 mm and missed edges.
-_EDGE_K = ASSOCIATION.edge_k
+__all__ = ["Association", "associate"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,10 +74,10 @@ class Association:
 
 
 def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None, *,
-              max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
-              min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
+              max_distance: float = ASSOCIATION.max_distance,
+              min_normal_force: float = ASSOCIATION.min_normal_force,
               edge_radius: float = 0.0,
-              edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
+              edge_color_jump: float = ASSOCIATION.edge_color_jump,
               force_ratio: float | None = None,
               max_mu: float | None = None) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
@@ -207,10 +182,10 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
 
 def _near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:
     """Return (j,) True where a sample's point has a colour edge within ``radius``."""
-    k = min(_EDGE_K, len(xyz))
+    k = min(ASSOCIATION.edge_k, len(xyz))
     d, nb = tree.query(xyz[point], k=k, distance_upper_bound=radius)
     valid = np.isfinite(d)
     nb = np.where(valid, nb, 0)
     far = ((rgb[nb] - rgb[point][:, None, :]) ** 2).sum(axis=2) > jump**2
     share = (far & valid).sum(axis=1) / np.maximum(valid.sum(axis=1), 1)
-    return share >= _EDGE_SHARE
+    return share >= ASSOCIATION.edge_share

@@ -14,6 +14,7 @@ import sys
 from .cli_support import check_output_suffix, with_examples
 from .errors import InputError
 from .fileio import check_output
+from .params import FILTER
 
 __all__ = ["register", "check_estimate_outputs", "format_estimate_summary"]
 
@@ -55,10 +56,12 @@ def register(subparsers) -> None:
                    help="number of materials (default: chosen by BIC)")
     p.add_argument("--plane", default="table",
                    help="support plane: 'table' (z = 0, default), 'ransac', 'none' or a,b,c,d")
-    p.add_argument("--plane-distance", type=float, default=0.005, metavar="M",
-                   help="drop points within this height of the plane (default 0.005 m)")
-    p.add_argument("--max-distance", type=float, default=1.5, metavar="M",
-                   help="drop points farther than this from the base origin (default 1.5 m)")
+    p.add_argument("--plane-distance", type=float, default=FILTER.plane_distance, metavar="M",
+                   help="drop points within this height of the plane (default "
+                        f"{FILTER.plane_distance:g} m)")
+    p.add_argument("--max-distance", type=float, default=FILTER.max_distance, metavar="M",
+                   help="drop points farther than this from the base origin (default "
+                        f"{FILTER.max_distance:g} m)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--png", metavar="PREFIX", default=None,
                    help="also write PREFIX_maps.png and PREFIX_density.png")

@@ -12,19 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .association import (
-    DEFAULT_EDGE_COLOR_JUMP,
-    DEFAULT_EDGE_RADIUS,
-    DEFAULT_FORCE_RATIO,
-    DEFAULT_MAX_ASSOCIATION_DISTANCE,
-    DEFAULT_MAX_MU,
-    Association,
-    associate,
-)
+from .association import Association, associate
 from .checks import InputError, check_colors, check_vector
 from .gmm import DEFAULT_REGULARIZATION, GMMRegularization, fit_gmm, select_gmm
 from .gmr import Conditional, condition
-from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
+from .haptics import HapticTrace
+from .params import ASSOCIATION, MIXTURE
 from .pointcloud import PointCloud
 
 __all__ = ["FrictionEstimator"]
@@ -87,15 +80,16 @@ class FrictionEstimator:
         Which points of the fitted cloud lie in an explored region.
     """
 
-    def __init__(self, n_materials: int | None = None, *, max_materials: int = 4,
-                 max_iter: int = 200, tol: float = 1e-4,
-                 max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
-                 min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
-                 edge_radius: float = DEFAULT_EDGE_RADIUS,
-                 edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
-                 force_ratio: float | None = DEFAULT_FORCE_RATIO,
-                 max_mu: float | None = DEFAULT_MAX_MU,
-                 max_visual_points: int = 1000,
+    def __init__(self, n_materials: int | None = None, *,
+                 max_materials: int = MIXTURE.max_materials,
+                 max_iter: int = MIXTURE.max_iter, tol: float = MIXTURE.tol,
+                 max_distance: float = ASSOCIATION.max_distance,
+                 min_normal_force: float = ASSOCIATION.min_normal_force,
+                 edge_radius: float = ASSOCIATION.edge_radius,
+                 edge_color_jump: float = ASSOCIATION.edge_color_jump,
+                 force_ratio: float | None = ASSOCIATION.force_ratio,
+                 max_mu: float | None = ASSOCIATION.max_mu,
+                 max_visual_points: int = MIXTURE.max_visual_points,
                  regularization: GMMRegularization = DEFAULT_REGULARIZATION,
                  random_state=None):
         self.n_materials = n_materials

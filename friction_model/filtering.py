@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .checks import InputError, check_array, check_points
+from .params import FILTER
 from .pointcloud import PointCloud
 
 __all__ = [
@@ -60,7 +61,8 @@ def _check_plane(plane) -> np.ndarray:
     return p / norm
 
 
-def remove_plane(xyz: np.ndarray, plane=TABLE_PLANE, *, distance: float = 0.005) -> np.ndarray:
+def remove_plane(xyz: np.ndarray, plane=TABLE_PLANE, *,
+                 distance: float = FILTER.plane_distance) -> np.ndarray:
     """Return the indices of points more than ``distance`` above ``plane``.
 
     Parameters
@@ -86,7 +88,8 @@ def remove_plane(xyz: np.ndarray, plane=TABLE_PLANE, *, distance: float = 0.005)
     return np.flatnonzero(signed > distance)
 
 
-def ransac_plane(xyz: np.ndarray, *, distance: float = 0.005, n_iter: int = 1000,
+def ransac_plane(xyz: np.ndarray, *, distance: float = FILTER.plane_distance,
+                 n_iter: int = FILTER.ransac_iterations,
                  seed: int = 0) -> np.ndarray:
     """Return the dominant plane ``(a, b, c, d)`` found by RANSAC (open3d).
 
@@ -121,7 +124,7 @@ def ransac_plane(xyz: np.ndarray, *, distance: float = 0.005, n_iter: int = 1000
     return p
 
 
-def crop_distance(xyz: np.ndarray, *, max_distance: float = 1.5,
+def crop_distance(xyz: np.ndarray, *, max_distance: float = FILTER.max_distance,
                   origin=(0.0, 0.0, 0.0)) -> np.ndarray:
     """Return the indices of points within ``max_distance`` (m) of ``origin``.
 
@@ -148,7 +151,8 @@ OUTLIER_GRID_ABOVE = 5000
 OUTLIER_GRID_VOXEL = 0.003
 
 
-def remove_outliers(xyz: np.ndarray, *, k: int = 8, std_ratio: float = 2.5,
+def remove_outliers(xyz: np.ndarray, *, k: int = FILTER.outlier_k,
+                    std_ratio: float = FILTER.outlier_std,
                     voxel: float | None = None) -> np.ndarray:
     """Return the indices of points that are not statistical outliers.
 
@@ -195,9 +199,11 @@ def remove_outliers(xyz: np.ndarray, *, k: int = 8, std_ratio: float = 2.5,
     return np.flatnonzero(ok if inverse is None else ok[inverse])
 
 
-def filter_cloud(cloud: PointCloud, *, plane=TABLE_PLANE, plane_distance: float = 0.005,
-                 max_distance: float = 1.5, origin=(0.0, 0.0, 0.0),
-                 outlier_k: int = 8, outlier_std: float = 2.5, seed: int = 0) -> FilterResult:
+def filter_cloud(cloud: PointCloud, *, plane=TABLE_PLANE,
+                 plane_distance: float = FILTER.plane_distance,
+                 max_distance: float = FILTER.max_distance, origin=(0.0, 0.0, 0.0),
+                 outlier_k: int = FILTER.outlier_k, outlier_std: float = FILTER.outlier_std,
+                 seed: int = 0) -> FilterResult:
     """Return the points of ``cloud`` that belong to the object on the table.
 
     Steps, in order: support-plane removal, distance crop, statistical outlier

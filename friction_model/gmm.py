@@ -26,11 +26,12 @@ sum of the two parts; BIC uses it.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .gmr import log_gaussian
+from .params import MIXTURE
 
 __all__ = [
     "ConvergenceWarning",
@@ -45,6 +46,12 @@ __all__ = [
 
 class ConvergenceWarning(UserWarning):
     """EM stopped at ``max_iter`` before the log-likelihood settled."""
+
+
+#: Field metadata of the values tuned on the generated objects of
+#: :data:`friction_model.params.TUNING_SEEDS` (the rest were set on the library objects);
+#: :func:`friction_model.params.describe` reports it.
+_TUNED = {"chosen": "tuned"}
 
 
 @dataclass(frozen=True)
@@ -110,11 +117,11 @@ class GMMRegularization:
     shading_sd: float = 0.15
     haptic_var_floor: float = 1e-4
     background_visual_var_floor: float = 1e-2
-    background_mu_sd: float = 0.45
+    background_mu_sd: float = field(default=0.45, metadata=_TUNED)
     haptic_prior_count: float = 0.5
     background_weight: float = 0.05
-    min_samples_per_material: int = 5
-    slope_ridge: float = 1e-2
+    min_samples_per_material: int = field(default=5, metadata=_TUNED)
+    slope_ridge: float = field(default=1e-2, metadata=_TUNED)
     min_material_share: float = 0.02
 
 
@@ -281,7 +288,7 @@ def _e_step(v_all, n_a, mu_b, weights, means, covs):
 
 def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarray,
             v_scene: np.ndarray, n_materials: int, *, rng: np.random.Generator,
-            max_iter: int = 200, tol: float = 1e-4,
+            max_iter: int = MIXTURE.max_iter, tol: float = MIXTURE.tol,
             reg: GMMRegularization = DEFAULT_REGULARIZATION,
             background: tuple[np.ndarray, np.ndarray] | None = None) -> VisuoHapticGMM:
     """Return the visuo-haptic mixture with ``n_materials`` + 1 components fitted by EM.
@@ -362,8 +369,10 @@ def fit_gmm(v_explored: np.ndarray, v_touched: np.ndarray, mu_touched: np.ndarra
                           log_likelihood=ll, n_observations=n_obs)
 
 
-def select_gmm(v_explored, v_touched, mu_touched, v_scene, *, max_materials: int = 4,
-               rng: np.random.Generator, max_iter: int = 200, tol: float = 1e-4,
+def select_gmm(v_explored, v_touched, mu_touched, v_scene, *,
+               max_materials: int = MIXTURE.max_materials,
+               rng: np.random.Generator, max_iter: int = MIXTURE.max_iter,
+               tol: float = MIXTURE.tol,
                reg: GMMRegularization = DEFAULT_REGULARIZATION
                ) -> tuple[VisuoHapticGMM, dict[int, float]]:
     """Return the mixture whose number of materials minimises BIC, and every BIC.

@@ -16,12 +16,9 @@ from .checks import InputError, check_array, check_points, check_vector
 from .fileio import atomic_write
 from .params import ASSOCIATION
 
-__all__ = ["HapticTrace", "DEFAULT_MIN_NORMAL_FORCE", "friction_samples", "read_trace",
+__all__ = ["HapticTrace", "friction_samples", "read_trace",
            "split_on_surface", "SURFACE_NORMAL_MIN_ANGLE", "SURFACE_NORMAL_MAX_ANGLE"]
 
-#: Normal force (N) below which a sample is dropped: the paper's strokes press
-#: with several newtons, and at under 0.5 N sensor noise (~0.05 N) is >10 % of f_n.
-DEFAULT_MIN_NORMAL_FORCE = ASSOCIATION.min_normal_force
 #: Degrees between the cloud's normal at a contact and the press direction below
 #: which the press split stands (the cloud cannot tell a smaller tilt from noise).
 SURFACE_NORMAL_MIN_ANGLE = ASSOCIATION.surface_normal_min_angle
@@ -125,7 +122,7 @@ def read_trace(source) -> HapticTrace:
     return HapticTrace.from_dict(data, where)
 
 
-def friction_samples(trace: HapticTrace, *, min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE):
+def friction_samples(trace: HapticTrace, *, min_normal_force: float = ASSOCIATION.min_normal_force):
     """Return the Coulomb friction of each usable sample.
 
     Returns

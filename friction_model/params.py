@@ -7,11 +7,16 @@ before the generated objects existed, ``"physics"`` for values that follow from
 the robot, the sensor or the method, ``"tuned"`` for values chosen by
 ``benchmarks/tune_generalise.py`` on the generated objects of
 :data:`TUNING_SEEDS`). The modules read their defaults from the instances
-below (``ASSOCIATION``, ``SEGMENTATION``, ``SPATIAL``, ``COLOUR``,
-``PLANNER``, ``SIDE``; the GMM's regularisation is
+below (``FILTER``, ``SUPERVOXELS``, ``ASSOCIATION``, ``MIXTURE``, ``SPATIAL``,
+``COLOUR``, ``PLANNER``, ``SIDE``; the mixture's regularisation is
 :class:`friction_model.gmm.GMMRegularization`, listed here too), so a value
-changes here or nowhere. :func:`describe` lists them all
-(``benchmarks/tune_generalise.py --list`` prints that list).
+changes here or nowhere: the library's keyword defaults, the command line's
+defaults and the service schema's defaults are all read from them.
+:func:`describe` lists them all (``benchmarks/tune_generalise.py --list`` prints
+that list); the groups of the mesher (:mod:`meshing.params`) and the grasp
+planner (:mod:`grasp_service.params`) use the same :func:`param` fields, and
+``docs/parameters.md`` is generated from all of them
+(:func:`grasp_service.params.parameters_markdown`).
 
 Seeds: the generated objects of :data:`TUNING_SEEDS` are the tuning range,
 the only objects any value here was chosen on; ``fgrasp experiment
@@ -22,22 +27,33 @@ it is scored on.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field, fields
 
-__all__ = ["TUNING_SEEDS", "HELD_OUT_FIRST_SEED", "AssociationParams", "SegmentationParams",
-           "SpatialParams", "ColourParams", "PlannerParams", "SideStrokeParams",
-           "ASSOCIATION", "SEGMENTATION", "SPATIAL", "COLOUR", "PLANNER", "SIDE", "groups",
-           "describe"]
+__all__ = ["TUNING_SEEDS", "HELD_OUT_FIRST_SEED", "CHOSEN", "param", "FilterParams",
+           "SupervoxelParams", "AssociationParams", "MixtureParams", "SpatialParams",
+           "ColourParams", "PlannerParams", "SideStrokeParams", "FILTER", "SUPERVOXELS",
+           "ASSOCIATION", "MIXTURE", "SPATIAL", "COLOUR", "PLANNER", "SIDE", "groups",
+           "describe", "describe_groups"]
 
 #: Seeds of the generated objects (``robot_bridge.objects.generator``) the "tuned"
 #: values were chosen on (``benchmarks/tune_generalise.py``).
 TUNING_SEEDS = range(0, 30)
 #: First seed of the held-out objects ``fgrasp experiment generalise`` reports on.
 HELD_OUT_FIRST_SEED = 1000
+#: Where a value was chosen (the ``chosen`` of :func:`param`).
+CHOSEN = ("library", "physics", "tuned")
 
 
-def _p(value, why: str, chosen: str = "library"):
+def param(value, why: str, chosen: str = "library"):
+    """Return a dataclass field with default ``value`` and, in its metadata, ``why`` it has
+    that value and where it was ``chosen`` (``"library"``, ``"physics"`` or ``"tuned"``)."""
+    if chosen not in CHOSEN:
+        raise ValueError(f"chosen: expected one of {CHOSEN}, got {chosen!r}")
     return field(default=value, metadata={"why": why, "chosen": chosen})
+
+
+_p = param  # the short name the field lists below use
 
 
 @dataclass(frozen=True)
@@ -79,16 +95,28 @@ class AssociationParams:
 
 
 @dataclass(frozen=True)
-class SegmentationParams:
-    """Filtering and supervoxels (:mod:`friction_model.filtering`,
-    :mod:`friction_model.supervoxels`), as :func:`friction_model.estimate_friction` uses."""
+class FilterParams:
+    """The scene filter before anything is fitted (:mod:`friction_model.filtering`):
+    support plane, distance crop, statistical outliers."""
 
     plane_distance: float = _p(
         0.005, "m: the table plane's RANSAC band; Kinect-like depth noise is ~2 mm at 0.6 m, "
         "and a 1 cm knife blade must survive it")
+    max_distance: float = _p(
+        1.5, "m from the base origin beyond which points are background: the Panda reaches "
+        "0.855 m, so a table-top scene lies well inside")
     outlier_k: int = _p(8, "neighbours of the statistical outlier test")
     outlier_std: float = _p(2.5, "SDs beyond which a point's mean neighbour distance is an "
                                  "outlier")
+    ransac_iterations: int = _p(1000, "RANSAC trials of the support-plane fit (open3d's "
+                                      "segment_plane)")
+
+
+@dataclass(frozen=True)
+class SupervoxelParams:
+    """Supervoxels (:mod:`friction_model.supervoxels`), the regions one stroke teaches
+    about."""
+
     voxel_resolution: float = _p(
         0.005, "m: the paper's authors used 5-8 mm voxels; 5 mm keeps a 1 cm band two voxels "
         "wide")
@@ -98,8 +126,27 @@ class SegmentationParams:
     color_importance: float = _p(0.2, "VCCS weights (PCL tutorial defaults 0.2 / 0.4 / 1.0)")
     spatial_importance: float = _p(0.4, "VCCS weight of the distance term")
     normal_importance: float = _p(1.0, "VCCS weight of the normal term")
+    color_scale: float = _p(0.2, "the RGB distance counted as one unit of colour difference "
+                                 "(VCCS's m)")
+    min_seed_voxels: int = _p(4, "a seed cell with fewer occupied voxels gets no seed, as "
+                                 "VCCS drops seeds in sparse, noisy places")
+
+
+@dataclass(frozen=True)
+class MixtureParams:
+    """The visuo-haptic mixture and its fit (:mod:`friction_model.gmm`,
+    :class:`friction_model.FrictionEstimator`); the floors that keep it well posed are
+    :class:`friction_model.gmm.GMMRegularization` (group ``mixture_regularization``)."""
+
     max_materials: int = _p(4, "BIC tries 1..4 materials: the objects have 2-3, plus the "
                                "background")
+    max_iter: int = _p(200, "EM iterations at most; a fit stopped there warns "
+                            "(ConvergenceWarning)")
+    tol: float = _p(1e-4, "EM has converged when the log-likelihood changes by less than "
+                          "this times the number of observations")
+    max_visual_points: int = _p(1000, "explored points the mixture is fitted on at most "
+                                      "(a seeded subsample): EM time stays bounded on a "
+                                      "dense capture")
 
 
 @dataclass(frozen=True)
@@ -276,8 +323,10 @@ class SideStrokeParams:
         "steps of wide_turns untried", "physics")
 
 
+FILTER = FilterParams()
+SUPERVOXELS = SupervoxelParams()
+MIXTURE = MixtureParams()
 ASSOCIATION = AssociationParams()
-SEGMENTATION = SegmentationParams()
 SPATIAL = SpatialParams()
 COLOUR = ColourParams()
 PLANNER = PlannerParams()
@@ -285,21 +334,57 @@ SIDE = SideStrokeParams()
 
 
 def groups() -> dict:
-    """Return ``{group name: parameter instance}`` of every group, the GMM's included."""
+    """Return ``{group name: parameter instance}`` of every group of the estimator and the
+    stroke planner, the mixture's regularisation included."""
     from .gmm import DEFAULT_REGULARIZATION
 
-    return {"association": ASSOCIATION, "segmentation": SEGMENTATION, "spatial": SPATIAL,
-            "colour": COLOUR, "gmm": DEFAULT_REGULARIZATION, "planner": PLANNER,
-            "side_strokes": SIDE}
+    return {"filter": FILTER, "supervoxels": SUPERVOXELS, "association": ASSOCIATION,
+            "mixture": MIXTURE, "mixture_regularization": DEFAULT_REGULARIZATION,
+            "spatial": SPATIAL, "colour": COLOUR, "planner": PLANNER, "side_strokes": SIDE}
+
+
+def _docstring_attributes(cls) -> dict:
+    """Return ``{name: text}`` of the numpydoc ``Attributes`` section of ``cls``."""
+    lines = inspect.cleandoc(cls.__doc__ or "").splitlines()
+    out: dict = {}
+    try:
+        start = lines.index("Attributes") + 2
+    except ValueError:
+        return out
+    names: list = []
+    for line in lines[start:]:
+        if line and not line.startswith(" "):
+            if set(line) == {"-"}:
+                break
+            names = [n.strip() for n in line.split(":")[0].split(",")]
+            for n in names:
+                out[n] = ""
+        elif names:
+            for n in names:
+                out[n] = (out[n] + " " + line.strip()).strip()
+    return out
+
+
+def describe_groups(named: dict) -> list[dict]:
+    """Return one ``{"group", "name", "value", "why", "chosen"}`` per field of each
+    parameter instance in ``named`` (``{group name: instance}``).
+
+    A field made with :func:`param` carries its ``why`` and ``chosen``; a plain
+    dataclass field (:class:`friction_model.gmm.GMMRegularization`) takes its
+    ``why`` from the class docstring's ``Attributes`` section.
+    """
+    out = []
+    for gname, inst in named.items():
+        documented = _docstring_attributes(type(inst))
+        for f in fields(inst):
+            why = f.metadata.get("why") or documented.get(f.name) or (
+                f"see the class docstring of {type(inst).__name__}")
+            out.append({"group": gname, "name": f.name, "value": getattr(inst, f.name),
+                        "why": why, "chosen": f.metadata.get("chosen", "library")})
+    return out
 
 
 def describe() -> list[dict]:
-    """Return one ``{"group", "name", "value", "why", "chosen"}`` per parameter."""
-    out = []
-    for gname, inst in groups().items():
-        for f in fields(inst):
-            out.append({"group": gname, "name": f.name, "value": getattr(inst, f.name),
-                        "why": f.metadata.get("why", "see the class docstring of "
-                                              f"{type(inst).__name__}"),
-                        "chosen": f.metadata.get("chosen", "library")})
-    return out
+    """Return one ``{"group", "name", "value", "why", "chosen"}`` per parameter of
+    :func:`groups`."""
+    return describe_groups(groups())

@@ -11,19 +11,12 @@ import time
 
 import numpy as np
 
-from .association import (
-    DEFAULT_EDGE_COLOR_JUMP,
-    DEFAULT_EDGE_RADIUS,
-    DEFAULT_FORCE_RATIO,
-    DEFAULT_MAX_ASSOCIATION_DISTANCE,
-    DEFAULT_MAX_MU,
-)
 from .checks import InputError
 from .estimated_cloud import EstimatedCloud
 from .estimator import FrictionEstimator
 from .filtering import TABLE_PLANE, filter_cloud
-from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
-from .params import SEGMENTATION
+from .haptics import HapticTrace
+from .params import ASSOCIATION, FILTER, MIXTURE, SUPERVOXELS
 from .pointcloud import PointCloud
 from .supervoxels import supervoxels
 
@@ -105,22 +98,23 @@ def check_estimate_params(params: dict) -> None:
 
 def estimate_friction(cloud: PointCloud, trace: HapticTrace, *,
                       n_materials: int | None = None, seed: int = 0,
-                      plane=TABLE_PLANE, plane_distance: float = SEGMENTATION.plane_distance,
-                      max_distance: float = 1.5, origin=(0.0, 0.0, 0.0),
-                      outlier_k: int = SEGMENTATION.outlier_k,
-                      outlier_std: float = SEGMENTATION.outlier_std,
-                      voxel_resolution: float = SEGMENTATION.voxel_resolution,
-                      seed_resolution: float = SEGMENTATION.seed_resolution,
-                      color_importance: float = SEGMENTATION.color_importance,
-                      spatial_importance: float = SEGMENTATION.spatial_importance,
-                      normal_importance: float = SEGMENTATION.normal_importance,
-                      max_association_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
-                      min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
-                      edge_radius: float = DEFAULT_EDGE_RADIUS,
-                      edge_color_jump: float = DEFAULT_EDGE_COLOR_JUMP,
-                      force_ratio: float | None = DEFAULT_FORCE_RATIO,
-                      max_mu: float | None = DEFAULT_MAX_MU,
-                      max_materials: int = SEGMENTATION.max_materials, max_iter: int = 200,
+                      plane=TABLE_PLANE, plane_distance: float = FILTER.plane_distance,
+                      max_distance: float = FILTER.max_distance, origin=(0.0, 0.0, 0.0),
+                      outlier_k: int = FILTER.outlier_k,
+                      outlier_std: float = FILTER.outlier_std,
+                      voxel_resolution: float = SUPERVOXELS.voxel_resolution,
+                      seed_resolution: float = SUPERVOXELS.seed_resolution,
+                      color_importance: float = SUPERVOXELS.color_importance,
+                      spatial_importance: float = SUPERVOXELS.spatial_importance,
+                      normal_importance: float = SUPERVOXELS.normal_importance,
+                      max_association_distance: float = ASSOCIATION.max_distance,
+                      min_normal_force: float = ASSOCIATION.min_normal_force,
+                      edge_radius: float = ASSOCIATION.edge_radius,
+                      edge_color_jump: float = ASSOCIATION.edge_color_jump,
+                      force_ratio: float | None = ASSOCIATION.force_ratio,
+                      max_mu: float | None = ASSOCIATION.max_mu,
+                      max_materials: int = MIXTURE.max_materials,
+                      max_iter: int = MIXTURE.max_iter,
                       regularization=None) -> tuple[EstimatedCloud, dict]:
     """Return friction and its variance on the object's points, and a summary.
 

@@ -34,19 +34,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .association import (
-    DEFAULT_EDGE_COLOR_JUMP,
-    DEFAULT_EDGE_RADIUS,
-    DEFAULT_FORCE_RATIO,
-    DEFAULT_MAX_ASSOCIATION_DISTANCE,
-    DEFAULT_MAX_MU,
-    associate,
-)
+from .association import associate
 from .checks import InputError, check_positive
 from .color_classes import color_classes as colour_classes_of
 from .estimated_cloud import EstimatedCloud
-from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
-from .params import SPATIAL
+from .haptics import HapticTrace
+from .params import ASSOCIATION, SPATIAL
 
 __all__ = ["spatial_update", "unexplained_colour_floor", "DEFAULT_LENGTH_SCALE",
            "DEFAULT_COLOR_SCALE", "DEFAULT_RESIDUAL_SD", "DEFAULT_UNEXPLAINED_SD",
@@ -76,11 +69,11 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    residual_sd: float = DEFAULT_RESIDUAL_SD, noise_sd: float = SPATIAL.noise_sd,
                    mean: str = "nearest", unexplained_sd: float = DEFAULT_UNEXPLAINED_SD,
                    unexplained_prior_weight: float = DEFAULT_UNEXPLAINED_PRIOR_WEIGHT,
-                   max_distance: float = DEFAULT_MAX_ASSOCIATION_DISTANCE,
-                   min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE,
-                   edge_radius: float = DEFAULT_EDGE_RADIUS,
-                   force_ratio: float | None = DEFAULT_FORCE_RATIO,
-                   max_mu: float | None = DEFAULT_MAX_MU) -> EstimatedCloud:
+                   max_distance: float = ASSOCIATION.max_distance,
+                   min_normal_force: float = ASSOCIATION.min_normal_force,
+                   edge_radius: float = ASSOCIATION.edge_radius,
+                   force_ratio: float | None = ASSOCIATION.force_ratio,
+                   max_mu: float | None = ASSOCIATION.max_mu) -> EstimatedCloud:
     """Return ``estimated`` with friction and variance corrected by where the samples lie.
 
     Parameters
@@ -149,7 +142,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     cloud = estimated.cloud
     assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
                       min_normal_force=min_normal_force, edge_radius=edge_radius,
-                      edge_color_jump=DEFAULT_EDGE_COLOR_JUMP, force_ratio=force_ratio,
+                      edge_color_jump=ASSOCIATION.edge_color_jump, force_ratio=force_ratio,
                       max_mu=max_mu)
     if len(assoc) == 0:
         raise InputError(f"trace: no sample lies within {max_distance} m of the cloud",

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .checks import InputError, check_array, check_colors, check_points
+from .params import SUPERVOXELS
 
 if TYPE_CHECKING:
     from scipy import sparse
@@ -141,10 +142,14 @@ def _voxel_normals(rel: np.ndarray, inverse: np.ndarray, counts: np.ndarray,
     return vecs[:, :, 0]
 
 
-def supervoxels(xyz, rgb, normals=None, *, voxel_resolution: float = 0.005,
-                seed_resolution: float = 0.03, color_importance: float = 0.2,
-                spatial_importance: float = 0.4, normal_importance: float = 1.0,
-                color_scale: float = 0.2, min_seed_voxels: int = 4) -> Supervoxels:
+def supervoxels(xyz, rgb, normals=None, *,
+                voxel_resolution: float = SUPERVOXELS.voxel_resolution,
+                seed_resolution: float = SUPERVOXELS.seed_resolution,
+                color_importance: float = SUPERVOXELS.color_importance,
+                spatial_importance: float = SUPERVOXELS.spatial_importance,
+                normal_importance: float = SUPERVOXELS.normal_importance,
+                color_scale: float = SUPERVOXELS.color_scale,
+                min_seed_voxels: int = SUPERVOXELS.min_seed_voxels) -> Supervoxels:
     """Return a VCCS-style supervoxel partition of a coloured cloud.
 
     Parameters

@@ -37,12 +37,11 @@ from friction_model.active import (
     propose_stroke,
     random_stroke,
 )
-from friction_model.association import DEFAULT_MAX_ASSOCIATION_DISTANCE
 from friction_model.checks import InputError, check_vector
 from friction_model.color_classes import color_classes
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
-from friction_model.params import SIDE
+from friction_model.params import ASSOCIATION, SIDE
 from friction_model.pipeline import estimate_friction
 from friction_model.pointcloud import PointCloud
 from friction_model.spatial import spatial_update
@@ -533,7 +532,7 @@ class _Loop:
             assoc = {k: v for k, v in self.estimate_options.items()
                      if k in _ASSOCIATION_OPTIONS}
             assoc["max_distance"] = self.estimate_options.get("max_association_distance",
-                                                              DEFAULT_MAX_ASSOCIATION_DISTANCE)
+                                                              ASSOCIATION.max_distance)
             est = spatial_update(est, trace_all, **{**assoc, **self.spatial})
         seconds["estimate"] = time.perf_counter() - t
         summary = dict(summary)

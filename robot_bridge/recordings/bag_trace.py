@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from friction_model.checks import InputError, check_vector
-from friction_model.haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
+from friction_model.haptics import HapticTrace
+from friction_model.params import ASSOCIATION
 
 from .bags import POSE_TYPE, WRENCH_TYPE, open_bag, read_tf, read_topic
 
@@ -108,7 +109,7 @@ def split_forces(force: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def derive_normal(contact_xyz: np.ndarray, force: np.ndarray, *,
-                  min_force: float = DEFAULT_MIN_NORMAL_FORCE) -> np.ndarray:
+                  min_force: float = ASSOCIATION.min_normal_force) -> np.ndarray:
     """Return the unit surface normal of a straight stroke from its forces and path.
 
     The direction of travel ``d`` is the principal axis of the contact points
