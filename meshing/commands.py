@@ -11,6 +11,8 @@ from friction_model.cli_support import check_output_suffix, with_examples
 from friction_model.errors import InputError
 from friction_model.fileio import check_output
 
+from .params import MESHING
+
 __all__ = ["register", "run_mesh", "mesh_summary"]
 
 
@@ -38,36 +40,39 @@ def register(subparsers) -> None:
                                  "optional nx ny nz, mu, mu_var, viewpoint comments)")
     p.add_argument("-o", "--output", required=True, metavar="MESH.ply",
                    help="output friction mesh PLY")
-    p.add_argument("--method", choices=("grid", "screened"), default="grid",
+    p.add_argument("--method", choices=("grid", "screened"), default=MESHING.method,
                    help="grid: Poisson solved by FFT on a regular grid (default, fast); "
                         "screened: open3d's screened octree Poisson")
     p.add_argument("--depth", type=int, default=None,
                    help="Poisson octree depth (default: from the object's size and "
                         "--feature-size; 6 for a mug)")
-    p.add_argument("--feature-size", type=float, default=0.005, metavar="M",
+    p.add_argument("--feature-size", type=float, default=MESHING.feature_size, metavar="M",
                    help="smallest detail a grasp needs, the finger pad's contact radius "
-                        "(default 0.005 m); sets the automatic depth and face count")
-    p.add_argument("--max-faces", type=_max_faces, default="auto", metavar="N",
+                        f"(default {MESHING.feature_size:g} m); sets the automatic depth and "
+                        "face count")
+    p.add_argument("--max-faces", type=_max_faces, default=MESHING.max_faces, metavar="N",
                    help="decimate to N faces; 'auto' (default: a mean face area of "
                         "feature-size^2 / 4) or 'none'")
     p.add_argument("--trim", type=float, default=None, metavar="Q",
                    help="screened: remove vertices below this quantile of Poisson density "
-                        "(default 0.05)")
+                        f"(default {MESHING.density_quantile:g})")
     p.add_argument("--max-gap", type=float, default=None, metavar="M",
                    help="grid: remove faces farther than M metres from every point "
-                        "(default two Poisson cells)")
-    p.add_argument("--margin", type=float, default=0.005, metavar="M",
-                   help="crop to the cloud's bounds grown by M metres (default 0.005)")
+                        f"(default {MESHING.max_gap_cells:g} Poisson cells)")
+    p.add_argument("--margin", type=float, default=MESHING.crop_margin, metavar="M",
+                   help="crop to the cloud's bounds grown by M metres (default "
+                        f"{MESHING.crop_margin:g})")
     p.add_argument("--k", type=int, default=None,
-                   help="neighbours for normal estimation (default 16 towards the cameras, "
-                        "30 for tangent-plane propagation)")
+                   help="neighbours for normal estimation (default "
+                        f"{MESHING.k_normals_view} towards the cameras, "
+                        f"{MESHING.k_normals_propagate} for tangent-plane propagation)")
     p.add_argument("--viewpoint", type=float, nargs=3, action="append", default=None,
                    metavar=("X", "Y", "Z"),
                    help="camera centre (m) the cloud was seen from; orients estimated normals "
                         "towards it (repeat for several cameras; default: the viewpoints the "
                         "cloud file carries)")
     p.add_argument("--orient", choices=("auto", "view", "outward", "tangent_plane"),
-                   default="auto",
+                   default=MESHING.orient,
                    help="normal signs: view (towards the camera that saw each point), outward "
                         "(tangent-plane propagation, then one global flip), auto (view when "
                         "the cloud carries its viewpoints; default)")

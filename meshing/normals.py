@@ -19,6 +19,8 @@ import numpy as np
 
 from friction_model.checks import InputError, check_array, check_points
 
+from .params import MESHING
+
 __all__ = ["estimate_normals", "check_normals", "check_view", "flip_outward", "pca_normals",
            "orient_to_viewpoints", "ORIENT_MODES", "UNIT_TOLERANCE"]
 
@@ -209,7 +211,8 @@ def orient_to_viewpoints(xyz: np.ndarray, normals: np.ndarray, viewpoints: np.nd
     return normals * np.where(ref_cos < 0.0, -1.0, 1.0)[:, None]
 
 
-def estimate_normals(xyz: np.ndarray, *, k: int = 30, orient: str = "auto",
+def estimate_normals(xyz: np.ndarray, *, k: int = MESHING.k_normals_propagate,
+                     orient: str = MESHING.orient,
                      viewpoints: np.ndarray | None = None, normals: np.ndarray | None = None,
                      seed: int = 0, view: np.ndarray | None = None) -> np.ndarray:
     """Return unit normals for a point cloud, pointing out of the object.

@@ -50,12 +50,12 @@ from .normals import (
     orient_to_viewpoints,
     pca_normals,
 )
-from .sizing import DEFAULT_FEATURE_SIZE, cell_size, check_feature_size, choose_depth, target_faces
+from .params import MESHING
+from .sizing import cell_size, check_feature_size, choose_depth, target_faces
 from .transfer import nearest_index, nearest_transfer
 
 __all__ = ["reconstruct", "reconstruct_with_report", "ReconstructReport", "cloud_friction",
-           "MIN_POINTS", "MAX_DEPTH", "METHODS", "LEGACY_OPTIONS", "DEFAULT_MAX_GAP_CELLS",
-           "K_NORMALS_VIEW", "K_NORMALS_PROPAGATE"]
+           "MIN_POINTS", "MAX_DEPTH", "METHODS", "LEGACY_OPTIONS"]
 
 log = logging.getLogger(__name__)
 
@@ -65,20 +65,11 @@ MIN_POINTS = 100
 MAX_DEPTH = 12
 #: Surface builders of :func:`reconstruct`.
 METHODS = ("grid", "screened")
-#: ``method="grid"`` removes faces farther than this many cells from every point.
-DEFAULT_MAX_GAP_CELLS = 2.0
 #: The settings of the first release (open3d screened Poisson at depth 8,
 #: tangent-plane normal propagation, no decimation): ``reconstruct(cloud,
 #: **LEGACY_OPTIONS)`` gives the meshes it gave, for comparisons.
 LEGACY_OPTIONS = {"method": "screened", "depth": 8, "orient": "outward", "max_faces": None,
                   "k_normals": 30}
-#: Neighbours of each point for its normal (and the area it stands for): for
-#: normals oriented towards the cameras, and for tangent-plane propagation
-#: (whose graph needs more to stay connected). 16 was chosen on the generated
-#: camera view of the bundled mug (tests/meshing/test_normals.py): 0.8 % of
-#: normals more than 90 degrees off against 2.3 % with 30, as the fit then
-#: reaches over the rim less often.
-K_NORMALS_VIEW, K_NORMALS_PROPAGATE = 16, 30
 
 
 @dataclass(frozen=True)
@@ -297,7 +288,7 @@ def _grid_surface(xyz, normals, weights, cell, *, max_gap, crop_margin, min_comp
                          f"grid found no surface in {len(xyz)} points)", field="faces",
                          code="empty")
     t0 = time.perf_counter()
-    gap = max_gap if max_gap is not None else DEFAULT_MAX_GAP_CELLS * cell
+    gap = max_gap if max_gap is not None else MESHING.max_gap_cells * cell
     _, dist = nearest_index(vertices[faces].mean(axis=1), xyz, workers=-1)
     keep = dist <= gap
     timing["trim"] = time.perf_counter() - t0
@@ -321,15 +312,16 @@ def _grid_surface(xyz, normals, weights, cell, *, max_gap, crop_margin, min_comp
     return vertices, faces, counts
 
 
-def reconstruct_with_report(cloud, *, method: str = "grid", depth: int | None = None,
-                            feature_size: float = DEFAULT_FEATURE_SIZE,
-                            max_faces: int | str | None = "auto",
+def reconstruct_with_report(cloud, *, method: str = MESHING.method, depth: int | None = None,
+                            feature_size: float = MESHING.feature_size,
+                            max_faces: int | str | None = MESHING.max_faces,
                             density_quantile: float | None = None, max_gap: float | None = None,
-                            crop_margin: float = 0.005, mu=None, mu_var=None,
+                            crop_margin: float = MESHING.crop_margin, mu=None, mu_var=None,
                             default_mu: float | None = None, k_normals: int | None = None,
-                            orient: str = "auto", viewpoints=None,
+                            orient: str = MESHING.orient, viewpoints=None,
                             use_cloud_normals: bool = True,
-                            min_component: float = 0.01, seed: int = 0, n_threads: int = 1,
+                            min_component: float = MESHING.min_component, seed: int = 0,
+                            n_threads: int = 1,
                             ) -> tuple[FrictionMesh, ReconstructReport]:
     """Return the friction mesh of :func:`reconstruct` and a :class:`ReconstructReport`.
 
@@ -357,7 +349,8 @@ def reconstruct_with_report(cloud, *, method: str = "grid", depth: int | None = 
     used_orient = "given" if given is not None else (
         orient if orient != "auto" else ("view" if known else "outward"))
     if k_normals is None:
-        k_normals = K_NORMALS_VIEW if used_orient == "view" else K_NORMALS_PROPAGATE
+        k_normals = MESHING.k_normals_view if used_orient == "view" else \
+            MESHING.k_normals_propagate
     k = int(min(k_normals, n)) if isinstance(k_normals, int | np.integer) else k_normals
     radius = None
     if used_orient == "view":
@@ -399,7 +392,8 @@ def reconstruct_with_report(cloud, *, method: str = "grid", depth: int | None = 
                              code="format")
         vertices, faces, counts = screened_surface(
             xyz, normals, depth=depth,
-            density_quantile=0.05 if density_quantile is None else density_quantile,
+            density_quantile=MESHING.density_quantile if density_quantile is None
+            else density_quantile,
             crop_margin=crop_margin, min_component=min_component, n_threads=n_threads,
             timing=timing)
         before = len(faces)
@@ -470,10 +464,10 @@ def reconstruct(cloud, **options) -> FrictionMesh:
         keeps every Poisson face.
     density_quantile : float, optional
         ``screened`` only: vertices whose Poisson density is below this quantile
-        are removed (default 0.05; 0 keeps everything).
+        are removed (default ``MESHING.density_quantile``; 0 keeps everything).
     max_gap : float, optional
         ``grid`` only: faces whose centroid is farther than this (m) from every
-        point are removed (default :data:`DEFAULT_MAX_GAP_CELLS` cells).
+        point are removed (default ``MESHING.max_gap_cells`` cells, :mod:`meshing.params`).
     crop_margin : float
         Metres added to each side of the cloud's axis-aligned bounds; vertices
         outside are removed, so the mesh never leaves ``bounds +/- margin``.
@@ -483,8 +477,8 @@ def reconstruct(cloud, **options) -> FrictionMesh:
         One friction for every face (variance 0) when the cloud has no ``mu``.
     k_normals : int, optional
         Neighbours for normal estimation and orientation (default
-        :data:`K_NORMALS_VIEW` when oriented towards the cameras, else
-        :data:`K_NORMALS_PROPAGATE`).
+        ``MESHING.k_normals_view`` when oriented towards the cameras, else
+        ``MESHING.k_normals_propagate``; :mod:`meshing.params`).
     orient : {"auto", "view", "outward", "tangent_plane"}
         See :func:`meshing.normals.estimate_normals`; ``"auto"`` orients
         towards the viewpoints when known (given here or carried by the cloud).

@@ -25,13 +25,12 @@ import numpy as np
 
 from friction_model.checks import InputError
 
-__all__ = ["DEFAULT_FEATURE_SIZE", "CELLS_PER_FEATURE", "AUTO_DEPTH_RANGE", "POISSON_SCALE",
+from .params import MESHING
+
+__all__ = ["CELLS_PER_FEATURE", "AUTO_DEPTH_RANGE", "POISSON_SCALE",
            "MAX_GRID_CELLS", "FACE_AREA_DIVISOR", "FACE_COUNT_RANGE", "choose_depth",
            "cell_size", "target_faces", "check_feature_size"]
 
-#: The finger pad's contact-patch radius (m) of the Panda hand; the planner's
-#: ``DEFAULT_CONTACT_RADIUS`` (grasp_service.quality) is the same number.
-DEFAULT_FEATURE_SIZE = 0.005
 #: Poisson cells across one ``feature_size``.
 CELLS_PER_FEATURE = 2.0
 #: Depths :func:`choose_depth` picks from (at depth 8 a mug's cells are 0.5 mm,
@@ -69,7 +68,7 @@ def cell_size(extent: np.ndarray, depth: int) -> float:
     return POISSON_SCALE * float(np.max(extent)) / 2.0 ** int(depth)
 
 
-def choose_depth(extent: np.ndarray, feature_size: float = DEFAULT_FEATURE_SIZE) -> int:
+def choose_depth(extent: np.ndarray, feature_size: float = MESHING.feature_size) -> int:
     """Return the Poisson depth for a cloud of bounding-box ``extent`` (3,) m.
 
     The shallowest depth in :data:`AUTO_DEPTH_RANGE` whose cell is at most
@@ -91,7 +90,7 @@ def choose_depth(extent: np.ndarray, feature_size: float = DEFAULT_FEATURE_SIZE)
     return int(depth)
 
 
-def target_faces(area: float, feature_size: float = DEFAULT_FEATURE_SIZE) -> int:
+def target_faces(area: float, feature_size: float = MESHING.feature_size) -> int:
     """Return the face count to decimate a surface of ``area`` m^2 to: a mean face area of
     ``feature_size**2 / FACE_AREA_DIVISOR``, within :data:`FACE_COUNT_RANGE`."""
     f = check_feature_size(feature_size)
