@@ -42,12 +42,12 @@ import time
 import numpy as np
 
 from grasp_service.grasp import Grasp
+from grasp_service.gripper import PANDA_MAX_WIDTH
 from robot_bridge.objects.library import load_object, raycast
 
 OBJECTS = ("black_cup", "yellow_mug", "cereal_box", "cloth_roller", "toy_blocks", "brush",
            "hammer", "sandpaper_board")
 GRASP_FORCE = 20.0
-MAX_WIDTH = 0.08
 #: lowest gripper-frame height: the closed fingertips reach 8.8 mm below it
 MIN_Z = 0.011
 
@@ -90,7 +90,7 @@ def grasp_set(names=OBJECTS) -> list[tuple[str, Grasp]]:
                 if not np.all(np.isfinite(t)):
                     continue
                 width = 2 * far - float(t.sum())
-                if not 0.005 < width <= MAX_WIDTH - 0.005:
+                if not 0.005 < width <= PANDA_MAX_WIDTH - 0.005:
                     continue
                 mid = (o[0] + t[0] * across + o[1] - t[1] * across) / 2
                 label = f"{name} s={s:+.2f} h={'low' if f is None else f'{f:.1f}'}"

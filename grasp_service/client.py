@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from friction_model.checks import InputError
 
+from .params import SAMPLER
 from .schema import (
     PLAN_V2_FIELDS,
     PLAN_VERSION,
@@ -356,7 +357,7 @@ class GraspClient:
         return {}, _read_source(mesh, "mesh")
 
     def plan(self, mesh=None, *, object_id: str | None = None, friction: str = "estimated",
-             n_samples: int = 1000, top_k: int = 5, seed: int = 0,
+             n_samples: int = SAMPLER.n_samples, top_k: int = SAMPLER.top_k, seed: int = 0,
              replica: str | None = None, **params) -> dict:
         """Return the plan-reply document: ``grasps`` (Grasp JSON forms, best first),
         ``rejections``, ``timing``, ``friction_mode``, ``replica``.
@@ -405,7 +406,8 @@ class GraspClient:
         return self._json(replies)
 
     def compare(self, mesh=None, *, object_id: str | None = None, uniform_mu: float,
-                lcb_k: float = 2.0, n_samples: int = 1000, top_k: int = 5, seed: int = 0,
+                lcb_k: float = 2.0, n_samples: int = SAMPLER.n_samples,
+                top_k: int = SAMPLER.top_k, seed: int = 0,
                 replica: str | None = None, **params) -> dict:
         """Return the compare-reply document (see :func:`grasp_service.compare.compare_modes`)."""
         head, blob = self._object_args(mesh, object_id)
@@ -452,8 +454,9 @@ class GraspClient:
                                    replica=replica)
         return self._blob(replies)
 
-    def grasp(self, cloud, trace, *, friction: str = "lcb:2", n_samples: int = 1000,
-              top_k: int = 5, seed: int = 0, n_materials: int | None = None,
+    def grasp(self, cloud, trace, *, friction: str = "lcb:2",
+              n_samples: int = SAMPLER.n_samples, top_k: int = SAMPLER.top_k, seed: int = 0,
+              n_materials: int | None = None,
               return_mesh: bool = False, store_as: str | None = None,
               estimate_params: dict | None = None, replica: str | None = None,
               **params) -> BlobReply:

@@ -10,6 +10,8 @@ from friction_model.cli_support import check_output_suffix, with_examples
 from friction_model.errors import InputError
 from friction_model.fileio import check_output
 
+from .params import METRIC, SAMPLER
+
 __all__ = ["register", "format_plan_table", "add_hold_arguments", "hold_options",
            "warn_if_none_holds"]
 
@@ -51,14 +53,19 @@ def register(subparsers) -> None:
                         "not read)")
     p.add_argument("--friction", default="estimated",
                    help="uniform:<mu> | estimated | lcb:<k> (default: estimated)")
-    p.add_argument("--samples", type=int, default=1000, help="candidates sampled (default 1000)")
-    p.add_argument("--top", type=int, default=5, help="grasps returned (default 5)")
+    p.add_argument("--samples", type=int, default=SAMPLER.n_samples,
+                   help=f"candidates sampled (default {SAMPLER.n_samples})")
+    p.add_argument("--top", type=int, default=SAMPLER.top_k,
+                   help=f"grasps returned (default {SAMPLER.top_k})")
     p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
-    p.add_argument("--approaches", type=int, default=8,
-                   help="approach directions tried about each closing axis (default 8)")
-    p.add_argument("--edges", type=int, default=8, help="friction-cone edges (default 8)")
-    p.add_argument("--contact-radius", type=float, default=0.005,
-                   help="soft-finger contact patch radius in m (default 0.005)")
+    p.add_argument("--approaches", type=int, default=SAMPLER.n_approaches,
+                   help="approach directions tried about each closing axis (default "
+                        f"{SAMPLER.n_approaches})")
+    p.add_argument("--edges", type=int, default=METRIC.num_edges,
+                   help=f"friction-cone edges (default {METRIC.num_edges})")
+    p.add_argument("--contact-radius", type=float, default=METRIC.contact_radius,
+                   help="soft-finger contact patch radius in m (default "
+                        f"{METRIC.contact_radius:g})")
     p.add_argument("--support-z", type=_support_z, default=0.0,
                    help="height of the table plane in m, or 'none' (default 0)")
     p.add_argument("--max-tilt", type=float, default=None, metavar="DEG",
@@ -85,7 +92,8 @@ def register(subparsers) -> None:
     p.set_defaults(func=run_plan)
 
 
-def add_hold_arguments(p, *, torsion_default: str = "the contact radius, 0.005") -> None:
+def add_hold_arguments(p, *, torsion_default: str = "the contact radius, "
+                                                   f"{METRIC.contact_radius:g}") -> None:
     """Add the ranking and hold-margin options (``--rank``, ``--object-mass``,
     ``--density``, ``--grip-force``, ``--torsion-radius``, ``--patch-radius``) to the
     parser ``p`` of ``fgrasp plan`` or ``fgrasp grasp``; :func:`hold_options` reads them."""

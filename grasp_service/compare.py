@@ -17,6 +17,7 @@ from friction_model.checks import InputError
 from meshing.friction_mesh import FrictionMesh
 
 from .grasp import FrictionMode
+from .params import SAMPLER
 
 __all__ = ["compare_modes", "match_grasps", "contact_faces", "friction_split"]
 
@@ -107,7 +108,7 @@ def _landing(mesh: FrictionMesh, faces: np.ndarray, split: float) -> dict:
 
 
 def compare_modes(mesh: FrictionMesh, *, uniform_mu: float, lcb_k: float = 2.0,
-                  n_samples: int = 1000, top_k: int = 5, seed: int = 0,
+                  n_samples: int = SAMPLER.n_samples, top_k: int = SAMPLER.top_k, seed: int = 0,
                   match_tol: float = 0.005, **plan_kwargs) -> dict:
     """Return the object planned with ``uniform:<mu>``, ``estimated`` and ``lcb:<k>``, side by side.
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .grasp import Grasp, pose_to_msg
+from .gripper import PANDA_MAX_WIDTH
 
 __all__ = ["to_moveit", "to_graspnet", "GRASPNET_HEIGHT", "GRASPNET_DEPTH"]
 
@@ -33,7 +34,7 @@ def to_moveit(grasps: list[Grasp], *, frame_id: str = "world", approach_distance
         pose = pose_to_msg(g.pose)
         px, py, pz = pose["position"]
         qx, qy, qz, qw = pose["orientation"]
-        open_half = 0.04
+        open_half = PANDA_MAX_WIDTH / 2
         closed_half = max(0.0, g.width / 2)
         out.append({
             "id": f"grasp_{i}",

@@ -14,6 +14,9 @@ import time
 
 from friction_model.cli_support import with_examples
 from friction_model.errors import InputError
+from meshing.params import MESHING
+
+from .params import SAMPLER
 
 __all__ = ["register", "run_grasp"]
 
@@ -39,8 +42,10 @@ def register(subparsers) -> None:
     p.add_argument("trace", help="haptic trace JSON {contact_xyz, f_tangential, f_normal, t}")
     p.add_argument("--friction", default="lcb:2",
                    help="uniform:<mu> | estimated | lcb:<k> (default lcb:2)")
-    p.add_argument("--top", type=int, default=5, help="grasps returned (default 5)")
-    p.add_argument("--samples", type=int, default=1000, help="candidates sampled (default 1000)")
+    p.add_argument("--top", type=int, default=SAMPLER.top_k,
+                   help=f"grasps returned (default {SAMPLER.top_k})")
+    p.add_argument("--samples", type=int, default=SAMPLER.n_samples,
+                   help=f"candidates sampled (default {SAMPLER.n_samples})")
     p.add_argument("--seed", type=int, default=0, help="seed of the estimate and the sampler")
     p.add_argument("--materials", type=int, default=None, metavar="N",
                    help="number of materials (default: chosen by BIC)")
@@ -49,8 +54,9 @@ def register(subparsers) -> None:
     from .commands import add_hold_arguments
 
     add_hold_arguments(p)
-    p.add_argument("--method", choices=("grid", "screened"), default="grid",
-                   help="meshing: grid (FFT Poisson, default) or screened (open3d)")
+    p.add_argument("--method", choices=("grid", "screened"), default=MESHING.method,
+                   help=f"meshing: grid (FFT Poisson) or screened (open3d); default "
+                        f"{MESHING.method}")
     p.add_argument("--depth", type=int, default=None,
                    help="Poisson depth (default: from the object's size and the finger pad)")
     p.add_argument("-o", "--output", default=None, metavar="MESH.ply",

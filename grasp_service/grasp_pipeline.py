@@ -13,9 +13,10 @@ import time
 from dataclasses import dataclass
 
 from friction_model.checks import InputError
+from meshing.params import MESHING
 
+from .params import METRIC, SAMPLER
 from .planner import PlanResult, plan
-from .quality import DEFAULT_CONTACT_RADIUS
 
 __all__ = ["GraspPipelineResult", "grasp_from_cloud", "PLAN_OPTIONS", "MESH_OPTIONS"]
 
@@ -89,8 +90,9 @@ def _check_hold_options(plan_kw: dict) -> None:
                patch_radius=plan_kw.get("patch_radius", 0.0))
 
 
-def grasp_from_cloud(cloud, trace, *, friction: str = "lcb:2", n_samples: int = 1000,
-                     top_k: int = 5, seed: int = 0, n_materials: int | None = None,
+def grasp_from_cloud(cloud, trace, *, friction: str = "lcb:2",
+                     n_samples: int = SAMPLER.n_samples, top_k: int = SAMPLER.top_k,
+                     seed: int = 0, n_materials: int | None = None,
                      estimate_options: dict | None = None, mesh_options: dict | None = None,
                      plan_options: dict | None = None) -> GraspPipelineResult:
     """Return ranked grasps for the object in a scene cloud after one haptic stroke.
@@ -141,8 +143,8 @@ def grasp_from_cloud(cloud, trace, *, friction: str = "lcb:2", n_samples: int = 
                              f"of {', '.join(allowed)}", field=name, code="format")
     _check_hold_options(plan_kw)  # a bad mass fails now, not after estimate and mesh
     # the mesh resolves what the finger pad's contact patch can feel
-    radius = plan_kw.get("contact_radius", DEFAULT_CONTACT_RADIUS)
-    mesh_kw.setdefault("feature_size", radius if radius >= 5e-4 else DEFAULT_CONTACT_RADIUS)
+    radius = plan_kw.get("contact_radius", METRIC.contact_radius)
+    mesh_kw.setdefault("feature_size", radius if radius >= 5e-4 else MESHING.feature_size)
     timing: dict[str, float] = {}
     t_all = time.perf_counter()
     t = time.perf_counter()

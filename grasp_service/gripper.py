@@ -15,7 +15,31 @@ import numpy as np
 
 from friction_model.checks import InputError
 
-__all__ = ["PandaHand", "GripperCollisionChecker", "LEGACY_HAND"]
+__all__ = ["PandaHand", "GripperCollisionChecker", "LEGACY_HAND", "PANDA_MAX_WIDTH",
+           "WIDTH_ROUND_OFF", "width_refusal"]
+
+#: The Franka Hand's largest finger opening (m): the planner's :attr:`PandaHand.max_width`,
+#: and the widest grasp the simulated (``robot_bridge.sim``) and the real
+#: (``robot_bridge.franka``) robot execute.
+PANDA_MAX_WIDTH = 0.08
+#: Round-off (m) by which a grasp's width may exceed :data:`PANDA_MAX_WIDTH` and still be
+#: executed: a grasp planned at exactly the full opening reads a hair wider after its
+#: contacts went through float arithmetic and JSON.
+WIDTH_ROUND_OFF = 1e-9
+
+
+#: Field metadata of the dimensions measured on the Panda's collision meshes (the
+#: ``chosen`` of :func:`friction_model.params.describe_groups`).
+_MEASURED = {"chosen": "physics"}
+
+
+def width_refusal(width: float, hand: str) -> str | None:
+    """Return why a grasp ``width`` (m) wide cannot be executed by ``hand`` (its name in
+    the message), or None when the hand opens that far."""
+    if 0.0 <= width <= PANDA_MAX_WIDTH + WIDTH_ROUND_OFF:
+        return None
+    return (f"the grasp is {1000 * width:.0f} mm wide; {hand} opens "
+            f"{1000 * PANDA_MAX_WIDTH:.0f} mm at most; the arm did not move")
 
 
 @dataclass(frozen=True)
@@ -55,12 +79,15 @@ class PandaHand:
         stand-off), metres; collision checks cover the whole path.
     """
 
-    max_width: float = 0.08
+    max_width: float = field(default=PANDA_MAX_WIDTH, metadata=_MEASURED)
     min_width: float = 0.002
-    finger_size: tuple[float, float, float] = (0.021, 0.0265, 0.0465)
-    finger_z: float = -0.01575
-    palm_size: tuple[float, float, float] = (0.0635, 0.2085, 0.092)
-    wrist_size: tuple[float, float, float] = (0.09, 0.09, 0.11)
+    finger_size: tuple[float, float, float] = field(default=(0.021, 0.0265, 0.0465),
+                                                    metadata=_MEASURED)
+    finger_z: float = field(default=-0.01575, metadata=_MEASURED)
+    palm_size: tuple[float, float, float] = field(default=(0.0635, 0.2085, 0.092),
+                                                  metadata=_MEASURED)
+    wrist_size: tuple[float, float, float] = field(default=(0.09, 0.09, 0.11),
+                                                   metadata=_MEASURED)
     clearance: float = 0.01
     approach_distance: float = 0.10
 

@@ -61,12 +61,8 @@ import numpy as np
 from friction_model.checks import InputError, check_array
 
 from .object_mass import check_mass_value
-from .quality import (
-    DEFAULT_CONTACT_RADIUS,
-    DEFAULT_NUM_EDGES,
-    QualityParams,
-    contact_wrenches,
-)
+from .params import METRIC
+from .quality import QualityParams, contact_wrenches
 
 __all__ = ["HoldParams", "HoldProblem", "path_gravity", "hold_margin", "DEFAULT_GRIP_FORCE",
            "MAX_GRIP_FORCE", "GRAVITY", "PANDA_START_ROTATION", "STAGES", "DEFAULT_COM_SPREAD",
@@ -154,8 +150,8 @@ class HoldParams:
     path_step: float = math.radians(15.0)
     start_rotation: np.ndarray = field(default_factory=lambda: PANDA_START_ROTATION.copy())
     gravity: float = GRAVITY
-    num_edges: int = DEFAULT_NUM_EDGES
-    contact_radius: float = DEFAULT_CONTACT_RADIUS
+    num_edges: int = METRIC.num_edges
+    contact_radius: float = METRIC.contact_radius
     patch_radius: float = 0.0
     n_draws: int = 256
     seed: int = 0

@@ -22,13 +22,9 @@ from .gripper import PandaHand
 from .hold import DEFAULT_GRIP_FORCE, HoldParams
 from .hold_scores import check_rank, hold_summary, rank_order, score_contacts
 from .object_mass import MassEstimate, estimate_mass
+from .params import METRIC, SAMPLER
 from .planning_cache import PLANNING_CACHE, PlanningCache, build_structures
-from .quality import (
-    DEFAULT_CONTACT_RADIUS,
-    DEFAULT_NUM_EDGES,
-    QualityParams,
-    ferrari_canny_l1_batch,
-)
+from .quality import QualityParams, ferrari_canny_l1_batch
 from .sampler import sample_antipodal_pairs
 
 __all__ = ["PlanResult", "plan", "REJECTION_STAGES", "MAX_SAMPLES"]
@@ -42,15 +38,9 @@ REJECTION_STAGES = ("ray_escaped", "outside_cone", "width", "approach_tilt", "su
                     "collision", "qhull_failed", "no_force_closure", "duplicate")
 #: Upper bound on ``n_samples`` for one call.
 MAX_SAMPLES = 200_000
-# Grasps whose contacts both lie within this distance (m) of a better grasp's are duplicates.
-_DUPLICATE_DISTANCE = 0.004
 # Ranking by p_hold, this many candidates beyond top_k get the full p_hold estimate (the
 # rest are ranked by its first-order estimate), so duplicates do not empty the top k.
 _P_HOLD_MARGIN = 5
-# The hand must stay this far (m) above the support plane.
-_SUPPORT_CLEARANCE = 0.002
-# A mesh may dip this far (m) below the support plane (Poisson overshoot) before it is refused.
-_SUPPORT_TOLERANCE = 0.005
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,8 +146,9 @@ def _check_plan_args(n_samples, top_k, n_approaches):
 
 
 def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
-         n_samples: int = 1000, top_k: int = 5, seed: int | None = 0, n_approaches: int = 8,
-         num_edges: int = DEFAULT_NUM_EDGES, contact_radius: float = DEFAULT_CONTACT_RADIUS,
+         n_samples: int = SAMPLER.n_samples, top_k: int = SAMPLER.top_k, seed: int | None = 0,
+         n_approaches: int = SAMPLER.n_approaches, num_edges: int = METRIC.num_edges,
+         contact_radius: float = METRIC.contact_radius,
          support_z: float | None = 0.0, max_tilt: float | None = None,
          hand: PandaHand | None = None, progress: bool = False, rank: str = "quality",
          object_mass: float | None = None, density: float | None = None,
@@ -250,7 +241,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
             raise InputError(f"support_z must be finite or None, got {support_z}",
                              field="support_z", code="range")
         below = support_z - tm.bounds[0, 2]
-        if below > _SUPPORT_TOLERANCE:
+        if below > SAMPLER.support_tolerance:
             raise InputError(f"mesh reaches {below:.3f} m below the support plane z = "
                              f"{support_z:g} m; move the mesh onto the plane or plan with "
                              f"support_z=None (--support-z none)", field="support_z",
@@ -289,7 +280,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     rejections["approach_tilt"] = int((~any_allowed).sum())
     if support_z is not None and b:
         low = hand.lowest_point(poses.reshape(-1, 4, 4), np.repeat(opening, A)).reshape(b, A)
-        above = allowed & (low >= support_z + _SUPPORT_CLEARANCE)
+        above = allowed & (low >= support_z + SAMPLER.support_clearance)
     else:
         above = allowed
     any_above = above.any(axis=1)
@@ -405,7 +396,8 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
 
 def _pick_distinct(points: np.ndarray, top_k: int) -> tuple[list[int], int]:
     """Return the first ``top_k`` candidates (in order) whose contacts are not within
-    :data:`_DUPLICATE_DISTANCE` of a kept one's, and how many were skipped as duplicates.
+    ``SAMPLER.duplicate_distance`` (:mod:`grasp_service.params`) of a kept one's, and how
+    many were skipped as duplicates.
 
     Parameters
     ----------
@@ -421,7 +413,7 @@ def _pick_distinct(points: np.ndarray, top_k: int) -> tuple[list[int], int]:
         if len(kept_pts):
             same = np.linalg.norm(kept_pts - pts, axis=2).max(axis=1)
             swapped = np.linalg.norm(kept_pts - pts[::-1], axis=2).max(axis=1)
-            if min(same.min(), swapped.min()) < _DUPLICATE_DISTANCE:
+            if min(same.min(), swapped.min()) < SAMPLER.duplicate_distance:
                 duplicates += 1
                 continue
         keep.append(j)

@@ -29,12 +29,12 @@ from scipy.spatial import ConvexHull, QhullError
 
 from friction_model.checks import InputError, check_array, check_friction, check_points
 
+from .params import METRIC, MetricParams
+
 __all__ = [
     "QualityParams",
     "THREADS_ENV",
     "set_threads",
-    "DEFAULT_NUM_EDGES",
-    "DEFAULT_CONTACT_RADIUS",
     "contact_wrenches",
     "ferrari_canny_l1",
     "ferrari_canny_l1_batch",
@@ -42,15 +42,10 @@ __all__ = [
     "tangent_frames",
 ]
 
-#: Friction-cone edges per contact (Dex-Net and GraspIt! point contacts use 8).
-DEFAULT_NUM_EDGES = 8
-#: Radius (m) of the contact patch of a Panda fingertip pad pressed at ~20 N.
-DEFAULT_CONTACT_RADIUS = 0.005
-
-
 @dataclass(frozen=True)
-class QualityParams:
-    """Parameters of the Ferrari-Canny L1 metric.
+class QualityParams(MetricParams):
+    """Parameters of the Ferrari-Canny L1 metric, checked: the fields and defaults of
+    :class:`grasp_service.params.MetricParams` (:data:`grasp_service.params.METRIC`).
 
     Attributes
     ----------
@@ -60,9 +55,6 @@ class QualityParams:
         Contact-patch radius ``r_c`` in metres for the soft-finger torsion
         ``gamma = (2/3) mu r_c``; 0 gives hard point contacts.
     """
-
-    num_edges: int = DEFAULT_NUM_EDGES
-    contact_radius: float = DEFAULT_CONTACT_RADIUS
 
     def __post_init__(self):
         if int(self.num_edges) != self.num_edges or self.num_edges < 3:
@@ -110,8 +102,8 @@ def tangent_frames(normals: np.ndarray, reference: np.ndarray | None = None
     return t1, t2
 
 
-def contact_wrenches(points, normals, mu, center, rho, *, num_edges=DEFAULT_NUM_EDGES,
-                     contact_radius=DEFAULT_CONTACT_RADIUS) -> np.ndarray:
+def contact_wrenches(points, normals, mu, center, rho, *, num_edges=METRIC.num_edges,
+                     contact_radius=METRIC.contact_radius) -> np.ndarray:
     """Return the primitive wrenches of every contact, batched over grasps.
 
     Parameters
@@ -199,8 +191,8 @@ def _check_contacts(points, normals, mu, center, rho):
     return p, n, m, c
 
 
-def ferrari_canny_l1(points, normals, mu, center, rho, *, num_edges: int = DEFAULT_NUM_EDGES,
-                     contact_radius: float = DEFAULT_CONTACT_RADIUS) -> float:
+def ferrari_canny_l1(points, normals, mu, center, rho, *, num_edges: int = METRIC.num_edges,
+                     contact_radius: float = METRIC.contact_radius) -> float:
     """Return the Ferrari-Canny L1 quality of one grasp.
 
     Parameters
@@ -235,8 +227,8 @@ def ferrari_canny_l1(points, normals, mu, center, rho, *, num_edges: int = DEFAU
 
 
 def ferrari_canny_l1_batch(points, normals, mu, center, rho, *,
-                           num_edges: int = DEFAULT_NUM_EDGES,
-                           contact_radius: float = DEFAULT_CONTACT_RADIUS) -> np.ndarray:
+                           num_edges: int = METRIC.num_edges,
+                           contact_radius: float = METRIC.contact_radius) -> np.ndarray:
     """Return the Ferrari-Canny L1 quality of many grasps.
 
     Parameters
@@ -303,8 +295,8 @@ def _pool():
 
 
 def ferrari_canny_l1_reference(points, normals, mu, center, rho, *,
-                               num_edges: int = DEFAULT_NUM_EDGES,
-                               contact_radius: float = DEFAULT_CONTACT_RADIUS) -> float:
+                               num_edges: int = METRIC.num_edges,
+                               contact_radius: float = METRIC.contact_radius) -> float:
     """Return the same quality by Dex-Net's method: one QP per hull facet.
 
     For every facet, the nearest point of the facet (a simplex) to the origin

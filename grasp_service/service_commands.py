@@ -17,6 +17,8 @@ from friction_model.cli_support import with_examples
 from friction_model.errors import InputError
 from friction_model.fileio import atomic_write, removing_new_dirs
 
+from .params import SAMPLER
+
 __all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",
            "remote_estimate_summary", "format_compare_table", "make_client",
            "service_failure", "main"]
@@ -118,8 +120,10 @@ def register(subparsers) -> None:
                    help="friction of the uniform baseline")
     c.add_argument("--lcb", type=float, default=2.0, metavar="K",
                    help="standard deviations of the lower confidence bound (default 2)")
-    c.add_argument("--samples", type=int, default=1000, help="candidates sampled (default 1000)")
-    c.add_argument("--top", type=int, default=5, help="grasps per mode (default 5)")
+    c.add_argument("--samples", type=int, default=SAMPLER.n_samples,
+                   help=f"candidates sampled (default {SAMPLER.n_samples})")
+    c.add_argument("--top", type=int, default=SAMPLER.top_k,
+                   help=f"grasps per mode (default {SAMPLER.top_k})")
     c.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     c.add_argument("--match-tol", type=float, default=0.005,
                    help="m; grasps whose contacts are this close are the same (default 0.005)")

@@ -20,6 +20,7 @@ import numpy as np
 
 from friction_model.checks import InputError
 
+from .params import SAMPLER
 from .schema import ErrorCode, ServiceError
 from .store import ObjectStore
 
@@ -192,7 +193,8 @@ def _do_grasp(data_dir, doc, blob):
     cloud = PointCloud.from_ply(blob)
     trace = HapticTrace.from_dict(doc["trace"])
     res = grasp_from_cloud(cloud, trace, friction=doc.get("friction", "lcb:2"),
-                           n_samples=doc.get("n_samples", 1000), top_k=doc.get("top_k", 5),
+                           n_samples=doc.get("n_samples", SAMPLER.n_samples),
+                           top_k=doc.get("top_k", SAMPLER.top_k),
                            seed=doc.get("seed", 0), n_materials=doc.get("n_materials"),
                            estimate_options=params,
                            mesh_options={k: doc[k] for k in _MESH_KEYS if k in doc},

@@ -37,6 +37,7 @@ from friction_model.checks import InputError, check_vector
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
+from grasp_service.gripper import PANDA_MAX_WIDTH, width_refusal
 
 from ..backend import (
     DEFAULT_GRASP_FORCE,
@@ -58,7 +59,6 @@ log = logging.getLogger("robot_bridge.franka")
 
 #: The Franka Hand's continuous grasp force, N.
 MAX_HAND_FORCE = 70.0
-MAX_WIDTH = 0.08
 #: End-effector orientation of a stroke: tool z pointing down, x along the base's x.
 TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
 
@@ -266,7 +266,7 @@ class FrankaBackend(RobotBackend):
         if seed is not None:
             self.seed = int(seed)
         self.robot.recover_from_errors()
-        self.gripper.move(MAX_WIDTH, self.params.gripper_speed)
+        self.gripper.move(PANDA_MAX_WIDTH, self.params.gripper_speed)
         self._move_joints(HOME_Q)
         if self.observer is not None and hasattr(self.observer, "reset_object"):
             self.observer.reset_object()
@@ -410,10 +410,9 @@ class FrankaBackend(RobotBackend):
             return TrialResult(grasp, ok, stage, float(disp), reason,
                                time.perf_counter() - t_wall)
 
-        if not 0.0 <= grasp.width <= MAX_WIDTH + 1e-9:
-            return result(False, FailureStage.APPROACH,
-                          f"the grasp is {1000 * grasp.width:.0f} mm wide; the Franka Hand "
-                          f"opens {1000 * MAX_WIDTH:.0f} mm at most; the arm did not move")
+        refusal = width_refusal(grasp.width, "the Franka Hand")
+        if refusal:
+            return result(False, FailureStage.APPROACH, refusal)
         T_grasp = np.asarray(grasp.pose, dtype=np.float64)
         T_pre = _translate(T_grasp, -p.pregrasp_distance * T_grasp[:3, 2])
         T_lift = _translate(T_grasp, np.array([0.0, 0.0, p.lift_height]))
@@ -437,7 +436,7 @@ class FrankaBackend(RobotBackend):
         try:
             self.robot.recover_from_errors()
             T_obj0 = obs.object_pose() if obs is not None else None
-            self.gripper.move(min(MAX_WIDTH, grasp.width + p.open_margin), p.gripper_speed)
+            self.gripper.move(min(PANDA_MAX_WIDTH, grasp.width + p.open_margin), p.gripper_speed)
             self._move_joints(pre.q)
             self._move_pose(T_grasp)
             if obs is not None:
@@ -491,7 +490,7 @@ class FrankaBackend(RobotBackend):
     def _end(self, result: TrialResult) -> TrialResult:
         """Open the hand (the trial's last step) and return ``result``."""
         try:
-            self.gripper.move(MAX_WIDTH, self.params.gripper_speed)
+            self.gripper.move(PANDA_MAX_WIDTH, self.params.gripper_speed)
         except self._franky.Exception as exc:
             log.warning("opening the hand after the trial failed: %s", exc)
         return result

@@ -33,9 +33,10 @@ import numpy as np
 
 from friction_model.checks import InputError
 from grasp_service.grasp import Grasp
+from grasp_service.gripper import PANDA_MAX_WIDTH, width_refusal
 
 from ..backend import FailureStage, TrialResult
-from .panda import FINGER_JOINTS, HOME_Q, MAX_FINGER_FORCE, MAX_WIDTH, Panda
+from .panda import FINGER_JOINTS, HOME_Q, MAX_FINGER_FORCE, Panda
 from .scene import TIME_STEP, Scene, object_pose
 
 __all__ = ["TrialParams", "LEGACY_TRIAL_PARAMS", "run_trial", "check_grasp_force",
@@ -295,10 +296,9 @@ def run_trial(panda: Panda, scene: Scene, grasp: Grasp, *, grasp_force: float,
     def result(ok: bool, stage: FailureStage, reason: str = "") -> TrialResult:
         return TrialResult(grasp, ok, stage, mon.slip(), reason, time.perf_counter() - t_wall)
 
-    if not 0.0 <= grasp.width <= MAX_WIDTH + 1e-9:
-        return result(False, FailureStage.APPROACH,
-                      f"the grasp is {1000 * grasp.width:.0f} mm wide; the Panda opens "
-                      f"{1000 * MAX_WIDTH:.0f} mm at most; the arm did not move")
+    refusal = width_refusal(grasp.width, "the Panda")
+    if refusal:
+        return result(False, FailureStage.APPROACH, refusal)
 
     T_grasp = np.asarray(grasp.pose, dtype=np.float64)
     approach = T_grasp[:3, 2]
@@ -334,7 +334,7 @@ def run_trial(panda: Panda, scene: Scene, grasp: Grasp, *, grasp_force: float,
             _rest(panda, 0.1, lambda: _arm_still(panda))
 
     T_obj0 = object_pose(scene)
-    opening = min(MAX_WIDTH, grasp.width + 0.02)
+    opening = min(PANDA_MAX_WIDTH, grasp.width + 0.02)
     if not fast:  # the fingers open first; otherwise they open on the way
         panda.open(opening)
     panda.hold_fingers(opening)

@@ -15,10 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from grasp_service.gripper import PANDA_MAX_WIDTH
+
 from .scene import TIME_STEP, Scene, pose_from_pb, pose_to_pb
 
 __all__ = ["Panda", "IKResult", "HOME_Q", "ARM_JOINTS", "FINGER_JOINTS", "GRIPPER_LINK",
-           "HAND_LINK", "FT_JOINT", "MAX_FINGER_FORCE", "MAX_WIDTH", "min_jerk"]
+           "HAND_LINK", "FT_JOINT", "MAX_FINGER_FORCE", "min_jerk"]
 
 #: The arm's start configuration (rad): hand 0.36 m above the table, pointing down.
 HOME_Q = np.array([0.0, -0.4, 0.0, -2.4, 0.0, 2.0, 0.785])
@@ -30,7 +32,6 @@ HAND_LINK = 8
 #: The fixed joint between the flange and the hand: the wrist force/torque sensor.
 FT_JOINT = 8
 MAX_FINGER_FORCE = 20.0
-MAX_WIDTH = 0.08
 _LOWER = np.array([-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671])
 _UPPER = np.array([2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671])
 _SEEDS = (
@@ -261,7 +262,7 @@ class Panda:
         return True
 
     # ------------------------------------------------------------------ gripper
-    def open(self, width: float = MAX_WIDTH, duration: float = 0.3) -> None:
+    def open(self, width: float = PANDA_MAX_WIDTH, duration: float = 0.3) -> None:
         """Open the fingers to ``width`` (m), interpolated."""
         w0 = self.width()
         n = max(1, int(round(duration / TIME_STEP)))
@@ -275,7 +276,7 @@ class Panda:
         self._fingers_position(width)
 
     def _fingers_position(self, width: float) -> None:
-        half = float(np.clip(width / 2.0, 0.0, MAX_WIDTH / 2.0))
+        half = float(np.clip(width / 2.0, 0.0, PANDA_MAX_WIDTH / 2.0))
         self.pb.setJointMotorControlArray(
             self.robot, FINGER_JOINTS, self.pb.POSITION_CONTROL, targetPositions=[half, half],
             forces=[MAX_FINGER_FORCE] * 2, physicsClientId=self.cid)

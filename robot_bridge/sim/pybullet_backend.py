@@ -17,6 +17,7 @@ from friction_model.checks import check_pose
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
+from grasp_service.gripper import PANDA_MAX_WIDTH
 
 from ..backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, RobotBackend, TrialResult
 from ..objects.library import ObjectSpec, load_object
@@ -115,7 +116,7 @@ class PybulletBackend(RobotBackend):
     def _start_motors(self) -> None:
         self._panda = Panda(self._scene, self._ik_cid, twin=self._twin)
         self._panda.command(HOME_Q)
-        self._panda.hold_fingers(0.08)
+        self._panda.hold_fingers(PANDA_MAX_WIDTH)
 
     def _restore(self) -> None:
         """Return the world to the settled state :meth:`_build` saved (a trial's start)."""

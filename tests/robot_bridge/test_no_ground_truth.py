@@ -83,7 +83,7 @@ def test_active_loops_use_no_object_model():
 
 
 def test_finger_torsion_is_the_hertz_lever_not_the_planner_contact_radius():
-    from grasp_service.quality import DEFAULT_CONTACT_RADIUS
+    from grasp_service.params import METRIC
     from robot_bridge.sim import scene
 
     # a = (3 P R / 4 E*)^(1/3), E* = E / (1 - nu^2); lever = 3 pi a / 16
@@ -97,7 +97,7 @@ def test_finger_torsion_is_the_hertz_lever_not_the_planner_contact_radius():
     assert lever(160.0, 0.03, 2.5e9, 0.35) == pytest.approx(2 * lever(20.0, 0.03, 2.5e9, 0.35))
     assert lever(20.0, 0.24, 2.5e9, 0.35) == pytest.approx(2 * lever(20.0, 0.03, 2.5e9, 0.35))
     # not derived from the planner's soft-finger radius, which stays a planner parameter
-    assert abs(scene.FINGER_SPINNING_FRICTION - 2 / 3 * DEFAULT_CONTACT_RADIUS) > 1e-3
+    assert abs(scene.FINGER_SPINNING_FRICTION - 2 / 3 * METRIC.contact_radius) > 1e-3
     src = (REPO / "robot_bridge" / "sim" / "scene.py")
     assert not [m for m in _imports(src) if m.startswith("grasp_service")]
 
