@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from friction_model.checks import InputError
 
-from .params import SAMPLER
+from .params import COMPARE, SAMPLER
 from .schema import (
     PLAN_V2_FIELDS,
     PLAN_VERSION,
@@ -406,7 +406,7 @@ class GraspClient:
         return self._json(replies)
 
     def compare(self, mesh=None, *, object_id: str | None = None, uniform_mu: float,
-                lcb_k: float = 2.0, n_samples: int = SAMPLER.n_samples,
+                lcb_k: float = COMPARE.lcb_k, n_samples: int = SAMPLER.n_samples,
                 top_k: int = SAMPLER.top_k, seed: int = 0,
                 replica: str | None = None, **params) -> dict:
         """Return the compare-reply document (see :func:`grasp_service.compare.compare_modes`)."""

@@ -256,9 +256,11 @@ def run_plan(args) -> int:
     if max_tilt is not None and not (np.isfinite(max_tilt) and 0.0 <= max_tilt <= 180.0):
         raise InputError(f"--max-tilt: must be an angle in [0, 180] degrees, got {max_tilt:g}",
                          field="max_tilt", code="range")
-    params = dict(friction=str(mode), n_samples=opt("samples", 1000), top_k=opt("top", 5),
-                  seed=opt("seed", 0), n_approaches=opt("approaches", 8),
-                  num_edges=opt("edges", 8), contact_radius=opt("contact_radius", 0.005),
+    params = dict(friction=str(mode), n_samples=opt("samples", SAMPLER.n_samples),
+                  top_k=opt("top", SAMPLER.top_k), seed=opt("seed", 0),
+                  n_approaches=opt("approaches", SAMPLER.n_approaches),
+                  num_edges=opt("edges", METRIC.num_edges),
+                  contact_radius=opt("contact_radius", METRIC.contact_radius),
                   support_z=opt("support_z", 0.0),
                   max_tilt=None if max_tilt is None else float(np.radians(max_tilt)))
     params.update(hold_options(args))

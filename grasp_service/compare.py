@@ -17,7 +17,7 @@ from friction_model.checks import InputError
 from meshing.friction_mesh import FrictionMesh
 
 from .grasp import FrictionMode
-from .params import SAMPLER
+from .params import COMPARE, SAMPLER
 
 __all__ = ["compare_modes", "match_grasps", "contact_faces", "friction_split"]
 
@@ -107,9 +107,9 @@ def _landing(mesh: FrictionMesh, faces: np.ndarray, split: float) -> dict:
             "high_fraction": high, "low_fraction": 1.0 - high}
 
 
-def compare_modes(mesh: FrictionMesh, *, uniform_mu: float, lcb_k: float = 2.0,
+def compare_modes(mesh: FrictionMesh, *, uniform_mu: float, lcb_k: float = COMPARE.lcb_k,
                   n_samples: int = SAMPLER.n_samples, top_k: int = SAMPLER.top_k, seed: int = 0,
-                  match_tol: float = 0.005, **plan_kwargs) -> dict:
+                  match_tol: float = COMPARE.match_tol, **plan_kwargs) -> dict:
     """Return the object planned with ``uniform:<mu>``, ``estimated`` and ``lcb:<k>``, side by side.
 
     Parameters

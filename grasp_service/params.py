@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 from friction_model.params import param
 
-__all__ = ["SamplerParams", "MetricParams", "SAMPLER", "METRIC", "SCHEMA_DEFAULTS", "groups",
+__all__ = ["SamplerParams", "MetricParams", "CompareParams", "SAMPLER", "METRIC", "COMPARE",
+           "SCHEMA_DEFAULTS", "groups",
            "all_groups", "schema_defaults", "write_schema_defaults", "parameters_markdown"]
 
 
@@ -57,8 +58,23 @@ class MetricParams:
         "for the soft-finger torsion (2/3) mu r_c", "physics")
 
 
+@dataclass(frozen=True)
+class CompareParams:
+    """Uniform against estimated friction on one object (:mod:`grasp_service.compare`,
+    ``fgrasp compare``, the pictures of :mod:`grasp_service.plots`)."""
+
+    lcb_k: float = param(
+        2.0, "standard deviations below the mean friction of the lower-confidence-bound mode, "
+        "a two-sigma bound: under a normal model the friction is at least that with ~98 % "
+        "probability")
+    match_tol: float = param(
+        0.005, "m: two grasps whose contacts both lie this close are the same grasp in two "
+        "modes (the finger pad's contact radius)")
+
+
 SAMPLER = SamplerParams()
 METRIC = MetricParams()
+COMPARE = CompareParams()
 
 _PLANNING = {"n_samples": ("sampler", "n_samples"), "top_k": ("sampler", "top_k"),
              "n_approaches": ("sampler", "n_approaches"), "num_edges": ("metric", "num_edges"),
@@ -66,7 +82,9 @@ _PLANNING = {"n_samples": ("sampler", "n_samples"), "top_k": ("sampler", "top_k"
 _MESHING = {name: ("meshing", name) for name in ("method", "feature_size", "max_faces", "orient")}
 #: Request fields whose JSON Schema carries a ``default`` keyword, and the
 #: ``(group, parameter)`` it is: ``{message: {field: (group, name)}}``.
-SCHEMA_DEFAULTS = {"plan-request": _PLANNING, "compare-request": _PLANNING,
+SCHEMA_DEFAULTS = {"plan-request": _PLANNING,
+                   "compare-request": {**_PLANNING, "lcb_k": ("compare", "lcb_k"),
+                                       "match_tol": ("compare", "match_tol")},
                    "grasp-request": {**_PLANNING, **_MESHING}, "mesh-request": _MESHING}
 
 
@@ -75,7 +93,7 @@ def groups() -> dict:
     dimensions (:class:`grasp_service.gripper.PandaHand`) included."""
     from .gripper import PandaHand
 
-    return {"sampler": SAMPLER, "metric": METRIC, "hand": PandaHand()}
+    return {"sampler": SAMPLER, "metric": METRIC, "compare": COMPARE, "hand": PandaHand()}
 
 
 def all_groups() -> dict:

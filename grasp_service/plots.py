@@ -17,6 +17,7 @@ from meshing.friction_mesh import FrictionMesh
 from meshing.plots import draw_friction_mesh
 
 from .grasp import Grasp
+from .params import COMPARE
 from .quality import tangent_frames
 
 __all__ = ["draw_grasps", "plot_grasps", "grasp_figure", "label_positions", "grasp_table"]
@@ -26,8 +27,6 @@ _CONE_LENGTH = 0.012
 _FINGER_LENGTH = 0.05
 _RANK_COLOURS = ["#00b8cc", "#e0009f", "#d4a500", "#4caf00", "#ff7a00", "#7b4fff",
                  "#8c564b", "#17becf"]
-#: Grasps whose contacts lie this close (m) are the same grasp in two panels.
-MATCH_TOLERANCE = 0.005
 #: Label column: vertical extent and smallest spacing, in axes fractions.
 _LABEL_RANGE = (0.04, 0.96)
 _LABEL_GAP = 0.075
@@ -143,7 +142,7 @@ def _under_map(fmesh: FrictionMesh, grasps: list[Grasp]) -> tuple[np.ndarray, np
 
 
 def grasp_table(fmesh: FrictionMesh, panels: dict[str, list[Grasp]], *,
-                tol: float = MATCH_TOLERANCE) -> dict[str, list[dict]]:
+                tol: float = COMPARE.match_tol) -> dict[str, list[dict]]:
     """Return, per panel, one row per grasp: ``rank``, ``quality`` (as planned),
     ``map_quality`` (the same grasp under the map's friction), ``map_mu`` (the
     map's friction at its two contacts), ``same_as`` (rank of the same grasp in
@@ -211,8 +210,8 @@ def grasp_figure(fmesh: FrictionMesh, panels: dict[str, list[Grasp]], *,
     and a table of their qualities under it; ``rows`` as :func:`grasp_table`.
 
     With two or more panels, a grasp also in the first panel (contacts within
-    :data:`MATCH_TOLERANCE`) is drawn dashed and faded and its row names its
-    rank there; grasps that moved are drawn solid and marked ``new``. The
+    ``COMPARE.match_tol``, :mod:`grasp_service.params`) is drawn dashed and faded and its
+    row names its rank there; grasps that moved are drawn solid and marked ``new``. The
     title counts them.
 
     Parameters

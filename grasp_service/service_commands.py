@@ -17,7 +17,7 @@ from friction_model.cli_support import with_examples
 from friction_model.errors import InputError
 from friction_model.fileio import atomic_write, removing_new_dirs
 
-from .params import SAMPLER
+from .params import COMPARE, SAMPLER
 
 __all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",
            "remote_estimate_summary", "format_compare_table", "make_client",
@@ -118,15 +118,17 @@ def register(subparsers) -> None:
     c.add_argument("mesh", help="friction mesh PLY (face properties mu, mu_var)")
     c.add_argument("--uniform", type=float, required=True, metavar="MU",
                    help="friction of the uniform baseline")
-    c.add_argument("--lcb", type=float, default=2.0, metavar="K",
-                   help="standard deviations of the lower confidence bound (default 2)")
+    c.add_argument("--lcb", type=float, default=COMPARE.lcb_k, metavar="K",
+                   help="standard deviations of the lower confidence bound (default "
+                        f"{COMPARE.lcb_k:g})")
     c.add_argument("--samples", type=int, default=SAMPLER.n_samples,
                    help=f"candidates sampled (default {SAMPLER.n_samples})")
     c.add_argument("--top", type=int, default=SAMPLER.top_k,
                    help=f"grasps per mode (default {SAMPLER.top_k})")
     c.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
-    c.add_argument("--match-tol", type=float, default=0.005,
-                   help="m; grasps whose contacts are this close are the same (default 0.005)")
+    c.add_argument("--match-tol", type=float, default=COMPARE.match_tol,
+                   help="m; grasps whose contacts are this close are the same (default "
+                        f"{COMPARE.match_tol:g})")
     c.add_argument("--json", action="store_true", help="print JSON to stdout")
     c.add_argument("--remote", action="store_true",
                    help="compare through a running fgrasp service")

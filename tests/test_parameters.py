@@ -19,6 +19,7 @@ from friction_model.params import (
     param,
 )
 from grasp_service.params import (
+    COMPARE,
     METRIC,
     SAMPLER,
     SCHEMA_DEFAULTS,
@@ -58,6 +59,7 @@ def _library_cases():
     from grasp_service.grasp_pipeline import grasp_from_cloud
     from grasp_service.hold import HoldParams
     from grasp_service.planner import plan
+    from grasp_service.plots import grasp_table
     from grasp_service.quality import (
         QualityParams,
         contact_wrenches,
@@ -122,6 +124,10 @@ def _library_cases():
             (GraspClient.plan, {"n_samples": "n_samples", "top_k": "top_k"}),
             (GraspClient.compare, {"n_samples": "n_samples", "top_k": "top_k"}),
             (GraspClient.grasp, {"n_samples": "n_samples", "top_k": "top_k"})],
+        "compare": [
+            (compare_modes, {"lcb_k": "lcb_k", "match_tol": "match_tol"}),
+            (GraspClient.compare, {"lcb_k": "lcb_k"}),
+            (grasp_table, {"tol": "match_tol"})],
         "metric": [
             (plan, {"num_edges": "num_edges", "contact_radius": "contact_radius"}),
             (QualityParams, {"num_edges": "num_edges", "contact_radius": "contact_radius"}),
@@ -134,7 +140,8 @@ def _library_cases():
 
 
 GROUPS = {"filter": FILTER, "supervoxels": SUPERVOXELS, "association": ASSOCIATION,
-          "mixture": MIXTURE, "meshing": MESHING, "sampler": SAMPLER, "metric": METRIC}
+          "mixture": MIXTURE, "meshing": MESHING, "sampler": SAMPLER, "metric": METRIC,
+          "compare": COMPARE}
 
 
 @pytest.mark.parametrize("group", sorted(GROUPS))
@@ -166,6 +173,8 @@ CLI_DEFAULTS = {
     ("compare", "top"): ("sampler", "top_k"),
     ("plan", "edges"): ("metric", "num_edges"),
     ("plan", "contact_radius"): ("metric", "contact_radius"),
+    ("compare", "lcb"): ("compare", "lcb_k"),
+    ("compare", "match_tol"): ("compare", "match_tol"),
 }
 
 
@@ -189,7 +198,8 @@ def test_cli_defaults_and_their_help_are_the_parameter_objects(commands, command
 
 
 def test_every_cli_group_is_checked():
-    assert {g for g, _ in CLI_DEFAULTS.values()} == {"filter", "meshing", "sampler", "metric"}
+    assert {g for g, _ in CLI_DEFAULTS.values()} == {"filter", "meshing", "sampler", "metric",
+                                                     "compare"}
 
 
 def test_mesh_help_states_the_automatic_values(commands):
@@ -238,7 +248,7 @@ def test_schema_descriptions_state_the_mesher_values():
 
 def test_schema_defaults_cover_the_planner_and_mesher_groups():
     groups = {g for by_field in SCHEMA_DEFAULTS.values() for g, _ in by_field.values()}
-    assert groups == {"sampler", "metric", "meshing"}
+    assert groups == {"sampler", "metric", "meshing", "compare"}
     assert schema_defaults()["grasp-request"]["feature_size"] == MESHING.feature_size
 
 
