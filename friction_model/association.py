@@ -25,6 +25,7 @@ import numpy as np
 from .checks import InputError
 from .haptics import HapticTrace, friction_samples
 from .params import ASSOCIATION
+from .tolerances import DIVISION_FLOOR
 
 __all__ = ["Association", "associate"]
 
@@ -154,7 +155,7 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     dist, nearest = tree.query(trace.contact_xyz[idx], k=1)
     near = dist <= max_distance
     if not near.any():
-        scale = np.abs(trace.contact_xyz).max() / max(np.abs(xyz).max(), 1e-12)
+        scale = np.abs(trace.contact_xyz).max() / max(np.abs(xyz).max(), DIVISION_FLOOR)
         hint = (" the contact points are ~1000x larger than the cloud: millimetres?"
                 if 100 < scale < 1e4 else " is the trace in the robot base frame, in metres?")
         raise InputError(

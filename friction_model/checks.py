@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import MAX_MESSAGE_CHARS, InputError, clip
+from .tolerances import ROTATION_TOLERANCE
 
 __all__ = [
     "InputError",
@@ -136,7 +137,7 @@ def check_pose(value, name: str = "pose") -> np.ndarray:
     if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
         raise InputError(f"{name}: last row must be [0, 0, 0, 1], got {T[3].tolist()}",
                          field=name, code="format")
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    if not np.allclose(R @ R.T, np.eye(3), atol=ROTATION_TOLERANCE) or np.linalg.det(R) < 0:
         raise InputError(f"{name}: rotation part is not a proper rotation matrix",
                          field=name, code="format")
     return T

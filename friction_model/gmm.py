@@ -32,6 +32,7 @@ import numpy as np
 
 from .gmr import log_gaussian
 from .params import MIXTURE
+from .tolerances import DIVISION_FLOOR
 
 __all__ = [
     "ConvergenceWarning",
@@ -210,7 +211,7 @@ def _kmeans(x: np.ndarray, k: int, rng: np.random.Generator, n_init: int = 3,
 
 def _weighted_moments(x: np.ndarray, r: np.ndarray):
     """Return per-component weight sums (C,), means (C, d), covariances (C, d, d)."""
-    nk = r.sum(axis=0) + 1e-12
+    nk = r.sum(axis=0) + DIVISION_FLOOR
     mean = (r.T @ x) / nk[:, None]
     diff = x[None, :, :] - mean[:, None, :]                       # (C, m, d)
     cov = ((diff * r.T[:, :, None]).transpose(0, 2, 1) @ diff) / nk[:, None, None]

@@ -15,6 +15,7 @@ import numpy as np
 
 from .estimated_cloud import EstimatedCloud
 from .haptics import HapticTrace
+from .tolerances import NO_DIRECTION
 
 __all__ = ["plot_friction_maps", "plot_friction_density", "save_pngs", "stroke_view", "MapView"]
 
@@ -106,7 +107,7 @@ def stroke_view(xyz: np.ndarray, stroke_xyz: np.ndarray | None) -> MapView:
     if abs(normal[2]) >= np.cos(np.radians(_TOP_ANGLE)) and not vertical_stroke:
         return _TOP
     out = np.array([normal[0], normal[1], 0.0])
-    if np.linalg.norm(out) < 1e-9:  # a vertical stroke on a face seen as level: look along x
+    if np.linalg.norm(out) < NO_DIRECTION:  # a vertical stroke on a face seen as level: along x
         out = np.array([1.0, 0.0, 0.0])
     out /= np.linalg.norm(out)
     middle = stroke.mean(axis=0)

@@ -29,6 +29,7 @@ import numpy as np
 
 from .checks import InputError, check_array, check_colors, check_points
 from .params import SUPERVOXELS
+from .tolerances import DIVISION_FLOOR
 
 if TYPE_CHECKING:
     from scipy import sparse
@@ -203,7 +204,7 @@ def supervoxels(xyz, rgb, normals=None, *,
     else:
         nrm = check_array(normals, "normals", (len(xyz), 3))
         vox_n = np.stack([np.bincount(inverse, nrm[:, a], v) for a in range(3)], axis=1)
-    vox_n /= np.maximum(np.linalg.norm(vox_n, axis=1), 1e-12)[:, None]
+    vox_n /= np.maximum(np.linalg.norm(vox_n, axis=1), DIVISION_FLOOR)[:, None]
 
     # einsum row dot products: numpy's .sum(axis=1) over 3 columns is much slower
     d = vox_rgb[i] - vox_rgb[j]

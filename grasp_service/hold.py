@@ -59,6 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from friction_model.checks import InputError, check_array
+from friction_model.tolerances import DIVISION_FLOOR, NO_DIRECTION, ROTATION_TOLERANCE
 
 from .object_mass import check_mass_value
 from .params import METRIC
@@ -173,7 +174,7 @@ class HoldParams:
                 raise InputError(f"{name}: must be a number in [{lo:g}, {hi:g}], got {v!r}",
                                  field=name, code="range")
         R = check_array(self.start_rotation, "start_rotation", (3, 3))
-        if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        if not np.allclose(R @ R.T, np.eye(3), atol=ROTATION_TOLERANCE) or np.linalg.det(R) < 0:
             raise InputError("start_rotation: not a rotation matrix", field="start_rotation",
                              code="format")
         object.__setattr__(self, "start_rotation", R)
@@ -203,12 +204,12 @@ def _great_circle(a: np.ndarray, b: np.ndarray, t: np.ndarray, helper: np.ndarra
     omega = np.arccos(cos)                                          # (B,)
     perp = b - cos[:, None] * a
     norm = np.linalg.norm(perp, axis=-1)
-    flat = norm < 1e-9
+    flat = norm < NO_DIRECTION
     if flat.any():  # a, b (anti)parallel: turn through the helper's direction
         h = helper[flat] - np.sum(helper[flat] * a[flat], axis=-1, keepdims=True) * a[flat]
         perp[flat] = h
         norm[flat] = np.linalg.norm(h, axis=-1)
-    perp = perp / np.maximum(norm, 1e-12)[:, None]
+    perp = perp / np.maximum(norm, DIVISION_FLOOR)[:, None]
     ang = omega[:, None] * t[None, :]
     return np.cos(ang)[..., None] * a[:, None, :] + np.sin(ang)[..., None] * perp[:, None, :]
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from friction_model.checks import InputError
+from friction_model.tolerances import COMPARISON_SLACK, DIVISION_FLOOR
 from meshing.friction_mesh import FrictionMesh
 
 from .grasp import FrictionMode, Grasp
@@ -265,7 +266,8 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     # Hand poses: origin midway between the contacts, +y from contact 1 to contact 2.
     t = time.perf_counter()
     b = len(pairs.width)
-    closing = (pairs.points[:, 1] - pairs.points[:, 0]) / np.maximum(pairs.width, 1e-12)[:, None]
+    closing = ((pairs.points[:, 1] - pairs.points[:, 0])
+               / np.maximum(pairs.width, DIVISION_FLOOR)[:, None])
     R = _approach_frames(closing, int(n_approaches))                     # (b, A, 3, 3)
     poses = np.zeros(R.shape[:2] + (4, 4))
     poses[..., :3, :3] = R
@@ -275,7 +277,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     A = int(n_approaches)
     allowed = np.ones((b, A), dtype=bool)
     if max_tilt is not None:
-        allowed = -R[..., 2, 2] >= np.cos(max_tilt) - 1e-12    # approach z vs world -z
+        allowed = -R[..., 2, 2] >= np.cos(max_tilt) - COMPARISON_SLACK  # approach z vs world -z
     any_allowed = allowed.any(axis=1)
     rejections["approach_tilt"] = int((~any_allowed).sum())
     if support_z is not None and b:

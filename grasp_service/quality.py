@@ -28,6 +28,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from friction_model.checks import InputError, check_array, check_friction, check_points
+from friction_model.tolerances import DIVISION_FLOOR
 
 from .params import METRIC, MetricParams
 
@@ -96,7 +97,7 @@ def tangent_frames(normals: np.ndarray, reference: np.ndarray | None = None
         tang = r - np.sum(r * n, axis=-1, keepdims=True) * n
         size = np.linalg.norm(tang, axis=-1, keepdims=True)
         scale = np.linalg.norm(r, axis=-1, keepdims=True)
-        ok = size > 1e-6 * np.maximum(scale, 1e-12)
+        ok = size > 1e-6 * np.maximum(scale, DIVISION_FLOOR)
         t1 = np.where(ok, tang / np.where(ok, size, 1.0), t1)
     t2 = np.cross(n, t1)
     return t1, t2

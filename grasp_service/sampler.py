@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from friction_model.tolerances import COMPARISON_SLACK, DIVISION_FLOOR
+
 from .quality import tangent_frames
 
 __all__ = ["ContactPairs", "sample_surface", "sample_antipodal_pairs"]
@@ -180,11 +182,12 @@ def sample_antipodal_pairs(mesh, contact_mu_of_faces: np.ndarray, n_samples: int
     mu2 = contact_mu_of_faces[f2]
     axis = p2 - p1
     width = np.linalg.norm(axis, axis=1)
-    u = axis / np.maximum(width, 1e-12)[:, None]
+    u = axis / np.maximum(width, DIVISION_FLOOR)[:, None]
     # Finger 1 pushes along +u at p1, finger 2 along -u at p2.
     cos1 = np.einsum("ij,ij->i", u, n1_in)
     cos2 = np.einsum("ij,ij->i", -u, n2_in)
-    in_cone = (cos1 >= np.cos(np.arctan(mu1)) - 1e-12) & (cos2 >= np.cos(np.arctan(mu2)) - 1e-12)
+    in_cone = ((cos1 >= np.cos(np.arctan(mu1)) - COMPARISON_SLACK)
+               & (cos2 >= np.cos(np.arctan(mu2)) - COMPARISON_SLACK))
     rejections["outside_cone"] = int((~in_cone).sum())
     ok_width = (width >= min_width) & (width <= max_width)
     rejections["width"] = int((in_cone & ~ok_width).sum())

@@ -18,6 +18,7 @@ import logging
 import numpy as np
 
 from friction_model.checks import InputError, check_array, check_points
+from friction_model.tolerances import DIVISION_FLOOR
 
 from .params import MESHING
 
@@ -80,12 +81,12 @@ def flip_outward(xyz: np.ndarray, normals: np.ndarray,
     """
     if viewpoints is not None:
         d = viewpoints[None, :, :] - xyz[:, None, :]
-        d /= np.maximum(np.linalg.norm(d, axis=2, keepdims=True), 1e-12)
+        d /= np.maximum(np.linalg.norm(d, axis=2, keepdims=True), DIVISION_FLOOR)
         cos = np.einsum("nj,nmj->nm", normals, d)
         keep = cos.max(axis=1).sum() >= (-cos).max(axis=1).sum()
     else:
         r = xyz - xyz.mean(axis=0)
-        r /= np.maximum(np.linalg.norm(r, axis=1, keepdims=True), 1e-12)
+        r /= np.maximum(np.linalg.norm(r, axis=1, keepdims=True), DIVISION_FLOOR)
         keep = np.einsum("nj,nj->n", normals, r).sum() >= 0.0
     return normals if keep else -normals
 
@@ -290,7 +291,7 @@ def estimate_normals(xyz: np.ndarray, *, k: int = MESHING.k_normals_propagate,
     n = np.asarray(pcd.normals, dtype=np.float64)
     consistent = _orient_consistent(o3d, p, n, k, np.random.default_rng(seed))
     n = _orient_each(p, n, vp) if consistent is None else consistent
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), DIVISION_FLOOR)
     if orient == "outward":
         n = flip_outward(p, n, vp)
     return n

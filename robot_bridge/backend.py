@@ -15,6 +15,7 @@ import numpy as np
 
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
+from friction_model.tolerances import NO_DIRECTION
 from grasp_service.grasp import Grasp
 
 __all__ = ["FailureStage", "TrialResult", "RobotBackend", "DEFAULT_GRASP_FORCE",
@@ -51,7 +52,7 @@ def check_press_direction(press_direction, start: np.ndarray, end: np.ndarray) -
     v = check_vector(DEFAULT_PRESS_DIRECTION if press_direction is None else press_direction,
                      "press_direction", 3)
     norm = float(np.linalg.norm(v))
-    if norm < 1e-9:
+    if norm < NO_DIRECTION:
         raise InputError("press_direction: must not be the zero vector", field="press_direction",
                          code="range")
     v = v / norm
