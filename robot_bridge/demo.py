@@ -19,6 +19,7 @@ __all__ = ["register", "run_demo"]
 def register(subparsers) -> None:
     """Add ``demo`` to the ``fgrasp`` sub-commands."""
     from friction_model.cli_support import with_examples
+    from grasp_service.params import SAMPLER
 
     p = subparsers.add_parser(
         "demo", help="plan on the bundled two-material mug: uniform vs estimated friction, "
@@ -35,9 +36,10 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--out", default="demo-out", help="output directory (default demo-out)")
     p.add_argument("--uniform", type=float, default=0.5,
                    help="the uniform friction guess (default 0.5)")
-    p.add_argument("--samples", type=int, default=1000,
-                   help="candidates sampled per mode (default 1000)")
-    p.add_argument("--top", type=int, default=5, help="grasps per mode (default 5)")
+    p.add_argument("--samples", type=int, default=SAMPLER.n_samples,
+                   help=f"candidates sampled per mode (default {SAMPLER.n_samples})")
+    p.add_argument("--top", type=int, default=SAMPLER.top_k,
+                   help=f"grasps per mode (default {SAMPLER.top_k})")
     p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     p.add_argument("--force", action="store_true",
                    help="write into an output directory that is not empty (replacing "

@@ -171,6 +171,8 @@ CLI_DEFAULTS = {
     ("grasp", "top"): ("sampler", "top_k"),
     ("compare", "samples"): ("sampler", "n_samples"),
     ("compare", "top"): ("sampler", "top_k"),
+    ("demo", "samples"): ("sampler", "n_samples"),
+    ("demo", "top"): ("sampler", "top_k"),
     ("plan", "edges"): ("metric", "num_edges"),
     ("plan", "contact_radius"): ("metric", "contact_radius"),
     ("compare", "lcb"): ("compare", "lcb_k"),
