@@ -220,14 +220,17 @@ def main() -> int:
                     help="tune the estimator's round-two constants on the kept runs of a "
                          "tuning-seed study in RUNS, offline (see the module docstring)")
     ap.add_argument("--list", action="store_true",
-                    help="print every parameter of friction_model.params with its reason")
+                    help="print every parameter (estimator, stroke planner, mesher, grasp "
+                         "planner) with its reason")
     args = ap.parse_args()
 
     from friction_model import params
 
     if args.list:
-        for row in params.describe():
-            print(f"{row['group']:<13} {row['name']:<24} {row['value']!s:<14} "
+        from grasp_service.params import all_groups
+
+        for row in params.describe_groups(all_groups()):
+            print(f"{row['group']:<22} {row['name']:<26} {row['value']!s:<14} "
                   f"[{row['chosen']}] {row['why']}")
         return 0
     if args.estimator:
