@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from fgrasp_core.checks import InputError, check_colors, check_vector
+
 from .association import Association, associate
-from .checks import InputError, check_colors, check_vector
 from .gmm import DEFAULT_REGULARIZATION, GMMRegularization, fit_gmm, select_gmm
 from .gmr import Conditional, condition
 from .haptics import HapticTrace

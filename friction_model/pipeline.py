@@ -11,7 +11,8 @@ import time
 
 import numpy as np
 
-from .checks import InputError
+from fgrasp_core.checks import InputError
+
 from .estimated_cloud import EstimatedCloud
 from .estimator import FrictionEstimator
 from .filtering import TABLE_PLANE, filter_cloud

@@ -34,8 +34,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from fgrasp_core.checks import InputError, check_positive
+
 from .association import associate
-from .checks import InputError, check_positive
 from .color_classes import color_classes as colour_classes_of
 from .estimated_cloud import EstimatedCloud
 from .haptics import HapticTrace

@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from friction_model.checks import InputError, check_array
+from fgrasp_core.checks import InputError, check_array
 from friction_model.tolerances import DIVISION_FLOOR, NO_DIRECTION, ROTATION_TOLERANCE
 
 from .object_mass import check_mass_value

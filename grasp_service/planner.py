@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.tolerances import COMPARISON_SLACK, DIVISION_FLOOR
 from meshing.friction_mesh import FrictionMesh
 

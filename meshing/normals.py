@@ -17,7 +17,7 @@ import logging
 
 import numpy as np
 
-from friction_model.checks import InputError, check_array, check_points
+from fgrasp_core.checks import InputError, check_array, check_points
 from friction_model.tolerances import DIVISION_FLOOR
 
 from .params import MESHING

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .params import MESHING
 
