@@ -18,6 +18,9 @@ import logging
 import numpy as np
 
 from fgrasp_core.checks import InputError, check_array, check_points
+from fgrasp_core.tolerances import DIVISION_FLOOR
+
+from .params import MESHING
 
 __all__ = ["estimate_normals", "check_normals", "check_view", "flip_outward", "pca_normals",
            "orient_to_viewpoints", "ORIENT_MODES", "UNIT_TOLERANCE"]
@@ -78,12 +81,12 @@ def flip_outward(xyz: np.ndarray, normals: np.ndarray,
     """
     if viewpoints is not None:
         d = viewpoints[None, :, :] - xyz[:, None, :]
-        d /= np.maximum(np.linalg.norm(d, axis=2, keepdims=True), 1e-12)
+        d /= np.maximum(np.linalg.norm(d, axis=2, keepdims=True), DIVISION_FLOOR)
         cos = np.einsum("nj,nmj->nm", normals, d)
         keep = cos.max(axis=1).sum() >= (-cos).max(axis=1).sum()
     else:
         r = xyz - xyz.mean(axis=0)
-        r /= np.maximum(np.linalg.norm(r, axis=1, keepdims=True), 1e-12)
+        r /= np.maximum(np.linalg.norm(r, axis=1, keepdims=True), DIVISION_FLOOR)
         keep = np.einsum("nj,nj->n", normals, r).sum() >= 0.0
     return normals if keep else -normals
 
@@ -209,7 +212,8 @@ def orient_to_viewpoints(xyz: np.ndarray, normals: np.ndarray, viewpoints: np.nd
     return normals * np.where(ref_cos < 0.0, -1.0, 1.0)[:, None]
 
 
-def estimate_normals(xyz: np.ndarray, *, k: int = 30, orient: str = "auto",
+def estimate_normals(xyz: np.ndarray, *, k: int = MESHING.k_normals_propagate,
+                     orient: str = MESHING.orient,
                      viewpoints: np.ndarray | None = None, normals: np.ndarray | None = None,
                      seed: int = 0, view: np.ndarray | None = None) -> np.ndarray:
     """Return unit normals for a point cloud, pointing out of the object.
@@ -287,7 +291,7 @@ def estimate_normals(xyz: np.ndarray, *, k: int = 30, orient: str = "auto",
     n = np.asarray(pcd.normals, dtype=np.float64)
     consistent = _orient_consistent(o3d, p, n, k, np.random.default_rng(seed))
     n = _orient_each(p, n, vp) if consistent is None else consistent
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), DIVISION_FLOOR)
     if orient == "outward":
         n = flip_outward(p, n, vp)
     return n

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fgrasp_core.tolerances import NO_DIRECTION
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
@@ -51,7 +52,7 @@ def check_press_direction(press_direction, start: np.ndarray, end: np.ndarray) -
     v = check_vector(DEFAULT_PRESS_DIRECTION if press_direction is None else press_direction,
                      "press_direction", 3)
     norm = float(np.linalg.norm(v))
-    if norm < 1e-9:
+    if norm < NO_DIRECTION:
         raise InputError("press_direction: must not be the zero vector", field="press_direction",
                          code="range")
     v = v / norm
