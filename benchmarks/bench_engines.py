@@ -42,7 +42,8 @@ import time
 import numpy as np
 
 from grasp_service.grasp import Grasp
-from robot_bridge.objects.library import load_object, raycast
+from robot_bridge.objects.geometry import raycast
+from robot_bridge.objects.library import load_object
 
 OBJECTS = ("black_cup", "yellow_mug", "cereal_box", "cloth_roller", "toy_blocks", "brush",
            "hammer", "sandpaper_board")

@@ -88,7 +88,7 @@ def surface_error(spec, T, fm, n: int = 20000) -> dict:
     """Return |signed distance| (mm) of area-weighted mesh samples to the true surface."""
     import trimesh
 
-    from robot_bridge.objects.library import signed_distance
+    from robot_bridge.objects.geometry import signed_distance
 
     pts, _ = trimesh.sample.sample_surface(fm.mesh, n, seed=0)
     local = (pts - T[:3, 3]) @ T[:3, :3]
@@ -112,7 +112,7 @@ def common_transfer(spec, T, meshes: dict, n: int = 20000) -> dict:
     import trimesh
     from scipy.spatial import cKDTree
 
-    from robot_bridge.objects.library import sample_surface, true_friction
+    from robot_bridge.objects.geometry import sample_surface, true_friction
 
     xyz = sample_surface(spec, n, seed=0, world_from_object=T)[0]
     truth = true_friction(spec, xyz, world_from_object=T)

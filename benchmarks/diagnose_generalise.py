@@ -57,7 +57,8 @@ def build_cache(runs_dir: str, cache_dir: str) -> list[str]:
     from friction_model.params import SEGMENTATION
     from friction_model.supervoxels import supervoxels
     from robot_bridge.experiment.generalise import TOUCH_DISTANCE, load_run
-    from robot_bridge.objects.library import load_object, part_index
+    from robot_bridge.objects.geometry import part_index
+    from robot_bridge.objects.library import load_object
 
     os.makedirs(cache_dir, exist_ok=True)
     out = []

@@ -278,7 +278,7 @@ def main() -> int:
         cloud, T, traces = load_run(os.path.join(args.runs, "runs", r["name"]))
         spec = load_object(os.path.join(args.runs, r["file"]))
         runs.append((spec, T, cloud, concatenate_traces(traces), r["seed"]))
-    from robot_bridge.objects.library import part_index
+    from robot_bridge.objects.geometry import part_index
 
     # the truth of every point of the object (the filtered cloud is the same for every
     # candidate: filtering does not depend on the grid)

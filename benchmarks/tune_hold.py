@@ -215,7 +215,8 @@ def moments(folder: str) -> dict:
     """
     from grasp_service.object_mass import estimate_mass
     from meshing.friction_mesh import FrictionMesh
-    from robot_bridge.objects.library import load_object, true_friction
+    from robot_bridge.objects.geometry import true_friction
+    from robot_bridge.objects.library import load_object
 
     root, _, runs = _load(folder)
     z, err, var = [], [], []

@@ -84,7 +84,7 @@ def score(spec, T, est, reference_unexplored=None) -> dict:
         ``error`` (= ``mae``, all object points), ``mae_unexplored`` (None when no
         such point), ``within_2sd``, ``n_points``.
     """
-    from ..objects.library import true_friction
+    from ..objects.geometry import true_friction
 
     truth = true_friction(spec, est.cloud.xyz, world_from_object=T, max_distance=0.01)
     ok = np.isfinite(truth)

@@ -69,7 +69,7 @@ def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None
         Every stroke so far.
     part : (n,) int, optional
         The true part of each cloud point (-1 off the object), when already known
-        (:func:`robot_bridge.objects.library.part_index` with 1 cm); computed otherwise.
+        (:func:`robot_bridge.objects.geometry.part_index` with 1 cm); computed otherwise.
 
     Returns
     -------
@@ -80,7 +80,7 @@ def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None
         least :data:`MIN_MATERIAL_POINTS` points and no sample on them, each with
         its ``sd_ratio``).
     """
-    from ..objects.library import part_index
+    from ..objects.geometry import part_index
 
     if part is None:
         part = part_index(spec, est.cloud.xyz, world_from_object=T, max_distance=_SURFACE)

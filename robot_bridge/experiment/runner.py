@@ -21,8 +21,10 @@ from grasp_service.gripper import PandaHand
 from meshing.friction_mesh import FrictionMesh
 
 from ..backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, TrialResult
-from ..objects.library import ObjectSpec, load_object, raycast, true_friction
+from ..objects.geometry import raycast, true_friction
+from ..objects.library import load_object
 from ..objects.strokes import check_stroke, choose_stroke, hand_press_direction
+from ..objects.types import ObjectSpec
 from .scoring import EstimationScore, score_estimate
 
 __all__ = ["RunConfig", "ObjectRun", "run_object", "select_low_side", "pad_parts",

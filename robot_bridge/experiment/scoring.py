@@ -9,7 +9,8 @@ import numpy as np
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
 
-from ..objects.library import ObjectSpec, part_index
+from ..objects.geometry import part_index
+from ..objects.types import ObjectSpec
 
 __all__ = ["EstimationScore", "score_estimate", "count_materials"]
 

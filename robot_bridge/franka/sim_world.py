@@ -44,7 +44,8 @@ from scipy.spatial.transform import Rotation
 
 from friction_model.checks import InputError
 
-from ..objects.library import ObjectSpec, load_object
+from ..objects.library import load_object
+from ..objects.types import ObjectSpec
 from ..sim.scene import FINGER_FRICTION, FINGER_SPINNING_FRICTION
 from .kinematics import HOME_Q
 

@@ -1,5 +1,5 @@
-"""Mesh parts of object files: loading (OBJ, STL, PLY), units, the per-material split, the
-geometry queries the library answers analytically for primitives, and the pybullet files.
+"""Mesh parts of object files: loading (OBJ, STL, PLY), units, the per-material split, and
+the geometry queries the library answers analytically for primitives.
 
 A mesh primitive keeps its triangles in the shape frame, in metres (file units
 times ``scale``). Queries run without an R-tree (trimesh's proximity needs
@@ -8,33 +8,25 @@ closest point over the triangles of the nearest dense surface samples (a
 scipy cKDTree), its sign from the normals of the triangles that share that
 closest point; rays go through trimesh's embree intersector.
 
-The simulator needs convex pieces: :func:`collision_file` writes the raw mesh
-as OBJ and, for a concave mesh, pybullet's V-HACD decomposition of it into
-``.vhacd-cache/`` beside the object file, named by the sha256 of the mesh
-file's bytes (plus the material selected from it) and a hash of the V-HACD
-parameters, so a changed mesh never meets an old decomposition.
+The simulator's files of a mesh (its visual OBJ, its V-HACD convex pieces) are
+written by ``robot_bridge.sim.mesh_shapes`` into :func:`cache_dir`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
-import json
-import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from friction_model.checks import InputError
-from friction_model.fileio import atomic_write
 
 __all__ = [
-    "UNITS", "MAX_EXTENT", "MIN_EXTENT", "MAX_MESH_BYTES", "VHACD_PARAMS", "MeshData",
+    "UNITS", "MAX_EXTENT", "MIN_EXTENT", "MAX_MESH_BYTES", "MeshData",
     "read_mesh_file",
     "mesh_data", "split_by_material", "mesh_sdf", "mesh_raycast", "mesh_sample",
-    "collision_file", "visual_file", "cache_dir",
+    "cache_dir",
 ]
 
 #: Length units a mesh file may be written in (metres per unit).
@@ -49,9 +41,6 @@ MIN_EXTENT = 0.002
 MAX_COORDINATE = 1e9
 #: Largest mesh file an object may name (bytes).
 MAX_MESH_BYTES = 256 << 20
-#: V-HACD parameters (pybullet ``p.vhacd`` keywords); part of the cache key.
-VHACD_PARAMS = {"resolution": 50000, "depth": 20, "concavity": 0.0025,
-                "maxNumVerticesPerCH": 64, "minVolumePerCH": 0.0001}
 _SAMPLES = 20000     # surface samples of the distance tree
 _K = 16              # nearest samples whose triangles are searched exactly
 _BATCH = 16384       # points per exact-distance batch
@@ -82,7 +71,7 @@ class MeshData:
     watertight : bool
         The mesh itself is closed (never for a material's share).
     cache : str
-        Folder of the pybullet files.
+        Folder of the simulator's files of the mesh (:func:`cache_dir`).
     whole : MeshData or None
         The file's full mesh when this is one material's share of it.
     """
@@ -377,212 +366,10 @@ def mesh_sample(md: MeshData, n: int, rng: np.random.Generator
     return np.asarray(pts), np.asarray(md.mesh.face_normals)[fid]
 
 
-# ----------------------------------------------------------------------------- pybullet files
+# ----------------------------------------------------------------------------- cache folder
 
 def cache_dir(object_file: str | Path | None, mesh_file: str | Path) -> Path:
     """Return the ``.vhacd-cache`` folder beside the object file (or the mesh file)."""
     base = Path(object_file).parent if object_file else Path(mesh_file).parent
     return base / ".vhacd-cache"
 
-
-def _atomic_text(path: Path, text: str) -> None:
-    atomic_write(path, text)
-
-
-def _writable(md: MeshData) -> Path:
-    d = Path(md.cache)
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create the mesh cache {str(d)!r} beside the object file "
-                         f"({exc.strerror})", field="file", code="file") from None
-    return d
-
-
-def _write_obj(path: Path, v: np.ndarray, f: np.ndarray, comment: str) -> None:
-    lines = [f"# {comment}"]
-    lines += [f"v {a:.9g} {b:.9g} {c:.9g}" for a, b, c in v]
-    lines += [f"f {a} {b} {c}" for a, b, c in np.asarray(f) + 1]
-    _atomic_text(path, "\n".join(lines) + "\n")
-
-
-def visual_file(md: MeshData) -> str:
-    """Return an OBJ of the mesh in file units (written once, named by the content hash)."""
-    d = _writable(md)
-    path = d / f"{md.key}.obj"
-    if not path.exists():
-        _write_obj(path, md.raw_vertices(), md.mesh.faces,
-                   f"{Path(md.file).name} {md.selector} sha256 {md.sha256}")
-    return str(path)
-
-
-def _slice_file(md: MeshData) -> str:
-    """Return an OBJ of a material's share closed by cones from the whole's centre.
-
-    The share alone is an open surface V-HACD cannot fill; the cones from the
-    whole's centre of volume to the share's rim close it into the slice of
-    the object that the share bounds (exact for a shape star-shaped about
-    that centre).
-    """
-    path = Path(md.cache) / f"{md.key}-slice.obj"
-    if not path.exists():
-        f = np.asarray(md.mesh.faces)
-        directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-        _, inv, counts = np.unique(np.sort(directed, axis=1), axis=0, return_inverse=True,
-                                   return_counts=True)
-        rim = directed[counts[inv.reshape(-1)] == 1]
-        apex = len(md.mesh.vertices)
-        cones = np.column_stack([rim[:, 1], rim[:, 0], np.full(len(rim), apex)])
-        v = np.vstack([md.raw_vertices(), md.whole.center / md.scale])
-        _write_obj(path, v, np.vstack([f, cones]),
-                   f"{Path(md.file).name} {md.selector} closed slice, sha256 {md.sha256}")
-    return str(path)
-
-
-@contextlib.contextmanager
-def _quiet_stdout():
-    """Silence the C library's prints on fd 1 (stdout carries --json; V-HACD writes a log)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
-
-
-#: Largest distance (m) the collision pieces may stand out from the mesh (99th
-#: percentile of samples on their surface) before V-HACD's pieces are replaced by tiles.
-MAX_PROUD = 0.002
-#: Surface tiles: about one per this area (m^2), at most this thick (m).
-TILE_AREA = 0.012 ** 2
-TILE_DEPTH = 0.004
-
-
-def _read_hulls(path: Path) -> list[np.ndarray]:
-    """Return the vertex arrays (file units) of each ``o`` group of an OBJ of hulls."""
-    hulls, cur = [], []
-    for line in path.read_text().splitlines():
-        if line.startswith("o ") and cur:
-            hulls.append(np.array(cur))
-            cur = []
-        elif line.startswith("v "):
-            cur.append([float(x) for x in line.split()[1:4]])
-    if cur:
-        hulls.append(np.array(cur))
-    return hulls
-
-
-def _proud(md: MeshData, hulls: list[np.ndarray]) -> float:
-    """Return the 99th-percentile height (m) of the hulls' surfaces above the mesh."""
-    import trimesh
-
-    rng = np.random.default_rng(0)
-    pts = []
-    for h in hulls:
-        if len(h) >= 4:
-            hull = trimesh.convex.convex_hull(h * md.scale)
-            pts.append(trimesh.sample.sample_surface(hull, 400, seed=rng)[0])
-    if not pts:
-        return np.inf
-    q = np.concatenate(pts)
-    solid = md.whole if md.whole is not None else md
-    return float(np.percentile(mesh_sdf(solid, q), 99))
-
-
-def _tiles(md: MeshData) -> list[np.ndarray]:
-    """Return convex tiles (file units) covering the surface: each the hull of a patch
-    of faces and the patch moved inward by up to :data:`TILE_DEPTH` (less where
-    the object is thinner), so the tiles' outer faces follow the surface."""
-    from scipy.cluster.vq import kmeans2
-
-    mesh = md.mesh
-    cen = np.asarray(mesh.triangles_center)
-    k = int(np.clip(round(float(mesh.area) / TILE_AREA), 8, 256))
-    k = min(k, len(cen))
-    _, label = kmeans2(cen, k, seed=np.random.default_rng(0), minit="++", iter=20)
-    solid = (md.whole if md.whole is not None else md).mesh
-    fn = np.asarray(mesh.face_normals)
-    # thickness under each face: the first surface met going inward
-    o = cen - 1e-5 * fn
-    tri, ray, loc = solid.ray.intersects_id(o, -fn, multiple_hits=True, return_locations=True)
-    depth = np.full(len(cen), np.inf)
-    if len(ray):
-        dist = np.linalg.norm(loc - o[ray], axis=1)
-        ok = dist > 1e-6
-        np.minimum.at(depth, ray[ok], dist[ok])
-    faces = np.asarray(mesh.faces)
-    v = np.asarray(mesh.vertices)
-    out = []
-    for c in range(k):
-        sel = np.flatnonzero(label == c)
-        if len(sel) == 0:
-            continue
-        t = min(TILE_DEPTH, 0.45 * float(depth[sel].min()))
-        n = fn[sel].mean(axis=0)
-        n /= max(float(np.linalg.norm(n)), 1e-12)
-        pts = v[np.unique(faces[sel])]
-        out.append(np.vstack([pts, pts - t * n]) / md.scale)
-    return out
-
-
-def _write_hulls(path: Path, hulls: list[np.ndarray], comment: str) -> None:
-    import trimesh
-
-    lines, base = [f"# {comment}"], 1
-    for i, h in enumerate(hulls):
-        try:
-            hull = trimesh.convex.convex_hull(h)
-        except Exception:  # a flat or degenerate patch: qhull refuses it; skip the tile
-            continue
-        lines.append(f"o hull_{i}")
-        lines += [f"v {a:.9g} {b:.9g} {c:.9g}" for a, b, c in np.asarray(hull.vertices)]
-        lines += [f"f {a} {b} {c}" for a, b, c in np.asarray(hull.faces) + base]
-        base += len(hull.vertices)
-    _atomic_text(path, "\n".join(lines) + "\n")
-
-
-def collision_file(md: MeshData, pb) -> str:
-    """Return the OBJ pybullet builds the collision shape from (file units).
-
-    A convex mesh is its own hull (the visual OBJ). A concave one is
-    decomposed by V-HACD once, into ``<hash>-vhacd-<params>.obj`` in the
-    cache; where V-HACD's pieces stand more than :data:`MAX_PROUD` out of the
-    surface (it stops splitting small, thin or open shapes early) they are
-    replaced by surface tiles, saved under the same name, so the check runs
-    once too.
-    """
-    src = visual_file(md)
-    if md.watertight and md.mesh.is_convex:
-        return src
-    if md.whole is not None:
-        src = _slice_file(md)
-    key = json.dumps({"vhacd": VHACD_PARAMS, "max_proud": MAX_PROUD, "tile_area": TILE_AREA,
-                      "tile_depth": TILE_DEPTH}, sort_keys=True)
-    phash = hashlib.sha256(key.encode()).hexdigest()[:12]
-    out = Path(md.cache) / f"{md.key}-vhacd-{phash}.obj"
-    if out.exists():
-        return str(out)
-    tmp = out.with_name(out.stem + f".tmp{os.getpid()}.obj")
-    log = Path(md.cache) / f"{md.key}-vhacd-{phash}.log"
-    print(f"convex decomposition (V-HACD) of {Path(md.file).name} {md.selector}".rstrip()
-          + f" -> {out}", file=sys.stderr)
-    with _quiet_stdout():
-        pb.vhacd(src, str(tmp), str(log), **VHACD_PARAMS)
-    hulls = _read_hulls(tmp) if tmp.exists() else []
-    proud = _proud(md, hulls)
-    if proud > MAX_PROUD:
-        print(f"  V-HACD's {len(hulls)} piece(s) stand {proud * 1000:.1f} mm out of the "
-              f"surface: surface tiles instead", file=sys.stderr)
-        hulls = _tiles(md)
-        _write_hulls(tmp, hulls, f"surface tiles of {Path(md.file).name} {md.selector} "
-                                 f"sha256 {md.sha256} (V-HACD stood {proud * 1000:.1f} mm "
-                                 f"proud)")
-    if not hulls:
-        raise InputError(f"no convex pieces found for {Path(md.file).name!r} (log: {log})",
-                         field="file", code="mesh")
-    os.replace(tmp, out)
-    return str(out)

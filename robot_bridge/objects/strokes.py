@@ -19,7 +19,9 @@ from scipy.ndimage import minimum_filter
 from friction_model.checks import InputError, check_pose, check_vector
 from friction_model.params import SIDE
 
-from .library import ObjectSpec, load_object, raycast, signed_distance
+from .geometry import raycast, signed_distance, union_sdf
+from .library import load_object
+from .types import ObjectSpec
 
 __all__ = ["StrokeCheck", "choose_stroke", "check_stroke", "surface_normal",
            "hand_press_direction", "hand_placed_stroke", "check_file_stroke", "MIN_SIDE_HEIGHT",
@@ -55,9 +57,9 @@ def surface_normal(obj: ObjectSpec, points, *, world_from_object=None) -> np.nda
         pts = (pts - T[:3, 3]) @ T[:3, :3]
     h = 1e-4
     _, prims = obj.primitives()
-    from .library import _union_sdf  # one shared SDF, not exported
+
     def union(q):
-        return _union_sdf(prims, q)
+        return union_sdf(prims, q)
     g = np.stack([union(pts + h * e) - union(pts - h * e) for e in np.eye(3)], axis=1)
     g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
     if world_from_object is not None:

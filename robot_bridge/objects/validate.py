@@ -19,8 +19,10 @@ import numpy as np
 
 from friction_model.checks import InputError, clip
 
-from . import mesh_parts as _mp
-from .library import ObjectSpec, _sample_prim, _sdf, load_object
+from .geometry import primitive_sdf, sample_primitive
+from .library import load_object
+from .mesh_parts import read_mesh_file
+from .types import ObjectSpec
 
 __all__ = ["Problem", "Validation", "validate_object", "schema", "SCHEMA_PATH",
            "TOUCH_TOLERANCE"]
@@ -126,7 +128,7 @@ def _file_problems(data, base: Path) -> list[Problem]:
         if not isinstance(f, str) or not f:
             continue  # the schema reports it
         try:
-            _mp.read_mesh_file(base / f, f"{where}.file")
+            read_mesh_file(base / f, f"{where}.file")
         except InputError as exc:
             out.append(Problem(exc.field or f"{where}.file", exc.code or "file", str(exc)))
     return out
@@ -144,13 +146,13 @@ def _touch_problems(spec: ObjectSpec, tol: float) -> list[Problem]:
         pts = []
         for p in part.primitives:
             k = max(1, int(round(n * p.area / area)))
-            pts.append(_sample_prim(p, k, rng)[0])
+            pts.append(sample_primitive(p, k, rng)[0])
         samples.append(np.concatenate(pts))
 
     def gap(pts, part) -> float:
         d = []
         for p in part.primitives:
-            sd = _sdf(p, pts)
+            sd = primitive_sdf(p, pts)
             # a material's share of a mesh is a surface: its distance, whatever the side
             d.append(np.abs(sd) if p.kind == "mesh" and p.mesh.whole is not None
                      else np.maximum(sd, 0.0))

@@ -19,7 +19,8 @@ from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
 
 from ..backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, RobotBackend, TrialResult
-from ..objects.library import ObjectSpec, load_object
+from ..objects.library import load_object
+from ..objects.types import ObjectSpec
 from .camera import KINECT, Intrinsics
 from .camera import capture as _capture
 from .execution import TrialParams, check_grasp_force, run_trial

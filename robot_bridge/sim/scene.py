@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..objects.library import ObjectSpec
+from ..objects.types import ObjectSpec
 
 __all__ = ["Scene", "build_scene", "object_pose", "pose_to_pb", "pose_from_pb",
            "TIME_STEP", "TABLE_FRICTION", "TABLE_RGB", "FINGER_FRICTION",
@@ -160,7 +160,7 @@ def _mesh_link(prim, pb, cid: int) -> tuple[int, int]:
     The collision shape is the mesh itself when convex, else its V-HACD pieces
     (cached beside the object file); the visual is the mesh, coloured later.
     """
-    from ..objects.mesh_parts import collision_file, visual_file
+    from .mesh_shapes import collision_file, visual_file
 
     md = prim.mesh
     p, q = pose_to_pb(prim.object_from_shape)

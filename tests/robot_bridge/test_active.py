@@ -248,7 +248,7 @@ def test_explore_to_grasp_plans_after_each_stroke_and_stops():
 @pytest.mark.slow
 def test_pybullet_cork_trivet_two_active_strokes():
     pytest.importorskip("pybullet")
-    from robot_bridge.objects.library import true_friction
+    from robot_bridge.objects.geometry import true_friction
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     with PybulletBackend("cork_trivet", seed=0) as robot:
@@ -278,7 +278,7 @@ def test_pybullet_first_stroke_from_geometry_teaches_every_material(name):
     reads glaze 0.14 for 0.10 and its samples are dropped)."""
     pytest.importorskip("pybullet")
     from robot_bridge.experiment.active_study import score
-    from robot_bridge.objects.library import true_friction
+    from robot_bridge.objects.geometry import true_friction
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     with PybulletBackend(name, seed=0) as robot:

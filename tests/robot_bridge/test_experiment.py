@@ -76,7 +76,8 @@ def test_count_materials():
 
 def test_scores_of_a_perfect_estimate_are_perfect():
     from friction_model import EstimatedCloud, HapticTrace, PointCloud
-    from robot_bridge.objects.library import load_object, sample_surface, true_friction
+    from robot_bridge.objects.geometry import sample_surface, true_friction
+    from robot_bridge.objects.library import load_object
 
     spec = load_object("sandpaper_board")
     T = spec.world_from_object()

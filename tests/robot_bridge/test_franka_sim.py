@@ -17,7 +17,7 @@ from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage
 from robot_bridge.driver import serve_driver
 from robot_bridge.hardware import HardwareBackend
-from robot_bridge.objects.library import part_index
+from robot_bridge.objects.geometry import part_index
 from robot_bridge.wire import open_session
 
 from .test_driver_protocol import free_port

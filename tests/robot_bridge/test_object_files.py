@@ -2,6 +2,7 @@
 
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -296,7 +297,7 @@ class _CountingVhacd:
 def test_decomposition_runs_once_per_content_and_parameters(tmp_path, monkeypatch):
     import trimesh
 
-    from robot_bridge.objects import mesh_parts
+    from robot_bridge.sim import mesh_shapes
 
     # a shallow dish: concave, and its hull stands at most ~1 mm proud, so V-HACD's
     # (here: the hull's) pieces are kept, not replaced by tiles
@@ -309,15 +310,15 @@ def test_decomposition_runs_once_per_content_and_parameters(tmp_path, monkeypatc
     fake = _CountingVhacd()
 
     def pieces():
-        return mesh_parts.collision_file(load_object(str(f)).parts[0].primitives[0].mesh,
-                                         fake)
+        return mesh_shapes.collision_file(load_object(str(f)).parts[0].primitives[0].mesh,
+                                          fake)
 
     c1 = pieces()
     assert len(fake.calls) == 1
     assert pieces() == c1
     assert len(fake.calls) == 1                       # cached: not decomposed again
-    monkeypatch.setattr(mesh_parts, "VHACD_PARAMS",
-                        {**mesh_parts.VHACD_PARAMS, "resolution": 20000})
+    monkeypatch.setattr(mesh_shapes, "VHACD_PARAMS",
+                        {**mesh_shapes.VHACD_PARAMS, "resolution": 20000})
     c2 = pieces()
     assert c2 != c1                                   # other parameters, other file
     assert len(fake.calls) == 2
@@ -334,7 +335,7 @@ def test_vhacd_cache_is_keyed_by_the_mesh_content(tmp_path):
     import pybullet as pb
     import trimesh
 
-    from robot_bridge.objects import mesh_parts
+    from robot_bridge.sim import mesh_shapes
 
     ring = trimesh.creation.annulus(r_min=0.02, r_max=0.03, height=0.02, sections=24)
     ring.export(str(tmp_path / "ring.obj"))
@@ -345,7 +346,7 @@ def test_vhacd_cache_is_keyed_by_the_mesh_content(tmp_path):
     def pieces():
         md = load_object(str(f)).parts[0].primitives[0].mesh
         assert not md.mesh.is_convex
-        return md, mesh_parts.collision_file(md, pb)
+        return md, mesh_shapes.collision_file(md, pb)
 
     md1, c1 = pieces()
     assert os.path.dirname(c1) == str(tmp_path / ".vhacd-cache")
@@ -360,7 +361,7 @@ def test_vhacd_cache_is_keyed_by_the_mesh_content(tmp_path):
     md2, c2 = pieces()
     assert md2.sha256 != md1.sha256
     assert c2 != c1
-    hulls = mesh_parts._read_hulls(mesh_parts.Path(c2))
+    hulls = mesh_shapes.read_hulls(Path(c2))
     assert np.concatenate(hulls)[:, :2].max() == pytest.approx(0.035, abs=2e-3)
 
 
