@@ -48,9 +48,9 @@ import numpy as np
 from friction_model.checks import InputError
 from friction_model.fileio import atomic_write
 
-__all__ = ["GeneratedObject", "generate_object", "generate_objects", "SHAPE_KINDS",
-           "SCAN_FILES", "MU_RANGE", "SIMILAR_COLOUR_SHARE", "GENERATOR_VERSION",
-           "UNEVEN_DENSITY_RATIO"]
+__all__ = ["GeneratedObject", "generate_object", "generate_objects", "cut_by_plane",
+           "SHAPE_KINDS", "SCAN_FILES", "MU_RANGE", "SIMILAR_COLOUR_SHARE",
+           "GENERATOR_VERSION", "UNEVEN_DENSITY_RATIO"]
 
 #: Written into every generated file; a change of the generator changes the objects.
 GENERATOR_VERSION = "fgrasp-generator/1"
@@ -341,7 +341,7 @@ def _perp(a: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- materials
-def _cut(m, normal: np.ndarray, offset: float, carried: list):
+def cut_by_plane(m, normal: np.ndarray, offset: float, carried: list):
     """Return ``(mesh, side (f,) bool, carried)``: ``m`` with every triangle crossing the
     plane ``x . normal = offset`` split along it (the new vertices shared by both sides,
     so a closed mesh stays closed), the faces on the positive side, and the per-face
@@ -421,7 +421,7 @@ def _split(m, rng: np.random.Generator, n_materials: int):
                 planes = [(normal, c - w / 2), (-normal, -(c + w / 2))]
             inside = np.ones(len(mesh.faces), bool)
             for nrm, off in planes:
-                mesh, side, (label, inside) = _cut(mesh, nrm, off, [label, inside])
+                mesh, side, (label, inside) = cut_by_plane(mesh, nrm, off, [label, inside])
                 inside = inside & side
             label = np.where(inside, k, label)
         area = np.bincount(label, np.asarray(mesh.area_faces), n_materials) / mesh.area

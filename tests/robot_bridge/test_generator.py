@@ -10,7 +10,7 @@ from robot_bridge.objects import load_object
 from robot_bridge.objects.generator import (
     MU_RANGE,
     SHAPE_KINDS,
-    _cut,
+    cut_by_plane,
     generate_object,
 )
 from robot_bridge.objects.validate import validate_object
@@ -71,7 +71,7 @@ def test_a_plane_cut_is_exact_and_keeps_a_closed_mesh_closed():
 
     box = trimesh.creation.box([0.1, 0.06, 0.04])
     normal = np.array([1.0, 0.5, 0.2]) / np.linalg.norm([1.0, 0.5, 0.2])
-    mesh, side, (tag,) = _cut(box, normal, 0.01, [np.arange(len(box.faces))])
+    mesh, side, (tag,) = cut_by_plane(box, normal, 0.01, [np.arange(len(box.faces))])
     assert mesh.is_watertight
     assert abs(mesh.area - box.area) < 1e-12
     assert abs(mesh.volume - box.volume) < 1e-12
