@@ -11,6 +11,7 @@ _WHERE = {
     "Primitive": ".types",
     "list_objects": ".library",
     "load_object": ".library",
+    "parse_object": ".parsing",
     "object_dir": ".library",
     "part_index": ".geometry",
     "raycast": ".geometry",
