@@ -32,7 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .checks import InputError, check_array, check_points, check_positive, check_vector
+from fgrasp_core.checks import InputError, check_array, check_points, check_positive, check_vector
+
 from .color_classes import DEFAULT_CHROMA_TOLERANCE, color_classes
 from .estimated_cloud import EstimatedCloud
 from .haptics import HapticTrace

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fgrasp_core.checks import InputError, check_vector
 from friction_model.active import (
     DEFAULT_STROKE_LENGTH,
     StrokeProposal,
@@ -38,7 +39,6 @@ from friction_model.active import (
     random_stroke,
 )
 from friction_model.association import DEFAULT_MAX_ASSOCIATION_DISTANCE
-from friction_model.checks import InputError, check_vector
 from friction_model.color_classes import color_classes
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace

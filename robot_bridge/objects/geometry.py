@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from friction_model.checks import check_points, check_pose
+from fgrasp_core.checks import check_points, check_pose
 
 from .mesh_parts import mesh_raycast, mesh_sample, mesh_sdf
 from .types import ObjectSpec, Primitive

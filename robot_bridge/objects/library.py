@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .parsing import parse_object
 from .types import ObjectSpec
@@ -50,6 +50,6 @@ def load_object(name_or_path: str | Path | dict | ObjectSpec) -> ObjectSpec:
         if not path.exists():
             raise InputError(f"unknown object {text!r}; known objects: "
                              f"{', '.join(list_objects())}", field="object", code="missing")
-    from friction_model.jsonio import read_json
+    from fgrasp_core.jsonio import read_json
 
     return parse_object(read_json(path, "object"), str(path))

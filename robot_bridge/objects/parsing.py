@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .fields import object_stroke, texture_path
 from .mesh_parts import UNITS, MeshData, cache_dir, mesh_data, read_mesh_file, split_by_material

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import minimum_filter
 
-from friction_model.checks import InputError, check_pose, check_vector
+from fgrasp_core.checks import InputError, check_pose, check_vector
 from friction_model.params import SIDE
 
 from .geometry import raycast, signed_distance, union_sdf

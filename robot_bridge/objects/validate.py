@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from friction_model.checks import InputError, clip
+from fgrasp_core.checks import InputError, clip
 
 from .geometry import primitive_sdf, sample_primitive
 from .library import load_object
@@ -182,7 +182,7 @@ def validate_object(path: str | Path, *, touch_tolerance: float = TOUCH_TOLERANC
     material with no faces); parts touching; the file's own stroke lying on the
     object.
     """
-    from friction_model.jsonio import read_json
+    from fgrasp_core.jsonio import read_json
 
     p = Path(path)
     if not math.isfinite(touch_tolerance) or touch_tolerance < 0:

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from friction_model.checks import InputError
-from friction_model.fileio import atomic_write
+from fgrasp_core.checks import InputError
+from fgrasp_core.fileio import atomic_write
 
 from ..objects.mesh_parts import MeshData, mesh_sdf
 
