@@ -43,7 +43,8 @@ import numpy as np
 
 from grasp_service.grasp import Grasp
 from grasp_service.gripper import PANDA_MAX_WIDTH
-from robot_bridge.objects.library import load_object, raycast
+from robot_bridge.objects.geometry import raycast
+from robot_bridge.objects.library import load_object
 
 OBJECTS = ("black_cup", "yellow_mug", "cereal_box", "cloth_roller", "toy_blocks", "brush",
            "hammer", "sandpaper_board")

@@ -20,7 +20,8 @@ from grasp_service.grasp import Grasp
 from grasp_service.gripper import PANDA_MAX_WIDTH
 
 from ..backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, RobotBackend, TrialResult
-from ..objects.library import ObjectSpec, load_object
+from ..objects.library import load_object
+from ..objects.types import ObjectSpec
 from .camera import KINECT, Intrinsics
 from .camera import capture as _capture
 from .execution import TrialParams, check_grasp_force, run_trial

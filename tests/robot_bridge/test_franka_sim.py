@@ -19,7 +19,7 @@ from robot_bridge.backend import FailureStage
 from robot_bridge.driver import serve_driver
 from robot_bridge.franka.kinematics import HOME_Q
 from robot_bridge.hardware import HardwareBackend
-from robot_bridge.objects.library import part_index
+from robot_bridge.objects.geometry import part_index
 
 from .test_driver_protocol import free_port
 
