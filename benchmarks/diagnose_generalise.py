@@ -105,9 +105,9 @@ def load_cases(paths) -> list[dict]:
 def fit_case(case: dict, k: int, **estimator):
     """Return (the colour model's EstimatedCloud, the trace) of ``case`` from its first
     ``k`` strokes; ``estimator`` holds keyword arguments of :class:`FrictionEstimator`."""
-    from friction_model.active import concatenate_traces
     from friction_model.estimated_cloud import EstimatedCloud
     from friction_model.estimator import FrictionEstimator
+    from friction_model.haptics import concatenate_traces
 
     trace = concatenate_traces(case["traces"][:k])
     with warnings.catch_warnings():

@@ -243,8 +243,8 @@ def main() -> int:
         return 0
     import warnings
 
-    from friction_model.active import concatenate_traces
     from friction_model.gmm import DEFAULT_REGULARIZATION
+    from friction_model.haptics import concatenate_traces
     from friction_model.pipeline import estimate_friction
     from friction_model.spatial import DEFAULT_UNEXPLAINED_SD, spatial_update
     from robot_bridge.experiment.generalise import load_run, run_generalise, score_run

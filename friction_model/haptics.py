@@ -1,5 +1,8 @@
 """The haptic trace of one lateral-sliding stroke, and friction from it (Coulomb).
 
+:func:`concatenate_traces` joins the strokes of an exploration into one trace,
+so the model is refitted with all of them.
+
 ``mu = |f_t| / |f_n|`` (paper, eq. 7) is taken only where the normal force is
 at least ``min_normal_force`` newtons: below that the finger is barely in
 contact and the ratio is noise divided by almost nothing.
@@ -8,6 +11,7 @@ contact and the ratio is noise divided by almost nothing.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +21,8 @@ from .fileio import atomic_write
 from .params import ASSOCIATION
 
 __all__ = ["HapticTrace", "DEFAULT_MIN_NORMAL_FORCE", "friction_samples", "read_trace",
-           "split_on_surface", "SURFACE_NORMAL_MIN_ANGLE", "SURFACE_NORMAL_MAX_ANGLE"]
+           "concatenate_traces", "split_on_surface", "SURFACE_NORMAL_MIN_ANGLE",
+           "SURFACE_NORMAL_MAX_ANGLE"]
 
 #: Normal force (N) below which a sample is dropped: the paper's strokes press
 #: with several newtons, and at under 0.5 N sensor noise (~0.05 N) is >10 % of f_n.
@@ -123,6 +128,43 @@ def read_trace(source) -> HapticTrace:
         where = str(source)
         data = read_json(source, "trace")
     return HapticTrace.from_dict(data, where)
+
+
+def concatenate_traces(traces) -> HapticTrace:
+    """Return one trace holding every sample of ``traces``, in order, times increasing.
+
+    Each trace's times are shifted to start one sample interval (its median
+    spacing, 0.01 s for a single sample) after the previous trace's last time.
+    A single HapticTrace is returned as it is.
+
+    Raises
+    ------
+    InputError
+        No trace, or an element that is not a HapticTrace.
+    """
+    if isinstance(traces, HapticTrace):
+        return traces
+    traces = list(traces)
+    if not traces:
+        raise InputError("traces: need at least one stroke", field="traces", code="empty")
+    for i, tr in enumerate(traces):
+        if not isinstance(tr, HapticTrace):
+            raise InputError(f"traces[{i}]: expected a HapticTrace, got {type(tr).__name__}",
+                             field="traces", code="format")
+    ts, end = [], -math.inf
+    for tr in traces:
+        if len(tr) == 0:
+            ts.append(tr.t)
+            continue
+        dt = float(np.median(np.diff(tr.t))) if len(tr) > 1 else 0.01
+        dt = dt if dt > 0 else 0.01
+        shift = 0.0 if not math.isfinite(end) else end + dt - float(tr.t[0])
+        t = tr.t + shift
+        ts.append(t)
+        end = float(t[-1])
+    return HapticTrace(np.concatenate([tr.contact_xyz for tr in traces]),
+                       np.concatenate([tr.f_tangential for tr in traces]),
+                       np.concatenate([tr.f_normal for tr in traces]), np.concatenate(ts))
 
 
 def friction_samples(trace: HapticTrace, *, min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE):

@@ -174,7 +174,14 @@ class ColourParams:
 
 @dataclass(frozen=True)
 class PlannerParams:
-    """The stroke planner (:mod:`friction_model.active`)."""
+    """The stroke planner on one face (:func:`friction_model.face_strokes.propose_stroke`,
+    :func:`~friction_model.face_strokes.random_stroke`, and through them
+    :func:`friction_model.stroke_planning.plan_stroke`).
+
+    Every field is a setting a caller may change with :func:`dataclasses.replace`
+    (``replace(PLANNER, length=(0.03, 0.08), reach=box)``); the planner checks them
+    and names a bad one. Lengths in m, angles in degrees.
+    """
 
     voxel_size: float = _p(0.005, "m: a point stands for the area of its voxel (the "
                                   "supervoxels' voxel)")
@@ -211,12 +218,34 @@ class PlannerParams:
     direction_diversity: float = _p(0.5, "how strongly a stroke turns away from earlier ones "
                                          "while no edge within a colour is known")
     avoid_radius: float = _p(0.03, "m round a refused stroke's ends no proposal may use")
+    n_candidates: int = _p(1024, "candidate lines drawn per proposal, before two rounds of "
+                                 "local search vary the 32 best eight ways each")
+    min_region_points: int = _p(3, "covered points that make a region crossed (one or two "
+                                   "are a stray point at the finger's edge)")
+    revisit_weight: float = _p(0.0, "in [0, 1]: the gain left in a region a stroke touched "
+                                    "(0: touching it again teaches nothing)")
+    focus_weight: float = _p(4.0, ">= 0: extra weight of the variance near a focus point "
+                                  "(1 + w exp(-d^2 / 2 r^2)), e.g. a planned grasp's contact")
+    focus_radius: float = _p(0.03, "m: the focus weight's spread, and how near a focus point "
+                                   "a line must pass to be kept when any does")
+    color_tolerance: float = _p(ColourParams().chroma_tolerance,
+                                "chromaticity difference within which regions are one colour "
+                                "class (COLOUR.chroma_tolerance)")
+    up: tuple | None = _p(None, "unit normal (base frame) of the face to stroke; None: the "
+                                "world's up (0, 0, 1) for one face, and for "
+                                "stroke_planning.plan_stroke the top or else the side faces")
+    reach: tuple | None = _p(None, "m, [[xmin, ymin, zmin], [xmax, ymax, zmax]]: both ends "
+                                   "must lie in this box; None: anywhere")
 
 
 @dataclass(frozen=True)
 class SideStrokeParams:
-    """Strokes on side faces and curved objects (``robot_bridge.active``,
-    ``robot_bridge.objects.strokes``)."""
+    """Strokes on side faces and curved objects (:mod:`friction_model.stroke_planning`,
+    the robot loop ``robot_bridge.active_exploration``, ``robot_bridge.objects.strokes``).
+
+    Heights are above the table (the base frame's z = 0 plane); the robot's base is
+    at the origin.
+    """
 
     min_side_height: float = _p(
         0.02, "m: pitched, the fingertip's own rim is the lowest part of the arm, 7 mm above "

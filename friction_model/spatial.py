@@ -88,7 +88,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     estimated : EstimatedCloud
         The colour model's estimate (e.g. :func:`friction_model.estimate_friction`'s).
     trace : HapticTrace
-        Every stroke so far (:func:`friction_model.active.concatenate_traces`).
+        Every stroke so far (:func:`friction_model.haptics.concatenate_traces`).
     length_scale : float
         m, > 0.
     color_scale : float

@@ -208,15 +208,22 @@ def _do_grasp(data_dir, doc, blob):
 
 
 def _do_next_stroke(data_dir, doc, blob):
-    from friction_model.active import propose_stroke
+    from dataclasses import replace
+
     from friction_model.estimated_cloud import EstimatedCloud
+    from friction_model.params import PLANNER
+    from friction_model.stroke_planning import plan_stroke
 
     est = EstimatedCloud.from_ply(blob)
-    kw = {k: doc[k] for k in ("touched_xyz", "strokes", "focus_xyz", "n_candidates", "reach",
-                              "finger_radius", "seed") if k in doc}
+    settings = {k: doc[k] for k in ("n_candidates", "reach", "finger_radius") if k in doc}
     if "length" in doc:
-        kw["length"] = tuple(doc["length"])
-    return propose_stroke(est, **kw).to_dict(), None
+        settings["length"] = tuple(doc["length"])
+    # the planner of `fgrasp explore --active`: the top, else a side face looking at the
+    # robot's base (the base frame's origin), else a short stroke
+    proposal = plan_stroke(est, replace(PLANNER, **settings), seed=doc.get("seed", 0),
+                           **{k: doc[k] for k in ("touched_xyz", "strokes", "focus_xyz")
+                              if k in doc})
+    return proposal.to_dict(), None
 
 
 def _do_put(data_dir, doc, blob):

@@ -272,8 +272,9 @@ def _explore(args) -> int:
 
 
 def _explore_active(args, spec) -> int:
-    """``fgrasp explore --active``: the active-estimation loop of :mod:`robot_bridge.active`."""
-    from .active import active_estimate
+    """``fgrasp explore --active``: the active-estimation loop of
+    :mod:`robot_bridge.active_exploration`."""
+    from .active_exploration import active_estimate
     from .progress import StageProgress
 
     first = None if args.start is None else (args.start, args.end, args.press)

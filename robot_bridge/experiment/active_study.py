@@ -6,9 +6,10 @@ For every object and seed: one capture (shared by all methods), then
   (:func:`robot_bridge.choose_stroke`, placed and pressed by hand from the object
   model, as a person would in the paper) - the one-stroke error floor, a reference,
   not a method;
-- ``active``: :func:`robot_bridge.active.active_estimate`, the first stroke
+- ``active``: :func:`robot_bridge.active_exploration.active_estimate`, the first stroke
   planned from the cloud's geometry alone, the whole budget spent;
-- ``random``: :func:`robot_bridge.active.random_strokes_estimate`, same budget.
+- ``random``: :func:`robot_bridge.active_exploration.random_strokes_estimate`, same
+  budget.
 All three use the same estimator (colour GMM/GMR refined by
 :func:`friction_model.spatial.spatial_update`); the colour-only one-stroke
 figure is kept beside it. Nothing in a method reads ground truth; only
@@ -123,7 +124,7 @@ def _err(exc: BaseException) -> str:
 
 
 def _run_object(name: str, seeds: int, budget: int, bar) -> tuple[str, dict]:
-    from ..active import active_estimate, random_strokes_estimate
+    from ..active_exploration import active_estimate, random_strokes_estimate
     from ..sim.pybullet_backend import PybulletBackend
 
     out: dict = {"seeds": []}
@@ -221,7 +222,7 @@ def _grasp_study(names, seeds: int, budget: int, bar, top: int = 5) -> dict:
     from grasp_service.planner import plan
     from meshing import reconstruct
 
-    from ..active import explore_to_grasp
+    from ..active_exploration import explore_to_grasp
     from ..sim.pybullet_backend import PybulletBackend
 
     out = {}

@@ -2,7 +2,7 @@
 
 For each seed of a range, :func:`robot_bridge.objects.generator.generate_object`
 writes a procedural multi-material object nobody tuned anything on; the
-simulator captures it, :func:`robot_bridge.active.active_estimate` explores it
+simulator captures it, :func:`robot_bridge.active_exploration.active_estimate` explores it
 (the first stroke planned from the cloud's geometry, ``budget`` strokes in all,
 no threshold) and every estimate is scored against the object's generated truth:
 
@@ -147,7 +147,7 @@ def load_run(folder: str):
 
 def _run_one(seed: int, out_dir: str, budget: int, options: dict, force: bool) -> dict:
     """Return the row of one generated object (an ``error`` and its ``stage`` on failure)."""
-    from ..active import active_estimate
+    from ..active_exploration import active_estimate
     from ..objects.generator import generate_object
     from ..sim.pybullet_backend import PybulletBackend
 
@@ -169,7 +169,7 @@ def _run_one(seed: int, out_dir: str, budget: int, options: dict, force: bool) -
             res = active_estimate(robot, budget=budget, sd_threshold=None, seed=seed,
                                   cloud=cloud, **options)
         stage = "score"
-        from friction_model.active import concatenate_traces
+        from friction_model.haptics import concatenate_traces
 
         per = []
         for i, s in enumerate(res.steps):
@@ -193,7 +193,7 @@ def _run_one(seed: int, out_dir: str, budget: int, options: dict, force: bool) -
 
 def run_generalise(out_dir: str, *, n: int = DEFAULT_N, first_seed: int | None = None,
                    budget: int = DEFAULT_BUDGET, estimate_options: dict | None = None,
-                   propose_options: dict | None = None, spatial: bool | dict = True,
+                   planner=None, spatial: bool | dict = True,
                    force: bool = False, progress: bool | None = None) -> dict:
     """Run the study on the generated objects of seeds ``first_seed .. first_seed + n - 1``.
 
@@ -207,8 +207,9 @@ def run_generalise(out_dir: str, *, n: int = DEFAULT_N, first_seed: int | None =
         Default :data:`friction_model.params.HELD_OUT_FIRST_SEED`.
     budget : int
         Strokes per object (active exploration, the whole budget spent).
-    estimate_options, propose_options, spatial
-        As :func:`robot_bridge.active.active_estimate` (the tuning script's candidates).
+    estimate_options, planner, spatial
+        As :func:`robot_bridge.active_exploration.active_estimate` (the tuning script's
+        candidates).
     force : bool
         Overwrite generated files that exist with other content.
     progress : bool, optional
@@ -232,7 +233,7 @@ def run_generalise(out_dir: str, *, n: int = DEFAULT_N, first_seed: int | None =
                          code="range")
     seeds = list(range(int(first), int(first) + int(n)))
     overlap = sorted(set(seeds) & set(TUNING_SEEDS))
-    options = {"estimate_options": estimate_options, "propose_options": propose_options,
+    options = {"estimate_options": estimate_options, "planner": planner,
                "spatial": spatial}
     t0 = time.perf_counter()
     show = sys.stderr.isatty() if progress is None else bool(progress)

@@ -15,11 +15,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from friction_model import HapticTrace, PointCloud
+from friction_model import EstimatedCloud, HapticTrace, PointCloud
 
 __all__ = ["Scene", "box_scene", "stroke", "bands", "three_material_scene",
            "two_material_scene", "noisy_three_material_scene", "shaded_three_material_scene",
-           "toy_blocks_scene", "cork_trivet_scene"]
+           "toy_blocks_scene", "cork_trivet_scene", "cup_estimate"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -207,3 +207,24 @@ def cork_trivet_scene(seed: int = 0):
                       size=(0.2, 0.2, 0.02), seed=seed)
     trace = stroke(scene, -0.09, 0.09, k=300, label_fn=label_fn, seed=seed + 1)
     return scene, trace, label_fn
+
+
+def cup_estimate(n: int = 20000, seed: int = 0):
+    """Return the EstimatedCloud of a cup with no flat top, before any stroke.
+
+    An open cylinder 9 cm tall, 4 cm in radius (a 3 mm wall: the inner surface is
+    seen too) standing on the table at (0.5, 0, 0), in front of a robot base at
+    the origin; red above 4 cm, blue below; every point equally unknown (SD 0.55),
+    regions of 0.5 rad x 2 cm. The cloud has no normals, so the planner fits them.
+    """
+    rng = np.random.default_rng(seed)
+    theta = rng.uniform(0.0, 2 * np.pi, n)
+    radius = np.where(rng.random(n) < 0.6, 0.04, 0.037)
+    z = rng.uniform(0.004, 0.09, n)
+    xyz = np.c_[0.5 + radius * np.cos(theta), radius * np.sin(theta), z]
+    xyz += rng.normal(0.0, 3e-4, (n, 3))
+    region = (np.floor(theta / 0.5) * 10 + np.floor(z / 0.02)
+              + 100 * (radius < 0.039)).astype(np.int64)
+    rgb = np.where((z > 0.04)[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    return EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), np.full(n, 0.3), region,
+                          np.zeros(n, bool))

@@ -1,4 +1,6 @@
-"""Tests of the stroke planner and the multi-stroke bookkeeping (friction_model.active)."""
+"""Tests of the stroke planner on one face (friction_model.face_strokes, stroke_geometry,
+stroke_gain) and the multi-stroke bookkeeping (friction_model.uncertainty,
+friction_model.haptics.concatenate_traces)."""
 
 import json
 
@@ -7,16 +9,11 @@ import pytest
 from friction_scenes import three_material_scene
 
 from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud, estimate_friction
-from friction_model.active import (
-    area_weighted_sd,
-    concatenate_traces,
-    estimate_normals,
-    point_areas,
-    prior_cloud,
-    propose_stroke,
-    random_stroke,
-    top_surface,
-)
+from friction_model.face_strokes import propose_stroke, random_stroke
+from friction_model.haptics import concatenate_traces
+from friction_model.params import PlannerParams
+from friction_model.stroke_geometry import estimate_normals, top_surface
+from friction_model.uncertainty import area_weighted_sd, point_areas, prior_cloud
 
 H = 0.05  # box height of the synthetic object
 
@@ -166,17 +163,17 @@ def test_proposal_avoids_what_was_touched():
 def test_proposal_stays_in_reach():
     est = _estimated(lambda x: np.where(x[:, 0] > 0.03, 0.04, 0.0004))
     reach = [[-0.1, -0.1, 0.0], [0.0, 0.1, 0.2]]
-    p = propose_stroke(est, reach=reach, seed=0)
+    p = propose_stroke(est, PlannerParams(reach=reach), seed=0)
     assert p.start[0] <= 0.0
     assert p.end[0] <= 0.0
     with pytest.raises(InputError, match="no straight stroke of 0.04 m"):
-        propose_stroke(est, reach=[[1, 1, 1], [2, 2, 2]])
+        propose_stroke(est, PlannerParams(reach=[[1, 1, 1], [2, 2, 2]]))
 
 
 def test_focus_pulls_the_stroke_to_the_contacts():
     est = _estimated(lambda x: np.full(len(x), 0.01))
     focus = np.array([[-0.09, 0.04, H - 0.01]])
-    p = propose_stroke(est, focus_xyz=focus, focus_radius=0.02, seed=0)
+    p = propose_stroke(est, PlannerParams(focus_radius=0.02), focus_xyz=focus, seed=0)
     assert p.focus_distance <= 0.02
     assert np.isnan(propose_stroke(est, seed=0).focus_distance)
 
@@ -196,29 +193,29 @@ def test_proposal_errors():
     with pytest.raises(InputError, match="expected an EstimatedCloud"):
         propose_stroke(est.cloud)
     with pytest.raises(InputError, match=r"length: need 0.01 <= min <= max <= 0.3"):
-        propose_stroke(est, length=(0.1, 0.05))
+        propose_stroke(est, PlannerParams(length=(0.1, 0.05)))
     with pytest.raises(InputError, match="length: expected"):
-        propose_stroke(est, length=0.1)
+        propose_stroke(est, PlannerParams(length=0.1))
     with pytest.raises(InputError, match="n_candidates must be an integer"):
-        propose_stroke(est, n_candidates=0)
+        propose_stroke(est, PlannerParams(n_candidates=0))
     with pytest.raises(InputError, match="finger_radius must be a finite number > 0"):
-        propose_stroke(est, finger_radius=-1)
+        propose_stroke(est, PlannerParams(finger_radius=-1))
     with pytest.raises(InputError, match=r"reach: expected \(2, 3\)"):
-        propose_stroke(est, reach=[0, 1])
+        propose_stroke(est, PlannerParams(reach=[0, 1]))
     with pytest.raises(InputError, match="min <= max"):
-        propose_stroke(est, reach=[[1, 1, 1], [0, 0, 0]])
+        propose_stroke(est, PlannerParams(reach=[[1, 1, 1], [0, 0, 0]]))
     with pytest.raises(InputError, match="revisit_weight must be in"):
-        propose_stroke(est, revisit_weight=2)
+        propose_stroke(est, PlannerParams(revisit_weight=2))
     with pytest.raises(InputError, match="up: must be a non-zero"):
-        propose_stroke(est, up=(0, 0, 0))
+        propose_stroke(est, PlannerParams(up=(0, 0, 0)))
     with pytest.raises(InputError, match="top_angle must be in"):
-        propose_stroke(est, top_angle=95)
+        propose_stroke(est, PlannerParams(top_angle=95))
     with pytest.raises(InputError, match="focus_weight must be"):
-        propose_stroke(est, focus_xyz=[[0, 0, H]], focus_weight=-1)
+        propose_stroke(est, PlannerParams(focus_weight=-1), focus_xyz=[[0, 0, H]])
     with pytest.raises(InputError, match="touched_xyz: expected"):
         propose_stroke(est, touched_xyz=[[0, 0]])
     with pytest.raises(InputError, match="margin must be"):
-        propose_stroke(est, margin=-0.1)
+        propose_stroke(est, PlannerParams(margin=-0.1))
     with pytest.raises(InputError, match="max_tries must be an integer"):
         random_stroke(est, max_tries=0)
     # a vertical wall has no top surface
@@ -230,7 +227,7 @@ def test_proposal_errors():
         propose_stroke(w)
     # a top smaller than the shortest stroke
     with pytest.raises(InputError, match="no straight stroke"):
-        propose_stroke(est, length=(0.25, 0.3))
+        propose_stroke(est, PlannerParams(length=(0.25, 0.3)))
 
 
 # ---------------------------------------------------------------------- with the estimator
@@ -260,7 +257,7 @@ def test_first_stroke_from_geometry_crosses_every_colour():
     prior = prior_cloud(scene.cloud)
 
     def colours(w, seed):
-        p = propose_stroke(prior, seed=seed, color_weight=w)
+        p = propose_stroke(prior, PlannerParams(color_weight=w), seed=seed)
         line = p.start + np.linspace(0, 1, 100)[:, None] * (p.end - p.start)
         return len(np.unique(label_fn(line)))
 
@@ -273,9 +270,9 @@ def test_first_stroke_from_geometry_crosses_every_colour():
 def test_color_weight_errors():
     est = _estimated(lambda x: np.full(len(x), 0.01))
     with pytest.raises(InputError, match=r"color_weight must be in \[0, 1\]"):
-        propose_stroke(est, color_weight=1.5)
+        propose_stroke(est, PlannerParams(color_weight=1.5))
     with pytest.raises(InputError, match="color_tolerance must be a finite number > 0"):
-        propose_stroke(est, color_tolerance=0)
+        propose_stroke(est, PlannerParams(color_tolerance=0))
 
 
 # ---------------------------------------------------------------------- gaps, directions
@@ -292,14 +289,14 @@ def test_a_short_gap_in_the_cloud_is_bridged_a_long_one_is_not():
     top = np.abs(est.cloud.xyz[:, 2] - H) < 0.003
     # a 2 cm strip of the top unseen (a thin blade inside the table filter's distance)
     gap2 = _without(est, top & (np.abs(est.cloud.xyz[:, 0]) < 0.01))
-    p = propose_stroke(gap2, length=(0.14, 0.15), seed=0)
+    p = propose_stroke(gap2, PlannerParams(length=(0.14, 0.15)), seed=0)
     assert _on_top(p.start)
     assert _on_top(p.end)
     assert min(p.start[0], p.end[0]) < -0.01 < 0.01 < max(p.start[0], p.end[0])  # across
     # 6 cm unseen: neither side holds a 14 cm stroke and the gap is too long to cross
     gap6 = _without(est, top & (np.abs(est.cloud.xyz[:, 0]) < 0.03))
     with pytest.raises(InputError, match="no straight stroke"):
-        propose_stroke(gap6, length=(0.14, 0.15), seed=0)
+        propose_stroke(gap6, PlannerParams(length=(0.14, 0.15)), seed=0)
 
 
 def _after_stroke_along_x(mu_fn=None):
@@ -320,15 +317,16 @@ def _abs_cos_to_x(p):
 
 def test_strokes_turn_away_from_earlier_ones_until_an_edge_within_a_colour_is_found():
     est, strokes = _after_stroke_along_x()
-    kw = {"touched_xyz": None, "length": (0.04, 0.15), "seed": 0}
-    parallel = propose_stroke(est, **kw)
-    turned = propose_stroke(est, strokes=strokes, direction_diversity=1.0, **kw)
+    kw = {"touched_xyz": None, "seed": 0}
+    turn = PlannerParams(length=(0.04, 0.15), direction_diversity=1.0)
+    parallel = propose_stroke(est, PlannerParams(length=(0.04, 0.15)), **kw)
+    turned = propose_stroke(est, turn, strokes=strokes, **kw)
     assert _abs_cos_to_x(parallel) > 0.9        # the longest untouched strip runs along x
     assert _abs_cos_to_x(turned) < 0.5
     assert turned.length < 0.1                   # across the 10 cm width
     # the first stroke found two frictions on the one colour: trace the edge, do not turn
     edge, _ = _after_stroke_along_x(lambda x: np.where(x[:, 0] < 0, 0.25, 0.5))
-    again = propose_stroke(edge, strokes=strokes, direction_diversity=1.0, **kw)
+    again = propose_stroke(edge, turn, strokes=strokes, **kw)
     assert _abs_cos_to_x(again) > 0.9
 
 
@@ -336,7 +334,7 @@ def test_refused_ends_are_avoided():
     est = _estimated(lambda x: np.ones(len(x)))
     p = propose_stroke(est, seed=0)
     avoid = np.vstack([p.start, p.end])
-    q = propose_stroke(est, seed=0, avoid_xyz=avoid, avoid_radius=0.03)
+    q = propose_stroke(est, PlannerParams(avoid_radius=0.03), seed=0, avoid_xyz=avoid)
     for end in (q.start, q.end):
         assert np.linalg.norm(avoid - end, axis=1).min() > 0.03
 
@@ -350,8 +348,8 @@ def test_direction_and_avoid_errors():
     with pytest.raises(InputError, match="strokes: contains NaN"):
         propose_stroke(est, strokes=[[[0, 0, H], [np.nan, 0, H]]])
     with pytest.raises(InputError, match=r"direction_diversity must be in \[0, 1\]"):
-        propose_stroke(est, direction_diversity=1.5)
+        propose_stroke(est, PlannerParams(direction_diversity=1.5))
     with pytest.raises(InputError, match="avoid_xyz: expected"):
         propose_stroke(est, avoid_xyz=[[0, 0]])
     with pytest.raises(InputError, match="avoid_radius must be a finite number > 0"):
-        propose_stroke(est, avoid_radius=0)
+        propose_stroke(est, PlannerParams(avoid_radius=0))

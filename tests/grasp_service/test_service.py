@@ -687,19 +687,18 @@ def test_serve_on_a_taken_port_fails_cleanly(replica, tmp_path, capsys):
 
 def test_next_stroke_round_trip_matches_in_process(client, session):
     from friction_model import estimate_friction
-    from friction_model.active import propose_stroke
+    from friction_model.stroke_planning import plan_stroke
 
     cloud, trace = _friction_scene()
     est, _ = estimate_friction(cloud, trace, seed=0)
-    local = propose_stroke(est, touched_xyz=trace.contact_xyz, seed=3).to_dict()
+    local = plan_stroke(est, touched_xyz=trace.contact_xyz, seed=3).to_dict()
     remote = client.next_stroke(est, touched_xyz=trace.contact_xyz, seed=3)
     np.testing.assert_allclose(remote["start"], local["start"], atol=1e-9)
     np.testing.assert_allclose(remote["end"], local["end"], atol=1e-9)
     assert remote["up"] == local["up"]
     # earlier strokes travel too (they turn the next one), and give the same answer
     strokes = [[trace.contact_xyz[0], trace.contact_xyz[-1]]]
-    local = propose_stroke(est, touched_xyz=trace.contact_xyz, strokes=strokes,
-                           seed=3).to_dict()
+    local = plan_stroke(est, touched_xyz=trace.contact_xyz, strokes=strokes, seed=3).to_dict()
     remote = client.next_stroke(est, touched_xyz=trace.contact_xyz, strokes=strokes, seed=3)
     np.testing.assert_allclose(remote["start"], local["start"], atol=1e-9)
     # no cloud attached: a schema error naming the cloud; the service keeps serving
@@ -707,3 +706,27 @@ def test_next_stroke_round_trip_matches_in_process(client, session):
     assert err["code"] == "schema"
     assert err["field"] == "cloud"
     assert client.health()["served"]["next_stroke"] >= 1
+
+
+def test_next_stroke_on_a_cup_with_no_flat_top_is_a_side_stroke(client):
+    """The service plans as ``fgrasp explore --active`` does: a cup (curved, open, no
+    flat top) gets a stroke on the side facing the robot's base, not an error."""
+    from dataclasses import replace
+
+    from friction_model.checks import InputError
+    from friction_model.face_strokes import propose_stroke
+    from friction_model.params import PLANNER
+    from friction_model.stroke_planning import plan_stroke
+    from tests.friction_model.friction_scenes import cup_estimate
+
+    cup = cup_estimate()
+    with pytest.raises(InputError, match="fits on the object's top surface"):
+        propose_stroke(cup, replace(PLANNER, n_candidates=256), seed=0)
+    remote = client.next_stroke(cup, seed=0, n_candidates=256)
+    assert abs(remote["up"][2]) < 1e-9                          # a side face
+    assert np.dot(remote["up"], [-1.0, 0.0, 0.0]) > 0.95        # looking at the base
+    for end in (remote["start"], remote["end"]):
+        assert np.hypot(end[0] - 0.5, end[1]) == pytest.approx(0.042, abs=0.003)
+    local = plan_stroke(cup, replace(PLANNER, n_candidates=256), seed=0).to_dict()
+    np.testing.assert_allclose(remote["start"], local["start"], atol=1e-9)
+    np.testing.assert_allclose(remote["end"], local["end"], atol=1e-9)

@@ -1,4 +1,4 @@
-"""Tests of the active-exploration loops (robot_bridge.active) on a fake robot.
+"""Tests of the active-exploration loops (robot_bridge.active_exploration) on a fake robot.
 
 The fake backend serves a synthetic scene of tests/friction_model/friction_scenes.py:
 ``capture`` returns its cloud, ``explore`` samples the ground truth along the
@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud
-from robot_bridge.active import (
-    StopReason,
+from robot_bridge.active_exploration import (
     active_estimate,
     explore_to_grasp,
     random_strokes_estimate,
 )
 from robot_bridge.backend import RobotBackend
+from robot_bridge.exploration_results import StopReason
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "friction_model"))
 from friction_scenes import (  # noqa: E402
@@ -325,26 +325,27 @@ def test_an_object_with_nothing_to_stroke_facing_the_base_gets_one_on_its_flank(
     """Neither the top nor the faces within 15 deg of facing the base hold a stroke (a
     plate standing edge-on to the robot): the faces further round are tried, and the
     stroke runs on a flat face, pressed along its normal."""
-    from friction_model.active import propose_stroke
-    from robot_bridge.active import _on_faces, _press_of
+    from friction_model.face_strokes import propose_stroke
+    from friction_model.stroke_planning import plan_stroke
+    from robot_bridge.active_exploration import proposal_press_direction
     from robot_bridge.backend import check_press_direction
     from robot_bridge.objects.strokes import MIN_SIDE_HEIGHT
 
     est = _standing_plate()
     with pytest.raises(InputError, match="fits on the object's top surface"):
         propose_stroke(est, seed=0)
-    p = _on_faces(propose_stroke, est, seed=0)
+    p = plan_stroke(est, seed=0)
     assert abs(abs(p.up[1]) - 1.0) < 0.05                     # a flat face, +-y
     assert min(p.start[2], p.end[2]) >= MIN_SIDE_HEIGHT - 1e-9
     assert abs(abs(p.start[1]) - 0.0015) < 0.004                # on it
-    press = _press_of(p)
+    press = proposal_press_direction(p)
     assert np.allclose(check_press_direction(press, p.start, p.end), press)
     assert press @ -p.up > 0.99
 
 
 def test_a_press_is_turned_square_to_a_path_that_climbs_its_face():
-    from friction_model.active import StrokeProposal
-    from robot_bridge.active import _press_of
+    from friction_model.face_strokes import StrokeProposal
+    from robot_bridge.active_exploration import proposal_press_direction
     from robot_bridge.backend import MAX_PRESS_ALONG_PATH
 
     def proposal(end):
@@ -353,57 +354,13 @@ def test_a_press_is_turned_square_to_a_path_that_climbs_its_face():
                               up=np.array([-1.0, 0.0, 0.0]))
 
     flat = proposal([0.5, 0.0, 0.05])                          # square already
-    assert np.allclose(_press_of(flat), [1.0, 0.0, 0.0])
+    assert np.allclose(proposal_press_direction(flat), [1.0, 0.0, 0.0])
     slight = proposal([0.5 - 0.1 * 0.03, 0.0, 0.05])            # within the robot's slide
-    assert np.allclose(_press_of(slight), [1.0, 0.0, 0.0])
+    assert np.allclose(proposal_press_direction(slight), [1.0, 0.0, 0.0])
     climb = proposal([0.5 - 0.3 * 0.03, 0.0, 0.05])              # climbs 0.3 of its length
     d = np.array([-0.3, 0.0, 1.0]) / np.hypot(0.3, 1.0)
-    press = _press_of(climb)
+    press = proposal_press_direction(climb)
     assert abs(press @ d) < 1e-12
     assert press @ [1.0, 0.0, 0.0] > np.cos(np.radians(20))
     assert 0.3 / np.hypot(0.3, 1.0) > MAX_PRESS_ALONG_PATH
 
-
-def _box_known_top(n=16000, seed=0):
-    """An EstimatedCloud of a 10 cm box 9 cm tall at x 0.5 whose top (red) one stroke
-    has made known (SD 0.01) and whose sides (a blue band no stroke touched) are not
-    (SD 0.6); and that stroke, along the top."""
-    rng = np.random.default_rng(seed)
-    top = np.c_[rng.uniform(0.45, 0.55, n // 2), rng.uniform(-0.05, 0.05, n // 2),
-                np.full(n // 2, 0.09)]
-    k = n // 8
-    side = []
-    for axis, value in ((0, 0.45), (0, 0.55), (1, -0.05), (1, 0.05)):
-        p = np.c_[rng.uniform(0.45, 0.55, k), rng.uniform(-0.05, 0.05, k),
-                  rng.uniform(0.004, 0.088, k)]
-        p[:, axis] = value
-        side.append(p)
-    xyz = np.vstack([top, *side]) + rng.normal(0, 3e-4, (n, 3))
-    on_top = np.r_[np.ones(n // 2, bool), np.zeros(n - n // 2, bool)]
-    rgb = np.where(on_top[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
-    region = (np.floor(xyz[:, 0] / 0.02) * 1000 + np.floor(xyz[:, 1] / 0.02) * 10
-              + np.floor(xyz[:, 2] / 0.02) + 5000 * on_top).astype(int)
-    est = EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.4),
-                         np.where(on_top, 1e-4, 0.36), region, on_top)
-    stroke = np.array([[[0.46, 0.0, 0.09], [0.54, 0.0, 0.09]]])
-    return est, stroke
-
-
-def test_after_a_stroke_a_side_face_no_stroke_touched_beats_a_known_top(monkeypatch):
-    import robot_bridge.active as active_mod
-    from friction_model.active import propose_stroke
-    from robot_bridge.active import _on_faces
-
-    est, stroke = _box_known_top()
-    touched = np.linspace(stroke[0, 0], stroke[0, 1], 40)
-    # the first stroke (none before it) stays on the top when one fits there
-    first = _on_faces(propose_stroke, est, seed=0)
-    assert first.up[2] > 0.99
-    # after it the top teaches nothing more: the blue side is stroked, pressed sideways
-    second = _on_faces(propose_stroke, est, strokes=stroke, touched_xyz=touched, seed=0)
-    assert abs(second.up[2]) < 0.2
-    assert min(second.start[2], second.end[2]) < 0.085      # below the top's edge
-    # the first round's rule (side_score_ratio inf): the top while a stroke fits there
-    monkeypatch.setattr(active_mod, "_SIDE_SCORE_RATIO", float("inf"))
-    old = _on_faces(propose_stroke, est, strokes=stroke, touched_xyz=touched, seed=0)
-    assert old.up[2] > 0.99

@@ -3,7 +3,7 @@
 - Import graph (AST, every import anywhere in a module, lazy ones included):
   friction_model, meshing and grasp_service import nothing from robot_bridge, so
   nothing from its object library (true friction, part geometry, poses).
-- The robot-side loops (robot_bridge.active) never touch an object model.
+- The robot-side loops (robot_bridge.active_exploration) never touch an object model.
 - The pybullet backend's outputs carry no truth: a capture has ``extra["view"]``
   only, aims at the workspace whatever the object's pose, and a trace is the four
   measured arrays, unchanged when the model's face normal is falsified.
@@ -68,14 +68,13 @@ def test_estimator_mesher_and_planner_import_nothing_from_the_robot_side(package
     assert {k: v for k, v in bad.items() if v} == {}
 
 
-def test_active_loops_use_no_object_model():
-    """robot_bridge.active plans from the cloud: of the object library it takes one
-    robot constant (the lowest height the hand can stroke at) and never a model,
-    a pose or true friction."""
-    path = REPO / "robot_bridge" / "active.py"
-    from_objects = [m for m in _imports(path) if m.startswith("robot_bridge.objects")]
-    assert set(from_objects) <= {"robot_bridge.objects.strokes",
-                                 "robot_bridge.objects.strokes.MIN_SIDE_HEIGHT"}
+@pytest.mark.parametrize("module", ["active_exploration.py", "exploration_results.py"])
+def test_active_loops_use_no_object_model(module):
+    """The robot-side loops plan from the cloud (friction_model.stroke_planning): they
+    import nothing of the object library and never use a model, a pose or true
+    friction."""
+    path = REPO / "robot_bridge" / module
+    assert [m for m in _imports(path) if m.startswith("robot_bridge.objects")] == []
     names = {n.id for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.Name)}
     names |= {n.attr for n in ast.walk(ast.parse(path.read_text()))
               if isinstance(n, ast.Attribute)}

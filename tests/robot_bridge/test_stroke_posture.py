@@ -113,14 +113,14 @@ def test_a_stroke_below_what_the_arm_reaches_names_the_part_and_a_height(mug_fil
 
 @pytest.mark.slow
 def test_the_planner_proposes_a_low_side_stroke_on_a_mug_with_no_flat_top(mug_file):
-    from friction_model.active import prior_cloud, propose_stroke
-    from robot_bridge.active import _on_faces
+    from friction_model.stroke_planning import plan_stroke
+    from friction_model.uncertainty import prior_cloud
     from robot_bridge.objects.strokes import LEVEL_HAND_HEIGHT, MIN_SIDE_HEIGHT
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     with PybulletBackend(mug_file, seed=0) as mug:
         cloud = mug.capture(3)
-    p = _on_faces(propose_stroke, prior_cloud(cloud), seed=0)
+    p = plan_stroke(prior_cloud(cloud), seed=0)
     assert abs(p.up[2]) < 0.2                              # a side face, pressed sideways
     low = min(p.start[2], p.end[2])
     assert MIN_SIDE_HEIGHT - 1e-9 <= low < LEVEL_HAND_HEIGHT   # below the level hand
@@ -132,14 +132,14 @@ def test_the_planner_keeps_the_hand_level_when_a_lower_stroke_crosses_no_more_co
     """The library mug's band is 5.5-8.5 cm up: a stroke from 5.7 cm crosses glaze, band
     and glaze as one from 2 cm does, so the level hand's is proposed (the pitched rim's
     2-10 cm stroke read the upper glaze 15 % low)."""
-    from friction_model.active import prior_cloud, propose_stroke
-    from robot_bridge.active import _on_faces
+    from friction_model.stroke_planning import plan_stroke
+    from friction_model.uncertainty import prior_cloud
     from robot_bridge.objects.strokes import LEVEL_HAND_HEIGHT
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     with PybulletBackend("yellow_mug", seed=0) as mug:
         cloud = mug.capture(3)
-    p = _on_faces(propose_stroke, prior_cloud(cloud), seed=0)
+    p = plan_stroke(prior_cloud(cloud), seed=0)
     assert abs(p.up[2]) < 0.2
     assert min(p.start[2], p.end[2]) >= LEVEL_HAND_HEIGHT - 1e-9
     assert max(p.start[2], p.end[2]) > 0.09                # over the band onto the glaze

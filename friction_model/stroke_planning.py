@@ -1,0 +1,265 @@
+"""The stroke planner: which face to stroke next, and the stroke on it.
+
+:func:`plan_stroke` is what the robot's exploration loop
+(``robot_bridge.active_exploration``) and the service's ``next_stroke`` call:
+the best stroke on the object's top (:func:`friction_model.face_strokes.propose_stroke`),
+or, when no top stroke fits (a cup, a standing knife) or after the first stroke
+a side face would teach more, the best on a vertical face the robot can press
+from its side, or failing both a short top stroke (a bent tube, a scanned
+animal). :func:`plan_random_stroke` makes the same choice of face for the
+random baseline (:func:`friction_model.face_strokes.random_stroke`).
+
+Frames: the robot base frame, its origin at the robot's base, the table the
+``z = 0`` plane (heights above it in :class:`friction_model.params.SideStrokeParams`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from .checks import InputError
+from .color_classes import color_classes
+from .estimated_cloud import EstimatedCloud
+from .face_strokes import (
+    TOP,
+    StrokeProposal,
+    check_estimated,
+    check_length,
+    check_planner_params,
+    check_reach,
+    propose_stroke,
+    random_stroke,
+)
+from .params import PLANNER, SIDE, PlannerParams, SideStrokeParams
+from .stroke_geometry import estimate_normals
+
+__all__ = ["plan_stroke", "plan_random_stroke", "side_face_normals"]
+
+
+def plan_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *, seed: int = 0,
+                touched_xyz=None, strokes=None, focus_xyz=None, refused=None,
+                side: SideStrokeParams = SIDE) -> StrokeProposal:
+    """Return the stroke to make next: on the top, on a side face, or a short one.
+
+    With ``params.up`` set, the best stroke on that face
+    (:func:`~friction_model.face_strokes.propose_stroke`). Otherwise the best on
+    the top surface; when the object has no top a stroke fits on, the best on a
+    side face the robot can press, at least ``side.min_side_height`` above the
+    table; failing both, a short top stroke (``side.short_length``, then
+    ``side.shortest_length`` with ``side.shortest_margin`` margins). After the
+    first stroke (``strokes`` not empty) the best side proposal replaces the top's
+    when its score (the area-weighted variance it removes) is more than
+    ``side.side_score_ratio`` times the top's: a band round the side that no
+    stroke touched beats a top already stroked.
+
+    Side faces: first those facing the robot's base (at the origin) and turned
+    ``side.side_turn`` deg either way, with normals within ``side.side_angle`` of
+    horizontal; failing them those ``side.wide_turns`` round, then all of them with
+    the wider band ``side.wide_side_angle`` (the robot follows a face up to
+    ``side.max_press_tilt`` from the press). A stroke above
+    ``side.level_hand_height`` (pressed with the hand level, the flat of the
+    fingertip on the face) is preferred to one reaching lower (the hand pitched,
+    its rim on the face) unless the lower one runs over more colour classes: on
+    the library mug a 2-10 cm stroke over glaze, band and glaze read the upper
+    glaze 15 % low and scored 0.035 against 0.024 for the 5.7-10 cm one over the
+    same colours. A side stroke keeps ``side.side_margin`` from the face's edges,
+    is at least ``side.side_min_length`` long, and its ends are set
+    ``side.side_offset`` outside the measured face (depth noise on a thin wall can
+    put a point nearer the inner surface than the outer one).
+
+    Parameters
+    ----------
+    estimated : EstimatedCloud
+        The current estimate (:func:`friction_model.uncertainty.prior_cloud` before
+        any stroke).
+    params : PlannerParams
+        As :func:`~friction_model.face_strokes.propose_stroke`; on a side face
+        ``up``, ``reach`` (``params.reach`` intersected with the space above the
+        floor), ``top_angle``, ``margin``, ``length`` and ``avoid_radius`` are
+        set as above.
+    seed, touched_xyz, strokes, focus_xyz
+        As :func:`~friction_model.face_strokes.propose_stroke`.
+    refused : list of (ends (2, 3), up (3,) or None), optional
+        Strokes the robot refused and the normal of the face each was on (None:
+        any face): each face's proposals keep off the ends of those refused on
+        it (normals within 45 deg, ``side.same_face``), by ``params.avoid_radius``
+        on the top and ``side.side_avoid`` on a side face.
+    side : SideStrokeParams
+
+    Returns
+    -------
+    StrokeProposal
+        ``up`` is the face's normal; the finger presses along ``-up``.
+
+    Raises
+    ------
+    InputError
+        Bad parameters, or no stroke fits on any face (the top's error).
+    """
+    check_estimated(estimated)
+    check_planner_params(params)
+    call = {"seed": seed, "touched_xyz": touched_xyz, "strokes": strokes,
+            "focus_xyz": focus_xyz}
+    return _on_faces(estimated, params, side, refused, call, random=False)
+
+
+def plan_random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *,
+                       seed: int = 0, side: SideStrokeParams = SIDE) -> StrokeProposal:
+    """Return a random stroke (the baseline of :func:`plan_stroke`) on the face
+    :func:`plan_stroke` would choose without strokes so far: the top, else a side
+    face (the level hand's heights first, no colour preference), else a short top
+    stroke (:func:`friction_model.face_strokes.random_stroke` on it).
+
+    Raises
+    ------
+    InputError
+        As :func:`plan_stroke`.
+    """
+    check_estimated(estimated)
+    if not isinstance(params, PlannerParams):
+        raise InputError(f"params: expected a PlannerParams, got {type(params).__name__}",
+                         field="params", code="format")
+    check_length(params.length)
+    check_reach(params.reach)
+    return _on_faces(estimated, params, side, None, {"seed": seed}, random=True)
+
+
+def side_face_normals(xyz: np.ndarray, turns, side: SideStrokeParams = SIDE
+                      ) -> list[np.ndarray]:
+    """Return the (3,) outward normals of the vertical faces a finger can press from the
+    robot's side (base at the origin) of the object ``xyz`` (n, 3): horizontal, turned
+    ``turns`` (deg) from facing the base. (Further round a curved side the finger
+    presses it obliquely: its samples on a glazed mug read 0.14 for 0.10 and the
+    association drops them; ``side.side_turn`` is how far the first faces tried turn.)"""
+    centre = np.asarray(xyz, float).mean(axis=0)
+    radial = np.array([centre[0], centre[1], 0.0])
+    norm = float(np.linalg.norm(radial))
+    radial = radial / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
+    base = np.arctan2(-radial[1], -radial[0])
+    return [np.array([np.cos(t), np.sin(t), 0.0]) for t in base + np.radians(turns)]
+
+
+def _avoid(refused, up, side: SideStrokeParams):
+    """Return the (a, 3) ends of the refused strokes made on the face whose normal is
+    ``up`` (or of any face), or None without ``refused``."""
+    if refused is None:
+        return None
+    u = np.asarray(up, float)
+    ends = [np.asarray(e, float) for e, f_up in refused
+            if f_up is None or float(np.dot(f_up, u)) > side.same_face]
+    return np.concatenate(ends) if ends else np.zeros((0, 3))
+
+
+def _region_colours(estimated: EstimatedCloud, color_tolerance: float) -> dict:
+    """Return ``{region label: colour class}`` of the cloud's regions."""
+    labels = np.unique(estimated.region)
+    return dict(zip(labels.tolist(),
+                    color_classes(estimated.cloud.rgb, estimated.region,
+                                  chroma_tolerance=color_tolerance).tolist(), strict=True))
+
+
+def _side_key(p: StrokeProposal, colours: dict, level: bool) -> tuple:
+    """Return the preference of a side proposal: colour classes it runs over, then a
+    level hand, then its score."""
+    return (len({colours.get(int(r)) for r in p.regions}), level, p.score)
+
+
+def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStrokeParams,
+              refused, call: dict, *, random: bool) -> StrokeProposal:
+    """:func:`plan_stroke` (``random`` False) or :func:`plan_random_stroke`."""
+
+    if params.up is not None:
+        if random:
+            return random_stroke(estimated, params, **call)
+        return propose_stroke(estimated, params, avoid_xyz=_avoid(refused, params.up, side),
+                              **call)
+    # every face is found from the same normals: fit them once
+    fitted = None if estimated.cloud.normals is not None \
+        else estimate_normals(estimated.cloud.xyz)
+
+    def on(face: PlannerParams, up, avoid_radius: float | None = None) -> StrokeProposal:
+        if random:
+            return random_stroke(estimated, face, fitted_normals=fitted, **call)
+        avoid = _avoid(refused, up, side)
+        if avoid is not None and avoid_radius is not None:
+            face = replace(face, avoid_radius=avoid_radius)
+        return propose_stroke(estimated, face, avoid_xyz=avoid, fitted_normals=fitted, **call)
+
+    top_p, first = None, None
+    try:
+        top_p = on(params, TOP)
+    except InputError as exc:
+        first = exc
+    # after the first stroke the side faces compete with the top on the variance a stroke
+    # removes: a top of one colour already stroked teaches nothing, a band round the side
+    # may be the material no stroke has touched
+    strokes = call.get("strokes")
+    compare = (top_p is not None and not random and math.isfinite(side.side_score_ratio)
+               and strokes is not None and len(strokes) > 0)
+    if top_p is not None and not compare:
+        return top_p
+    lo, hi = check_length(params.length)
+    user_reach = check_reach(params.reach)
+    colours = None
+    best, best_key = None, None
+    # the faces looking at the base first, pressed square; failing them (a small curved
+    # object: a duck, a lying bent tube) the faces further round, with a wider band of
+    # normals (the robot follows a face up to max_press_tilt from the press)
+    top = float(estimated.cloud.xyz[:, 2].max())
+    facing = (0.0, -side.side_turn, side.side_turn)
+    for turns, angle in ((facing, side.side_angle), (tuple(side.wide_turns), side.side_angle),
+                         (facing + tuple(side.wide_turns), side.wide_side_angle)):
+        if best is not None:
+            break
+        for floor in (side.level_hand_height, side.min_side_height):
+            if top < floor + side.side_min_length:
+                continue  # no side stroke fits above this floor
+            box = np.array([[-1e3, -1e3, floor], [1e3, 1e3, 1e3]])
+            if user_reach is not None:
+                box = np.stack([np.maximum(box[0], user_reach[0]),
+                                np.minimum(box[1], user_reach[1])])
+            level = floor >= side.level_hand_height
+            for up in side_face_normals(estimated.cloud.xyz, turns, side):
+                face = replace(params, up=up, reach=box,
+                               top_angle=min(params.top_angle, angle),
+                               margin=max(params.margin, side.side_margin),
+                               length=(min(lo, side.side_min_length),
+                                       max(hi, side.side_min_length)))
+                try:
+                    p = on(face, up, side.side_avoid)
+                except InputError:
+                    continue
+                if random:
+                    key = (level, 0.0)
+                else:
+                    if colours is None:
+                        colours = _region_colours(estimated, params.color_tolerance)
+                    key = _side_key(p, colours, level)
+                if best is None or key > best_key:
+                    # ends just outside the measured face: on a thin wall (a cup) depth
+                    # noise can put a point nearer the inner surface than the outer one
+                    best, best_key = replace(p, start=p.start + side.side_offset * up,
+                                             end=p.end + side.side_offset * up), key
+            if best is not None and random:
+                break  # the baseline draws where it can, level first; no colour preference
+    if top_p is not None:
+        return best if best is not None and best.score > side.side_score_ratio * top_p.score \
+            else top_p
+    if best is None and lo > side.short_length:
+        # a curved object with neither a flat top nor a flat side (a bent tube lying, a
+        # duck): a short stroke along the top still fits where a 4 cm chord leaves it,
+        # and failing that a 2 cm one with 5 mm margins
+        for short, margin in ((side.short_length, None),
+                              (side.shortest_length, side.shortest_margin)):
+            face = replace(params, length=(short, max(hi, short)),
+                           **({} if margin is None else {"margin": margin}))
+            try:
+                return on(face, TOP)
+            except InputError:
+                pass
+    if best is None:
+        raise first
+    return best

@@ -1,0 +1,144 @@
+"""Tests of the stroke planner's choice of face (friction_model.stroke_planning): the top,
+a side face the robot can press, a short stroke on a curved object."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from friction_scenes import cup_estimate
+
+from friction_model import EstimatedCloud, InputError, PointCloud
+from friction_model.face_strokes import propose_stroke
+from friction_model.params import SIDE, PlannerParams
+from friction_model.stroke_planning import plan_random_stroke, plan_stroke, side_face_normals
+
+CUP_AXIS = np.array([0.5, 0.0])  # cup_estimate's axis (x, y), m
+CUP_RADIUS = 0.04
+#: Fewer candidates than the default's 1024 keep each face's search quick.
+QUICK = PlannerParams(n_candidates=256)
+
+
+@pytest.fixture(scope="module")
+def cup():
+    return cup_estimate()
+
+
+@pytest.fixture(scope="module")
+def cup_stroke(cup):
+    return plan_stroke(cup, QUICK, seed=0)
+
+
+def _off_axis(p):
+    return np.linalg.norm(p[:2] - CUP_AXIS)
+
+
+def test_a_cup_with_no_flat_top_gets_a_side_stroke_facing_the_robot(cup, cup_stroke):
+    with pytest.raises(InputError, match="fits on the object's top surface"):
+        propose_stroke(cup, QUICK, seed=0)
+    p = cup_stroke
+    assert abs(p.up[2]) < 1e-9                                   # a side face, pressed level
+    assert p.up @ [-1.0, 0.0, 0.0] > np.cos(np.radians(SIDE.side_turn + 1))  # towards the base
+    for end in (p.start, p.end):
+        # on the outer wall, set side_offset outside it; above the lowest reachable height
+        assert _off_axis(end) == pytest.approx(CUP_RADIUS + SIDE.side_offset, abs=0.003)
+        assert end[2] >= SIDE.min_side_height - 1e-9
+    # the lower floor wins because its stroke runs over both colours (red above 4 cm)
+    assert min(p.start[2], p.end[2]) < 0.04 < max(p.start[2], p.end[2])
+    assert np.linalg.norm(p.end - p.start) >= SIDE.side_min_length - 1e-9
+    q = plan_stroke(cup_estimate(), QUICK, seed=0)                # the same for a seed
+    np.testing.assert_array_equal(p.start, q.start)
+    np.testing.assert_array_equal(p.end, q.end)
+
+
+def test_the_random_baseline_strokes_the_cup_side_with_the_hand_level_first(cup):
+    p = plan_random_stroke(cup, seed=0)
+    assert abs(p.up[2]) < 1e-9
+    assert min(p.start[2], p.end[2]) >= SIDE.level_hand_height - 1e-9
+    assert _off_axis(p.start) == pytest.approx(CUP_RADIUS + SIDE.side_offset, abs=0.003)
+    np.testing.assert_array_equal(p.start, plan_random_stroke(cup, seed=0).start)
+
+
+def test_refused_side_strokes_are_avoided_on_their_face_only(cup, cup_stroke):
+    p = cup_stroke
+    ends = np.vstack([p.start, p.end]) - SIDE.side_offset * p.up   # the measured face's
+    q = plan_stroke(cup, QUICK, seed=0, refused=[(ends, p.up)])
+    for end in (q.start, q.end):
+        assert np.linalg.norm(ends - end, axis=1).min() > SIDE.side_avoid
+    # refused on the opposite face: this face's proposal is unchanged
+    r = plan_stroke(cup, QUICK, seed=0, refused=[(ends, -p.up)])
+    np.testing.assert_array_equal(r.start, p.start)
+
+
+def test_a_face_given_in_the_params_is_the_only_one_tried(cup):
+    with pytest.raises(InputError, match="fits on the object's top surface"):
+        plan_stroke(cup, replace(QUICK, up=(0.0, 0.0, 1.0)), seed=0)
+    p = plan_stroke(cup, replace(QUICK, up=(-1.0, 0.0, 0.0), top_angle=10.0), seed=0)
+    assert p.up @ [-1.0, 0.0, 0.0] > 0.999
+
+
+def test_side_face_normals_look_at_the_base_and_turn_from_it():
+    xyz = np.array([[0.5, 0.5, 0.05], [0.5, 0.5, 0.06]])          # 45 deg round the base
+    facing, turned = side_face_normals(xyz, (0.0, 90.0))
+    np.testing.assert_allclose(facing, [-np.sqrt(0.5), -np.sqrt(0.5), 0.0], atol=1e-12)
+    np.testing.assert_allclose(turned, [np.sqrt(0.5), -np.sqrt(0.5), 0.0], atol=1e-12)
+
+
+def test_bad_input_is_named_before_any_face_is_tried(cup):
+    # a bad length, margin or angle would fit the side faces (which widen them): an error
+    with pytest.raises(InputError, match=r"length: need 0.01 <= min <= max <= 0.3"):
+        plan_stroke(cup, PlannerParams(length=(0.1, 0.05)))
+    with pytest.raises(InputError, match="length: expected"):
+        plan_random_stroke(cup, PlannerParams(length=0.1))
+    with pytest.raises(InputError, match="top_angle must be in"):
+        plan_stroke(cup, PlannerParams(top_angle=95))
+    with pytest.raises(InputError, match=r"reach: expected \(2, 3\)"):
+        plan_stroke(cup, PlannerParams(reach=[0, 1]))
+    with pytest.raises(InputError, match="expected an EstimatedCloud"):
+        plan_stroke(cup.cloud)
+    with pytest.raises(InputError, match="params: expected a PlannerParams"):
+        plan_stroke(cup, {"length": (0.04, 0.15)})
+    empty = EstimatedCloud(PointCloud(np.zeros((0, 3)), np.zeros((0, 3))), np.zeros(0),
+                           np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool))
+    with pytest.raises(InputError, match="has no points"):
+        plan_random_stroke(empty)
+
+
+def _box_known_top(n=16000, seed=0):
+    """An EstimatedCloud of a 10 cm box 9 cm tall at x 0.5 whose top (red) one stroke
+    has made known (SD 0.01) and whose sides (a blue band no stroke touched) are not
+    (SD 0.6); and that stroke, along the top."""
+    rng = np.random.default_rng(seed)
+    top = np.c_[rng.uniform(0.45, 0.55, n // 2), rng.uniform(-0.05, 0.05, n // 2),
+                np.full(n // 2, 0.09)]
+    k = n // 8
+    side = []
+    for axis, value in ((0, 0.45), (0, 0.55), (1, -0.05), (1, 0.05)):
+        p = np.c_[rng.uniform(0.45, 0.55, k), rng.uniform(-0.05, 0.05, k),
+                  rng.uniform(0.004, 0.088, k)]
+        p[:, axis] = value
+        side.append(p)
+    xyz = np.vstack([top, *side]) + rng.normal(0, 3e-4, (n, 3))
+    on_top = np.r_[np.ones(n // 2, bool), np.zeros(n - n // 2, bool)]
+    rgb = np.where(on_top[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    region = (np.floor(xyz[:, 0] / 0.02) * 1000 + np.floor(xyz[:, 1] / 0.02) * 10
+              + np.floor(xyz[:, 2] / 0.02) + 5000 * on_top).astype(int)
+    est = EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.4),
+                         np.where(on_top, 1e-4, 0.36), region, on_top)
+    stroke = np.array([[[0.46, 0.0, 0.09], [0.54, 0.0, 0.09]]])
+    return est, stroke
+
+
+def test_after_a_stroke_a_side_face_no_stroke_touched_beats_a_known_top():
+    est, stroke = _box_known_top()
+    touched = np.linspace(stroke[0, 0], stroke[0, 1], 40)
+    # the first stroke (none before it) stays on the top when one fits there
+    first = plan_stroke(est, seed=0)
+    assert first.up[2] > 0.99
+    # after it the top teaches nothing more: the blue side is stroked, pressed sideways
+    second = plan_stroke(est, strokes=stroke, touched_xyz=touched, seed=0)
+    assert abs(second.up[2]) < 0.2
+    assert min(second.start[2], second.end[2]) < 0.085      # below the top's edge
+    # the first round's rule (side_score_ratio inf): the top while a stroke fits there
+    old = plan_stroke(est, strokes=stroke, touched_xyz=touched, seed=0,
+                      side=replace(SIDE, side_score_ratio=float("inf")))
+    assert old.up[2] > 0.99
