@@ -17,7 +17,8 @@ import numpy as np
 from scipy.ndimage import minimum_filter
 
 from friction_model.checks import InputError, check_pose, check_vector
-from friction_model.params import SIDE
+from friction_model.params import PLANNER, SIDE
+from friction_model.stroke_geometry import SAMPLE_STEP
 
 from .library import ObjectSpec, load_object, raycast, signed_distance
 
@@ -39,9 +40,11 @@ LEVEL_HAND_HEIGHT = SIDE.level_hand_height
 #: Largest angle (deg) between the surface under a stroke and the direction the finger
 #: presses that the force loop follows (:func:`check_stroke` with a press direction).
 MAX_PRESS_TILT = SIDE.max_press_tilt
-_STEP = 0.0025      # sample spacing along a path (m)
-_MAX_JUMP = 0.0035  # largest depth change between neighbouring samples the force loop follows (m)
-_MAX_RANGE = 0.006  # largest depth range along a stroke (m)
+_STEP = SAMPLE_STEP  # sample spacing along a path (m), the planner's
+# the force loop's limits, as the planner's (friction_model.params.PLANNER): the largest
+# depth change between neighbouring samples it follows and the largest range along a stroke
+_MAX_JUMP = PLANNER.max_jump
+_MAX_RANGE = PLANNER.max_range
 _HAND_ROOM = 0.03   # half-width of the space the closed fingers and hand need (m)
 _MAX_PROUD = 0.015  # how far a neighbouring surface may stand out towards the hand (m)
 
