@@ -38,7 +38,8 @@ from .stroke_geometry import (
 )
 
 __all__ = ["StrokeProposal", "propose_stroke", "random_stroke", "check_estimated",
-           "check_length", "check_reach", "check_planner_params", "DEFAULT_STROKE_LENGTH",
+           "check_length", "check_reach", "check_stroke_geometry", "check_planner_params",
+           "DEFAULT_STROKE_LENGTH",
            "TOP"]
 
 #: Bounds (m) of a proposed stroke's length (the library strokes are up to 15 cm).
@@ -161,8 +162,19 @@ def _check_unit_interval(value, name: str) -> None:
         raise InputError(f"{name} must be in [0, 1], got {value!r}", field=name, code="range")
 
 
-def _check_geometry(params: PlannerParams) -> tuple[float, float, np.ndarray, np.ndarray | None]:
-    """Check the settings both planners use; return (lo, hi, up, reach box)."""
+def check_stroke_geometry(params: PlannerParams
+                          ) -> tuple[float, float, np.ndarray, np.ndarray | None]:
+    """Check the settings :func:`random_stroke` uses (the stroke and its face); return
+    ``(min length, max length, unit up, reach box or None)``.
+
+    Raises
+    ------
+    InputError
+        Not a PlannerParams, or naming the first bad field.
+    """
+    if not isinstance(params, PlannerParams):
+        raise InputError(f"params: expected a PlannerParams, got {type(params).__name__}",
+                         field="params", code="format")
     lo, hi = check_length(params.length)
     check_positive(params.finger_radius, "finger_radius")
     check_positive(params.voxel_size, "voxel_size")
@@ -189,16 +201,10 @@ def check_planner_params(params: PlannerParams) -> PlannerParams:
     return params
 
 
-def _check_type(params) -> None:
-    if not isinstance(params, PlannerParams):
-        raise InputError(f"params: expected a PlannerParams, got {type(params).__name__}",
-                         field="params", code="format")
-
-
 def _check_all(params: PlannerParams) -> tuple[float, float, np.ndarray, np.ndarray | None]:
-    """Check every setting :func:`propose_stroke` uses; return :func:`_check_geometry`'s."""
-    _check_type(params)
-    geometry = _check_geometry(params)
+    """Check every setting :func:`propose_stroke` uses; return
+    :func:`check_stroke_geometry`'s."""
+    geometry = check_stroke_geometry(params)
     _check_count(params.n_candidates, "n_candidates", 1, 1_000_000)
     _check_count(params.min_region_points, "min_region_points", 1, 1_000_000)
     _check_unit_interval(params.revisit_weight, "revisit_weight")
@@ -472,8 +478,7 @@ def random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *,
     """
     max_tries = _check_count(max_tries, "max_tries", 1, 1_000_000)
     check_estimated(estimated)
-    _check_type(params)
-    lo, hi, up, reach_box = _check_geometry(params)
+    lo, hi, up, reach_box = check_stroke_geometry(params)
     fitted_normals = _check_normals(fitted_normals, len(estimated))
     surf = stroke_surface(estimated, up, float(params.top_angle), params, fitted_normals)
     rng = np.random.default_rng(seed)

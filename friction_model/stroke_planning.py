@@ -30,6 +30,7 @@ from .face_strokes import (
     check_length,
     check_planner_params,
     check_reach,
+    check_stroke_geometry,
     propose_stroke,
     random_stroke,
 )
@@ -119,11 +120,7 @@ def plan_random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNE
         As :func:`plan_stroke`.
     """
     check_estimated(estimated)
-    if not isinstance(params, PlannerParams):
-        raise InputError(f"params: expected a PlannerParams, got {type(params).__name__}",
-                         field="params", code="format")
-    check_length(params.length)
-    check_reach(params.reach)
+    check_stroke_geometry(params)
     return _on_faces(estimated, params, side, None, {"seed": seed}, random=True)
 
 

@@ -105,12 +105,11 @@ def _line_points(start: np.ndarray, end: np.ndarray, step: float = SAMPLE_STEP) 
 def _check_params(planner, side) -> tuple[PlannerParams, SideStrokeParams]:
     planner = PLANNER if planner is None else planner
     side = SIDE if side is None else side
-    if not isinstance(planner, PlannerParams):
-        raise InputError(f"planner: expected a PlannerParams, got {type(planner).__name__}",
-                         field="planner", code="format")
-    if not isinstance(side, SideStrokeParams):
-        raise InputError(f"side: expected a SideStrokeParams, got {type(side).__name__}",
-                         field="side", code="format")
+    for name, value, kind in (("planner", planner, PlannerParams),
+                              ("side", side, SideStrokeParams)):
+        if not isinstance(value, kind):
+            raise InputError(f"{name}: expected a {kind.__name__}, got {type(value).__name__}",
+                             field=name, code="format")
     return planner, side
 
 

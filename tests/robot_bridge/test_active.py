@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud
+from friction_model.params import PlannerParams
 from robot_bridge.active_exploration import (
     active_estimate,
     explore_to_grasp,
@@ -174,6 +175,16 @@ def test_active_strokes_lower_the_uncertainty_where_random_ones_do_not_reach():
                                                            ~plain.estimated.explored)
 
 
+def test_the_planner_settings_shape_every_stroke():
+    scene, _, label_fn = three_material_scene()
+    robot = FakeBackend(scene, label_fn)
+    r = active_estimate(robot, budget=2, sd_threshold=None, seed=0,
+                        planner=PlannerParams(length=(0.03, 0.05), n_candidates=256))
+    for step in r.steps:
+        assert 0.03 - 1e-9 <= step.proposal.length <= 0.05 + 1e-9
+        assert step.proposal.n_candidates == 256 + 2 * 32 * 8   # drawn, then two rounds
+
+
 def test_refused_strokes_are_marked_and_another_is_tried():
     scene, _, label_fn = three_material_scene()
     # the robot cannot reach x > 0.07 (the green band's far end)
@@ -209,6 +220,11 @@ def test_loop_errors():
         active_estimate(robot, first_stroke=[1, 2, 3])
     with pytest.raises(InputError, match="spatial: expected True, False or a dict"):
         active_estimate(robot, spatial="yes")
+    with pytest.raises(InputError, match="planner: expected a PlannerParams, got dict"):
+        active_estimate(robot, planner={"length": (0.03, 0.05)})
+    with pytest.raises(InputError, match="side: expected a SideStrokeParams"):
+        random_strokes_estimate(robot, side=PlannerParams())
+    assert robot.captures == 0                        # refused before the capture
     with pytest.raises(InputError, match="top must be an integer"):
         explore_to_grasp(robot, top=0)
     with pytest.raises(InputError, match="min_gain must be a finite number"):
