@@ -56,6 +56,7 @@ MAX_BUDGET = 32
 # estimate_friction options that spatial_update shares (sample association)
 _ASSOCIATION_OPTIONS = ("min_normal_force", "edge_radius", "force_ratio", "max_mu")
 
+
 # ---------------------------------------------------------------------- helpers
 def _check_budget(budget) -> int:
     if isinstance(budget, bool) or not isinstance(budget, int | np.integer) \
