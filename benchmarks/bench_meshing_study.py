@@ -156,7 +156,7 @@ def grasp_study(robot, spec, T, fm, summary, seed, hand) -> dict:
 
 def run_seed(name, stroke, seed, settings, hand, grasps: bool) -> dict:
     """Return one (object, seed) row: both meshes' time, transfer, surface error, grasps."""
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
     from friction_model.pipeline import estimate_friction
     from meshing.reconstruct import reconstruct_with_report
     from robot_bridge.experiment.runner import shifted_stroke

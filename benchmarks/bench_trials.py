@@ -46,7 +46,7 @@ def mesh_objects(tmp: str) -> dict[str, tuple]:
     import pybullet_data
     import trimesh
 
-    from friction_model.ply import write_ply
+    from fgrasp_core.ply import write_ply
     from meshing.examples import two_material_mug
 
     out = {}
@@ -139,7 +139,7 @@ def main(argv=None) -> int:
                     help="grasps per friction mode and object (default 3: 54 grasps)")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
     from grasp_service.grasp import grasps_to_dicts
 
     results, all_grasps = {}, {}

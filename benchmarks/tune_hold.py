@@ -145,7 +145,7 @@ def _perceive_any(robot, spec, client, config) -> bytes:
     """Return the mesh PLY of the study's perception (the experimenter's stroke); for an
     object with no face that stroke fits on, one active stroke planned from the cloud
     (as ``fgrasp experiment generalise``'s first), estimated through the service."""
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
     from robot_bridge.active_exploration import active_estimate
     from robot_bridge.experiment.grasp_study import _perceive
 

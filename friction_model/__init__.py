@@ -1,12 +1,12 @@
 """friction_model: point clouds, filtering, supervoxels, haptic traces and the
 visuo-haptic GMM/GMR friction estimator (Le et al., sections III-V)."""
 
-from .lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
-# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# Each public name -> the module defining it, imported on first use (fgrasp_core.lazy):
 # ``import friction_model`` loads none of them.
 _WHERE = {
-    "InputError": ".errors",
+    "InputError": "fgrasp_core.errors",
     "PointCloud": ".pointcloud",
     "read_cloud": ".pointcloud",
     "write_cloud": ".pointcloud",

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import InputError
+from fgrasp_core.checks import InputError
+
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace, friction_samples
 from .params import ASSOCIATION
 

@@ -28,7 +28,8 @@ import math
 
 import numpy as np
 
-from .checks import InputError, check_positive
+from fgrasp_core.checks import InputError, check_positive
+
 from .params import COLOUR
 
 __all__ = ["color_classes", "DEFAULT_CHROMA_TOLERANCE", "DEFAULT_BRIGHTNESS_RATIO"]

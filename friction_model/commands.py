@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 import sys
 
-from .cli_support import check_output_suffix, with_examples
-from .errors import InputError
-from .fileio import check_output
+from fgrasp_core.cli_support import check_output_suffix, with_examples
+from fgrasp_core.errors import InputError
+from fgrasp_core.fileio import check_output
 
 __all__ = ["register", "check_estimate_outputs", "format_estimate_summary"]
 

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import InputError, check_friction, check_vector
+from fgrasp_core.checks import InputError, check_friction, check_vector
+
 from .pointcloud import PointCloud, read_cloud, write_cloud
 
 __all__ = ["EstimatedCloud", "RegionSummary"]

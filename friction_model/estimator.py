@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fgrasp_core.checks import InputError, check_colors, check_vector
+
 from .association import (
     DEFAULT_EDGE_COLOR_JUMP,
     DEFAULT_EDGE_RADIUS,
@@ -21,7 +23,6 @@ from .association import (
     Association,
     associate,
 )
-from .checks import InputError, check_colors, check_vector
 from .gmm import DEFAULT_REGULARIZATION, GMMRegularization, fit_gmm, select_gmm
 from .gmr import Conditional, condition
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .checks import InputError, check_array, check_points, check_positive
+from fgrasp_core.checks import InputError, check_array, check_points, check_positive
+
 from .estimated_cloud import EstimatedCloud
 from .params import PLANNER, PlannerParams
 from .stroke_gain import edge_within_a_colour, line_cover, line_scores, region_gains

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import InputError, check_array, check_points
+from fgrasp_core.checks import InputError, check_array, check_points
+
 from .pointcloud import PointCloud
 
 __all__ = [

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import InputError, check_array, check_points, check_vector
-from .fileio import atomic_write
+from fgrasp_core.checks import InputError, check_array, check_points, check_vector
+from fgrasp_core.fileio import atomic_write
+
 from .params import ASSOCIATION
 
 __all__ = ["HapticTrace", "DEFAULT_MIN_NORMAL_FORCE", "friction_samples", "read_trace",
@@ -109,12 +110,12 @@ class HapticTrace:
 def read_trace(source) -> HapticTrace:
     """Read a HapticTrace from a JSON file path, JSON text/bytes or a dict.
 
-    The JSON is read by :func:`~friction_model.jsonio.loads_bounded` (size,
+    The JSON is read by :func:`~fgrasp_core.jsonio.loads_bounded` (size,
     nesting, number and string lengths bounded; NaN, Infinity and overflowing
     numbers refused), so every malformed trace is an InputError naming the
     source and the field.
     """
-    from .jsonio import loads_bounded, read_json
+    from fgrasp_core.jsonio import loads_bounded, read_json
 
     if isinstance(source, dict):
         return HapticTrace.from_dict(source)

@@ -11,6 +11,8 @@ import time
 
 import numpy as np
 
+from fgrasp_core.checks import InputError
+
 from .association import (
     DEFAULT_EDGE_COLOR_JUMP,
     DEFAULT_EDGE_RADIUS,
@@ -18,7 +20,6 @@ from .association import (
     DEFAULT_MAX_ASSOCIATION_DISTANCE,
     DEFAULT_MAX_MU,
 )
-from .checks import InputError
 from .estimated_cloud import EstimatedCloud
 from .estimator import FrictionEstimator
 from .filtering import TABLE_PLANE, filter_cloud

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .checks import InputError, check_array, check_colors, check_points
-from .ply import read_ply, write_ply
+from fgrasp_core.checks import InputError, check_array, check_colors, check_points
+from fgrasp_core.ply import read_ply, write_ply
 
 __all__ = ["PointCloud", "read_cloud", "write_cloud", "VIEW_KEY"]
 

@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fgrasp_core.checks import InputError, check_positive
+
 from .association import (
     DEFAULT_EDGE_COLOR_JUMP,
     DEFAULT_EDGE_RADIUS,
@@ -42,7 +44,6 @@ from .association import (
     DEFAULT_MAX_MU,
     associate,
 )
-from .checks import InputError, check_positive
 from .color_classes import color_classes as colour_classes_of
 from .estimated_cloud import EstimatedCloud
 from .haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace

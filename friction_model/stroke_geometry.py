@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import InputError, check_vector
+from fgrasp_core.checks import InputError, check_vector
+
 from .estimated_cloud import EstimatedCloud
 from .params import PLANNER, PlannerParams
 from .pointcloud import PointCloud

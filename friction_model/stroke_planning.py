@@ -20,7 +20,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from .checks import InputError
+from fgrasp_core.checks import InputError
+
 from .color_classes import color_classes
 from .estimated_cloud import EstimatedCloud
 from .face_strokes import (

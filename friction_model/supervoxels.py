@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .checks import InputError, check_array, check_colors, check_points
+from fgrasp_core.checks import InputError, check_array, check_colors, check_points
 
 if TYPE_CHECKING:
     from scipy import sparse

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .checks import InputError, check_positive
+from fgrasp_core.checks import InputError, check_positive
+
 from .estimated_cloud import EstimatedCloud
 from .params import PLANNER, SEGMENTATION
 from .pointcloud import PointCloud

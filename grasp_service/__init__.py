@@ -1,9 +1,9 @@
 """grasp_service: gripper model, friction cones, antipodal sampling, Ferrari-Canny L1
 with per-contact friction, the planner, and the zenoh service."""
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
-# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# Each public name -> the module defining it, imported on first use (fgrasp_core.lazy):
 # ``import grasp_service`` loads none of them.
 _WHERE = {
     "FrictionMode": ".grasp",

@@ -18,7 +18,7 @@ import time
 import uuid
 from dataclasses import dataclass
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .schema import (
     PLAN_V2_FIELDS,
@@ -74,7 +74,7 @@ def client_config(connect=None, config: str | None = None):
     ``$FGRASP_ENDPOINT`` or ``tcp/127.0.0.1:7447``)."""
     import zenoh
 
-    from .zenoh_session import default_endpoint
+    from fgrasp_core.zenoh import default_endpoint
 
     if config:
         from .service import zenoh_config

@@ -6,9 +6,9 @@ import argparse
 import json
 import sys
 
-from friction_model.cli_support import check_output_suffix, with_examples
-from friction_model.errors import InputError
-from friction_model.fileio import check_output
+from fgrasp_core.cli_support import check_output_suffix, with_examples
+from fgrasp_core.errors import InputError
+from fgrasp_core.fileio import check_output
 
 __all__ = ["register", "format_plan_table", "add_hold_arguments", "hold_options",
            "warn_if_none_holds"]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError, check_array, check_pose
+from fgrasp_core.checks import InputError, check_array, check_pose
 
 __all__ = [
     "FrictionMode",

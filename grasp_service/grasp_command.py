@@ -12,8 +12,8 @@ import json
 import sys
 import time
 
-from friction_model.cli_support import with_examples
-from friction_model.errors import InputError
+from fgrasp_core.cli_support import with_examples
+from fgrasp_core.errors import InputError
 
 __all__ = ["register", "run_grasp"]
 
@@ -92,7 +92,7 @@ def _summary_lines(doc: dict) -> list[str]:
 def run_grasp(args) -> int:
     """Handle ``fgrasp grasp``; return the exit status (InputError propagates: exit 2)."""
     t0 = time.perf_counter()
-    from friction_model.fileio import check_output
+    from fgrasp_core.fileio import check_output
     from friction_model.haptics import read_trace
 
     from .commands import format_plan_table, hold_options, warn_if_none_holds
@@ -148,7 +148,7 @@ def run_grasp(args) -> int:
 
 def _remote(args, trace, mode, mesh_opts, plan_opts, output, timing) -> dict | None:
     """Run the job on the service; return the reply document (None: service failure shown)."""
-    from friction_model.fileio import atomic_write
+    from fgrasp_core.fileio import atomic_write
 
     from .schema import ServiceError
     from .service_commands import make_client, service_failure

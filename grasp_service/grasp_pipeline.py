@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .planner import PlanResult, plan
 from .quality import DEFAULT_CONTACT_RADIUS

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["PandaHand", "GripperCollisionChecker", "LEGACY_HAND"]
 

@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from friction_model.checks import InputError, check_array
+from fgrasp_core.checks import InputError, check_array
 
 from .object_mass import check_mass_value
 from .quality import (

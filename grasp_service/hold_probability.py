@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from friction_model.checks import InputError, check_array
+from fgrasp_core.checks import InputError, check_array
 
 from .hold import HoldParams, HoldProblem
 

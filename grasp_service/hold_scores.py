@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from meshing.friction_mesh import FrictionMesh
 
 from .grasp import FrictionMode, Grasp

@@ -15,9 +15,9 @@ import os
 import sys
 import time
 
-from friction_model.cli_support import check_output_suffix
-from friction_model.errors import InputError
-from friction_model.fileio import check_output
+from fgrasp_core.cli_support import check_output_suffix
+from fgrasp_core.errors import InputError
+from fgrasp_core.fileio import check_output
 
 __all__ = ["STORE_ACTIONS", "add_store_arguments", "run_store_action", "STORE_EXAMPLES"]
 
@@ -100,7 +100,7 @@ def run_store_action(args) -> int:
     """Handle ``fgrasp objects put|get|list|delete --remote``; return the exit status
     (0; 1 when the service is busy, timed out or unreachable; request errors such
     as an unknown id raise InputError, exit 2)."""
-    from friction_model.fileio import atomic_write
+    from fgrasp_core.fileio import atomic_write
     from meshing.friction_mesh import FrictionMesh
 
     from .schema import ServiceError

@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 if TYPE_CHECKING:  # trimesh loads with the mesh, not with the limits the CLI checks
     from meshing.friction_mesh import FrictionMesh

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from meshing.friction_mesh import FrictionMesh
 
 from .grasp import FrictionMode, Grasp

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from meshing.friction_mesh import FrictionMesh
 from meshing.plots import draw_friction_mesh
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from friction_model.checks import InputError, check_array, check_friction, check_points
+from fgrasp_core.checks import InputError, check_array, check_friction, check_points
 
 __all__ = [
     "QualityParams",

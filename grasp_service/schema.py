@@ -19,7 +19,7 @@ from enum import StrEnum
 from functools import cache
 from importlib import resources
 
-from friction_model.errors import MAX_MESSAGE_CHARS, clip
+from fgrasp_core.errors import MAX_MESSAGE_CHARS, clip
 
 __all__ = [
     "VERSION",
@@ -271,9 +271,9 @@ _JSON_CODES = {"format": "malformed", "too_large": "too_large", "nan": "invalid"
 def loads_strict(data: bytes | str, what: str = "request", *, limits: Limits | None = None):
     """Return the JSON value of ``data``; bad bytes, bad syntax, nesting, string and
     number lengths over the bounds, NaN / Infinity and out-of-range numbers are
-    ServiceErrors naming the field (see :func:`friction_model.jsonio.loads_bounded`)."""
-    from friction_model.checks import InputError
-    from friction_model.jsonio import loads_bounded
+    ServiceErrors naming the field (see :func:`fgrasp_core.jsonio.loads_bounded`)."""
+    from fgrasp_core.checks import InputError
+    from fgrasp_core.jsonio import loads_bounded
 
     max_bytes = (limits or Limits()).max_request_bytes
     try:
@@ -348,11 +348,11 @@ def ply_counts(blob: bytes, field: str = "ply") -> dict[str, int]:
     """Return ``{element: count}`` from a PLY header without reading the body.
 
     The header is read by the PLY reader's own validator
-    (:func:`friction_model.ply.read_ply_header`), so the counts checked against
+    (:func:`fgrasp_core.ply.read_ply_header`), so the counts checked against
     the limits are the counts the reader will use (no ``1_000_001``, no sign).
     """
-    from friction_model.checks import InputError
-    from friction_model.ply import read_ply_header
+    from fgrasp_core.checks import InputError
+    from fgrasp_core.ply import read_ply_header
 
     try:
         return read_ply_header(blob, field).counts()

@@ -33,7 +33,7 @@ import uuid
 from concurrent.futures import CancelledError, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
-from friction_model.checks import InputError, clip
+from fgrasp_core.checks import InputError, clip
 
 from .schema import (
     VERSION,
@@ -158,7 +158,7 @@ def zenoh_config(path: str | None = None, *, listen=None, connect=None, mode: st
     import zenoh
 
     if path:
-        from friction_model.jsonio import check_json5_file
+        from fgrasp_core.jsonio import check_json5_file
 
         check_json5_file(path, "config")  # size, UTF-8, nesting: before zenoh's parser
         try:
@@ -173,7 +173,7 @@ def zenoh_config(path: str | None = None, *, listen=None, connect=None, mode: st
         conf.insert_json5("mode", json.dumps(mode or "peer"))
         conf.insert_json5("scouting/multicast/enabled", "false")
         if listen is None and (mode or "peer") != "client":
-            from .zenoh_session import default_endpoint
+            from fgrasp_core.zenoh import default_endpoint
 
             listen = [default_endpoint()]
     if mode and path:
@@ -312,7 +312,7 @@ class GraspService:
         except InputError:
             raise
         except Exception as exc:  # zenoh.ZError: bad endpoint, port in use, bad config
-            from .zenoh_session import session_error_message
+            from fgrasp_core.zenoh import session_error_message
 
             raise InputError(session_error_message(exc, listen=c.listen, connect=c.connect),
                              field="listen", code="format") from None

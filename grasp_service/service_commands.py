@@ -13,15 +13,15 @@ import os
 import signal
 import sys
 
-from friction_model.cli_support import with_examples
-from friction_model.errors import InputError
-from friction_model.fileio import atomic_write, removing_new_dirs
+from fgrasp_core.cli_support import with_examples
+from fgrasp_core.errors import InputError
+from fgrasp_core.fileio import atomic_write, removing_new_dirs
 
 __all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",
            "remote_estimate_summary", "format_compare_table", "make_client",
            "service_failure", "main"]
 
-#: How the help names the default endpoint (see grasp_service.zenoh_session).
+#: How the help names the default endpoint (see fgrasp_core.zenoh).
 DEFAULT_ENDPOINT_HELP = "$FGRASP_ENDPOINT, else tcp/127.0.0.1:7447"
 
 

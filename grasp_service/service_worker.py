@@ -18,7 +18,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .schema import ErrorCode, ServiceError
 from .store import ObjectStore

@@ -15,8 +15,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from friction_model.checks import InputError
-from friction_model.fileio import atomic_write
+from fgrasp_core.checks import InputError
+from fgrasp_core.fileio import atomic_write
 
 __all__ = ["ID_PATTERN", "ObjectInfo", "ObjectStore", "check_object_id"]
 
@@ -63,7 +63,7 @@ class ObjectInfo:
 
 def _header_counts(head: bytes, object_id: str) -> tuple[int, int]:
     """Return ``(faces, vertices)`` declared by a stored PLY's header (the shared validator)."""
-    from friction_model.ply import read_ply_header
+    from fgrasp_core.ply import read_ply_header
 
     try:
         counts = read_ply_header(head, f"object {object_id!r}").counts()

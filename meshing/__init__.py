@@ -1,8 +1,8 @@
 """meshing: normals, screened Poisson reconstruction and per-face friction transfer."""
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
-# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# Each public name -> the module defining it, imported on first use (fgrasp_core.lazy):
 # ``import meshing`` loads none of them.
 _WHERE = {
     "FrictionMesh": ".friction_mesh",

@@ -7,9 +7,9 @@ import os
 import sys
 import time
 
-from friction_model.cli_support import check_output_suffix, with_examples
-from friction_model.errors import InputError
-from friction_model.fileio import check_output
+from fgrasp_core.cli_support import check_output_suffix, with_examples
+from fgrasp_core.errors import InputError
+from fgrasp_core.fileio import check_output
 
 __all__ = ["register", "run_mesh", "mesh_summary"]
 

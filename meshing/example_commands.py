@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import json
 
-from friction_model.cli_support import check_output_suffix, with_examples
-from friction_model.fileio import check_output
+from fgrasp_core.cli_support import check_output_suffix, with_examples
+from fgrasp_core.fileio import check_output
 
 __all__ = ["register", "run_example", "EXAMPLES"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .friction_mesh import FrictionMesh
 

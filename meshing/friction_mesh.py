@@ -9,8 +9,8 @@ from functools import cached_property
 import numpy as np
 import trimesh
 
-from friction_model.checks import InputError, check_array, check_friction
-from friction_model.ply import read_ply, write_ply
+from fgrasp_core.checks import InputError, check_array, check_friction
+from fgrasp_core.ply import read_ply, write_ply
 
 __all__ = ["FrictionMesh", "check_mesh_scale", "MIN_OBJECT_SIZE", "MAX_OBJECT_SIZE"]
 

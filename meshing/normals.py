@@ -17,7 +17,7 @@ import logging
 
 import numpy as np
 
-from friction_model.checks import InputError, check_array, check_points
+from fgrasp_core.checks import InputError, check_array, check_points
 
 __all__ = ["estimate_normals", "check_normals", "check_view", "flip_outward", "pca_normals",
            "orient_to_viewpoints", "ORIENT_MODES", "UNIT_TOLERANCE"]

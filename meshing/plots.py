@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .friction_mesh import FrictionMesh
 from .transfer import nearest_transfer

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from friction_model.checks import InputError, check_friction, check_points
+from fgrasp_core.checks import InputError, check_friction, check_points
 
 from .decimate import decimate, remove_degenerate
 from .friction_mesh import FrictionMesh, check_mesh_scale

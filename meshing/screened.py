@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["screened_surface"]
 

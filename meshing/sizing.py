@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["DEFAULT_FEATURE_SIZE", "CELLS_PER_FEATURE", "AUTO_DEPTH_RANGE", "POISSON_SCALE",
            "MAX_GRID_CELLS", "FACE_AREA_DIVISOR", "FACE_COUNT_RANGE", "choose_depth",

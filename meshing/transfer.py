@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from friction_model.checks import InputError, check_array, check_points
+from fgrasp_core.checks import InputError, check_array, check_points
 
 __all__ = ["nearest_transfer", "nearest_index"]
 

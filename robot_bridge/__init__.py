@@ -4,7 +4,7 @@ exploration, grasp trials and the ``fgrasp`` command.
 Names load lazily, so ``import robot_bridge`` needs neither pybullet nor zenoh.
 """
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
 _WHERE = {
     "RobotBackend": ".backend", "TrialResult": ".backend", "FailureStage": ".backend",

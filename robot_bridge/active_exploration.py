@@ -27,8 +27,8 @@ import time
 
 import numpy as np
 
+from fgrasp_core.checks import InputError, check_vector
 from friction_model.association import DEFAULT_MAX_ASSOCIATION_DISTANCE
-from friction_model.checks import InputError, check_vector
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.face_strokes import StrokeProposal
 from friction_model.haptics import concatenate_traces

@@ -46,7 +46,7 @@ def check_press_direction(press_direction, start: np.ndarray, end: np.ndarray) -
         Not a finite 3-vector, of zero length, or not across the path (the path would run
         into the surface, not along it).
     """
-    from friction_model.checks import InputError, check_vector
+    from fgrasp_core.checks import InputError, check_vector
 
     v = check_vector(DEFAULT_PRESS_DIRECTION if press_direction is None else press_direction,
                      "press_direction", 3)

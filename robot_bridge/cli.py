@@ -17,7 +17,7 @@ import logging
 import re
 import sys
 
-from friction_model.errors import InputError
+from fgrasp_core.errors import InputError
 
 __all__ = ["main", "build_parser", "flag_for_field"]
 
@@ -66,7 +66,7 @@ class _VersionAction(argparse.Action):
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every package's sub-commands."""
-    from friction_model.cli_support import with_examples
+    from fgrasp_core.cli_support import with_examples
 
     parser = argparse.ArgumentParser(
         prog="fgrasp",
@@ -146,7 +146,7 @@ def _one_line(exc: BaseException, flag: str | None = None) -> str:
     With ``flag``, the library's parameter name (``exc.field``) is replaced by the flag
     the user typed: ``n_samples must be ...`` reads ``--samples must be ...``.
     """
-    from friction_model.errors import clip
+    from fgrasp_core.errors import clip
 
     text = " ".join(str(exc).split())
     if flag is not None and flag not in text:

@@ -11,9 +11,9 @@ import json
 import os
 import sys
 
-from friction_model.cli_support import with_examples
-from friction_model.errors import InputError
-from friction_model.fileio import atomic_write, check_output
+from fgrasp_core.cli_support import with_examples
+from fgrasp_core.errors import InputError
+from fgrasp_core.fileio import atomic_write, check_output
 
 __all__ = ["register"]
 
@@ -305,7 +305,7 @@ def _explore_active(args, spec) -> int:
 
 
 def _trial(args) -> int:
-    from friction_model.jsonio import read_json
+    from fgrasp_core.jsonio import read_json
     from grasp_service.grasp import grasps_from_dicts
 
     from .objects.library import load_object

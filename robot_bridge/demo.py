@@ -18,7 +18,7 @@ __all__ = ["register", "run_demo"]
 
 def register(subparsers) -> None:
     """Add ``demo`` to the ``fgrasp`` sub-commands."""
-    from friction_model.cli_support import with_examples
+    from fgrasp_core.cli_support import with_examples
 
     p = subparsers.add_parser(
         "demo", help="plan on the bundled two-material mug: uniform vs estimated friction, "
@@ -55,8 +55,8 @@ def _true_quality(mesh, grasp, faces) -> float:
 
 def run_demo(args) -> int:
     """Handle ``fgrasp demo``."""
-    from friction_model.checks import InputError
-    from friction_model.fileio import check_output_dir
+    from fgrasp_core.checks import InputError
+    from fgrasp_core.fileio import check_output_dir
     from grasp_service.planner import MAX_SAMPLES, plan
     from grasp_service.plots import plot_grasps
     from meshing.examples import two_material_mug

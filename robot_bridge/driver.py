@@ -33,7 +33,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import pose_to_msg
@@ -425,7 +425,7 @@ def load_backend(spec: str) -> Callable[..., RobotBackend]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from friction_model.cli_support import with_examples
+    from fgrasp_core.cli_support import with_examples
 
     p = argparse.ArgumentParser(
         prog="python -m robot_bridge.driver",

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError, check_vector
+from fgrasp_core.checks import InputError, check_vector
 from grasp_service.grasp import Grasp
 
 from .backend import check_press_direction
@@ -223,7 +223,7 @@ def decode_request(payload: bytes, *, max_bytes: int = 1 << 20) -> dict:
                          f"{max_bytes}", field="payload", code="too_large")
     if not payload.strip():
         return {"schema": SCHEMA}
-    from friction_model.jsonio import loads_bounded
+    from fgrasp_core.jsonio import loads_bounded
 
     try:  # bounded: nesting, string and number lengths, no NaN / overflow / duplicate keys
         body = loads_bounded(payload, "request", field="payload", max_bytes=max_bytes)
@@ -396,7 +396,7 @@ def zenoh_config(*, listen=(), connect=(), config=None):
     elif isinstance(config, dict):
         conf = zenoh.Config.from_json5(json.dumps(config))
     else:
-        from friction_model.jsonio import check_json5_file
+        from fgrasp_core.jsonio import check_json5_file
 
         text = str(config)
         try:
@@ -430,7 +430,7 @@ def open_session(*, listen=(), connect=(), config=None):
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exc:
-        from grasp_service.zenoh_session import session_error_message
+        from fgrasp_core.zenoh import session_error_message
 
         raise InputError(session_error_message(exc, listen=listen, connect=connect),
                          field="endpoints", code="invalid") from None

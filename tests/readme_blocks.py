@@ -20,7 +20,7 @@ prints a line containing ``ready`` (``fgrasp serve`` and the robot driver do),
 and stops it when the test ends. A ``python`` block runs as one script.
 
 Endpoints: the README's service commands use the default endpoint, which
-``FGRASP_ENDPOINT`` moves (see :mod:`grasp_service.zenoh_session`), so the test
+``FGRASP_ENDPOINT`` moves (see :mod:`fgrasp_core.zenoh`), so the test
 sets it to a free port; endpoints the README writes out (``tcp/127.0.0.1:7447``
 for the service, ``tcp/127.0.0.1:7448`` for the driver) are rewritten to the
 same free ports before a block runs.

@@ -1,5 +1,5 @@
 """Start-up of the ``fgrasp`` command line: what it imports, and the lazy package exports
-(:mod:`friction_model.lazy`) that keep ``import pkg`` cheap.
+(:mod:`fgrasp_core.lazy`) that keep ``import pkg`` cheap.
 
 The import checks run in a fresh interpreter (a subprocess), since this one has
 already imported everything the other tests use.
@@ -60,15 +60,15 @@ with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
 
 def test_the_error_class_loads_without_numpy():
     loaded = _imported_after("from friction_model import InputError\n"
-                             "from friction_model.checks import InputError as Same\n"
+                             "from fgrasp_core.checks import InputError as Same\n"
                              "assert InputError is Same")
-    assert "numpy" in loaded  # friction_model.checks needs it; the next line does not
+    assert "numpy" in loaded  # fgrasp_core.checks needs it; the next line does not
     assert not _imported_after("from friction_model import InputError") & set(HEAVY)
 
 
 def test_the_check_can_see_a_heavy_import():
     # the same check on a script that does import numpy: it must be caught
-    assert "numpy" in _imported_after("import friction_model.checks")
+    assert "numpy" in _imported_after("import fgrasp_core.checks")
 
 
 @pytest.mark.parametrize("package", PACKAGES)

@@ -9,9 +9,9 @@ attachments), ``cdr`` (CDR through rosbags), ``pointcloud2`` (friction maps),
 running GraspService), ``commands`` (the ``--ros-*`` options).
 """
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
-# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# Each public name -> the module defining it, imported on first use (fgrasp_core.lazy):
 # ``import grasp_service.ros2`` loads none of them.
 _WHERE = {
     "SERVICE": ".grasp_planning",

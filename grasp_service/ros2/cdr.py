@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .msgdefs import load_library
 

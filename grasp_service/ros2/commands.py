@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from friction_model.errors import InputError
+from fgrasp_core.errors import InputError
 
 __all__ = ["add_ros2_args", "ros2_settings", "ZENOH_OVERRIDES"]
 

@@ -21,7 +21,7 @@ import re
 import time
 from dataclasses import dataclass
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["ADMIN_SPACE", "GID_SIZE", "Attachment", "QoS", "SERVICE_QOS", "MAP_QOS",
            "dds_type_name", "check_ros_name", "data_key", "mangle", "liveliness_token",

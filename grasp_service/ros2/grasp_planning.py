@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["Ros2Settings", "answer_request", "error_codes", "SOURCE", "REQUEST", "RESPONSE",
            "SERVICE"]

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["DISTROS", "FieldType", "Field", "MessageDef", "InterfaceLibrary", "parse_msg",
            "split_srv", "PRIMITIVES", "load_library"]

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from friction_model.checks import InputError, check_points
+from fgrasp_core.checks import InputError, check_points
 
 __all__ = ["MAP_FIELDS", "point_dtype", "friction_cloud", "friction_from_cloud"]
 

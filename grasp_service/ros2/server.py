@@ -198,7 +198,7 @@ class Ros2Bridge:
 
     def _on_query(self, query) -> None:
         # zenoh's callback thread: check the attachment, take a slot, hand on, return
-        from friction_model.checks import InputError
+        from fgrasp_core.checks import InputError
 
         try:
             att = decode_attachment(None if query.attachment is None

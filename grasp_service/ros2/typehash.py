@@ -21,7 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .msgdefs import FieldType, InterfaceLibrary, load_library
 

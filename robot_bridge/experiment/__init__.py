@@ -1,8 +1,8 @@
 """The paper's experiments: every object through the service, scored against ground truth."""
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
-# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# Each public name -> the module defining it, imported on first use (fgrasp_core.lazy):
 # ``import robot_bridge.experiment`` loads none of them.
 _WHERE = {
     "EstimationScore": ".scoring",

@@ -15,7 +15,7 @@ import json
 import os
 import sys
 
-from friction_model.errors import InputError
+from fgrasp_core.errors import InputError
 
 __all__ = ["register", "add_arguments", "run_active", "format_active_summary",
            "format_study_table",
@@ -76,7 +76,7 @@ def run_active(args) -> int:
     with the run's duration (or metrics.json with ``--json``)."""
     import warnings
 
-    from friction_model.fileio import check_output_dir, removing_new_dirs
+    from fgrasp_core.fileio import check_output_dir, removing_new_dirs
 
     from ..objects.library import list_objects
     from .active_study import (

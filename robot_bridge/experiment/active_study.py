@@ -311,7 +311,7 @@ def run_active_study(objects, *, seeds: int = 5, budget: int = 4,
         ``strokes_to_floor`` (over every run of every object), ``cork_trivet``
         (when run), ``grasps`` (when run), ``seconds_total``.
     """
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
 
     for nm, v, lo, hi in (("seeds", seeds, 1, 20), ("budget", budget, 1, 32)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:

@@ -7,7 +7,7 @@ import json
 import socket
 import tempfile
 
-from friction_model.errors import InputError
+from fgrasp_core.errors import InputError
 
 __all__ = ["register", "local_service", "free_port"]
 
@@ -42,7 +42,7 @@ def local_service(*, workers: int = 2, prefix: str = "fgrasp/experiment"):
 
 def register(subparsers) -> None:
     """Add ``experiment`` to the ``fgrasp`` sub-commands."""
-    from friction_model.cli_support import with_examples
+    from fgrasp_core.cli_support import with_examples
 
     p = subparsers.add_parser(
         "experiment", help="run the paper's experiments, write a report",
@@ -123,7 +123,7 @@ def run_experiment(args) -> int:
         from .grasp_commands import run_grasps
 
         return run_grasps(args)
-    from friction_model.fileio import check_output_dir, removing_new_dirs
+    from fgrasp_core.fileio import check_output_dir, removing_new_dirs
     from meshing.reconstruct import LEGACY_OPTIONS
 
     from ..objects.library import list_objects

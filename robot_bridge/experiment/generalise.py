@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["run_generalise", "score_run", "summarise", "generalise_targets", "load_run",
            "SECTION", "DEFAULT_N", "DEFAULT_BUDGET", "TOUCH_DISTANCE", "MIN_MATERIAL_POINTS",
@@ -119,7 +119,7 @@ def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None
 
 # ---------------------------------------------------------------------- running
 def _save_run(folder: str, cloud, T: np.ndarray, steps) -> None:
-    from friction_model.fileio import atomic_write
+    from fgrasp_core.fileio import atomic_write
 
     os.makedirs(folder, exist_ok=True)
     cloud.to_ply(os.path.join(folder, "cloud.ply"))

@@ -11,7 +11,7 @@ import json
 import os
 import warnings
 
-from friction_model.errors import InputError
+from fgrasp_core.errors import InputError
 
 __all__ = ["add_arguments", "run_generalise_command", "format_generalise_summary"]
 
@@ -38,7 +38,7 @@ def run_generalise_command(args) -> int:
                          code="range")
     if args.seed is not None and args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}", field="seed", code="range")
-    from friction_model.fileio import check_output_dir, removing_new_dirs
+    from fgrasp_core.fileio import check_output_dir, removing_new_dirs
 
     force = bool(getattr(args, "force", False))
     check_output_dir(args.out, force=force, option="-o")

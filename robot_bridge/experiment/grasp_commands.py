@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from friction_model.errors import InputError
+from fgrasp_core.errors import InputError
 
 __all__ = ["add_arguments", "run_grasps", "format_grasp_summary", "write_grasp_report"]
 
@@ -26,7 +26,7 @@ def run_grasps(args) -> int:
     service, write ``--out``/metrics.json and report.html, print a summary."""
     import warnings
 
-    from friction_model.fileio import check_output_dir, removing_new_dirs
+    from fgrasp_core.fileio import check_output_dir, removing_new_dirs
 
     from ..objects.library import list_objects
     from ..sim.pybullet_backend import PybulletBackend

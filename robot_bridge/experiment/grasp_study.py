@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.grasp import Grasp, grasps_from_dicts
 
 from ..objects.library import load_object

@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.schema import ServiceError
 
 from ..objects.library import list_objects

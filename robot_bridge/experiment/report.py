@@ -11,7 +11,7 @@ import html
 import json
 import os
 
-from friction_model.fileio import atomic_write
+from fgrasp_core.fileio import atomic_write
 
 __all__ = ["write_report", "write_metrics", "data_uri"]
 

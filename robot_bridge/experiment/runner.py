@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
 from grasp_service.grasp import Grasp, grasps_from_dicts

@@ -25,7 +25,7 @@ import signal
 import sys
 import threading
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from ..driver import serve_driver
 from ..wire import (

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from ..objects.library import ObjectSpec, load_object
 from ..sim.scene import FINGER_FRICTION, FINGER_SPINNING_FRICTION

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["WrenchSource", "ExternalWrenchEstimate", "WrenchTopic", "WRENCH_TYPE"]
 

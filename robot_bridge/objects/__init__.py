@@ -1,8 +1,8 @@
 """The object library: multi-material objects with known friction (JSON data files)."""
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
-# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# Each public name -> the module defining it, imported on first use (fgrasp_core.lazy):
 # ``import robot_bridge.objects`` loads none of them.
 _WHERE = {
     "FORMAT": ".library",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["texture_path", "object_stroke"]
 

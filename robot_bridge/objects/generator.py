@@ -45,8 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
-from friction_model.checks import InputError
-from friction_model.fileio import atomic_write
+from fgrasp_core.checks import InputError
+from fgrasp_core.fileio import atomic_write
 
 __all__ = ["GeneratedObject", "generate_object", "generate_objects", "SHAPE_KINDS",
            "SCAN_FILES", "MU_RANGE", "SIMILAR_COLOUR_SHARE", "GENERATOR_VERSION",
@@ -482,7 +482,7 @@ def generate_object(seed: int, out_dir: str | os.PathLike, *, kind: str | None =
     if kind is not None and kind not in SHAPE_KINDS:
         raise InputError(f"kind must be one of {list(SHAPE_KINDS)}, got {kind!r}",
                          field="kind", code="range")
-    from friction_model.ply import write_ply
+    from fgrasp_core.ply import write_ply
 
     rng = np.random.default_rng([int(seed), 12])
     kind = kind or str(rng.choice(SHAPE_KINDS))

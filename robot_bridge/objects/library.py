@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError, check_points, check_pose
+from fgrasp_core.checks import InputError, check_points, check_pose
 
 from . import mesh_parts as _mp
 from .fields import object_stroke, texture_path
@@ -520,7 +520,7 @@ def load_object(name_or_path: str | Path | dict | ObjectSpec) -> ObjectSpec:
         if not path.exists():
             raise InputError(f"unknown object {text!r}; known objects: "
                              f"{', '.join(list_objects())}", field="object", code="missing")
-    from friction_model.jsonio import read_json
+    from fgrasp_core.jsonio import read_json
 
     return _from_dict(read_json(path, "object"), str(path))
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from . import mesh_parts as _mp
 from .library import Part, Primitive, _num, _part, _pose

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from friction_model.checks import InputError
-from friction_model.fileio import atomic_write
+from fgrasp_core.checks import InputError
+from fgrasp_core.fileio import atomic_write
 
 __all__ = [
     "UNITS", "MAX_EXTENT", "MIN_EXTENT", "MAX_MESH_BYTES", "VHACD_PARAMS", "MeshData",
@@ -145,7 +145,7 @@ def read_mesh_file(path: str | Path, field: str = "file"
     ext = path.suffix.lower()
     props: dict = {}
     if ext == ".ply":
-        from friction_model.ply import read_ply
+        from fgrasp_core.ply import read_ply
 
         try:
             ply = read_ply(data)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import minimum_filter
 
-from friction_model.checks import InputError, check_pose, check_vector
+from fgrasp_core.checks import InputError, check_pose, check_vector
 from friction_model.params import PLANNER, SIDE
 from friction_model.stroke_geometry import SAMPLE_STEP
 

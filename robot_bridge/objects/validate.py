@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from friction_model.checks import InputError, clip
+from fgrasp_core.checks import InputError, clip
 
 from . import mesh_parts as _mp
 from .library import ObjectSpec, _sample_prim, _sdf, load_object
@@ -180,7 +180,7 @@ def validate_object(path: str | Path, *, touch_tolerance: float = TOUCH_TOLERANC
     material with no faces); parts touching; the file's own stroke lying on the
     object.
     """
-    from friction_model.jsonio import read_json
+    from fgrasp_core.jsonio import read_json
 
     p = Path(path)
     if not math.isfinite(touch_tolerance) or touch_tolerance < 0:

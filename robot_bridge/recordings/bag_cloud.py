@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.pointcloud import PointCloud
 
 from .bags import CLOUD_TYPE, open_bag, read_tf, read_topic

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError, check_vector
+from fgrasp_core.checks import InputError, check_vector
 from friction_model.haptics import DEFAULT_MIN_NORMAL_FORCE, HapticTrace
 
 from .bags import POSE_TYPE, WRENCH_TYPE, open_bag, read_tf, read_topic

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 __all__ = ["BagTopic", "open_bag", "read_topic", "TfTree", "read_tf", "stamp_seconds",
            "WRENCH_TYPE", "POSE_TYPE", "TF_TYPE", "CLOUD_TYPE"]

@@ -11,8 +11,8 @@ from __future__ import annotations
 import json
 import os
 
-from friction_model.cli_support import check_output_suffix, with_examples
-from friction_model.errors import InputError
+from fgrasp_core.cli_support import check_output_suffix, with_examples
+from fgrasp_core.errors import InputError
 
 __all__ = ["register"]
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from friction_model.checks import InputError, check_pose
+from fgrasp_core.checks import InputError, check_pose
 from friction_model.pointcloud import PointCloud
 
 __all__ = ["Intrinsics", "read_intrinsics", "read_extrinsics", "RgbdView", "cloud_from_rgbd",

@@ -4,7 +4,7 @@ Everything here imports pybullet lazily, inside functions, so importing the
 package stays cheap.
 """
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
 _WHERE = {"PybulletBackend": ".pybullet_backend"}
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.pointcloud import PointCloud
 
 from .scene import WORKSPACE_BOX, Scene, camera_target

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.grasp import Grasp
 
 from ..backend import FailureStage, TrialResult

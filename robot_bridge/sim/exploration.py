@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError, check_vector
+from fgrasp_core.checks import InputError, check_vector
 from friction_model.haptics import HapticTrace
 
 from ..backend import check_press_direction

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from friction_model.checks import check_pose
+from fgrasp_core.checks import check_pose
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from .panda import _LOWER, _SEEDS, _UPPER, GRIPPER_LINK, HOME_Q, Panda
 from .scene import _TABLE_CENTRE, _TABLE_HALF

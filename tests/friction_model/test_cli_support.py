@@ -4,8 +4,8 @@ import argparse
 
 import pytest
 
-from friction_model.checks import InputError
-from friction_model.cli_support import check_output_suffix, with_examples
+from fgrasp_core.checks import InputError
+from fgrasp_core.cli_support import check_output_suffix, with_examples
 
 
 def test_output_suffix_must_say_the_format():

@@ -102,7 +102,7 @@ def test_entry_point_exit_status(inputs):
 
 
 def test_cloud_file_with_0_255_float_colours(inputs, tmp_path):
-    from friction_model.ply import write_ply
+    from fgrasp_core.ply import write_ply
 
     xyz = np.random.default_rng(0).uniform(0, 0.1, (50, 3))
     path = tmp_path / "bad.ply"

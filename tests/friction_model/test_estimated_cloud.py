@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from fgrasp_core.ply import read_ply
 from friction_model import EstimatedCloud, InputError, PointCloud, read_cloud
-from friction_model.ply import read_ply
 
 
 def _small(seed=0, n=50):

@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from friction_model.fileio import atomic_write
+from fgrasp_core.fileio import atomic_write
 
 
 def test_atomic_write_replaces_and_leaves_no_temporary(tmp_path):

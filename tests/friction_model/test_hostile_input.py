@@ -7,15 +7,15 @@ import stat
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError, clip
-from friction_model.fileio import (
+from fgrasp_core.checks import InputError, clip
+from fgrasp_core.fileio import (
     atomic_write,
     check_output,
     check_output_dir,
     removing_new_dirs,
 )
+from fgrasp_core.ply import read_ply, read_ply_header, write_ply
 from friction_model.haptics import read_trace
-from friction_model.ply import read_ply, read_ply_header, write_ply
 
 XYZ = b"property float x\nproperty float y\nproperty float z\n"
 

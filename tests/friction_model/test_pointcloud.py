@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.pointcloud import PointCloud, read_cloud
 

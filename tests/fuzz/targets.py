@@ -145,7 +145,7 @@ def _write_mesh_files(workdir: Path) -> None:
     """Write the mesh files the object seeds name (once per work folder)."""
     if (workdir / "split.ply").exists():
         return
-    from friction_model.ply import write_ply
+    from fgrasp_core.ply import write_ply
 
     fm = tiny_mesh()
     v, f = np.asarray(fm.mesh.vertices), np.asarray(fm.mesh.faces)
@@ -163,7 +163,7 @@ def _mesh_file_seeds() -> list[bytes]:
     stl = trimesh.exchange.stl.export_stl_ascii(fm.mesh).encode()
     stl_bin = trimesh.exchange.stl.export_stl(fm.mesh)
     v, f = np.asarray(fm.mesh.vertices), np.asarray(fm.mesh.faces)
-    from friction_model.ply import write_ply
+    from fgrasp_core.ply import write_ply
 
     ply = write_ply({"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, f)
     # the extension travels in the first line so one seed list covers the three readers
@@ -189,15 +189,15 @@ def _config_seeds() -> list[bytes]:
 # ----------------------------------------------------------------- running one input
 
 def _input_errors():
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
     from grasp_service.schema import ServiceError
 
     return (InputError, ServiceError)
 
 
 def _run_ply(data: bytes, workdir: Path) -> str:
+    from fgrasp_core.ply import read_ply
     from friction_model.estimated_cloud import EstimatedCloud
-    from friction_model.ply import read_ply
     from friction_model.pointcloud import read_cloud
     from grasp_service.schema import Limits, check_blob_limits
     from meshing.friction_mesh import FrictionMesh
@@ -259,7 +259,7 @@ def _run_mesh_file(data: bytes, workdir: Path) -> str:
 
 
 def _run_grasps(data: bytes, workdir: Path) -> str:
-    from friction_model.jsonio import read_json
+    from fgrasp_core.jsonio import read_json
     from grasp_service.grasp import grasps_from_dicts
 
     path = workdir / "grasps.json"

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from friction_model.checks import InputError
-from friction_model.jsonio import loads_bounded
+from fgrasp_core.checks import InputError
+from fgrasp_core.jsonio import loads_bounded
 from grasp_service.schema import ErrorCode, Limits, ServiceError, decode_request
 
 from .runner import HANG_S, fuzz, fuzz_pool, run_input
@@ -73,7 +73,7 @@ def test_corpus_replays_without_crash(pool, target):
 
 
 def test_the_60_byte_ply_is_refused_at_once():
-    from friction_model.ply import read_ply
+    from fgrasp_core.ply import read_ply
 
     data = (corpus_dir() / "ply" / "issue17_empty_element_999999999999.bin").read_bytes()
     assert data == b"ply\nformat ascii 1.0\nelement junk 999999999999\nend_header\n"

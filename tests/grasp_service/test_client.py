@@ -14,7 +14,7 @@ import uuid
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.client import GraspClient, client_config
 from grasp_service.schema import VERSION, ErrorCode, ServiceError, dumps
 

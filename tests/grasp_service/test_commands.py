@@ -57,7 +57,7 @@ def test_plan_errors_exit_2_with_a_message(tmp_path, capsys):
     assert main(["plan", str(tmp_path / "missing.ply")]) == 2
     assert "cannot read" in capsys.readouterr().err
     plain = tmp_path / "plain.ply"
-    from friction_model.ply import write_ply
+    from fgrasp_core.ply import write_ply
 
     m = standing_box()
     v = m.vertices

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.compare import compare_modes, contact_faces, friction_split, match_grasps
 from meshing.friction_mesh import FrictionMesh
 

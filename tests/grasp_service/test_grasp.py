@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.grasp import FrictionMode, Grasp, grasps_from_dicts, pose_from_msg, pose_to_msg
 
 

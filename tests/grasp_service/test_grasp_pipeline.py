@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.pipeline import estimate_friction
 from grasp_service.grasp_pipeline import grasp_from_cloud
 from grasp_service.planner import plan

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.hold import HoldParams, HoldProblem
 from grasp_service.hold_probability import friction_draws, hold_probability
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.hold_scores import hold_summary, rank_order, score_grasps
 from grasp_service.planner import plan
 

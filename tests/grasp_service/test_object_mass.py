@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.object_mass import DEFAULT_DENSITY, estimate_mass
 from meshing.friction_mesh import FrictionMesh
 

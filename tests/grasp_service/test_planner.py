@@ -3,7 +3,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.gripper import PandaHand
 from grasp_service.planner import REJECTION_STAGES, plan
 from grasp_service.quality import ferrari_canny_l1

@@ -412,7 +412,7 @@ def test_nan_in_json_and_in_mesh(session, mug):
     v = np.array(mug.mesh.vertices)
     v[3] = np.nan
     bad = FrictionMesh.uniform(trimesh.creation.box(extents=(0.05, 0.05, 0.05)), 0.3).to_ply()
-    from friction_model.ply import write_ply
+    from fgrasp_core.ply import write_ply
 
     bad = write_ply({"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, mug.mesh.faces,
                     {"mu": mug.face_mu, "mu_var": mug.face_mu_var})
@@ -713,7 +713,7 @@ def test_next_stroke_on_a_cup_with_no_flat_top_is_a_side_stroke(client):
     flat top) gets a stroke on the side facing the robot's base, not an error."""
     from dataclasses import replace
 
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
     from friction_model.face_strokes import propose_stroke
     from friction_model.params import PLANNER
     from friction_model.stroke_planning import plan_stroke

@@ -5,7 +5,7 @@ import os
 import pytest
 import trimesh
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.store import ObjectStore, check_object_id
 from meshing.friction_mesh import FrictionMesh
 

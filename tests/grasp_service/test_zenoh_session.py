@@ -2,7 +2,7 @@
 
 import socket
 
-from grasp_service.zenoh_session import session_error_message
+from fgrasp_core.zenoh import session_error_message
 from robot_bridge.cli import main
 
 IN_USE = ("Can not create a new TCP listener bound to tcp/127.0.0.1:7451: [127.0.0.1:7451: "
@@ -50,9 +50,9 @@ def test_serve_on_a_port_in_use_says_so_in_one_line_and_leaves_no_folder(tmp_pat
 def test_default_endpoint_follows_the_environment(monkeypatch):
     import json
 
+    from fgrasp_core.zenoh import default_endpoint
     from grasp_service.client import client_config
     from grasp_service.service import zenoh_config
-    from grasp_service.zenoh_session import default_endpoint
 
     monkeypatch.delenv("FGRASP_ENDPOINT", raising=False)
     assert default_endpoint() == "tcp/127.0.0.1:7447"

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.pointcloud import PointCloud
 from meshing import FrictionMesh
 from meshing.commands import register
@@ -90,7 +90,7 @@ def test_bad_files_and_paths_are_named(tmp_path):
     cloud, _ = sphere_cloud(300, seed=2)
     xyz = cloud.xyz.copy()
     xyz[5, 1] = np.nan
-    from friction_model.ply import write_ply
+    from fgrasp_core.ply import write_ply
     write_ply({"x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2]}, path=str(nan))
     with pytest.raises(InputError, match=r"NaN"):
         _run(["mesh", str(nan), "-o", str(tmp_path / "m.ply"), "--default-mu", "0.5"])

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from meshing.examples import MUG_BAND_Z, MUG_HEIGHT, MUG_RADIUS, two_material_mug
 
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from friction_model.checks import InputError
-from friction_model.ply import read_ply
+from fgrasp_core.checks import InputError
+from fgrasp_core.ply import read_ply
 from meshing import FrictionMesh
 from meshing.examples import two_material_mug
 

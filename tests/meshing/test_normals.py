@@ -3,7 +3,7 @@ import logging
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from meshing import estimate_normals
 from meshing.normals import check_normals, flip_outward, orient_to_viewpoints, pca_normals
 from tests.meshing.meshing_clouds import box_cloud, sphere_cloud

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from meshing import FrictionMesh
 from meshing.examples import two_material_mug
 from meshing.plots import drawable_faces, plot_friction_mesh

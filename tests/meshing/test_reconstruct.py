@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.pointcloud import PointCloud
 from meshing import FrictionMesh, reconstruct, reconstruct_with_report
 from meshing.reconstruct import MIN_POINTS, cloud_friction

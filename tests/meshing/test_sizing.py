@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from meshing.sizing import (
     AUTO_DEPTH_RANGE,
     FACE_COUNT_RANGE,

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from meshing import nearest_transfer
 from meshing.transfer import nearest_index
 

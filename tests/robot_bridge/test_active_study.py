@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from robot_bridge.cli import build_parser
 from robot_bridge.experiment import active_study as st
 from robot_bridge.experiment.report import write_report

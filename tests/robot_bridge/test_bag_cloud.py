@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.pointcloud import read_cloud
 from robot_bridge.cli import main
 from robot_bridge.recordings.bag_cloud import cloud_from_bag, decode_pointcloud2

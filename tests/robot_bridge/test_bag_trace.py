@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.haptics import friction_samples, read_trace
 from robot_bridge.cli import main
 from robot_bridge.recordings.bag_trace import derive_normal, split_forces, trace_from_bag

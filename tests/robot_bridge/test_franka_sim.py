@@ -119,7 +119,7 @@ class TestGraspTrial:
 
 
     def test_capture_without_a_camera_is_refused_with_the_reason(self, rig):
-        from friction_model.checks import InputError
+        from fgrasp_core.checks import InputError
 
         _, _, hw = rig
         with pytest.raises(InputError, match="no camera source; capture is unavailable"):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.haptics import friction_samples
 from robot_bridge.franka.backend import assemble_trace
 from robot_bridge.franka.wrench import ExternalWrenchEstimate, WrenchTopic

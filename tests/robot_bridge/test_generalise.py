@@ -111,7 +111,7 @@ def test_report_table_and_figures_from_a_study(tmp_path):
 
 
 def test_bad_arguments_are_refused(tmp_path):
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
 
     with pytest.raises(InputError, match="n must be an integer in"):
         run_generalise(str(tmp_path), n=0)

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from robot_bridge.objects import load_object
 from robot_bridge.objects.generator import (
     MU_RANGE,

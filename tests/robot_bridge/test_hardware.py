@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.haptics import friction_samples
 from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage, RobotBackend

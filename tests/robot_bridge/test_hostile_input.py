@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from robot_bridge.cli import main
 from robot_bridge.objects.library import load_object
 from robot_bridge.objects.validate import validate_object

@@ -6,8 +6,8 @@ import os
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
-from friction_model.ply import write_ply
+from fgrasp_core.checks import InputError
+from fgrasp_core.ply import write_ply
 from robot_bridge.cli import main
 from robot_bridge.objects import (
     list_objects,

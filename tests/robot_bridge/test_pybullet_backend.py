@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.haptics import friction_samples
 from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage

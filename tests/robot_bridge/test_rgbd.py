@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.pointcloud import read_cloud
 from robot_bridge.cli import main
 from robot_bridge.recordings.rgbd import (

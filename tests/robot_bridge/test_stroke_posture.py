@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from robot_bridge.sim.exploration import TIP_OFFSET
 from robot_bridge.sim.stroke_posture import (
     TABLE_CLEARANCE,

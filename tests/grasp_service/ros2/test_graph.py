@@ -4,7 +4,7 @@ import struct
 
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.ros2.graph import (
     MAP_QOS,
     SERVICE_QOS,

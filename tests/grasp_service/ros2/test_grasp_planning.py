@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.planner import plan
 from grasp_service.ros2.grasp_planning import Ros2Settings, answer_request, error_codes
 from grasp_service.store import ObjectStore

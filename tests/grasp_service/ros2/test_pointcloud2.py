@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.ros2.cdr import ros2_types
 from grasp_service.ros2.pointcloud2 import MAP_FIELDS, friction_cloud, friction_from_cloud
 

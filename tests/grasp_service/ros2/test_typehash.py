@@ -2,7 +2,7 @@
 
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from grasp_service.ros2.msgdefs import InterfaceLibrary, _bundled_texts, load_library, parse_msg
 from grasp_service.ros2.typehash import (
     NO_TYPE_HASH,

@@ -9,7 +9,7 @@ deeper than ``max_depth``, holds a string longer than ``max_string`` bytes or a
 number token longer than ``max_number`` characters; it then parses with
 hooks that refuse NaN / Infinity, floats that overflow to infinity, integers
 outside int64 and duplicate keys in one object. Every refusal is an
-:class:`~friction_model.checks.InputError` naming the source and, where there
+:class:`~fgrasp_core.checks.InputError` naming the source and, where there
 is one, the field (``parts[0].shapes[1].position[2]``) or the line.
 """
 

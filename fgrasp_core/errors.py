@@ -1,5 +1,5 @@
 """The error a user's bad input raises, and message clipping: no numpy, so the command
-line can name errors without loading the numerical stack (:mod:`friction_model.checks`
+line can name errors without loading the numerical stack (:mod:`fgrasp_core.checks`
 re-exports both)."""
 
 from __future__ import annotations
