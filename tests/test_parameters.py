@@ -39,7 +39,8 @@ def _default(func, name):
 
 
 def _library_cases():
-    from friction_model.active import prior_cloud
+    from friction_model.uncertainty import prior_cloud
+
     from friction_model.association import associate
     from friction_model.estimator import FrictionEstimator
     from friction_model.filtering import (
