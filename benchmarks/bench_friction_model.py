@@ -24,9 +24,7 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "tests", "friction_model"))
-
-from friction_scenes import bands, box_scene, cork_trivet_scene, stroke  # noqa: E402
+sys.path.insert(0, os.path.join(HERE, ".."))  # the repository root: its tests' scenes
 
 from friction_model import (  # noqa: E402
     FrictionEstimator,
@@ -35,6 +33,12 @@ from friction_model import (  # noqa: E402
     supervoxels,
 )
 from friction_model.association import associate  # noqa: E402
+from tests.friction_model.friction_scenes import (  # noqa: E402
+    bands,
+    box_scene,
+    cork_trivet_scene,
+    stroke,
+)
 
 AUTHORS_S = 0.044  # the authors' C++/PCL pipeline on ~10k object points, 400 samples
 TARGET_10K_S = 2 * AUTHORS_S

@@ -44,12 +44,13 @@ import os
 import queue
 import re
 import signal
-import socket
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
+
+from tests.loopback import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -116,12 +117,6 @@ def standalone_blocks(text: str, command: str) -> list[dict]:
     return [b for b in readme_blocks(text) if standalone_command(b) == command]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _commands(code: str) -> list[str]:
     """The shell lines of a block, continuations joined, blank lines dropped."""
     out, cur = [], ""
@@ -140,7 +135,7 @@ class ReadmeRunner:
     def __init__(self, folder: Path, *, timeout: float):
         self.folder = folder
         self.timeout = timeout
-        self.service_port, self.driver_port = _free_port(), _free_port()
+        self.service_port, self.driver_port = free_port(), free_port()
         (folder / ".venv").symlink_to(ROOT / ".venv")
         self.env = {**os.environ, "PYTHONPATH": str(ROOT),
                     "FGRASP_ENDPOINT": f"tcp/127.0.0.1:{self.service_port}"}

@@ -10,7 +10,7 @@ import re
 
 import pytest
 
-from .readme_blocks import (
+from tests.readme_blocks import (
     README,
     ROOT,
     SIZE_OPTIONS,

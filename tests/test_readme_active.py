@@ -5,7 +5,7 @@ workers while ``tests/test_readme.py`` runs on the other."""
 
 import pytest
 
-from .readme_blocks import run_standalone
+from tests.readme_blocks import run_standalone
 
 
 @pytest.mark.slow

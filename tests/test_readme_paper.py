@@ -4,7 +4,7 @@ on one of ``make test``'s workers while ``tests/test_readme.py`` runs on the oth
 
 import pytest
 
-from .readme_blocks import run_standalone
+from tests.readme_blocks import run_standalone
 
 
 @pytest.mark.slow

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from friction_scenes import three_material_scene
 
 from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud, estimate_friction
 from friction_model.active import (
@@ -17,6 +16,7 @@ from friction_model.active import (
     random_stroke,
     top_surface,
 )
+from tests.friction_model.friction_scenes import three_material_scene
 
 H = 0.05  # box height of the synthetic object
 

@@ -8,10 +8,10 @@ import sys
 
 import numpy as np
 import pytest
-from friction_scenes import three_material_scene
 
 from friction_model import EstimatedCloud, InputError, read_cloud
 from friction_model.commands import register
+from tests.friction_model.friction_scenes import three_material_scene
 
 
 def _run(argv):

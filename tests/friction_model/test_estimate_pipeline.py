@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from friction_scenes import three_material_scene
 
 from friction_model import (
     EstimatedCloud,
@@ -15,6 +14,7 @@ from friction_model import (
     read_cloud,
     read_trace,
 )
+from tests.friction_model.friction_scenes import three_material_scene
 
 
 def test_summary_is_json_ready_and_counts_add_up():

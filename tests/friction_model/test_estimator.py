@@ -2,14 +2,6 @@
 
 import numpy as np
 import pytest
-from friction_scenes import (
-    cork_trivet_scene,
-    noisy_three_material_scene,
-    shaded_three_material_scene,
-    three_material_scene,
-    toy_blocks_scene,
-    two_material_scene,
-)
 
 from friction_model import (
     FrictionEstimator,
@@ -19,6 +11,14 @@ from friction_model import (
     estimate_friction,
     filter_cloud,
     supervoxels,
+)
+from tests.friction_model.friction_scenes import (
+    cork_trivet_scene,
+    noisy_three_material_scene,
+    shaded_three_material_scene,
+    three_material_scene,
+    toy_blocks_scene,
+    two_material_scene,
 )
 
 

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from friction_scenes import three_material_scene
 from matplotlib.image import imread
 
 from friction_model import EstimatedCloud, HapticTrace, PointCloud, estimate_friction
@@ -12,6 +11,7 @@ from friction_model.plots import (
     save_pngs,
     stroke_view,
 )
+from tests.friction_model.friction_scenes import three_material_scene
 
 
 def _stroke_line(ax):

@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-from friction_scenes import cork_trivet_scene, stroke, three_material_scene
 from scipy.spatial import cKDTree
 
 from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud, estimate_friction
 from friction_model.active import area_weighted_sd, concatenate_traces
 from friction_model.spatial import spatial_update
+from tests.friction_model.friction_scenes import cork_trivet_scene, stroke, three_material_scene
 
 
 def _truth(scene, est):

@@ -14,9 +14,9 @@ import argparse
 import sys
 import time
 
-from .runner import HEADER, fuzz, fuzz_pool, save_crash
-from .service_fuzz import fuzz_service
-from .targets import REQUEST_TARGET, TARGETS
+from tests.fuzz.runner import HEADER, fuzz, fuzz_pool, save_crash
+from tests.fuzz.service_fuzz import fuzz_service
+from tests.fuzz.targets import REQUEST_TARGET, TARGETS
 
 
 def main(argv=None) -> int:

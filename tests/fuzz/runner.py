@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mutate import mutate
-from .targets import TARGETS, corpus_dir, workdir_for
+from tests.fuzz.mutate import mutate
+from tests.fuzz.targets import TARGETS, corpus_dir, workdir_for
 
 __all__ = ["Counts", "fuzz_pool", "fuzz", "run_input", "save_crash"]
 
@@ -73,8 +73,7 @@ def _worker_init(memory_bound: int) -> None:
     import grasp_service.service  # noqa: F401
     import robot_bridge.objects.validate  # noqa: F401
     from meshing.friction_mesh import FrictionMesh  # noqa: F401
-
-    from .targets import tiny_mesh
+    from tests.fuzz.targets import tiny_mesh
 
     tiny_mesh()
     try:

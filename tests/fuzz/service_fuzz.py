@@ -14,16 +14,16 @@ from __future__ import annotations
 import base64
 import contextlib
 import json
-import socket
 import tempfile
 import time
 import uuid
 
 import numpy as np
 
-from .mutate import mutate
-from .runner import HANG_S, Counts
-from .targets import REQUEST_TARGET, tiny_cloud, tiny_mesh
+from tests.fuzz.mutate import mutate
+from tests.fuzz.runner import HANG_S, Counts
+from tests.fuzz.targets import REQUEST_TARGET, tiny_cloud, tiny_mesh
+from tests.loopback import free_port
 
 __all__ = ["running_replica", "request_seeds", "request_inputs", "send", "fuzz_service",
            "pack", "unpack"]
@@ -31,12 +31,6 @@ __all__ = ["running_replica", "request_seeds", "request_inputs", "send", "fuzz_s
 _HOSTILE_KEYS = ["objects/*", "objects/**", "objects/a?b", "objects/a?b=c", "objects/" + "x" * 70,
                  "plan?x=1", "objects/fuzzobj?op=delete", "objects/-bad", "objects/a.b",
                  "objects/fuzzobj/extra", "objects/$*"]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @contextlib.contextmanager
@@ -50,7 +44,7 @@ def running_replica(workers: int = 2):
     from grasp_service.service import GraspService, ServiceConfig
 
     prefix = f"fuzz/{uuid.uuid4().hex[:8]}"
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     limits = Limits(max_request_bytes=8 << 20, default_deadline_s=4.0, max_deadline_s=4.0)
     with tempfile.TemporaryDirectory(prefix="fgrasp-fuzz-svc-") as data_dir:
         service = GraspService(ServiceConfig(prefix=prefix, listen=(endpoint,), workers=workers,

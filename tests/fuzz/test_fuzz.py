@@ -16,9 +16,8 @@ from hypothesis import strategies as st
 from friction_model.checks import InputError
 from friction_model.jsonio import loads_bounded
 from grasp_service.schema import ErrorCode, Limits, ServiceError, decode_request
-
-from .runner import HANG_S, fuzz, fuzz_pool, run_input
-from .targets import TARGETS, corpus_dir
+from tests.fuzz.runner import HANG_S, fuzz, fuzz_pool, run_input
+from tests.fuzz.targets import TARGETS, corpus_dir
 
 #: Inputs per reader in ``make test`` (seeded: the same inputs every run).
 N_TEST = 150

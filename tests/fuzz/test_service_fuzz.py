@@ -13,9 +13,10 @@ import time
 import pytest
 
 from grasp_service.client import GraspClient
-
-from .service_fuzz import fuzz_service, running_replica, send, unpack
-from .targets import corpus_dir, tiny_mesh
+from tests.fuzz.service_fuzz import fuzz_service, running_replica, send, unpack
+from tests.fuzz.targets import corpus_dir, tiny_mesh
+from tests.loopback import free_port
+from tests.processes import wait_dead
 
 pytestmark = pytest.mark.slow
 
@@ -132,9 +133,7 @@ def test_bounded_fuzz_run_of_the_service():
 
 def test_workers_die_with_a_killed_replica(tmp_path):
     """kill -9 of ``fgrasp serve`` takes its workers with it, busy or idle."""
-    from .service_fuzz import _free_port
-
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     prefix = f"fuzz/kill{os.getpid()}"
     proc = subprocess.Popen([sys.executable, "-m", "grasp_service.service_commands", "serve",
                              "--listen", endpoint, "--prefix", prefix, "--workers", "2",
@@ -165,10 +164,8 @@ def test_workers_die_with_a_killed_replica(tmp_path):
             proc.wait(10)
         finally:
             session.close()
-        from tests.grasp_service.test_worker_pool import _wait_dead
-
         assert len(pids) == 2
-        assert _wait_dead(pids, timeout=5) == []
+        assert wait_dead(pids, timeout=5) == []
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)

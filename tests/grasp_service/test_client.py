@@ -17,9 +17,9 @@ import pytest
 from friction_model.checks import InputError
 from grasp_service.client import GraspClient, client_config
 from grasp_service.schema import VERSION, ErrorCode, ServiceError, dumps
-
-sys.path.insert(0, os.path.dirname(__file__))
-from test_service import Replica, free_port, mug_mesh  # noqa: E402
+from tests.grasp_service.friction_meshes import mug_mesh
+from tests.grasp_service.replicas import Replica, friction_scene
+from tests.loopback import free_port
 
 pytestmark = pytest.mark.slow
 
@@ -181,9 +181,8 @@ def test_remote_estimate_writes_the_cloud(replicas, tmp_path, capsys):
 
     if not hasattr(friction_model, "estimate_friction"):
         pytest.skip("friction_model.estimate_friction has not landed")
-    from test_service import _friction_scene
 
-    cloud, trace = _friction_scene()
+    cloud, trace = friction_scene()
     cloud.to_ply(str(tmp_path / "cloud.ply"))
     trace.to_json(str(tmp_path / "trace.json"))
     out = tmp_path / "est.ply"
@@ -327,11 +326,9 @@ def test_fgrasp_plan_remote_through_the_entry_point(replicas, client, mug, tmp_p
 
 
 def test_fgrasp_estimate_remote_through_the_entry_point(replicas, tmp_path, capsys):
-    from test_service import _friction_scene
-
     from robot_bridge.cli import main
 
-    cloud, trace = _friction_scene()
+    cloud, trace = friction_scene()
     cloud.to_ply(str(tmp_path / "cloud.ply"))
     trace.to_json(str(tmp_path / "trace.json"))
     ep = [x for r in replicas[1:] for x in ("--connect", r.endpoint)]

@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from robot_bridge.cli import main
-
-from .conftest import standing_box, two_material_box
+from tests.grasp_service.friction_meshes import standing_box, two_material_box
 
 
 @pytest.fixture

@@ -2,8 +2,7 @@ import numpy as np
 
 from grasp_service.exports import to_graspnet, to_moveit
 from grasp_service.planner import plan
-
-from .conftest import two_material_box
+from tests.grasp_service.friction_meshes import two_material_box
 
 
 def test_graspnet_rows_follow_its_convention():

@@ -13,10 +13,9 @@ from grasp_service.hold import (
     hold_margin,
     path_gravity,
 )
+from tests.grasp_service.hold_grasps import TOP_DOWN, random_grasps
 
 G = 9.81
-# top-down, closing along world +x: x_g = y_world, y_g = x_world, z_g = -z_world
-TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 def _pose(R=TOP_DOWN, t=(0.0, 0.0, 0.0)):
@@ -64,23 +63,9 @@ def test_hold_is_inversely_proportional_to_mass_and_grip_force_scales_it():
         assert c[0] == pytest.approx(a[0] / 2, rel=1e-6)
 
 
-def _random_grasps(rng, b):
-    """Nearly antipodal contact pairs with random tilted top-down poses."""
-    p = rng.normal(scale=0.005, size=(b, 2, 3))
-    p[:, 0, 0] -= 0.02
-    p[:, 1, 0] += 0.02
-    n = np.stack([np.array([1.0, 0, 0]) + rng.normal(scale=0.15, size=(b, 3)),
-                  np.array([-1.0, 0, 0]) + rng.normal(scale=0.15, size=(b, 3))], axis=1)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    R = Rotation.from_rotvec(rng.normal(scale=0.3, size=(b, 3))).as_matrix() @ TOP_DOWN
-    T = np.tile(np.eye(4), (b, 1, 1))
-    T[:, :3, :3] = R
-    return p, n, T
-
-
 def test_hold_never_decreases_when_a_contact_gets_more_friction():
     rng = np.random.default_rng(11)
-    p, n, T = _random_grasps(rng, 30)
+    p, n, T = random_grasps(rng, 30)
     com = np.array([0.0, 0.004, -0.01])
     mu = rng.uniform(0.1, 0.8, size=(30, 2))
     base, _ = hold_margin(p, n, mu, T, com, 0.4)
@@ -93,7 +78,7 @@ def test_hold_never_decreases_when_a_contact_gets_more_friction():
 
 def test_turning_the_scene_about_gravity_leaves_hold_unchanged():
     rng = np.random.default_rng(3)
-    p, n, T = _random_grasps(rng, 12)
+    p, n, T = random_grasps(rng, 12)
     com = np.array([0.003, -0.002, -0.015])
     mu = rng.uniform(0.2, 0.9, size=(12, 2))
     params = HoldParams(start_rotation=np.eye(3) @ PANDA_START_ROTATION)
@@ -112,7 +97,7 @@ def test_turning_the_scene_about_gravity_leaves_hold_unchanged():
 
 def test_certificate_bounds_hold_everywhere_and_is_tight_where_solved():
     rng = np.random.default_rng(8)
-    p, n, T = _random_grasps(rng, 20)
+    p, n, T = random_grasps(rng, 20)
     for params in (HoldParams(), HoldParams(patch_radius=0.01, contact_radius=0.015)):
         prob = HoldProblem(p, n, T, np.array([0.0, 0.0, -0.01]), 0.5, params)
         mu0 = rng.uniform(0.2, 0.9, size=(20, 2))

@@ -4,14 +4,13 @@ import pytest
 from friction_model.checks import InputError
 from grasp_service.hold import HoldParams, HoldProblem
 from grasp_service.hold_probability import friction_draws, hold_probability
-
-from .test_hold import _random_grasps
+from tests.grasp_service.hold_grasps import random_grasps
 
 COM = np.array([0.0, 0.003, -0.012])
 
 
 def _problem(rng, b=24, mass=0.6, params=None):
-    p, n, T = _random_grasps(rng, b)
+    p, n, T = random_grasps(rng, b)
     return HoldProblem(p, n, T, COM, mass,
                        params or HoldParams(n_draws=128, com_spread=0.0, mu_model_sd=0.0))
 
@@ -89,7 +88,7 @@ def test_ranking_by_contenders_equals_ranking_every_grasp_fully():
     from grasp_service.object_mass import MassEstimate
 
     rng = np.random.default_rng(11)
-    p, n, T = _random_grasps(rng, 40)
+    p, n, T = random_grasps(rng, 40)
     mean = rng.uniform(0.15, 0.9, size=(40, 2))
     var = rng.uniform(0.0, 0.02, size=(40, 2))
     mass = MassEstimate(0.35, "object_mass", None, 1e-3, COM, "support_plane")
@@ -108,7 +107,7 @@ def test_ranking_by_contenders_equals_ranking_every_grasp_fully():
 def _com_problem(rng, b, mass, spread, params=None, n_com=8):
     from grasp_service.object_mass import MassEstimate, com_offsets
 
-    p, n, T = _random_grasps(rng, b)
+    p, n, T = random_grasps(rng, b)
     geo = MassEstimate(mass, "object_mass", None, 1e-3, COM, "support_plane",
                        np.eye(3), np.array([0.06, 0.03, 0.02]), None)
     params = params or HoldParams(n_draws=128, com_spread=spread, mu_model_sd=0.0, n_com=n_com)

@@ -5,8 +5,7 @@ import trimesh
 from friction_model.checks import InputError
 from grasp_service.object_mass import DEFAULT_DENSITY, estimate_mass
 from meshing.friction_mesh import FrictionMesh
-
-from .conftest import standing_box
+from tests.grasp_service.friction_meshes import standing_box
 
 
 def _fm(m):

@@ -8,8 +8,7 @@ from grasp_service.gripper import PandaHand
 from grasp_service.planner import REJECTION_STAGES, plan
 from grasp_service.quality import ferrari_canny_l1
 from meshing.friction_mesh import FrictionMesh
-
-from .conftest import standing_box, two_material_box
+from tests.grasp_service.friction_meshes import standing_box, two_material_box
 
 
 def test_counts_account_for_every_sample(box_mesh):

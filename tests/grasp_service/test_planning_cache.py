@@ -5,7 +5,7 @@ from grasp_service.gripper import PandaHand
 from grasp_service.planner import plan
 from grasp_service.planning_cache import PlanningCache, mesh_key
 from meshing.friction_mesh import FrictionMesh
-from tests.grasp_service.conftest import standing_box, two_material_box
+from tests.grasp_service.friction_meshes import standing_box, two_material_box
 
 
 def _same(a, b):

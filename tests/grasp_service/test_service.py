@@ -8,7 +8,6 @@ stopped, with its worker processes, even when a test fails.
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -23,83 +22,10 @@ from friction_model.pointcloud import PointCloud
 from grasp_service.client import GraspClient
 from grasp_service.schema import VERSION, ErrorCode, ServiceError, dumps, validate
 from meshing.friction_mesh import FrictionMesh
+from tests.grasp_service.friction_meshes import mug_mesh
+from tests.grasp_service.replicas import Replica, friction_scene
 
 pytestmark = pytest.mark.slow
-
-try:
-    from meshing.examples import two_material_mug
-except ImportError:  # pragma: no cover
-    two_material_mug = None
-
-
-def mug_mesh() -> FrictionMesh:
-    if two_material_mug is not None:
-        return two_material_mug()
-    m = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
-    m.apply_translation([0, 0, 0.04])
-    mu = np.where(m.triangles_center[:, 2] > 0.04, 1.0, 0.1)
-    return FrictionMesh(m, mu, np.full(len(mu), 0.0025))
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Replica:
-    """One ``fgrasp serve`` process (its own process group) on a free loopback port."""
-
-    def __init__(self, tmp_path, prefix, *, workers=2, data_dir=None, extra=(), connect=()):
-        self.port = free_port()
-        self.endpoint = f"tcp/127.0.0.1:{self.port}"
-        self.data_dir = str(data_dir or tmp_path / "data")
-        cmd = [sys.executable, "-m", "grasp_service.service_commands", "serve",
-               "--listen", self.endpoint, "--prefix", prefix, "--workers", str(workers),
-               "--data-dir", self.data_dir, "--json", *extra]
-        for c in connect:
-            cmd += ["--connect", c]
-        self.log = open(tmp_path / f"serve-{self.port}.log", "w")  # noqa: SIM115
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self.log, text=True,
-                                     start_new_session=True)
-        self.ready = self._read_event(90)
-        assert self.ready["event"] == "ready", self.ready
-        self.id = self.ready["replica"]
-
-    def _read_event(self, timeout):
-        box = []
-        t = threading.Thread(target=lambda: box.append(self.proc.stdout.readline()), daemon=True)
-        t.start()
-        t.join(timeout)
-        if not box or not box[0]:
-            self.kill()
-            raise RuntimeError(f"replica did not start; see {self.log.name}")
-        return json.loads(box[0])
-
-    def stop(self, timeout=15) -> int | None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.kill()
-        self._reap_group()
-        self.log.close()
-        return self.proc.returncode
-
-    def kill(self) -> None:
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        self.proc.wait(10)
-
-    def _reap_group(self):
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)  # any worker left behind
-        except ProcessLookupError:
-            pass
-
 
 PREFIX = f"test/{uuid.uuid4().hex[:8]}"
 LIMITS = ["--max-request-bytes", "3000000", "--max-faces", "30000", "--max-samples", "60000",
@@ -239,38 +165,10 @@ def test_mesh_round_trip_and_store(client):
     assert client.get_object_bytes("sphere").data == reply.data
 
 
-def _friction_scene(graspable: bool = False):
-    """Return the friction_model tests' two-material scene (cloud, trace), or skip.
-
-    The scene's 16 x 12 x 6 cm box is wider than the Panda hand opens (8 cm) every
-    way, so it has no grasps; ``graspable`` narrows it to 16 x 6 x 6 cm."""
-    import importlib.util
-
-    import friction_model
-
-    if not hasattr(friction_model, "estimate_friction"):
-        pytest.skip("friction_model.estimate_friction has not landed")
-    path = os.path.join(os.path.dirname(__file__), "..", "friction_model", "friction_scenes.py")
-    if not os.path.exists(path):
-        pytest.skip("tests/friction_model/friction_scenes.py is not there")
-    spec = importlib.util.spec_from_file_location("_friction_scenes", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    if not graspable:
-        scene, trace, _ = mod.two_material_scene(seed=0)
-        return scene.cloud, trace
-    label_fn = mod.bands([0.02])
-    scene = mod.box_scene(label_fn, [[0.9, 0.55, 0.1], [0.5, 0.1, 0.6]], [0.45, 0.9],
-                          size=(0.16, 0.06, 0.06), seed=0)
-    trace = mod.stroke(scene, -0.07, 0.0, y=0.01, k=200, label_fn=label_fn, seed=1)
-    return scene.cloud, trace
-
-
 def test_estimate_round_trip(client):
     from friction_model import estimate_friction
 
-    cloud, trace = _friction_scene()
+    cloud, trace = friction_scene()
     reply = client.estimate(cloud, trace, seed=0)
     validate("estimate-reply", reply.header)
     est = PointCloud.from_ply(reply.data)
@@ -287,7 +185,7 @@ def test_grasp_round_trip_matches_in_process(client, replica, tmp_path, capsys):
     from grasp_service.grasp_pipeline import grasp_from_cloud
     from robot_bridge.cli import main
 
-    cloud, trace = _friction_scene(graspable=True)
+    cloud, trace = friction_scene(graspable=True)
     local = grasp_from_cloud(PointCloud.from_ply(cloud.to_ply()), trace, friction="estimated",
                              top_k=3, seed=0, n_samples=400)
     reply = client.grasp(cloud, trace, friction="estimated", top_k=3, n_samples=400,
@@ -317,7 +215,7 @@ def test_grasp_round_trip_matches_in_process(client, replica, tmp_path, capsys):
 def test_grasp_remote_command_loads_only_the_client(replica, tmp_path):
     """``fgrasp grasp --remote`` in a fresh interpreter: the grasps come back, and no
     meshing, planning or simulation stack was imported (only numpy and zenoh)."""
-    cloud, trace = _friction_scene(graspable=True)
+    cloud, trace = friction_scene(graspable=True)
     cloud.to_ply(str(tmp_path / "c.ply"))
     (tmp_path / "t.json").write_text(json.dumps(trace.to_dict()))
     argv = ["grasp", str(tmp_path / "c.ply"), str(tmp_path / "t.json"), "--remote",
@@ -340,7 +238,7 @@ def test_grasp_remote_command_loads_only_the_client(replica, tmp_path):
 
 
 def test_grasp_v2_ranks_by_p_hold_and_answers_in_its_version(client, session):
-    cloud, trace = _friction_scene(graspable=True)
+    cloud, trace = friction_scene(graspable=True)
     reply = client.grasp(cloud, trace, friction="estimated", top_k=3, n_samples=400,
                          rank="p_hold", object_mass=0.3, return_mesh=True)
     validate("grasp-reply", reply.header)
@@ -373,7 +271,7 @@ def test_grasp_errors(session):
                                                            "f_normal": [], "t": []}))
     assert body["code"] == "schema"
     assert "attach the point cloud PLY" in body["message"]
-    cloud, trace = _friction_scene()
+    cloud, trace = friction_scene()
     body = one_error(session, f"{PREFIX}/grasp", cloud.to_ply(),
                      doc(trace=trace.to_dict(), n_samples=10**5))
     assert body["code"] == "too_large"
@@ -689,7 +587,7 @@ def test_next_stroke_round_trip_matches_in_process(client, session):
     from friction_model import estimate_friction
     from friction_model.active import propose_stroke
 
-    cloud, trace = _friction_scene()
+    cloud, trace = friction_scene()
     est, _ = estimate_friction(cloud, trace, seed=0)
     local = propose_stroke(est, touched_xyz=trace.contact_xyz, seed=3).to_dict()
     remote = client.next_stroke(est, touched_xyz=trace.contact_xyz, seed=3)

@@ -11,13 +11,9 @@ import time
 import pytest
 
 from grasp_service.worker_pool import JobTimeout, WorkerDied, WorkerPool
+from tests.processes import alive, spin_forever, wait_dead
 
 pytestmark = pytest.mark.slow
-
-
-def spin_forever():
-    while True:
-        pass
 
 
 def nap(seconds):
@@ -31,25 +27,6 @@ def die():
 
 def boom():
     raise ValueError("bad value")
-
-
-def _alive(pid: int) -> bool:
-    """True while ``pid`` runs (a zombie waiting for its reaper counts as dead)."""
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (FileNotFoundError, ProcessLookupError):
-        return False
-
-
-def _wait_dead(pids, timeout=10.0) -> list[int]:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        alive = [p for p in pids if _alive(p)]
-        if not alive:
-            return []
-        time.sleep(0.1)
-    return [p for p in pids if _alive(p)]
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +51,7 @@ def test_a_job_past_its_deadline_has_its_worker_killed_and_replaced(pool):
     after = set(pool.pids())
     assert len(after) == 2
     assert len(before - after) == 1
-    assert _wait_dead(before - after) == []
+    assert wait_dead(before - after) == []
     assert pool.submit(nap, 0.0, deadline=10).result(timeout=10) in after
 
 
@@ -100,7 +77,7 @@ def test_a_dying_worker_fails_only_its_own_job(pool):
 _PARENT = textwrap.dedent("""
     import sys, time
     from grasp_service.worker_pool import WorkerPool
-    from tests.grasp_service.test_worker_pool import spin_forever
+    from tests.processes import spin_forever
     if __name__ == "__main__":
         pool = WorkerPool(2).start(timeout=60)
         busy = pool.submit(spin_forever, deadline=600)
@@ -119,10 +96,10 @@ def test_workers_die_with_their_parent_on_kill_9(tmp_path):
     try:
         pids = [int(p) for p in proc.stdout.readline().split()]
         assert len(pids) == 2
-        assert all(_alive(p) for p in pids)
+        assert all(alive(p) for p in pids)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
-        assert _wait_dead(pids, timeout=5) == []
+        assert wait_dead(pids, timeout=5) == []
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)

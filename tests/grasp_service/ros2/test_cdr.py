@@ -7,8 +7,7 @@ import pytest
 
 from grasp_service.ros2.cdr import CdrError, ros2_types
 from grasp_service.ros2.grasp_planning import REQUEST
-
-from . import rmw_client as rc
+from tests.grasp_service.ros2 import rmw_client as rc
 
 VERTS = [(0.0, 0.0, 0.0), (0.1, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.0, 0.1)]
 TRIS = [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]

@@ -9,8 +9,7 @@ from grasp_service.planner import plan
 from grasp_service.ros2.grasp_planning import Ros2Settings, answer_request, error_codes
 from grasp_service.store import ObjectStore
 from meshing.examples import two_material_mug
-
-from . import rmw_client as rc
+from tests.grasp_service.ros2 import rmw_client as rc
 
 CODES = error_codes("jazzy")
 FAST = dict(n_samples=300, top_k=3)

@@ -6,8 +6,7 @@ import pytest
 from friction_model.checks import InputError
 from grasp_service.ros2.cdr import ros2_types
 from grasp_service.ros2.pointcloud2 import MAP_FIELDS, friction_cloud, friction_from_cloud
-
-from . import rmw_client as rc
+from tests.grasp_service.ros2 import rmw_client as rc
 
 
 @pytest.fixture(scope="module")

@@ -16,9 +16,9 @@ from grasp_service.planner import plan
 from grasp_service.ros2.graph import data_key
 from grasp_service.ros2.grasp_planning import SERVICE, error_codes
 from grasp_service.ros2.typehash import rihs01
-
-from ..test_service import Replica, _friction_scene, mug_mesh
-from . import rmw_client as rc
+from tests.grasp_service.friction_meshes import mug_mesh
+from tests.grasp_service.replicas import Replica, friction_scene
+from tests.grasp_service.ros2 import rmw_client as rc
 
 pytestmark = pytest.mark.slow
 
@@ -130,7 +130,7 @@ def test_bad_requests_get_answers_and_the_server_keeps_serving(session, key, sto
 def test_each_estimate_is_published_as_a_point_cloud(session, replica):
     from friction_model.pointcloud import PointCloud
 
-    cloud, trace = _friction_scene()
+    cloud, trace = friction_scene()
     got = []
     map_key = data_key(DOMAIN, NAME + "/friction_map", "sensor_msgs/msg/PointCloud2",
                        rihs01("sensor_msgs/msg/PointCloud2"))
