@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 #: The repository's root: LONGEST_FIRST's paths are relative to it.
 ROOT_FILES = Path(__file__).resolve().parents[1]
 
@@ -42,6 +44,18 @@ LONGEST_FIRST = (
     "tests/fuzz/test_fuzz.py",                           # ~20 s
     "tests/grasp_service/test_client.py",                # ~15 s
 )
+
+
+@pytest.fixture
+def longest_first() -> tuple[str, ...]:
+    """The files started first (LONGEST_FIRST), for the test of the schedule."""
+    return LONGEST_FIRST
+
+
+@pytest.fixture
+def root_files() -> Path:
+    """The repository's root (ROOT_FILES), for the test of the schedule."""
+    return ROOT_FILES
 
 
 def pytest_configure(config):

@@ -2,14 +2,12 @@
 
 import pytest
 
-from .conftest import LONGEST_FIRST, ROOT_FILES
 
-
-def test_every_longest_first_file_exists():
+def test_every_longest_first_file_exists(longest_first, root_files):
     # a renamed or split file would silently lose its early start
-    missing = [path for path in LONGEST_FIRST if not (ROOT_FILES / path).is_file()]
+    missing = [path for path in longest_first if not (root_files / path).is_file()]
     assert not missing, missing
-    assert len(set(LONGEST_FIRST)) == len(LONGEST_FIRST)
+    assert len(set(longest_first)) == len(longest_first)
 
 
 def test_xdist_hands_out_the_files_in_collection_order(pytestconfig):

@@ -7,8 +7,6 @@ tested without pybullet.
 """
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,9 +19,7 @@ from robot_bridge.active import (
     random_strokes_estimate,
 )
 from robot_bridge.backend import RobotBackend
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "friction_model"))
-from friction_scenes import (  # noqa: E402
+from tests.friction_model.friction_scenes import (
     bands,
     box_scene,
     cork_trivet_scene,

@@ -9,8 +9,7 @@ from friction_model.checks import InputError
 from friction_model.haptics import friction_samples, read_trace
 from robot_bridge.cli import main
 from robot_bridge.recordings.bag_trace import derive_normal, split_forces, trace_from_bag
-
-from .bag_fixtures import BASE_IN_WORLD, F_N, MU, write_stroke_bag
+from tests.robot_bridge.bag_fixtures import BASE_IN_WORLD, F_N, MU, write_stroke_bag
 
 pytest.importorskip("rosbags")
 

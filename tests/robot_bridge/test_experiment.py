@@ -288,7 +288,7 @@ def test_trials_in_two_worlds_give_the_outcomes_of_one():
     after another on the robot that captured first."""
     from robot_bridge.experiment.runner import RunConfig, _run_trials
     from robot_bridge.sim.pybullet_backend import PybulletBackend
-    from tests.robot_bridge.test_pybullet_backend import top_grasp
+    from tests.robot_bridge.grasps import top_grasp
 
     jobs = [("estimated", top_grasp(0.5, 0.0, 0.075)), ("estimated", top_grasp(0.5, 0.0, 0.098)),
             ("lcb", top_grasp(0.5, 0.12, 0.075)), ("lcb", top_grasp(0.5, 0.0, 0.080)),

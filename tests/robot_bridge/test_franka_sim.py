@@ -13,26 +13,17 @@ import numpy as np
 import pytest
 
 from friction_model.haptics import friction_samples
-from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage
 from robot_bridge.driver import serve_driver
 from robot_bridge.hardware import HardwareBackend
 from robot_bridge.objects.library import part_index
 from robot_bridge.wire import open_session
-
-from .test_driver_protocol import free_port
+from tests.loopback import free_port
+from tests.robot_bridge.grasps import top_grasp
 
 pytest.importorskip("franky")
 pytest.importorskip("franky_sim")
 pytestmark = pytest.mark.slow
-
-
-def top_grasp(x, y, z, width):
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([[-1, 0, 0], [0, 1, 0], [0, 0, -1]])
-    T[:3, 3] = [x, y, z]
-    return Grasp(T, width, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(2), np.zeros(2), 0.0,
-                 "test")
 
 
 def _rig(object_name, *, ft: bool, clamped: bool = False):

@@ -15,9 +15,8 @@ from friction_model.haptics import friction_samples
 from robot_bridge.franka.backend import assemble_trace
 from robot_bridge.franka.wrench import ExternalWrenchEstimate, WrenchTopic
 from robot_bridge.wire import RobotUnavailable, open_session
-
-from .bag_fixtures import typestore
-from .test_driver_protocol import free_port
+from tests.loopback import free_port
+from tests.robot_bridge.bag_fixtures import typestore
 
 pytest.importorskip("franky")
 

@@ -1,16 +1,12 @@
 """The offline diagnosis of the generalisation study (benchmarks/diagnose_generalise.py):
 its error split and oracles on a case whose answers are known by construction."""
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from benchmarks import diagnose_generalise as dg
 from friction_model import EstimatedCloud, HapticTrace, PointCloud
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-import diagnose_generalise as dg  # noqa: E402
 
 
 def _case():

@@ -1,16 +1,14 @@
 """HardwareBackend end to end over loopback zenoh.
 
-Against the scripted FakeBackend (from test_driver_protocol.py) served in-process
+Against the scripted FakeBackend (from fake_driver.py) served in-process
 or as a driver process, and against the pybullet backend in a driver process.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import signal
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,26 +27,17 @@ from robot_bridge.hardware import (
     list_drivers,
 )
 from robot_bridge.wire import DriverLimits, open_session
-
-
-def _load_protocol_helpers():
-    path = Path(__file__).with_name("test_driver_protocol.py")
-    spec = importlib.util.spec_from_file_location("_fgrasp_protocol_helpers", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-P = _load_protocol_helpers()
+from tests.loopback import endpoint, free_port
+from tests.robot_bridge import fake_driver as P
 
 
 def _served(backend=None, limits=None, **hw_kwargs):
     """Yield (HardwareBackend, driver, fake backend) on a fresh port."""
     backend = backend if backend is not None else P.FakeBackend()
-    port = P.free_port()
-    drv = serve_driver(backend, name="sim", listen=[P.endpoint(port)], limits=limits)
+    port = free_port()
+    drv = serve_driver(backend, name="sim", listen=[endpoint(port)], limits=limits)
     try:
-        hw = HardwareBackend("sim", connect=[P.endpoint(port)], **hw_kwargs)
+        hw = HardwareBackend("sim", connect=[endpoint(port)], **hw_kwargs)
     except BaseException:
         drv.close()
         raise
@@ -165,31 +154,31 @@ def test_unknown_robot_name_fails_at_once_naming_the_drivers_seen(rig):
 
 
 def test_no_driver_at_all_fails_after_connect_timeout():
-    port = P.free_port()  # nothing listens there
+    port = free_port()  # nothing listens there
     t0 = time.monotonic()
     with pytest.raises(RobotUnavailable, match="no zenoh peer reachable within 0.5 s"):
-        HardwareBackend("sim", connect=[P.endpoint(port)], timeouts={"connect": 0.5})
+        HardwareBackend("sim", connect=[endpoint(port)], timeouts={"connect": 0.5})
     assert time.monotonic() - t0 < 3.0
 
 
 def test_peer_without_driver_fails_after_connect_timeout():
-    port = P.free_port()
-    hub = open_session(listen=[P.endpoint(port)])  # a zenoh peer that serves no robot
+    port = free_port()
+    hub = open_session(listen=[endpoint(port)])  # a zenoh peer that serves no robot
     try:
         t0 = time.monotonic()
         with pytest.raises(RobotUnavailable,
                            match="no driver answers on fgrasp/default/robot/sim/state"):
-            HardwareBackend("sim", connect=[P.endpoint(port)], timeouts={"connect": 0.5})
+            HardwareBackend("sim", connect=[endpoint(port)], timeouts={"connect": 0.5})
         assert time.monotonic() - t0 < 3.0
     finally:
         hub.close()
 
 
 def test_unchecked_backend_without_driver_fails_each_call_quickly():
-    port = P.free_port()
-    hub = open_session(listen=[P.endpoint(port)])
+    port = free_port()
+    hub = open_session(listen=[endpoint(port)])
     try:
-        with HardwareBackend("sim", connect=[P.endpoint(port)], wait=False) as hw:
+        with HardwareBackend("sim", connect=[endpoint(port)], wait=False) as hw:
             t0 = time.monotonic()
             with pytest.raises(RobotUnavailable, match="sim' capture .*no driver answers"):
                 hw.capture()
@@ -294,10 +283,10 @@ def test_bad_names_and_endpoints():
 # -- a driver process: killed mid-motion, the caller still gets an answer ------------------
 
 def test_driver_process_killed_mid_motion_gives_an_error_not_a_hang(tmp_path):
-    port = P.free_port()
-    with P.driver_process("--backend", f"{P.HERE}:slow_fake", "--name", "sim",
-                          "--listen", P.endpoint(port), tmp_path=tmp_path) as (dp, _):
-        with HardwareBackend("sim", connect=[P.endpoint(port)],
+    port = free_port()
+    with P.driver_process("--backend", f"{P.FAKE_DRIVER_FILE}:slow_fake", "--name", "sim",
+                          "--listen", endpoint(port), tmp_path=tmp_path) as (dp, _):
+        with HardwareBackend("sim", connect=[endpoint(port)],
                              timeouts={"execute": 8.0}) as hw:
             killer = threading.Timer(0.5, dp.proc.send_signal, args=(signal.SIGKILL,))
             killer.start()
@@ -355,14 +344,14 @@ def _session(robot: RobotBackend, *, as_on_the_wire: bool = False):
 @pytest.mark.slow
 def test_pybullet_driver_end_to_end_matches_in_process_backend(tmp_path):
     pybullet_backend = pytest.importorskip("robot_bridge.sim.pybullet_backend")
-    port = P.free_port()
+    port = free_port()
     with P.driver_process("--backend", "pybullet", "--object", MUG, "--seed", "5",
-                          "--name", "sim", "--listen", P.endpoint(port), tmp_path=tmp_path,
+                          "--name", "sim", "--listen", endpoint(port), tmp_path=tmp_path,
                           ready_timeout=60) as (dp, ready):
         assert ready["backend"] == "PybulletBackend"
         # generous timeouts: a stroke took over 30 s with both cores shared by 6 jobs; what
         # is tested is that the wire gives what the simulator gives, not how fast
-        with HardwareBackend("sim", connect=[P.endpoint(port)],
+        with HardwareBackend("sim", connect=[endpoint(port)],
                              timeouts={"connect": 10, "capture": 120, "explore": 120,
                                        "execute": 120}) as hw:
             T, cloud, trace, band, glaze = _session(hw)
@@ -419,9 +408,9 @@ def test_explore_and_trial_commands_run_on_a_robot_driver(tmp_path, capsys):
     from robot_bridge.cli import main
 
     backend = P.FakeBackend()
-    port = P.free_port()
-    with serve_driver(backend, name="arm7", listen=[P.endpoint(port)]):
-        robot = ["--robot", "arm7", "--connect", P.endpoint(port)]
+    port = free_port()
+    with serve_driver(backend, name="arm7", listen=[endpoint(port)]):
+        robot = ["--robot", "arm7", "--connect", endpoint(port)]
         trace_path, cloud_path = tmp_path / "trace.json", tmp_path / "cloud.ply"
         assert main(["explore", *robot, "--start", "0.45", "0.1", "0.1", "--end", "0.55",
                      "0.1", "0.1", "--views", "2", "--normal-force", "6", "-o",

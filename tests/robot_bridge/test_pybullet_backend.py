@@ -6,19 +6,10 @@ import pytest
 
 from friction_model.checks import InputError
 from friction_model.haptics import friction_samples
-from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage
 from robot_bridge.objects import load_object, signed_distance, true_friction
 from robot_bridge.sim.pybullet_backend import PybulletBackend
-
-
-def top_grasp(x, y, z, width=0.07):
-    T = np.eye(4)
-    # approach -z (down), closing along world y
-    T[:3, :3] = np.column_stack([[-1, 0, 0], [0, 1, 0], [0, 0, -1]])
-    T[:3, 3] = [x, y, z]
-    return Grasp(T, width, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(2), np.zeros(2),
-                 0.0, "test")
+from tests.robot_bridge.grasps import top_grasp
 
 
 @pytest.fixture(scope="module")
