@@ -139,7 +139,7 @@ GOOD = """
 import os
 import sys
 import numpy as np
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from tests.loopback import free_port
 from tests.grasp_service.friction_meshes import mug_mesh
 from tests.grasp_service.ros2 import rmw_client as rc

@@ -33,10 +33,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from friction_model.checks import InputError, check_vector
+from fgrasp_core.checks import InputError, check_vector
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
+from grasp_service.gripper import PANDA_MAX_WIDTH, width_refusal
 
 from ..backend import (
     DEFAULT_GRASP_FORCE,
@@ -58,7 +59,6 @@ log = logging.getLogger("robot_bridge.franka")
 
 #: The Franka Hand's continuous grasp force, N.
 MAX_HAND_FORCE = 70.0
-MAX_WIDTH = 0.08
 #: End-effector orientation of a stroke: tool z pointing down, x along the base's x.
 TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
 
@@ -196,18 +196,41 @@ class FrankaBackend(RobotBackend):
         self.observer = observer
         self.camera = camera
         self.wrench = wrench if wrench is not None else ExternalWrenchEstimate()
-        rt = franky.RealtimeConfig.Enforce if realtime else franky.RealtimeConfig.Ignore
-        try:
-            self.robot = franky.Robot(host, realtime_config=rt)
-            self.gripper = franky.Gripper(host)
-        except franky.Exception as exc:
-            raise RobotUnavailable(f"cannot connect to the Franka at {host!r} ({exc}); is the "
-                                   f"arm on, FCI enabled in Desk, and the address right?"
-                                   ) from None
-        self.robot.recover_from_errors()
+        self._realtime = franky.RealtimeConfig.Enforce if realtime else franky.RealtimeConfig.Ignore
+        self._connect()
         self._model = self.robot.model
         state = self.robot.state
         self._F_T_EE, self._EE_T_K = state.F_T_EE, state.EE_T_K
+
+    def _connect(self) -> None:
+        """Open the arm's and the hand's connections (and clear a reflex).
+
+        Raises
+        ------
+        RobotUnavailable
+            The arm does not answer at ``host``.
+        """
+        f = self._franky
+        try:
+            self.robot = f.Robot(self.host, realtime_config=self._realtime)
+            self.gripper = f.Gripper(self.host)
+            self.robot.recover_from_errors()
+        except f.Exception as exc:
+            raise RobotUnavailable(f"cannot connect to the Franka at {self.host!r} ({exc}); is "
+                                   f"the arm on, FCI enabled in Desk, and the address right?"
+                                   ) from None
+
+    def _reconnect(self, exc: Exception) -> None:
+        """Replace connections libfranka has given up on (``NetworkException``).
+
+        libfranka drops the connection when the arm's 1 kHz state stops arriving for
+        a second; every later command then fails, so the driver connects again
+        instead of failing for good. Raises RobotUnavailable when the arm is gone.
+        """
+        log.warning("the connection to the Franka at %r dropped (%s); connecting again",
+                    self.host, exc)
+        self.robot = self.gripper = None
+        self._connect()
 
     # -- kinematics -----------------------------------------------------------------------
 
@@ -265,11 +288,18 @@ class FrankaBackend(RobotBackend):
         """Open the hand, move the arm to the start pose, put the object back (simulation)."""
         if seed is not None:
             self.seed = int(seed)
-        self.robot.recover_from_errors()
-        self.gripper.move(MAX_WIDTH, self.params.gripper_speed)
-        self._move_joints(HOME_Q)
+        try:
+            self._go_home()
+        except self._franky.NetworkException as exc:  # reset is safe to repeat
+            self._reconnect(exc)
+            self._go_home()
         if self.observer is not None and hasattr(self.observer, "reset_object"):
             self.observer.reset_object()
+
+    def _go_home(self) -> None:
+        self.robot.recover_from_errors()
+        self.gripper.move(PANDA_MAX_WIDTH, self.params.gripper_speed)
+        self._move_joints(HOME_Q)
 
     def object_pose(self) -> np.ndarray:
         """Return the object's pose from the observer (a bare arm cannot see it)."""
@@ -410,10 +440,9 @@ class FrankaBackend(RobotBackend):
             return TrialResult(grasp, ok, stage, float(disp), reason,
                                time.perf_counter() - t_wall)
 
-        if not 0.0 <= grasp.width <= MAX_WIDTH + 1e-9:
-            return result(False, FailureStage.APPROACH,
-                          f"the grasp is {1000 * grasp.width:.0f} mm wide; the Franka Hand "
-                          f"opens {1000 * MAX_WIDTH:.0f} mm at most; the arm did not move")
+        refusal = width_refusal(grasp.width, "the Franka Hand")
+        if refusal:
+            return result(False, FailureStage.APPROACH, refusal)
         T_grasp = np.asarray(grasp.pose, dtype=np.float64)
         T_pre = _translate(T_grasp, -p.pregrasp_distance * T_grasp[:3, 2])
         T_lift = _translate(T_grasp, np.array([0.0, 0.0, p.lift_height]))
@@ -437,7 +466,7 @@ class FrankaBackend(RobotBackend):
         try:
             self.robot.recover_from_errors()
             T_obj0 = obs.object_pose() if obs is not None else None
-            self.gripper.move(min(MAX_WIDTH, grasp.width + p.open_margin), p.gripper_speed)
+            self.gripper.move(min(PANDA_MAX_WIDTH, grasp.width + p.open_margin), p.gripper_speed)
             self._move_joints(pre.q)
             self._move_pose(T_grasp)
             if obs is not None:
@@ -475,6 +504,10 @@ class FrankaBackend(RobotBackend):
                 if not ok:
                     return self._end(result(False, stage, f"{when} {why}"))
             return self._end(result(True, FailureStage.NONE))
+        except self._franky.NetworkException as exc:
+            self._reconnect(exc)
+            return self._end(result(False, stage, f"the connection to the arm dropped ({exc}); "
+                                                  f"the driver connected again"))
         except self._franky.Exception as exc:
             self.robot.recover_from_errors()
             return self._end(result(False, stage, f"the robot stopped: {exc}"))
@@ -491,7 +524,7 @@ class FrankaBackend(RobotBackend):
     def _end(self, result: TrialResult) -> TrialResult:
         """Open the hand (the trial's last step) and return ``result``."""
         try:
-            self.gripper.move(MAX_WIDTH, self.params.gripper_speed)
+            self.gripper.move(PANDA_MAX_WIDTH, self.params.gripper_speed)
         except self._franky.Exception as exc:
             log.warning("opening the hand after the trial failed: %s", exc)
         return result

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 
 from ..objects.library import ObjectSpec, load_object
 from ..sim.scene import FINGER_FRICTION, FINGER_SPINNING_FRICTION
@@ -223,6 +223,7 @@ class FrankySimWorld:
         self._obs: ObjectObservation | None = None
         self._reset_request = threading.Event()
         self._reset_done = threading.Event()
+        self._drop_request = threading.Event()
         self._steps = 0
         self._sim = self._server = self._session = self._publisher = None
         self._typestore = None
@@ -302,8 +303,7 @@ class FrankySimWorld:
     def _open_publisher(self) -> None:
         from rosbags.typesys import Stores, get_typestore
 
-        from ..wire import open_session
-
+        from fgrasp_core.zenoh import open_session
         self._typestore = get_typestore(Stores.ROS2_HUMBLE)
         self.ft_endpoint = f"tcp/127.0.0.1:{free_port()}"
         self._session = open_session(listen=[self.ft_endpoint])
@@ -342,6 +342,11 @@ class FrankySimWorld:
     # -- the simulation thread ------------------------------------------------------------
 
     def _pre_step(self, sim) -> None:
+        if self._drop_request.is_set():
+            # closes the libfranka TCP and UDP sockets, as a cable pulled out would; the
+            # server accepts the next connection (between two steps: no send is cut short)
+            self._server.robot_servers[0].reset_state()
+            self._drop_request.clear()
         if self._reset_request.is_set():
             if self._qadr is None:  # clamped: it never moves
                 self._reset_request.clear()
@@ -414,6 +419,19 @@ class FrankySimWorld:
         if not self._reset_done.wait(timeout):
             raise RuntimeError("franky-sim did not step within 5 s (is the server running?)")
         time.sleep(3 * OBSERVE_EVERY * 1e-3)  # let the observer see the new state
+
+    def drop_connection(self, timeout: float = 5.0) -> None:
+        """Close the arm's libfranka connection from the robot's side (a network fault).
+
+        The client's next command fails with libfranka's ``NetworkException``; the
+        server takes the next connection as a real arm does after a fault.
+        """
+        self._drop_request.set()
+        t_end = time.monotonic() + timeout
+        while self._drop_request.is_set():
+            if time.monotonic() > t_end:
+                raise RuntimeError("franky-sim did not step within 5 s (is the server running?)")
+            time.sleep(0.005)
 
     def observer(self) -> SimObserver:
         """Return a scoring observer of this world's object."""

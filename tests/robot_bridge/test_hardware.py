@@ -13,7 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
+from fgrasp_core.zenoh import open_session
 from friction_model.haptics import friction_samples
 from grasp_service.grasp import Grasp
 from robot_bridge.backend import FailureStage, RobotBackend
@@ -26,7 +27,7 @@ from robot_bridge.hardware import (
     Timeouts,
     list_drivers,
 )
-from robot_bridge.wire import DriverLimits, open_session
+from robot_bridge.wire import DriverLimits
 from tests.loopback import endpoint, free_port
 from tests.robot_bridge import fake_driver as P
 
