@@ -18,7 +18,7 @@ from robot_bridge.backend import FailureStage
 from robot_bridge.driver import serve_driver
 from robot_bridge.franka.kinematics import HOME_Q
 from robot_bridge.hardware import HardwareBackend
-from robot_bridge.objects.library import part_index
+from robot_bridge.objects.geometry import part_index
 from tests.loopback import free_port
 from tests.robot_bridge.grasps import top_grasp
 
