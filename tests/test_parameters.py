@@ -39,8 +39,6 @@ def _default(func, name):
 
 
 def _library_cases():
-    from friction_model.uncertainty import prior_cloud
-
     from friction_model.association import associate
     from friction_model.estimator import FrictionEstimator
     from friction_model.filtering import (
@@ -55,6 +53,7 @@ def _library_cases():
     from friction_model.pipeline import estimate_friction
     from friction_model.spatial import spatial_update
     from friction_model.supervoxels import supervoxels
+    from friction_model.uncertainty import prior_cloud
     from grasp_service.client import GraspClient
     from grasp_service.compare import compare_modes
     from grasp_service.grasp_pipeline import grasp_from_cloud

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from friction_scenes import three_material_scene
 
 from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud, estimate_friction
 from friction_model.face_strokes import propose_stroke, random_stroke
@@ -14,6 +13,7 @@ from friction_model.haptics import concatenate_traces
 from friction_model.params import PlannerParams
 from friction_model.stroke_geometry import estimate_normals, top_surface
 from friction_model.uncertainty import area_weighted_sd, point_areas, prior_cloud
+from tests.friction_model.friction_scenes import three_material_scene
 
 H = 0.05  # box height of the synthetic object
 

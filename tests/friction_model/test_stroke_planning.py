@@ -5,12 +5,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from friction_scenes import cup_estimate
 
 from friction_model import EstimatedCloud, InputError, PointCloud
 from friction_model.face_strokes import propose_stroke
 from friction_model.params import SIDE, PlannerParams
 from friction_model.stroke_planning import plan_random_stroke, plan_stroke, side_face_normals
+from tests.friction_model.friction_scenes import cup_estimate
 
 CUP_AXIS = np.array([0.5, 0.0])  # cup_estimate's axis (x, y), m
 CUP_RADIUS = 0.04

@@ -7,8 +7,6 @@ tested without pybullet.
 """
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,9 +20,7 @@ from robot_bridge.active_exploration import (
 )
 from robot_bridge.backend import RobotBackend
 from robot_bridge.exploration_results import StopReason
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "friction_model"))
-from friction_scenes import (  # noqa: E402
+from tests.friction_model.friction_scenes import (
     bands,
     box_scene,
     cork_trivet_scene,
