@@ -153,7 +153,8 @@ def command_line(cloud_path: str, trace_path: str, tmp: str, repeats: int) -> di
 def over_zenoh(cloud_path: str, trace_path: str, tmp: str, repeats: int) -> dict:
     from friction_model.haptics import read_trace
     from grasp_service.client import GraspClient
-    from grasp_service.service import GraspService, ServiceConfig
+    from grasp_service.service import GraspService
+    from grasp_service.service_config import ServiceConfig
 
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"

@@ -90,7 +90,8 @@ def main() -> int:
     from grasp_service.ros2.commands import ZENOH_OVERRIDES
     from grasp_service.ros2.grasp_planning import Ros2Settings
     from grasp_service.ros2.server import Ros2Bridge
-    from grasp_service.service import GraspService, ServiceConfig
+    from grasp_service.service import GraspService
+    from grasp_service.service_config import ServiceConfig
 
     mesh = object_20k()
     local_mesh = FrictionMesh.from_ply(mesh.to_ply())

@@ -164,7 +164,8 @@ def _limits(args):
 
 def run_serve(args) -> int:
     """Handle ``fgrasp serve``: run one replica until SIGINT / SIGTERM."""
-    from .service import GraspService, ServiceConfig
+    from .service import GraspService
+    from .service_config import ServiceConfig
 
     if args.config and not os.path.isfile(args.config):
         raise InputError(f"--config {args.config}: no such file", field="config", code="missing")

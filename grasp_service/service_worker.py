@@ -65,7 +65,7 @@ def jsonable(obj):
     return str(obj)
 
 
-def _load_mesh(data_dir: str, doc: dict, blob: bytes | None):
+def load_mesh(data_dir: str, doc: dict, blob: bytes | None):
     from meshing.friction_mesh import FrictionMesh
 
     oid = doc.get("object_id")
@@ -92,7 +92,7 @@ _HOLD_KEYS = ("rank", "object_mass", "density", "grip_force", "torsion_radius",
 def _do_plan(data_dir, doc, blob):
     from .planner import plan
 
-    mesh = _load_mesh(data_dir, doc, blob)
+    mesh = load_mesh(data_dir, doc, blob)
     kw = {k: doc[k] for k in (*_PLAN_KEYS, *_HOLD_KEYS) if k in doc}
     res = plan(mesh, friction=doc.get("friction", "estimated"), **kw)
     return {**res.to_dict(), "version": doc["version"], "object_id": doc.get("object_id"),
@@ -112,7 +112,7 @@ def _do_hold(data_dir, doc, blob):
                         patch_radius=doc.get("patch_radius", 0.0),
                         **({"contact_radius": doc["torsion_radius"]}
                            if "torsion_radius" in doc else {}))
-    mesh = _load_mesh(data_dir, doc, blob)
+    mesh = load_mesh(data_dir, doc, blob)
     scored, mass = score_grasps(mesh, grasps, friction=doc.get("friction"),
                                 object_mass=doc.get("object_mass"), density=doc.get("density"),
                                 support_z=doc.get("support_z", 0.0), params=params)
@@ -124,7 +124,7 @@ def _do_hold(data_dir, doc, blob):
 def _do_compare(data_dir, doc, blob):
     from .compare import compare_modes
 
-    mesh = _load_mesh(data_dir, doc, blob)
+    mesh = load_mesh(data_dir, doc, blob)
     kw = {k: doc[k] for k in (*_PLAN_KEYS, "lcb_k", "match_tol") if k in doc}
     out = compare_modes(mesh, uniform_mu=doc["uniform_mu"], **kw)
     return {**out, "object_id": doc.get("object_id")}, None

@@ -301,7 +301,7 @@ def resolve_target(target, settings: Ros2Settings, data_dir: str):
     from meshing.friction_mesh import FrictionMesh
 
     from ..grasp import FrictionMode
-    from ..service_worker import _load_mesh  # the worker's per-process mesh cache
+    from ..service_worker import load_mesh  # the worker's per-process mesh cache
     from ..store import ID_PATTERN, ObjectStore
 
     oid = str(target.id)
@@ -314,7 +314,7 @@ def resolve_target(target, settings: Ros2Settings, data_dir: str):
             raise _Refused("INVALID_OBJECT_NAME", f"target.id {oid!r} is not a valid object "
                                                   f"id (letters, digits, '_', '.', '-')")
         if ObjectStore(data_dir).exists(oid):
-            stored = _load_mesh(data_dir, {"object_id": oid}, None)
+            stored = load_mesh(data_dir, {"object_id": oid}, None)
     mode = FrictionMode.parse(settings.friction)
     geometry = target_geometry(target, settings.max_faces)
     if geometry is None:
@@ -427,7 +427,7 @@ def grasp_message(types, grasp, rank: int, oid: str, frame: str, settings: Ros2S
         allowed_touch_objects=[oid] if oid else [])
 
 
-def _response(types, grasps, code: int, message: str):
+def planning_response(types, grasps, code: int, message: str):
     cls = types.cls("moveit_msgs/msg/MoveItErrorCodes")
     names = {f.name for f in dataclasses.fields(cls)}
     kw = {"val": int(code)}
@@ -465,11 +465,11 @@ def answer_request(payload: bytes, settings: Ros2Settings, data_dir: str) -> tup
         traceback.print_exc()
         code, message = "FAILURE", f"internal error: {type(exc).__name__}: {exc}"
     try:
-        data = types.encode(_response(types, grasps, codes[code], message), RESPONSE)
+        data = types.encode(planning_response(types, grasps, codes[code], message), RESPONSE)
     except Exception as exc:  # e.g. a non-finite float the encoder refuses
         traceback.print_exc()
         code, message, grasps = "FAILURE", f"internal error encoding the response: {exc}", []
-        data = types.encode(_response(types, [], codes[code], message), RESPONSE)
+        data = types.encode(planning_response(types, [], codes[code], message), RESPONSE)
     return data, {"code": code, "message": message, "n_grasps": len(grasps),
                   "work_s": time.perf_counter() - t0}
 

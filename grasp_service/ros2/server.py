@@ -191,9 +191,9 @@ class Ros2Bridge:
 
     # -- the service
     def _error_response(self, code: str, message: str) -> bytes:
-        from .grasp_planning import RESPONSE, _response
+        from .grasp_planning import RESPONSE, planning_response
 
-        return self.types.encode(_response(self.types, [], self.codes[code], message),
+        return self.types.encode(planning_response(self.types, [], self.codes[code], message),
                                  RESPONSE)
 
     def _on_query(self, query) -> None:

@@ -26,7 +26,8 @@ def local_service(*, workers: int = 2, prefix: str = "fgrasp/experiment"):
     The service and the client are stopped and closed on every path.
     """
     from grasp_service.client import GraspClient
-    from grasp_service.service import GraspService, ServiceConfig
+    from grasp_service.service import GraspService
+    from grasp_service.service_config import ServiceConfig
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with tempfile.TemporaryDirectory(prefix="fgrasp-exp-") as data_dir:

@@ -12,7 +12,7 @@ _MODE_COLOURS = {"uniform": "#8c8c8c", "uniform_low_side": "#d62728", "estimated
                  "lcb": "#2ca02c"}
 
 
-def _figure(width: float, height: float):
+def new_figure(width: float, height: float):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -32,7 +32,7 @@ def plot_repeatability(region_mu_per_run: list[np.ndarray], true_mu: np.ndarray,
     true_mu : (p,) float
         True friction of the object's parts (drawn as vertical lines).
     """
-    fig = _figure(4.6, 3.0)
+    fig = new_figure(4.6, 3.0)
     ax = fig.add_subplot(1, 1, 1)
     hi = max([1.2] + [float(np.max(r)) * 1.1 for r in region_mu_per_run if len(r)])
     grid = np.linspace(0.0, hi, 300)
@@ -65,7 +65,7 @@ def plot_success_rates(study: dict, path) -> None:
         did not give counts as a failure.
     """
     names = list(study)
-    fig = _figure(max(4.5, 1.2 * len(names) + 2), 3.2)
+    fig = new_figure(max(4.5, 1.2 * len(names) + 2), 3.2)
     ax = fig.add_subplot(1, 1, 1)
     width = 0.8 / len(MODE_ORDER)
     x = np.arange(len(names))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .figures import _figure
+from .figures import new_figure
 from .grasp_stats import roc_curve
 
 __all__ = ["plot_reliability", "plot_roc", "plot_ranking_success"]
@@ -16,7 +16,7 @@ _COLOURS = ("#8c8c8c", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#d62728", "#
 def plot_reliability(bins: list[dict], path) -> None:
     """Write the reliability diagram: observed success rate (Wilson 95 % bars) against the
     mean predicted p_hold of each bin, with the bins' counts."""
-    fig = _figure(4.4, 4.0)
+    fig = new_figure(4.4, 4.0)
     ax = fig.add_subplot(1, 1, 1)
     ax.plot([0, 1], [0, 1], color="#999999", ls=":", lw=1, label="perfectly calibrated")
     for b in bins:
@@ -40,7 +40,7 @@ def plot_reliability(bins: list[dict], path) -> None:
 
 def plot_roc(rows: list[dict], path) -> None:
     """Write the ROC curves of hold, p_hold and Ferrari-Canny quality against the trials."""
-    fig = _figure(4.4, 4.0)
+    fig = new_figure(4.4, 4.0)
     ax = fig.add_subplot(1, 1, 1)
     y = [r["success"] for r in rows]
     for key, colour in (("p_hold", "#1f77b4"), ("hold", "#2ca02c"), ("quality", "#8c8c8c")):
@@ -60,7 +60,7 @@ def plot_ranking_success(per_object: dict, labels: list[str], path) -> None:
     """Write grouped bars: success rate of each ranking's top five, per object."""
     names = [n for n, o in per_object.items()
              if any(o["success"][lab]["trials"] for lab in labels)]
-    fig = _figure(max(5.0, 1.3 * len(names) + 2.5), 3.4)
+    fig = new_figure(max(5.0, 1.3 * len(names) + 2.5), 3.4)
     ax = fig.add_subplot(1, 1, 1)
     width = 0.8 / max(1, len(labels))
     x = np.arange(len(names))

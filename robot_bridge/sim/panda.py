@@ -32,9 +32,9 @@ HAND_LINK = 8
 #: The fixed joint between the flange and the hand: the wrist force/torque sensor.
 FT_JOINT = 8
 MAX_FINGER_FORCE = 20.0
-_LOWER = np.array([-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671])
-_UPPER = np.array([2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671])
-_SEEDS = (
+JOINT_LOWER = np.array([-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671])
+JOINT_UPPER = np.array([2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671])
+IK_SEEDS = (
     np.array([0.0, -0.4, 0.0, -2.4, 0.0, 2.0, 0.785]),
     np.array([0.0, 0.3, 0.0, -2.2, 0.0, 1.0, 0.785]),      # hand horizontal, forward
     np.array([0.0, 0.6, 0.0, -1.8, 0.0, 1.0, 0.785]),
@@ -136,7 +136,7 @@ class Panda:
         best = self._ik(world_from_gripper, q_seed, pos_tol, ang_tol, iters)
         if best.ok or not retry:
             return best
-        for seed in _SEEDS:
+        for seed in IK_SEEDS:
             for solve in (self._ik, None):
                 res = (self._ik(world_from_gripper, seed, pos_tol, ang_tol, max(iters, 4))
                        if solve else self._homotopy(world_from_gripper, seed, pos_tol, ang_tol))
@@ -166,9 +166,9 @@ class Panda:
         pos, q_xyzw = pose_to_pb(world_from_gripper)
         q = self.q() if q_seed is None else np.asarray(q_seed, dtype=np.float64)
         rest = list(map(float, q)) + [0.04, 0.04]
-        lower = list(_LOWER) + [0.0, 0.0]
-        upper = list(_UPPER) + [0.04, 0.04]
-        ranges = list(_UPPER - _LOWER) + [0.04, 0.04]
+        lower = list(JOINT_LOWER) + [0.0, 0.0]
+        upper = list(JOINT_UPPER) + [0.04, 0.04]
+        ranges = list(JOINT_UPPER - JOINT_LOWER) + [0.04, 0.04]
         for _ in range(iters):
             for j, v in enumerate(q):
                 pb.resetJointState(self.twin, j, float(v), physicsClientId=self.ik_client)
@@ -176,7 +176,7 @@ class Panda:
                 self.twin, GRIPPER_LINK, pos, q_xyzw, lowerLimits=lower, upperLimits=upper,
                 jointRanges=ranges, restPoses=rest, maxNumIterations=60,
                 residualThreshold=1e-6, physicsClientId=self.ik_client)
-            q = np.clip(np.array(sol[:7]), _LOWER, _UPPER)
+            q = np.clip(np.array(sol[:7]), JOINT_LOWER, JOINT_UPPER)
         T = self.fk(q)
         perr = float(np.linalg.norm(T[:3, 3] - world_from_gripper[:3, 3]))
         R = T[:3, :3].T @ world_from_gripper[:3, :3]

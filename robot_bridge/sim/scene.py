@@ -29,8 +29,8 @@ TIME_STEP = 1.0 / 240.0
 #: (at 0.5 a glazed mug skated away from the first finger that touched it).
 TABLE_FRICTION = 1.0
 TABLE_RGB = (0.55, 0.52, 0.48)
-_TABLE_HALF = (0.6, 0.6, 0.025)
-_TABLE_CENTRE = (0.35, 0.0, -0.025)
+TABLE_HALF = (0.6, 0.6, 0.025)
+TABLE_CENTRE = (0.35, 0.0, -0.025)
 #: Height (m) of the table plane in the base frame: the support plane a robot knows
 #: from its calibration.
 TABLE_TOP_Z = 0.0
@@ -259,10 +259,10 @@ def build_scene(spec: ObjectSpec, world_from_object: np.ndarray, *, client: int,
     pb.setTimeStep(TIME_STEP, physicsClientId=cid)
     pb.setPhysicsEngineParameter(numSolverIterations=100, deterministicOverlappingPairs=1,
                                  physicsClientId=cid)
-    tc = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=_TABLE_HALF, physicsClientId=cid)
-    tv = pb.createVisualShape(pb.GEOM_BOX, halfExtents=_TABLE_HALF,
+    tc = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF, physicsClientId=cid)
+    tv = pb.createVisualShape(pb.GEOM_BOX, halfExtents=TABLE_HALF,
                               rgbaColor=[*TABLE_RGB, 1.0], physicsClientId=cid)
-    table = pb.createMultiBody(0, tc, tv, _TABLE_CENTRE, physicsClientId=cid)
+    table = pb.createMultiBody(0, tc, tv, TABLE_CENTRE, physicsClientId=cid)
     pb.changeDynamics(table, -1, lateralFriction=TABLE_FRICTION, physicsClientId=cid)
     robot = pb.loadURDF("franka_panda/panda.urdf", [0, 0, 0], [0, 0, 0, 1],
                         useFixedBase=True, physicsClientId=cid)

@@ -32,8 +32,8 @@ import numpy as np
 
 from fgrasp_core.checks import InputError
 
-from .panda import _LOWER, _SEEDS, _UPPER, GRIPPER_LINK, HOME_Q, Panda
-from .scene import _TABLE_CENTRE, _TABLE_HALF
+from .panda import GRIPPER_LINK, HOME_Q, IK_SEEDS, JOINT_LOWER, JOINT_UPPER, Panda
+from .scene import TABLE_CENTRE, TABLE_HALF
 
 __all__ = ["StrokePosture", "stroke_posture", "side_posture", "is_side_face",
            "fingertip_contact", "TABLE_CLEARANCE", "PITCHES_DEG", "FINGERTIP_PROFILE",
@@ -134,8 +134,8 @@ def _twin_table(panda: Panda) -> int:
         uid = pb.getBodyUniqueId(i, physicsClientId=cid)
         if uid != panda.twin:
             return uid
-    shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=_TABLE_HALF, physicsClientId=cid)
-    return pb.createMultiBody(0, shape, -1, _TABLE_CENTRE, physicsClientId=cid)
+    shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF, physicsClientId=cid)
+    return pb.createMultiBody(0, shape, -1, TABLE_CENTRE, physicsClientId=cid)
 
 
 def _set_twin(panda: Panda, q: np.ndarray) -> None:
@@ -173,7 +173,7 @@ def solve_ik(panda: Panda, T: np.ndarray, seed: np.ndarray, *, pos_tol: float = 
     """
     pb = panda.pb
     cid, twin = panda.ik_client, panda.twin
-    q = np.clip(np.asarray(seed, dtype=np.float64).copy(), _LOWER, _UPPER)
+    q = np.clip(np.asarray(seed, dtype=np.float64).copy(), JOINT_LOWER, JOINT_UPPER)
     zeros = [0.0] * 9
     for _ in range(iters):
         _set_twin(panda, q)
@@ -192,7 +192,7 @@ def solve_ik(panda: Panda, T: np.ndarray, seed: np.ndarray, *, pos_tol: float = 
         big = float(np.abs(dq).max())
         if big > _DLS_STEP:
             dq *= _DLS_STEP / big
-        q = np.clip(q + dq, _LOWER, _UPPER)
+        q = np.clip(q + dq, JOINT_LOWER, JOINT_UPPER)
     return None
 
 
@@ -235,12 +235,12 @@ def _seeds(p: np.ndarray):
     """IK seeds: the fixed seeds of the arm, and each turned towards ``p`` with the
     last joint (the wrist) a quarter turn either way."""
     yaw = math.atan2(float(p[1]), float(p[0]))
-    for s in _SEEDS:
+    for s in IK_SEEDS:
         yield s
         for dq7 in (0.0, -1.5, 1.5):
             t = np.array(s, dtype=np.float64)
             t[0] = yaw
-            t[6] = float(np.clip(t[6] + dq7, _LOWER[6] + 0.1, _UPPER[6] - 0.1))
+            t[6] = float(np.clip(t[6] + dq7, JOINT_LOWER[6] + 0.1, JOINT_UPPER[6] - 0.1))
             yield t
 
 

@@ -41,7 +41,8 @@ def running_replica(workers: int = 2):
 
     from grasp_service.client import GraspClient, client_config
     from grasp_service.schema import Limits
-    from grasp_service.service import GraspService, ServiceConfig
+    from grasp_service.service import GraspService
+    from grasp_service.service_config import ServiceConfig
 
     prefix = f"fuzz/{uuid.uuid4().hex[:8]}"
     endpoint = f"tcp/127.0.0.1:{free_port()}"

@@ -556,8 +556,8 @@ def test_serve_and_compare_are_fgrasp_commands():
 
 
 def test_bad_service_configuration(tmp_path, capsys):
-    from grasp_service.service import ServiceConfig
     from grasp_service.service_commands import main
+    from grasp_service.service_config import ServiceConfig
 
     with pytest.raises(ValueError, match="without wildcards"):
         ServiceConfig(prefix="a/*")

@@ -52,7 +52,7 @@ def test_default_endpoint_follows_the_environment(monkeypatch):
 
     from fgrasp_core.zenoh import default_endpoint
     from grasp_service.client import client_config
-    from grasp_service.service import ServiceConfig, replica_listen
+    from grasp_service.service_config import ServiceConfig, replica_listen
 
     monkeypatch.delenv("FGRASP_ENDPOINT", raising=False)
     assert default_endpoint() == "tcp/127.0.0.1:7447"
