@@ -42,7 +42,7 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 
 RESULTS = os.path.join(ROOT, "benchmarks", "results", "pipeline.json")
-FGRASP = [sys.executable, "-m", "robot_bridge.cli"]
+FGRASP = [sys.executable, "-m", "fgrasp_app"]
 
 
 def _median(fn, repeats: int):

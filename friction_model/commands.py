@@ -1,9 +1,13 @@
-"""``fgrasp estimate CLOUD.ply TRACE.json -o OUT.ply``: the friction map on the command line.
+"""``fgrasp estimate CLOUD.ply TRACE.json -o OUT.ply`` in this process: its options and its run.
 
 Writes the object points (support plane and far points removed) as PLY with
 per-vertex ``mu``, ``mu_var`` (float), ``region`` (int) and ``explored``
 (uchar). ``--json`` prints the summary of :func:`estimate_friction` on stdout;
 ``--png PREFIX`` draws the maps and the density plot.
+
+The ``estimate`` sub-command itself is defined by :mod:`grasp_service.estimate_command`,
+which runs it here or, with ``--remote``, on the service; it takes its in-process options
+from :func:`add_estimate_arguments` and runs :func:`run_estimate`.
 """
 
 from __future__ import annotations
@@ -11,14 +15,24 @@ from __future__ import annotations
 import json
 import sys
 
-from .cli_support import check_output_suffix, with_examples
+from .cli_support import check_output_suffix
 from .errors import InputError
 from .fileio import check_output
 
-__all__ = ["register", "check_estimate_outputs", "format_estimate_summary"]
+__all__ = ["add_estimate_arguments", "run_estimate", "check_estimate_outputs",
+           "format_estimate_summary", "parse_plane"]
 
 
-def _plane(text: str):
+def parse_plane(text: str):
+    """Return the ``plane`` keyword of :func:`estimate_friction` for ``--plane`` text:
+    ``(0, 0, 1, 0)`` for ``table``, ``"ransac"``, ``None`` for ``none``, else the four
+    floats of ``a,b,c,d``.
+
+    Raises
+    ------
+    InputError
+        Any other text (field ``plane``, code ``format``).
+    """
     if text == "table":
         return (0.0, 0.0, 1.0, 0.0)
     if text == "ransac":
@@ -35,19 +49,9 @@ def _plane(text: str):
     return values
 
 
-def register(subparsers) -> None:
-    """Add the ``estimate`` sub-command to ``fgrasp``'s sub-parsers."""
-    p = subparsers.add_parser(
-        "estimate", help="estimate friction and its uncertainty on a cloud from one stroke",
-        description="Filter the scene cloud, split it into supervoxels, fit the visuo-haptic "
-                    "mixture to the stroke and write the object points with mu and mu_var. "
-                    "The cloud is in the robot base frame (metres) with the table at z = 0 "
-                    "unless --plane says otherwise.",
-        **with_examples("fgrasp estimate cloud.ply trace.json -o est.ply --png est",
-                        "fgrasp estimate cloud.ply trace.json -o est.ply --materials 2 --json",
-                        "fgrasp estimate cloud.ply trace.json -o est.ply --remote   "
-                        "# on a running fgrasp serve",
-                        note="cloud.ply and trace.json come from 'fgrasp explore'."))
+def add_estimate_arguments(p) -> None:
+    """Add the in-process options of ``fgrasp estimate`` (inputs, ``-o``, the estimator's
+    settings, ``--png``, ``--force``, ``--json``) to its parser ``p``."""
     p.add_argument("cloud", help="scene point cloud (PLY with x y z red green blue)")
     p.add_argument("trace", help="haptic trace JSON {contact_xyz, f_tangential, f_normal, t}")
     p.add_argument("-o", "--output", required=True, help="estimated cloud to write (PLY)")
@@ -65,7 +69,6 @@ def register(subparsers) -> None:
     p.add_argument("--force", action="store_true",
                    help="overwrite OUT.ply and the --png pictures if they exist")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.set_defaults(func=_run_estimate)
 
 
 def check_estimate_outputs(args) -> None:
@@ -81,7 +84,9 @@ def check_estimate_outputs(args) -> None:
             check_output(path, force=force, option="--png")
 
 
-def _run_estimate(args) -> int:
+def run_estimate(args) -> int:
+    """Handle ``fgrasp estimate`` in this process; return the exit status (InputError
+    propagates)."""
     from .haptics import read_trace
     from .pipeline import estimate_friction
     from .pointcloud import read_cloud
@@ -93,7 +98,7 @@ def _run_estimate(args) -> int:
     cloud = read_cloud(args.cloud)
     trace = read_trace(args.trace)
     estimated, summary = estimate_friction(cloud, trace, n_materials=args.materials,
-                                           seed=args.seed, plane=_plane(args.plane),
+                                           seed=args.seed, plane=parse_plane(args.plane),
                                            plane_distance=args.plane_distance,
                                            max_distance=args.max_distance)
     estimated.to_ply(args.output)

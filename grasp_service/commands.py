@@ -10,8 +10,11 @@ from friction_model.cli_support import check_output_suffix, with_examples
 from friction_model.errors import InputError
 from friction_model.fileio import check_output
 
-__all__ = ["register", "format_plan_table", "add_hold_arguments", "hold_options",
-           "warn_if_none_holds"]
+__all__ = ["COMMANDS", "register", "run_plan", "format_plan_table", "add_hold_arguments",
+           "hold_options", "warn_if_none_holds"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("plan",)
 
 
 def _support_z(text: str) -> float | None:

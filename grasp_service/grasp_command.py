@@ -15,7 +15,10 @@ import time
 from friction_model.cli_support import with_examples
 from friction_model.errors import InputError
 
-__all__ = ["register", "run_grasp"]
+__all__ = ["COMMANDS", "register", "run_grasp"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("grasp",)
 
 
 def register(subparsers) -> None:

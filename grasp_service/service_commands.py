@@ -1,5 +1,6 @@
-"""``fgrasp serve`` (the zenoh service) and ``fgrasp compare``, plus the ``--remote``
-paths of ``fgrasp plan`` / ``fgrasp estimate`` (:func:`remote_plan`, :func:`remote_estimate`).
+"""``fgrasp serve`` (the zenoh service) and ``fgrasp compare``, the options and client every
+``--remote`` path shares (:func:`add_service_arguments`, :func:`make_client`,
+:func:`service_failure`), and ``fgrasp plan --remote`` as a function (:func:`remote_plan`).
 
 Run without the ``fgrasp`` entry point as ``python -m grasp_service.service_commands serve ...``.
 """
@@ -15,17 +16,21 @@ import sys
 
 from friction_model.cli_support import with_examples
 from friction_model.errors import InputError
-from friction_model.fileio import atomic_write, removing_new_dirs
+from friction_model.fileio import removing_new_dirs
 
-__all__ = ["register", "run_serve", "run_compare", "remote_plan", "remote_estimate",
-           "remote_estimate_summary", "format_compare_table", "make_client",
-           "service_failure", "main"]
+__all__ = ["COMMANDS", "register", "add_service_arguments", "run_serve", "run_compare",
+           "remote_plan", "format_compare_table", "make_client", "service_failure", "main"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("serve", "compare")
 
 #: How the help names the default endpoint (see grasp_service.zenoh_session).
 DEFAULT_ENDPOINT_HELP = "$FGRASP_ENDPOINT, else tcp/127.0.0.1:7447"
 
 
-def _add_service_args(p, *, serve: bool) -> None:
+def add_service_arguments(p, *, serve: bool) -> None:
+    """Add ``--prefix``, ``--connect`` and ``--config`` (and, with ``serve``, ``--listen``)
+    to the parser ``p`` of ``fgrasp serve`` or of a command's ``--remote`` path."""
     p.add_argument("--prefix", default="fgrasp/default", help="key prefix (default fgrasp/default)")
     if serve:
         p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
@@ -39,29 +44,8 @@ def _add_service_args(p, *, serve: bool) -> None:
                         "access control ...)")
 
 
-def _add_remote_to_estimate(subparsers) -> None:
-    """Give ``fgrasp estimate`` (registered by friction_model, which cannot import
-    this package) a ``--remote`` path through the service."""
-    est = subparsers.choices.get("estimate")
-    if est is None:
-        return
-    est.add_argument("--remote", action="store_true",
-                     help="estimate through a running fgrasp service instead of in-process")
-    _add_service_args(est, serve=False)
-    est.add_argument("--timeout", type=float, default=60.0,
-                     help="seconds to wait for the service with --remote (default 60)")
-    local = est.get_default("func")
-
-    def run_estimate(args) -> int:
-        return remote_estimate(args) if args.remote else local(args)
-
-    est.set_defaults(func=run_estimate)
-
-
 def register(subparsers) -> None:
-    """Add ``serve`` and ``compare`` to the ``fgrasp`` sub-commands, and ``--remote`` to
-    ``estimate``."""
-    _add_remote_to_estimate(subparsers)
+    """Add ``serve`` and ``compare`` to the ``fgrasp`` sub-commands."""
     p = subparsers.add_parser(
         "serve", help="serve plan / estimate / mesh / compare / objects over zenoh",
         description="Run one replica of the grasp service. Several replicas on the same "
@@ -72,7 +56,7 @@ def register(subparsers) -> None:
                         "/var/lib/fgrasp",
                         "fgrasp serve --config router-client.json5 --prefix lab/fgrasp",
                         note="Protocol, limits and error codes: docs/service.md."))
-    _add_service_args(p, serve=True)
+    add_service_arguments(p, serve=True)
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--threads", type=int, default=None,
                    help="threads per worker (default: cores / workers; 1 = a worker per core)")
@@ -127,7 +111,7 @@ def register(subparsers) -> None:
     c.add_argument("--remote", action="store_true",
                    help="compare through a running fgrasp service")
     c.add_argument("--timeout", type=float, default=60.0, help="seconds to wait with --remote")
-    _add_service_args(c, serve=False)
+    add_service_arguments(c, serve=False)
     c.set_defaults(func=run_compare)
 
 
@@ -286,98 +270,6 @@ def remote_plan(args) -> int:
     return run_plan(args)
 
 
-def _plane_param(text):
-    """Return the ``plane`` keyword of estimate_friction for ``--plane`` text, as JSON."""
-    if text is None or text == "table":
-        return None  # the estimator's default: the table plane z = 0
-    if text in ("ransac", "none"):
-        return "ransac" if text == "ransac" else "none"
-    try:
-        values = [float(x) for x in str(text).split(",")]
-    except ValueError:
-        values = []
-    if len(values) != 4:
-        raise InputError(f"--plane: expected 'table', 'ransac', 'none' or a,b,c,d; got {text!r}",
-                         field="plane", code="format")
-    return values
-
-
-def remote_estimate_summary(args) -> dict:
-    """Estimate through the service, write ``args.output`` atomically; return the summary.
-
-    Takes the arguments of ``fgrasp estimate`` (see :func:`remote_estimate`).
-    """
-    from friction_model.commands import check_estimate_outputs
-    from friction_model.haptics import read_trace
-
-    output = getattr(args, "output", None)
-    check_estimate_outputs(args)  # -o must end in .ply, and is not overwritten unasked
-    try:
-        with open(args.cloud, "rb") as fh:
-            cloud_ply = fh.read()
-    except OSError as exc:
-        raise InputError(f"{args.cloud}: cannot read ({exc.strerror})", field="cloud",
-                         code="missing") from None
-    trace = read_trace(args.trace)
-    n_materials = getattr(args, "n_materials", None)
-    if n_materials is None:
-        n_materials = getattr(args, "materials", None)
-    params = dict(getattr(args, "params", None) or {})
-    plane = _plane_param(getattr(args, "plane", None))
-    if plane == "none":
-        params["plane"] = None
-    elif plane is not None:
-        params["plane"] = plane
-    if getattr(args, "max_distance", None) is not None:
-        params["max_distance"] = float(args.max_distance)
-    with make_client(args) as client:
-        reply = client.estimate(cloud_ply, trace, n_materials=n_materials,
-                                seed=getattr(args, "seed", 0), **params)
-    if output:
-        atomic_write(output, reply.data)
-    summary = dict(reply.header.get("summary") or {})
-    summary["output"] = output
-    summary["replica"] = reply.replica
-    png = getattr(args, "png", None)
-    if png:
-        from friction_model.estimated_cloud import EstimatedCloud
-        from friction_model.plots import save_pngs
-
-        summary["png"] = save_pngs(EstimatedCloud.from_ply(reply.data), trace, png)
-    return summary
-
-
-def remote_estimate(args) -> int:
-    """Run ``fgrasp estimate --remote``: estimate through the service, print what
-    ``fgrasp estimate`` prints.
-
-    ``args`` needs ``cloud`` (PLY path), ``trace`` (JSON path) and ``output``
-    (``-o``, PLY path of the estimated cloud, written atomically), and takes
-    ``materials`` or ``n_materials`` (None: chosen by BIC), ``seed`` (0),
-    ``plane`` (``table`` | ``ransac`` | ``none`` | ``a,b,c,d``), ``max_distance``,
-    ``params`` (dict of further ``estimate_friction`` keywords), ``force``
-    (overwrite ``output``), ``png`` (prefix: draw the maps locally from the
-    answer), ``json`` (the summary as JSON on stdout), and ``prefix``,
-    ``connect``, ``config``, ``timeout`` as for :func:`remote_plan`. Returns 0,
-    or 1 on busy / timeout / unavailable / internal errors (request errors
-    raise InputError: exit 2).
-    """
-    from .schema import ServiceError
-
-    try:
-        summary = remote_estimate_summary(args)
-    except ServiceError as exc:
-        return service_failure("estimate", exc)
-    if getattr(args, "json", False):
-        json.dump(summary, sys.stdout, indent=2)
-        sys.stdout.write("\n")
-        return 0
-    from friction_model.commands import format_estimate_summary
-
-    print(format_estimate_summary(summary))
-    return 0
-
-
 def service_failure(op: str, exc) -> int:
     """Handle a ServiceError of ``fgrasp <op> --remote``: errors in the request raise
     InputError (exit 2); busy / timeout / unavailable / internal print one line, return 1."""
@@ -403,11 +295,6 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"{args.command}: error: {exc}", file=sys.stderr)
         return 2
-
-
-# the names grasp_service.commands imported first
-_client = make_client
-_service_failure = service_failure
 
 
 if __name__ == "__main__":

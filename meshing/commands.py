@@ -11,14 +11,14 @@ from friction_model.cli_support import check_output_suffix, with_examples
 from friction_model.errors import InputError
 from friction_model.fileio import check_output
 
-__all__ = ["register", "run_mesh", "mesh_summary"]
+__all__ = ["COMMANDS", "register", "run_mesh", "mesh_summary"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("mesh",)
 
 
 def register(subparsers) -> None:
-    """Add the ``mesh`` and ``example`` sub-commands to the ``fgrasp`` parser."""
-    from .example_commands import register as register_example
-
-    register_example(subparsers)
+    """Add the ``mesh`` sub-command to the ``fgrasp`` parser."""
     p = subparsers.add_parser(
         "mesh", help="point cloud with per-point mu -> friction mesh PLY",
         description="Poisson reconstruction of an (estimated) point cloud at a depth sized to "

@@ -12,7 +12,10 @@ import json
 from friction_model.cli_support import check_output_suffix, with_examples
 from friction_model.fileio import check_output
 
-__all__ = ["register", "run_example", "EXAMPLES"]
+__all__ = ["COMMANDS", "register", "run_example", "EXAMPLES"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("example",)
 
 #: Example name -> (builder in meshing.examples, one line saying what it is).
 EXAMPLES = {

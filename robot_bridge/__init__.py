@@ -1,5 +1,5 @@
 """robot_bridge: the robot backends (pybullet and hardware), the object library,
-exploration, grasp trials and the ``fgrasp`` command.
+exploration, grasp trials, the experiments and their ``fgrasp`` sub-commands.
 
 Names load lazily, so ``import robot_bridge`` needs neither pybullet nor zenoh.
 """

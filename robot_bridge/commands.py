@@ -15,7 +15,10 @@ from friction_model.cli_support import with_examples
 from friction_model.errors import InputError
 from friction_model.fileio import atomic_write, check_output
 
-__all__ = ["register"]
+__all__ = ["COMMANDS", "register"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("objects", "explore", "trial")
 
 
 def register(subparsers) -> None:

@@ -13,7 +13,10 @@ import json
 import os
 import sys
 
-__all__ = ["register", "run_demo"]
+__all__ = ["COMMANDS", "register", "run_demo"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("demo",)
 
 
 def register(subparsers) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from robot_bridge.cli import LIBRARY_FIELD_FLAGS, build_parser, flag_for_field, main
+from fgrasp_app.cli import LIBRARY_FIELD_FLAGS, build_parser, flag_for_field, main
 
 
 @pytest.fixture(scope="module")

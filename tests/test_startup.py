@@ -40,7 +40,7 @@ def _imported_after(script: str) -> set[str]:
 def test_help_of_every_command_imports_nothing_heavy():
     script = """
 import argparse, contextlib, io
-from robot_bridge.cli import build_parser
+from fgrasp_app.cli import build_parser
 
 def walk(parser):
     parser.format_help()

@@ -4,9 +4,9 @@ explore-to-grasp vs one stroke) in pybullet, written as a section of the experim
 The report (``report.html``, ``metrics.json`` with ``"partial": true``) is rewritten
 after each object, so a run that is stopped or still going shows what it has measured.
 
-The ``experiment`` sub-command is one parser (``which`` in ``paper``, ``active``);
-:func:`register` adds this study's options to it (or creates it when the paper's
-module is absent) and :func:`run_active` handles ``which == "active"``.
+The ``experiment`` sub-command is one parser (``which`` in ``paper``, ``active``, ...),
+defined by :mod:`robot_bridge.experiment.commands`; :func:`add_arguments` adds this study's
+options to it and :func:`run_active` handles ``which == "active"``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 
 from friction_model.errors import InputError
 
-__all__ = ["register", "add_arguments", "run_active", "format_active_summary",
+__all__ = ["add_arguments", "run_active", "format_active_summary",
            "format_study_table",
            "QUICK_OBJECTS", "QUICK_GRASP_OBJECTS"]
 
@@ -41,23 +41,6 @@ def add_arguments(p) -> None:
     p.add_argument("--tolerance", type=float, default=0.01,
                    help="active study: error within this of the one-stroke floor counts "
                         "as reached")
-
-
-def register(subparsers) -> None:
-    """Add ``experiment active``: extend the ``experiment`` parser when it exists."""
-    p = subparsers.choices.get("experiment") if hasattr(subparsers, "choices") else None
-    if p is None:
-        p = subparsers.add_parser("experiment", help="run the experiments, write a report")
-        p.add_argument("which", choices=("active",), help="the experiment set")
-        p.add_argument("-o", "--out", required=True, help="output directory for the report")
-        p.add_argument("--force", action="store_true",
-                       help="write into an output directory that is not empty")
-        p.add_argument("--quick", action="store_true", help="two objects, 2 seeds, 3 strokes")
-        p.add_argument("--objects", nargs="+", help="library object names or JSON files")
-        p.add_argument("--no-grasps", action="store_true", help="estimation only")
-        p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
-        p.set_defaults(func=run_active)
-    add_arguments(p)
 
 
 def _check_objects(names, field: str) -> None:

@@ -9,7 +9,10 @@ import tempfile
 
 from friction_model.errors import InputError
 
-__all__ = ["register", "local_service", "free_port"]
+__all__ = ["COMMANDS", "register", "local_service", "free_port"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("experiment",)
 
 
 def free_port() -> int:
@@ -100,13 +103,13 @@ def register(subparsers) -> None:
     p.add_argument("--prefix", default="fgrasp/default", help="service key prefix (--remote)")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     p.set_defaults(func=run_experiment)
-    from .active_commands import register as register_active
-    from .generalise_commands import add_arguments as add_generalise
+    from .active_commands import add_arguments as add_active_arguments
+    from .generalise_commands import add_arguments as add_generalise_arguments
     from .grasp_commands import add_arguments as add_grasp_arguments
 
-    register_active(subparsers)
+    add_active_arguments(p)
     add_grasp_arguments(p)
-    add_generalise(p)
+    add_generalise_arguments(p)
 
 
 def run_experiment(args) -> int:

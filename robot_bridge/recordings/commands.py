@@ -14,7 +14,10 @@ import os
 from friction_model.cli_support import check_output_suffix, with_examples
 from friction_model.errors import InputError
 
-__all__ = ["register"]
+__all__ = ["COMMANDS", "register"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("trace", "cloud")
 
 
 def _refuse_overwrite(path: str, force: bool, suffix: str = ".ply") -> None:

@@ -1,23 +1,17 @@
 """``fgrasp estimate``: output file, --json summary, --png, refusing to overwrite."""
 
-import argparse
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from friction_scenes import three_material_scene
 
+from fgrasp_app.cli import build_parser, main
 from friction_model import EstimatedCloud, InputError, read_cloud
-from friction_model.commands import register
 
 
 def _run(argv):
-    parser = argparse.ArgumentParser(prog="fgrasp")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 
@@ -88,17 +82,17 @@ def test_bad_arguments(inputs):
               "-o", str(inputs / "a.ply")])
 
 
-def test_entry_point_exit_status(inputs):
+def test_entry_point_exit_status(inputs, capsys):
     """The real ``fgrasp`` prints a one-line error and exits 2 on bad input."""
     out = inputs / "ep.ply"
     out.write_bytes(b"x")
-    proc = subprocess.run([sys.executable, "-m", "robot_bridge.cli", "estimate",
-                           str(inputs / "scene.ply"), str(inputs / "trace.json"), "-o",
-                           str(out)], capture_output=True, text=True, timeout=120,
-                          env={**os.environ, "MPLBACKEND": "Agg"})
-    assert proc.returncode == 2
-    assert "exists; pass --force" in proc.stderr
-    assert proc.stdout == ""
+    assert main(["estimate", str(inputs / "scene.ply"), str(inputs / "trace.json"), "-o",
+                 str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == (f"fgrasp estimate: error: -o {out}: exists; pass --force to "
+                            f"overwrite it\n")
+    assert captured.out == ""
+    assert out.read_bytes() == b"x"
 
 
 def test_cloud_file_with_0_255_float_colours(inputs, tmp_path):

@@ -177,7 +177,7 @@ def test_remote_plan_prints_what_plan_prints(replicas, client, mug, tmp_path, ca
 
 def test_remote_estimate_writes_the_cloud(replicas, tmp_path, capsys):
     import friction_model
-    from grasp_service.service_commands import remote_estimate
+    from grasp_service.estimate_command import remote_estimate
 
     if not hasattr(friction_model, "estimate_friction"):
         pytest.skip("friction_model.estimate_friction has not landed")
@@ -247,7 +247,7 @@ def test_compare_command_local_and_remote(replicas, mug, tmp_path, capsys):
 
 def test_objects_store_commands_put_list_get_plan_delete(replicas, mug, tmp_path, capsys):
     """Before the test that kills replica a: both replicas are live."""
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     path = tmp_path / "mug.ply"
     mug.to_ply(str(path))
@@ -312,7 +312,7 @@ def test_one_replica_killed_mid_load_every_request_answered(replicas, client):
 
 
 def test_fgrasp_plan_remote_through_the_entry_point(replicas, client, mug, tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     path = tmp_path / "mug.ply"
     mug.to_ply(str(path))
@@ -329,7 +329,7 @@ def test_fgrasp_plan_remote_through_the_entry_point(replicas, client, mug, tmp_p
 def test_fgrasp_estimate_remote_through_the_entry_point(replicas, tmp_path, capsys):
     from test_service import _friction_scene
 
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     cloud, trace = _friction_scene()
     cloud.to_ply(str(tmp_path / "cloud.ply"))
@@ -351,7 +351,7 @@ def test_fgrasp_estimate_remote_through_the_entry_point(replicas, tmp_path, caps
 
 
 def test_fgrasp_plan_a_stored_object_by_id(replicas, client, mug, tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     client.put_object("mug-by-id", mug)
     ep = [x for r in replicas[1:] for x in ("--connect", r.endpoint)]

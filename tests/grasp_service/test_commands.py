@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 
 from .conftest import standing_box, two_material_box
 
@@ -153,7 +153,7 @@ def test_plan_and_cli_share_the_top_k_default(mesh_file, capsys):
 
     from grasp_service.client import GraspClient
     from grasp_service.planner import plan
-    from robot_bridge.cli import build_parser
+    from fgrasp_app.cli import build_parser
 
     default = inspect.signature(plan).parameters["top_k"].default
     assert inspect.signature(GraspClient.plan).parameters["top_k"].default == default

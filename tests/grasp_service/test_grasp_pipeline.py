@@ -12,7 +12,7 @@ from grasp_service.planner import plan
 from grasp_service.schema import VERSION, validate
 from meshing import reconstruct
 from meshing.friction_mesh import FrictionMesh
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 from tests.friction_model.friction_scenes import bands, box_scene, stroke
 
 

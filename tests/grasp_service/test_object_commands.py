@@ -2,7 +2,7 @@
 
 import pytest
 
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 
 
 @pytest.mark.parametrize(("argv", "message"), [

@@ -285,7 +285,7 @@ def test_estimate_round_trip(client):
 
 def test_grasp_round_trip_matches_in_process(client, replica, tmp_path, capsys):
     from grasp_service.grasp_pipeline import grasp_from_cloud
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     cloud, trace = _friction_scene(graspable=True)
     local = grasp_from_cloud(PointCloud.from_ply(cloud.to_ply()), trace, friction="estimated",
@@ -323,7 +323,7 @@ def test_grasp_remote_command_loads_only_the_client(replica, tmp_path):
     argv = ["grasp", str(tmp_path / "c.ply"), str(tmp_path / "t.json"), "--remote",
             "--connect", replica.endpoint, "--prefix", PREFIX, "--top", "2", "--samples",
             "200", "--json"]
-    code = ("import json, sys\nfrom robot_bridge.cli import main\n"
+    code = ("import json, sys\nfrom fgrasp_app.cli import main\n"
             f"status = main({argv!r})\n"
             "print(json.dumps([status, sorted({m.split('.')[0] for m in sys.modules})]))")
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -645,7 +645,7 @@ def test_stored_object_survives_restart_and_stop_answers_unavailable(tmp_path, m
 
 def test_serve_and_compare_are_fgrasp_commands():
     from grasp_service.service_commands import run_compare, run_serve
-    from robot_bridge.cli import build_parser
+    from fgrasp_app.cli import build_parser
 
     args = build_parser().parse_args(["serve", "--prefix", "a/b", "--workers", "3",
                                       "--listen", "tcp/127.0.0.1:1", "--max-faces", "10"])

@@ -1,20 +1,17 @@
-import argparse
 import json
 
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import build_parser
 from friction_model.checks import InputError
 from friction_model.pointcloud import PointCloud
 from meshing import FrictionMesh
-from meshing.commands import register
 from tests.meshing.meshing_clouds import TOP, sphere_cloud
 
 
 def _run(argv):
-    parser = argparse.ArgumentParser(prog="fgrasp")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 

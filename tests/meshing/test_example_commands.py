@@ -7,7 +7,7 @@ import pytest
 
 from meshing import FrictionMesh
 from meshing.examples import two_material_mug
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 
 
 def test_example_mug_is_the_demo_mug(tmp_path, capsys):

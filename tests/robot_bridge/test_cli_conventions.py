@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from robot_bridge.cli import build_parser, main
+from fgrasp_app.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("friction_model", "meshing", "grasp_service", "robot_bridge", "benchmarks", "tests")

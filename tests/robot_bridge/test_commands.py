@@ -8,7 +8,7 @@ import pytest
 from friction_model.haptics import read_trace
 from friction_model.pointcloud import read_cloud
 from grasp_service.grasp import Grasp, grasps_to_dicts
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 
 
 def test_objects_lists_and_prints_ground_truth(capsys):

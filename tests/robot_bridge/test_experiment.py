@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 from robot_bridge.experiment.scoring import count_materials, score_estimate
 
 

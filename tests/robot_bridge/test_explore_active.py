@@ -3,7 +3,7 @@ import json
 import pytest
 
 from friction_model import EstimatedCloud, read_trace
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 
 
 @pytest.mark.slow

@@ -10,7 +10,7 @@ import robot_bridge.commands as commands
 from grasp_service.planner import plan
 from meshing.examples import two_material_mug
 from robot_bridge.backend import FailureStage, TrialResult
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 from robot_bridge.progress import StageProgress
 
 

@@ -120,7 +120,7 @@ def test_bad_arguments_are_refused(tmp_path):
 
 
 def test_command_line_errors_name_the_option(capsys, tmp_path):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     assert main(["experiment", "generalise", "-o", str(tmp_path), "--n", "0"]) == 2
     err = capsys.readouterr().err
@@ -132,7 +132,7 @@ def test_command_line_errors_name_the_option(capsys, tmp_path):
 
 @pytest.mark.slow
 def test_one_generated_object_end_to_end(tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     assert main(["experiment", "generalise", "-o", str(tmp_path), "--n", "1", "--seed",
                  "13", "--json"]) == 0

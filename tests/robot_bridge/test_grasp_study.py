@@ -119,14 +119,14 @@ def test_report_writes_metrics_figures_and_tables(tmp_path):
     (["--seeds", "0"], "--seeds must be in"), (["--calibration", "-1"], "--calibration must be"),
     (["--objects", "teapot"], "unknown object 'teapot'")])
 def test_grasps_command_refuses_bad_options(tmp_path, capsys, argv, message):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     assert main(["experiment", "grasps", "-o", str(tmp_path / "out"), *argv]) == 2
     assert message in capsys.readouterr().err
 
 
 def test_grasps_command_keeps_a_folder_it_was_not_told_to_overwrite(tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     out = tmp_path / "out"
     out.mkdir()

@@ -416,7 +416,7 @@ def test_explore_and_trial_commands_run_on_a_robot_driver(tmp_path, capsys):
     from friction_model import PointCloud
     from friction_model.haptics import read_trace
     from grasp_service.grasp import grasps_to_dicts
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     backend = P.FakeBackend()
     port = P.free_port()

@@ -23,7 +23,7 @@ def _box_file(tmp_path, half, **extra):
 
 
 def test_a_file_stroke_that_misses_the_object(tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     path = _box_file(tmp_path, [0.05, 0.04, 0.02],
                      stroke={"start": [0.2, 0.0, 0.02], "end": [0.25, 0.0, 0.02]})
@@ -46,7 +46,7 @@ def test_a_file_stroke_that_misses_the_object(tmp_path, capsys):
 
 
 def test_an_object_too_small_to_stroke(tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     path = _box_file(tmp_path, [0.01, 0.01, 0.01])
     with pytest.raises(InputError, match=r"'block' is too small or too curved to stroke: no "
@@ -63,7 +63,7 @@ def test_an_object_too_small_to_stroke(tmp_path, capsys):
 
 
 def test_a_material_with_no_faces(tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     v = np.array([[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0], [0, 0, 0.05]], float)
     f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])

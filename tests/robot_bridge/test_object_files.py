@@ -8,7 +8,7 @@ import pytest
 
 from friction_model.checks import InputError
 from friction_model.ply import write_ply
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 from robot_bridge.objects import (
     list_objects,
     load_object,

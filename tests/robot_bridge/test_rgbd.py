@@ -7,7 +7,7 @@ import pytest
 
 from friction_model.checks import InputError
 from friction_model.pointcloud import read_cloud
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 from robot_bridge.recordings.rgbd import (
     RgbdView,
     cloud_from_rgbd,

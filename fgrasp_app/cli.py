@@ -1,12 +1,16 @@
-"""The ``fgrasp`` command: one sub-command per job, registered by each package.
+"""The ``fgrasp`` command: one sub-command per job, each defined by the package that runs it.
 
-Every package that offers commands has a ``commands`` module with a
-``register(subparsers)`` function; this entry point (at the right end of the
-import chain) collects them. Data goes to stdout, logs and progress to stderr;
-a user error (a bad input file or argument, a file that cannot be read or
-written) exits with status 2 and a one-line message naming the problem, never a
-traceback; an unexpected exception (a bug) prints one line and exits 1 (``-v``
-shows its traceback).
+Each module of :data:`COMMAND_MODULES` declares the sub-commands it defines (``COMMANDS``,
+a tuple of names) and adds exactly those with ``register(subparsers)``; an option a
+sub-command needs is declared by the module that defines the sub-command, never patched
+onto it by another. :func:`build_parser` checks both, and a command module that cannot be
+imported is an error (:class:`CommandDefinitionError`), not a missing command.
+
+Data goes to stdout, logs and progress to stderr; a user error (a bad input file or
+argument, a file that cannot be read or written) exits with status 2 and a one-line message
+naming the problem, never a traceback; an unexpected exception (a bug) prints one line and
+exits 1 (``-v`` shows its traceback), as does a broken installation (a command module that
+does not import).
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ import sys
 
 from friction_model.errors import InputError
 
-__all__ = ["main", "build_parser", "flag_for_field"]
+__all__ = ["main", "build_parser", "flag_for_field", "LIBRARY_FIELD_FLAGS", "COMMAND_MODULES",
+           "CommandDefinitionError"]
 
 #: The library's name of a parameter -> the command-line flag that sets it, where the two
 #: differ (an error raised by the library names its own parameter; the user typed the flag).
@@ -29,17 +34,26 @@ LIBRARY_FIELD_FLAGS = {
     "n_views": "--views", "n_runs": "--runs", "n_seeds": "--seeds",
 }
 
+#: The modules that define ``fgrasp``'s sub-commands, in the order ``fgrasp --help`` lists
+#: them (each with the sub-commands its ``COMMANDS`` names).
 COMMAND_MODULES = (
-    "friction_model.commands",
-    "meshing.commands",
-    "grasp_service.commands",
-    "grasp_service.grasp_command",
-    "grasp_service.service_commands",
-    "robot_bridge.commands",
-    "robot_bridge.recordings.commands",
-    "robot_bridge.experiment.commands",
-    "robot_bridge.demo",
+    "grasp_service.estimate_command",    # estimate (in-process, or --remote)
+    "meshing.example_commands",          # example
+    "meshing.commands",                  # mesh
+    "grasp_service.commands",            # plan
+    "grasp_service.grasp_command",       # grasp
+    "grasp_service.service_commands",    # serve, compare
+    "robot_bridge.commands",             # objects, explore, trial
+    "robot_bridge.recordings.commands",  # trace, cloud
+    "robot_bridge.experiment.commands",  # experiment
+    "robot_bridge.demo",                 # demo
 )
+
+
+class CommandDefinitionError(RuntimeError):
+    """A command module of :data:`COMMAND_MODULES` cannot be imported, declares no
+    ``COMMANDS``/``register``, or its ``register`` added other sub-commands than it
+    declares or changed a sub-command another module defines."""
 
 
 def _version() -> str:
@@ -81,20 +95,61 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    owner: dict[str, str] = {}
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
+        module = _command_module(name)
+        before = {command: _fingerprint(p) for command, p in sub.choices.items()}
         module.register(sub)
+        added = tuple(command for command in sub.choices if command not in before)
+        if added != tuple(module.COMMANDS):
+            raise CommandDefinitionError(
+                f"{name}.register added the sub-commands {list(added)}, but the module "
+                f"declares COMMANDS = {list(module.COMMANDS)}")
+        for command, fingerprint in before.items():
+            if _fingerprint(sub.choices[command]) != fingerprint:
+                raise CommandDefinitionError(
+                    f"{name}.register changed 'fgrasp {command}', which {owner[command]} "
+                    f"defines; the module that defines a sub-command declares all its "
+                    f"options")
+        owner.update(dict.fromkeys(added, name))
     return parser
+
+
+def _command_module(name: str):
+    """Import the command module ``name``; raise CommandDefinitionError naming it when it
+    does not import or lacks ``COMMANDS`` and ``register``."""
+    try:
+        module = importlib.import_module(name)
+    except Exception as exc:  # ImportError, or whatever its own imports raised
+        raise CommandDefinitionError(
+            f"cannot import the command module {name} ({type(exc).__name__}: "
+            f"{' '.join(str(exc).split())}); the fgrasp installation is incomplete or "
+            f"broken") from exc
+    commands = getattr(module, "COMMANDS", None)
+    if not (isinstance(commands, tuple) and commands and callable(getattr(module, "register",
+                                                                           None))):
+        raise CommandDefinitionError(f"the command module {name} must define COMMANDS (a "
+                                     f"tuple of sub-command names) and register(subparsers)")
+    return module
+
+
+def _fingerprint(parser: argparse.ArgumentParser) -> tuple:
+    """Return what identifies the options and defaults of ``parser`` and its sub-parsers
+    (the actions themselves, by identity), to see whether a later module changed it."""
+    nested = tuple(_fingerprint(p) for a in parser._actions
+                   if isinstance(a, argparse._SubParsersAction) for p in a.choices.values())
+    return (tuple(map(id, parser._actions)), tuple(parser._defaults.items()), nested)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``fgrasp``; return the process exit status."""
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except CommandDefinitionError as exc:
+        if {"-v", "--verbose"} & set(sys.argv[1:] if argv is None else argv):
+            raise
+        print(f"fgrasp: internal error: {exc}", file=sys.stderr)
+        return 1
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
@@ -155,6 +210,3 @@ def _one_line(exc: BaseException, flag: str | None = None) -> str:
                 else f"{flag}: {text}")
     return clip(text, 2000)
 
-
-if __name__ == "__main__":
-    sys.exit(main())
