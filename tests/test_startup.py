@@ -23,7 +23,7 @@ HEAVY = ("numpy", "scipy", "trimesh", "open3d", "pybullet", "zenoh", "matplotlib
          "rosbags", "jsonschema", "PIL")
 
 PACKAGES = ("friction_model", "meshing", "grasp_service", "grasp_service.ros2", "robot_bridge",
-            "robot_bridge.experiment", "robot_bridge.objects", "robot_bridge.sim")
+            "robot_bridge.experiment", "robot_bridge.objects", "robot_bridge.sim", "fgrasp_app")
 
 
 def _imported_after(script: str) -> set[str]:
@@ -54,7 +54,7 @@ with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
     build_parser().parse_args(["--help"])
 """
     loaded = _imported_after(script)
-    assert "robot_bridge" in loaded  # the script ran what it should
+    assert {"fgrasp_app", "robot_bridge"} <= loaded  # the script ran what it should
     assert not loaded & set(HEAVY), f"fgrasp --help imported {sorted(loaded & set(HEAVY))}"
 
 

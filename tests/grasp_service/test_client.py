@@ -5,7 +5,6 @@ import argparse
 import json
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -212,16 +211,20 @@ def test_remote_estimate_writes_the_cloud(replicas, tmp_path, capsys):
         remote_estimate(args)
 
 
-def test_a_replica_id_serves_once(replicas, tmp_path):
-    """A second replica with a live replica's id refuses to start (exit 2)."""
-    port = free_port()
-    proc = subprocess.run(
-        [sys.executable, "-m", "grasp_service.service_commands", "serve", "--prefix", PREFIX,
-         "--listen", f"tcp/127.0.0.1:{port}", "--connect", replicas[1].endpoint,
-         "--replica-id", "rep-b", "--workers", "1", "--data-dir", str(tmp_path)],
-        capture_output=True, text=True, timeout=90)
-    assert proc.returncode == 2
-    assert "'rep-b' is already serving" in proc.stderr
+def test_a_replica_id_serves_once(replicas, tmp_path, capsys):
+    """A second replica with a live replica's id refuses to start (exit 2) and leaves no
+    data folder behind."""
+    from fgrasp_app.cli import main
+
+    data_dir = tmp_path / "data"
+    assert main(["serve", "--prefix", PREFIX, "--listen", f"tcp/127.0.0.1:{free_port()}",
+                 "--connect", replicas[1].endpoint, "--replica-id", "rep-b", "--workers", "1",
+                 "--data-dir", str(data_dir)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith("fgrasp serve: error: replica id 'rep-b' is already "
+                                   f"serving {PREFIX}")
+    assert len(captured.err.splitlines()) == 1
+    assert not data_dir.exists()
 
 
 def test_compare_command_local_and_remote(replicas, mug, tmp_path, capsys):
