@@ -151,9 +151,9 @@ def test_uniform_table_shows_no_map_sd(mesh_file, capsys):
 def test_plan_and_cli_share_the_top_k_default(mesh_file, capsys):
     import inspect
 
+    from fgrasp_app.cli import build_parser
     from grasp_service.client import GraspClient
     from grasp_service.planner import plan
-    from fgrasp_app.cli import build_parser
 
     default = inspect.signature(plan).parameters["top_k"].default
     assert inspect.signature(GraspClient.plan).parameters["top_k"].default == default

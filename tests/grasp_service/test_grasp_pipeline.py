@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from friction_model.checks import InputError
 from friction_model.pipeline import estimate_friction
 from grasp_service.grasp_pipeline import grasp_from_cloud
@@ -12,7 +13,6 @@ from grasp_service.planner import plan
 from grasp_service.schema import VERSION, validate
 from meshing import reconstruct
 from meshing.friction_mesh import FrictionMesh
-from fgrasp_app.cli import main
 from tests.friction_model.friction_scenes import bands, box_scene, stroke
 
 

@@ -284,8 +284,8 @@ def test_estimate_round_trip(client):
 
 
 def test_grasp_round_trip_matches_in_process(client, replica, tmp_path, capsys):
-    from grasp_service.grasp_pipeline import grasp_from_cloud
     from fgrasp_app.cli import main
+    from grasp_service.grasp_pipeline import grasp_from_cloud
 
     cloud, trace = _friction_scene(graspable=True)
     local = grasp_from_cloud(PointCloud.from_ply(cloud.to_ply()), trace, friction="estimated",
@@ -644,8 +644,8 @@ def test_stored_object_survives_restart_and_stop_answers_unavailable(tmp_path, m
 # ------------------------------------------------------------------ commands and config
 
 def test_serve_and_compare_are_fgrasp_commands():
-    from grasp_service.service_commands import run_compare, run_serve
     from fgrasp_app.cli import build_parser
+    from grasp_service.service_commands import run_compare, run_serve
 
     args = build_parser().parse_args(["serve", "--prefix", "a/b", "--workers", "3",
                                       "--listen", "tcp/127.0.0.1:1", "--max-faces", "10"])

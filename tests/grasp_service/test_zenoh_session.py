@@ -2,8 +2,8 @@
 
 import socket
 
-from grasp_service.zenoh_session import session_error_message
 from fgrasp_app.cli import main
+from grasp_service.zenoh_session import session_error_message
 
 IN_USE = ("Can not create a new TCP listener bound to tcp/127.0.0.1:7451: [127.0.0.1:7451: "
           "Address already in use (os error 98) at /root/.cargo/git/checkouts/zenoh-9c599d5ef3e"

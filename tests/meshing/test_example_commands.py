@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from meshing import FrictionMesh
 from meshing.examples import two_material_mug
-from fgrasp_app.cli import main
 
 
 def test_example_mug_is_the_demo_mug(tmp_path, capsys):

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from friction_model.checks import InputError
 from fgrasp_app.cli import build_parser
+from friction_model.checks import InputError
 from robot_bridge.experiment import active_study as st
 from robot_bridge.experiment.report import write_report
 from robot_bridge.experiment.study_stats import (

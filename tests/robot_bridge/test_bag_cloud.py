@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from fgrasp_app.cli import main
 from friction_model.checks import InputError
 from friction_model.pointcloud import read_cloud
-from fgrasp_app.cli import main
 from robot_bridge.recordings.bag_cloud import cloud_from_bag, decode_pointcloud2
 
 from .bag_fixtures import pointcloud2, typestore, write_cloud_bag

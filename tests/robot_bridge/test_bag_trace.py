@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from friction_model.checks import InputError
 from friction_model.haptics import friction_samples, read_trace
-from fgrasp_app.cli import main
 from robot_bridge.recordings.bag_trace import derive_normal, split_forces, trace_from_bag
 
 from .bag_fixtures import BASE_IN_WORLD, F_N, MU, write_stroke_bag

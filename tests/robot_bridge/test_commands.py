@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from friction_model.haptics import read_trace
 from friction_model.pointcloud import read_cloud
 from grasp_service.grasp import Grasp, grasps_to_dicts
-from fgrasp_app.cli import main
 
 
 def test_objects_lists_and_prints_ground_truth(capsys):

@@ -2,8 +2,8 @@ import json
 
 import pytest
 
-from friction_model import EstimatedCloud, read_trace
 from fgrasp_app.cli import main
+from friction_model import EstimatedCloud, read_trace
 
 
 @pytest.mark.slow

@@ -7,10 +7,10 @@ import json
 import numpy as np
 
 import robot_bridge.commands as commands
+from fgrasp_app.cli import main
 from grasp_service.planner import plan
 from meshing.examples import two_material_mug
 from robot_bridge.backend import FailureStage, TrialResult
-from fgrasp_app.cli import main
 from robot_bridge.progress import StageProgress
 
 

@@ -413,10 +413,10 @@ def test_pybullet_driver_end_to_end_matches_in_process_backend(tmp_path):
 def test_explore_and_trial_commands_run_on_a_robot_driver(tmp_path, capsys):
     import json
 
+    from fgrasp_app.cli import main
     from friction_model import PointCloud
     from friction_model.haptics import read_trace
     from grasp_service.grasp import grasps_to_dicts
-    from fgrasp_app.cli import main
 
     backend = P.FakeBackend()
     port = P.free_port()

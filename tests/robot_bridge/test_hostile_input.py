@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from friction_model.checks import InputError
 from fgrasp_app.cli import main
+from friction_model.checks import InputError
 from robot_bridge.objects.library import load_object
 from robot_bridge.objects.validate import validate_object
 

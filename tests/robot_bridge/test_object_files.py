@@ -6,9 +6,9 @@ import os
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from friction_model.checks import InputError
 from friction_model.ply import write_ply
-from fgrasp_app.cli import main
 from robot_bridge.objects import (
     list_objects,
     load_object,

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from friction_model.checks import InputError
 from friction_model.pointcloud import read_cloud
-from fgrasp_app.cli import main
 from robot_bridge.recordings.rgbd import (
     RgbdView,
     cloud_from_rgbd,
