@@ -473,8 +473,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    old_handlers = {sig: signal.signal(sig, lambda *_: stop.set())
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
     backend = None
     try:
         limits = DriverLimits(queue_limit=args.queue_limit, max_views=args.max_views,
@@ -504,6 +504,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if backend is not None:
             backend.close()
+        for sig, handler in old_handlers.items():  # a caller's own handlers, as they were
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

@@ -637,24 +637,31 @@ def test_driver_process_serves_and_stops_on_sigterm(tmp_path):
     (["--backend", SPEC, "--name", "a", "--queue-limit", "-1"], "queue_limit"),
     (["--backend", SPEC, "--name", "a", "--listen", "tcp/127.0.0.1"], "not a zenoh endpoint"),
 ])
-def test_driver_process_bad_arguments_exit_2(args, message):
-    proc = subprocess.run([sys.executable, "-m", "robot_bridge.driver", *args], cwd=REPO,
-                          capture_output=True, timeout=30, text=True)
-    assert proc.returncode == 2, proc.stderr
-    assert message in proc.stderr
-    assert proc.stdout == ""
+def test_driver_bad_arguments_exit_2(capsys, args, message):
+    from robot_bridge.driver import main
+
+    handlers = [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)]
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith("robot_bridge.driver: error: ")
+    assert message in captured.err
+    assert captured.out == ""
+    # the caller's signal handlers are back
+    assert [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)] == handlers
 
 
-def test_driver_process_port_in_use_exits_2():
+def test_driver_port_in_use_exits_2(capsys):
+    from robot_bridge.driver import main
+
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as busy:
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        proc = subprocess.run([sys.executable, "-m", "robot_bridge.driver", "--backend", SPEC,
-                               "--name", "a", "--listen", endpoint(port)], cwd=REPO,
-                              capture_output=True, timeout=30, text=True)
-    assert proc.returncode == 2, proc.stderr
+        assert main(["--backend", SPEC, "--name", "a", "--listen", endpoint(port)]) == 2
     # one line naming the endpoint and the way out, no path from zenoh's build tree
-    assert proc.stderr == (f"robot_bridge.driver: error: cannot listen on tcp/127.0.0.1:{port}: "
-                           f"the port is in use (another fgrasp serve, driver or zenoh peer?); "
-                           f"stop it, or listen elsewhere with --listen tcp/127.0.0.1:PORT\n")
+    captured = capsys.readouterr()
+    assert captured.err == (f"robot_bridge.driver: error: cannot listen on "
+                            f"tcp/127.0.0.1:{port}: the port is in use (another fgrasp serve, "
+                            f"driver or zenoh peer?); stop it, or listen elsewhere with "
+                            f"--listen tcp/127.0.0.1:PORT\n")
+    assert captured.out == ""
