@@ -13,7 +13,6 @@ import sys
 
 from friction_model.cli_support import with_examples
 from friction_model.commands import add_estimate_arguments
-from friction_model.errors import InputError
 from friction_model.fileio import atomic_write
 
 __all__ = ["COMMANDS", "register", "run_estimate", "remote_estimate",
@@ -64,16 +63,11 @@ def remote_estimate_summary(args) -> dict:
     from friction_model.commands import check_estimate_outputs, parse_plane
     from friction_model.haptics import read_trace
 
-    from .service_commands import make_client
+    from .service_commands import make_client, read_cloud_bytes
 
     output = getattr(args, "output", None)
     check_estimate_outputs(args)  # -o must end in .ply, and is not overwritten unasked
-    try:
-        with open(args.cloud, "rb") as fh:
-            cloud_ply = fh.read()
-    except OSError as exc:
-        raise InputError(f"{args.cloud}: cannot read ({exc.strerror})", field="cloud",
-                         code="missing") from None
+    cloud_ply = read_cloud_bytes(args.cloud)
     trace = read_trace(args.trace)
     n_materials = getattr(args, "n_materials", None)
     if n_materials is None:

@@ -154,15 +154,10 @@ def _remote(args, trace, mode, mesh_opts, plan_opts, output, timing) -> dict | N
     from friction_model.fileio import atomic_write
 
     from .schema import ServiceError
-    from .service_commands import make_client, service_failure
+    from .service_commands import make_client, read_cloud_bytes, service_failure
 
     t = time.perf_counter()
-    try:
-        with open(args.cloud, "rb") as fh:
-            cloud_ply = fh.read()
-    except OSError as exc:
-        raise InputError(f"{args.cloud}: cannot read ({exc.strerror})", field="cloud",
-                         code="missing") from None
+    cloud_ply = read_cloud_bytes(args.cloud)
     timing["read"] = time.perf_counter() - t
     t = time.perf_counter()
     try:

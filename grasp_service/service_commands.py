@@ -19,7 +19,8 @@ from friction_model.errors import InputError
 from friction_model.fileio import removing_new_dirs
 
 __all__ = ["COMMANDS", "register", "add_service_arguments", "run_serve", "run_compare",
-           "remote_plan", "format_compare_table", "make_client", "service_failure", "main"]
+           "remote_plan", "format_compare_table", "make_client", "read_cloud_bytes",
+           "service_failure", "main"]
 
 #: The sub-commands :func:`register` adds.
 COMMANDS = ("serve", "compare")
@@ -252,6 +253,23 @@ def make_client(args):
                        connect=getattr(args, "connect", None),
                        config=getattr(args, "config", None),
                        timeout=getattr(args, "timeout", 30.0))
+
+
+def read_cloud_bytes(path: str) -> bytes:
+    """Return the bytes of the cloud PLY ``path`` that a ``--remote`` command sends as it is
+    (the service parses it).
+
+    Raises
+    ------
+    InputError
+        The file cannot be read (field ``cloud``, code ``missing``).
+    """
+    try:
+        with open(path, "rb") as fh:
+            return fh.read()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})", field="cloud",
+                         code="missing") from None
 
 
 def remote_plan(args) -> int:

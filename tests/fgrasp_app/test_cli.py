@@ -82,29 +82,21 @@ def test_a_missing_dependency_of_a_command_module_names_the_module(tmp_path, mon
         build_parser()
 
 
-def test_a_module_that_changes_another_modules_command_is_refused(tmp_path, monkeypatch):
-    _fake_module(tmp_path, monkeypatch, "fake_commands_patch", """
-        COMMANDS = ("extra",)
-        def register(subparsers):
-            subparsers.add_parser("extra")
-            subparsers.choices["estimate"].add_argument("--fast", action="store_true")
-    """)
-    with pytest.raises(CommandDefinitionError,
-                       match="fake_commands_patch.register changed 'fgrasp estimate', which "
-                             "grasp_service.estimate_command defines"):
-        build_parser()
-
-
-def test_a_module_that_changes_a_nested_command_is_refused(tmp_path, monkeypatch):
-    _fake_module(tmp_path, monkeypatch, "fake_commands_nested", """
-        COMMANDS = ("extra",)
-        def register(subparsers):
-            subparsers.add_parser("extra")
-            trace = subparsers.choices["trace"]
-            (sub,) = [a for a in trace._actions if hasattr(a, "choices") and a.choices]
-            sub.choices["from-bag"].set_defaults(func=print)
-    """)
-    with pytest.raises(CommandDefinitionError, match="changed 'fgrasp trace'"):
+@pytest.mark.parametrize(("change", "message"), [
+    ('subparsers.choices["estimate"].add_argument("--fast", action="store_true")',
+     "fake_commands_patch.register changed 'fgrasp estimate', which "
+     "grasp_service.estimate_command defines"),
+    ('[a for a in subparsers.choices["trace"]._actions if getattr(a, "choices", None)][0]'
+     '.choices["from-bag"].set_defaults(func=print)',
+     "fake_commands_patch.register changed 'fgrasp trace', which "
+     "robot_bridge.recordings.commands defines"),
+])
+def test_a_module_that_changes_another_modules_command_is_refused(tmp_path, monkeypatch,
+                                                                  change, message):
+    _fake_module(tmp_path, monkeypatch, "fake_commands_patch",
+                 f"COMMANDS = ('extra',)\ndef register(subparsers):\n"
+                 f"    subparsers.add_parser('extra')\n    {change}\n")
+    with pytest.raises(CommandDefinitionError, match=message):
         build_parser()
 
 
