@@ -145,7 +145,7 @@ def _perceive_any(robot, spec, client, config) -> bytes:
     """Return the mesh PLY of the study's perception (the experimenter's stroke); for an
     object with no face that stroke fits on, one active stroke planned from the cloud
     (as ``fgrasp experiment generalise``'s first), estimated through the service."""
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
     from robot_bridge.active import active_estimate
     from robot_bridge.experiment.grasp_study import _perceive
 
@@ -215,7 +215,8 @@ def moments(folder: str) -> dict:
     """
     from grasp_service.object_mass import estimate_mass
     from meshing.friction_mesh import FrictionMesh
-    from robot_bridge.objects.library import load_object, true_friction
+    from robot_bridge.objects.geometry import true_friction
+    from robot_bridge.objects.library import load_object
 
     root, _, runs = _load(folder)
     z, err, var = [], [], []

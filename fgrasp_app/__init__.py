@@ -5,7 +5,7 @@ The application layer at the right end of the import chain (fgrasp_core <- frict
 load lazily, so ``import fgrasp_app`` loads no command module.
 """
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
 _WHERE = {"main": ".cli", "build_parser": ".cli", "flag_for_field": ".cli",
           "LIBRARY_FIELD_FLAGS": ".cli", "COMMAND_MODULES": ".cli",

@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 import sys
 
-from friction_model.cli_support import with_examples
+from fgrasp_core.cli_support import with_examples
+from fgrasp_core.fileio import atomic_write
 from friction_model.commands import add_estimate_arguments
-from friction_model.fileio import atomic_write
 
 __all__ = ["COMMANDS", "register", "run_estimate", "remote_estimate",
            "remote_estimate_summary"]

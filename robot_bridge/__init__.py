@@ -4,15 +4,15 @@ exploration, grasp trials, the experiments and their ``fgrasp`` sub-commands.
 Names load lazily, so ``import robot_bridge`` needs neither pybullet nor zenoh.
 """
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
 _WHERE = {
     "RobotBackend": ".backend", "TrialResult": ".backend", "FailureStage": ".backend",
     "DEFAULT_GRASP_FORCE": ".backend", "DEFAULT_NORMAL_FORCE": ".backend",
     "PybulletBackend": ".sim.pybullet_backend",
-    "ObjectSpec": ".objects.library", "load_object": ".objects.library",
-    "list_objects": ".objects.library", "true_friction": ".objects.library",
-    "part_index": ".objects.library", "choose_stroke": ".objects.strokes",
+    "ObjectSpec": ".objects.types", "load_object": ".objects.library",
+    "list_objects": ".objects.library", "true_friction": ".objects.geometry",
+    "part_index": ".objects.geometry", "choose_stroke": ".objects.strokes",
     "check_stroke": ".objects.strokes", "hand_press_direction": ".objects.strokes",
     "TrialParams": ".sim.execution", "ExploreParams": ".sim.exploration",
     "HardwareBackend": ".hardware", "DEFAULT_PRESS_DIRECTION": ".backend",

@@ -84,7 +84,7 @@ def score(spec, T, est, reference_unexplored=None) -> dict:
         ``error`` (= ``mae``, all object points), ``mae_unexplored`` (None when no
         such point), ``within_2sd``, ``n_points``.
     """
-    from ..objects.library import true_friction
+    from ..objects.geometry import true_friction
 
     truth = true_friction(spec, est.cloud.xyz, world_from_object=T, max_distance=0.01)
     ok = np.isfinite(truth)
@@ -310,7 +310,7 @@ def run_active_study(objects, *, seeds: int = 5, budget: int = 4,
         ``strokes_to_floor`` (over every run of every object), ``cork_trivet``
         (when run), ``grasps`` (when run), ``seconds_total``.
     """
-    from friction_model.checks import InputError
+    from fgrasp_core.checks import InputError
 
     for nm, v, lo, hi in (("seeds", seeds, 1, 20), ("budget", budget, 1, 32)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:

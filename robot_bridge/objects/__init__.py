@@ -1,22 +1,23 @@
 """The object library: multi-material objects with known friction (JSON data files)."""
 
-from friction_model.lazy import lazy_exports
+from fgrasp_core.lazy import lazy_exports
 
-# Each public name -> the module defining it, imported on first use (friction_model.lazy):
+# Each public name -> the module defining it, imported on first use (fgrasp_core.lazy):
 # ``import robot_bridge.objects`` loads none of them.
 _WHERE = {
-    "FORMAT": ".library",
-    "ObjectSpec": ".library",
-    "Part": ".library",
-    "Primitive": ".library",
+    "FORMAT": ".types",
+    "ObjectSpec": ".types",
+    "Part": ".types",
+    "Primitive": ".types",
     "list_objects": ".library",
     "load_object": ".library",
+    "parse_object": ".parsing",
     "object_dir": ".library",
-    "part_index": ".library",
-    "raycast": ".library",
-    "sample_surface": ".library",
-    "signed_distance": ".library",
-    "true_friction": ".library",
+    "part_index": ".geometry",
+    "raycast": ".geometry",
+    "sample_surface": ".geometry",
+    "signed_distance": ".geometry",
+    "true_friction": ".geometry",
     "MIN_SIDE_HEIGHT": ".strokes",
     "StrokeCheck": ".strokes",
     "check_stroke": ".strokes",

@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from friction_model.checks import check_pose
+from fgrasp_core.checks import check_pose
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
+from grasp_service.gripper import PANDA_MAX_WIDTH
 
 from ..backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, RobotBackend, TrialResult
-from ..objects.library import ObjectSpec, load_object
+from ..objects.library import load_object
+from ..objects.types import ObjectSpec
 from .camera import KINECT, Intrinsics
 from .camera import capture as _capture
 from .execution import TrialParams, check_grasp_force, run_trial
@@ -115,7 +117,7 @@ class PybulletBackend(RobotBackend):
     def _start_motors(self) -> None:
         self._panda = Panda(self._scene, self._ik_cid, twin=self._twin)
         self._panda.command(HOME_Q)
-        self._panda.hold_fingers(0.08)
+        self._panda.hold_fingers(PANDA_MAX_WIDTH)
 
     def _restore(self) -> None:
         """Return the world to the settled state :meth:`_build` saved (a trial's start)."""

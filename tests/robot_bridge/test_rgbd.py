@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fgrasp_app.cli import main
-from friction_model.checks import InputError
+from fgrasp_core.checks import InputError
 from friction_model.pointcloud import read_cloud
 from robot_bridge.recordings.rgbd import (
     RgbdView,
