@@ -15,6 +15,13 @@ from fgrasp_core.cli_support import with_examples
 from fgrasp_core.fileio import atomic_write
 from friction_model.commands import add_estimate_arguments
 
+from .service_commands import (
+    add_service_arguments,
+    make_client,
+    read_cloud_bytes,
+    service_failure,
+)
+
 __all__ = ["COMMANDS", "register", "run_estimate", "remote_estimate",
            "remote_estimate_summary"]
 
@@ -24,8 +31,6 @@ COMMANDS = ("estimate",)
 
 def register(subparsers) -> None:
     """Add ``estimate`` to the ``fgrasp`` sub-commands."""
-    from .service_commands import add_service_arguments
-
     p = subparsers.add_parser(
         "estimate", help="estimate friction and its uncertainty on a cloud from one stroke",
         description="Filter the scene cloud, split it into supervoxels, fit the visuo-haptic "
@@ -62,8 +67,6 @@ def remote_estimate_summary(args) -> dict:
     """
     from friction_model.commands import check_estimate_outputs, parse_plane
     from friction_model.haptics import read_trace
-
-    from .service_commands import make_client, read_cloud_bytes
 
     output = getattr(args, "output", None)
     check_estimate_outputs(args)  # -o must end in .ply, and is not overwritten unasked
@@ -112,7 +115,6 @@ def remote_estimate(args) -> int:
     timeout / unavailable / internal errors (request errors raise InputError: exit 2).
     """
     from .schema import ServiceError
-    from .service_commands import service_failure
 
     try:
         summary = remote_estimate_summary(args)
