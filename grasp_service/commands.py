@@ -12,8 +12,11 @@ from fgrasp_core.fileio import check_output
 
 from .params import METRIC, SAMPLER
 
-__all__ = ["register", "format_plan_table", "add_hold_arguments", "hold_options",
-           "warn_if_none_holds"]
+__all__ = ["COMMANDS", "register", "run_plan", "format_plan_table", "add_hold_arguments",
+           "hold_options", "warn_if_none_holds"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("plan",)
 
 
 def _support_z(text: str) -> float | None:

@@ -15,7 +15,10 @@ from fgrasp_core.cli_support import with_examples
 from fgrasp_core.errors import InputError
 from fgrasp_core.fileio import atomic_write, check_output
 
-__all__ = ["register"]
+__all__ = ["COMMANDS", "register"]
+
+#: The sub-commands :func:`register` adds.
+COMMANDS = ("objects", "explore", "trial")
 
 
 def register(subparsers) -> None:

@@ -182,7 +182,7 @@ CLI_DEFAULTS = {
 
 @pytest.fixture(scope="module")
 def commands():
-    from robot_bridge.cli import build_parser
+    from fgrasp_app.cli import build_parser
 
     parser = build_parser()
     sub = next(a for a in parser._actions if a.choices and "plan" in a.choices)

@@ -23,7 +23,7 @@ HEAVY = ("numpy", "scipy", "trimesh", "open3d", "pybullet", "zenoh", "matplotlib
          "rosbags", "jsonschema", "PIL")
 
 PACKAGES = ("friction_model", "meshing", "grasp_service", "grasp_service.ros2", "robot_bridge",
-            "robot_bridge.experiment", "robot_bridge.objects", "robot_bridge.sim")
+            "robot_bridge.experiment", "robot_bridge.objects", "robot_bridge.sim", "fgrasp_app")
 
 
 def _imported_after(script: str) -> set[str]:
@@ -40,7 +40,7 @@ def _imported_after(script: str) -> set[str]:
 def test_help_of_every_command_imports_nothing_heavy():
     script = """
 import argparse, contextlib, io
-from robot_bridge.cli import build_parser
+from fgrasp_app.cli import build_parser
 
 def walk(parser):
     parser.format_help()
@@ -54,7 +54,7 @@ with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
     build_parser().parse_args(["--help"])
 """
     loaded = _imported_after(script)
-    assert "robot_bridge" in loaded  # the script ran what it should
+    assert {"fgrasp_app", "robot_bridge"} <= loaded  # the script ran what it should
     assert not loaded & set(HEAVY), f"fgrasp --help imported {sorted(loaded & set(HEAVY))}"
 
 

@@ -5,8 +5,6 @@ import argparse
 import json
 import os
 import signal
-import subprocess
-import sys
 import threading
 import time
 import uuid
@@ -177,7 +175,7 @@ def test_remote_plan_prints_what_plan_prints(replicas, client, mug, tmp_path, ca
 
 def test_remote_estimate_writes_the_cloud(replicas, tmp_path, capsys):
     import friction_model
-    from grasp_service.service_commands import remote_estimate
+    from grasp_service.estimate_command import remote_estimate
 
     if not hasattr(friction_model, "estimate_friction"):
         pytest.skip("friction_model.estimate_friction has not landed")
@@ -211,16 +209,20 @@ def test_remote_estimate_writes_the_cloud(replicas, tmp_path, capsys):
         remote_estimate(args)
 
 
-def test_a_replica_id_serves_once(replicas, tmp_path):
-    """A second replica with a live replica's id refuses to start (exit 2)."""
-    port = free_port()
-    proc = subprocess.run(
-        [sys.executable, "-m", "grasp_service.service_commands", "serve", "--prefix", PREFIX,
-         "--listen", f"tcp/127.0.0.1:{port}", "--connect", replicas[1].endpoint,
-         "--replica-id", "rep-b", "--workers", "1", "--data-dir", str(tmp_path)],
-        capture_output=True, text=True, timeout=90)
-    assert proc.returncode == 2
-    assert "'rep-b' is already serving" in proc.stderr
+def test_a_replica_id_serves_once(replicas, tmp_path, capsys):
+    """A second replica with a live replica's id refuses to start (exit 2) and leaves no
+    data folder behind."""
+    from fgrasp_app.cli import main
+
+    data_dir = tmp_path / "data"
+    assert main(["serve", "--prefix", PREFIX, "--listen", f"tcp/127.0.0.1:{free_port()}",
+                 "--connect", replicas[1].endpoint, "--replica-id", "rep-b", "--workers", "1",
+                 "--data-dir", str(data_dir)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith("fgrasp serve: error: replica id 'rep-b' is already "
+                                   f"serving {PREFIX}")
+    assert len(captured.err.splitlines()) == 1
+    assert not data_dir.exists()
 
 
 def test_compare_command_local_and_remote(replicas, mug, tmp_path, capsys):
@@ -246,7 +248,7 @@ def test_compare_command_local_and_remote(replicas, mug, tmp_path, capsys):
 
 def test_objects_store_commands_put_list_get_plan_delete(replicas, mug, tmp_path, capsys):
     """Before the test that kills replica a: both replicas are live."""
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     path = tmp_path / "mug.ply"
     mug.to_ply(str(path))
@@ -311,7 +313,7 @@ def test_one_replica_killed_mid_load_every_request_answered(replicas, client):
 
 
 def test_fgrasp_plan_remote_through_the_entry_point(replicas, client, mug, tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     path = tmp_path / "mug.ply"
     mug.to_ply(str(path))
@@ -326,7 +328,7 @@ def test_fgrasp_plan_remote_through_the_entry_point(replicas, client, mug, tmp_p
 
 
 def test_fgrasp_estimate_remote_through_the_entry_point(replicas, tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     cloud, trace = friction_scene()
     cloud.to_ply(str(tmp_path / "cloud.ply"))
@@ -348,7 +350,7 @@ def test_fgrasp_estimate_remote_through_the_entry_point(replicas, tmp_path, caps
 
 
 def test_fgrasp_plan_a_stored_object_by_id(replicas, client, mug, tmp_path, capsys):
-    from robot_bridge.cli import main
+    from fgrasp_app.cli import main
 
     client.put_object("mug-by-id", mug)
     ep = [x for r in replicas[1:] for x in ("--connect", r.endpoint)]

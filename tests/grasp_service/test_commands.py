@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from robot_bridge.cli import main
+from fgrasp_app.cli import main
 from tests.grasp_service.friction_meshes import standing_box, two_material_box
 
 
@@ -150,9 +150,9 @@ def test_uniform_table_shows_no_map_sd(mesh_file, capsys):
 def test_plan_and_cli_share_the_top_k_default(mesh_file, capsys):
     import inspect
 
+    from fgrasp_app.cli import build_parser
     from grasp_service.client import GraspClient
     from grasp_service.planner import plan
-    from robot_bridge.cli import build_parser
 
     default = inspect.signature(plan).parameters["top_k"].default
     assert inspect.signature(GraspClient.plan).parameters["top_k"].default == default

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from fgrasp_core.checks import InputError
 from friction_model.haptics import friction_samples, read_trace
-from robot_bridge.cli import main
 from robot_bridge.recordings.bag_trace import derive_normal, split_forces, trace_from_bag
 from tests.robot_bridge.bag_fixtures import BASE_IN_WORLD, F_N, MU, write_stroke_bag
 

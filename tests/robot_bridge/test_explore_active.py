@@ -2,8 +2,8 @@ import json
 
 import pytest
 
+from fgrasp_app.cli import main
 from friction_model import EstimatedCloud, read_trace
-from robot_bridge.cli import main
 
 
 @pytest.mark.slow

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from fgrasp_core.checks import InputError
 from fgrasp_core.ply import write_ply
-from robot_bridge.cli import main
 from robot_bridge.objects import (
     list_objects,
     load_object,

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from fgrasp_app.cli import main
 from fgrasp_core.checks import InputError
 from friction_model.pointcloud import read_cloud
-from robot_bridge.cli import main
 from robot_bridge.recordings.rgbd import (
     RgbdView,
     cloud_from_rgbd,
