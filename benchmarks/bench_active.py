@@ -9,7 +9,7 @@ The active-exploration targets, measured in the pybullet simulator (PybulletBack
 What is measured, and how an estimate is scored (MAE over all object points against
 the library's ground truth, the same points for every method; strokes to the
 one-stroke floor counted per run within ``--tolerance``, ``budget + 1`` when never or
-when the run failed), is :mod:`robot_bridge.experiment.active_study`'s docstring. The
+when the run failed), is :mod:`fgrasp_app.experiment.active_study`'s docstring. The
 table printed gives the one-stroke floor refined and colour only, the mean error over
 runs after each stroke active and random, strokes to the floor per run (mean, and the
 runs that reached it) and every failed run with its reason.
@@ -37,8 +37,8 @@ import platform
 import time
 import warnings
 
-from robot_bridge.experiment.active_commands import format_study_table
-from robot_bridge.experiment.active_study import GRASP_OBJECTS, active_targets, run_active_study
+from fgrasp_app.experiment.active_commands import format_study_table
+from fgrasp_app.experiment.active_study import GRASP_OBJECTS, active_targets, run_active_study
 from robot_bridge.objects.library import list_objects
 
 

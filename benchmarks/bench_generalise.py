@@ -53,7 +53,7 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" /
                                          "generalise_time.json"))
     args = ap.parse_args()
-    from robot_bridge.experiment.generalise import run_generalise
+    from fgrasp_app.experiment.generalise import run_generalise
 
     b0 = _baseline()
     with tempfile.TemporaryDirectory(prefix="fgrasp-gen-") as d, warnings.catch_warnings():

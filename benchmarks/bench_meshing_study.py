@@ -129,8 +129,8 @@ def common_transfer(spec, T, meshes: dict, n: int = 20000) -> dict:
 
 
 def grasp_study(robot, spec, T, fm, summary, seed, hand) -> dict:
+    from fgrasp_app.experiment.runner import select_low_side
     from grasp_service.planner import plan
-    from robot_bridge.experiment.runner import select_low_side
 
     mus = [m["mu"] for m in summary.get("materials", [])]
     high = float(max(mus)) if mus else float(np.max(spec.mu))
@@ -156,10 +156,10 @@ def grasp_study(robot, spec, T, fm, summary, seed, hand) -> dict:
 
 def run_seed(name, stroke, seed, settings, hand, grasps: bool) -> dict:
     """Return one (object, seed) row: both meshes' time, transfer, surface error, grasps."""
+    from fgrasp_app.experiment.runner import shifted_stroke
     from fgrasp_core.checks import InputError
     from friction_model.pipeline import estimate_friction
     from meshing.reconstruct import reconstruct_with_report
-    from robot_bridge.experiment.runner import shifted_stroke
     from robot_bridge.objects.strokes import hand_placed_stroke, hand_press_direction
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 

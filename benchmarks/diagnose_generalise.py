@@ -53,9 +53,9 @@ SIMILAR = 0.05
 
 def build_cache(runs_dir: str, cache_dir: str) -> list[str]:
     """Write one pickle per kept run of ``runs_dir`` into ``cache_dir``; return the paths."""
+    from fgrasp_app.experiment.generalise import TOUCH_DISTANCE, load_run
     from friction_model.filtering import filter_cloud
     from friction_model.supervoxels import supervoxels
-    from robot_bridge.experiment.generalise import TOUCH_DISTANCE, load_run
     from robot_bridge.objects.geometry import part_index
     from robot_bridge.objects.library import load_object
 

@@ -121,8 +121,8 @@ def _score_estimator(cases, specs, n_failed, fits, colour, spatial_kw) -> dict:
     """Summary (:func:`_summary`) of the spatial refinement of ``fits`` with the given
     colour-class and spatial parameters; ``n_failed`` runs count as failures."""
     import friction_model.color_classes as cc
+    from fgrasp_app.experiment.generalise import score_run
     from friction_model.spatial import spatial_update
-    from robot_bridge.experiment.generalise import score_run
 
     saved = (cc.color_classes.__kwdefaults__["chroma_tolerance"], cc._MIXED_CHROMA_SD)
     cc.color_classes.__kwdefaults__["chroma_tolerance"] = colour
@@ -246,11 +246,11 @@ def main() -> int:
         return 0
     import warnings
 
+    from fgrasp_app.experiment.generalise import load_run, run_generalise, score_run
     from friction_model.gmm import DEFAULT_REGULARIZATION
     from friction_model.haptics import concatenate_traces
     from friction_model.pipeline import estimate_friction
     from friction_model.spatial import DEFAULT_UNEXPLAINED_SD, spatial_update
-    from robot_bridge.experiment.generalise import load_run, run_generalise, score_run
     from robot_bridge.objects.library import load_object
 
     current = {"background_mu_sd": DEFAULT_REGULARIZATION.background_mu_sd,

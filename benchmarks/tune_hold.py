@@ -63,7 +63,7 @@ import numpy as np
 SPREADS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6)
 MODEL_SDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
 # Executed grasps per object (stratified over the Ferrari-Canny range), and plan options
-# as the grasp study's (robot_bridge/experiment/grasp_study.py).
+# as the grasp study's (fgrasp_app/experiment/grasp_study.py).
 _CALIBRATION = 12
 _STRATA = 6
 _EPS = 1e-3   # p_hold is clipped to [eps, 1 - eps] in the log loss
@@ -76,11 +76,11 @@ def _seeds(text: str) -> list[int]:
 
 def collect(out: str, seeds: list[int], calibration: int = _CALIBRATION) -> None:
     """Run the trials on the uneven-density generated objects of ``seeds``; write ``out``."""
+    from fgrasp_app.experiment.commands import local_service
+    from fgrasp_app.experiment.finger_check import finger_check
+    from fgrasp_app.experiment.grasp_stats import stratified_sample
+    from fgrasp_app.experiment.grasp_study import StudyConfig
     from grasp_service.grasp import grasps_from_dicts
-    from robot_bridge.experiment.commands import local_service
-    from robot_bridge.experiment.finger_check import finger_check
-    from robot_bridge.experiment.grasp_stats import stratified_sample
-    from robot_bridge.experiment.grasp_study import StudyConfig
     from robot_bridge.objects.generator import generate_object
     from robot_bridge.objects.library import load_object
     from robot_bridge.sim.pybullet_backend import PybulletBackend
@@ -145,9 +145,9 @@ def _perceive_any(robot, spec, client, config) -> bytes:
     """Return the mesh PLY of the study's perception (the experimenter's stroke); for an
     object with no face that stroke fits on, one active stroke planned from the cloud
     (as ``fgrasp experiment generalise``'s first), estimated through the service."""
+    from fgrasp_app.experiment.grasp_study import _perceive
     from fgrasp_core.checks import InputError
     from robot_bridge.active_exploration import active_estimate
-    from robot_bridge.experiment.grasp_study import _perceive
 
     try:
         return _perceive(robot, spec, client, 0, config)[1]
@@ -169,11 +169,11 @@ def _load(folder: str):
 def score(folder: str, pairs) -> list[dict]:
     """Return, per ``(com_spread, mu_model_sd)`` pair, the calibration of p_hold on the
     executed grasps of ``folder``."""
+    from fgrasp_app.experiment.grasp_stats import roc_auc
     from grasp_service.grasp import grasps_from_dicts
     from grasp_service.hold import HoldParams
     from grasp_service.hold_scores import score_grasps
     from meshing.friction_mesh import FrictionMesh
-    from robot_bridge.experiment.grasp_stats import roc_auc
 
     root, finger, runs = _load(folder)
     runs = [r for r in runs if "trials" in r and r["trials"]]
@@ -265,10 +265,10 @@ def rescore_study(folders, spread: float = 0.0, sd: float = 0.0) -> dict:
     ``(com_spread, mu_model_sd)`` (default: without the terms, the p_hold of before),
     next to the study's own p_hold: the same trials, two models. Only a spread of 0 is
     possible offline (the rows carry the assumed centre of mass, not the mesh)."""
+    from fgrasp_app.experiment.grasp_stats import roc_auc
     from grasp_service.hold import HoldParams
     from grasp_service.hold_scores import score_contacts
     from grasp_service.object_mass import MassEstimate
-    from robot_bridge.experiment.grasp_stats import roc_auc
 
     if spread:
         raise SystemExit("rescore-study: only --spread 0 (the rows carry no mesh)")

@@ -1,4 +1,6 @@
-"""fgrasp_app: the ``fgrasp`` command line, assembled from each package's command definitions.
+"""fgrasp_app: the ``fgrasp`` command line, assembled from each package's command definitions,
+and what needs every package at once: the experiments (:mod:`fgrasp_app.experiment`) and
+the demo (:mod:`fgrasp_app.demo`).
 
 The application layer at the right end of the import chain (fgrasp_core <- friction_model
 <- meshing <- grasp_service <- robot_bridge <- fgrasp_app): no package imports it. Names

@@ -1,5 +1,6 @@
 """robot_bridge: the robot backends (pybullet and hardware), the object library,
-exploration, grasp trials, the experiments and their ``fgrasp`` sub-commands.
+exploration, grasp trials and their ``fgrasp`` sub-commands (the experiments that run
+them over many objects are in :mod:`fgrasp_app.experiment`).
 
 Names load lazily, so ``import robot_bridge`` needs neither pybullet nor zenoh.
 """

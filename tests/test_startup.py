@@ -23,7 +23,7 @@ HEAVY = ("numpy", "scipy", "trimesh", "open3d", "pybullet", "zenoh", "matplotlib
          "rosbags", "jsonschema", "PIL")
 
 PACKAGES = ("friction_model", "meshing", "grasp_service", "grasp_service.ros2", "robot_bridge",
-            "robot_bridge.experiment", "robot_bridge.objects", "robot_bridge.sim", "fgrasp_app")
+            "fgrasp_app.experiment", "robot_bridge.objects", "robot_bridge.sim", "fgrasp_app")
 
 
 def _imported_after(script: str) -> set[str]:

@@ -46,7 +46,7 @@ def test_estimate_is_one_parser_with_its_remote_options():
     assert args.plane_distance == 0.01
 
 
-@pytest.mark.parametrize("module", ["robot_bridge.demo", "grasp_service.estimate_command"])
+@pytest.mark.parametrize("module", ["fgrasp_app.demo", "grasp_service.estimate_command"])
 def test_a_command_module_that_does_not_import_is_an_error(monkeypatch, capsys, module):
     # `import module` now raises ModuleNotFoundError for the module itself: the case the
     # command line once skipped, dropping the command without a word

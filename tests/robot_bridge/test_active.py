@@ -289,7 +289,7 @@ def test_pybullet_first_stroke_from_geometry_teaches_every_material(name):
     rubber band on the side that faces the robot (an oblique press round the curve
     reads glaze 0.14 for 0.10 and its samples are dropped)."""
     pytest.importorskip("pybullet")
-    from robot_bridge.experiment.active_study import score
+    from fgrasp_app.experiment.active_study import score
     from robot_bridge.objects.geometry import true_friction
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 

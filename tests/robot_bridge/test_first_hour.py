@@ -85,7 +85,7 @@ def test_trial_prints_each_grasp_with_its_slip(tmp_path, monkeypatch, capsys):
 def _fake_study(monkeypatch, seen):
     """Make the active study synthetic: each object takes no simulator, and the report
     on disk is looked at when the second object starts."""
-    from robot_bridge.experiment import active_study as st
+    from fgrasp_app.experiment import active_study as st
 
     def run_object(name, seeds, budget, bar):
         if name == "hammer":

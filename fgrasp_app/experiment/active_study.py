@@ -22,7 +22,7 @@ hand-placed stroke left unexplored, ``within_2sd`` over all object points.
 Strokes-to-floor is counted per run: the first stroke count whose error is within
 ``tolerance`` of its own seed's one-stroke floor, ``budget + 1`` when never; a run
 that failed or stopped early counts ``budget + 1`` with its reason. Statistics over
-runs follow :mod:`robot_bridge.experiment.study_stats`.
+runs follow :mod:`fgrasp_app.experiment.study_stats`.
 
 The grasp study (cork trivet, brush, hammer by default): rotate-and-hold
 success of the top ``lcb:2`` grasps after explore-to-grasp against those after
@@ -85,7 +85,7 @@ def score(spec, T, est, reference_unexplored=None) -> dict:
         ``error`` (= ``mae``, all object points), ``mae_unexplored`` (None when no
         such point), ``within_2sd``, ``n_points``.
     """
-    from ..objects.geometry import true_friction
+    from robot_bridge.objects.geometry import true_friction
 
     truth = true_friction(spec, est.cloud.xyz, world_from_object=T, max_distance=0.01)
     ok = np.isfinite(truth)
@@ -109,8 +109,7 @@ def _same_points(reference, est) -> None:
 def _one_stroke(robot, cloud, spec, T, seed):
     from friction_model import estimate_friction
     from friction_model.spatial import spatial_update
-
-    from ..objects.strokes import hand_placed_stroke
+    from robot_bridge.objects.strokes import hand_placed_stroke
 
     # the hand-placed reference stroke: placed and pressed as a person would, from the model
     start, end, press = hand_placed_stroke(spec, T)
@@ -124,8 +123,8 @@ def _err(exc: BaseException) -> str:
 
 
 def _run_object(name: str, seeds: int, budget: int, bar) -> tuple[str, dict]:
-    from ..active_exploration import active_estimate, random_strokes_estimate
-    from ..sim.pybullet_backend import PybulletBackend
+    from robot_bridge.active_exploration import active_estimate, random_strokes_estimate
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     out: dict = {"seeds": []}
     key = name
@@ -221,9 +220,8 @@ def _summary(rows, budget: int, tolerance: float) -> dict:
 def _grasp_study(names, seeds: int, budget: int, bar, top: int = 5) -> dict:
     from grasp_service.planner import plan
     from meshing import reconstruct
-
-    from ..active_exploration import explore_to_grasp
-    from ..sim.pybullet_backend import PybulletBackend
+    from robot_bridge.active_exploration import explore_to_grasp
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     out = {}
     for name in names:
@@ -317,7 +315,7 @@ def run_active_study(objects, *, seeds: int = 5, budget: int = 4,
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
             raise InputError(f"{nm} must be an integer in [{lo}, {hi}], got {v!r}", field=nm,
                              code="range")
-    from ..progress import StageProgress
+    from robot_bridge.progress import StageProgress
 
     t_start = time.perf_counter()
     res: dict = {"backend": "pybullet", "seeds": int(seeds), "budget": int(budget),

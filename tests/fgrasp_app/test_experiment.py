@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fgrasp_app.cli import main
-from robot_bridge.experiment.scoring import count_materials, score_estimate
+from fgrasp_app.experiment.scoring import count_materials, score_estimate
 
 
 @pytest.mark.slow
@@ -52,8 +52,8 @@ def test_experiment_on_one_object_writes_metrics_and_report(tmp_path, capsys):
 def test_the_meshing_option_reaches_the_mesh_requests(tmp_path, monkeypatch, argv, expected):
     import contextlib
 
+    from fgrasp_app.experiment import commands, paper
     from meshing.reconstruct import LEGACY_OPTIONS
-    from robot_bridge.experiment import commands, paper
 
     seen = {}
 
@@ -172,7 +172,7 @@ class _StillRobot:
 
 
 def test_no_estimated_material_means_no_uniform_guess_never_the_true_maximum():
-    from robot_bridge.experiment.runner import RunConfig, run_object
+    from fgrasp_app.experiment.runner import RunConfig, run_object
 
     client = _NoMaterialClient()
     run = run_object("book", client, _StillRobot, RunConfig(seed=0, top=3))
@@ -193,7 +193,7 @@ def _metric_row(mae_unexplored, *, n=1000, w2=0.95, sd=0.05, ratio=2.0):
 
 
 def test_targets_fail_on_missing_values_and_failed_objects():
-    from robot_bridge.experiment.paper import _failed_metrics, evaluate_targets
+    from fgrasp_app.experiment.paper import _failed_metrics, evaluate_targets
 
     good = {"objects": {"book": _metric_row(0.03), "hammer": _metric_row(0.04)},
             "seconds_total": 100.0}
@@ -226,7 +226,7 @@ def test_targets_fail_on_missing_values_and_failed_objects():
 def test_repeatability_keeps_failed_runs_missing():
     from types import SimpleNamespace
 
-    from robot_bridge.experiment.paper import _repeatability
+    from fgrasp_app.experiment.paper import _repeatability
     from robot_bridge.objects.library import load_object
 
     spec = load_object("sandpaper_board")
@@ -264,7 +264,7 @@ def _top_down_grasp(T, z_object: float, width: float = 0.066):
 
 
 def test_low_side_grasps_keep_both_pads_off_other_materials():
-    from robot_bridge.experiment.runner import pad_parts, select_low_side
+    from fgrasp_app.experiment.runner import pad_parts, select_low_side
     from robot_bridge.objects.library import load_object
 
     spec = load_object("yellow_mug")      # rubber band z 0.055-0.085 round a glazed body
@@ -287,7 +287,7 @@ def test_trials_in_two_worlds_give_the_outcomes_of_one():
     """RunConfig(trial_processes=2) runs every other trial in a second pybullet world:
     each outcome (held or the stage that failed, the slip) is that of the trials run one
     after another on the robot that captured first."""
-    from robot_bridge.experiment.runner import RunConfig, _run_trials
+    from fgrasp_app.experiment.runner import RunConfig, _run_trials
     from robot_bridge.sim.pybullet_backend import PybulletBackend
     from tests.robot_bridge.grasps import top_grasp
 

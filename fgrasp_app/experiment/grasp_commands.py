@@ -27,9 +27,9 @@ def run_grasps(args) -> int:
     import warnings
 
     from fgrasp_core.fileio import check_output_dir, removing_new_dirs
+    from robot_bridge.objects.library import list_objects
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
-    from ..objects.library import list_objects
-    from ..sim.pybullet_backend import PybulletBackend
     from .grasp_study import QUICK_OBJECTS, StudyConfig, run_grasp_study
 
     check_output_dir(args.out, force=bool(getattr(args, "force", False)), option="-o")

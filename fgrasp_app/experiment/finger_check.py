@@ -100,7 +100,7 @@ def _critical(values, ok) -> float | None:
 
 
 def _trials(spec, grasp_of, force):
-    from ..sim.pybullet_backend import PybulletBackend
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     with PybulletBackend(spec, seed=0) as robot:
         T = robot.object_pose()

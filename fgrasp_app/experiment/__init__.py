@@ -3,7 +3,7 @@
 from fgrasp_core.lazy import lazy_exports
 
 # Each public name -> the module defining it, imported on first use (fgrasp_core.lazy):
-# ``import robot_bridge.experiment`` loads none of them.
+# ``import fgrasp_app.experiment`` loads none of them.
 _WHERE = {
     "EstimationScore": ".scoring",
     "ObjectRun": ".runner",

@@ -8,9 +8,8 @@ import numpy as np
 
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
-
-from ..objects.geometry import part_index
-from ..objects.types import ObjectSpec
+from robot_bridge.objects.geometry import part_index
+from robot_bridge.objects.types import ObjectSpec
 
 __all__ = ["EstimationScore", "score_estimate", "count_materials"]
 

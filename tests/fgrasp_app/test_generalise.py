@@ -8,15 +8,15 @@ import os
 import numpy as np
 import pytest
 
-from friction_model.estimated_cloud import EstimatedCloud
-from friction_model.haptics import HapticTrace
-from friction_model.pointcloud import PointCloud
-from robot_bridge.experiment.generalise import (
+from fgrasp_app.experiment.generalise import (
     generalise_targets,
     run_generalise,
     score_run,
     summarise,
 )
+from friction_model.estimated_cloud import EstimatedCloud
+from friction_model.haptics import HapticTrace
+from friction_model.pointcloud import PointCloud
 from robot_bridge.objects import load_object, sample_surface
 from robot_bridge.objects.generator import generate_object
 
@@ -88,9 +88,9 @@ def test_score_run_against_the_generated_truth(tmp_path):
 
 
 def test_report_table_and_figures_from_a_study(tmp_path):
-    from robot_bridge.experiment.generalise_commands import _table, format_generalise_summary
-    from robot_bridge.experiment.generalise_figures import write_generalise_section
-    from robot_bridge.experiment.report import write_report
+    from fgrasp_app.experiment.generalise_commands import _table, format_generalise_summary
+    from fgrasp_app.experiment.generalise_figures import write_generalise_section
+    from fgrasp_app.experiment.report import write_report
 
     rows = [_row(i, 0.03, ratios=(5.0,)) for i in range(3)] + [_row(3, 0, ok=False)]
     study = {"summary": summarise(rows, 2), "budget": 2, "seeds": [1000, 1004],

@@ -19,12 +19,12 @@ from friction_model.haptics import HapticTrace
 from grasp_service.grasp import Grasp, grasps_from_dicts
 from grasp_service.gripper import PandaHand
 from meshing.friction_mesh import FrictionMesh
+from robot_bridge.backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, TrialResult
+from robot_bridge.objects.geometry import raycast, true_friction
+from robot_bridge.objects.library import load_object
+from robot_bridge.objects.strokes import check_stroke, choose_stroke, hand_press_direction
+from robot_bridge.objects.types import ObjectSpec
 
-from ..backend import DEFAULT_GRASP_FORCE, DEFAULT_NORMAL_FORCE, TrialResult
-from ..objects.geometry import raycast, true_friction
-from ..objects.library import load_object
-from ..objects.strokes import check_stroke, choose_stroke, hand_press_direction
-from ..objects.types import ObjectSpec
 from .scoring import EstimationScore, score_estimate
 
 __all__ = ["RunConfig", "ObjectRun", "run_object", "select_low_side", "pad_parts",
@@ -326,7 +326,7 @@ def _run_trials(name: str, robot, jobs: list[tuple[str, Grasp]], config: RunConf
     """Execute ``jobs`` ((mode, grasp) pairs) from the settled world; return their results
     in order. With ``config.trial_processes == 2`` on a pybullet robot, the odd-numbered
     ones run meanwhile in a second world (:func:`_trial_batch`, a spawned process)."""
-    from ..sim.pybullet_backend import PybulletBackend
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     def here(batch):
         out = []
@@ -361,7 +361,7 @@ def _trial_batch(name: str, seed: int, grasps: list[Grasp], grasp_force: float,
                  trial_params) -> list[TrialResult]:
     """Run ``grasps`` in a new pybullet world of ``name`` (seed ``seed``), each from the
     settled world, as :func:`run_object` does; in a worker process."""
-    from ..sim.pybullet_backend import PybulletBackend
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     with PybulletBackend(name, seed=seed, trial_params=trial_params) as robot:
         out = []

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from robot_bridge.experiment.grasp_stats import (
+from fgrasp_app.experiment.grasp_stats import (
     reliability_bins,
     roc_auc,
     roc_curve,
@@ -11,7 +11,7 @@ from robot_bridge.experiment.grasp_stats import (
     success_cell,
     wilson,
 )
-from robot_bridge.experiment.grasp_study import SANITY, StudyConfig, study_targets, summarise
+from fgrasp_app.experiment.grasp_study import SANITY, StudyConfig, study_targets, summarise
 
 
 def test_wilson_interval_known_values():
@@ -99,7 +99,7 @@ def test_summary_auc_success_and_targets():
 
 
 def test_report_writes_metrics_figures_and_tables(tmp_path):
-    from robot_bridge.experiment.grasp_commands import format_grasp_summary, write_grasp_report
+    from fgrasp_app.experiment.grasp_commands import format_grasp_summary, write_grasp_report
 
     good, bad = (True, 0.01, 2.0, 0.9), (False, 0.02, 0.3, 0.1)
     m = summarise([_run("mug", 0, [good, bad] * 3, {"p_hold": [good] * 5})], [], StudyConfig())
@@ -140,7 +140,7 @@ def test_grasps_command_keeps_a_folder_it_was_not_told_to_overwrite(tmp_path, ca
 
 
 def test_the_p_hold_ranking_auc_breaks_p_hold_ties_by_hold():
-    from robot_bridge.experiment.grasp_study import _auc_block
+    from fgrasp_app.experiment.grasp_study import _auc_block
 
     rows = [dict(success=s, hold=h, p_hold=p, quality=0.1)
             for s, h, p in [(True, 2.0, 1.0), (False, 1.5, 1.0), (True, 1.5, 1.0),

@@ -37,9 +37,9 @@ import numpy as np
 
 from fgrasp_core.checks import InputError
 from grasp_service.grasp import Grasp, grasps_from_dicts
+from robot_bridge.objects.library import load_object
+from robot_bridge.objects.strokes import hand_placed_stroke, hand_press_direction
 
-from ..objects.library import load_object
-from ..objects.strokes import hand_placed_stroke, hand_press_direction
 from .grasp_stats import reliability_bins, roc_auc, stratified_sample, success_cell
 from .runner import select_low_side, shifted_stroke
 

@@ -6,8 +6,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from robot_bridge.experiment.figures import plot_repeatability, plot_success_rates
-from robot_bridge.experiment.report import write_metrics, write_report
+from fgrasp_app.experiment.figures import plot_repeatability, plot_success_rates
+from fgrasp_app.experiment.report import write_metrics, write_report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from grasp_service.hold import PANDA_START_ROTATION, HoldParams, hold_margin, path_gravity
-from robot_bridge.experiment.finger_check import (
+from fgrasp_app.experiment.finger_check import (
     _critical,
     _fit,
     _tub_com,
@@ -10,6 +9,7 @@ from robot_bridge.experiment.finger_check import (
     top_down_grasp,
     tub_object,
 )
+from grasp_service.hold import PANDA_START_ROTATION, HoldParams, hold_margin, path_gravity
 from robot_bridge.objects.library import list_objects, load_object
 
 

@@ -129,9 +129,9 @@ def run_experiment(args) -> int:
         return run_grasps(args)
     from fgrasp_core.fileio import check_output_dir, removing_new_dirs
     from meshing.reconstruct import LEGACY_OPTIONS
+    from robot_bridge.objects.library import list_objects
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
-    from ..objects.library import list_objects
-    from ..sim.pybullet_backend import PybulletBackend
     from .paper import run_paper
     from .runner import RunConfig
 

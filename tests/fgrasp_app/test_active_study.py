@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 
 from fgrasp_app.cli import build_parser
-from fgrasp_core.checks import InputError
-from robot_bridge.experiment import active_study as st
-from robot_bridge.experiment.report import write_report
-from robot_bridge.experiment.study_stats import (
+from fgrasp_app.experiment import active_study as st
+from fgrasp_app.experiment.report import write_report
+from fgrasp_app.experiment.study_stats import (
     NEVER_REASON,
     curve_stats,
     finite_stats,
@@ -18,6 +17,7 @@ from robot_bridge.experiment.study_stats import (
     strokes_to,
     strokes_to_floor_runs,
 )
+from fgrasp_core.checks import InputError
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -114,7 +114,7 @@ def test_strokes_to_floor_per_run_counts_failures_as_never():
     assert len(strokes_to_floor_runs(rows, "active", 3, 0.01)) == 2
 
 
-def test_the_issue_counts_1_27_vs_2_33_from_the_old_benchmark():
+def test_the_old_benchmarks_counts_1_27_vs_2_33():
     """Counted per run from benchmarks/results/active.json of 034dd0e (the
     failed black-cup run as never), 1.27 vs 2.33 strokes, ratio 0.54, not 0.38."""
     old = json.loads((DATA / "active_study_034dd0e.json").read_text())
@@ -239,7 +239,7 @@ def test_cli_errors():
 
 
 def test_paper_path_still_parses():
-    from robot_bridge.experiment.commands import run_experiment
+    from fgrasp_app.experiment.commands import run_experiment
 
     a = build_parser().parse_args(["experiment", "paper", "-o", "x", "--seed", "3"])
     assert a.func is run_experiment

@@ -1,5 +1,5 @@
 """``fgrasp experiment generalise -o DIR [--n 30] [--seed S] [--budget 2]``: the held-out
-study of :mod:`robot_bridge.experiment.generalise`, written as metrics.json and a report.
+study of :mod:`fgrasp_app.experiment.generalise`, written as metrics.json and a report.
 
 The ``experiment`` parser is shared (``which`` in paper, active, generalise);
 :func:`add_arguments` adds this study's options to it.

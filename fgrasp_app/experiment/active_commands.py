@@ -5,7 +5,7 @@ The report (``report.html``, ``metrics.json`` with ``"partial": true``) is rewri
 after each object, so a run that is stopped or still going shows what it has measured.
 
 The ``experiment`` sub-command is one parser (``which`` in ``paper``, ``active``, ...),
-defined by :mod:`robot_bridge.experiment.commands`; :func:`add_arguments` adds this study's
+defined by :mod:`fgrasp_app.experiment.commands`; :func:`add_arguments` adds this study's
 options to it and :func:`run_active` handles ``which == "active"``.
 """
 
@@ -44,7 +44,7 @@ def add_arguments(p) -> None:
 
 
 def _check_objects(names, field: str) -> None:
-    from ..objects.library import list_objects
+    from robot_bridge.objects.library import list_objects
 
     known = set(list_objects())
     for name in names:
@@ -60,8 +60,8 @@ def run_active(args) -> int:
     import warnings
 
     from fgrasp_core.fileio import check_output_dir, removing_new_dirs
+    from robot_bridge.objects.library import list_objects
 
-    from ..objects.library import list_objects
     from .active_study import (
         GRASP_OBJECTS,
         SECTION,

@@ -17,8 +17,8 @@ import numpy as np
 
 from fgrasp_core.checks import InputError
 from grasp_service.schema import ServiceError
+from robot_bridge.objects.library import list_objects
 
-from ..objects.library import list_objects
 from .figures import plot_repeatability, plot_success_rates
 from .report import write_metrics, write_report
 from .runner import ObjectRun, RunConfig, run_object

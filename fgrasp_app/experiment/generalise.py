@@ -46,7 +46,7 @@ SECTION = "Generalisation to generated objects"
 DEFAULT_N = 30
 DEFAULT_BUDGET = 2
 #: A sample within this distance (m) of a material's surface touched it (the
-#: scoring's own: ``robot_bridge.experiment.scoring``).
+#: scoring's own: ``fgrasp_app.experiment.scoring``).
 TOUCH_DISTANCE = 0.006
 #: A never-touched material is scored when the cloud holds at least this many of its points.
 MIN_MATERIAL_POINTS = 30
@@ -80,7 +80,7 @@ def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None
         least :data:`MIN_MATERIAL_POINTS` points and no sample on them, each with
         its ``sd_ratio``).
     """
-    from ..objects.geometry import part_index
+    from robot_bridge.objects.geometry import part_index
 
     if part is None:
         part = part_index(spec, est.cloud.xyz, world_from_object=T, max_distance=_SURFACE)
@@ -147,9 +147,9 @@ def load_run(folder: str):
 
 def _run_one(seed: int, out_dir: str, budget: int, options: dict, force: bool) -> dict:
     """Return the row of one generated object (an ``error`` and its ``stage`` on failure)."""
-    from ..active_exploration import active_estimate
-    from ..objects.generator import generate_object
-    from ..sim.pybullet_backend import PybulletBackend
+    from robot_bridge.active_exploration import active_estimate
+    from robot_bridge.objects.generator import generate_object
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     row: dict = {"seed": int(seed)}
     t0 = time.perf_counter()
