@@ -45,8 +45,8 @@ COMMAND_MODULES = (
     "grasp_service.service_commands",    # serve, compare
     "robot_bridge.commands",             # objects, explore, trial
     "robot_bridge.recordings.commands",  # trace, cloud
-    "fgrasp_app.experiment.commands",  # experiment
-    "fgrasp_app.demo",                 # demo
+    "fgrasp_app.experiment.commands",    # experiment
+    "fgrasp_app.demo",                   # demo
 )
 
 
