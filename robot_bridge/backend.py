@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import abc
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,7 @@ from friction_model.pointcloud import PointCloud
 from grasp_service.grasp import Grasp
 
 __all__ = ["FailureStage", "TrialResult", "RobotBackend", "DEFAULT_GRASP_FORCE",
+           "trial_waypoints", "pregrasp_unreachable",
            "DEFAULT_NORMAL_FORCE", "DEFAULT_PRESS_DIRECTION", "MAX_PRESS_ALONG_PATH",
            "check_press_direction"]
 
@@ -63,6 +65,30 @@ def check_press_direction(press_direction, start: np.ndarray, end: np.ndarray) -
                          f"(into the surface), not across it; a stroke slides across the "
                          f"direction it presses", field="press_direction", code="range")
     return v
+
+
+def trial_waypoints(grasp: Grasp, pregrasp_distance: float, lift_height: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the trial's hand poses ``(T_grasp, T_pre, T_lift)``, each (4, 4), base frame.
+
+    ``T_pre`` is ``pregrasp_distance`` m back along the approach axis (the hand's z),
+    ``T_lift`` ``lift_height`` m straight up from the grasp: what every backend's
+    rotate-and-hold trial moves through.
+    """
+    T_grasp = np.asarray(grasp.pose, dtype=np.float64)
+    T_pre, T_lift = T_grasp.copy(), T_grasp.copy()
+    T_pre[:3, 3] -= pregrasp_distance * T_grasp[:3, 2]
+    T_lift[:3, 3] += (0.0, 0.0, lift_height)
+    return T_grasp, T_pre, T_lift
+
+
+def pregrasp_unreachable(T_pre: np.ndarray, solution) -> str:
+    """Return the reason of a trial whose pre-grasp pose ``T_pre`` (4, 4) has no IK
+    solution; ``solution`` carries the best ``position_error`` (m) and ``angle_error`` (rad)."""
+    return (f"no IK solution for the pre-grasp pose at "
+            f"{np.round(T_pre[:3, 3], 3).tolist()} m (best error "
+            f"{1000 * solution.position_error:.0f} mm, "
+            f"{math.degrees(solution.angle_error):.0f} deg); the arm did not move")
 
 
 class FailureStage(enum.Enum):

@@ -67,7 +67,8 @@ from .wire import (
     parse_reset,
 )
 
-__all__ = ["RobotDriver", "serve_driver", "load_backend", "main", "BACKEND_ALIASES"]
+__all__ = ["RobotDriver", "serve_driver", "load_backend", "main", "BACKEND_ALIASES",
+           "add_driver_arguments"]
 
 log = logging.getLogger("robot_bridge.driver")
 
@@ -423,6 +424,18 @@ def load_backend(spec: str) -> Callable[..., RobotBackend]:
     return factory
 
 
+def add_driver_arguments(p: argparse.ArgumentParser) -> None:
+    """Add what every driver process is started with: ``--name``, ``--prefix``,
+    ``--listen`` and ``--connect`` (the pybullet/module driver and the Franka driver)."""
+    p.add_argument("--name", required=True, help="robot name: the <name> key chunk")
+    p.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"namespace (default {DEFAULT_PREFIX})")
+    p.add_argument("--listen", action="append", default=None,
+                   help="zenoh endpoint to listen on, repeatable "
+                        f"(default {DEFAULT_DRIVER_ENDPOINT})")
+    p.add_argument("--connect", action="append", default=[],
+                   help="zenoh endpoint to connect to, repeatable")
+
+
 def _parser() -> argparse.ArgumentParser:
     from fgrasp_core.cli_support import with_examples
 
@@ -441,13 +454,7 @@ def _parser() -> argparse.ArgumentParser:
                         "factory(OBJECT, seed=SEED) (or factory(seed=SEED) without --object)")
     p.add_argument("--object", help="object name passed to the backend factory")
     p.add_argument("--seed", type=int, default=0, help="backend seed (default 0)")
-    p.add_argument("--name", required=True, help="robot name: the <name> key chunk")
-    p.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"namespace (default {DEFAULT_PREFIX})")
-    p.add_argument("--listen", action="append", default=None,
-                   help="zenoh endpoint to listen on, repeatable "
-                        f"(default {DEFAULT_DRIVER_ENDPOINT})")
-    p.add_argument("--connect", action="append", default=[],
-                   help="zenoh endpoint to connect to, repeatable")
+    add_driver_arguments(p)
     p.add_argument("--config", "--zenoh-config", dest="zenoh_config", metavar="ZENOH.json5",
                    help="a zenoh JSON5 config file to start from, as fgrasp's --config "
                         "(--zenoh-config: the same, the older spelling)")

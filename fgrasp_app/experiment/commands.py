@@ -9,7 +9,7 @@ import tempfile
 
 from fgrasp_core.errors import InputError
 
-__all__ = ["COMMANDS", "register", "local_service", "free_port"]
+__all__ = ["COMMANDS", "register", "local_service", "study_service", "free_port"]
 
 #: The sub-commands :func:`register` adds.
 COMMANDS = ("experiment",)
@@ -42,6 +42,17 @@ def local_service(*, workers: int = 2, prefix: str = "fgrasp/experiment"):
                 yield client
         finally:
             service.stop()
+
+
+def study_service(args):
+    """Return the grasp service a study runs against, as a context manager yielding a
+    client: the ``--remote`` replicas (``--prefix``, ``--connect``), else a local
+    replica of ``--workers`` worker processes on a free loopback port."""
+    if args.remote:
+        from grasp_service.client import GraspClient
+
+        return GraspClient(prefix=args.prefix, connect=args.connect, timeout=300.0)
+    return local_service(workers=args.workers)
 
 
 def register(subparsers) -> None:
@@ -154,13 +165,7 @@ def run_experiment(args) -> int:
     def backend(name, seed):
         return PybulletBackend(name, seed=seed)
 
-    if args.remote:
-        from grasp_service.client import GraspClient
-
-        ctx = GraspClient(prefix=args.prefix, connect=args.connect, timeout=300.0)
-    else:
-        ctx = local_service(workers=args.workers)
-    with removing_new_dirs(args.out), ctx as client:
+    with removing_new_dirs(args.out), study_service(args) as client:
         metrics = run_paper(client, backend, args.out, objects=args.objects,
                             seed=0 if args.seed is None else args.seed,
                             runs=runs, quick=args.quick,

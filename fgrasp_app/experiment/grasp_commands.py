@@ -56,14 +56,9 @@ def run_grasps(args) -> int:
     def backend(name, seed):
         return PybulletBackend(name, seed=seed)
 
-    if args.remote:
-        from grasp_service.client import GraspClient
+    from .commands import study_service
 
-        ctx = GraspClient(prefix=args.prefix, connect=args.connect, timeout=300.0)
-    else:
-        from .commands import local_service
-
-        ctx = local_service(workers=args.workers)
+    ctx = study_service(args)
     with removing_new_dirs(args.out):  # a run that fails before writing leaves no folder
         try:
             os.makedirs(args.out, exist_ok=True)

@@ -47,6 +47,8 @@ from ..backend import (
     RobotBackend,
     TrialResult,
     check_press_direction,
+    pregrasp_unreachable,
+    trial_waypoints,
 )
 from ..recordings.bag_trace import split_forces
 from ..wire import RobotUnavailable
@@ -443,16 +445,10 @@ class FrankaBackend(RobotBackend):
         refusal = width_refusal(grasp.width, "the Franka Hand")
         if refusal:
             return result(False, FailureStage.APPROACH, refusal)
-        T_grasp = np.asarray(grasp.pose, dtype=np.float64)
-        T_pre = _translate(T_grasp, -p.pregrasp_distance * T_grasp[:3, 2])
-        T_lift = _translate(T_grasp, np.array([0.0, 0.0, p.lift_height]))
+        T_grasp, T_pre, T_lift = trial_waypoints(grasp, p.pregrasp_distance, p.lift_height)
         pre = self.ik(T_pre, q_seed=HOME_Q)
         if not pre.ok:
-            return result(False, FailureStage.UNREACHABLE,
-                          f"no IK solution for the pre-grasp pose at "
-                          f"{np.round(T_pre[:3, 3], 3).tolist()} m (best error "
-                          f"{1000 * pre.position_error:.0f} mm, "
-                          f"{math.degrees(pre.angle_error):.0f} deg); the arm did not move")
+            return result(False, FailureStage.UNREACHABLE, pregrasp_unreachable(T_pre, pre))
         q_grasp = self._line_ok(T_pre, T_grasp, pre.q)
         if q_grasp is None or self._line_ok(T_grasp, T_lift, q_grasp) is None:
             which = "approach" if q_grasp is None else "lift"

@@ -28,10 +28,9 @@ import threading
 from fgrasp_core.checks import InputError
 from fgrasp_core.zenoh import open_session
 
-from ..driver import serve_driver
+from ..driver import add_driver_arguments, serve_driver
 from ..wire import (
     DEFAULT_DRIVER_ENDPOINT,
-    DEFAULT_PREFIX,
     SCHEMA,
     DriverLimits,
     RobotUnavailable,
@@ -92,12 +91,7 @@ def _parser() -> argparse.ArgumentParser:
     where.add_argument("--sim", metavar="OBJECT",
                        help="run franky-sim on loopback with this library object (or object "
                             "file) instead of a real arm")
-    p.add_argument("--name", required=True, help="robot name: the <name> key chunk")
-    p.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"namespace (default {DEFAULT_PREFIX})")
-    p.add_argument("--listen", action="append", default=None,
-                   help=f"zenoh endpoint to listen on (repeatable; default "
-                        f"{DEFAULT_DRIVER_ENDPOINT})")
-    p.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to")
+    add_driver_arguments(p)
     p.add_argument("--wrench-key", metavar="KEY",
                    help="zenoh key of a geometry_msgs/WrenchStamped (CDR) F/T topic (default: "
                         "the arm's O_F_ext_hat_K; with --sim the scene's F/T sensor)")

@@ -35,7 +35,7 @@ from fgrasp_core.checks import InputError
 from grasp_service.grasp import Grasp
 from grasp_service.gripper import PANDA_MAX_WIDTH, width_refusal
 
-from ..backend import FailureStage, TrialResult
+from ..backend import FailureStage, TrialResult, pregrasp_unreachable, trial_waypoints
 from .panda import FINGER_JOINTS, HOME_Q, MAX_FINGER_FORCE, Panda
 from .scene import TIME_STEP, Scene, object_pose
 
@@ -138,12 +138,6 @@ def check_grasp_force(grasp_force: float) -> float:
                          f"finger motors give at most 20 N), got {f:g}",
                          field="grasp_force", code="range")
     return f
-
-
-def _translate(T: np.ndarray, d_world: np.ndarray) -> np.ndarray:
-    out = T.copy()
-    out[:3, 3] = T[:3, 3] + d_world
-    return out
 
 
 class _Monitor:
@@ -300,18 +294,12 @@ def run_trial(panda: Panda, scene: Scene, grasp: Grasp, *, grasp_force: float,
     if refusal:
         return result(False, FailureStage.APPROACH, refusal)
 
-    T_grasp = np.asarray(grasp.pose, dtype=np.float64)
-    approach = T_grasp[:3, 2]
-    T_pre = _translate(T_grasp, -params.pregrasp_distance * approach)
-    T_lift = _translate(T_grasp, np.array([0.0, 0.0, params.lift_height]))
+    T_grasp, T_pre, T_lift = trial_waypoints(grasp, params.pregrasp_distance,
+                                             params.lift_height)
     # solve every waypoint before moving: an unreachable grasp never moves the arm
     pre = panda.ik(T_pre, q_seed=HOME_Q)
     if not pre.ok:
-        return result(False, FailureStage.UNREACHABLE,
-                      f"no IK solution for the pre-grasp pose at "
-                      f"{np.round(T_pre[:3, 3], 3).tolist()} m (best error "
-                      f"{1000 * pre.position_error:.0f} mm, "
-                      f"{math.degrees(pre.angle_error):.0f} deg); the arm did not move")
+        return result(False, FailureStage.UNREACHABLE, pregrasp_unreachable(T_pre, pre))
     approach_path = panda.plan_line(T_pre, T_grasp, pre.q, speed=params.approach_speed,
                                     ik_every=params.ik_every)
     if approach_path is None:
