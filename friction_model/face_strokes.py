@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fgrasp_core.checks import InputError, check_array, check_points, check_positive
+from fgrasp_core.tolerances import DIVISION_FLOOR
 
 from .estimated_cloud import EstimatedCloud
 from .params import PLANNER, PlannerParams
@@ -415,7 +416,7 @@ def propose_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *
         score, sd_red = line_scores(cover, taught, gain, float(params.color_weight))
         if diversity > 0 and len(valid):
             d = end[valid] - start[valid]
-            d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+            d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), DIVISION_FLOOR)
             score = score * (1.0 - diversity * np.abs(d @ previous.T).max(axis=1))
         return ok, start, end, valid, focus_d, cover, score, sd_red
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from fgrasp_core.checks import InputError, check_array, check_points, check_vector
 from fgrasp_core.fileio import atomic_write
+from fgrasp_core.tolerances import NO_DIRECTION
 
 from .params import ASSOCIATION
 
@@ -224,7 +225,7 @@ def split_on_surface(trace: HapticTrace, xyz, press_direction, *,
     pts = check_points(xyz, "xyz")
     press = check_vector(press_direction, "press_direction", 3)
     norm = float(np.linalg.norm(press))
-    if norm < 1e-9:
+    if norm < NO_DIRECTION:
         raise InputError("press_direction: must be non-zero", field="press_direction",
                          code="range")
     out_dir = -press / norm

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fgrasp_core.checks import InputError, check_vector
+from fgrasp_core.tolerances import COMPARISON_SLACK, DIVISION_FLOOR, NO_DIRECTION
 
 from .estimated_cloud import EstimatedCloud
 from .params import PLANNER, PlannerParams
@@ -41,7 +42,7 @@ def unit_vector(v, name: str) -> np.ndarray:
     """
     u = check_vector(v, name, 3)
     norm = float(np.linalg.norm(u))
-    if norm < 1e-9:
+    if norm < NO_DIRECTION:
         raise InputError(f"{name}: must be a non-zero vector, got {u.tolist()}",
                          field=name, code="range")
     return u / norm
@@ -188,7 +189,7 @@ def validate_lines(surf: StrokeSurface, centre: np.ndarray, direction: np.ndarra
     cnt = found.sum(axis=1)
     supported = (cnt > 0).reshape(n, m)
     h = np.where(supported, (hk.sum(axis=1) / np.maximum(cnt, 1)).reshape(n, m), np.nan)
-    inner = np.abs(ext) <= (length / 2)[:, None] + 1e-12
+    inner = np.abs(ext) <= (length / 2)[:, None] + COMPARISON_SLACK
     ok, h = bridge_gaps(supported, h, params.max_gap)
     with np.errstate(invalid="ignore"):
         jump = np.nanmax(np.abs(np.diff(np.where(ok[:, None], h, 0.0), axis=1)), axis=1)
@@ -254,7 +255,8 @@ def masked_slope(x: np.ndarray, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
     dx = np.where(m, x - xm[:, None], 0.0)
     dy = np.where(m, np.nan_to_num(y) - ym[:, None], 0.0)
     var = (dx * dx).sum(axis=1)
-    return np.where(var > 1e-12, (dx * dy).sum(axis=1) / np.maximum(var, 1e-12), 0.0)
+    return np.where(var > DIVISION_FLOOR, (dx * dy).sum(axis=1) / np.maximum(var, DIVISION_FLOOR),
+                    0.0)
 
 
 def masked_mean(x: np.ndarray, mask: np.ndarray) -> np.ndarray:

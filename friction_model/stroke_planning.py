@@ -21,6 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from fgrasp_core.checks import InputError
+from fgrasp_core.tolerances import NO_DIRECTION
 
 from .color_classes import color_classes
 from .estimated_cloud import EstimatedCloud
@@ -135,7 +136,7 @@ def side_face_normals(xyz: np.ndarray, turns, side: SideStrokeParams = SIDE
     centre = np.asarray(xyz, float).mean(axis=0)
     radial = np.array([centre[0], centre[1], 0.0])
     norm = float(np.linalg.norm(radial))
-    radial = radial / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
+    radial = radial / norm if norm > NO_DIRECTION else np.array([1.0, 0.0, 0.0])
     base = np.arctan2(-radial[1], -radial[0])
     return [np.array([np.cos(t), np.sin(t), 0.0]) for t in base + np.radians(turns)]
 

@@ -520,9 +520,10 @@ class HoldProblem:
         if every_com:
             lever = np.cross(gw[..., :3], u[..., 3:]) / (self._scale * self.params.grip_force)
             den = den[..., None] - np.einsum("gnj,kj->gnk", lever, self.com_offsets)
-            bad = ~np.isfinite(den) | (den <= 1e-12) | ~np.isfinite(a).all(axis=-1)[..., None]
+            bad = (~np.isfinite(den) | (den <= DIVISION_FLOOR)
+                   | ~np.isfinite(a).all(axis=-1)[..., None])
         else:
-            bad = ~np.isfinite(den) | (den <= 1e-12) | ~np.isfinite(a).all(axis=-1)
+            bad = ~np.isfinite(den) | (den <= DIVISION_FLOOR) | ~np.isfinite(a).all(axis=-1)
         den = np.where(bad, np.inf, den)
         return np.nan_to_num(a), np.nan_to_num(np.maximum(bb, 0.0)), np.nan_to_num(c), den
 

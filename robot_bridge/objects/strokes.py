@@ -17,6 +17,7 @@ import numpy as np
 from scipy.ndimage import minimum_filter
 
 from fgrasp_core.checks import InputError, check_pose, check_vector
+from fgrasp_core.tolerances import DIVISION_FLOOR
 from friction_model.params import PLANNER, SIDE
 from friction_model.stroke_geometry import SAMPLE_STEP
 
@@ -64,7 +65,7 @@ def surface_normal(obj: ObjectSpec, points, *, world_from_object=None) -> np.nda
     def union(q):
         return union_sdf(prims, q)
     g = np.stack([union(pts + h * e) - union(pts - h * e) for e in np.eye(3)], axis=1)
-    g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+    g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), DIVISION_FLOOR)
     if world_from_object is not None:
         g = g @ T[:3, :3].T
     return g
