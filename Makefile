@@ -21,7 +21,7 @@ demo: setup
 # worker processes would compile them again (~0.4 s of CPU a process); compileall writes it
 # once (git ignores __pycache__).
 test: setup browser
-	$(VPY) -m compileall -q friction_model meshing grasp_service robot_bridge fgrasp_app tests
+	$(VPY) -m compileall -q fgrasp_core friction_model meshing grasp_service robot_bridge fgrasp_app tests
 	$(VPY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 # Hostile input: PLY, traces, object files and their meshes, grasp files, zenoh configs and
