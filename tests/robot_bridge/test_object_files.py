@@ -331,11 +331,17 @@ def test_decomposition_runs_once_per_content_and_parameters(tmp_path, monkeypatc
 
 
 @pytest.mark.slow
-def test_vhacd_cache_is_keyed_by_the_mesh_content(tmp_path):
+def test_vhacd_cache_is_keyed_by_the_mesh_content(tmp_path, monkeypatch):
     import pybullet as pb
     import trimesh
 
     from robot_bridge.sim import mesh_shapes
+
+    # the cache is under test, not the decomposition: a coarse V-HACD voxel grid (its
+    # parameters are part of the cache key, so this cannot reuse a fine one)
+    monkeypatch.setattr(mesh_shapes, "VHACD_PARAMS",
+                        {**mesh_shapes.VHACD_PARAMS, "resolution": 5000, "depth": 4,
+                         "concavity": 0.05})
 
     ring = trimesh.creation.annulus(r_min=0.02, r_max=0.03, height=0.02, sections=24)
     ring.export(str(tmp_path / "ring.obj"))
