@@ -1,6 +1,8 @@
 """Process helpers for the tests of worker processes: whether a pid still runs, waiting
-for pids to end, and a job that never ends."""
+for pids to end, killing a process group, and a job that never ends."""
 
+import os
+import signal
 import time
 
 
@@ -28,3 +30,11 @@ def wait_dead(pids, timeout=10.0) -> list[int]:
             return []
         time.sleep(0.1)
     return [p for p in pids if alive(p)]
+
+
+def kill_group(pid: int) -> None:
+    """SIGKILL the process group led by ``pid``; nothing when it is gone already."""
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass

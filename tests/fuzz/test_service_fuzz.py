@@ -16,7 +16,7 @@ from grasp_service.client import GraspClient
 from tests.fuzz.service_fuzz import fuzz_service, running_replica, send, unpack
 from tests.fuzz.targets import corpus_dir, tiny_mesh
 from tests.loopback import free_port
-from tests.processes import wait_dead
+from tests.processes import kill_group, wait_dead
 
 pytestmark = pytest.mark.slow
 
@@ -167,7 +167,4 @@ def test_workers_die_with_a_killed_replica(tmp_path):
         assert len(pids) == 2
         assert wait_dead(pids, timeout=5) == []
     finally:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+        kill_group(proc.pid)

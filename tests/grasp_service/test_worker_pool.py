@@ -11,7 +11,7 @@ import time
 import pytest
 
 from grasp_service.worker_pool import JobTimeout, WorkerDied, WorkerPool
-from tests.processes import alive, spin_forever, wait_dead
+from tests.processes import alive, kill_group, spin_forever, wait_dead
 
 pytestmark = pytest.mark.slow
 
@@ -101,10 +101,7 @@ def test_workers_die_with_their_parent_on_kill_9(tmp_path):
         proc.wait(10)
         assert wait_dead(pids, timeout=5) == []
     finally:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+        kill_group(proc.pid)
 
 
 def _warm(pool) -> None:
