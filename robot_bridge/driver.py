@@ -20,6 +20,7 @@ or in-process with :func:`serve_driver`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import inspect
@@ -68,7 +69,7 @@ from .wire import (
 )
 
 __all__ = ["RobotDriver", "serve_driver", "load_backend", "main", "BACKEND_ALIASES",
-           "add_driver_arguments"]
+           "add_driver_arguments", "driver_process"]
 
 log = logging.getLogger("robot_bridge.driver")
 
@@ -473,14 +474,26 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the driver process; return its exit status (2 on bad input)."""
-    args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+@contextlib.contextmanager
+def driver_process(verbose: bool = False):
+    """Run the body as a driver process: log to stderr (debug when ``verbose``) and yield
+    a ``threading.Event`` that SIGINT and SIGTERM set; the caller's own signal handlers
+    are back afterwards (so a test can call a driver's ``main`` in its process)."""
+    logging.basicConfig(level=logging.DEBUG if verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     stop = threading.Event()
     old_handlers = {sig: signal.signal(sig, lambda *_: stop.set())
                     for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the driver process; return its exit status (2 on bad input)."""
+    args = _parser().parse_args(argv)
     backend = None
     try:
         limits = DriverLimits(queue_limit=args.queue_limit, max_views=args.max_views,
@@ -492,9 +505,10 @@ def main(argv: list[str] | None = None) -> int:
         backend = (factory(args.object, seed=args.seed) if args.object is not None
                    else factory(seed=args.seed))
         listen = args.listen if args.listen is not None else [DEFAULT_DRIVER_ENDPOINT]
-        with serve_driver(backend, name=args.name, prefix=args.prefix, listen=listen,
-                          connect=args.connect, config=args.zenoh_config,
-                          limits=limits) as driver:
+        with driver_process(args.verbose) as stop, \
+                serve_driver(backend, name=args.name, prefix=args.prefix, listen=listen,
+                             connect=args.connect, config=args.zenoh_config,
+                             limits=limits) as driver:
             print(json.dumps({"event": "ready", "schema": SCHEMA, "name": driver.name,
                               "prefix": driver.prefix, "key": driver.key, "listen": listen,
                               "connect": args.connect, "backend": type(backend).__name__}),
@@ -510,8 +524,6 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if backend is not None:
             backend.close()
-        for sig, handler in old_handlers.items():  # a caller's own handlers, as they were
-            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

@@ -21,14 +21,12 @@ import argparse
 import contextlib
 import json
 import logging
-import signal
 import sys
-import threading
 
 from fgrasp_core.checks import InputError
 from fgrasp_core.zenoh import open_session
 
-from ..driver import add_driver_arguments, serve_driver
+from ..driver import add_driver_arguments, driver_process, serve_driver
 from ..wire import (
     DEFAULT_DRIVER_ENDPOINT,
     SCHEMA,
@@ -112,21 +110,17 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run the Franka driver; return its exit status (2 on bad input or no robot)."""
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     logging.getLogger("franky_sim").setLevel(logging.WARNING)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     try:
         check_name(args.name, "--name")
         check_prefix(args.prefix)
         limits = DriverLimits(max_grasp_force=args.max_grasp_force,
                               max_normal_force=args.max_normal_force)
         listen = args.listen if args.listen is not None else [DEFAULT_DRIVER_ENDPOINT]
-        with open_franka(host=args.host, sim=args.sim, wrench_key=args.wrench_key,
-                         wrench_connect=args.wrench_connect, arm=args.arm,
-                         realtime=args.realtime) as backend, \
+        with driver_process(args.verbose) as stop, \
+                open_franka(host=args.host, sim=args.sim, wrench_key=args.wrench_key,
+                            wrench_connect=args.wrench_connect, arm=args.arm,
+                            realtime=args.realtime) as backend, \
                 serve_driver(backend, name=args.name, prefix=args.prefix, listen=listen,
                              connect=args.connect, limits=limits) as driver:
             print(json.dumps({"event": "ready", "schema": SCHEMA, "name": driver.name,
