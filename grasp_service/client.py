@@ -490,7 +490,8 @@ class GraspClient:
         return BlobReply(b"", json.loads(r[2]))
 
     def next_stroke(self, estimated, *, touched_xyz=None, strokes=None, focus_xyz=None,
-                    seed: int = 0, replica: str | None = None, **params) -> dict:
+                    refused=None, seed: int = 0, replica: str | None = None,
+                    **params) -> dict:
         """Return the next stroke to make (the next_stroke-reply document: ``start``,
         ``end`` in m, ``score``, expected SD reduction ...).
 
@@ -505,6 +506,10 @@ class GraspClient:
             them while no edge within one colour is known).
         focus_xyz : (j, 3) float, optional
             Points the stroke should pass near (e.g. the best grasps' contacts).
+        refused : list of (ends (2, 3), up (3,) or None), optional
+            Strokes the robot could not make and the outward normal of the face each
+            was on (None: any face); each face's proposals keep off their ends, as in
+            :func:`friction_model.stroke_planning.plan_stroke`.
         params
             ``length`` (min, max), ``n_candidates``, ``reach``, ``finger_radius``.
         """
@@ -520,6 +525,13 @@ class GraspClient:
                 head[key] = np.asarray(pts, dtype=float).reshape(-1, 3).tolist()
         if strokes is not None:
             head["strokes"] = np.asarray(strokes, dtype=float).reshape(-1, 2, 3).tolist()
+        if refused is not None:
+            from fgrasp_core.checks import check_array
+
+            head["refused"] = [
+                {"ends": check_array(ends, f"refused[{i}].ends", (2, 3)).tolist(),
+                 "up": None if up is None else check_array(up, f"refused[{i}].up", (3,)).tolist()}
+                for i, (ends, up) in enumerate(refused)]
         replies, _ = self._request("next_stroke", "next_stroke", head,
                                    _read_source(estimated, "estimated"), replica=replica)
         return self._json(replies)

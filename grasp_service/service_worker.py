@@ -212,6 +212,8 @@ def _do_grasp(data_dir, doc, blob):
 def _do_next_stroke(data_dir, doc, blob):
     from dataclasses import replace
 
+    import numpy as np
+
     from friction_model.estimated_cloud import EstimatedCloud
     from friction_model.params import PLANNER
     from friction_model.stroke_planning import plan_stroke
@@ -222,7 +224,11 @@ def _do_next_stroke(data_dir, doc, blob):
         settings["length"] = tuple(doc["length"])
     # the planner of `fgrasp explore --active`: the top, else a side face looking at the
     # robot's base (the base frame's origin), else a short stroke
+    refused = [(np.asarray(r["ends"], dtype=np.float64),
+                None if r.get("up") is None else np.asarray(r["up"], dtype=np.float64))
+               for r in doc.get("refused", ())] or None
     proposal = plan_stroke(est, replace(PLANNER, **settings), seed=doc.get("seed", 0),
+                           refused=refused,
                            **{k: doc[k] for k in ("touched_xyz", "strokes", "focus_xyz")
                               if k in doc})
     return proposal.to_dict(), None

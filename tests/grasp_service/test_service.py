@@ -628,3 +628,16 @@ def test_next_stroke_on_a_cup_with_no_flat_top_is_a_side_stroke(client):
     local = plan_stroke(cup, replace(PLANNER, n_candidates=256), seed=0).to_dict()
     np.testing.assert_allclose(remote["start"], local["start"], atol=1e-9)
     np.testing.assert_allclose(remote["end"], local["end"], atol=1e-9)
+    # a stroke the robot refused: the service keeps off its ends, as the planner does
+    from friction_model.params import SIDE
+
+    ends = np.array([remote["start"], remote["end"]]) - SIDE.side_offset * np.array(remote["up"])
+    again = client.next_stroke(cup, seed=0, n_candidates=256, refused=[(ends, remote["up"])])
+    for end in (again["start"], again["end"]):
+        assert np.linalg.norm(ends - end, axis=1).min() > SIDE.side_avoid
+    local = plan_stroke(cup, replace(PLANNER, n_candidates=256), seed=0,
+                        refused=[(ends, np.array(remote["up"]))]).to_dict()
+    np.testing.assert_allclose(again["start"], local["start"], atol=1e-9)
+    with pytest.raises(InputError,
+                       match=r"refused\[0\]\.ends: expected \(2, 3\) array, got \(3, 3\)"):
+        client.next_stroke(cup, refused=[(np.zeros((3, 3)), None)])
