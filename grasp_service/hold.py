@@ -44,8 +44,8 @@ proportional to the mass: a 10 % heavier object has a 10 % smaller margin, and
 ranking by ``hold`` on one object does not depend on the mass at all.
 
 LPs are solved by the batched tableau simplex of :mod:`grasp_service.hold_simplex`
-(all of a batch in lockstep in numpy, each answer verified optimal on the
-original data: ~0.04 ms a block); the rare block it does not verify goes to
+(the pivots compiled, each answer verified optimal on the original data in numpy:
+~0.006 ms a block); the rare block it does not verify goes to
 scipy's HiGHS (dual simplex, presolve off: ~0.15 ms a block) in block-diagonal
 programmes of :data:`_CHUNK` blocks.
 """

@@ -1,12 +1,14 @@
-"""A batched dense simplex for the hold LPs: thousands of tiny LPs in lockstep, in numpy.
+"""A batched dense simplex for the hold LPs: thousands of tiny LPs, one compiled loop.
 
 Each hold LP (:mod:`grasp_service.hold`) has 6 equality rows (the wrench
 balance), one row per finger bounding its normal force by ``F`` (and, with a
 flat pad, one more bounding its pad moments by its normal force), and about 20
 columns. HiGHS through ``scipy.optimize.linprog`` spends ~0.15 ms on each (60 %
 of it input checks and set-up, measured); here every LP of a batch is one slice
-of a ``(B, rows, columns)`` tableau and each simplex pivot is a few array
-operations over all of them: ~0.02-0.04 ms a block (CPU), 15-40 pivots.
+of a ``(B, rows, columns)`` tableau built and checked in numpy, and the pivots
+run block by block in the compiled loop of :mod:`grasp_service.simplex_kernel`
+(15-40 pivots; ~1 us a block, ~6 us with the set-up and the check, CPU; the
+numpy loop it replaced, with the same arithmetic, took ~40 us).
 
 The method is the textbook tableau simplex (Dantzig's rule, then Bland's rule
 against cycling): the origin is feasible (``x = 0, s = 0``), so there is no
@@ -62,6 +64,8 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     ok : (B,) bool
         Solved and verified optimal.
     """
+    from .simplex_kernel import pivot_blocks
+
     cols = np.asarray(cols, dtype=np.float64)
     B, kk, _ = cols.shape
     k = kk // 2
@@ -97,42 +101,7 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     T[:, m, n_enter] = 0.0
     basis = np.broadcast_to(np.r_[np.arange(n_x + n_ub, n_cols), np.arange(n_x, n_x + n_ub)],
                             (B, m)).copy()
-    active = np.arange(B)               # blocks still pivoting; W, Wb: their tableaux, bases
-    W, Wb = T.copy(), basis.copy()
-    for it in range(_MAX_PIVOTS):
-        if not len(active):
-            break
-        a = np.arange(len(active))
-        red = W[:, m, :n_enter]
-        e = np.argmin(red, axis=1) if it < _BLAND_AFTER else np.argmax(red < -_TOL, axis=1)
-        improving = red[a, e] < -_TOL
-        col = W[a, :m, e]                                              # (a, m)
-        val = np.maximum(W[:, :m, n_enter], 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(col > _TOL, val / col, np.inf)
-        # an artificial still in the basis (at zero) leaves first, whatever the sign
-        ratio = np.where((Wb >= n_enter) & (np.abs(col) > _TOL), -1.0, ratio)
-        if it >= _BLAND_AFTER:  # ties to the smallest basic index
-            best = ratio.min(axis=1, keepdims=True)
-            tie = ratio <= best + _TOL * np.maximum(1.0, np.abs(best))
-            leave = np.argmin(np.where(tie, Wb, n_cols), axis=1)
-        else:
-            leave = np.argmin(ratio, axis=1)
-        go = improving & np.isfinite(ratio[a, leave])   # improving and unbounded: not ours
-        if not go.all():  # store the finished blocks, carry on with the rest
-            stop = ~go
-            T[active[stop]], basis[active[stop]] = W[stop], Wb[stop]
-            W, Wb, active = W[go], Wb[go], active[go]
-            e, leave = e[go], leave[go]
-            a = np.arange(len(active))
-        prow = W[a, leave] / W[a, leave, e][:, None]                  # (a, n + 1)
-        W -= W[a, :, e][:, :, None] * prow[:, None, :]
-        W[a, leave] = prow
-        Wb[a, leave] = e
-    finished = np.ones(B, dtype=bool)
-    finished[active] = False
-    if len(active):
-        T[active], basis[active] = W, Wb
+    finished = pivot_blocks(T, basis, n_enter, n_cols, _MAX_PIVOTS, _BLAND_AFTER, _TOL)
 
     # read the basic solution, solve B^T y = c_B for the duals, check both on the data
     x = np.zeros((B, n_cols))
