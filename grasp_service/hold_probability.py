@@ -102,32 +102,26 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         ``fails``: a certificate bounds the draw's margin below 1 at some
         orientation, or the draw is <= a point that fails.
     """
+    from .hold_kernels import classify_points
+
     a, bb, c, den = certificate
-    # orientations with no certificate anywhere (repeated directions) bound nothing
-    finite = np.isfinite(den)
-    cols = np.flatnonzero(finite.reshape(finite.shape[:3] + (-1,)).any(axis=(0, 1, 3)))
-    a, bb, c, den = a[:, :, cols], bb[:, :, cols], c[:, :, cols], den[:, :, cols]
-    # a draw fails where sum_i max(0, a_i + mu_i b_i + c_i) < (1 - tol) den (den finite)
+    g, D = draws.shape[:2]
+    # a draw fails where sum_i max(0, a_i + mu_i b_i + c_i) < (1 - tol) den (den finite;
+    # orientations with no certificate, repeated directions, bound nothing)
     thr = np.where(np.isfinite(den), (1.0 - _BOUND_TOL) * den, -np.inf)
-    fails = np.zeros(draws.shape[:2], dtype=bool)
-    for k in range(den.shape[1]):
-        if com is None:
-            t = thr[:, None, k]                                               # (g, 1, n)
-        else:
-            t = np.swapaxes(thr[:, k], 1, 2)[:, com]                          # (g, D, n)
-        terms = np.maximum(0.0, a[:, None, k, :, 0] + draws[:, :, None, 0] * bb[:, None, k, :, 0]
-                           + c[:, None, k, :, 0])
-        terms += np.maximum(0.0, a[:, None, k, :, 1] + draws[:, :, None, 1] * bb[:, None, k, :, 1]
-                            + c[:, None, k, :, 1])
-        fails |= np.any(terms < t, axis=2)
-    above = np.all(draws[:, :, None, :] >= points[:, None, :, :], axis=-1)   # (g, D, K)
-    below = np.all(draws[:, :, None, :] <= points[:, None, :, :], axis=-1)
-    if com is not None:
-        same = com[None, :, None] == np.asarray(point_com)[:, None, :]
-        above &= same
-        below &= same
-    holds = np.any(above & outcome[:, None, :], axis=2)
-    fails |= np.any(below & ~outcome[:, None, :], axis=2)
+    if com is None:
+        thr, com, point_com = thr[..., None], np.zeros(D, dtype=np.int64), None
+    holds, fails = classify_points(
+        np.ascontiguousarray(draws, dtype=np.float64), np.ascontiguousarray(a, dtype=np.float64),
+        np.ascontiguousarray(bb, dtype=np.float64), np.ascontiguousarray(c, dtype=np.float64),
+        np.ascontiguousarray(thr, dtype=np.float64),
+        np.ascontiguousarray(np.broadcast_to(points, (g,) + np.shape(points)[1:]),
+                             dtype=np.float64),
+        np.ascontiguousarray(np.broadcast_to(outcome, np.shape(thr)[:2]), dtype=np.bool_),
+        np.ascontiguousarray(com, dtype=np.int64),
+        np.zeros(np.shape(thr)[:2], dtype=np.int64) if point_com is None else
+        np.ascontiguousarray(np.broadcast_to(point_com, np.shape(thr)[:2]), dtype=np.int64),
+        point_com is not None)
     return holds, fails & ~holds
 
 

@@ -6,7 +6,7 @@ flat pad, one more bounding its pad moments by its normal force), and about 20
 columns. HiGHS through ``scipy.optimize.linprog`` spends ~0.15 ms on each (60 %
 of it input checks and set-up, measured); here every LP of a batch is one slice
 of a ``(B, rows, columns)`` tableau built and checked in numpy, and the pivots
-run block by block in the compiled loop of :mod:`grasp_service.simplex_kernel`
+run block by block in the compiled loop of :mod:`grasp_service.hold_kernels`
 (15-40 pivots; ~1 us a block, ~6 us with the set-up and the check, CPU; the
 numpy loop it replaced, with the same arithmetic, took ~40 us).
 
@@ -64,7 +64,7 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     ok : (B,) bool
         Solved and verified optimal.
     """
-    from .simplex_kernel import pivot_blocks
+    from .hold_kernels import pivot_blocks
 
     cols = np.asarray(cols, dtype=np.float64)
     B, kk, _ = cols.shape
