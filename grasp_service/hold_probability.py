@@ -161,7 +161,7 @@ def first_order_p_hold(problem: HoldProblem, s: np.ndarray, u: np.ndarray, mu_me
 def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
                      at_mean: tuple[np.ndarray, np.ndarray] | None = None,
                      params: HoldParams | None = None, rounds: int | None = None,
-                     bounds: bool = False):
+                     bounds: bool = False, estimate: bool = True):
     """Return ``p_hold (b,)``, the probability that each grasp of ``problem`` holds.
 
     Parameters
@@ -178,6 +178,9 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
     bounds : bool
         Also return the proved bracket ``lo, hi (b,)``: the fractions of draws
         proved to hold, and not proved to fail.
+    estimate : bool
+        With ``bounds``: False skips the estimate of the undecided draws (``p`` is
+        None), for a caller that needs only the bracket.
 
     Returns
     -------
@@ -225,7 +228,9 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
             if order is None:  # the draws' partial order, once: [g, i, j] = draw j <= draw i
                 order_of = np.full(b, -1)
                 order_of[todo] = np.arange(len(todo))
-                order = np.all(draws[todo][:, None, :, :] <= draws[todo][:, :, None, :], axis=-1)
+                dt = draws[todo]  # (two comparisons: np.all over an axis of 2 was 10x slower)
+                order = ((dt[:, None, :, 0] <= dt[:, :, None, 0])
+                         & (dt[:, None, :, 1] <= dt[:, :, None, 1]))
                 order &= (com[:, None] == com[None, :])[None]
             pick = _probe_points(draws[todo], ev.open[todo], order[order_of[todo]], com)
             pts = draws[todo[:, None], pick]
@@ -240,6 +245,8 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
                 den.reshape(t, K, n, H)), np.asarray(pcom).reshape(t, K))
     lo = ev.holds.sum(axis=1) / params.n_draws
     hi = (~ev.fails).sum(axis=1) / params.n_draws
+    if bounds and not estimate:
+        return None, lo, hi
     p = lo + (ev.nearest_outcome(v) / params.n_draws if ev.open.any() else 0.0)
     return (p, lo, hi) if bounds else p
 
@@ -288,7 +295,8 @@ class _Evidence:
         open_ = self.open
         sel = np.flatnonzero(open_.any(axis=1))
         sd = np.sqrt(np.maximum(var[sel], 1e-18))[:, None, None, :]
-        d = np.linalg.norm((self.draws[sel, :, None, :] - pts[sel, None, :, :]) / sd, axis=-1)
+        z = (self.draws[sel, :, None, :] - pts[sel, None, :, :]) / sd
+        d = np.sqrt(z[..., 0] * z[..., 0] + z[..., 1] * z[..., 1])  # np.linalg.norm's sum
         same = self.com[None, :, None] == hyp[sel][:, None, :]
         d = np.where(np.isfinite(d) & same, d, np.inf)                        # (s, D, E)
         won = np.take_along_axis(margin[sel], np.argmin(d, axis=2), axis=1) >= 1.0

@@ -182,7 +182,7 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
             cand = np.flatnonzero(can)
             _, _, hi0 = hold_probability(prob.subset(cand), mu_mean[cand], mu_var[cand],
                                          at_mean=(s_m[cand], u_m[cand]), rounds=0,
-                                         bounds=True)
+                                         bounds=True, estimate=False)
             hi[cand] = np.minimum(hi[cand], hi0)
             refined = True
             can = ~full & (hi > p[kth] + _RANK_TOL)

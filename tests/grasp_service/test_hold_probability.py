@@ -63,6 +63,12 @@ def test_more_probe_rounds_never_widen_the_bracket():
     assert np.all(lo3 >= lo0)
     assert np.all(hi3 <= hi0)
     assert (hi3 - lo3).sum() < (hi0 - lo0).sum()
+    # the bracket alone (no estimate of the undecided draws) is the same bracket
+    p_none, lo_only, hi_only = hold_probability(prob, mean, var, rounds=0, bounds=True,
+                                                estimate=False)
+    assert p_none is None
+    np.testing.assert_array_equal(lo_only, lo0)
+    np.testing.assert_array_equal(hi_only, hi0)
 
 
 def test_draws_are_shared_and_clipped_at_zero():
