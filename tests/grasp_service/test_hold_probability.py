@@ -3,7 +3,7 @@ import pytest
 
 from fgrasp_core.checks import InputError
 from grasp_service.hold import HoldParams, HoldProblem
-from grasp_service.hold_probability import friction_draws, hold_probability
+from grasp_service.hold_probability import classify_draws, friction_draws, hold_probability
 from tests.grasp_service.hold_grasps import random_grasps
 
 COM = np.array([0.0, 0.003, -0.012])
@@ -197,3 +197,53 @@ def test_p_hold_falls_as_the_com_spread_grows_for_a_grasp_off_the_com():
     assert ps[0] == 1.0
     assert all(a >= b for a, b in zip(ps, ps[1:], strict=False)), ps
     assert ps[-1] <= 0.5, ps
+
+
+def _classify_by_arrays(draws, certificate, points, outcome, com=None, point_com=None):
+    """classify_draws written as whole-array numpy (the compiled loop must agree exactly)."""
+    a, bb, c, den = certificate
+    thr = np.where(np.isfinite(den), (1.0 - 1e-7) * den, -np.inf)
+    if com is None:
+        thr = thr[..., None]
+        com = np.zeros(draws.shape[1], dtype=np.int64)
+    terms = (np.maximum(0.0, a[:, None, :, :, 0] + draws[:, :, None, None, 0] * bb[:, None, :, :, 0]
+                        + c[:, None, :, :, 0])
+             + np.maximum(0.0, a[:, None, :, :, 1] + draws[:, :, None, None, 1]
+                          * bb[:, None, :, :, 1] + c[:, None, :, :, 1]))        # (g, D, K, n)
+    t = np.moveaxis(thr[:, :, :, com], 3, 1)                                     # (g, D, K, n)
+    fails = np.any(terms < t, axis=(2, 3))
+    above = np.all(draws[:, :, None, :] >= points[:, None, :, :], axis=-1)       # (g, D, K)
+    below = np.all(draws[:, :, None, :] <= points[:, None, :, :], axis=-1)
+    if point_com is not None:
+        same = com[None, :, None] == point_com[:, None, :]
+        above, below = above & same, below & same
+    holds = np.any(above & outcome[:, None, :], axis=2)
+    fails |= np.any(below & ~outcome[:, None, :], axis=2)
+    return holds, fails & ~holds
+
+
+@pytest.mark.parametrize("hypotheses", [None, 3])
+def test_classify_draws_agrees_with_the_whole_array_formula(hypotheses):
+    rng = np.random.default_rng(11)
+    g, D, K, n = 7, 60, 2, 5
+    draws = rng.uniform(0.0, 1.2, size=(g, D, 2))
+    a = rng.normal(0.0, 0.5, size=(g, K, n, 2))
+    bb = rng.uniform(0.0, 1.0, size=(g, K, n, 2))
+    c = rng.uniform(0.0, 0.2, size=(g, K, n, 2)) * (rng.random((g, K, n, 2)) < 0.5)
+    shape = (g, K, n) if hypotheses is None else (g, K, n, hypotheses)
+    den = rng.uniform(0.05, 0.8, size=shape)
+    den[rng.random(shape) < 0.2] = np.inf          # no certificate there
+    points = rng.uniform(0.0, 1.2, size=(g, K, 2))
+    outcome = rng.random((g, K)) < 0.5
+    com = point_com = None
+    if hypotheses is not None:
+        com = np.arange(D) % hypotheses
+        point_com = rng.integers(0, hypotheses, size=(g, K))
+    got = classify_draws(draws, (a, bb, c, den), points, outcome, com=com, point_com=point_com)
+    want = _classify_by_arrays(draws, (a, bb, c, den), points, outcome, com, point_com)
+    for x, y in zip(got, want, strict=True):
+        np.testing.assert_array_equal(x, y)
+    # proved holds, proved fails and undecided draws all occur, so a wrong test shows
+    assert got[0].any()
+    assert got[1].any()
+    assert not (got[0] | got[1]).all()
