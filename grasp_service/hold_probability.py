@@ -44,6 +44,8 @@ centre of mass, and the computation is the one above.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from fgrasp_core.checks import InputError, check_array
@@ -102,6 +104,9 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         ``fails``: a certificate bounds the draw's margin below 1 at some
         orientation, or the draw is <= a point that fails.
     """
+    if "grasp_service.hold_kernels" not in sys.modules:
+        # numba not loaded (only small batches solved so far): the same tests as arrays
+        return _classify_in_numpy(draws, certificate, points, outcome, com, point_com)
     from .hold_kernels import classify_points
 
     a, bb, c, den = certificate
@@ -122,6 +127,39 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         np.zeros(np.shape(thr)[:2], dtype=np.int64) if point_com is None else
         np.ascontiguousarray(np.broadcast_to(point_com, np.shape(thr)[:2]), dtype=np.int64),
         point_com is not None)
+    return holds, fails & ~holds
+
+
+def _classify_in_numpy(draws, certificate, points, outcome, com, point_com):
+    """:func:`classify_draws` as array operations (the compiled loop's tests, bit for bit;
+    used until :mod:`grasp_service.hold_kernels` is loaded, see
+    :data:`grasp_service.hold_simplex.COMPILED_FROM`)."""
+    a, bb, c, den = certificate
+    # orientations with no certificate anywhere (repeated directions) bound nothing
+    finite = np.isfinite(den)
+    cols = np.flatnonzero(finite.reshape(finite.shape[:3] + (-1,)).any(axis=(0, 1, 3)))
+    a, bb, c, den = a[:, :, cols], bb[:, :, cols], c[:, :, cols], den[:, :, cols]
+    # a draw fails where sum_i max(0, a_i + mu_i b_i + c_i) < (1 - tol) den (den finite)
+    thr = np.where(np.isfinite(den), (1.0 - _BOUND_TOL) * den, -np.inf)
+    fails = np.zeros(draws.shape[:2], dtype=bool)
+    for k in range(den.shape[1]):
+        if com is None:
+            t = thr[:, None, k]                                               # (g, 1, n)
+        else:
+            t = np.swapaxes(thr[:, k], 1, 2)[:, com]                          # (g, D, n)
+        terms = np.maximum(0.0, a[:, None, k, :, 0] + draws[:, :, None, 0] * bb[:, None, k, :, 0]
+                           + c[:, None, k, :, 0])
+        terms += np.maximum(0.0, a[:, None, k, :, 1] + draws[:, :, None, 1] * bb[:, None, k, :, 1]
+                            + c[:, None, k, :, 1])
+        fails |= np.any(terms < t, axis=2)
+    above = np.all(draws[:, :, None, :] >= points[:, None, :, :], axis=-1)   # (g, D, K)
+    below = np.all(draws[:, :, None, :] <= points[:, None, :, :], axis=-1)
+    if com is not None:
+        same = com[None, :, None] == np.asarray(point_com)[:, None, :]
+        above &= same
+        below &= same
+    holds = np.any(above & outcome[:, None, :], axis=2)
+    fails |= np.any(below & ~outcome[:, None, :], axis=2)
     return holds, fails & ~holds
 
 

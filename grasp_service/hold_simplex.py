@@ -26,9 +26,11 @@ degenerate, and any optimal dual is a valid certificate).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
-__all__ = ["solve_hold_blocks"]
+__all__ = ["solve_hold_blocks", "COMPILED_FROM"]
 
 # Pivot, optimality and verification tolerance (the data are O(1): unit normal force
 # columns, torque rows scaled by a length of the object's size, gravity wrenches
@@ -37,6 +39,11 @@ _TOL = 1e-9
 # Pivots after which the entering rule turns from Dantzig's to Bland's (no cycling).
 _BLAND_AFTER = 40
 _MAX_PIVOTS = 200
+#: Blocks from which a call pivots in the compiled loop (:mod:`grasp_service.hold_kernels`);
+#: smaller calls use the same loop in numpy until that is loaded, so scoring a plan's ten
+#: returned grasps does not pay numba's import and the compiled code's load (~0.4 s once a
+#: process, ~4 s the first time on a machine, when it is compiled and cached).
+COMPILED_FROM = 512
 
 
 def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
@@ -64,8 +71,6 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     ok : (B,) bool
         Solved and verified optimal.
     """
-    from .hold_kernels import pivot_blocks
-
     cols = np.asarray(cols, dtype=np.float64)
     B, kk, _ = cols.shape
     k = kk // 2
@@ -101,7 +106,12 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     T[:, m, n_enter] = 0.0
     basis = np.broadcast_to(np.r_[np.arange(n_x + n_ub, n_cols), np.arange(n_x, n_x + n_ub)],
                             (B, m)).copy()
-    finished = pivot_blocks(T, basis, n_enter, n_cols, _MAX_PIVOTS, _BLAND_AFTER, _TOL)
+    if B >= COMPILED_FROM or "grasp_service.hold_kernels" in sys.modules:
+        from .hold_kernels import pivot_blocks
+
+        finished = pivot_blocks(T, basis, n_enter, n_cols, _MAX_PIVOTS, _BLAND_AFTER, _TOL)
+    else:
+        finished = _pivot_in_numpy(T, basis, n_enter, n_cols)
 
     # read the basic solution, solve B^T y = c_B for the duals, check both on the data
     x = np.zeros((B, n_cols))
@@ -123,3 +133,49 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
           & (x[:, n_enter:].max(axis=1) <= _TOL * 10) & (gap <= _TOL * 10))
     # back to the caller's units: s is unchanged, and the equality rows were divided by F
     return x[:, kk], y / force, ok
+
+
+def _pivot_in_numpy(T: np.ndarray, basis: np.ndarray, n_enter: int, n_cols: int) -> np.ndarray:
+    """The pivots of :func:`grasp_service.hold_kernels.pivot_blocks` as array operations over
+    all blocks at once (the same arithmetic and choices, bit for bit; ~40 us a block against
+    ~1 us compiled, but no numba to load): ``T``, ``basis`` updated in place; returns
+    ``finished (B,)``."""
+    B = len(T)
+    m = T.shape[1] - 1
+    active = np.arange(B)               # blocks still pivoting; W, Wb: their tableaux, bases
+    W, Wb = T.copy(), basis.copy()
+    for it in range(_MAX_PIVOTS):
+        if not len(active):
+            break
+        a = np.arange(len(active))
+        red = W[:, m, :n_enter]
+        e = np.argmin(red, axis=1) if it < _BLAND_AFTER else np.argmax(red < -_TOL, axis=1)
+        improving = red[a, e] < -_TOL
+        col = W[a, :m, e]                                              # (a, m)
+        val = np.maximum(W[:, :m, n_enter], 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(col > _TOL, val / col, np.inf)
+        # an artificial still in the basis (at zero) leaves first, whatever the sign
+        ratio = np.where((Wb >= n_enter) & (np.abs(col) > _TOL), -1.0, ratio)
+        if it >= _BLAND_AFTER:  # ties to the smallest basic index
+            best = ratio.min(axis=1, keepdims=True)
+            tie = ratio <= best + _TOL * np.maximum(1.0, np.abs(best))
+            leave = np.argmin(np.where(tie, Wb, n_cols), axis=1)
+        else:
+            leave = np.argmin(ratio, axis=1)
+        go = improving & np.isfinite(ratio[a, leave])   # improving and unbounded: not ours
+        if not go.all():  # store the finished blocks, carry on with the rest
+            stop = ~go
+            T[active[stop]], basis[active[stop]] = W[stop], Wb[stop]
+            W, Wb, active = W[go], Wb[go], active[go]
+            e, leave = e[go], leave[go]
+            a = np.arange(len(active))
+        prow = W[a, leave] / W[a, leave, e][:, None]                  # (a, n + 1)
+        W -= W[a, :, e][:, :, None] * prow[:, None, :]
+        W[a, leave] = prow
+        Wb[a, leave] = e
+    finished = np.ones(B, dtype=bool)
+    finished[active] = False
+    if len(active):
+        T[active], basis[active] = W, Wb
+    return finished

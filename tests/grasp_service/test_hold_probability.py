@@ -3,7 +3,12 @@ import pytest
 
 from fgrasp_core.checks import InputError
 from grasp_service.hold import HoldParams, HoldProblem
-from grasp_service.hold_probability import classify_draws, friction_draws, hold_probability
+from grasp_service.hold_probability import (
+    _classify_in_numpy,
+    classify_draws,
+    friction_draws,
+    hold_probability,
+)
 from tests.grasp_service.hold_grasps import random_grasps
 
 COM = np.array([0.0, 0.003, -0.012])
@@ -239,10 +244,14 @@ def test_classify_draws_agrees_with_the_whole_array_formula(hypotheses):
     if hypotheses is not None:
         com = np.arange(D) % hypotheses
         point_com = rng.integers(0, hypotheses, size=(g, K))
+    import grasp_service.hold_kernels  # noqa: F401  (classify_draws then runs compiled)
+
     got = classify_draws(draws, (a, bb, c, den), points, outcome, com=com, point_com=point_com)
+    in_numpy = _classify_in_numpy(draws, (a, bb, c, den), points, outcome, com, point_com)
     want = _classify_by_arrays(draws, (a, bb, c, den), points, outcome, com, point_com)
-    for x, y in zip(got, want, strict=True):
-        np.testing.assert_array_equal(x, y)
+    for x, y, z in zip(got, in_numpy, want, strict=True):
+        np.testing.assert_array_equal(x, z)
+        np.testing.assert_array_equal(y, z)
     # proved holds, proved fails and undecided draws all occur, so a wrong test shows
     assert got[0].any()
     assert got[1].any()

@@ -1,5 +1,7 @@
 """The batched simplex against HiGHS on random hold LPs, and its fallback."""
 
+import sys
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -55,3 +57,18 @@ def test_blocks_the_simplex_does_not_finish_go_to_highs(monkeypatch):
     s, u = _solve(cols, gw, force, nf)              # ... and HiGHS solves them
     assert np.allclose(s, full_s, rtol=1e-8, atol=1e-10)
     assert np.isfinite(u).all()
+
+
+@pytest.mark.parametrize("patch", [0.0, 0.008])
+def test_compiled_pivots_are_the_numpy_pivots_bit_for_bit(monkeypatch, patch):
+    cols, gw, force, nf = _random_blocks(patch, b=200, seed=5)
+    monkeypatch.setattr(hold_simplex, "COMPILED_FROM", 10 ** 9)
+    monkeypatch.delitem(sys.modules, "grasp_service.hold_kernels", raising=False)
+    in_numpy = solve_hold_blocks(cols, gw, force, nf)
+    assert "grasp_service.hold_kernels" not in sys.modules
+    monkeypatch.setattr(hold_simplex, "COMPILED_FROM", 1)
+    compiled = solve_hold_blocks(cols, gw, force, nf)
+    assert "grasp_service.hold_kernels" in sys.modules
+    for x, y in zip(in_numpy, compiled, strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert compiled[2].mean() > 0.99
