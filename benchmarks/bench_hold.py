@@ -21,6 +21,9 @@ process, so a loaded machine still gives an honest ratio. The p_hold cases are
 also run with p_hold's centre-of-mass spread and friction model error off
 (``.../uniform_com``, the p_hold of before those terms), in the same process:
 ``cost_of_model_terms`` is the ratio of the hold stage with them to without.
+``first_p_hold_plan_hold_stage_s`` is the hold stage of the process's first plan
+ranked by p_hold (the warm-up): it also loads the compiled loops of
+:mod:`grasp_service.hold_kernels` (~0.4 s; a plan ranked by quality never does).
 
 Run: .venv/bin/python benchmarks/bench_hold.py
 """
@@ -79,10 +82,13 @@ def _median_plan(mesh, n_samples=1000, **kw) -> tuple[float, float, int, float]:
 
 def main() -> dict:
     mesh = sphere_on_table()
-    plan(mesh, n_samples=50, seed=99, rank="p_hold")  # warm-up: BVH, embree, pools, HiGHS
+    # warm-up: BVH, embree, pools, HiGHS, and the compiled hold loops (numba's import and
+    # their load from the on-disk cache, or their compilation on a machine's first run)
+    first = plan(mesh, n_samples=1000, seed=99, rank="p_hold")
     base, _, n_valid, _ = _median_plan(mesh, score_hold=False)
     figures = {"mesh_faces": int(mesh.n_faces), "valid_candidates": n_valid,
-               "plan_without_hold_s": round(base, 4), "target_added_s": 0.3, "cases": {}}
+               "plan_without_hold_s": round(base, 4), "target_added_s": 0.3,
+               "first_p_hold_plan_hold_stage_s": round(first.timing["hold"], 4), "cases": {}}
     hp = HoldParams()
     figures["p_hold_model"] = {"com_spread": hp.com_spread, "mu_model_sd": hp.mu_model_sd,
                                "n_com": hp.n_com}

@@ -1,4 +1,4 @@
-"""A batched dense simplex for the hold LPs: thousands of tiny LPs, one compiled loop.
+"""A batched dense simplex for the hold LPs: thousands of tiny LPs, pivoted in a compiled loop.
 
 Each hold LP (:mod:`grasp_service.hold`) has 6 equality rows (the wrench
 balance), one row per finger bounding its normal force by ``F`` (and, with a
@@ -7,8 +7,12 @@ columns. HiGHS through ``scipy.optimize.linprog`` spends ~0.15 ms on each (60 %
 of it input checks and set-up, measured); here every LP of a batch is one slice
 of a ``(B, rows, columns)`` tableau built and checked in numpy, and the pivots
 run block by block in the compiled loop of :mod:`grasp_service.hold_kernels`
-(15-40 pivots; ~1 us a block, ~6 us with the set-up and the check, CPU; the
-numpy loop it replaced, with the same arithmetic, took ~40 us).
+(15-40 pivots; ~1 us a block, ~6 us with the set-up and the check, CPU). Calls
+of fewer than :data:`COMPILED_FROM` blocks, until that loop is loaded, pivot
+in numpy (all blocks in lockstep, a few array operations a pivot, ~40 us a
+block): the same arithmetic and choices, so the same answers bit for bit
+(``tests/grasp_service/test_hold_simplex.py``), without numba's ~0.4 s load for
+a plan that only scores its ten returned grasps.
 
 The method is the textbook tableau simplex (Dantzig's rule, then Bland's rule
 against cycling): the origin is feasible (``x = 0, s = 0``), so there is no
