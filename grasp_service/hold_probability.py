@@ -44,6 +44,8 @@ centre of mass, and the computation is the one above.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from fgrasp_core.checks import InputError, check_array
@@ -102,6 +104,36 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         ``fails``: a certificate bounds the draw's margin below 1 at some
         orientation, or the draw is <= a point that fails.
     """
+    if "grasp_service.hold_kernels" not in sys.modules:
+        # numba not loaded (only small batches solved so far): the same tests as arrays
+        return _classify_in_numpy(draws, certificate, points, outcome, com, point_com)
+    from .hold_kernels import classify_points
+
+    a, bb, c, den = certificate
+    g, D = draws.shape[:2]
+    # a draw fails where sum_i max(0, a_i + mu_i b_i + c_i) < (1 - tol) den (den finite;
+    # orientations with no certificate, repeated directions, bound nothing)
+    thr = np.where(np.isfinite(den), (1.0 - _BOUND_TOL) * den, -np.inf)
+    if com is None:
+        thr, com, point_com = thr[..., None], np.zeros(D, dtype=np.int64), None
+    holds, fails = classify_points(
+        np.ascontiguousarray(draws, dtype=np.float64), np.ascontiguousarray(a, dtype=np.float64),
+        np.ascontiguousarray(bb, dtype=np.float64), np.ascontiguousarray(c, dtype=np.float64),
+        np.ascontiguousarray(thr, dtype=np.float64),
+        np.ascontiguousarray(np.broadcast_to(points, (g,) + np.shape(points)[1:]),
+                             dtype=np.float64),
+        np.ascontiguousarray(np.broadcast_to(outcome, np.shape(thr)[:2]), dtype=np.bool_),
+        np.ascontiguousarray(com, dtype=np.int64),
+        np.zeros(np.shape(thr)[:2], dtype=np.int64) if point_com is None else
+        np.ascontiguousarray(np.broadcast_to(point_com, np.shape(thr)[:2]), dtype=np.int64),
+        point_com is not None)
+    return holds, fails & ~holds
+
+
+def _classify_in_numpy(draws, certificate, points, outcome, com, point_com):
+    """:func:`classify_draws` as array operations (the compiled loop's tests, bit for bit;
+    used until :mod:`grasp_service.hold_kernels` is loaded, see
+    :data:`grasp_service.hold_simplex.COMPILED_FROM`)."""
     a, bb, c, den = certificate
     # orientations with no certificate anywhere (repeated directions) bound nothing
     finite = np.isfinite(den)
@@ -167,7 +199,7 @@ def first_order_p_hold(problem: HoldProblem, s: np.ndarray, u: np.ndarray, mu_me
 def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
                      at_mean: tuple[np.ndarray, np.ndarray] | None = None,
                      params: HoldParams | None = None, rounds: int | None = None,
-                     bounds: bool = False):
+                     bounds: bool = False, estimate: bool = True):
     """Return ``p_hold (b,)``, the probability that each grasp of ``problem`` holds.
 
     Parameters
@@ -184,6 +216,9 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
     bounds : bool
         Also return the proved bracket ``lo, hi (b,)``: the fractions of draws
         proved to hold, and not proved to fail.
+    estimate : bool
+        With ``bounds``: False skips the estimate of the undecided draws (``p`` is
+        None), for a caller that needs only the bracket.
 
     Returns
     -------
@@ -231,7 +266,9 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
             if order is None:  # the draws' partial order, once: [g, i, j] = draw j <= draw i
                 order_of = np.full(b, -1)
                 order_of[todo] = np.arange(len(todo))
-                order = np.all(draws[todo][:, None, :, :] <= draws[todo][:, :, None, :], axis=-1)
+                dt = draws[todo]  # (two comparisons: np.all over an axis of 2 was 10x slower)
+                order = ((dt[:, None, :, 0] <= dt[:, :, None, 0])
+                         & (dt[:, None, :, 1] <= dt[:, :, None, 1]))
                 order &= (com[:, None] == com[None, :])[None]
             pick = _probe_points(draws[todo], ev.open[todo], order[order_of[todo]], com)
             pts = draws[todo[:, None], pick]
@@ -246,6 +283,8 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
                 den.reshape(t, K, n, H)), np.asarray(pcom).reshape(t, K))
     lo = ev.holds.sum(axis=1) / params.n_draws
     hi = (~ev.fails).sum(axis=1) / params.n_draws
+    if bounds and not estimate:
+        return None, lo, hi
     p = lo + (ev.nearest_outcome(v) / params.n_draws if ev.open.any() else 0.0)
     return (p, lo, hi) if bounds else p
 
@@ -294,7 +333,8 @@ class _Evidence:
         open_ = self.open
         sel = np.flatnonzero(open_.any(axis=1))
         sd = np.sqrt(np.maximum(var[sel], 1e-18))[:, None, None, :]
-        d = np.linalg.norm((self.draws[sel, :, None, :] - pts[sel, None, :, :]) / sd, axis=-1)
+        z = (self.draws[sel, :, None, :] - pts[sel, None, :, :]) / sd
+        d = np.sqrt(z[..., 0] * z[..., 0] + z[..., 1] * z[..., 1])  # np.linalg.norm's sum
         same = self.com[None, :, None] == hyp[sel][:, None, :]
         d = np.where(np.isfinite(d) & same, d, np.inf)                        # (s, D, E)
         won = np.take_along_axis(margin[sel], np.argmin(d, axis=2), axis=1) >= 1.0

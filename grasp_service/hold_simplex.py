@@ -1,12 +1,18 @@
-"""A batched dense simplex for the hold LPs: thousands of tiny LPs in lockstep, in numpy.
+"""A batched dense simplex for the hold LPs: thousands of tiny LPs, pivoted in a compiled loop.
 
 Each hold LP (:mod:`grasp_service.hold`) has 6 equality rows (the wrench
 balance), one row per finger bounding its normal force by ``F`` (and, with a
 flat pad, one more bounding its pad moments by its normal force), and about 20
 columns. HiGHS through ``scipy.optimize.linprog`` spends ~0.15 ms on each (60 %
 of it input checks and set-up, measured); here every LP of a batch is one slice
-of a ``(B, rows, columns)`` tableau and each simplex pivot is a few array
-operations over all of them: ~0.02-0.04 ms a block (CPU), 15-40 pivots.
+of a ``(B, rows, columns)`` tableau built and checked in numpy, and the pivots
+run block by block in the compiled loop of :mod:`grasp_service.hold_kernels`
+(15-40 pivots; ~1 us a block, ~6 us with the set-up and the check, CPU). Calls
+of fewer than :data:`COMPILED_FROM` blocks, until that loop is loaded, pivot
+in numpy (all blocks in lockstep, a few array operations a pivot, ~40 us a
+block): the same arithmetic and choices, so the same answers bit for bit
+(``tests/grasp_service/test_hold_simplex.py``), without numba's ~0.4 s load for
+a plan that only scores its ten returned grasps.
 
 The method is the textbook tableau simplex (Dantzig's rule, then Bland's rule
 against cycling): the origin is feasible (``x = 0, s = 0``), so there is no
@@ -24,9 +30,11 @@ degenerate, and any optimal dual is a valid certificate).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
-__all__ = ["solve_hold_blocks"]
+__all__ = ["solve_hold_blocks", "COMPILED_FROM"]
 
 # Pivot, optimality and verification tolerance (the data are O(1): unit normal force
 # columns, torque rows scaled by a length of the object's size, gravity wrenches
@@ -35,6 +43,11 @@ _TOL = 1e-9
 # Pivots after which the entering rule turns from Dantzig's to Bland's (no cycling).
 _BLAND_AFTER = 40
 _MAX_PIVOTS = 200
+#: Blocks from which a call pivots in the compiled loop (:mod:`grasp_service.hold_kernels`);
+#: smaller calls use the same loop in numpy until that is loaded, so scoring a plan's ten
+#: returned grasps does not pay numba's import and the compiled code's load (~0.4 s once a
+#: process, ~4 s the first time on a machine, when it is compiled and cached).
+COMPILED_FROM = 512
 
 
 def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
@@ -97,6 +110,42 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     T[:, m, n_enter] = 0.0
     basis = np.broadcast_to(np.r_[np.arange(n_x + n_ub, n_cols), np.arange(n_x, n_x + n_ub)],
                             (B, m)).copy()
+    if B >= COMPILED_FROM or "grasp_service.hold_kernels" in sys.modules:
+        from .hold_kernels import pivot_blocks
+
+        finished = pivot_blocks(T, basis, n_enter, n_cols, _MAX_PIVOTS, _BLAND_AFTER, _TOL)
+    else:
+        finished = _pivot_in_numpy(T, basis, n_enter, n_cols)
+
+    # read the basic solution, solve B^T y = c_B for the duals, check both on the data
+    x = np.zeros((B, n_cols))
+    np.put_along_axis(x, basis, np.maximum(T[:, :m, n_enter], 0.0), axis=1)
+    basic = np.take_along_axis(A, basis[:, None, :], axis=2)             # (B, m, m)
+    c_basic = cost[basis]
+    y_all = np.full((B, m), np.nan)
+    regular = np.abs(np.linalg.det(basic)) > 1e-12
+    if regular.any():
+        y_all[regular] = np.linalg.solve(basic[regular].transpose(0, 2, 1),
+                                         c_basic[regular][:, :, None])[:, :, 0]
+    y = y_all[:, :6]
+    primal = np.abs(np.einsum("bmn,bn->bm", A[:, :, :n_x + n_ub], x[:, :n_x + n_ub])
+                    - rhs).max(axis=1)
+    reduced = cost[None, :n_enter] - np.einsum("bmn,bm->bn", A[:, :, :n_enter], y_all)
+    obj = -x[:, kk]
+    gap = np.abs(obj - y_all @ rhs)
+    ok = (finished & (primal <= _TOL * 10) & (reduced.min(axis=1) >= -_TOL * 10)
+          & (x[:, n_enter:].max(axis=1) <= _TOL * 10) & (gap <= _TOL * 10))
+    # back to the caller's units: s is unchanged, and the equality rows were divided by F
+    return x[:, kk], y / force, ok
+
+
+def _pivot_in_numpy(T: np.ndarray, basis: np.ndarray, n_enter: int, n_cols: int) -> np.ndarray:
+    """The pivots of :func:`grasp_service.hold_kernels.pivot_blocks` as array operations over
+    all blocks at once (the same arithmetic and choices, bit for bit; ~40 us a block against
+    ~1 us compiled, but no numba to load): ``T``, ``basis`` updated in place; returns
+    ``finished (B,)``."""
+    B = len(T)
+    m = T.shape[1] - 1
     active = np.arange(B)               # blocks still pivoting; W, Wb: their tableaux, bases
     W, Wb = T.copy(), basis.copy()
     for it in range(_MAX_PIVOTS):
@@ -133,24 +182,4 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     finished[active] = False
     if len(active):
         T[active], basis[active] = W, Wb
-
-    # read the basic solution, solve B^T y = c_B for the duals, check both on the data
-    x = np.zeros((B, n_cols))
-    np.put_along_axis(x, basis, np.maximum(T[:, :m, n_enter], 0.0), axis=1)
-    basic = np.take_along_axis(A, basis[:, None, :], axis=2)             # (B, m, m)
-    c_basic = cost[basis]
-    y_all = np.full((B, m), np.nan)
-    regular = np.abs(np.linalg.det(basic)) > 1e-12
-    if regular.any():
-        y_all[regular] = np.linalg.solve(basic[regular].transpose(0, 2, 1),
-                                         c_basic[regular][:, :, None])[:, :, 0]
-    y = y_all[:, :6]
-    primal = np.abs(np.einsum("bmn,bn->bm", A[:, :, :n_x + n_ub], x[:, :n_x + n_ub])
-                    - rhs).max(axis=1)
-    reduced = cost[None, :n_enter] - np.einsum("bmn,bm->bn", A[:, :, :n_enter], y_all)
-    obj = -x[:, kk]
-    gap = np.abs(obj - y_all @ rhs)
-    ok = (finished & (primal <= _TOL * 10) & (reduced.min(axis=1) >= -_TOL * 10)
-          & (x[:, n_enter:].max(axis=1) <= _TOL * 10) & (gap <= _TOL * 10))
-    # back to the caller's units: s is unchanged, and the equality rows were divided by F
-    return x[:, kk], y / force, ok
+    return finished
