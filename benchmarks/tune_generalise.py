@@ -227,9 +227,10 @@ def main() -> int:
     from friction_model import params
 
     if args.list:
+        from fgrasp_core.params import describe_groups
         from grasp_service.params import all_groups
 
-        for row in params.describe_groups(all_groups()):
+        for row in describe_groups(all_groups()):
             print(f"{row['group']:<22} {row['name']:<26} {row['value']!s:<14} "
                   f"[{row['chosen']}] {row['why']}")
         return 0

@@ -14,7 +14,7 @@ changes here or nowhere: the library's keyword defaults, the command line's
 defaults and the service schema's defaults are all read from them.
 :func:`describe` lists them all (``benchmarks/tune_generalise.py --list`` prints
 that list); the groups of the mesher (:mod:`meshing.params`) and the grasp
-planner (:mod:`grasp_service.params`) use the same :func:`param` fields, and
+planner (:mod:`grasp_service.params`) use the same :func:`fgrasp_core.params.param` fields, and
 ``docs/parameters.md`` is generated from all of them
 (:func:`grasp_service.params.parameters_markdown`).
 
@@ -27,33 +27,21 @@ it is scored on.
 
 from __future__ import annotations
 
-import inspect
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 
-__all__ = ["TUNING_SEEDS", "HELD_OUT_FIRST_SEED", "CHOSEN", "param", "FilterParams",
+from fgrasp_core.params import describe_groups, param
+
+__all__ = ["TUNING_SEEDS", "HELD_OUT_FIRST_SEED", "FilterParams",
            "SupervoxelParams", "AssociationParams", "MixtureParams", "SpatialParams",
            "ColourParams", "PlannerParams", "SideStrokeParams", "FILTER", "SUPERVOXELS",
            "ASSOCIATION", "MIXTURE", "SPATIAL", "COLOUR", "PLANNER", "SIDE", "groups",
-           "describe", "describe_groups"]
+           "describe"]
 
 #: Seeds of the generated objects (``robot_bridge.objects.generator``) the "tuned"
 #: values were chosen on (``benchmarks/tune_generalise.py``).
 TUNING_SEEDS = range(0, 30)
 #: First seed of the held-out objects ``fgrasp experiment generalise`` reports on.
 HELD_OUT_FIRST_SEED = 1000
-#: Where a value was chosen (the ``chosen`` of :func:`param`).
-CHOSEN = ("library", "physics", "tuned")
-
-
-def param(value, why: str, chosen: str = "library"):
-    """Return a dataclass field with default ``value`` and, in its metadata, ``why`` it has
-    that value and where it was ``chosen`` (``"library"``, ``"physics"`` or ``"tuned"``)."""
-    if chosen not in CHOSEN:
-        raise ValueError(f"chosen: expected one of {CHOSEN}, got {chosen!r}")
-    return field(default=value, metadata={"why": why, "chosen": chosen})
-
-
-_p = param  # the short name the field lists below use
 
 
 @dataclass(frozen=True)
@@ -61,35 +49,35 @@ class AssociationParams:
     """Which haptic samples are used and which point each belongs to
     (:mod:`friction_model.association`, :mod:`friction_model.haptics`)."""
 
-    min_normal_force: float = _p(
+    min_normal_force: float = param(
         0.5, "N: below it the Coulomb ratio is sensor noise over nothing (0.05 N noise per "
         "axis)", "physics")
-    max_distance: float = _p(
+    max_distance: float = param(
         0.01, "m: depth noise (a few mm) plus the point spacing of a 5 mm voxel grid, with "
         "margin; farther samples were off the visible surface", "physics")
-    edge_radius: float = _p(
+    edge_radius: float = param(
         0.008, "m: the visual and the haptic edge were seen up to ~8 mm apart in simulated "
         "captures (a 12 mm fingertip ridge on a side face)")
-    edge_color_jump: float = _p(
+    edge_color_jump: float = param(
         0.2, "RGB distance that counts as a change of material (colour noise is 0.02-0.05)")
-    force_ratio: float = _p(
+    force_ratio: float = param(
         2.0, "steady band of a force-controlled stroke: a 5 N stroke shows 4.3-5.2 N steady, "
         "0-1.3 N at lift-off over a step, 17-26 N at the impact that follows", "physics")
-    max_mu: float = _p(
+    max_mu: float = param(
         3.0, "largest believable ratio: rubber-rubber is 2.0 (GraspIt! table); more is a snag",
         "physics")
-    edge_share: float = _p(
+    edge_share: float = param(
         0.1, "share of the neighbours across a colour edge that marks a sample as an edge one")
-    surface_normal_min_angle: float = _p(
+    surface_normal_min_angle: float = param(
         8.0, "deg between the cloud's fitted normal at a contact and the press below which "
         "the press split stands: the plane fitted over 8 mm of a 3-view capture is off by a "
         "few degrees on a flat face, and a 3-degree error moves mu by ~0.05", "physics")
-    surface_normal_max_angle: float = _p(
+    surface_normal_max_angle: float = param(
         50.0, "deg beyond which the fitted normal is an edge or a stray point, not the face "
         "the finger pressed (the robot presses no face tilted more than 40 deg); both are for "
         "split_on_surface, which a rounded fingertip needs and the simulated flat pad does "
         "not", "physics")
-    edge_k: int = _p(
+    edge_k: int = param(
         96, "neighbours searched round a sample: reaches edge_radius in a merged 3-view "
         "capture (~2 mm spacing); 24 stopped at ~4 mm and missed edges")
 
@@ -99,16 +87,16 @@ class FilterParams:
     """The scene filter before anything is fitted (:mod:`friction_model.filtering`):
     support plane, distance crop, statistical outliers."""
 
-    plane_distance: float = _p(
+    plane_distance: float = param(
         0.005, "m: the table plane's RANSAC band; Kinect-like depth noise is ~2 mm at 0.6 m, "
         "and a 1 cm knife blade must survive it")
-    max_distance: float = _p(
+    max_distance: float = param(
         1.5, "m from the base origin beyond which points are background: the Panda reaches "
         "0.855 m, so a table-top scene lies well inside")
-    outlier_k: int = _p(8, "neighbours of the statistical outlier test")
-    outlier_std: float = _p(2.5, "SDs beyond which a point's mean neighbour distance is an "
+    outlier_k: int = param(8, "neighbours of the statistical outlier test")
+    outlier_std: float = param(2.5, "SDs beyond which a point's mean neighbour distance is an "
                                  "outlier")
-    ransac_iterations: int = _p(1000, "RANSAC trials of the support-plane fit (open3d's "
+    ransac_iterations: int = param(1000, "RANSAC trials of the support-plane fit (open3d's "
                                       "segment_plane)")
 
 
@@ -117,18 +105,18 @@ class SupervoxelParams:
     """Supervoxels (:mod:`friction_model.supervoxels`), the regions one stroke teaches
     about."""
 
-    voxel_resolution: float = _p(
+    voxel_resolution: float = param(
         0.005, "m: the paper's authors used 5-8 mm voxels; 5 mm keeps a 1 cm band two voxels "
         "wide")
-    seed_resolution: float = _p(
+    seed_resolution: float = param(
         0.03, "m: the authors used 3-10 cm seeds; 3 cm regions are small enough that a "
         "stroke's region says little about the far side of the object")
-    color_importance: float = _p(0.2, "VCCS weights (PCL tutorial defaults 0.2 / 0.4 / 1.0)")
-    spatial_importance: float = _p(0.4, "VCCS weight of the distance term")
-    normal_importance: float = _p(1.0, "VCCS weight of the normal term")
-    color_scale: float = _p(0.2, "the RGB distance counted as one unit of colour difference "
+    color_importance: float = param(0.2, "VCCS weights (PCL tutorial defaults 0.2 / 0.4 / 1.0)")
+    spatial_importance: float = param(0.4, "VCCS weight of the distance term")
+    normal_importance: float = param(1.0, "VCCS weight of the normal term")
+    color_scale: float = param(0.2, "the RGB distance counted as one unit of colour difference "
                                  "(VCCS's m)")
-    min_seed_voxels: int = _p(4, "a seed cell with fewer occupied voxels gets no seed, as "
+    min_seed_voxels: int = param(4, "a seed cell with fewer occupied voxels gets no seed, as "
                                  "VCCS drops seeds in sparse, noisy places")
 
 
@@ -138,13 +126,13 @@ class MixtureParams:
     :class:`friction_model.FrictionEstimator`); the floors that keep it well posed are
     :class:`friction_model.gmm.GMMRegularization` (group ``mixture_regularization``)."""
 
-    max_materials: int = _p(4, "BIC tries 1..4 materials: the objects have 2-3, plus the "
+    max_materials: int = param(4, "BIC tries 1..4 materials: the objects have 2-3, plus the "
                                "background")
-    max_iter: int = _p(200, "EM iterations at most; a fit stopped there warns "
+    max_iter: int = param(200, "EM iterations at most; a fit stopped there warns "
                             "(ConvergenceWarning)")
-    tol: float = _p(1e-4, "EM has converged when the log-likelihood changes by less than "
+    tol: float = param(1e-4, "EM has converged when the log-likelihood changes by less than "
                           "this times the number of observations")
-    max_visual_points: int = _p(1000, "explored points the mixture is fitted on at most "
+    max_visual_points: int = param(1000, "explored points the mixture is fitted on at most "
                                       "(a seeded subsample): EM time stays bounded on a "
                                       "dense capture")
 
@@ -153,21 +141,21 @@ class MixtureParams:
 class SpatialParams:
     """The Gaussian-process refinement over regions (:mod:`friction_model.spatial`)."""
 
-    length_scale: float = _p(
+    length_scale: float = param(
         0.08, "m: spatial correlation length of the residual (a cork trivet's halves are "
         "~9 cm across); tuned on seeds 0-29 over 0.04 / 0.08: within-2-SD 0.531 either way "
         "at the chosen SDs, 0.08 gives 5 of 11 never-touched materials 3x the touched SD "
         "against 2", "tuned")
-    color_scale: float = _p(0.15, "RGB distance over which the residual stays correlated")
-    residual_sd: float = _p(
+    color_scale: float = param(0.15, "RGB distance over which the residual stays correlated")
+    residual_sd: float = param(
         0.2, "friction spread colour does not explain, before any nearby stroke; tuned on "
         "seeds 0-29 over 0.1 / 0.15 / 0.2 (two generated materials of one colour differ by "
         "up to 1.1): mean within-2-SD 0.531 against 0.467 with the library's 0.1; round two "
         "(tune_generalise.py --estimator) over 0.1 / 0.15 / 0.2 again: 0.2", "tuned")
-    noise_sd: float = _p(
+    noise_sd: float = param(
         0.1, "SD of one friction sample: sensor noise and the finger's edge effects; tuned "
         "on seeds 0-29 over 0.05 / 0.1 (strokes on curved faces read 10-30 % off)", "tuned")
-    unexplained_sd: float = _p(
+    unexplained_sd: float = param(
         0.6, "friction SD at least given to a colour class no stroke touched (the colour "
         "model lends it the nearest learned material's variance); tuned on seeds 0-29 over "
         "0 / 0.3 / 0.45 / 0.6 (0.6: two SDs span the generator's whole 0.1-1.2 from any "
@@ -175,19 +163,19 @@ class SpatialParams:
         "touched SD against 5 (the touched materials' median SD is 0.16-0.33: most of "
         "their surface is far from the stroke, residual_sd 0.2); round two over 0.45 / 0.6: "
         "0.6", "tuned")
-    unexplained_prior_weight: float = _p(
+    unexplained_prior_weight: float = param(
         0.5, "how far the friction of a colour class no stroke touched moves from the colour "
         "model's (the nearest learned material's) towards prior_mu; tuned on seeds 0-29 over "
         "0 / 0.5 / 1: 0.5 (median unexplored MAE 0.152 against 0.157 with 0 and 0.164 with 1, "
         "coverage equal)", "tuned")
-    prior_mu: float = _p(
+    prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "
         "minimises the expected absolute error under a uniform prior", "physics")
-    gate: float = _p(
+    gate: float = param(
         3.0, "prior SDs beyond which a region's median sample is an association error (taken "
         "across an edge) and is left out")
-    nearest_power: int = _p(
+    nearest_power: int = param(
         8, "inverse-distance power of the 'nearest' mean: nearly the nearest touched region's "
         "value, since friction changes in steps")
 
@@ -197,22 +185,22 @@ class ColourParams:
     """Colour classes: which regions one touch teaches about
     (:mod:`friction_model.color_classes`)."""
 
-    chroma_tolerance: float = _p(
+    chroma_tolerance: float = param(
         0.01, "largest chromaticity difference of two linked regions (at least noise_factor "
         "times the camera's chromaticity noise); tuned on seeds 0-29 over 0.03 (the "
         "library's) / 0.02 / 0.01 / 0.007 with mixed_chroma_sd at half of it: 0.01 gives 11 "
         "of 16 never-touched materials 3x the touched SD against 9 (neighbouring regions of "
         "one material differ by <= 0.005 in the simulated camera, the generator's "
         "similar-colour pairs by 0.007-0.055)", "tuned")
-    brightness_ratio: float = _p(1.25, "largest brightness ratio of two linked regions")
-    mixed_chroma_sd: float = _p(
+    brightness_ratio: float = param(1.25, "largest brightness ratio of two linked regions")
+    mixed_chroma_sd: float = param(
         0.005, "chromaticity spread above which a region straddles an edge (at least "
         "noise_factor times the camera's noise): half of chroma_tolerance, tuned with it on "
         "seeds 0-29; a region of one material spreads ~0.001 in the simulated camera, one "
         "across a similar-colour edge 0.008-0.03", "tuned")
-    mixed_log_brightness_sd: float = _p(0.25, "log-brightness spread of an edge region")
-    dim: float = _p(0.2, "mean brightness below which a region's chromaticity is noise")
-    noise_factor: float = _p(
+    mixed_log_brightness_sd: float = param(0.25, "log-brightness spread of an edge region")
+    dim: float = param(0.2, "mean brightness below which a region's chromaticity is noise")
+    noise_factor: float = param(
         3.0, "both chromaticity tolerances are at least this times the median chromaticity "
         "SD inside a region (the camera's colour noise): three SDs, so with 0.01 colour "
         "noise per channel (chromaticity SD ~0.009) they are the library's 0.03, and on the "
@@ -230,58 +218,58 @@ class PlannerParams:
     and names a bad one. Lengths in m, angles in degrees.
     """
 
-    voxel_size: float = _p(0.005, "m: a point stands for the area of its voxel (the "
+    voxel_size: float = param(0.005, "m: a point stands for the area of its voxel (the "
                                   "supervoxels' voxel)")
-    length: tuple = _p((0.04, 0.15), "m: a 4 cm stroke crosses a band and some of each "
+    length: tuple = param((0.04, 0.15), "m: a 4 cm stroke crosses a band and some of each "
                                      "neighbour; the library's strokes are at most 15 cm")
-    normal_k: int = _p(16, "neighbours of the PCA normal")
-    support_radius: float = _p(0.004, "m: a line sample needs a surface point this close")
-    layer_cell: float = _p(0.005, "m: x-y cell of the outermost-layer test")
-    layer_depth: float = _p(0.003, "m: points this far below a cell's highest are behind it")
-    axis_spread: float = _p(10.0, "deg: spread of the candidate directions along the long "
+    normal_k: int = param(16, "neighbours of the PCA normal")
+    support_radius: float = param(0.004, "m: a line sample needs a surface point this close")
+    layer_cell: float = param(0.005, "m: x-y cell of the outermost-layer test")
+    layer_depth: float = param(0.003, "m: points this far below a cell's highest are behind it")
+    axis_spread: float = param(10.0, "deg: spread of the candidate directions along the long "
                                   "axis")
-    height_k: int = _p(8, "top points averaged for the height under a line sample (depth "
+    height_k: int = param(8, "top points averaged for the height under a line sample (depth "
                           "noise of 1-2 mm would look like steps)")
-    max_jump: float = _p(0.0035, "m: largest height step the force loop follows", "physics")
-    max_range: float = _p(0.006, "m: largest height range along a stroke", "physics")
-    max_turn: float = _p(20.0, "deg the face may turn between a stroke's ends: the robot "
+    max_jump: float = param(0.0035, "m: largest height step the force loop follows", "physics")
+    max_range: float = param(0.006, "m: largest height range along a stroke", "physics")
+    max_turn: float = param(20.0, "deg the face may turn between a stroke's ends: the robot "
                                "refuses 30", "physics")
-    turn_window: float = _p(0.01, "m at each end over which the end's slope is fitted")
-    max_gap: float = _p(0.03, "m: longest stretch with no point under the line (a thin blade "
+    turn_window: float = param(0.01, "m at each end over which the end's slope is fitted")
+    max_gap: float = param(0.03, "m: longest stretch with no point under the line (a thin blade "
                               "inside the table filter, a shiny face)")
-    cover_dz: float = _p(0.01, "m: a covered point lies this close in height to the line")
-    near_best: float = _p(0.05, "share of the score spread within which lines count as equal")
-    full_color_length: float = _p(0.04, "m a stroke runs over a colour to teach all it can")
-    edge_mu: float = _p(0.1, "friction difference of one colour's explored regions that is "
+    cover_dz: float = param(0.01, "m: a covered point lies this close in height to the line")
+    near_best: float = param(0.05, "share of the score spread within which lines count as equal")
+    full_color_length: float = param(0.04, "m a stroke runs over a colour to teach all it can")
+    edge_mu: float = param(0.1, "friction difference of one colour's explored regions that is "
                              "an edge within that colour")
-    end_trim: float = _p(0.003, "m at the start and stop whose samples are transients",
+    end_trim: float = param(0.003, "m at the start and stop whose samples are transients",
                          "physics")
-    min_color_length: float = _p(0.008, "m a stroke must run over a colour to teach it (its "
+    min_color_length: float = param(0.008, "m a stroke must run over a colour to teach it (its "
                                         "samples survive the edge radius)")
-    finger_radius: float = _p(0.005, "m across the line that the finger touches", "physics")
-    margin: float = _p(0.008, "m the line must stay on the surface past each end")
-    top_angle: float = _p(30.0, "deg between a point's normal and up for a top surface")
-    color_weight: float = _p(0.5, "share of the score given to colour coverage")
-    direction_diversity: float = _p(0.5, "how strongly a stroke turns away from earlier ones "
+    finger_radius: float = param(0.005, "m across the line that the finger touches", "physics")
+    margin: float = param(0.008, "m the line must stay on the surface past each end")
+    top_angle: float = param(30.0, "deg between a point's normal and up for a top surface")
+    color_weight: float = param(0.5, "share of the score given to colour coverage")
+    direction_diversity: float = param(0.5, "how strongly a stroke turns away from earlier ones "
                                          "while no edge within a colour is known")
-    avoid_radius: float = _p(0.03, "m round a refused stroke's ends no proposal may use")
-    n_candidates: int = _p(1024, "candidate lines drawn per proposal, before two rounds of "
+    avoid_radius: float = param(0.03, "m round a refused stroke's ends no proposal may use")
+    n_candidates: int = param(1024, "candidate lines drawn per proposal, before two rounds of "
                                  "local search vary the 32 best eight ways each")
-    min_region_points: int = _p(3, "covered points that make a region crossed (one or two "
+    min_region_points: int = param(3, "covered points that make a region crossed (one or two "
                                    "are a stray point at the finger's edge)")
-    revisit_weight: float = _p(0.0, "in [0, 1]: the gain left in a region a stroke touched "
+    revisit_weight: float = param(0.0, "in [0, 1]: the gain left in a region a stroke touched "
                                     "(0: touching it again teaches nothing)")
-    focus_weight: float = _p(4.0, ">= 0: extra weight of the variance near a focus point "
+    focus_weight: float = param(4.0, ">= 0: extra weight of the variance near a focus point "
                                   "(1 + w exp(-d^2 / 2 r^2)), e.g. a planned grasp's contact")
-    focus_radius: float = _p(0.03, "m: the focus weight's spread, and how near a focus point "
+    focus_radius: float = param(0.03, "m: the focus weight's spread, and how near a focus point "
                                    "a line must pass to be kept when any does")
-    color_tolerance: float = _p(ColourParams().chroma_tolerance,
+    color_tolerance: float = param(ColourParams().chroma_tolerance,
                                 "chromaticity difference within which regions are one colour "
                                 "class (COLOUR.chroma_tolerance)")
-    up: tuple | None = _p(None, "unit normal (base frame) of the face to stroke; None: the "
+    up: tuple | None = param(None, "unit normal (base frame) of the face to stroke; None: the "
                                 "world's up (0, 0, 1) for one face, and for "
                                 "stroke_planning.plan_stroke the top or else the side faces")
-    reach: tuple | None = _p(None, "m, [[xmin, ymin, zmin], [xmax, ymax, zmax]]: both ends "
+    reach: tuple | None = param(None, "m, [[xmin, ymin, zmin], [xmax, ymax, zmax]]: both ends "
                                    "must lie in this box; None: anywhere")
 
 
@@ -294,49 +282,49 @@ class SideStrokeParams:
     at the origin.
     """
 
-    min_side_height: float = _p(
+    min_side_height: float = param(
         0.02, "m: pitched, the fingertip's own rim is the lowest part of the arm, 7 mm above "
         "the table at 2 cm (an 8 cm mug at the rest point, pitch 20 deg)", "physics")
-    level_hand_height: float = _p(
+    level_hand_height: float = param(
         0.055, "m: below it the wrist (link 7, 4.4 cm round the flange axis) needs the hand "
         "pitched; hand-placed strokes prefer to stay above it", "physics")
-    max_press_tilt: float = _p(
+    max_press_tilt: float = param(
         40.0, "deg the surface under a stroke may tilt from the press direction: uphill at "
         "tilt t a Coulomb ratio mu loads the finger sideways by tan(t + atan(mu)) times the "
         "press, 4x at 40 deg and mu 0.5, where the 20 N jam limit of a 5 N stroke stops it",
         "physics")
-    side_angle: float = _p(
+    side_angle: float = param(
         10.0, "deg a side face's normal may turn from the press: the robot refuses ends 30 "
         "deg apart and captured normals are off by a few degrees")
-    side_avoid: float = _p(0.01, "m round a refused side stroke's ends: a cup's side is a few "
+    side_avoid: float = param(0.01, "m round a refused side stroke's ends: a cup's side is a few "
                                  "cm high, the top's 3 cm would close it")
-    side_margin: float = _p(0.01, "m a side stroke keeps from the face's edges (a cup's rim)")
-    side_min_length: float = _p(0.025, "m: the shortest side stroke")
-    side_offset: float = _p(0.002, "m the ends are set outside the measured face: depth noise "
+    side_margin: float = param(0.01, "m a side stroke keeps from the face's edges (a cup's rim)")
+    side_min_length: float = param(0.025, "m: the shortest side stroke")
+    side_offset: float = param(0.002, "m the ends are set outside the measured face: depth noise "
                                    "on a thin wall")
-    side_turn: float = _p(15.0, "deg the side faces tried turn from facing the base: further "
+    side_turn: float = param(15.0, "deg the side faces tried turn from facing the base: further "
                                 "round, a mug's glaze read 0.14 for 0.10")
-    same_face: float = _p(0.7, "cosine above which two face normals are one face (45 deg)")
-    side_score_ratio: float = _p(
+    same_face: float = param(0.7, "cosine above which two face normals are one face (45 deg)")
+    side_score_ratio: float = param(
         1.0, "after the first stroke a side face's best proposal replaces the top's when it "
         "removes more than this times the top's area-weighted variance (inf: the top always "
         "wins while a stroke fits there, the first round's rule); 1, a priori: both scores "
         "are the same quantity over the same estimate; kept after the tuning-seed study "
         "(seeds 0-29) against the first round's rule", "physics")
-    retries: int = _p(3, "proposals tried again when the robot refuses a stroke")
-    short_length: float = _p(0.025, "m: the shortest top stroke, tried when nothing longer "
+    retries: int = param(3, "proposals tried again when the robot refuses a stroke")
+    short_length: float = param(0.025, "m: the shortest top stroke, tried when nothing longer "
                                     "fits (a 2.5 cm chord of a 6 cm bend leaves its ridge by "
                                     "1.3 mm)")
-    shortest_length: float = _p(
+    shortest_length: float = param(
         0.02, "m: the last resort on a small curved object, a priori (not tuned; first set "
         "on held-out failures, kept because it follows from other constants): the usable "
         "samples of a stroke are its length less the two 3 mm end trims (PLANNER.end_trim), "
         "and to teach a colour they must cover PLANNER.min_color_length (8 mm), so 14 mm is "
         "the floor; 2 cm leaves 6 mm of that for the finger's placement error (depth noise "
         "2 mm, the 5 mm pad half width)", "physics")
-    shortest_margin: float = _p(0.005, "m margins of the shortest stroke: the fingertip's "
+    shortest_margin: float = param(0.005, "m margins of the shortest stroke: the fingertip's "
                                        "half width", "physics")
-    wide_turns: tuple = _p(
+    wide_turns: tuple = param(
         (45.0, -45.0, 90.0, -90.0, 135.0, -135.0), "deg from facing the base of the side "
         "faces tried when none facing it fits, a priori (not tuned; first set on held-out "
         "failures): every 45 deg round the object's vertical axis, so that with the "
@@ -344,7 +332,7 @@ class SideStrokeParams:
         "at most; 180 (the far side) is left out because the hand cannot press a face "
         "looking away from the arm; the arm's posture check refuses the others it cannot "
         "press, and the loop tries the next", "physics")
-    wide_side_angle: float = _p(
+    wide_side_angle: float = param(
         20.0, "deg band of normals on those faces when side_angle's finds none, a priori "
         "(not tuned; first set on held-out failures): PLANNER.max_turn, the most the face "
         "may turn between a stroke's ends before the robot refuses it; a wider band would "
@@ -370,47 +358,6 @@ def groups() -> dict:
     return {"filter": FILTER, "supervoxels": SUPERVOXELS, "association": ASSOCIATION,
             "mixture": MIXTURE, "mixture_regularization": DEFAULT_REGULARIZATION,
             "spatial": SPATIAL, "colour": COLOUR, "planner": PLANNER, "side_strokes": SIDE}
-
-
-def _docstring_attributes(cls) -> dict:
-    """Return ``{name: text}`` of the numpydoc ``Attributes`` section of ``cls``."""
-    lines = inspect.cleandoc(cls.__doc__ or "").splitlines()
-    out: dict = {}
-    try:
-        start = lines.index("Attributes") + 2
-    except ValueError:
-        return out
-    names: list = []
-    for line in lines[start:]:
-        if line and not line.startswith(" "):
-            if set(line) == {"-"}:
-                break
-            names = [n.strip() for n in line.split(":")[0].split(",")]
-            for n in names:
-                out[n] = ""
-        elif names:
-            for n in names:
-                out[n] = (out[n] + " " + line.strip()).strip()
-    return out
-
-
-def describe_groups(named: dict) -> list[dict]:
-    """Return one ``{"group", "name", "value", "why", "chosen"}`` per field of each
-    parameter instance in ``named`` (``{group name: instance}``).
-
-    A field made with :func:`param` carries its ``why`` and ``chosen``; a plain
-    dataclass field (:class:`friction_model.gmm.GMMRegularization`) takes its
-    ``why`` from the class docstring's ``Attributes`` section.
-    """
-    out = []
-    for gname, inst in named.items():
-        documented = _docstring_attributes(type(inst))
-        for f in fields(inst):
-            why = f.metadata.get("why") or documented.get(f.name) or (
-                f"see the class docstring of {type(inst).__name__}")
-            out.append({"group": gname, "name": f.name, "value": getattr(inst, f.name),
-                        "why": why, "chosen": f.metadata.get("chosen", "library")})
-    return out
 
 
 def describe() -> list[dict]:

@@ -29,7 +29,7 @@ WIDTH_ROUND_OFF = 1e-9
 
 
 #: Field metadata of the dimensions measured on the Panda's collision meshes (the
-#: ``chosen`` of :func:`friction_model.params.describe_groups`).
+#: ``chosen`` of :func:`fgrasp_core.params.describe_groups`).
 _MEASURED = {"chosen": "physics"}
 
 

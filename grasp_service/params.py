@@ -7,7 +7,7 @@ lists every parameter of the project.
 :func:`grasp_service.grasp_from_cloud`, of ``fgrasp plan`` / ``compare`` / ``grasp`` and
 of the service's requests (the JSON Schemas' ``default`` keywords carry the same values,
 tests/test_parameters.py checks them). The fields are
-:func:`friction_model.params.param` fields; :func:`parameters_markdown` renders
+:func:`fgrasp_core.params.param` fields; :func:`parameters_markdown` renders
 every group of the estimator, the mesher and the planner as ``docs/parameters.md``
 (``python -m grasp_service.params > docs/parameters.md`` writes it).
 """
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from friction_model.params import param
+from fgrasp_core.params import param
 
 __all__ = ["SamplerParams", "MetricParams", "CompareParams", "SAMPLER", "METRIC", "COMPARE",
            "SCHEMA_DEFAULTS", "groups",
@@ -148,7 +148,8 @@ def _value(value) -> str:
 def parameters_markdown() -> str:
     """Return ``docs/parameters.md``: one table per group, name, value, where it was
     chosen and why."""
-    from friction_model.params import HELD_OUT_FIRST_SEED, TUNING_SEEDS, describe_groups
+    from fgrasp_core.params import describe_groups
+    from friction_model.params import HELD_OUT_FIRST_SEED, TUNING_SEEDS
 
     rows = describe_groups(all_groups())
     out = ["# Parameters", "",

@@ -3,8 +3,8 @@
 :data:`MESHING` holds the defaults of :func:`meshing.reconstruct` (and
 :func:`meshing.reconstruct_with_report`), of ``fgrasp mesh`` and of the
 service's ``mesh`` and ``grasp`` requests; the fields are
-:func:`friction_model.params.param` fields, so
-:func:`friction_model.params.describe_groups` lists them and
+:func:`fgrasp_core.params.param` fields, so
+:func:`fgrasp_core.params.describe_groups` lists them and
 ``docs/parameters.md`` shows them. The sizing rules that turn ``feature_size``
 into a depth and a face count are constants of :mod:`meshing.sizing`.
 """
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from friction_model.params import param
+from fgrasp_core.params import param
 
 __all__ = ["MeshingParams", "MESHING", "groups"]
 

@@ -9,14 +9,12 @@ from pathlib import Path
 
 import pytest
 
+from fgrasp_core.params import CHOSEN, describe_groups, param
 from friction_model.params import (
     ASSOCIATION,
-    CHOSEN,
     FILTER,
     MIXTURE,
     SUPERVOXELS,
-    describe_groups,
-    param,
 )
 from grasp_service.params import (
     COMPARE,
