@@ -26,7 +26,8 @@ LAYERS = ("fgrasp_core", "friction_model", "meshing", "grasp_service", "robot_br
 
 def _modules(package: str):
     for path in sorted((ROOT / package).rglob("*.py")):
-        yield path, ".".join(path.relative_to(ROOT).with_suffix("").parts)
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        yield path, ".".join(parts[:-1] if path.name == "__init__.py" else parts)
 
 
 def _imports(path: Path, module: str):

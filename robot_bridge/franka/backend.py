@@ -200,9 +200,6 @@ class FrankaBackend(RobotBackend):
         self.wrench = wrench if wrench is not None else ExternalWrenchEstimate()
         self._realtime = franky.RealtimeConfig.Enforce if realtime else franky.RealtimeConfig.Ignore
         self._connect()
-        self._model = self.robot.model
-        state = self.robot.state
-        self._F_T_EE, self._EE_T_K = state.F_T_EE, state.EE_T_K
 
     def _connect(self) -> None:
         """Open the arm's and the hand's connections (and clear a reflex).
@@ -217,6 +214,10 @@ class FrankaBackend(RobotBackend):
             self.robot = f.Robot(self.host, realtime_config=self._realtime)
             self.gripper = f.Gripper(self.host)
             self.robot.recover_from_errors()
+            # the kinematic model and the flange/tool frames come with the connection
+            self._model = self.robot.model
+            state = self.robot.state
+            self._F_T_EE, self._EE_T_K = state.F_T_EE, state.EE_T_K
         except f.Exception as exc:
             raise RobotUnavailable(f"cannot connect to the Franka at {self.host!r} ({exc}); is "
                                    f"the arm on, FCI enabled in Desk, and the address right?"
