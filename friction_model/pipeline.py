@@ -212,6 +212,12 @@ normal_importance
     t4 = time.perf_counter()
     timing["predict"] = t4 - t3
     timing["total"] = t4 - t0
+    # each point's material: its most responsible colour-friction component (the
+    # background component last); meshing carries it onto the faces, and the planner
+    # splits the solid by it for its centre-of-mass hypotheses
+    material = np.argmax(dist.responsibility, axis=1).astype(np.int32)
+    obj = PointCloud(obj.xyz, obj.rgb, obj.normals, {**obj.extra, "material": material},
+                     obj.viewpoints)
     estimated = EstimatedCloud(obj, dist.mean, dist.var, sv.labels, est.explored_)
     assoc = est.association_
     comps = est.materials()

@@ -61,6 +61,7 @@ import numpy as np
 from fgrasp_core.checks import InputError, check_array
 from fgrasp_core.tolerances import DIVISION_FLOOR, NO_DIRECTION, ROTATION_TOLERANCE
 
+from .material_com import DENSITY_PRIOR, check_density_range
 from .object_mass import check_mass_value
 from .params import METRIC
 from .quality import QualityParams, contact_wrenches
@@ -143,7 +144,16 @@ class HoldParams:
         quadrature to each contact's standard deviation.
     n_com : int
         Centre-of-mass hypotheses the draws share (:data:`DEFAULT_N_COM`; one when
-        ``com_spread`` is 0).
+        ``com_spread`` is 0 and the materials are not used).
+    material_com : bool
+        Draw the centre of mass (and, with neither a mass nor a density given, the mass)
+        from the mesh's material parts and a density prior when the mesh carries
+        material labels of two or more materials
+        (:mod:`grasp_service.material_com`); the generic ``com_spread`` then does not
+        apply. False: the generic spread always.
+    density_range : (float, float)
+        kg/m^3, the log-uniform prior of each material's density
+        (:data:`grasp_service.material_com.DENSITY_PRIOR`).
     """
 
     grip_force: float = DEFAULT_GRIP_FORCE
@@ -159,6 +169,8 @@ class HoldParams:
     com_spread: float = DEFAULT_COM_SPREAD
     mu_model_sd: float = DEFAULT_MU_MODEL_SD
     n_com: int = DEFAULT_N_COM
+    material_com: bool = True
+    density_range: tuple = DENSITY_PRIOR
 
     def __post_init__(self):
         object.__setattr__(self, "grip_force",
@@ -178,6 +190,10 @@ class HoldParams:
             raise InputError("start_rotation: not a rotation matrix", field="start_rotation",
                              code="format")
         object.__setattr__(self, "start_rotation", R)
+        object.__setattr__(self, "density_range", check_density_range(self.density_range))
+        if not isinstance(self.material_com, bool | np.bool_):
+            raise InputError(f"material_com: expected true or false, got "
+                             f"{self.material_com!r}", field="material_com", code="format")
         if isinstance(self.n_draws, bool) or int(self.n_draws) != self.n_draws \
                 or not 1 <= self.n_draws <= 10_000:
             raise InputError(f"n_draws: must be an integer in [1, 10000], got "
@@ -375,6 +391,10 @@ class HoldProblem:
         Contact columns take torques about ``com``; a hypothesis only moves the
         weight's torque, ``delta x W``, which is linear in ``delta`` (so one LP's
         dual bounds the margin at every hypothesis).
+    com_scale : (K,) float, optional
+        Weight of each hypothesis as a multiple of ``mass`` (mass hypotheses; default
+        ones). The weight's wrench ``r_k [W ; delta_k x W]`` is still linear, so the
+        certificate covers every hypothesis.
 
     Attributes
     ----------
@@ -386,7 +406,8 @@ class HoldProblem:
     """
 
     def __init__(self, points, normals, world_from_gripper, com, mass: float,
-                 params: HoldParams = HoldParams(), *, scale: float = 0.1, com_offsets=None):
+                 params: HoldParams = HoldParams(), *, scale: float = 0.1, com_offsets=None,
+                 com_scale=None):
         p = check_array(points, "points", (None, 2, 3), allow_empty=True)
         b = len(p)
         n = check_array(normals, "normals", (b, 2, 3), allow_empty=True)
@@ -415,6 +436,12 @@ class HoldProblem:
                                    np.zeros(self.directions.shape)], axis=-1)   # (b, n, 6)
         self.com_offsets = np.zeros((1, 3)) if com_offsets is None else \
             check_array(com_offsets, "com_offsets", (None, 3))
+        K = len(self.com_offsets)
+        self.com_scale = np.ones(K) if com_scale is None else \
+            check_array(com_scale, "com_scale", (K,))
+        if self.com_scale.size and not np.all(self.com_scale > 0):
+            raise InputError("com_scale: weight scales must be > 0", field="com_scale",
+                             code="range")
         self._scale = float(scale)
 
     def subset(self, grasps) -> HoldProblem:
@@ -439,7 +466,7 @@ class HoldProblem:
         if com is None:
             return gw
         torque = np.cross(self.com_offsets[com], gw[:, :3]) / self._scale
-        return np.concatenate([gw[:, :3], torque], axis=1)
+        return np.concatenate([gw[:, :3], torque], axis=1) * self.com_scale[com][:, None]
 
     def solve(self, mu, grasps=None, com=None) -> tuple[np.ndarray, np.ndarray]:
         """Return the margin at every sampled orientation and the LP duals.
@@ -497,8 +524,9 @@ class HoldProblem:
         every_com : bool
             Give the denominator at every centre-of-mass hypothesis: the weight's
             wrench is linear in the offset ``delta``, ``W(delta) = W + [0; delta x W]``,
-            so ``-u . W(delta) = -u . W - delta . (W_f x u_t)``; the bound holds
-            for any ``u`` wherever that is positive.
+            so ``-u . W(delta) = -u . W - delta . (W_f x u_t)``, times the
+            hypothesis's weight scale ``com_scale``; the bound holds for any ``u``
+            wherever that is positive.
 
         Returns
         -------
@@ -519,7 +547,8 @@ class HoldProblem:
         den = -np.einsum("gnj,gnj->gn", u, gw) / self.params.grip_force
         if every_com:
             lever = np.cross(gw[..., :3], u[..., 3:]) / (self._scale * self.params.grip_force)
-            den = den[..., None] - np.einsum("gnj,kj->gnk", lever, self.com_offsets)
+            den = (den[..., None] - np.einsum("gnj,kj->gnk", lever, self.com_offsets)) \
+                * self.com_scale
             bad = (~np.isfinite(den) | (den <= DIVISION_FLOOR)
                    | ~np.isfinite(a).all(axis=-1)[..., None])
         else:

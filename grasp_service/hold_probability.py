@@ -240,7 +240,8 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
     com = draw_com(params.n_draws, H)                                  # (D,)
     # the LP at the mean is solved at the uniform centre of mass: one of the hypotheses
     # only when it is the only one (com_spread 0)
-    mean_com = 0 if H == 1 and not np.any(problem.com_offsets) else -1
+    mean_com = 0 if H == 1 and not np.any(problem.com_offsets) \
+        and np.all(problem.com_scale == 1.0) else -1
     s, u = at_mean if at_mean is not None else problem.solve(m)
     every = np.arange(b)
     ev = _Evidence(draws, com)

@@ -25,7 +25,7 @@ from .hold_probability import (
     friction_draws,
     hold_probability,
 )
-from .object_mass import MassEstimate, com_offsets, estimate_mass
+from .object_mass import MassEstimate, com_hypotheses, estimate_mass
 
 __all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "check_rank", "score_contacts",
            "score_grasps", "rank_order", "hold_summary"]
@@ -103,9 +103,9 @@ def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
         by (p_hold, hold) get the full estimate (see :func:`_p_hold_of_contenders`);
         the others keep the first-order one (``p_full`` False).
     """
-    offsets = com_offsets(mass, params.com_spread, params.n_com, params.seed)
+    offsets, scale = com_hypotheses(mass, params)
     prob = HoldProblem(points, normals, world_from_gripper, mass.com, mass.mass, params,
-                       com_offsets=offsets)
+                       com_offsets=offsets, com_scale=scale)
     mu = np.asarray(mu, dtype=np.float64).reshape(prob.b, 2)
     mu_mean = np.asarray(mu_mean, dtype=np.float64).reshape(prob.b, 2)
     s, u = prob.solve(mu)
@@ -156,7 +156,8 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
     a, bb, c, den = (t[every, worst][:, None, None]
                      for t in prob.certificate(u_m, every, every_com=True))
     H = len(prob.com_offsets)
-    mean_com = 0 if H == 1 and not np.any(prob.com_offsets) else -1
+    mean_com = 0 if H == 1 and not np.any(prob.com_offsets) \
+        and np.all(prob.com_scale == 1.0) else -1
     _, fails = classify_draws(draws, (a, bb, c, den), mu_mean[:, None, :],
                               (s_m.min(axis=1) >= 1.0)[:, None],
                               com=draw_com(params.n_draws, H),

@@ -46,7 +46,9 @@ from fgrasp_core.checks import InputError
 if TYPE_CHECKING:  # trimesh loads with the mesh, not with the limits the CLI checks
     from meshing.friction_mesh import FrictionMesh
 
-__all__ = ["MassEstimate", "estimate_mass", "check_mass_value", "com_offsets",
+    from .material_com import MaterialParts
+
+__all__ = ["MassEstimate", "estimate_mass", "check_mass_value", "com_offsets", "com_hypotheses",
            "DEFAULT_DENSITY", "MAX_MASS", "MAX_DENSITY"]
 
 #: Density (kg/m^3) used when neither a mass nor a density is given: water, as MuJoCo.
@@ -85,6 +87,11 @@ class MassEstimate:
         Half extents (m) of the solid along ``axes``.
     hull_planes : (P, 4) float or None
         The convex hull's facets ``n . x + d <= 0`` inside (None: no hull).
+    parts : MaterialParts or None
+        The solid split by the mesh's material labels
+        (:func:`grasp_service.material_com.material_parts`), when the mesh carries labels
+        of at least two materials and the voxels agree with the volume; the
+        centre-of-mass hypotheses are then the materials' (else the generic spread).
     """
 
     mass: float
@@ -96,13 +103,16 @@ class MassEstimate:
     axes: np.ndarray | None = None
     half_extent: np.ndarray | None = None
     hull_planes: np.ndarray | None = None
+    parts: MaterialParts | None = None
 
     def to_dict(self) -> dict:
-        """Return the ``object_mass`` block of a plan reply."""
+        """Return the ``object_mass`` block of a plan reply (``materials``: the parts the
+        centre-of-mass hypotheses are drawn over, empty when they are the generic spread)."""
         return {"kg": float(self.mass), "source": self.source,
                 "density": None if self.density is None else float(self.density),
                 "volume_m3": float(self.volume), "com": [float(v) for v in self.com],
-                "com_source": self.com_source}
+                "com_source": self.com_source,
+                "materials": [] if self.parts is None else self.parts.to_dicts()}
 
 
 def check_mass_value(value, field: str, unit: str, upper: float) -> float:
@@ -188,12 +198,21 @@ def estimate_mass(mesh: FrictionMesh, *, object_mass: float | None = None,
         volume, com = hull_volume, np.asarray(hull.center_mass, dtype=np.float64)
         com_source = "convex_hull"
     geometry = _principal_geometry(np.asarray(tm.vertices, dtype=np.float64), hull)
+    parts = None
+    if (mesh.face_material is not None and com_source == "support_plane"
+            and len(np.unique(mesh.face_material)) > 1):
+        from .material_com import material_parts
+
+        parts = material_parts(mesh, z0, volume)
+        if parts is not None and len(parts.label) < 2:
+            parts = None
     if object_mass is not None:
         return MassEstimate(object_mass, "object_mass", None, volume, com, com_source,
-                            *geometry)
+                            *geometry, parts=parts)
     source = "density" if density is not None else "default_density"
     rho = DEFAULT_DENSITY if density is None else density
-    return MassEstimate(rho * volume, source, rho, volume, com, com_source, *geometry)
+    return MassEstimate(rho * volume, source, rho, volume, com, com_source, *geometry,
+                        parts=parts)
 
 
 def _principal_geometry(vertices: np.ndarray, hull):
@@ -253,3 +272,20 @@ def com_offsets(mass: MassEstimate, spread: float, n_com: int, seed: int = 0) ->
             t = np.where(toward > 1e-15, np.maximum(room, 0.0)[None] / toward, np.inf)
         delta *= np.minimum(1.0, t.min(axis=1))[:, None]
     return delta
+
+
+def com_hypotheses(mass: MassEstimate, params) -> tuple[np.ndarray, np.ndarray | None]:
+    """Return p_hold's centre-of-mass offsets ``(K, 3)`` (m from ``mass.com``) and weight
+    scales ``(K,)`` (None: all ones) under ``params`` (a HoldParams).
+
+    The materials' hypotheses (:func:`grasp_service.material_com.material_hypotheses`)
+    when ``mass`` carries material parts and ``params.material_com``; else the generic
+    spread (:func:`com_offsets`), exactly as for a mesh without labels.
+    """
+    if mass.parts is not None and params.material_com:
+        from .material_com import material_hypotheses
+
+        offsets, scale = material_hypotheses(mass, params.n_com, params.seed,
+                                             params.density_range)
+        return offsets, (None if np.all(scale == 1.0) else scale)
+    return com_offsets(mass, params.com_spread, params.n_com, params.seed), None

@@ -12,7 +12,7 @@ import trimesh
 from fgrasp_core.checks import InputError, check_array, check_friction
 from fgrasp_core.ply import read_ply, write_ply
 
-__all__ = ["FrictionMesh", "check_mesh_scale", "MIN_OBJECT_SIZE", "MAX_OBJECT_SIZE"]
+__all__ = ["FrictionMesh", "check_mesh_scale", "check_face_material", "MIN_OBJECT_SIZE", "MAX_OBJECT_SIZE"]
 
 log = logging.getLogger("meshing.friction_mesh")
 
@@ -35,6 +35,29 @@ def check_mesh_scale(extent: float, where: str = "mesh") -> None:
                          field="vertices", code="units")
 
 
+def check_face_material(label, n_faces: int) -> np.ndarray:
+    """Return a per-face material label as ``(n_faces,) int32`` (values >= 0).
+
+    Raises
+    ------
+    InputError
+        Not a 1-D array of ``n_faces`` whole numbers >= 0 (field ``face_material``).
+    """
+    a = np.asarray(label)
+    if a.shape != (n_faces,):
+        raise InputError(f"face_material: expected one label per face, shape ({n_faces},), "
+                         f"got {a.shape}", field="face_material", code="shape")
+    if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer)
+                               or (np.issubdtype(a.dtype, np.floating)
+                                   and np.all(np.isfinite(a)) and np.all(np.mod(a, 1) == 0))):
+        raise InputError(f"face_material: expected integer labels, got dtype {a.dtype}",
+                         field="face_material", code="format")
+    if a.size and (a.min() < 0 or a.max() > np.iinfo(np.int32).max):
+        raise InputError(f"face_material: labels must be integers >= 0, got min {a.min()}",
+                         field="face_material", code="range")
+    return a.astype(np.int32)
+
+
 @dataclass(frozen=True, eq=False)
 class FrictionMesh:
     """A triangle mesh with per-face friction.
@@ -47,6 +70,12 @@ class FrictionMesh:
         Friction coefficient of each face (dimensionless, >= 0).
     face_mu_var : (F,) float64
         Variance of that coefficient (>= 0); zeros when the value is known exactly.
+    face_material : (F,) int32 or None
+        Material label of each face (>= 0): the colour-friction component of the
+        estimated cloud point nearest the face (:func:`meshing.reconstruct.reconstruct`),
+        which the planner uses to split the solid into parts of unknown, different
+        densities (:func:`grasp_service.object_mass.material_parts`). None: not known
+        (a mesh from elsewhere); the planner then assumes one material.
     reoriented : bool
         The given mesh was closed but wound inward (negative signed volume): its
         faces were turned outward here (a copy; face order, so ``face_mu``, kept)
@@ -58,6 +87,7 @@ class FrictionMesh:
     mesh: trimesh.Trimesh
     face_mu: np.ndarray
     face_mu_var: np.ndarray
+    face_material: np.ndarray | None = None
     reoriented: bool = field(default=False, init=False)
 
     def __post_init__(self):
@@ -73,6 +103,9 @@ class FrictionMesh:
         var = check_friction(self.face_mu_var, "face_mu_var", F)
         object.__setattr__(self, "face_mu", mu)
         object.__setattr__(self, "face_mu_var", var)
+        if self.face_material is not None:
+            object.__setattr__(self, "face_material",
+                               check_face_material(self.face_material, F))
         check_mesh_scale(float(np.linalg.norm(m.extents)))
         if m.is_watertight and m.is_winding_consistent:
             volume = float(m.volume)
@@ -112,17 +145,22 @@ class FrictionMesh:
         """Return a copy moved by a 4x4 rigid transform; face friction follows its face."""
         m = self.mesh.copy()
         m.apply_transform(a_from_b)
-        return FrictionMesh(m, self.face_mu.copy(), self.face_mu_var.copy())
+        return FrictionMesh(m, self.face_mu.copy(), self.face_mu_var.copy(),
+                            None if self.face_material is None else self.face_material.copy())
 
     def to_ply(self, path=None) -> bytes:
         """Return binary PLY bytes with face properties ``mu`` and ``mu_var``
-        (float); writes ``path`` atomically when given."""
+        (float) and, when known, ``material`` (int); writes ``path`` atomically when
+        given."""
         v = np.asarray(self.mesh.vertices, dtype=np.float64)
-        return write_ply({"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]},
-                         self.mesh.faces,
-                         {"mu": self.face_mu.astype(np.float32),
-                          "mu_var": self.face_mu_var.astype(np.float32)},
-                         comments=["friction-grasp FrictionMesh: face mu, mu_var"], path=path)
+        face = {"mu": self.face_mu.astype(np.float32),
+                "mu_var": self.face_mu_var.astype(np.float32)}
+        comment = "friction-grasp FrictionMesh: face mu, mu_var"
+        if self.face_material is not None:
+            face["material"] = self.face_material.astype(np.int32)
+            comment += ", material"
+        return write_ply({"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, self.mesh.faces, face,
+                         comments=[comment], path=path)
 
     @classmethod
     def from_ply(cls, source, *, default_mu: float | None = None) -> FrictionMesh:
@@ -157,7 +195,8 @@ class FrictionMesh:
             raise InputError(f"{where}: PLY faces have no 'mu' property (plan with "
                              f"--friction uniform:<mu>, or build it with 'fgrasp mesh')",
                              field="mu", code="missing")
+        material = ply.face.get("material")
         try:
-            return cls(mesh, mu, var)
+            return cls(mesh, mu, var, material)
         except InputError as exc:
             raise InputError(f"{where}: {exc}", field=exc.field, code=exc.code) from None

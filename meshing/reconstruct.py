@@ -23,8 +23,10 @@ The stages, each timed (``ReconstructReport.timing``):
 6. ``decimate``: quadric decimation to the faces the planner needs
    (:func:`meshing.sizing.target_faces`: a few thousand on a mug).
 7. ``transfer``: each face of the final mesh takes ``mu`` / ``mu_var`` of the
-   cloud point nearest its centroid (:func:`meshing.transfer.nearest_transfer`),
-   so decimation never mixes two points' friction.
+   cloud point nearest its centroid (:func:`meshing.transfer.nearest_index`),
+   so decimation never mixes two points' friction; and its ``material`` label
+   too, when the cloud carries one (an estimated cloud's per-point
+   colour-friction component, ``extra['material']``).
 
 The result is usually open (not watertight); :class:`FrictionMesh` then uses
 the area-weighted surface centroid as its torque reference.
@@ -52,7 +54,7 @@ from .normals import (
 )
 from .params import MESHING
 from .sizing import cell_size, check_feature_size, choose_depth, target_faces
-from .transfer import nearest_index, nearest_transfer
+from .transfer import nearest_index
 
 __all__ = ["reconstruct", "reconstruct_with_report", "ReconstructReport", "cloud_friction",
            "MIN_POINTS", "MAX_DEPTH", "METHODS", "LEGACY_OPTIONS"]
@@ -211,6 +213,20 @@ def _check_options(method, depth, density_quantile, crop_margin, min_component, 
     if orient not in ORIENT_MODES:
         raise InputError(f"orient: expected one of {ORIENT_MODES}, got {orient!r}",
                          field="orient", code="format")
+
+
+def _cloud_material(points, n: int):
+    """Return the cloud's per-point material label ``(n,) int32`` (``extra['material']`` of
+    an estimated cloud), or None when it carries none."""
+    label = (getattr(points, "extra", None) or {}).get("material")
+    if label is None:
+        return None
+    label = np.asarray(label)
+    if label.shape != (n,) or not (np.issubdtype(label.dtype, np.integer)
+                                   or np.all(np.mod(label, 1) == 0)) or label.min() < 0:
+        raise InputError(f"cloud: per-point 'material' must be ({n},) integers >= 0, got "
+                         f"{label.shape} {label.dtype}", field="material", code="format")
+    return label.astype(np.int32)
 
 
 def _points_of(cloud):
@@ -422,10 +438,14 @@ def reconstruct_with_report(cloud, *, method: str = MESHING.method, depth: int |
 
     t0 = time.perf_counter()
     tm = trimesh.Trimesh(vertices, faces, process=False)
-    values = nearest_transfer(tm.triangles_center, xyz, np.column_stack([point_mu, point_var]),
-                              workers=-1)
+    # each face takes the friction (and the material label, when the cloud has one) of
+    # the cloud point nearest its centroid
+    nearest, _ = nearest_index(tm.triangles_center, xyz, workers=-1)
+    values = np.column_stack([point_mu, point_var])[nearest]
+    material = _cloud_material(points, n)
+    face_material = None if material is None else material[nearest]
     timing["transfer"] = time.perf_counter() - t0
-    fmesh = FrictionMesh(tm, values[:, 0], values[:, 1])
+    fmesh = FrictionMesh(tm, values[:, 0], values[:, 1], face_material=face_material)
     report = ReconstructReport(
         n_points=n, normals_estimated=given is None, mu_source=mu_source,
         n_faces_poisson=counts["poisson"], n_faces_trimmed=counts["trimmed"],
