@@ -28,6 +28,7 @@ writes them with the figures and the report.
 
 from __future__ import annotations
 
+import base64
 import json
 import sys
 import time
@@ -210,7 +211,10 @@ def _one_run(name: str, seed: int, client, backend_factory, config: StudyConfig)
             "sets": {label: [_row(g, results[_key(g)]) for g in gs]
                      for label, gs in sets.items()},
             "distinct_trials": len(todo),
-            "seconds": {"total": time.perf_counter() - t0, "plan": plan_s, "trials": trials_s}}
+            "seconds": {"total": time.perf_counter() - t0, "plan": plan_s, "trials": trials_s},
+            # the mesh planned on (binary PLY, base64), so the trials can be re-scored with
+            # another hold model offline (benchmarks/tune_hold.py rescore-study)
+            "mesh_ply_b64": base64.b64encode(mesh_ply).decode("ascii")}
 
 
 def _soft_scores(mesh_ply: bytes, grasps: list[Grasp], mass: float, config: StudyConfig):
@@ -311,7 +315,9 @@ def run_grasp_study(client, backend_factory, objects, config: StudyConfig = Stud
 
     hp = HoldParams()   # the service's p_hold model (chosen by benchmarks/tune_hold.py)
     metrics["p_hold_model"] = {"com_spread": hp.com_spread, "mu_model_sd": hp.mu_model_sd,
-                               "n_com": hp.n_com, "n_draws": hp.n_draws}
+                               "n_com": hp.n_com, "n_draws": hp.n_draws,
+                               "material_com": hp.material_com,
+                               "density_range": list(hp.density_range)}
     metrics["seconds_total"] = round(time.perf_counter() - t_all, 1)
     return metrics
 
