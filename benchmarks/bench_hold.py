@@ -21,6 +21,11 @@ process, so a loaded machine still gives an honest ratio. The p_hold cases are
 also run with p_hold's centre-of-mass spread and friction model error off
 (``.../uniform_com``, the p_hold of before those terms), in the same process:
 ``cost_of_model_terms`` is the ratio of the hold stage with them to without.
+``.../materials``: the sphere with its two materials labelled (``face_material``),
+so p_hold draws the centre of mass (and, at the default density, the mass) from
+the parts' densities (:mod:`grasp_service.material_com`); ``cost_of_materials``
+is its hold stage over the generic spread's, and ``mass_estimate_s`` the mass
+estimate with and without the parts (it runs once a plan, outside the hold stage).
 ``first_p_hold_plan_hold_stage_s`` is the hold stage of the process's first plan
 ranked by p_hold (the warm-up): it also loads the compiled loops of
 :mod:`grasp_service.hold_kernels` (~0.4 s; a plan ranked by quality never does).
@@ -35,9 +40,13 @@ import os
 import statistics
 import time
 
+import numpy as np
+
 import grasp_service.planner as planner_module
 from grasp_service.hold import HoldParams
+from grasp_service.object_mass import estimate_mass
 from grasp_service.planner import plan
+from meshing.friction_mesh import FrictionMesh
 
 try:
     from bench_planner import sphere_on_table
@@ -91,7 +100,7 @@ def main() -> dict:
                "first_p_hold_plan_hold_stage_s": round(first.timing["hold"], 4), "cases": {}}
     hp = HoldParams()
     figures["p_hold_model"] = {"com_spread": hp.com_spread, "mu_model_sd": hp.mu_model_sd,
-                               "n_com": hp.n_com}
+                               "n_com": hp.n_com, "density_range": list(hp.density_range)}
     uniform_com = HoldParams(com_spread=0.0, mu_model_sd=0.0)
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
         for rank, extra, tag in (("p_hold", {}, ""), ("quality", {}, ""),
@@ -105,6 +114,30 @@ def main() -> dict:
         figures[f"cost_of_model_terms/{label}"] = round(
             c[f"{label}/rank_p_hold"]["hold_stage_s"]
             / max(c[f"{label}/rank_p_hold/uniform_com"]["hold_stage_s"], 1e-9), 2)
+    # the same sphere with its two materials labelled (rubber side 1, the rest 0): p_hold's
+    # centre of mass (and, at the default density, mass) drawn from the parts' densities
+    # (grasp_service.material_com), against the generic spread above
+    labelled = FrictionMesh(mesh.mesh, mesh.face_mu, mesh.face_mu_var,
+                            (mesh.face_mu > 0.5).astype(np.int32))
+    for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
+        total, hold, _, cpu = _median_plan(labelled, rank="p_hold", object_mass=mass)
+        figures["cases"][f"{label}/rank_p_hold/materials"] = {
+            "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
+            "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3),
+            "hold_stage_cpu_s": round(cpu, 4)}
+        c = figures["cases"]
+        figures[f"cost_of_materials/{label}"] = round(
+            c[f"{label}/rank_p_hold/materials"]["hold_stage_s"]
+            / max(c[f"{label}/rank_p_hold"]["hold_stage_s"], 1e-9), 2)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        estimate_mass(labelled, object_mass=0.1)
+    t1 = time.perf_counter()
+    for _ in range(5):
+        estimate_mass(mesh, object_mass=0.1)
+    t2 = time.perf_counter()
+    figures["mass_estimate_s"] = {"materials": round((t1 - t0) / 5, 4),
+                                  "no_labels": round((t2 - t1) / 5, 4)}
     # 1000 samples leave ~200 valid candidates; also score ~1000 valid ones (p_hold ranking)
     base_big, _, n_big, _ = _median_plan(mesh, n_samples=BIG_SAMPLES, score_hold=False)
     figures["plan_without_hold_big_s"] = round(base_big, 4)

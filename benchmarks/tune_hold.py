@@ -24,6 +24,13 @@ reconstructed solid's principal axes; ``mu_model_sd`` the model error that
 gives the estimate's standardised friction error at the executed contacts a
 unit mean square. **These are the chosen values** (``grasp_service/hold.py``).
 
+``materials``: the material hypotheses (``grasp_service/material_com.py``: the
+centre of mass, per part of the mesh's materials, from a log-uniform density
+prior): how they cover the true centre of mass (the rank of the true offset among
+64 hypotheses along the longest axis, per object) and p_hold's calibration for
+each ``n_com`` of :data:`N_COMS` (and with the generic spread, before), on the
+executed grasps (meshes collected before the material labels have none: re-collect).
+
 ``sweep``: re-score the executed grasps with every ``(com_spread, mu_model_sd)``
 of the grid (no new trials: the outcomes do not depend on the model), and print
 the mean log loss (a proper scoring rule, so it rewards calibration, not only
@@ -43,6 +50,8 @@ Usage::
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py collect -o held --seeds 1000-1029
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep held --at 0.08 0.13
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py sweep held --at 0 0
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py materials tune   # n_com, coverage
+    nice -n 10 .venv/bin/python benchmarks/tune_hold.py materials held
     .venv/bin/python benchmarks/tune_hold.py rescore-study out-grasps   # same trials, old p_hold
 """
 
@@ -167,8 +176,9 @@ def _load(folder: str):
 
 
 def score(folder: str, pairs) -> list[dict]:
-    """Return, per ``(com_spread, mu_model_sd)`` pair, the calibration of p_hold on the
-    executed grasps of ``folder``."""
+    """Return, per ``(com_spread, mu_model_sd)`` pair (or dict of further HoldParams
+    fields, e.g. ``{"com_spread": 0.08, "mu_model_sd": 0.13, "n_com": 16}``), the
+    calibration of p_hold on the executed grasps of ``folder``."""
     from fgrasp_app.experiment.grasp_stats import roc_auc
     from grasp_service.grasp import grasps_from_dicts
     from grasp_service.hold import HoldParams
@@ -180,10 +190,13 @@ def score(folder: str, pairs) -> list[dict]:
     meshes = {r["object"]: FrictionMesh.from_ply((root / "meshes" / r["mesh"]).read_bytes())
               for r in runs}
     out = []
-    for spread, sd in pairs:
+    for pair in pairs:
+        fields = dict(pair) if isinstance(pair, dict) else \
+            {"com_spread": pair[0], "mu_model_sd": pair[1], "material_com": False}
         params = HoldParams(grip_force=20.0, contact_radius=finger["torsion_radius"],
-                            patch_radius=finger["patch_radius"], com_spread=spread,
-                            mu_model_sd=sd)
+                            patch_radius=finger["patch_radius"], **fields)
+        spread, sd = params.com_spread, params.mu_model_sd
+        t0 = time.perf_counter()
         p, y = [], []
         for r in runs:
             grasps = grasps_from_dicts([t["grasp"] for t in r["trials"]])
@@ -193,7 +206,12 @@ def score(folder: str, pairs) -> list[dict]:
             y += [t["success"] for t in r["trials"]]
         p, y = np.asarray(p), np.asarray(y, dtype=float)
         q = np.clip(p, _EPS, 1 - _EPS)
-        out.append({"com_spread": spread, "mu_model_sd": sd,
+        out.append({"com_spread": spread, "mu_model_sd": sd, "n_com": params.n_com,
+                    "material_com": params.material_com,
+                    "labelled_objects": sum(m.face_material is not None and
+                                            len(np.unique(m.face_material)) > 1
+                                            for m in meshes.values()),
+                    "seconds": round(time.perf_counter() - t0, 1),
                     "log_loss": float(-np.mean(y * np.log(q) + (1 - y) * np.log(1 - q))),
                     "brier": float(np.mean((p - y) ** 2)), "auc": roc_auc(p, y),
                     "extreme": float(np.mean((p == 0) | (p == 1))),
@@ -258,55 +276,128 @@ def moments(folder: str) -> dict:
             "mean_square_z_without": msz(0.0), "mu_model_sd": float(sd)}
 
 
+def material_moments(folder: str, n_com: int = 64) -> dict:
+    """Return how the material hypotheses (:mod:`grasp_service.material_com`) cover the true
+    centre of mass on the objects of ``folder``, with ``n_com`` hypotheses (more than p_hold
+    draws, to see the distribution): per object the rank of the true offset among the
+    hypotheses' along the solid's longest axis (uniform over objects if the prior is
+    calibrated), the share of objects whose true centre of mass lies inside the hypotheses'
+    range there, and the RMS of the true and of the hypothesised offsets in half extents (the
+    generic spread's units)."""
+    from grasp_service.hold import HoldParams
+    from grasp_service.object_mass import com_hypotheses, estimate_mass
+    from meshing.friction_mesh import FrictionMesh
+    from robot_bridge.objects.library import load_object
+
+    root, _, runs = _load(folder)
+    ranks, inside, z_true, z_hyp, n_plain = [], [], [], [], 0
+    for r in runs:
+        if "mesh" not in r:
+            continue
+        spec = load_object(root / "objects" / r["object"] / f"{r['object']}.json")
+        T = spec.world_from_object()
+        est = estimate_mass(FrictionMesh.from_ply((root / "meshes" / r["mesh"]).read_bytes()),
+                            object_mass=r["mass"])
+        if est.parts is None:
+            n_plain += 1
+            continue
+        true = T[:3, :3] @ np.asarray(r["true_com"]) + T[:3, 3] - est.com
+        off, _ = com_hypotheses(est, HoldParams(n_com=n_com, n_draws=max(256, n_com)))
+        axis = est.axes[:, int(np.argmax(est.half_extent))]
+        h = float(est.half_extent.max())
+        t, hyp = float(true @ axis) / h, off @ axis / h
+        ranks.append(float(np.mean(hyp < t)))
+        inside.append(bool(hyp.min() <= t <= hyp.max()))
+        z_true.append(t)
+        z_hyp.extend(hyp.tolist())
+    ranks = np.asarray(ranks)
+    return {"objects_with_parts": len(ranks), "objects_without_parts": n_plain,
+            "n_com": n_com,
+            "true_inside_hypotheses_range": float(np.mean(inside)) if inside else None,
+            "rank_of_true_among_hypotheses": [round(v, 3) for v in ranks],
+            "rank_histogram_quartiles": np.histogram(ranks, bins=4, range=(0, 1))[0].tolist(),
+            "rms_true_offset_half_extents": float(np.sqrt(np.mean(np.square(z_true))))
+            if z_true else None,
+            "rms_hypothesis_offset_half_extents": float(np.sqrt(np.mean(np.square(z_hyp))))
+            if z_hyp else None}
+
+
+#: The material model's hypothesis counts swept (``materials``), at the chosen model error.
+N_COMS = (4, 8, 16, 32)
+
+
 def rescore_study(folders, spread: float = 0.0, sd: float = 0.0) -> dict:
     """Return the calibration of p_hold on a grasp study's own calibration trials
     (``runs.jsonl`` of ``fgrasp experiment grasps``, pooled over ``folders``) re-scored
-    with another
-    ``(com_spread, mu_model_sd)`` (default: without the terms, the p_hold of before),
-    next to the study's own p_hold: the same trials, two models. Only a spread of 0 is
-    possible offline (the rows carry the assumed centre of mass, not the mesh)."""
+    with other models, next to the study's own p_hold: the same trials, several models.
+    Runs that kept their mesh (``mesh_ply_b64``) are re-scored with the full models:
+    the generic centre-of-mass spread (``material_com`` off: the p_hold of before the
+    material hypotheses) and the material hypotheses (the default); every run also with
+    ``(spread 0, sd)`` from its rows alone (no mesh needed)."""
+    import base64
+
     from fgrasp_app.experiment.grasp_stats import roc_auc
     from grasp_service.hold import HoldParams
     from grasp_service.hold_scores import score_contacts
-    from grasp_service.object_mass import MassEstimate
+    from grasp_service.object_mass import MassEstimate, estimate_mass
+    from meshing.friction_mesh import FrictionMesh
 
     if spread:
         raise SystemExit("rescore-study: only --spread 0 (the rows carry no mesh)")
-    finger, rows, sets = None, [], {}
+    finger, runs, sets = None, [], {}
     for folder in [folders] if isinstance(folders, str) else folders:
         for line in open(Path(folder, "runs.jsonl")):
             doc = json.loads(line)
             if doc["kind"] == "finger_check":
                 finger = doc["doc"]["fitted_finger"]
             elif doc["kind"] == "run":
-                rows += [(doc["doc"], r) for r in doc["doc"]["calibration"]]
+                runs.append(doc["doc"])
                 for label, got in doc["doc"]["sets"].items():
                     k, n = sets.get(label, (0, 0))
                     sets[label] = (k + sum(r["success"] for r in got), n + len(got))
-    params = HoldParams(grip_force=20.0, com_spread=0.0, mu_model_sd=sd,
-                        contact_radius=finger["torsion_radius"],
-                        patch_radius=finger["patch_radius"])
-    old, new, y = [], [], []
-    for run, r in rows:
+    base = dict(grip_force=20.0, contact_radius=finger["torsion_radius"],
+                patch_radius=finger["patch_radius"])
+    models = {f"spread 0, mu_model_sd {sd:g}": HoldParams(com_spread=0.0, mu_model_sd=sd,
+                                                          material_com=False, **base)}
+    with_mesh = all("mesh_ply_b64" in run for run in runs)
+    if with_mesh:
+        models["generic spread (material_com off)"] = HoldParams(material_com=False, **base)
+        models["material hypotheses (default)"] = HoldParams(**base)
+    scores = {k: [] for k in ["study", *models]}
+    y, rows_all = [], []
+    for run in runs:
+        rows = run["calibration"]
+        if not rows:
+            continue
         om = run["object_mass"]
-        mass = MassEstimate(om["kg"], om["source"], om["density"], om["volume_m3"],
+        est = None
+        if with_mesh:
+            mesh = FrictionMesh.from_ply(base64.b64decode(run["mesh_ply_b64"]))
+            est = estimate_mass(mesh, object_mass=om["kg"])
+        flat = MassEstimate(om["kg"], om["source"], om["density"], om["volume_m3"],
                             np.asarray(om["com"]), om["com_source"])
-        mu, var = np.asarray([r["mu"]]), np.asarray([r["mu_var"]])
-        sc = score_contacts(np.asarray([r["contacts"]]), np.asarray([r["normals"]]), mu, mu,
-                            var, np.asarray([r["pose"]]), mass, params)
-        old.append(float(sc.p_hold[0]))
-        new.append(r["p_hold"])
-        y.append(bool(r["success"]))
+        pts = np.asarray([r["contacts"] for r in rows])
+        nrm = np.asarray([r["normals"] for r in rows])
+        pose = np.asarray([r["pose"] for r in rows])
+        mu, var = np.asarray([r["mu"] for r in rows]), np.asarray([r["mu_var"] for r in rows])
+        for label, params in models.items():
+            m = flat if label.startswith("spread 0") else est
+            sc = score_contacts(pts, nrm, mu, mu, var, pose, m, params)
+            scores[label] += [float(v) for v in sc.p_hold]
+        scores["study"] += [r["p_hold"] for r in rows]
+        y += [bool(r["success"]) for r in rows]
+        rows_all += rows
     out = {}
-    for label, p in (("study", new), (f"spread 0, mu_model_sd {sd:g}", old)):
-        p, yy = np.asarray(p), np.asarray(y, dtype=float)
+    yy = np.asarray(y, dtype=float)
+    for label, p in scores.items():
+        p = np.asarray(p)
         q = np.clip(p, _EPS, 1 - _EPS)
         out[label] = {"auc": roc_auc(p, yy),
                       "log_loss": float(-np.mean(yy * np.log(q) + (1 - yy) * np.log(1 - q))),
                       "brier": float(np.mean((p - yy) ** 2)),
                       "extreme": float(np.mean((p == 0) | (p == 1))), "n": len(p)}
-    out["study_hold_auc"] = roc_auc([r["hold"] for _, r in rows], y)
-    out["study_ferrari_canny_auc"] = roc_auc([r["quality"] for _, r in rows], y)
+    out["study_hold_auc"] = roc_auc([r["hold"] for r in rows_all], y)
+    out["study_ferrari_canny_auc"] = roc_auc([r["quality"] for r in rows_all], y)
     out["top_five"] = {k: f"{a}/{b}" for k, (a, b) in sets.items()}
     return out
 
@@ -330,6 +421,9 @@ def main(argv=None) -> int:
     rs.add_argument("--sd", type=float, default=0.0)
     m = sub.add_parser("moments")
     m.add_argument("folder")
+    mm = sub.add_parser("materials", help="the material hypotheses: coverage of the true "
+                        "centre of mass, and p_hold's calibration per n_com")
+    mm.add_argument("folder")
     s = sub.add_parser("sweep")
     s.add_argument("folder")
     s.add_argument("--at", nargs=2, type=float, metavar=("SPREAD", "SD"),
@@ -345,6 +439,22 @@ def main(argv=None) -> int:
         out = moments(args.folder)
         print(json.dumps(out, indent=1))
         Path(args.folder, "moments.json").write_text(json.dumps(out, indent=1))
+        return 0
+    if args.cmd == "materials":
+        from grasp_service.hold import DEFAULT_COM_SPREAD, DEFAULT_MU_MODEL_SD
+
+        out = {"coverage": material_moments(args.folder)}
+        print(json.dumps(out["coverage"], indent=1))
+        configs = [{"com_spread": DEFAULT_COM_SPREAD, "mu_model_sd": DEFAULT_MU_MODEL_SD,
+                    "material_com": False}]
+        configs += [{"com_spread": DEFAULT_COM_SPREAD, "mu_model_sd": DEFAULT_MU_MODEL_SD,
+                     "n_com": n} for n in N_COMS]
+        rows = score(args.folder, configs)
+        for r in rows:
+            print(f"material_com {str(r['material_com']):<5} n_com {r['n_com']:<3} "
+                  + _line(r) + f"  ({r['seconds']:.0f} s)")
+        out["sweep"] = rows
+        Path(args.folder, "materials.json").write_text(json.dumps(out, indent=1))
         return 0
     pairs = [tuple(args.at)] if args.at else [(a, b) for a in SPREADS for b in MODEL_SDS]
     t0 = time.perf_counter()

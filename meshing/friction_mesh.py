@@ -12,7 +12,8 @@ import trimesh
 from fgrasp_core.checks import InputError, check_array, check_friction
 from fgrasp_core.ply import read_ply, write_ply
 
-__all__ = ["FrictionMesh", "check_mesh_scale", "check_face_material", "MIN_OBJECT_SIZE", "MAX_OBJECT_SIZE"]
+__all__ = ["FrictionMesh", "check_mesh_scale", "check_face_material", "MIN_OBJECT_SIZE",
+           "MAX_OBJECT_SIZE"]
 
 log = logging.getLogger("meshing.friction_mesh")
 
