@@ -31,8 +31,9 @@ against one LP per draw.
 
 **Centre of mass and model error.** A robot does not know how the density is
 spread inside what it picks up, so each draw also takes one of ``n_com``
-centre-of-mass hypotheses (:func:`grasp_service.object_mass.com_offsets`;
-draw ``d`` takes hypothesis ``d mod n_com``), and each contact's friction
+centre-of-mass hypotheses (:func:`grasp_service.object_mass.com_hypotheses`: the
+generic spread, or the material parts' density draws, which may also scale the
+weight; draw ``d`` takes hypothesis ``d mod n_com``), and each contact's friction
 variance gains the model error ``mu_model_sd ** 2``. The two facts still hold:
 monotonicity at a fixed centre of mass (a point proves only the draws of its
 own hypothesis), and the certificate for every hypothesis at once (the weight's
