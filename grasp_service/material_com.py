@@ -133,10 +133,11 @@ def _inside_cells(tri: np.ndarray, z0: float, lo: np.ndarray, pitch: float,
     ex, ey = t[:, 2, 0] - ax, t[:, 2, 1] - ay
     det = bx * ey - ex * by                       # twice the signed xy area: > 0 faces up
     px, py = qx - ax, qy - ay
-    with np.errstate(divide="ignore", invalid="ignore"):
-        l1 = (px * ey - ex * py) / det
-        l2 = (bx * py - px * by) / det
-    hit = (np.abs(det) > 1e-18) & (l1 >= 0) & (l2 >= 0) & (l1 + l2 <= 1)
+    flat = np.abs(det) <= 1e-18                   # a vertical face: no crossing
+    safe = np.where(flat, 1.0, det)
+    l1 = (px * ey - ex * py) / safe
+    l2 = (bx * py - px * by) / safe
+    hit = ~flat & (l1 >= 0) & (l2 >= 0) & (l1 + l2 <= 1)
     zf = t[:, 0, 2] + l1 * (t[:, 1, 2] - t[:, 0, 2]) + l2 * (t[:, 2, 2] - t[:, 0, 2])
     ix, iy, zf, sign = ix[hit], iy[hit], zf[hit], np.sign(det[hit])
     # a crossing at height zf counts for the cells whose centre lies below it
