@@ -47,7 +47,9 @@ generic spread), draw for draw.
 
 from __future__ import annotations
 
+import hashlib
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -73,6 +75,9 @@ DEFAULT_VOXELS = 60_000
 _VOLUME_AGREEMENT = 0.5
 # Fewest inside cells for the parts to be used.
 _MIN_CELLS = 64
+# Parts kept for the meshes planned most recently (a few hundred bytes each).
+_PARTS_CACHE_ENTRIES = 64
+_PARTS_CACHE: OrderedDict = OrderedDict()
 # Column centres sit this fraction of a pitch off the box's corner (never on a vertex).
 _GRID_SHIFT = 0.5 + 1.0 / 7.0
 
@@ -190,6 +195,24 @@ def material_parts(mesh: FrictionMesh, support_z: float, volume: float | None = 
             or not 1000 <= voxels <= 5_000_000:
         raise InputError(f"voxels: must be an integer in [1000, 5000000], got {voxels!r}",
                          field="voxels", code="range")
+    from .planning_cache import mesh_key
+
+    # a service plans one mesh many times (every ranking of a request, every request on a
+    # stored object): the parts are computed once per geometry, labels, plane and grid
+    key = (mesh_key(mesh.mesh.vertices, mesh.mesh.faces),
+           hashlib.blake2b(mesh.face_material.tobytes(), digest_size=16).hexdigest(),
+           float(support_z), None if volume is None else float(volume), int(voxels))
+    if key in _PARTS_CACHE:
+        _PARTS_CACHE.move_to_end(key)
+        return _PARTS_CACHE[key]
+    parts = _material_parts(mesh, support_z, volume, int(voxels))
+    _PARTS_CACHE[key] = parts
+    while len(_PARTS_CACHE) > _PARTS_CACHE_ENTRIES:
+        _PARTS_CACHE.popitem(last=False)
+    return parts
+
+
+def _material_parts(mesh, support_z, volume, voxels):
     tm = mesh.mesh
     tri = np.asarray(tm.triangles, dtype=np.float64)
     lo = np.asarray(tm.bounds[0], dtype=np.float64).copy()

@@ -256,3 +256,12 @@ def test_parts_are_refused_when_the_voxels_disagree_with_the_volume():
     assert material_parts(_fmesh(m), 0.0) is None
     with pytest.raises(InputError, match="voxels"):
         material_parts(fm, 0.0, voxels=10)
+
+
+def test_parts_are_computed_once_per_geometry_and_labels():
+    m, lab = _two_part_bar()
+    first = material_parts(_fmesh(m, lab), 0.0, 0.00032)
+    assert material_parts(_fmesh(m.copy(), lab.copy()), 0.0, 0.00032) is first
+    swapped = material_parts(_fmesh(m, 1 - lab), 0.0, 0.00032)
+    assert swapped is not first
+    np.testing.assert_allclose(swapped.centroid[::-1], first.centroid)
