@@ -94,6 +94,9 @@ DEFAULT_MU_MODEL_SD = 0.13
 #: Centre-of-mass hypotheses p_hold's draws are shared among (draw ``d`` takes
 #: hypothesis ``d mod n_com``): each hypothesis costs LPs, and 8 x 32 draws kept the
 #: estimate within the exactness checks (tests/grasp_service/test_hold_probability.py).
+#: With the material hypotheses (:mod:`grasp_service.material_com`) 8 also had the least
+#: log loss of {4, 8, 16, 32} on the tuning objects (``benchmarks/tune_hold.py
+#: materials``, seeds 0-29; ``benchmarks/results/tune_hold_materials.json``).
 DEFAULT_N_COM = 8
 #: Stage labels of the sampled orientations.
 STAGES = ("lift", "return", "rotate")
