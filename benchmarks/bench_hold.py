@@ -89,6 +89,15 @@ def _median_plan(mesh, n_samples=1000, **kw) -> tuple[float, float, int, float]:
             statistics.median(cpu))
 
 
+def _case(measured, base: float) -> dict:
+    """Return a case's figures from :func:`_median_plan`'s ``measured`` and the plan
+    without the hold stage ``base`` (s)."""
+    total, hold, _, cpu = measured
+    return {"plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
+            "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3),
+            "hold_stage_cpu_s": round(cpu, 4)}
+
+
 def main() -> dict:
     mesh = sphere_on_table()
     # warm-up: BVH, embree, pools, HiGHS, and the compiled hold loops (numba's import and
@@ -105,11 +114,8 @@ def main() -> dict:
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
         for rank, extra, tag in (("p_hold", {}, ""), ("quality", {}, ""),
                                  ("p_hold", {"hold_params": uniform_com}, "/uniform_com")):
-            total, hold, _, cpu = _median_plan(mesh, rank=rank, object_mass=mass, **extra)
-            figures["cases"][f"{label}/rank_{rank}{tag}"] = {
-                "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
-                "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3),
-                "hold_stage_cpu_s": round(cpu, 4)}
+            figures["cases"][f"{label}/rank_{rank}{tag}"] = _case(
+                _median_plan(mesh, rank=rank, object_mass=mass, **extra), base)
         c = figures["cases"]
         figures[f"cost_of_model_terms/{label}"] = round(
             c[f"{label}/rank_p_hold"]["hold_stage_s"]
@@ -120,11 +126,8 @@ def main() -> dict:
     labelled = FrictionMesh(mesh.mesh, mesh.face_mu, mesh.face_mu_var,
                             (mesh.face_mu > 0.5).astype(np.int32))
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
-        total, hold, _, cpu = _median_plan(labelled, rank="p_hold", object_mass=mass)
-        figures["cases"][f"{label}/rank_p_hold/materials"] = {
-            "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
-            "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3),
-            "hold_stage_cpu_s": round(cpu, 4)}
+        figures["cases"][f"{label}/rank_p_hold/materials"] = _case(
+            _median_plan(labelled, rank="p_hold", object_mass=mass), base)
         c = figures["cases"]
         figures[f"cost_of_materials/{label}"] = round(
             c[f"{label}/rank_p_hold/materials"]["hold_stage_s"]
@@ -143,13 +146,9 @@ def main() -> dict:
     figures["plan_without_hold_big_s"] = round(base_big, 4)
     figures["valid_candidates_big"] = n_big
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
-        total, hold, _, cpu = _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold",
-                                           object_mass=mass)
-        figures["cases"][f"{label}/rank_p_hold/{n_big}_valid"] = {
-            "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
-            "added_s": round(total - base_big, 4),
-            "ratio_to_plan_without": round(total / base_big, 3),
-            "hold_stage_cpu_s": round(cpu, 4)}
+        figures["cases"][f"{label}/rank_p_hold/{n_big}_valid"] = _case(
+            _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold", object_mass=mass),
+            base_big)
     # the hold stage's own clock is the added work (the rest of the plan is the same code);
     # the difference of two plan totals is also shown, but on a loaded machine it is noise
     mine = {k: c for k, c in figures["cases"].items() if not k.endswith("uniform_com")}
