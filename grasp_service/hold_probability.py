@@ -31,8 +31,9 @@ against one LP per draw.
 
 **Centre of mass and model error.** A robot does not know how the density is
 spread inside what it picks up, so each draw also takes one of ``n_com``
-centre-of-mass hypotheses (:func:`grasp_service.object_mass.com_offsets`;
-draw ``d`` takes hypothesis ``d mod n_com``), and each contact's friction
+centre-of-mass hypotheses (:func:`grasp_service.object_mass.com_hypotheses`: the
+generic spread, or the material parts' density draws, which may also scale the
+weight; draw ``d`` takes hypothesis ``d mod n_com``), and each contact's friction
 variance gains the model error ``mu_model_sd ** 2``. The two facts still hold:
 monotonicity at a fixed centre of mass (a point proves only the draws of its
 own hypothesis), and the certificate for every hypothesis at once (the weight's
@@ -240,7 +241,8 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
     com = draw_com(params.n_draws, H)                                  # (D,)
     # the LP at the mean is solved at the uniform centre of mass: one of the hypotheses
     # only when it is the only one (com_spread 0)
-    mean_com = 0 if H == 1 and not np.any(problem.com_offsets) else -1
+    mean_com = 0 if H == 1 and not np.any(problem.com_offsets) \
+        and np.all(problem.com_scale == 1.0) else -1
     s, u = at_mean if at_mean is not None else problem.solve(m)
     every = np.arange(b)
     ev = _Evidence(draws, com)
