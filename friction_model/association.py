@@ -25,6 +25,7 @@ import numpy as np
 from fgrasp_core.checks import InputError
 from fgrasp_core.tolerances import DIVISION_FLOOR
 
+from .contact import can_locate, locate_contacts
 from .haptics import HapticTrace, friction_samples
 from .params import ASSOCIATION
 
@@ -58,6 +59,9 @@ class Association:
         band (see ``force_ratio`` of :func:`associate`).
     dropped_implausible : int
         Samples dropped because their friction exceeded ``max_mu``.
+    n_resplit : int
+        Samples of the trace whose force was split about the cloud's normal at
+        their located contact (:func:`friction_model.contact.locate_contacts`).
     """
 
     point_index: np.ndarray
@@ -70,6 +74,7 @@ class Association:
     dropped_edge: int = 0
     dropped_transient: int = 0
     dropped_implausible: int = 0
+    n_resplit: int = 0
 
     def __len__(self) -> int:
         return len(self.point_index)
@@ -81,7 +86,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
               edge_radius: float = 0.0,
               edge_color_jump: float = ASSOCIATION.edge_color_jump,
               force_ratio: float | None = None,
-              max_mu: float | None = None) -> Association:
+              max_mu: float | None = None,
+              locate: bool = ASSOCIATION.locate_contacts) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
 
     Parameters
@@ -109,6 +115,12 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     max_mu : float or None
         Samples with ``mu`` above this are dropped as implausible. None
         (default) keeps them.
+    locate : bool
+        When the trace carries its force, press direction and fingertip ridge,
+        first move each contact to where the ridge touched ``xyz`` and split its
+        force about the cloud's normal there
+        (:func:`friction_model.contact.locate_contacts`); a trace without them is
+        used as it is.
 
     Raises
     ------
@@ -128,6 +140,10 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     if not max_distance > 0:
         raise InputError(f"max_distance must be > 0 m, got {max_distance}",
                          field="max_distance", code="range")
+    n_resplit = 0
+    if locate and can_locate(trace):
+        fit = locate_contacts(trace, xyz)
+        trace, n_resplit = fit.trace, int(fit.resplit.sum())
     mu, keep = friction_samples(trace, min_normal_force=min_normal_force)
     if not keep.any():
         raise InputError(
@@ -179,7 +195,7 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
                                           - dropped_implausible),
                        dropped_far=int((~near).sum()), dropped_edge=dropped_edge,
                        dropped_transient=dropped_transient,
-                       dropped_implausible=dropped_implausible)
+                       dropped_implausible=dropped_implausible, n_resplit=n_resplit)
 
 
 def _near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:

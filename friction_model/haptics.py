@@ -31,6 +31,8 @@ __all__ = ["HapticTrace", "friction_samples", "read_trace",
 SURFACE_NORMAL_MIN_ANGLE = ASSOCIATION.surface_normal_min_angle
 #: Degrees beyond which the cloud's normal is not believed (an edge, a stray point).
 SURFACE_NORMAL_MAX_ANGLE = ASSOCIATION.surface_normal_max_angle
+#: The optional (k, 3) fields of a trace, in the order of the constructor.
+_OPTIONAL = ("force", "press", "tip_axis")
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,6 +53,15 @@ class HapticTrace:
         The measured contact force on the finger (N, base frame) when the robot
         recorded it: :func:`split_on_surface` splits it again about the captured
         cloud's normal at each contact (a curved face).
+    press : (k, 3) float64 or None
+        The unit direction the finger was commanded to press along (into the
+        surface, base frame) at each sample, when the robot recorded it.
+    tip_axis : (k, 3) float64 or None
+        Half of the fingertip's contact line at each sample (m, base frame): the
+        finger can touch anywhere on ``contact_xyz +- s * tip_axis``, ``|s| <= 1``
+        (the closed Panda fingertips form a 29 mm ridge along the closing axis).
+        With ``force`` and ``press``, :func:`friction_model.contact.locate_contacts`
+        finds where on it the captured surface was touched, and its normal there.
     """
 
     contact_xyz: np.ndarray
@@ -58,6 +69,8 @@ class HapticTrace:
     f_normal: np.ndarray
     t: np.ndarray
     force: np.ndarray | None = None
+    press: np.ndarray | None = None
+    tip_axis: np.ndarray | None = None
 
     def __post_init__(self):
         xyz = check_points(self.contact_xyz, "contact_xyz", allow_empty=True)
@@ -66,9 +79,15 @@ class HapticTrace:
         for name in ("f_tangential", "f_normal", "t"):
             object.__setattr__(self, name,
                                check_vector(getattr(self, name), name, k, allow_empty=True))
-        if self.force is not None:
-            object.__setattr__(self, "force", check_array(self.force, "force", (k, 3),
-                                                          allow_empty=True))
+        for name in _OPTIONAL:
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, check_array(getattr(self, name), name, (k, 3),
+                                                           allow_empty=True))
+        if self.press is not None and len(self.press):
+            norm = np.linalg.norm(self.press, axis=1)
+            if np.any(np.abs(norm - 1.0) > 1e-3):
+                raise InputError("press: each row must be a unit vector (the direction "
+                                 "the finger pressed)", field="press", code="range")
 
     def __len__(self) -> int:
         return len(self.contact_xyz)
@@ -78,8 +97,9 @@ class HapticTrace:
         out = {"contact_xyz": self.contact_xyz.tolist(),
                "f_tangential": self.f_tangential.tolist(),
                "f_normal": self.f_normal.tolist(), "t": self.t.tolist()}
-        if self.force is not None:
-            out["force"] = self.force.tolist()
+        for name in _OPTIONAL:
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name).tolist()
         return out
 
     def to_json(self, path=None) -> str:
@@ -100,7 +120,7 @@ class HapticTrace:
                              field=missing[0], code="missing")
         try:
             return cls(data["contact_xyz"], data["f_tangential"], data["f_normal"], data["t"],
-                       data.get("force"))
+                       *(data.get(name) for name in _OPTIONAL))
         except InputError as exc:
             raise InputError(f"{where}: {exc}", field=exc.field, code=exc.code) from None
 
@@ -161,9 +181,14 @@ def concatenate_traces(traces) -> HapticTrace:
         t = tr.t + shift
         ts.append(t)
         end = float(t[-1])
+    # the optional fields survive when every trace has them
+    extra = [np.concatenate([getattr(tr, name) for tr in traces])
+             if all(getattr(tr, name) is not None for tr in traces) else None
+             for name in _OPTIONAL]
     return HapticTrace(np.concatenate([tr.contact_xyz for tr in traces]),
                        np.concatenate([tr.f_tangential for tr in traces]),
-                       np.concatenate([tr.f_normal for tr in traces]), np.concatenate(ts))
+                       np.concatenate([tr.f_normal for tr in traces]), np.concatenate(ts),
+                       *extra)
 
 
 def friction_samples(trace: HapticTrace, *, min_normal_force: float = ASSOCIATION.min_normal_force):
@@ -251,4 +276,5 @@ def split_on_surface(trace: HapticTrace, xyz, press_direction, *,
         ft[i] = float(np.linalg.norm(f - fn[i] * n))
     if np.array_equal(fn, trace.f_normal):
         return trace
-    return HapticTrace(trace.contact_xyz, ft, fn, trace.t, trace.force)
+    return HapticTrace(trace.contact_xyz, ft, fn, trace.t, trace.force, trace.press,
+                       trace.tip_axis)

@@ -77,6 +77,22 @@ class AssociationParams:
         "the finger pressed (the robot presses no face tilted more than 40 deg); both are for "
         "split_on_surface, which a rounded fingertip needs and the simulated flat pad does "
         "not", "physics")
+    locate_contacts: bool = param(
+        True, "find each sample's contact along the fingertip's ridge on the captured cloud "
+        "and split its force about the cloud's normal there, when the trace carries the "
+        "force, press and ridge (friction_model.contact); on the tuning seeds' replayed "
+        "strokes 15 % of samples sat over another material than the one touched",
+        "tuned")
+    contact_half_width: float = param(
+        0.0055, "m across the ridge a cloud point may lie and be under the fingertip: the "
+        "flat tip's half width (franka_panda finger.obj)", "physics")
+    contact_height_tolerance: float = param(
+        0.0003, "m below the highest point of the surface fitted under the ridge a stretch of "
+        "it may stand and still touch: the contact's penetration and the pad's give (a few "
+        "tenths of a mm)", "physics")
+    contact_normal_radius: float = param(
+        0.008, "m round a located contact of the plane fitted for its normal (as "
+        "split_on_surface)")
     edge_k: int = param(
         96, "neighbours searched round a sample: reaches edge_radius in a merged 3-view "
         "capture (~2 mm spacing); 24 stopped at ~4 mm and missed edges")

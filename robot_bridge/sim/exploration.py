@@ -8,7 +8,9 @@ the flange-hand joint, ``enableJointForceTorqueSensor``). The sensor carries
 the hand's weight, so it is tared in free space just before contact. Each
 sample gives the tangential and normal force split about the commanded press
 direction (what the robot knows: ``f_n`` along it, ``f_t`` across it, never the
-object model's face normal) and the fingertip position by forward kinematics.
+object model's face normal), the fingertip position by forward kinematics, the
+force vector, the press direction and the fingertip's ridge (``tip_axis``), so
+the estimator can find on the captured cloud where along the ridge it touched.
 On a face the press direction is not square to, the split is off the way it
 would be on a real robot (a tilt in the sliding plane reads
 ``tan(atan(mu) +/- tilt)``).
@@ -45,6 +47,11 @@ __all__ = ["ExploreParams", "run_stroke", "check_normal_force", "TIP_OFFSET",
 
 #: Distance (m) from the gripper frame origin to the closed fingertips along +z.
 TIP_OFFSET = 0.0072
+#: Half the length (m) of the closed fingertips' ridge along the closing axis (the
+#: gripper's y; :data:`robot_bridge.sim.stroke_posture.FINGERTIP_PROFILE`): each
+#: sample records it as the trace's ``tip_axis``, what the robot knows of where along
+#: its finger it may touch.
+TIP_RIDGE_HALF = 0.0145
 #: Largest normal force a stroke may press with (N).
 MAX_NORMAL_FORCE = 15.0
 
@@ -311,7 +318,7 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
                     break
                 elif k >= k_quiet and abs(float(f_meas @ n) - f_set) < 0.5 * f_set:
                     samples.append((tip_now, ft, float(f_meas @ n), k * TIME_STEP,
-                                    f_meas.copy()))
+                                    f_meas.copy(), G[:3, 1] * TIP_RIDGE_HALF))
             if phase == "slide" and s >= length:
                 break
         if not contact or not samples:
@@ -331,4 +338,6 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
     xyz = np.array([s_[0] for s_ in samples])
     return HapticTrace(xyz, np.array([s_[1] for s_ in samples]),
                        np.array([s_[2] for s_ in samples]), np.array([s_[3] for s_ in samples]),
-                       force=np.array([s_[4] for s_ in samples]))
+                       force=np.array([s_[4] for s_ in samples]),
+                       press=np.tile(press / np.linalg.norm(press), (len(samples), 1)),
+                       tip_axis=np.array([s_[5] for s_ in samples]))

@@ -1,0 +1,175 @@
+"""Where along its fingertip a stroke touched the captured surface, and the normal there.
+
+A flat fingertip held square to the press touches a curved or tilted face not
+at its centre but where the face stands proudest towards it: the closed Panda
+fingertips form a 29 mm ridge across the path, so on a face tilted across the
+path the contact sits at the ridge's upper end, up to 14.5 mm from the point
+forward kinematics records, often on the neighbouring material. And where the
+ridge touches with its end or its rim rather than flat, the contact's normal is
+the face's, not the press: a tilt ``a`` in the sliding plane reads
+``tan(atan(mu) + a)``.
+
+:func:`locate_contacts` uses only what the robot has: the commanded press
+direction, the ridge from forward kinematics (the trace's ``press`` and
+``tip_axis``), the measured force vector and the captured cloud. For each sample
+the cloud points under the ridge (within ``half_width`` of it across, along the
+whole ridge) are the candidates; their height along ``-press`` is fitted by a
+quadratic along the ridge (the depth noise averages out over some hundred
+points), and the contact is the middle of the stretch of ridge where that fit
+stands within ``height_tolerance`` of its highest: the centre on a face square
+to the press, the upper end on a tilted one, the crest on a convex one. The normal is the
+plane fitted to the cloud within ``normal_radius`` of that contact; when it is
+tilted from the press by more than ``min_angle`` (noise of the fit below) and
+less than ``max_angle`` (an edge or a stray point beyond), the measured force is
+split about it instead of the press.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fgrasp_core.checks import InputError, check_points
+
+from .haptics import HapticTrace
+from .params import ASSOCIATION
+
+__all__ = ["ContactFit", "locate_contacts", "can_locate"]
+
+_GRID = 59              # positions along the ridge (0.5 mm apart on the Panda's)
+_MIN_CANDIDATES = 3     # fewer cloud points under the ridge: the sample keeps its point
+_MIN_PLANE_POINTS = 6   # fewer points round a contact: no normal is fitted
+
+
+@dataclass(frozen=True, eq=False)
+class ContactFit:
+    """A trace with its contacts located on the cloud, and what changed.
+
+    Attributes
+    ----------
+    trace : HapticTrace
+        ``contact_xyz`` moved to the located contacts, ``f_normal`` /
+        ``f_tangential`` split about the cloud's normal where it was believed.
+    moved : (k,) float64
+        Distance (m) each contact moved.
+    tilt : (k,) float64
+        Degrees between the fitted normal and the press (NaN where none was fitted).
+    resplit : (k,) bool
+        Samples whose force was split about the fitted normal.
+    """
+
+    trace: HapticTrace
+    moved: np.ndarray
+    tilt: np.ndarray
+    resplit: np.ndarray
+
+
+def _touching(s: np.ndarray, h: np.ndarray, half: float, tolerance: float):
+    """Return ``(s, h)`` of the contact along the ridge: the mean of the ridge positions
+    where the surface (a quadratic in ``s`` fitted to the points under the ridge)
+    stands within ``tolerance`` of its highest point, or None when the fit fails."""
+    A = np.column_stack([np.ones_like(s), s, s * s])
+    coef, *_ = np.linalg.lstsq(A, h, rcond=None)
+    if not np.all(np.isfinite(coef)):
+        return None
+    grid = np.linspace(-half, half, _GRID)
+    hg = coef[0] + coef[1] * grid + coef[2] * grid * grid
+    # what the depth noise leaves uncertain in the fitted curve (about its standard
+    # error, two of them) is no height difference either
+    noise = float(np.std(h - A @ coef)) * np.sqrt(3.0 / len(s))
+    top = hg >= hg.max() - tolerance - 2.0 * noise
+    s_at = float(grid[top].mean())
+    return s_at, float(coef[0] + coef[1] * s_at + coef[2] * s_at * s_at)
+
+
+def can_locate(trace: HapticTrace) -> bool:
+    """Return True when ``trace`` carries what :func:`locate_contacts` needs (``force``,
+    ``press`` and ``tip_axis``)."""
+    return trace.force is not None and trace.press is not None and trace.tip_axis is not None
+
+
+def locate_contacts(trace: HapticTrace, xyz, *,
+                    half_width: float = ASSOCIATION.contact_half_width,
+                    height_tolerance: float = ASSOCIATION.contact_height_tolerance,
+                    normal_radius: float = ASSOCIATION.contact_normal_radius,
+                    min_angle: float = ASSOCIATION.surface_normal_min_angle,
+                    max_angle: float = ASSOCIATION.surface_normal_max_angle) -> ContactFit:
+    """Return ``trace`` with each contact moved to where its ridge touched the cloud.
+
+    Parameters
+    ----------
+    trace : HapticTrace
+        With ``force``, ``press`` and ``tip_axis`` (:func:`can_locate`).
+    xyz : (n, 3) float
+        The captured object points (m, base frame, the trace's frame).
+    half_width : float
+        m across the ridge (along the path) a cloud point may lie from it and count
+        as under it.
+    height_tolerance : float
+        m below the proudest candidate a candidate may stand and still be touched.
+    normal_radius : float
+        m round the located contact of the plane fitted for its normal.
+    min_angle, max_angle : float
+        Degrees between that normal and the press outside which the press split stands.
+
+    Raises
+    ------
+    InputError
+        A trace without those fields, an empty cloud, bad parameters.
+    """
+    from scipy.spatial import cKDTree
+
+    if not can_locate(trace):
+        raise InputError("trace: locating contacts needs its force, press and tip_axis",
+                         field="tip_axis", code="missing")
+    pts = check_points(xyz, "xyz")
+    for name, v in (("half_width", half_width), ("height_tolerance", height_tolerance),
+                    ("normal_radius", normal_radius)):
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be > 0 m, got {v}", field=name, code="range")
+    if not 0 <= min_angle < max_angle <= 90:
+        raise InputError(f"need 0 <= min_angle < max_angle <= 90 deg, got {min_angle}, "
+                         f"{max_angle}", field="min_angle", code="range")
+    k = len(trace)
+    tree = cKDTree(pts)
+    xyz_new = trace.contact_xyz.copy()
+    fn = trace.f_normal.copy()
+    ft = trace.f_tangential.copy()
+    tilt = np.full(k, np.nan)
+    resplit = np.zeros(k, bool)
+    cos_min, cos_max = np.cos(np.radians(min_angle)), np.cos(np.radians(max_angle))
+    half = np.linalg.norm(trace.tip_axis, axis=1)
+    reach = np.sqrt(half**2 + half_width**2) + height_tolerance
+    for i in range(k):
+        c, up = trace.contact_xyz[i], -trace.press[i]
+        idx = tree.query_ball_point(c, float(reach[i]) + 0.01)
+        if len(idx) >= _MIN_CANDIDATES and half[i] > 0:
+            rel = pts[idx] - c
+            h = rel @ up
+            u = trace.tip_axis[i] / half[i]
+            along = rel @ u
+            across = rel - np.outer(h, up) - np.outer(along, u)
+            under = (np.abs(along) <= half[i]) & (np.linalg.norm(across, axis=1)
+                                                  <= half_width)
+            if under.sum() >= _MIN_CANDIDATES and np.ptp(along[under]) > half[i]:
+                s_at = _touching(along[under], h[under], half[i], height_tolerance)
+                if s_at is not None:
+                    xyz_new[i] = c + s_at[0] * u + s_at[1] * up
+        near = tree.query_ball_point(xyz_new[i], normal_radius)
+        if len(near) < _MIN_PLANE_POINTS:
+            continue
+        q = pts[near] - pts[near].mean(axis=0)
+        n = np.linalg.svd(q, full_matrices=False)[2][-1]
+        cos = float(n @ up)
+        if cos < 0:
+            n, cos = -n, -cos
+        tilt[i] = float(np.degrees(np.arccos(min(cos, 1.0))))
+        if cos_max <= cos <= cos_min:
+            f = trace.force[i]
+            fn[i] = float(f @ n)
+            ft[i] = float(np.linalg.norm(f - fn[i] * n))
+            resplit[i] = True
+    moved = np.linalg.norm(xyz_new - trace.contact_xyz, axis=1)
+    out = HapticTrace(xyz_new, ft, fn, trace.t, trace.force, trace.press, trace.tip_axis)
+    return ContactFit(trace=out, moved=moved, tilt=tilt, resplit=resplit)
