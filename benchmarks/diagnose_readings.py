@@ -85,7 +85,7 @@ def _press(stroke: dict) -> np.ndarray:
                                                     start=stroke["start"], end=stroke["end"]))
 
 
-def replay(runs_dir: str, max_objects: int | None = None) -> dict:
+def replay(runs_dir: str, max_objects: int | None = None, only=None) -> dict:
     """Return per-sample arrays over every kept stroke of ``runs_dir`` (see module doc)."""
     from fgrasp_app.experiment.generalise import load_run
     from friction_model.haptics import friction_samples, split_on_surface
@@ -99,9 +99,11 @@ def replay(runs_dir: str, max_objects: int | None = None) -> dict:
                                  "mu_link", "mu_assigned", "mu_at_contact", "read_cloud",
                                  "tilt", "cloud_tilt", "pos_err", "boundary", "t_rel",
                                  "fn", "part_assigned", "part_link", "xyz", "press", "tip", "force",
-                                 "true_pos", "true_n", "fn_true")}
+                                 "true_pos", "true_n", "fn_true", "part_mesh_true")}
     clouds: dict = {}
     folders = sorted(glob.glob(os.path.join(runs_dir, "runs", "gen_*")))[:max_objects]
+    if only:
+        folders = [f for f in folders if os.path.basename(f) in only]
     for oi, folder in enumerate(folders):
         name = os.path.basename(folder)
         seed = int(name.split("_")[1])
@@ -204,6 +206,8 @@ def replay(runs_dir: str, max_objects: int | None = None) -> dict:
                     out["true_pos"].append(pos)
                     out["true_n"].append(nrm)
                     out["fn_true"].append(fnn)
+                    out["part_mesh_true"].append(int(part_index(
+                        spec, pos[None], world_from_object=T, max_distance=0.01)[0]))
         print(f"{name}: {sum(1 for o in out['obj'] if o == oi)} samples", file=sys.stderr)
     return {k: np.asarray(v) for k, v in out.items()} | clouds | {"names": np.array(
         [os.path.basename(f) for f in folders])}
@@ -214,8 +218,9 @@ def main() -> int:
     ap.add_argument("runs")
     ap.add_argument("--samples", help="write the per-sample arrays here (.npz)")
     ap.add_argument("--max-objects", type=int)
+    ap.add_argument("--only", nargs="*", help="names of the runs to replay (gen_00002 ...)")
     args = ap.parse_args()
-    data = replay(args.runs, args.max_objects)
+    data = replay(args.runs, args.max_objects, args.only)
     if args.samples:
         np.savez(args.samples, **data)
     return 0

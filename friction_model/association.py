@@ -87,7 +87,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
               edge_color_jump: float = ASSOCIATION.edge_color_jump,
               force_ratio: float | None = None,
               max_mu: float | None = None,
-              locate: bool = ASSOCIATION.locate_contacts) -> Association:
+              locate: bool = ASSOCIATION.locate_contacts,
+              footprint_edges: bool = ASSOCIATION.footprint_edges) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
 
     Parameters
@@ -121,6 +122,10 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
         force about the cloud's normal there
         (:func:`friction_model.contact.locate_contacts`); a trace without them is
         used as it is.
+    footprint_edges : bool
+        With ``locate``, colours and ``edge_radius > 0``: a sample is also set aside
+        as an edge one when the stretch of the fingertip that may have touched covers
+        two colours (``ContactFit.mixed``).
 
     Raises
     ------
@@ -141,9 +146,13 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
         raise InputError(f"max_distance must be > 0 m, got {max_distance}",
                          field="max_distance", code="range")
     n_resplit = 0
+    mixed = None
     if locate and can_locate(trace):
-        fit = locate_contacts(trace, xyz)
+        with_rgb = footprint_edges and edge_radius > 0 and rgb is not None
+        fit = locate_contacts(trace, xyz, rgb=rgb if with_rgb else None,
+                              color_jump=edge_color_jump)
         trace, n_resplit = fit.trace, int(fit.resplit.sum())
+        mixed = fit.mixed if with_rgb else None
     mu, keep = friction_samples(trace, min_normal_force=min_normal_force)
     if not keep.any():
         raise InputError(
@@ -184,6 +193,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     dropped_edge = 0
     if edge_radius > 0 and rgb is not None and len(point):
         edge = _near_colour_edge(tree, xyz, rgb, point, edge_radius, edge_color_jump)
+        if mixed is not None:
+            edge |= mixed[sample]
         if not edge.all():
             keep_k = ~edge
             dropped_edge = int(edge.sum())

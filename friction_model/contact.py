@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fgrasp_core.checks import InputError, check_points
+from fgrasp_core.checks import InputError, check_array, check_points
 
 from .haptics import HapticTrace
 from .params import ASSOCIATION
@@ -38,6 +38,7 @@ from .params import ASSOCIATION
 __all__ = ["ContactFit", "locate_contacts", "can_locate"]
 
 _GRID = 59              # positions along the ridge (0.5 mm apart on the Panda's)
+_TOP_PERCENTILE = 98.0  # the proudest points under the ridge (one stray sample aside)
 _MIN_CANDIDATES = 3     # fewer cloud points under the ridge: the sample keeps its point
 _MIN_PLANE_POINTS = 6   # fewer points round a contact: no normal is fitted
 
@@ -57,30 +58,40 @@ class ContactFit:
         Degrees between the fitted normal and the press (NaN where none was fitted).
     resplit : (k,) bool
         Samples whose force was split about the fitted normal.
+    mixed : (k,) bool
+        Samples whose possibly-touching stretch of the ridge covers two colours
+        (only when colours were given; all False otherwise).
     """
 
     trace: HapticTrace
     moved: np.ndarray
     tilt: np.ndarray
     resplit: np.ndarray
+    mixed: np.ndarray
 
 
-def _touching(s: np.ndarray, h: np.ndarray, half: float, tolerance: float):
-    """Return ``(s, h)`` of the contact along the ridge: the mean of the ridge positions
-    where the surface (a quadratic in ``s`` fitted to the points under the ridge)
-    stands within ``tolerance`` of its highest point, or None when the fit fails."""
+def _touching(s: np.ndarray, h: np.ndarray, half: float, tolerance: float,
+              relief: float):
+    """Return ``(s, h, lo, hi)``: the contact along the ridge, its height, and the stretch
+    ``[lo, hi]`` of the ridge that may be touching, from a quadratic in ``s`` fitted to
+    the heights ``h`` of the points under the ridge; None when the fit fails.
+
+    Where the fitted surface varies less than ``relief`` over the ridge the cloud cannot
+    tell which part touches (a face square to the press): the contact is the ridge's
+    centre and the whole ridge may be touching. Otherwise the stretch is where the fit
+    stands within ``tolerance`` of its highest point, the contact its middle."""
     A = np.column_stack([np.ones_like(s), s, s * s])
     coef, *_ = np.linalg.lstsq(A, h, rcond=None)
     if not np.all(np.isfinite(coef)):
         return None
     grid = np.linspace(-half, half, _GRID)
     hg = coef[0] + coef[1] * grid + coef[2] * grid * grid
-    # what the depth noise leaves uncertain in the fitted curve (about its standard
-    # error, two of them) is no height difference either
-    noise = float(np.std(h - A @ coef)) * np.sqrt(3.0 / len(s))
-    top = hg >= hg.max() - tolerance - 2.0 * noise
-    s_at = float(grid[top].mean())
-    return s_at, float(coef[0] + coef[1] * s_at + coef[2] * s_at * s_at)
+    if np.ptp(hg) < relief:
+        return 0.0, float(coef[0]), -half, half
+    top = grid[hg >= hg.max() - tolerance]
+    s_at = float(top.mean())
+    return s_at, float(coef[0] + coef[1] * s_at + coef[2] * s_at * s_at), float(top[0]), \
+        float(top[-1])
 
 
 def can_locate(trace: HapticTrace) -> bool:
@@ -93,8 +104,12 @@ def locate_contacts(trace: HapticTrace, xyz, *,
                     half_width: float = ASSOCIATION.contact_half_width,
                     height_tolerance: float = ASSOCIATION.contact_height_tolerance,
                     normal_radius: float = ASSOCIATION.contact_normal_radius,
-                    min_angle: float = ASSOCIATION.surface_normal_min_angle,
-                    max_angle: float = ASSOCIATION.surface_normal_max_angle) -> ContactFit:
+                    min_angle: float = ASSOCIATION.contact_min_angle,
+                    max_angle: float = ASSOCIATION.surface_normal_max_angle,
+                    relief: float = ASSOCIATION.contact_relief,
+                    depth_band: float = ASSOCIATION.contact_depth_band,
+                    rgb=None, color_jump: float = ASSOCIATION.edge_color_jump,
+                    color_share: float = ASSOCIATION.edge_share) -> ContactFit:
     """Return ``trace`` with each contact moved to where its ridge touched the cloud.
 
     Parameters
@@ -112,6 +127,17 @@ def locate_contacts(trace: HapticTrace, xyz, *,
         m round the located contact of the plane fitted for its normal.
     min_angle, max_angle : float
         Degrees between that normal and the press outside which the press split stands.
+    relief : float
+        m the surface fitted under the ridge must vary over it before one stretch of
+        the ridge is taken to touch rather than the whole of it.
+    depth_band : float
+        m behind the proudest points under the ridge beyond which points belong to
+        another face (the top behind a side face's rim) and are left out.
+    rgb : (n, 3) float, optional
+        The points' colours in [0, 1]: a sample whose possibly-touching stretch covers
+        points of two colours (at least ``color_share`` of them more than
+        ``color_jump`` in RGB from the stretch's median colour) is marked ``mixed``:
+        the ridge may have touched either material.
 
     Raises
     ------
@@ -120,6 +146,8 @@ def locate_contacts(trace: HapticTrace, xyz, *,
     """
     from scipy.spatial import cKDTree
 
+    if rgb is not None:
+        rgb = check_array(rgb, "rgb", (len(np.asarray(xyz)), 3))
     if not can_locate(trace):
         raise InputError("trace: locating contacts needs its force, press and tip_axis",
                          field="tip_axis", code="missing")
@@ -141,9 +169,10 @@ def locate_contacts(trace: HapticTrace, xyz, *,
     cos_min, cos_max = np.cos(np.radians(min_angle)), np.cos(np.radians(max_angle))
     half = np.linalg.norm(trace.tip_axis, axis=1)
     reach = np.sqrt(half**2 + half_width**2) + height_tolerance
+    mixed = np.zeros(k, bool)
     for i in range(k):
         c, up = trace.contact_xyz[i], -trace.press[i]
-        idx = tree.query_ball_point(c, float(reach[i]) + 0.01)
+        idx = np.asarray(tree.query_ball_point(c, float(reach[i]) + depth_band), int)
         if len(idx) >= _MIN_CANDIDATES and half[i] > 0:
             rel = pts[idx] - c
             h = rel @ up
@@ -152,10 +181,20 @@ def locate_contacts(trace: HapticTrace, xyz, *,
             across = rel - np.outer(h, up) - np.outer(along, u)
             under = (np.abs(along) <= half[i]) & (np.linalg.norm(across, axis=1)
                                                   <= half_width)
+            if under.sum() >= _MIN_CANDIDATES:
+                under &= h >= np.percentile(h[under], _TOP_PERCENTILE) - depth_band
             if under.sum() >= _MIN_CANDIDATES and np.ptp(along[under]) > half[i]:
-                s_at = _touching(along[under], h[under], half[i], height_tolerance)
-                if s_at is not None:
-                    xyz_new[i] = c + s_at[0] * u + s_at[1] * up
+                fit = _touching(along[under], h[under], half[i], height_tolerance, relief)
+                if fit is not None:
+                    s_at, h_at, lo, hi = fit
+                    xyz_new[i] = c + s_at * u + h_at * up
+                    if rgb is not None:
+                        foot = idx[under & (along >= lo - half_width)
+                                   & (along <= hi + half_width)]
+                        if len(foot) >= _MIN_CANDIDATES:
+                            col = rgb[foot]
+                            far = np.linalg.norm(col - np.median(col, axis=0), axis=1)
+                            mixed[i] = float(np.mean(far > color_jump)) >= color_share
         near = tree.query_ball_point(xyz_new[i], normal_radius)
         if len(near) < _MIN_PLANE_POINTS:
             continue
@@ -172,4 +211,4 @@ def locate_contacts(trace: HapticTrace, xyz, *,
             resplit[i] = True
     moved = np.linalg.norm(xyz_new - trace.contact_xyz, axis=1)
     out = HapticTrace(xyz_new, ft, fn, trace.t, trace.force, trace.press, trace.tip_axis)
-    return ContactFit(trace=out, moved=moved, tilt=tilt, resplit=resplit)
+    return ContactFit(trace=out, moved=moved, tilt=tilt, resplit=resplit, mixed=mixed)

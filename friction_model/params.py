@@ -83,6 +83,11 @@ class AssociationParams:
         "force, press and ridge (friction_model.contact); on the tuning seeds' replayed "
         "strokes 15 % of samples sat over another material than the one touched",
         "tuned")
+    footprint_edges: bool = param(
+        True, "set aside, as edge samples, those whose possibly-touching stretch of the "
+        "fingertip covers two colours: a rigid flat tip square to a face touches at one end "
+        "or the other by a fraction of a mm of tilt the cloud cannot see, 14.5 mm from the "
+        "recorded point", "tuned")
     contact_half_width: float = param(
         0.0055, "m across the ridge a cloud point may lie and be under the fingertip: the "
         "flat tip's half width (franka_panda finger.obj)", "physics")
@@ -90,9 +95,23 @@ class AssociationParams:
         0.0003, "m below the highest point of the surface fitted under the ridge a stretch of "
         "it may stand and still touch: the contact's penetration and the pad's give (a few "
         "tenths of a mm)", "physics")
+    contact_relief: float = param(
+        0.001, "m the surface fitted under the fingertip's ridge must vary along it before "
+        "one end is taken to touch rather than the whole ridge: the capture's depth noise "
+        "over ~100 points leaves a few tenths of a mm of the fit uncertain", "physics")
+    contact_depth_band: float = param(
+        0.006, "m behind the proudest points under the ridge beyond which points are another "
+        "face (the top behind a side face's rim): a 3 cm crest falls 3.6 mm over the half "
+        "ridge, a 10 deg face 2.6 mm", "physics")
+    contact_min_angle: float = param(
+        5.0, "deg between the cloud's normal at a located contact and the press above which "
+        "the force is split about the cloud's normal: on the tuning seeds' replayed strokes "
+        "3-6 deg did equally (per-material median reading error 0.068-0.070), 8 deg "
+        "0.079, the press split alone 0.083; a 5 deg tilt moves mu 0.5 by ~0.11", "tuned")
     contact_normal_radius: float = param(
         0.008, "m round a located contact of the plane fitted for its normal (as "
-        "split_on_surface)")
+        "split_on_surface; 12 mm did worse on the tuning seeds' replayed strokes, 0.075-0.083)",
+        "tuned")
     edge_k: int = param(
         96, "neighbours searched round a sample: reaches edge_radius in a merged 3-view "
         "capture (~2 mm spacing); 24 stopped at ~4 mm and missed edges")

@@ -5,7 +5,8 @@ OBJ and, for a concave mesh, pybullet's V-HACD decomposition of it into
 ``.vhacd-cache/`` beside the object file (``MeshData.cache``), named by the
 sha256 of the mesh file's bytes (plus the material selected from it) and a hash
 of the V-HACD parameters, so a changed mesh never meets an old decomposition.
-Where V-HACD's pieces stand out of the surface, surface tiles replace them.
+Where V-HACD's pieces stand out of the surface, or reach the surface over another
+material's faces, surface tiles replace them.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from fgrasp_core.fileio import atomic_write
 
 from ..objects.mesh_parts import MeshData, mesh_sdf
 
-__all__ = ["VHACD_PARAMS", "MAX_PROUD", "TILE_AREA", "TILE_DEPTH", "visual_file",
+__all__ = ["VHACD_PARAMS", "MAX_PROUD", "MAX_FOREIGN", "TILE_AREA", "TILE_DEPTH", "visual_file",
            "collision_file", "read_hulls"]
 
 #: V-HACD parameters (pybullet ``p.vhacd`` keywords); part of the cache key.
@@ -36,6 +37,17 @@ MAX_PROUD = 0.002
 #: Surface tiles: about one per this area (m^2), at most this thick (m).
 TILE_AREA = 0.012 ** 2
 TILE_DEPTH = 0.004
+#: A material's V-HACD pieces are replaced by its surface tiles when more than this share
+#: of their outer surface (on the object's surface) lies over another material's faces: the slice
+#: closed by cones from the centre (:func:`_slice_file`) reaches round a bent or
+#: non-star-shaped object, and pybullet then gives the finger this material's friction on
+#: the other's face (on the tuning seeds' strokes 11 % of the samples felt a friction other
+#: than the face's under the finger).
+MAX_FOREIGN = 0.01
+#: m from the object's surface within which a hull sample is on it.
+ON_SURFACE = 0.001
+#: m from a material's own faces beyond which a hull sample on the surface is another's.
+FOREIGN_DISTANCE = 0.002
 
 
 def _writable(md: MeshData) -> Path:
@@ -117,8 +129,8 @@ def read_hulls(path: Path) -> list[np.ndarray]:
     return hulls
 
 
-def _proud(md: MeshData, hulls: list[np.ndarray]) -> float:
-    """Return the 99th-percentile height (m) of the hulls' surfaces above the mesh."""
+def _hull_samples(md: MeshData, hulls: list[np.ndarray]) -> np.ndarray | None:
+    """Return points (m, 3) sampled on the hulls' surfaces (shape frame), None if none."""
     import trimesh
 
     rng = np.random.default_rng(0)
@@ -127,11 +139,29 @@ def _proud(md: MeshData, hulls: list[np.ndarray]) -> float:
         if len(h) >= 4:
             hull = trimesh.convex.convex_hull(h * md.scale)
             pts.append(trimesh.sample.sample_surface(hull, 400, seed=rng)[0])
-    if not pts:
+    return np.concatenate(pts) if pts else None
+
+
+def _proud(md: MeshData, q: np.ndarray | None) -> float:
+    """Return the 99th-percentile height (m) of the hull samples ``q`` above the mesh."""
+    if q is None:
         return np.inf
-    q = np.concatenate(pts)
     solid = md.whole if md.whole is not None else md
     return float(np.percentile(mesh_sdf(solid, q), 99))
+
+
+def _foreign(md: MeshData, q: np.ndarray | None) -> float:
+    """Return the share of the hull samples ``q`` of a material's pieces on the object's
+    surface (within :data:`ON_SURFACE`) that lie where another material's faces are (more
+    than :data:`FOREIGN_DISTANCE` from this material's own): a finger touching there
+    would feel this material's friction on the other's face."""
+    if q is None or md.whole is None:
+        return 0.0
+    on_surface = np.abs(mesh_sdf(md.whole, q)) <= ON_SURFACE
+    if not on_surface.any():
+        return 0.0
+    own = np.abs(mesh_sdf(md, q[on_surface]))
+    return float(np.mean(own > FOREIGN_DISTANCE))
 
 
 def _tiles(md: MeshData) -> list[np.ndarray]:
@@ -192,8 +222,9 @@ def collision_file(md: MeshData, pb) -> str:
     A convex mesh is its own hull (the visual OBJ). A concave one is
     decomposed by V-HACD once, into ``<hash>-vhacd-<params>.obj`` in the
     cache; where V-HACD's pieces stand more than :data:`MAX_PROUD` out of the
-    surface (it stops splitting small, thin or open shapes early) they are
-    replaced by surface tiles, saved under the same name, so the check runs
+    surface (it stops splitting small, thin or open shapes early), or cover more
+    than :data:`MAX_FOREIGN` of their surface with another material's faces, they
+    are replaced by surface tiles, saved under the same name, so the check runs
     once too.
     """
     src = visual_file(md)
@@ -202,7 +233,9 @@ def collision_file(md: MeshData, pb) -> str:
     if md.whole is not None:
         src = _slice_file(md)
     key = json.dumps({"vhacd": VHACD_PARAMS, "max_proud": MAX_PROUD, "tile_area": TILE_AREA,
-                      "tile_depth": TILE_DEPTH}, sort_keys=True)
+                      "tile_depth": TILE_DEPTH, "max_foreign": MAX_FOREIGN,
+                      "on_surface": ON_SURFACE, "foreign_distance": FOREIGN_DISTANCE},
+                     sort_keys=True)
     phash = hashlib.sha256(key.encode()).hexdigest()[:12]
     out = Path(md.cache) / f"{md.key}-vhacd-{phash}.obj"
     if out.exists():
@@ -214,14 +247,17 @@ def collision_file(md: MeshData, pb) -> str:
     with _quiet_stdout():
         pb.vhacd(src, str(tmp), str(log), **VHACD_PARAMS)
     hulls = read_hulls(tmp) if tmp.exists() else []
-    proud = _proud(md, hulls)
-    if proud > MAX_PROUD:
-        print(f"  V-HACD's {len(hulls)} piece(s) stand {proud * 1000:.1f} mm out of the "
-              f"surface: surface tiles instead", file=sys.stderr)
+    q = _hull_samples(md, hulls)
+    proud = _proud(md, q)
+    foreign = _foreign(md, q) if proud <= MAX_PROUD else 0.0
+    if proud > MAX_PROUD or foreign > MAX_FOREIGN:
+        why = (f"stand {proud * 1000:.1f} mm out of the surface" if proud > MAX_PROUD else
+               f"put {100 * foreign:.0f} % of their outer surface on other materials' faces")
+        print(f"  V-HACD's {len(hulls)} piece(s) {why}: surface tiles instead",
+              file=sys.stderr)
         hulls = _tiles(md)
         _write_hulls(tmp, hulls, f"surface tiles of {Path(md.file).name} {md.selector} "
-                                 f"sha256 {md.sha256} (V-HACD stood {proud * 1000:.1f} mm "
-                                 f"proud)")
+                                 f"sha256 {md.sha256} (V-HACD's pieces {why})")
     if not hulls:
         raise InputError(f"no convex pieces found for {Path(md.file).name!r} (log: {log})",
                          field="file", code="mesh")
