@@ -2,8 +2,9 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/diagnose_readings.py RUNS [--json OUT] [--samples OUT.npz]
-        [--max-objects N]
+    .venv/bin/python benchmarks/diagnose_readings.py RUNS [--samples OUT.npz] [--json OUT]
+        [--max-objects N] [--only gen_00002 ...]
+    .venv/bin/python benchmarks/diagnose_readings.py --from-samples OUT.npz [--json OUT]
 
 ``RUNS`` is the folder of an ``fgrasp experiment generalise`` run on the tuning
 seeds (``friction_model.params.TUNING_SEEDS``; any other seed is refused). Each kept
@@ -25,8 +26,13 @@ diagnosis only; nothing of it reaches the estimator):
   (:func:`friction_model.haptics.split_on_surface`).
 
 The four differences add up to ``read - mu_assigned``. Samples touching two
-materials at once are flagged ``boundary``; samples within 3 mm of a mesh edge
-(a dihedral over 30 deg) ``edge``.
+materials at once are flagged ``boundary``; ``part_mesh_true`` is the object
+file's material at pybullet's contact point (where it differs from the link
+touched, the simulator's collision pieces put one material's friction on
+another's face). The summary also re-associates the replayed samples offline
+with the old reading (the recorded point, the press split) and the new one
+(:func:`friction_model.contact.locate_contacts`) and compares each material's
+median reading with its truth.
 """
 
 from __future__ import annotations
@@ -213,16 +219,104 @@ def replay(runs_dir: str, max_objects: int | None = None, only=None) -> dict:
         [os.path.basename(f) for f in folders])}
 
 
+def _material_errors(data: dict, **assoc_kw) -> np.ndarray:
+    """Return |median reading - truth| (one per object and material with >= 3 samples) of
+    the samples as :func:`friction_model.association.associate` keeps and assigns them
+    (``assoc_kw``: its keywords), truth being the assigned cloud point's material."""
+    from friction_model.association import associate
+    from friction_model.haptics import HapticTrace
+    from friction_model.params import ASSOCIATION
+
+    kw = {"edge_radius": ASSOCIATION.edge_radius, "force_ratio": ASSOCIATION.force_ratio,
+          "max_mu": ASSOCIATION.max_mu} | assoc_kw
+    rows = []
+    for o in np.unique(data["obj"]):
+        s = data["obj"] == o
+        xyz, part, mu = data[f"cloud_{o}"], data[f"part_{o}"], data[f"mu_{o}"]
+        f, n = data["force"][s], -data["press"][s]
+        fn = (f * n).sum(1)
+        ft = np.linalg.norm(f - fn[:, None] * n, axis=1)
+        tr = HapticTrace(data["xyz"][s], ft, fn, np.arange(s.sum()) * 0.01, f,
+                         data["press"][s], data["tip"][s])
+        a = associate(tr, xyz, data[f"rgb_{o}"], **kw)
+        pa = part[a.point_index]
+        for p in np.unique(pa[pa >= 0]):
+            sel = pa == p
+            if sel.sum() >= 3:
+                rows.append(abs(float(np.median(a.mu[sel])) - float(mu[p])))
+    return np.array(rows)
+
+
+def summarise(data: dict) -> dict:
+    """Return the error split of the replayed samples (see the module doc) as a dict."""
+    ok = data["part_assigned"] >= 0
+    read, pt, nt, ml, ma = (data[k][ok] for k in ("read", "press_true", "normal_true",
+                                                    "mu_link", "mu_assigned"))
+    out: dict = {"n_samples": int(ok.sum()), "n_objects": int(len(np.unique(data["obj"]))),
+                 "sample_abs_error": {"mean": float(np.mean(np.abs(read - ma))),
+                                      "median": float(np.median(np.abs(read - ma)))}}
+    out["causes_mean_abs"] = {
+        "sensor (F/T against the contact force, both split about the press)":
+            float(np.mean(np.abs(read - pt))),
+        "normal (press against the contacts' own normal)": float(np.mean(np.abs(pt - nt))),
+        "stick or transient (true-normal ratio against the links' mu)":
+            float(np.mean(np.abs(nt - ml))),
+        "association (the links' mu against the assigned point's material)":
+            float(np.mean(np.abs(ml - ma)))}
+    tilt, pos = data["tilt"][ok], data["pos_err"][ok]
+    wrong = data["part_assigned"][ok] != data["part_link"][ok]
+    out["flags"] = {
+        "contact tilt from the press (deg): median, p90": [float(np.median(tilt)),
+                                                           float(np.percentile(tilt, 90))],
+        "contact to recorded point (m): median, p90": [float(np.median(pos)),
+                                                       float(np.percentile(pos, 90))],
+        "share touching two materials at once": float(np.mean(data["boundary"][ok])),
+        "share assigned to another material than the one touched": float(np.mean(wrong)),
+        "share of |error| on samples tilted > 5 deg": float(
+            np.abs(read - ma)[tilt > 5].sum() / np.abs(read - ma).sum()),
+        "share of |error| on samples assigned to the wrong material": float(
+            np.abs(read - ma)[wrong].sum() / np.abs(read - ma).sum()),
+        "share of |error| in the first 0.1 s of a stroke": float(
+            np.abs(read - ma)[data["t_rel"][ok] < 0.1].sum() / np.abs(read - ma).sum())}
+    if "part_mesh_true" in data:
+        pm = data["part_mesh_true"][ok]
+        nb = ~data["boundary"][ok]
+        out["flags"]["share (off boundaries) where pybullet's link is not the mesh's "
+                     "material at the contact"] = float(
+                         np.mean(pm[nb] != data["part_link"][ok][nb]))
+    variants = {"recorded point, press split (the old reading)": {"locate": False},
+                "located, cloud normal, footprint edges (the new reading)": {},
+                "located, cloud normal, no footprint edges": {"footprint_edges": False}}
+    out["per_material_abs_median_error"] = {}
+    for name, kw in variants.items():
+        r = _material_errors(data, **kw)
+        out["per_material_abs_median_error"][name] = {
+            "n": len(r), "mean": float(r.mean()), "median": float(np.median(r)),
+            "p90": float(np.percentile(r, 90)), "over_0.1": int(np.sum(r > 0.1))}
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("runs")
+    ap.add_argument("runs", nargs="?", help="a generalise run on the tuning seeds")
     ap.add_argument("--samples", help="write the per-sample arrays here (.npz)")
+    ap.add_argument("--from-samples", help="summarise these arrays instead of replaying")
     ap.add_argument("--max-objects", type=int)
     ap.add_argument("--only", nargs="*", help="names of the runs to replay (gen_00002 ...)")
+    ap.add_argument("--json", help="write the summary here")
     args = ap.parse_args()
-    data = replay(args.runs, args.max_objects, args.only)
-    if args.samples:
-        np.savez(args.samples, **data)
+    if args.from_samples:
+        data = dict(np.load(args.from_samples))
+    elif args.runs:
+        data = replay(args.runs, args.max_objects, args.only)
+        if args.samples:
+            np.savez(args.samples, **data)
+    else:
+        ap.error("give RUNS or --from-samples")
+    summary = summarise(data)
+    print(json.dumps(summary, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps(summary, indent=1) + "\n")
     return 0
 
 

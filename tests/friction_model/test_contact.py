@@ -55,7 +55,7 @@ def _on_plane(normal, x, y):
     return np.column_stack([x, y, -(n[0] * x + n[1] * y) / n[2]])
 
 
-@pytest.mark.parametrize("tilt_deg, mu", [(12.0, 0.3), (-12.0, 0.3), (15.0, 0.8), (-10.0, 1.1)])
+@pytest.mark.parametrize(("tilt_deg", "mu"), [(12.0, 0.3), (-12.0, 0.3), (15.0, 0.8), (-10.0, 1.1)])
 def test_tilt_in_the_sliding_plane_is_read_with_the_cloud_normal(tilt_deg, mu):
     """The face leans along the path: the flat tip touches with its rim across the whole
     ridge, and the press split reads tan(atan(mu) +- tilt); the cloud-normal split reads mu."""
@@ -139,7 +139,6 @@ def test_convex_cylinder_contact_is_where_the_face_is_square_to_the_press():
 
 
 def test_trace_fields_round_trip_and_concatenate():
-    rng = np.random.default_rng(5)
     normal = [0.0, 0.0, 1.0]
     x = np.linspace(0, 0.02, 5)
     tr = _stroke(_on_plane(normal, x, 0 * x), normal, 0.5)
@@ -147,10 +146,10 @@ def test_trace_fields_round_trip_and_concatenate():
     np.testing.assert_array_equal(back.press, tr.press)
     np.testing.assert_array_equal(back.tip_axis, tr.tip_axis)
     both = concatenate_traces([tr, back])
-    assert can_locate(both) and len(both.force) == 10
+    assert can_locate(both)
+    assert len(both.force) == 10
     bare = HapticTrace(tr.contact_xyz, tr.f_tangential, tr.f_normal, tr.t)
     assert not can_locate(concatenate_traces([tr, bare]))
-    assert rng is not None
 
 
 def test_bad_fields_are_named():

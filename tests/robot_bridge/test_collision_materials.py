@@ -71,7 +71,8 @@ def test_pieces_over_other_materials_faces_become_tiles(tmp_path):
     fake = _WholeTilesVhacd(md.whole)
     path = Path(mesh_shapes.collision_file(md, fake))
     first = path.read_text().splitlines()[0]
-    assert "surface tiles" in first and "other materials' faces" in first
+    assert "surface tiles" in first
+    assert "other materials' faces" in first
     hulls = mesh_shapes.read_hulls(path)
     q = mesh_shapes._hull_samples(md, hulls)
     assert mesh_shapes._foreign(md, q) < 0.03        # the boundary tiles spill a little

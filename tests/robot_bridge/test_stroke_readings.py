@@ -29,7 +29,8 @@ def board_run():
 @pytest.mark.slow
 def test_tilted_press_on_a_flat_board_reads_true_friction_with_the_cloud_normal(board_run):
     b, obj, trace = board_run
-    assert trace.press is not None and trace.tip_axis is not None
+    assert trace.press is not None
+    assert trace.tip_axis is not None
     np.testing.assert_allclose(np.linalg.norm(trace.tip_axis, axis=1), 0.0145)
     new = associate(trace, obj.xyz)
     old = associate(trace, obj.xyz, locate=False)
