@@ -104,6 +104,7 @@ def locate_contacts(trace: HapticTrace, xyz, *,
                     half_width: float = ASSOCIATION.contact_half_width,
                     height_tolerance: float = ASSOCIATION.contact_height_tolerance,
                     normal_radius: float = ASSOCIATION.contact_normal_radius,
+                    split_on_normal: bool = ASSOCIATION.contact_resplit,
                     min_angle: float = ASSOCIATION.contact_min_angle,
                     max_angle: float = ASSOCIATION.surface_normal_max_angle,
                     relief: float = ASSOCIATION.contact_relief,
@@ -125,6 +126,9 @@ def locate_contacts(trace: HapticTrace, xyz, *,
         m below the proudest candidate a candidate may stand and still be touched.
     normal_radius : float
         m round the located contact of the plane fitted for its normal.
+    split_on_normal : bool
+        Split the force about the cloud's normal at the located contact (else every
+        sample keeps the press split and only its contact moves).
     min_angle, max_angle : float
         Degrees between that normal and the press outside which the press split stands.
     relief : float
@@ -204,7 +208,7 @@ def locate_contacts(trace: HapticTrace, xyz, *,
         if cos < 0:
             n, cos = -n, -cos
         tilt[i] = float(np.degrees(np.arccos(min(cos, 1.0))))
-        if cos_max <= cos <= cos_min:
+        if split_on_normal and cos_max <= cos <= cos_min:
             f = trace.force[i]
             fn[i] = float(f @ n)
             ft[i] = float(np.linalg.norm(f - fn[i] * n))

@@ -103,6 +103,13 @@ class AssociationParams:
         0.006, "m behind the proudest points under the ridge beyond which points are another "
         "face (the top behind a side face's rim): a 3 cm crest falls 3.6 mm over the half "
         "ridge, a 10 deg face 2.6 mm", "physics")
+    contact_resplit: bool = param(
+        False, "split each sample's force about the cloud's normal at its located contact: "
+        "off, because on the tuning seeds' replayed strokes it changed the per-material "
+        "median reading error little (mean 0.068 with it above 5 deg, 0.068 without; median "
+        "0.013 against 0.020, p90 0.20 against 0.22) while on the library's yellow mug, "
+        "whose raised band meets the glaze in one colour, it read the band's step as a "
+        "tilted face (unexplored MAE 0.028 -> 0.049)", "library")
     contact_min_angle: float = param(
         5.0, "deg between the cloud's normal at a located contact and the press above which "
         "the force is split about the cloud's normal: on the tuning seeds' replayed strokes "

@@ -70,18 +70,18 @@ def test_tilt_in_the_sliding_plane_is_read_with_the_cloud_normal(tilt_deg, mu):
     expected_old = math.tan(math.atan(mu) + t)     # uphill when the face leans to -x
     assert np.median(old) == pytest.approx(expected_old, abs=0.02)
     assert abs(np.median(old) - mu) > 0.1
-    fit = locate_contacts(trace, pts)
+    fit = locate_contacts(trace, pts, split_on_normal=True)
     new, _ = friction_samples(fit.trace)
     assert np.median(new) == pytest.approx(mu, abs=0.03)
     assert np.all(np.abs(new - mu) < 0.04 * (1 + mu**2))    # ~1.3 deg of fitted normal
     assert fit.resplit.all()
     assert np.nanmedian(fit.tilt) == pytest.approx(abs(tilt_deg), abs=1.5)
-    # associate does the same when the trace carries force, press and ridge
+    # the default reading keeps the press split (friction_model.params: contact_resplit)
     assoc = associate(trace, pts)
-    assert np.median(assoc.mu) == pytest.approx(mu, abs=0.03)
-    assert assoc.n_resplit == len(trace)
-    assert np.median(associate(trace, pts, locate=False).mu) == pytest.approx(expected_old,
-                                                                               abs=0.02)
+    assert assoc.n_resplit == 0
+    assert np.median(assoc.mu) == pytest.approx(expected_old, abs=0.02)
+    split = associate(fit.trace, pts, locate=False)
+    assert np.median(split.mu) == pytest.approx(mu, abs=0.03)
 
 
 def test_flat_face_keeps_the_press_split_and_the_point():
@@ -92,7 +92,7 @@ def test_flat_face_keeps_the_press_split_and_the_point():
     x = np.linspace(-0.02, 0.02, 20)
     touch = _on_plane([0, 0, 1], x, np.zeros_like(x))
     trace = _stroke(touch, [0, 0, 1], 0.5)
-    fit = locate_contacts(trace, pts)
+    fit = locate_contacts(trace, pts, split_on_normal=True)
     assert not fit.resplit.any()
     assert np.max(fit.moved) < 0.004
     np.testing.assert_allclose(friction_samples(fit.trace)[0], 0.5, atol=1e-9)
@@ -111,7 +111,7 @@ def test_tilt_across_the_path_moves_the_contact_to_the_ridges_upper_end():
     centre = _on_plane(normal, x, np.zeros_like(x))
     touch = centre + np.array([0.0, HALF, 0.0]) + np.array([0.0, 0.0, HALF * math.tan(t)])
     trace = _stroke(touch, normal, 0.6, recorded=centre)
-    fit = locate_contacts(trace, pts)
+    fit = locate_contacts(trace, pts, split_on_normal=True)
     np.testing.assert_allclose(fit.trace.contact_xyz[:, 1], HALF, atol=0.003)
     side_b = pts[:, 1] > 0.008                   # material B, beside the centre's A
     assert np.all(side_b[associate(trace, pts).point_index])

@@ -1,12 +1,14 @@
-"""Stroke readings against the simulator's truth: the reading model of
+"""Stroke readings against the simulator's truth: the cloud-normal reading model of
 :func:`friction_model.contact.locate_contacts` (the contact found along the fingertip's
-ridge on the captured cloud, the force split about the cloud's normal there) reads
-the true friction where the press-direction split does not."""
+ridge on the captured cloud, the force split about the cloud's normal there;
+``split_on_normal``, off by default) reads the true friction where the
+press-direction split does not."""
 
 import numpy as np
 import pytest
 
 from friction_model.association import associate
+from friction_model.contact import locate_contacts
 from friction_model.filtering import filter_cloud
 from robot_bridge.objects import true_friction
 from robot_bridge.sim.pybullet_backend import PybulletBackend
@@ -32,9 +34,10 @@ def test_tilted_press_on_a_flat_board_reads_true_friction_with_the_cloud_normal(
     assert trace.press is not None
     assert trace.tip_axis is not None
     np.testing.assert_allclose(np.linalg.norm(trace.tip_axis, axis=1), 0.0145)
-    new = associate(trace, obj.xyz)
+    fit = locate_contacts(trace, obj.xyz, split_on_normal=True)
+    assert fit.resplit.mean() > 0.8
+    new = associate(fit.trace, obj.xyz, locate=False)
     old = associate(trace, obj.xyz, locate=False)
-    assert new.n_resplit > 0.8 * len(trace)
     for assoc, ok in ((new, True), (old, False)):
         truth = true_friction(b.spec, obj.xyz[assoc.point_index],
                               world_from_object=b.object_pose())
