@@ -18,19 +18,6 @@ from robot_bridge.objects.library import load_object
 from robot_bridge.sim import mesh_shapes
 
 
-class _HullVhacd:
-    """Stands in for pybullet's V-HACD: one piece, the convex hull of the input."""
-
-    def vhacd(self, src, out, log, **params):
-        import trimesh
-
-        hull = trimesh.load(src, force="mesh").convex_hull
-        body = "\n".join([f"v {a} {b} {c}" for a, b, c in hull.vertices]
-                         + [f"f {a} {b} {c}" for a, b, c in hull.faces + 1])
-        with open(out, "w") as fh:
-            fh.write("o convex_0\n" + body + "\n")
-
-
 def _shares(tmp_path, seed):
     g = generate_object(seed, tmp_path)
     spec = load_object(g.file)
