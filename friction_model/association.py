@@ -25,6 +25,7 @@ import numpy as np
 from fgrasp_core.checks import InputError
 from fgrasp_core.tolerances import DIVISION_FLOOR
 
+from .contact import can_locate, locate_contacts
 from .haptics import HapticTrace, friction_samples
 from .params import ASSOCIATION
 
@@ -58,6 +59,9 @@ class Association:
         band (see ``force_ratio`` of :func:`associate`).
     dropped_implausible : int
         Samples dropped because their friction exceeded ``max_mu``.
+    n_resplit : int
+        Samples of the trace whose force was split about the cloud's normal at
+        their located contact (:func:`friction_model.contact.locate_contacts`).
     """
 
     point_index: np.ndarray
@@ -70,6 +74,7 @@ class Association:
     dropped_edge: int = 0
     dropped_transient: int = 0
     dropped_implausible: int = 0
+    n_resplit: int = 0
 
     def __len__(self) -> int:
         return len(self.point_index)
@@ -81,7 +86,9 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
               edge_radius: float = 0.0,
               edge_color_jump: float = ASSOCIATION.edge_color_jump,
               force_ratio: float | None = None,
-              max_mu: float | None = None) -> Association:
+              max_mu: float | None = None,
+              locate: bool = ASSOCIATION.locate_contacts,
+              footprint_edges: bool = ASSOCIATION.footprint_edges) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
 
     Parameters
@@ -109,6 +116,16 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     max_mu : float or None
         Samples with ``mu`` above this are dropped as implausible. None
         (default) keeps them.
+    locate : bool
+        When the trace carries its force, press direction and fingertip ridge,
+        first move each contact to where the ridge touched ``xyz`` and split its
+        force about the cloud's normal there
+        (:func:`friction_model.contact.locate_contacts`); a trace without them is
+        used as it is.
+    footprint_edges : bool
+        With ``locate``, colours and ``edge_radius > 0``: a sample is also set aside
+        as an edge one when the stretch of the fingertip that may have touched covers
+        two colours (``ContactFit.mixed``).
 
     Raises
     ------
@@ -128,6 +145,14 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     if not max_distance > 0:
         raise InputError(f"max_distance must be > 0 m, got {max_distance}",
                          field="max_distance", code="range")
+    n_resplit = 0
+    mixed = None
+    if locate and can_locate(trace):
+        with_rgb = footprint_edges and edge_radius > 0 and rgb is not None
+        fit = locate_contacts(trace, xyz, rgb=rgb if with_rgb else None,
+                              color_jump=edge_color_jump)
+        trace, n_resplit = fit.trace, int(fit.resplit.sum())
+        mixed = fit.mixed if with_rgb else None
     mu, keep = friction_samples(trace, min_normal_force=min_normal_force)
     if not keep.any():
         raise InputError(
@@ -168,6 +193,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     dropped_edge = 0
     if edge_radius > 0 and rgb is not None and len(point):
         edge = _near_colour_edge(tree, xyz, rgb, point, edge_radius, edge_color_jump)
+        if mixed is not None:
+            edge |= mixed[sample]
         if not edge.all():
             keep_k = ~edge
             dropped_edge = int(edge.sum())
@@ -179,7 +206,7 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
                                           - dropped_implausible),
                        dropped_far=int((~near).sum()), dropped_edge=dropped_edge,
                        dropped_transient=dropped_transient,
-                       dropped_implausible=dropped_implausible)
+                       dropped_implausible=dropped_implausible, n_resplit=n_resplit)
 
 
 def _near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:
