@@ -24,7 +24,7 @@ __all__ = ["GraspPipelineResult", "grasp_from_cloud", "PLAN_OPTIONS", "MESH_OPTI
 #: table, then the ranking and the hold margin's inputs (mass, density, grip force, finger).
 PLAN_OPTIONS = ("n_approaches", "num_edges", "contact_radius", "support_z", "max_tilt",
                 "rank", "object_mass", "density", "grip_force", "torsion_radius",
-                "patch_radius")
+                "patch_radius", "torsion_model")
 #: Keywords of :func:`meshing.reconstruct` a caller may set.
 MESH_OPTIONS = ("method", "depth", "feature_size", "max_faces", "density_quantile", "max_gap",
                 "crop_margin", "k_normals", "orient", "min_component")
@@ -87,7 +87,9 @@ def _check_hold_options(plan_kw: dict) -> None:
         if plan_kw.get(name) is not None:
             check_mass_value(plan_kw[name], name, unit, upper)
     HoldParams(grip_force=plan_kw.get("grip_force", DEFAULT_GRIP_FORCE),
-               patch_radius=plan_kw.get("patch_radius", 0.0))
+               patch_radius=plan_kw.get("patch_radius", 0.0),
+               **({"torsion_model": plan_kw["torsion_model"]}
+                  if "torsion_model" in plan_kw else {}))
 
 
 def grasp_from_cloud(cloud, trace, *, friction: str = "lcb:2",

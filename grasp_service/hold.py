@@ -61,13 +61,14 @@ import numpy as np
 from fgrasp_core.checks import InputError, check_array
 from fgrasp_core.tolerances import DIVISION_FLOOR, NO_DIRECTION, ROTATION_TOLERANCE
 
+from .contact_patch import PatchParams, check_levers
 from .object_mass import check_mass_value
 from .params import METRIC
 from .quality import QualityParams, contact_wrenches
 
 __all__ = ["HoldParams", "HoldProblem", "path_gravity", "hold_margin", "DEFAULT_GRIP_FORCE",
            "MAX_GRIP_FORCE", "GRAVITY", "PANDA_START_ROTATION", "STAGES", "DEFAULT_COM_SPREAD",
-           "DEFAULT_MU_MODEL_SD", "DEFAULT_N_COM"]
+           "DEFAULT_MU_MODEL_SD", "DEFAULT_N_COM", "TORSION_MODELS", "DEFAULT_TORSION_MODEL"]
 
 #: Grip force (N) of the trial (the paper's 20 N, the Panda's finger limit).
 DEFAULT_GRIP_FORCE = 20.0
@@ -94,6 +95,10 @@ DEFAULT_MU_MODEL_SD = 0.13
 #: hypothesis ``d mod n_com``): each hypothesis costs LPs, and 8 x 32 draws kept the
 #: estimate within the exactness checks (tests/grasp_service/test_hold_probability.py).
 DEFAULT_N_COM = 8
+#: The hold model's torsion levers: one for every contact, or each contact's from its patch.
+TORSION_MODELS = ("uniform", "patch")
+#: The default of :attr:`HoldParams.torsion_model`.
+DEFAULT_TORSION_MODEL = "uniform"
 #: Stage labels of the sampled orientations.
 STAGES = ("lift", "return", "rotate")
 # Blocks per linprog call: 25-200 cost about the same per block (50 the least, measured).
@@ -144,6 +149,15 @@ class HoldParams:
     n_com : int
         Centre-of-mass hypotheses the draws share (:data:`DEFAULT_N_COM`; one when
         ``com_spread`` is 0).
+    torsion_model : {"uniform", "patch"}
+        ``uniform``: every contact's torsion lever is ``contact_radius``; ``patch``:
+        each contact's lever comes from the patch its pad gets on the mesh
+        (:func:`grasp_service.contact_patch.torsion_levers`, ``contact_radius`` being
+        the full pad's), where the caller has the mesh (:func:`score_grasps
+        <grasp_service.hold_scores.score_grasps>`, the planner).
+    patch_gap, patch_floor : float
+        The patch model's gap and single-point lever (m,
+        :class:`grasp_service.contact_patch.PatchParams`).
     """
 
     grip_force: float = DEFAULT_GRIP_FORCE
@@ -159,8 +173,15 @@ class HoldParams:
     com_spread: float = DEFAULT_COM_SPREAD
     mu_model_sd: float = DEFAULT_MU_MODEL_SD
     n_com: int = DEFAULT_N_COM
+    torsion_model: str = DEFAULT_TORSION_MODEL
+    patch_gap: float = PatchParams.gap
+    patch_floor: float = PatchParams.floor
 
     def __post_init__(self):
+        if self.torsion_model not in TORSION_MODELS:
+            raise InputError(f"torsion_model: must be one of {', '.join(TORSION_MODELS)}, got "
+                             f"{self.torsion_model!r}", field="torsion_model", code="format")
+        PatchParams(gap=self.patch_gap, floor=self.patch_floor)
         object.__setattr__(self, "grip_force",
                            check_mass_value(self.grip_force, "grip_force", "N", MAX_GRIP_FORCE))
         QualityParams(self.num_edges, self.contact_radius)
@@ -375,6 +396,10 @@ class HoldProblem:
         Contact columns take torques about ``com``; a hypothesis only moves the
         weight's torque, ``delta x W``, which is linear in ``delta`` (so one LP's
         dual bounds the margin at every hypothesis).
+    torsion_radii : (b, 2) float, optional
+        Each contact's soft-finger lever ``r_i`` (m, in [0, 0.05]): its torsion
+        columns get ``gamma_i = (2/3) mu_i r_i`` (default: ``params.contact_radius``
+        for every contact, bit for bit the uniform model).
 
     Attributes
     ----------
@@ -386,7 +411,8 @@ class HoldProblem:
     """
 
     def __init__(self, points, normals, world_from_gripper, com, mass: float,
-                 params: HoldParams = HoldParams(), *, scale: float = 0.1, com_offsets=None):
+                 params: HoldParams = HoldParams(), *, scale: float = 0.1, com_offsets=None,
+                 torsion_radii=None):
         p = check_array(points, "points", (None, 2, 3), allow_empty=True)
         b = len(p)
         n = check_array(normals, "normals", (b, 2, 3), allow_empty=True)
@@ -399,7 +425,9 @@ class HoldProblem:
         self.distinct = _distinct(self.directions)
         ne = params.num_edges
         zeros = np.zeros((b, 2))
-        kw = dict(num_edges=ne, contact_radius=params.contact_radius)
+        radius = params.contact_radius if torsion_radii is None else \
+            check_levers(torsion_radii, b)
+        kw = dict(num_edges=ne, contact_radius=radius)
         cols0 = contact_wrenches(p, n, zeros, c, scale, **kw).reshape(b, 2, ne + 2, 6)
         cols1 = contact_wrenches(p, n, zeros + 1.0, c, scale, **kw).reshape(b, 2, ne + 2, 6)
         self._friction = ne + 2               # columns per contact that grow with mu
@@ -540,7 +568,8 @@ def _patch_columns(points, normals, com, a: float, scale: float) -> np.ndarray:
 
 
 def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
-                params: HoldParams = HoldParams()) -> tuple[np.ndarray, np.ndarray]:
+                params: HoldParams = HoldParams(), *, torsion_radii=None
+                ) -> tuple[np.ndarray, np.ndarray]:
     """Return the hold margin of each grasp and the test stage that limits it.
 
     Parameters
@@ -554,6 +583,8 @@ def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
     mass : float
         kg.
     params : HoldParams
+    torsion_radii : (b, 2) float, optional
+        Per-contact torsion levers (m); default ``params.contact_radius`` for all.
 
     Returns
     -------
@@ -563,7 +594,8 @@ def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
     stage : (b,) int
         Index into :data:`STAGES` of the limiting orientation.
     """
-    prob = HoldProblem(points, normals, world_from_gripper, com, mass, params)
+    prob = HoldProblem(points, normals, world_from_gripper, com, mass, params,
+                       torsion_radii=torsion_radii)
     mu = check_array(mu, "mu", (prob.b, 2), allow_empty=True)
     if mu.size and mu.min() < 0:
         raise InputError("mu: friction coefficients must be >= 0", field="mu", code="range")

@@ -21,7 +21,7 @@ from meshing.friction_mesh import FrictionMesh
 from .grasp import FrictionMode, Grasp
 from .gripper import PandaHand
 from .hold import DEFAULT_GRIP_FORCE, HoldParams
-from .hold_scores import check_rank, hold_summary, rank_order, score_contacts
+from .hold_scores import check_rank, hold_summary, patch_levers, rank_order, score_contacts
 from .object_mass import MassEstimate, estimate_mass
 from .params import METRIC, SAMPLER
 from .planning_cache import PLANNING_CACHE, PlanningCache, build_structures
@@ -154,8 +154,8 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
          hand: PandaHand | None = None, progress: bool = False, rank: str = "quality",
          object_mass: float | None = None, density: float | None = None,
          grip_force: float = DEFAULT_GRIP_FORCE, torsion_radius: float | None = None,
-         patch_radius: float = 0.0, hold_params: HoldParams | None = None,
-         score_hold: bool = True,
+         patch_radius: float = 0.0, torsion_model: str | None = None,
+         hold_params: HoldParams | None = None, score_hold: bool = True,
          cache: PlanningCache | None = PLANNING_CACHE) -> PlanResult:
     """Return ranked parallel-jaw grasps on ``mesh`` planned with per-contact friction.
 
@@ -199,6 +199,11 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         Largest normal force of each finger, N.
     torsion_radius : float, optional
         The hold model's soft-finger radius ``r_c`` (m; default ``contact_radius``).
+    torsion_model : {"uniform", "patch"}, optional
+        ``uniform``: ``r_c`` at every contact; ``patch``: each contact's lever from the
+        patch its pad gets on the mesh, ``r_c`` the full pad's
+        (:mod:`grasp_service.contact_patch`). Default: ``uniform`` when
+        ``torsion_radius`` is given, else ``hold_params``'s (:class:`HoldParams`'s).
     patch_radius : float
         The hold model's finger-pad half-size (m; default 0, a soft point contact);
         see :class:`grasp_service.hold.HoldParams`.
@@ -228,10 +233,13 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     if not score_hold and rank != "quality":
         raise InputError(f"rank {rank!r} needs the hold scores (score_hold=True)",
                          field="rank", code="format")
-    hold_params = replace(hold_params or HoldParams(), grip_force=grip_force,
+    base = hold_params or HoldParams()
+    if torsion_model is None:
+        torsion_model = base.torsion_model if torsion_radius is None else "uniform"
+    hold_params = replace(base, grip_force=grip_force,
                           num_edges=num_edges, patch_radius=patch_radius,
                           contact_radius=contact_radius if torsion_radius is None
-                          else torsion_radius)
+                          else torsion_radius, torsion_model=torsion_model)
     if max_tilt is not None and not (np.isfinite(max_tilt) and 0.0 <= max_tilt <= np.pi):
         raise InputError(f"max_tilt must be an angle in [0, pi] rad or None, got {max_tilt!r}",
                          field="max_tilt", code="range")
@@ -336,11 +344,16 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     est_mu = mesh.face_mu[pairs.faces]
     hold = p_hold = p_full = None
     t_hold = time.perf_counter()
+    levers = None
+    if score_hold and hold_params.torsion_model == "patch":  # each contact's, once
+        levers = np.zeros((b, 2))
+        levers[idx] = patch_levers(tm, pairs.points[idx], poses[idx, chosen[idx]], hold_params)
     if rank != "quality":  # every valid candidate is scored to be ranked
         scores = score_contacts(pairs.points[idx], pairs.normals[idx], pairs.mu[idx],
                                 est_mu[idx], var[idx], poses[idx, chosen[idx]], mass,
                                 hold_params, probability=rank == "p_hold",
-                                contenders=top_k + _P_HOLD_MARGIN)
+                                contenders=top_k + _P_HOLD_MARGIN,
+                                torsion_radii=None if levers is None else levers[idx])
         hold, p_hold, p_full = scores.hold, scores.p_hold, scores.p_full
     t_hold = time.perf_counter() - t_hold
     order = rank_order(quality, hold, p_hold, rank)
@@ -359,7 +372,9 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         kept_p = kept_p.copy()
         kept_p[first] = score_contacts(pairs.points[some], pairs.normals[some], pairs.mu[some],
                                        est_mu[some], var[some], poses[some, chosen[some]],
-                                       mass, hold_params).p_hold
+                                       mass, hold_params,
+                                       torsion_radii=None if levers is None else levers[some]
+                                       ).p_hold
         perm = rank_order(quality[keep], kept_hold, kept_p, rank)
         keep, kept_hold, kept_p = [keep[n] for n in perm], kept_hold[perm], kept_p[perm]
         t_hold += time.perf_counter() - t_kept
@@ -369,7 +384,8 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         t_kept = time.perf_counter()
         scores = score_contacts(pairs.points[picked], pairs.normals[picked], pairs.mu[picked],
                                 est_mu[picked], var[picked], poses[picked, chosen[picked]],
-                                mass, hold_params)
+                                mass, hold_params,
+                                torsion_radii=None if levers is None else levers[picked])
         kept_hold = scores.hold if kept_hold is None else kept_hold
         kept_p = scores.p_hold
         if rank == "p_hold":  # the full estimates may reorder them

@@ -119,6 +119,10 @@ def contact_wrenches(points, normals, mu, center, rho, *, num_edges=METRIC.num_e
         Torque reference point, metres.
     rho : float
         Torque scale, metres.
+    num_edges : int
+    contact_radius : float or (b, k) float
+        The soft finger's ``r_c`` (m): one for every contact, or one per contact
+        (the per-contact torsion levers of :mod:`grasp_service.contact_patch`).
 
     Returns
     -------
@@ -139,7 +143,7 @@ def contact_wrenches(points, normals, mu, center, rho, *, num_edges=METRIC.num_e
                                    * t2[:, :, None, :]))
     tau = np.cross(r[:, :, None, :], f) / rho
     cone = np.concatenate([f, tau], axis=-1)                       # (b, k, m, 6)
-    gamma = (2.0 / 3.0) * mu * contact_radius                      # (b, k)
+    gamma = (2.0 / 3.0) * mu * np.asarray(contact_radius, dtype=np.float64)     # (b, k)
     rn = np.cross(r, n)                                            # (b, k, 3)
     soft_plus = np.concatenate([n, (rn + gamma[..., None] * n) / rho], axis=-1)
     soft_minus = np.concatenate([n, (rn - gamma[..., None] * n) / rho], axis=-1)

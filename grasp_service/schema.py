@@ -51,7 +51,7 @@ VERSION = "fgrasp/1"
 PLAN_VERSION = "fgrasp/2"
 #: Plan- and grasp-request fields that need ``fgrasp/2``.
 PLAN_V2_FIELDS = ("rank", "object_mass", "density", "grip_force", "torsion_radius",
-                  "patch_radius")
+                  "patch_radius", "torsion_model")
 #: Versions each message accepts (default: :data:`VERSION` only).
 ACCEPTED_VERSIONS = {"plan-request": (VERSION, PLAN_VERSION),
                      "plan-reply": (VERSION, PLAN_VERSION),

@@ -86,7 +86,7 @@ def load_mesh(data_dir: str, doc: dict, blob: bytes | None):
 _PLAN_KEYS = ("n_samples", "top_k", "seed", "n_approaches", "num_edges", "contact_radius",
               "support_z", "max_tilt")
 _HOLD_KEYS = ("rank", "object_mass", "density", "grip_force", "torsion_radius",
-              "patch_radius")
+              "patch_radius", "torsion_model")
 
 
 def _do_plan(data_dir, doc, blob):
@@ -111,7 +111,9 @@ def _do_hold(data_dir, doc, blob):
     params = HoldParams(grip_force=doc.get("grip_force", DEFAULT_GRIP_FORCE),
                         patch_radius=doc.get("patch_radius", 0.0),
                         **({"contact_radius": doc["torsion_radius"]}
-                           if "torsion_radius" in doc else {}))
+                           if "torsion_radius" in doc else {}),
+                        **({"torsion_model": doc.get("torsion_model", "uniform")}
+                           if "torsion_radius" in doc or "torsion_model" in doc else {}))
     mesh = load_mesh(data_dir, doc, blob)
     scored, mass = score_grasps(mesh, grasps, friction=doc.get("friction"),
                                 object_mass=doc.get("object_mass"), density=doc.get("density"),

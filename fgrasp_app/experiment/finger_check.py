@@ -18,6 +18,16 @@ the object's true one here, so they differ only by the contact model. Then the
 two finger parameters of the hold model are fitted to the simulator's finger:
 the soft-finger radius ``r_c`` so the model's critical torsion offset matches,
 and the pad half-size ``patch_radius`` so its critical tub mass matches.
+
+A third family checks the torsion where the pad does not lie flat on a large
+face (:func:`patch_check`): the bar grasped so high that the pad overlaps only a
+strip of its face (``strip``), and cylinders of a few radii lying on their side
+between two square end plates (``cylinder``), each grasped across at growing
+offsets from the centre of mass. The model's critical offset (bisected on the
+offset) is given with the uniform lever ``r_c`` and with the patch model's
+per-contact levers (:mod:`grasp_service.contact_patch`, the patch predicted on
+the generated shape's mesh), and the patch model's ``gap`` is fitted to the
+cylinders.
 """
 
 from __future__ import annotations
@@ -27,9 +37,11 @@ from dataclasses import replace
 import numpy as np
 
 from grasp_service.grasp import Grasp
+from grasp_service.contact_patch import PAD_Z, PatchParams, torsion_levers
 from grasp_service.hold import HoldParams, hold_margin
 
-__all__ = ["finger_check", "bar_object", "tub_object", "top_down_grasp"]
+__all__ = ["finger_check", "patch_check", "bar_object", "tub_object", "cylinder_object",
+           "shape_mesh", "top_down_grasp"]
 
 _BAR = (0.12, 0.011, 0.015)        # bar half extents, m (the hammer shaft's cross-section)
 _BAR_MASS = 0.4                    # kg
@@ -37,6 +49,12 @@ _OFFSETS = (0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06, 0.08)
 _TUB = (0.035, 0.005, 0.08)        # outer half-width, wall, height (m)
 _TUB_MASSES = (0.1, 0.2, 0.4, 0.8, 1.2, 1.6, 2.0)
 _TUB_MU = 0.6
+_CYL_HALF_LENGTH = 0.1            # m
+_CYL_PLATE = 0.008                 # end plate thickness, m
+_CYL_RADII = (0.015, 0.025, 0.035)
+_CYL_OFFSETS = (0.0, 0.002, 0.004, 0.006, 0.008, 0.012, 0.016, 0.024, 0.04)
+_STRIPS = (0.004, 0.008, 0.012)    # height (m) of the bar's face strip the pad overlaps
+_PATCH_MU = 0.6
 _DOWN = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])   # +y closes, +z down
 
 
@@ -64,6 +82,39 @@ def _tub_boxes():
             ((w, t / 2, h / 2), (0.0, -w + t / 2, h / 2)),
             ((t / 2, w - t, h / 2), (w - t / 2, 0.0, h / 2)),
             ((t / 2, w - t, h / 2), (-w + t / 2, 0.0, h / 2))]
+
+
+def cylinder_object(radius: float, mu: float, mass: float = _BAR_MASS) -> dict:
+    """Return the object file of a cylinder of ``radius`` lying along x on two square end
+    plates (which keep it from rolling), friction ``mu``, ``mass`` kg."""
+    spec = _spec(f"finger_cylinder_{radius:g}_{mu:g}", mu, mass, [])
+    h, t = _CYL_HALF_LENGTH, _CYL_PLATE
+    spec["parts"][0]["shapes"] = [
+        {"type": "cylinder", "radius": radius, "length": 2 * h, "position": [0.0, 0.0, radius],
+         "rpy": [0.0, np.pi / 2, 0.0]},
+        *({"type": "box", "half_extents": [t / 2, radius, radius],
+           "position": [sx * (h + t / 2), 0.0, radius]} for sx in (1.0, -1.0))]
+    return spec
+
+
+def shape_mesh(spec: dict, world_from_object):
+    """Return the mesh (``trimesh.Trimesh``, world frame) of a generated object's boxes and
+    cylinders: what a perfect reconstruction would give the planner."""
+    import trimesh
+
+    parts = []
+    for part in spec["parts"]:
+        for sh in part["shapes"]:
+            if sh["type"] == "box":
+                m = trimesh.creation.box(2 * np.asarray(sh["half_extents"]))
+            else:
+                m = trimesh.creation.cylinder(radius=sh["radius"], height=sh["length"],
+                                              sections=128)
+            T = trimesh.transformations.euler_matrix(*sh.get("rpy", (0.0, 0.0, 0.0)), "sxyz")
+            T[:3, 3] = sh["position"]
+            m.apply_transform(np.asarray(world_from_object) @ T)
+            parts.append(m)
+    return trimesh.util.concatenate(parts)
 
 
 def tub_object(mass: float) -> dict:
@@ -189,3 +240,98 @@ def finger_check(*, mus=(0.3, 0.6), grasp_force: float = 20.0,
     out["tilt"]["fitted_patch_radius_m"] = patch
     out["fitted_finger"] = {"torsion_radius": torsion_fit, "patch_radius": patch}
     return out
+
+
+def _hold_at(grasps, com, mass, mu, params, levers=None):
+    return hold_margin(np.stack([g.contacts for g in grasps]), np.stack([g.normals for g in grasps]),
+                       np.full((len(grasps), 2), mu), np.stack([g.pose for g in grasps]), com,
+                       mass, params, torsion_radii=levers)
+
+
+def _model_offset(grasp_at, com, mass, mu, params, mesh=None, patch=None, hi=0.1) -> float:
+    """Return the offset (m) where the model's margin crosses 1 (bisected; ``hi`` when it
+    holds there): uniform levers, or the patch model's on ``mesh`` when ``patch`` is given."""
+    def holds(d):
+        g = grasp_at(d)
+        lev = None if patch is None else torsion_levers(
+            mesh, g.contacts[None], g.pose[None], params.contact_radius, patch)
+        return _hold_at([g], com, mass, mu, params, lev)[0] >= 1.0
+
+    lo = 0.0
+    if not holds(lo):
+        return 0.0
+    if holds(hi):
+        return hi
+    for _ in range(24):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if holds(mid) else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def _patch_cases(grasp_force: float):
+    """Yield ``(case, spec, offsets, grasp_of(T, d), com_in_object)`` of the patch check."""
+    hx, hy, hz = _BAR
+    for h in _STRIPS:
+        # the pad's lower edge (the fingertip, PAD_Z[1] past the grasp centre) h below the top
+        z = 2 * hz + PAD_Z[1] - h
+        yield ({"family": "strip", "strip_height_m": h}, bar_object(_PATCH_MU), _OFFSETS,
+               lambda T, d, z=z: top_down_grasp(T, (d, 0.0, z), 2 * hy, _PATCH_MU),
+               np.array([0.0, 0.0, hz]), _BAR_MASS)
+    for r in _CYL_RADII:
+        yield ({"family": "cylinder", "radius_m": r}, cylinder_object(r, _PATCH_MU),
+               _CYL_OFFSETS, lambda T, d, r=r: top_down_grasp(T, (d, 0.0, r), 2 * r, _PATCH_MU),
+               np.array([0.0, 0.0, r]), _BAR_MASS)
+
+
+def patch_check(params: HoldParams, *, grasp_force: float = 20.0,
+                gaps=tuple(np.geomspace(1e-9, 1e-3, 25))) -> dict:
+    """Run the strip and cylinder trials; return per case the simulator's critical offset
+    and the model's with the uniform lever and with the patch model, and the patch model's
+    ``gap`` fitted to the cylinders (least squares in log offset over ``gaps``).
+
+    ``params.contact_radius`` is the full pad's lever (the bar's fit).
+    """
+    patch = PatchParams(gap=params.patch_gap, floor=params.patch_floor)
+    cases = []
+    for case, spec, offsets, grasp_of, com_obj, mass in _patch_cases(grasp_force):
+        rows = [_trials(spec, lambda T, d=d, go=grasp_of: go(T, d), grasp_force)
+                for d in offsets]
+        T = rows[0][0]
+        com = T[:3, 3] + T[:3, :3] @ com_obj
+        mesh = shape_mesh(spec, T)
+        ok = [r[2].success for r in rows]
+
+        def grasp_at(d, go=grasp_of, T=T):
+            return go(T, d)
+
+        g0 = grasp_at(0.0)
+        levers = torsion_levers(mesh, g0.contacts[None], g0.pose[None], params.contact_radius,
+                                patch)[0]
+        cases.append({**case, "mu": _PATCH_MU, "mass_kg": mass, "offsets_m": list(offsets),
+                      "trial_success": ok, "trial_stage": [r[2].stage.value for r in rows],
+                      "critical_offset_sim_m": _critical(offsets, ok),
+                      "critical_offset_uniform_m": _model_offset(grasp_at, com, mass,
+                                                                 _PATCH_MU, params),
+                      "critical_offset_patch_m": _model_offset(grasp_at, com, mass, _PATCH_MU,
+                                                               params, mesh, patch),
+                      "levers_m": [float(x) for x in levers],
+                      "_fit": (grasp_at, com, mass, mesh)})
+    curved = [c for c in cases if c["family"] == "cylinder" and c["critical_offset_sim_m"]]
+    fitted = patch.gap
+    if curved:
+        def loss(gap):
+            pp = PatchParams(gap=float(gap), floor=patch.floor)
+            err = [np.log(max(_model_offset(*c["_fit"][:3], _PATCH_MU, params, c["_fit"][3],
+                                            pp), 1e-4) / c["critical_offset_sim_m"])
+                   for c in curved]
+            return float(np.sum(np.square(err)))
+        losses = [loss(g) for g in gaps]
+        fitted = float(gaps[int(np.argmin(losses))])
+        refit = PatchParams(gap=fitted, floor=patch.floor)
+        for c in cases:
+            c["critical_offset_patch_fitted_gap_m"] = _model_offset(
+                *c["_fit"][:3], _PATCH_MU, params, c["_fit"][3], refit)
+    for c in cases:
+        del c["_fit"]
+    return {"cases": cases, "gap_m": patch.gap, "floor_m": patch.floor,
+            "fitted_gap_m": fitted, "torsion_radius_m": params.contact_radius}

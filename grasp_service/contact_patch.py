@@ -1,0 +1,246 @@
+"""The contact patch a finger pad gets on the mesh, and the torsion lever it gives.
+
+The hold model's soft finger resists a torque about the contact normal up to
+``gamma f_n`` with ``gamma = (2/3) mu r_c`` (:mod:`grasp_service.hold`). One
+``r_c`` fits a pad lying flat on a face larger than the pad; on a cylinder the
+pad touches along a line, on a face smaller than the pad over the face's part
+of the pad, and both resist far less torsion. This module predicts, from the
+robot's own mesh and the grasp pose only, the patch each pad gets, and from the
+patch a per-contact lever ``r_i`` (``(b, 2)``) for the LP.
+
+The patch of a contact
+----------------------
+The pad is the Panda finger's flat inner face (:data:`PAD_HALF_WIDTH`,
+:data:`PAD_Z`, gripper frame). It is sampled on an ``n x n`` grid; from each
+sample a ray is cast along the finger's closing direction against the mesh
+(the planner's embree scene, cached per mesh), from :data:`RAY_BACKOFF` behind
+the contact's plane. A sample's depth ``d`` is its hit's distance beyond that
+plane. The samples hit within :data:`SUPPORT_WINDOW` of the most proud one are
+the pad's *support* (a sample past the face's edge misses or lands deeper).
+Over the support a quadric ``d(u, v) = c0 + c1 u + c2 v + c3 u^2 + c4 u v +
+c5 v^2`` is fitted by least squares (the linear part, the face's tilt, is left
+out of what follows: two opposing fingers turn the object until the pads seat);
+its Hessian's eigenvalues ``kappa_1, kappa_2`` are the surface's curvatures
+under the pad (positive: convex towards the pad). The patch is the part of the
+support within ``gap`` of the pad's plane on that quadric: along each principal
+direction ``k``, the half-width
+
+    w_k = min(e_k, sqrt(2 gap / kappa_k))      (``e_k``: the support's half-extent;
+                                                 no curvature limit where kappa_k <= 0)
+
+with ``e_k = sqrt(3 var_k)`` (the half-width of a uniform strip of that variance),
+normalised by the full pad's ``E = sqrt(3 var)`` on the same grid.
+
+The lever
+---------
+``r_i = max(r_floor, r_c sqrt((w_1 w_2) / E^2))``: the full pad flat on a big
+face gives ``r_c`` (the value identified on the flat bar,
+:func:`fgrasp_app.experiment.finger_check.finger_check`), a strip of half-width
+``w`` on a cylinder of radius ``R`` (``kappa = 1 / R``) gives
+``r_c sqrt(sqrt(2 gap R) / E)`` (``w_1 = E``, along the axis), a face narrower
+than the pad the clipped patch's ``r_c sqrt(w_1 w_2) / E``, and ``r_floor`` is
+what a single contact point still resists. ``gap`` and ``r_floor`` are
+identified in the simulator on generated cylinders, narrow faces and the bar
+(:func:`fgrasp_app.experiment.finger_check.finger_check`); the README's hold
+margin section gives the values and the fit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fgrasp_core.checks import InputError, check_array
+
+__all__ = ["PatchParams", "PAD_HALF_WIDTH", "PAD_Z", "RAY_BACKOFF", "SUPPORT_WINDOW",
+           "FLAT_CURVATURE",
+           "pad_depths", "patch_widths", "torsion_levers", "check_levers"]
+
+#: Half-width (m) of the Panda finger's flat inner face across the fingers (gripper x):
+#: its collision hull's vertices within 1 mm of the inner plane span x = -8.73 .. 8.69 mm
+#: (``franka_panda/meshes/collision/finger.obj``).
+PAD_HALF_WIDTH = 0.0087
+#: The inner face's extent along the approach (gripper z, m): from 10.0 mm behind the
+#: grasp centre to the tip 7.4 mm past it (the same vertices; the tip is 7.5 mm past).
+PAD_Z = (-0.0100, 0.0074)
+#: Rays start this far (m) behind the contact's plane (inside the finger, which the
+#: collision check keeps clear of the object).
+RAY_BACKOFF = 0.01
+#: Samples hit within this depth (m) of the most proud one form the pad's support: a
+#: cylinder of 15 mm radius falls 2.7 mm away across the pad, a face's edge far more.
+SUPPORT_WINDOW = 0.004
+#: Curvature (1/m) below which the surface under the pad counts as flat: a 0.2 m radius
+#: departs 0.19 mm from a plane across the pad, and a reconstructed flat face's fitted
+#: curvature stays well below it.
+FLAT_CURVATURE = 5.0
+#: Below this many support samples no quadric is fitted: the patch is a point.
+_MIN_SUPPORT = 6
+
+
+@dataclass(frozen=True)
+class PatchParams:
+    """The patch model (see the module docstring).
+
+    Attributes
+    ----------
+    gap : float
+        Depth (m) below the pad's plane the surface may lie and still carry load.
+    floor : float
+        Lever (m) of a single contact point, the least ``r_i``.
+    grid : int
+        Samples per side of the pad (``grid**2`` rays per contact).
+    """
+
+    gap: float = 2e-5
+    floor: float = 0.0005
+    grid: int = 9
+
+    def __post_init__(self):
+        for name, lo, hi in (("gap", 0.0, 0.01), ("floor", 0.0, 0.05)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) \
+                    or not lo <= v <= hi:
+                raise InputError(f"{name}: must be a length in [{lo:g}, {hi:g}] m, got {v!r}",
+                                 field=name, code="range")
+        if isinstance(self.grid, bool) or not isinstance(self.grid, int | np.integer) \
+                or not 3 <= self.grid <= 21:
+            raise InputError(f"grid: must be an integer in [3, 21], got {self.grid!r}",
+                             field="grid", code="range")
+
+
+def _pad_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return the pad's sample offsets ``u`` (gripper x) and ``v`` (gripper z), ``(n*n,)``."""
+    u = np.linspace(-PAD_HALF_WIDTH, PAD_HALF_WIDTH, n)
+    v = np.linspace(PAD_Z[0], PAD_Z[1], n)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    return uu.ravel(), vv.ravel()
+
+
+def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid) -> np.ndarray:
+    """Return each pad sample's surface depth beyond its contact's plane.
+
+    Parameters
+    ----------
+    tm : trimesh.Trimesh
+        The object's mesh (its ray scene is built once and kept with it).
+    points : (b, 2, 3) float
+        Contacts, metres; contact 0's finger closes along the pose's +y, contact 1's along -y.
+    world_from_gripper : (b, 4, 4) float
+    grid : int
+
+    Returns
+    -------
+    (b, 2, grid * grid) float
+        Depth (m) of the first hit beyond the contact's plane (negative: proud of it);
+        NaN where the ray misses or lands more than ``RAY_BACKOFF`` beyond.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    R = np.asarray(world_from_gripper, dtype=np.float64)[:, :3, :3]
+    b = len(p)
+    u, v = _pad_grid(grid)
+    m = len(u)
+    out = np.full((b, 2, m), np.nan)
+    if not b:
+        return out
+    close = np.stack([R[:, :, 1], -R[:, :, 1]], axis=1)                    # (b, 2, 3)
+    offs = u[None, :, None] * R[:, None, :, 0] + v[None, :, None] * R[:, None, :, 2]
+    origins = (p[:, :, None, :] + offs[:, None] - RAY_BACKOFF * close[:, :, None, :])
+    dirs = np.broadcast_to(close[:, :, None, :], origins.shape)
+    origins, dirs = origins.reshape(-1, 3), np.ascontiguousarray(dirs.reshape(-1, 3))
+    loc, ray, _ = tm.ray.intersects_location(origins, dirs, multiple_hits=False)
+    if len(ray):
+        t = np.einsum("ij,ij->i", loc - origins[ray], dirs[ray]) - RAY_BACKOFF
+        depth = np.full(len(origins), np.nan)
+        ok = t <= RAY_BACKOFF
+        depth[ray[ok]] = t[ok]
+        out = depth.reshape(b, 2, m)
+    return out
+
+
+def patch_widths(depths, grid: int, gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return the patch's half-widths along its principal directions, and the full pad's.
+
+    Parameters
+    ----------
+    depths : (..., grid * grid) float
+        :func:`pad_depths`.
+    grid : int
+    gap : float
+        m.
+
+    Returns
+    -------
+    widths : (..., 2) float
+        ``w_1, w_2`` (m); 0 where the support has fewer than six samples.
+    full : float
+        ``E`` of the full pad on this grid (m).
+    """
+    d = np.asarray(depths, dtype=np.float64)
+    shape = d.shape[:-1]
+    d = d.reshape(-1, d.shape[-1])
+    u, v = _pad_grid(grid)
+    cell = (2.0 * PAD_HALF_WIDTH / (grid - 1)) ** 2 / 12.0    # a sample stands for its cell
+    full = float(np.sqrt(3.0 * (np.var(u) + cell)))
+    top = np.nanmin(np.where(np.isnan(d), np.inf, d), axis=1)
+    sup = np.isfinite(d) & (d <= top[:, None] + SUPPORT_WINDOW)            # (N, m)
+    cnt = sup.sum(axis=1)
+    w = np.zeros((len(d), 2))
+    good = cnt >= _MIN_SUPPORT
+    if good.any():
+        sg, dg = sup[good], np.where(sup[good], d[good], 0.0)
+        wt = sg.astype(np.float64)
+        n = wt.sum(axis=1)
+        mu_u, mu_v = (wt * u).sum(axis=1) / n, (wt * v).sum(axis=1) / n
+        du, dv = u[None] - mu_u[:, None], v[None] - mu_v[:, None]
+        # least-squares quadric over the support (weights 0/1), centred on its centroid
+        A = np.stack([np.ones_like(du), du, dv, du * du, du * dv, dv * dv], axis=-1)
+        Aw = A * wt[..., None]
+        M = np.einsum("nmi,nmj->nij", Aw, A) + 1e-12 * np.eye(6)
+        rhs = np.einsum("nmi,nm->ni", Aw, dg)
+        c = np.linalg.solve(M, rhs[..., None])[..., 0]
+        H = np.stack([np.stack([2 * c[:, 3], c[:, 4]], -1),
+                      np.stack([c[:, 4], 2 * c[:, 5]], -1)], axis=1)       # (N, 2, 2)
+        kappa, vec = np.linalg.eigh(H)                                      # (N, 2), (N, 2, 2)
+        proj = np.einsum("nmi,nik->nmk", np.stack([du, dv], -1), vec)      # (N, m, 2)
+        var = (wt[..., None] * proj**2).sum(axis=1) / n[:, None]
+        e = np.sqrt(3.0 * (var + cell))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lim = np.where(kappa > FLAT_CURVATURE,
+                           np.sqrt(2.0 * gap / np.maximum(kappa, 1e-300)), np.inf)
+        w[good] = np.minimum(e, lim)
+    return w.reshape(shape + (2,)), full
+
+
+def torsion_levers(tm, points, world_from_gripper, contact_radius: float,
+                   params: PatchParams = PatchParams()) -> np.ndarray:
+    """Return the torsion lever ``r_i`` (m) of every contact from its predicted patch.
+
+    Parameters
+    ----------
+    tm : trimesh.Trimesh
+    points : (b, 2, 3) float
+    world_from_gripper : (b, 4, 4) float
+    contact_radius : float
+        ``r_c`` of the full pad flat on a large face (m).
+    params : PatchParams
+
+    Returns
+    -------
+    (b, 2) float
+        ``max(floor, r_c sqrt(w_1 w_2) / E)``, at most ``r_c``.
+    """
+    d = pad_depths(tm, points, world_from_gripper, params.grid)
+    w, full = patch_widths(d, params.grid, params.gap)
+    ratio = np.sqrt(np.clip(w[..., 0] * w[..., 1], 0.0, None)) / full
+    r = contact_radius * np.minimum(ratio, 1.0)
+    return np.clip(r, min(params.floor, contact_radius), contact_radius)
+
+
+def check_levers(levers, b: int, name: str = "torsion_radii") -> np.ndarray:
+    """Return per-contact levers ``(b, 2)`` checked: finite, in [0, 0.05] m."""
+    r = check_array(levers, name, (b, 2), allow_empty=True)
+    if r.size and (r.min() < 0.0 or r.max() > 0.05):
+        raise InputError(f"{name}: each contact's torsion lever must lie in [0, 0.05] m, got "
+                         f"{r.min():.4g} .. {r.max():.4g}", field=name, code="range")
+    return r
