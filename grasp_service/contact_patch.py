@@ -117,8 +117,10 @@ def _pad_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
     return uu.ravel(), vv.ravel()
 
 
-def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid) -> np.ndarray:
-    """Return each pad sample's surface depth beyond its contact's plane.
+def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Return each pad sample's surface depth beyond its contact's plane, and the surface's
+    slope there.
 
     Parameters
     ----------
@@ -131,39 +133,50 @@ def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid) -> 
 
     Returns
     -------
-    (b, 2, grid * grid) float
+    depth : (b, 2, grid * grid) float
         Depth (m) of the first hit beyond the contact's plane (negative: proud of it);
         NaN where the ray misses or lands more than ``RAY_BACKOFF`` beyond.
+    tilt : (b, 2, grid * grid, 2) float
+        The hit face's outward unit normal along the pad's ``u`` (gripper x) and ``v``
+        (gripper z) axes (0 where the pad's plane is parallel to the face; NaN: no hit).
     """
     p = np.asarray(points, dtype=np.float64)
     R = np.asarray(world_from_gripper, dtype=np.float64)[:, :3, :3]
     b = len(p)
     u, v = _pad_grid(grid)
     m = len(u)
-    out = np.full((b, 2, m), np.nan)
+    depth = np.full((b, 2, m), np.nan)
+    tilt = np.full((b, 2, m, 2), np.nan)
     if not b:
-        return out
+        return depth, tilt
     close = np.stack([R[:, :, 1], -R[:, :, 1]], axis=1)                    # (b, 2, 3)
     offs = u[None, :, None] * R[:, None, :, 0] + v[None, :, None] * R[:, None, :, 2]
     origins = (p[:, :, None, :] + offs[:, None] - RAY_BACKOFF * close[:, :, None, :])
     dirs = np.broadcast_to(close[:, :, None, :], origins.shape)
     origins, dirs = origins.reshape(-1, 3), np.ascontiguousarray(dirs.reshape(-1, 3))
-    loc, ray, _ = tm.ray.intersects_location(origins, dirs, multiple_hits=False)
+    loc, ray, tri = tm.ray.intersects_location(origins, dirs, multiple_hits=False)
     if len(ray):
         t = np.einsum("ij,ij->i", loc - origins[ray], dirs[ray]) - RAY_BACKOFF
-        depth = np.full(len(origins), np.nan)
         ok = t <= RAY_BACKOFF
-        depth[ray[ok]] = t[ok]
-        out = depth.reshape(b, 2, m)
-    return out
+        d = np.full(len(origins), np.nan)
+        d[ray[ok]] = t[ok]
+        depth = d.reshape(b, 2, m)
+        axes = np.repeat(np.stack([R[:, :, 0], R[:, :, 2]], axis=1)[:, None], 2, axis=1)
+        axes = np.repeat(axes.reshape(b * 2, 1, 2, 3), m, axis=1).reshape(-1, 2, 3)
+        nrm = np.asarray(tm.face_normals)[tri[ok]]
+        tl = np.full((len(origins), 2), np.nan)
+        tl[ray[ok]] = np.einsum("nij,nj->ni", axes[ray[ok]], nrm)
+        tilt = tl.reshape(b, 2, m, 2)
+    return depth, tilt
 
 
-def patch_widths(depths, grid: int, gap: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return the patch's half-widths along its principal directions, and the full pad's.
+def patch_widths(depths, tilt, grid: int, gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return the patch's half-widths along its two principal directions, and the full pad's.
 
     Parameters
     ----------
     depths : (..., grid * grid) float
+    tilt : (..., grid * grid, 2) float
         :func:`pad_depths`.
     grid : int
     gap : float
@@ -172,43 +185,49 @@ def patch_widths(depths, grid: int, gap: float) -> tuple[np.ndarray, np.ndarray]
     Returns
     -------
     widths : (..., 2) float
-        ``w_1, w_2`` (m); 0 where the support has fewer than six samples.
+        ``w_1, w_2`` (m) along the curved direction and across it; 0 where the
+        support has fewer than six samples.
     full : float
         ``E`` of the full pad on this grid (m).
     """
     d = np.asarray(depths, dtype=np.float64)
     shape = d.shape[:-1]
     d = d.reshape(-1, d.shape[-1])
+    nt = np.asarray(tilt, dtype=np.float64).reshape(len(d), -1, 2)
     u, v = _pad_grid(grid)
     cell = (2.0 * PAD_HALF_WIDTH / (grid - 1)) ** 2 / 12.0    # a sample stands for its cell
     full = float(np.sqrt(3.0 * (np.var(u) + cell)))
     top = np.nanmin(np.where(np.isnan(d), np.inf, d), axis=1)
     sup = np.isfinite(d) & (d <= top[:, None] + SUPPORT_WINDOW)            # (N, m)
+    sup &= np.isfinite(nt).all(axis=-1)
     cnt = sup.sum(axis=1)
     w = np.zeros((len(d), 2))
     good = cnt >= _MIN_SUPPORT
     if good.any():
-        sg, dg = sup[good], np.where(sup[good], d[good], 0.0)
-        wt = sg.astype(np.float64)
+        wt = sup[good].astype(np.float64)
         n = wt.sum(axis=1)
-        mu_u, mu_v = (wt * u).sum(axis=1) / n, (wt * v).sum(axis=1) / n
-        du, dv = u[None] - mu_u[:, None], v[None] - mu_v[:, None]
-        # least-squares quadric over the support (weights 0/1), centred on its centroid
-        A = np.stack([np.ones_like(du), du, dv, du * du, du * dv, dv * dv], axis=-1)
+        x = np.stack(np.broadcast_arrays(u[None], v[None]), axis=-1)        # (1, m, 2)
+        mean = (wt[..., None] * x).sum(axis=1) / n[:, None]
+        dx = x - mean[:, None]                                               # (N, m, 2)
+        cov = np.einsum("nm,nmi,nmj->nij", wt, dx, dx) / n[:, None, None] + cell * np.eye(2)
+        # the surface's curvature from its normals: n_t = c + S dx over the support (least
+        # squares); a convex surface's normal tilts towards where it recedes, S = Hessian
+        A = np.concatenate([np.ones(dx.shape[:2] + (1,)), dx], axis=-1)     # (N, m, 3)
         Aw = A * wt[..., None]
-        M = np.einsum("nmi,nmj->nij", Aw, A) + 1e-12 * np.eye(6)
-        rhs = np.einsum("nmi,nm->ni", Aw, dg)
-        c = np.linalg.solve(M, rhs[..., None])[..., 0]
-        H = np.stack([np.stack([2 * c[:, 3], c[:, 4]], -1),
-                      np.stack([c[:, 4], 2 * c[:, 5]], -1)], axis=1)       # (N, 2, 2)
-        kappa, vec = np.linalg.eigh(H)                                      # (N, 2), (N, 2, 2)
-        proj = np.einsum("nmi,nik->nmk", np.stack([du, dv], -1), vec)      # (N, m, 2)
-        var = (wt[..., None] * proj**2).sum(axis=1) / n[:, None]
-        e = np.sqrt(3.0 * (var + cell))
+        M = np.einsum("nmi,nmj->nij", Aw, A) + 1e-12 * np.eye(3)
+        rhs = np.einsum("nmi,nmk->nik", Aw, np.nan_to_num(nt[good]))
+        coef = np.linalg.solve(M, rhs)                                       # (N, 3, 2)
+        S = coef[:, 1:, :].transpose(0, 2, 1)                                # d n_t / d x
+        kappa, vec = np.linalg.eigh(0.5 * (S + S.transpose(0, 2, 1)))
+        # the patch: the support, capped along each curved direction at sqrt(2 gap / kappa)
+        var = np.einsum("nik,nij,njk->nk", vec, cov, vec)                    # along vec
         with np.errstate(divide="ignore", invalid="ignore"):
-            lim = np.where(kappa > FLAT_CURVATURE,
-                           np.sqrt(2.0 * gap / np.maximum(kappa, 1e-300)), np.inf)
-        w[good] = np.minimum(e, lim)
+            cap = np.where(kappa > FLAT_CURVATURE,
+                           2.0 * gap / np.maximum(kappa, 1e-300) / 3.0, np.inf)
+        curved = (kappa > FLAT_CURVATURE).any(axis=1)
+        # a flat patch is the support itself, along its own principal axes
+        var = np.where(curved[:, None], np.minimum(var, cap), np.linalg.eigvalsh(cov))
+        w[good] = np.sqrt(3.0 * var)
     return w.reshape(shape + (2,)), full
 
 
@@ -230,8 +249,8 @@ def torsion_levers(tm, points, world_from_gripper, contact_radius: float,
     (b, 2) float
         ``max(floor, r_c sqrt(w_1 w_2) / E)``, at most ``r_c``.
     """
-    d = pad_depths(tm, points, world_from_gripper, params.grid)
-    w, full = patch_widths(d, params.grid, params.gap)
+    depth, tilt = pad_depths(tm, points, world_from_gripper, params.grid)
+    w, full = patch_widths(depth, tilt, params.grid, params.gap)
     ratio = np.sqrt(np.clip(w[..., 0] * w[..., 1], 0.0, None)) / full
     r = contact_radius * np.minimum(ratio, 1.0)
     return np.clip(r, min(params.floor, contact_radius), contact_radius)

@@ -53,9 +53,10 @@ def _full_extent(grid):
 def test_a_pad_flat_on_a_large_face_gets_the_full_lever():
     box = _box((0.12, 0.011, 0.05))
     p, T = _grasp((0.0, 0.0, 0.0), 0.011)
-    d = pad_depths(box, p, T)
+    d, tilt = pad_depths(box, p, T)
     np.testing.assert_allclose(d, 0.0, atol=1e-9)           # every sample on the face
-    w, full = patch_widths(d, PatchParams.grid, 1e-6)
+    np.testing.assert_allclose(tilt, 0.0, atol=1e-9)        # the face's normal along the pad's
+    w, full = patch_widths(d, tilt, PatchParams.grid, 1e-6)
     np.testing.assert_allclose(w, full, rtol=1e-9)
     np.testing.assert_allclose(torsion_levers(box, p, T, R_C), R_C, rtol=1e-9)
 
@@ -66,7 +67,7 @@ def test_on_a_cylinder_the_patch_is_a_strip_of_half_width_sqrt_2_gap_r(radius, g
     cyl = _cylinder_along_x(radius)
     p, T = _grasp((0.0, 0.0, 0.0), radius)
     params = PatchParams(gap=gap, floor=0.0)
-    w, full = patch_widths(pad_depths(cyl, p, T, params.grid), params.grid, gap)
+    w, full = patch_widths(*pad_depths(cyl, p, T, params.grid), params.grid, gap)
     w = np.sort(w, axis=-1)
     np.testing.assert_allclose(w[..., 1], full, rtol=1e-6)                  # along the axis
     # across: the quadric fitted over the pad sees a circle's x^4 term too (R = 15 mm falls
@@ -102,7 +103,7 @@ def test_a_face_narrower_than_the_pad_gives_the_clipped_patch(rows):
     zc = PAD_Z[1] - height
     box = _box((0.12, 0.011, 0.05), (0.0, 0.0, -0.05))
     p, T = _grasp((0.0, 0.0, zc), 0.011)
-    w, full = patch_widths(pad_depths(box, p, T), grid, 1e-6)
+    w, full = patch_widths(*pad_depths(box, p, T), grid, 1e-6)
     w = np.sort(w, axis=-1)
     np.testing.assert_allclose(w[..., 1], full, rtol=1e-6)
     np.testing.assert_allclose(w[..., 0], rows * step / 2, rtol=1e-6)
@@ -113,7 +114,7 @@ def test_a_face_narrower_than_the_pad_gives_the_clipped_patch(rows):
 def test_a_pad_that_touches_nothing_keeps_only_the_floor():
     box = _box((0.12, 0.011, 0.05))
     p, T = _grasp((0.0, 0.0, 0.5), 0.011)                 # half a metre above the box
-    assert np.isnan(pad_depths(box, p, T)).all()
+    assert np.isnan(pad_depths(box, p, T)[0]).all()
     np.testing.assert_allclose(torsion_levers(box, p, T, R_C), PatchParams.floor)
 
 
