@@ -20,7 +20,10 @@ The figures are medians of 5 seeds; the ratio is to the baseline in the same
 process, so a loaded machine still gives an honest ratio. The p_hold cases are
 also run with p_hold's centre-of-mass spread and friction model error off
 (``.../uniform_com``, the p_hold of before those terms), in the same process:
-``cost_of_model_terms`` is the ratio of the hold stage with them to without.
+``cost_of_model_terms`` is the ratio of the hold stage with them to without; and
+with each torsion model explicitly (``.../patch``: every scored contact's lever from
+its pad's patch on the mesh, 81 rays a contact; ``.../uniform_lever``: one lever):
+``cost_of_patch_model`` is the ratio of the two hold stages.
 ``first_p_hold_plan_hold_stage_s`` is the hold stage of the process's first plan
 ranked by p_hold (the warm-up): it also loads the compiled loops of
 :mod:`grasp_service.hold_kernels` (~0.4 s; a plan ranked by quality never does).
@@ -30,6 +33,7 @@ Run: .venv/bin/python benchmarks/bench_hold.py
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import statistics
@@ -93,9 +97,13 @@ def main() -> dict:
     figures["p_hold_model"] = {"com_spread": hp.com_spread, "mu_model_sd": hp.mu_model_sd,
                                "n_com": hp.n_com}
     uniform_com = HoldParams(com_spread=0.0, mu_model_sd=0.0)
+    # the torsion models: each contact's lever from its pad's patch on the mesh, or one lever
+    models = {"/patch": HoldParams(torsion_model="patch"),
+              "/uniform_lever": HoldParams(torsion_model="uniform")}
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
         for rank, extra, tag in (("p_hold", {}, ""), ("quality", {}, ""),
-                                 ("p_hold", {"hold_params": uniform_com}, "/uniform_com")):
+                                 ("p_hold", {"hold_params": uniform_com}, "/uniform_com"),
+                                 *(("p_hold", {"hold_params": hp}, t) for t, hp in models.items())):
             total, hold, _, cpu = _median_plan(mesh, rank=rank, object_mass=mass, **extra)
             figures["cases"][f"{label}/rank_{rank}{tag}"] = {
                 "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
@@ -105,21 +113,32 @@ def main() -> dict:
         figures[f"cost_of_model_terms/{label}"] = round(
             c[f"{label}/rank_p_hold"]["hold_stage_s"]
             / max(c[f"{label}/rank_p_hold/uniform_com"]["hold_stage_s"], 1e-9), 2)
+        figures[f"cost_of_patch_model/{label}"] = round(
+            c[f"{label}/rank_p_hold/patch"]["hold_stage_s"]
+            / max(c[f"{label}/rank_p_hold/uniform_lever"]["hold_stage_s"], 1e-9), 2)
     # 1000 samples leave ~200 valid candidates; also score ~1000 valid ones (p_hold ranking)
     base_big, _, n_big, _ = _median_plan(mesh, n_samples=BIG_SAMPLES, score_hold=False)
     figures["plan_without_hold_big_s"] = round(base_big, 4)
     figures["valid_candidates_big"] = n_big
-    for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
+    for (label, mass), (tag, extra) in itertools.product(
+            (("default_density", None), ("mass_2kg", 2.0)),
+            (("", {}), *((t, {"hold_params": hp}) for t, hp in models.items()))):
         total, hold, _, cpu = _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold",
-                                           object_mass=mass)
-        figures["cases"][f"{label}/rank_p_hold/{n_big}_valid"] = {
+                                           object_mass=mass, **extra)
+        figures["cases"][f"{label}/rank_p_hold/{n_big}_valid{tag}"] = {
             "plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
             "added_s": round(total - base_big, 4),
             "ratio_to_plan_without": round(total / base_big, 3),
             "hold_stage_cpu_s": round(cpu, 4)}
     # the hold stage's own clock is the added work (the rest of the plan is the same code);
     # the difference of two plan totals is also shown, but on a loaded machine it is noise
-    mine = {k: c for k, c in figures["cases"].items() if not k.endswith("uniform_com")}
+    # the default model's cases (the patch and uniform-lever cases are one of them, again)
+    mine = {k: c for k, c in figures["cases"].items()
+            if not k.endswith(("uniform_com", "/patch", "/uniform_lever"))}
+    patch = {k: c for k, c in figures["cases"].items() if k.endswith("/patch")}
+    figures["worst_hold_stage_patch_s"] = max(c["hold_stage_s"] for c in patch.values())
+    figures["target_met_patch_1000_samples"] = bool(max(
+        c["hold_stage_s"] for k, c in patch.items() if "_valid" not in k) <= 0.3)
     worst = max(c["hold_stage_s"] for c in mine.values())
     figures["worst_hold_stage_s"] = worst
     figures["worst_added_s"] = max(c["added_s"] for c in mine.values())

@@ -11,38 +11,39 @@ patch a per-contact lever ``r_i`` (``(b, 2)``) for the LP.
 The patch of a contact
 ----------------------
 The pad is the Panda finger's flat inner face (:data:`PAD_HALF_WIDTH`,
-:data:`PAD_Z`, gripper frame). It is sampled on an ``n x n`` grid; from each
-sample a ray is cast along the finger's closing direction against the mesh
+:data:`PAD_Z`, gripper frame). It is sampled on a ``grid x grid`` lattice; from
+each sample a ray is cast along the finger's closing direction against the mesh
 (the planner's embree scene, cached per mesh), from :data:`RAY_BACKOFF` behind
-the contact's plane. A sample's depth ``d`` is its hit's distance beyond that
-plane. The samples hit within :data:`SUPPORT_WINDOW` of the most proud one are
-the pad's *support* (a sample past the face's edge misses or lands deeper).
-Over the support a quadric ``d(u, v) = c0 + c1 u + c2 v + c3 u^2 + c4 u v +
-c5 v^2`` is fitted by least squares (the linear part, the face's tilt, is left
-out of what follows: two opposing fingers turn the object until the pads seat);
-its Hessian's eigenvalues ``kappa_1, kappa_2`` are the surface's curvatures
-under the pad (positive: convex towards the pad). The patch is the part of the
-support within ``gap`` of the pad's plane on that quadric: along each principal
-direction ``k``, the half-width
+the contact's plane. A sample's depth is its hit's distance beyond that plane.
+The samples hit within :data:`SUPPORT_WINDOW` of the most proud one are the
+pad's *support* (a sample past the face's edge misses or lands deeper); each
+stands for its lattice cell, so the support's covariance ``C`` (m^2, about its
+centroid) gains the cell's ``h^2 / 12``. The surface's curvature under the pad
+comes from the hit faces' outward normals: their components along the pad's
+axes, regressed linearly on the sample positions over the support, give the
+shape operator ``S`` (a convex surface's normal tilts towards where it
+recedes), whose symmetric part has eigenvalues ``kappa_1 >= kappa_2`` along
+unit directions ``e_1, e_2``. The face's tilt is not counted: two opposing
+fingers turn the object until the pads seat.
 
-    w_k = min(e_k, sqrt(2 gap / kappa_k))      (``e_k``: the support's half-extent;
-                                                 no curvature limit where kappa_k <= 0)
-
-with ``e_k = sqrt(3 var_k)`` (the half-width of a uniform strip of that variance),
-normalised by the full pad's ``E = sqrt(3 var)`` on the same grid.
+- Flat (``kappa_1 <= FLAT_CURVATURE``): the patch is the support, with
+  half-widths ``w_k = sqrt(3 lambda_k(C))`` along its principal axes.
+- Curved: along each ``e_k`` with ``kappa_k > FLAT_CURVATURE`` the pad carries
+  load only where the surface lies within ``gap`` of its plane, a strip of
+  half-width ``sqrt(2 gap / kappa_k)``: ``w_k = sqrt(3 min(e_k^T C e_k,
+  2 gap / (3 kappa_k)))``; along the other direction ``w = sqrt(3 e^T C e)``.
 
 The lever
 ---------
-``r_i = max(r_floor, r_c sqrt((w_1 w_2) / E^2))``: the full pad flat on a big
-face gives ``r_c`` (the value identified on the flat bar,
-:func:`fgrasp_app.experiment.finger_check.finger_check`), a strip of half-width
-``w`` on a cylinder of radius ``R`` (``kappa = 1 / R``) gives
-``r_c sqrt(sqrt(2 gap R) / E)`` (``w_1 = E``, along the axis), a face narrower
-than the pad the clipped patch's ``r_c sqrt(w_1 w_2) / E``, and ``r_floor`` is
-what a single contact point still resists. ``gap`` and ``r_floor`` are
-identified in the simulator on generated cylinders, narrow faces and the bar
-(:func:`fgrasp_app.experiment.finger_check.finger_check`); the README's hold
-margin section gives the values and the fit.
+``r_i = clip(r_c sqrt(w_1 w_2) / E, floor, r_c)``, with ``E`` the full pad's
+half-width computed the same way (the geometric mean of the patch's half-widths
+relative to the full pad's). A pad flat on a face larger than itself gets
+``r_c`` (the value identified on the flat bar); a face strip of half-height
+``w`` across the pad, ``r_c sqrt(w / E)``; a cylinder of radius ``R``,
+``r_c (2 gap R)^(1/4) / sqrt(E)``; a pad that touches nothing, ``floor``.
+``gap`` and ``floor`` are the simulated finger's, identified on generated
+cylinders (:func:`fgrasp_app.experiment.finger_check.patch_check`); the
+README's hold-margin section gives the values and what they mean.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ import numpy as np
 from fgrasp_core.checks import InputError, check_array
 
 __all__ = ["PatchParams", "PAD_HALF_WIDTH", "PAD_Z", "RAY_BACKOFF", "SUPPORT_WINDOW",
-           "FLAT_CURVATURE",
+           "FLAT_CURVATURE", "IDENTIFIED_GAP", "POINT_LEVER",
            "pad_depths", "patch_widths", "torsion_levers", "check_levers"]
 
 #: Half-width (m) of the Panda finger's flat inner face across the fingers (gripper x):
@@ -74,7 +75,17 @@ SUPPORT_WINDOW = 0.004
 #: departs 0.19 mm from a plane across the pad, and a reconstructed flat face's fitted
 #: curvature stays well below it.
 FLAT_CURVATURE = 5.0
-#: Below this many support samples no quadric is fitted: the patch is a point.
+#: The simulated finger's gap (m), identified by ``finger_check.patch_check`` on generated
+#: cylinders of 15, 25 and 35 mm radius (least squares in log critical offset over a
+#: geometric grid, 1 nm to 1 mm, 25 steps): 0.32 um. Far below a physical pad's
+#: compliance: Bullet resists torsion on a curved primitive with only a few contact points
+#: near one place, so a line contact is nearly a point contact there (see the README).
+IDENTIFIED_GAP = 3.16e-7
+#: A single contact point's lever (m): Bullet's spinning friction, the Hertz lever of
+#: the pad (0.32 mm, ``robot_bridge.sim.scene.FINGER_SPINNING_FRICTION``), as the soft
+#: finger's ``(2/3) r``: 0.48 mm, rounded.
+POINT_LEVER = 0.0005
+#: Below this many support samples no patch is fitted: the pad touches a point.
 _MIN_SUPPORT = 6
 
 
@@ -92,8 +103,8 @@ class PatchParams:
         Samples per side of the pad (``grid**2`` rays per contact).
     """
 
-    gap: float = 2e-5
-    floor: float = 0.0005
+    gap: float = IDENTIFIED_GAP
+    floor: float = POINT_LEVER
     grid: int = 9
 
     def __post_init__(self):
@@ -154,18 +165,25 @@ def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
     origins = (p[:, :, None, :] + offs[:, None] - RAY_BACKOFF * close[:, :, None, :])
     dirs = np.broadcast_to(close[:, :, None, :], origins.shape)
     origins, dirs = origins.reshape(-1, 3), np.ascontiguousarray(dirs.reshape(-1, 3))
-    loc, ray, tri = tm.ray.intersects_location(origins, dirs, multiple_hits=False)
+    # the first face each ray hits (half the cost of asking for the hit points), and the
+    # hit's distance from that face's plane
+    tri = np.asarray(tm.ray.intersects_first(origins, dirs))
+    ray = np.flatnonzero(tri >= 0)
     if len(ray):
-        t = np.einsum("ij,ij->i", loc - origins[ray], dirs[ray]) - RAY_BACKOFF
-        ok = t <= RAY_BACKOFF
+        nrm = np.asarray(tm.face_normals)[tri[ray]]
+        v0 = np.asarray(tm.triangles)[tri[ray], 0]
+        den = np.einsum("ij,ij->i", dirs[ray], nrm)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.einsum("ij,ij->i", v0 - origins[ray], nrm) / den - RAY_BACKOFF
+        ok = np.isfinite(t) & (t <= RAY_BACKOFF)
+        ray, t, nrm = ray[ok], t[ok], nrm[ok]
         d = np.full(len(origins), np.nan)
-        d[ray[ok]] = t[ok]
+        d[ray] = t
         depth = d.reshape(b, 2, m)
-        axes = np.repeat(np.stack([R[:, :, 0], R[:, :, 2]], axis=1)[:, None], 2, axis=1)
-        axes = np.repeat(axes.reshape(b * 2, 1, 2, 3), m, axis=1).reshape(-1, 2, 3)
-        nrm = np.asarray(tm.face_normals)[tri[ok]]
+        axes = np.stack([R[:, :, 0], R[:, :, 2]], axis=1)                     # (b, 2, 3)
+        owner = ray // (2 * m)                                                 # its grasp
         tl = np.full((len(origins), 2), np.nan)
-        tl[ray[ok]] = np.einsum("nij,nj->ni", axes[ray[ok]], nrm)
+        tl[ray] = np.einsum("nij,nj->ni", axes[owner], nrm)
         tilt = tl.reshape(b, 2, m, 2)
     return depth, tilt
 

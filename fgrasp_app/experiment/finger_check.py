@@ -36,8 +36,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from grasp_service.grasp import Grasp
 from grasp_service.contact_patch import PAD_Z, PatchParams, torsion_levers
+from grasp_service.grasp import Grasp
 from grasp_service.hold import HoldParams, hold_margin
 
 __all__ = ["finger_check", "patch_check", "bar_object", "tub_object", "cylinder_object",
@@ -55,6 +55,7 @@ _CYL_RADII = (0.015, 0.025, 0.035)
 _CYL_OFFSETS = (0.0, 0.002, 0.004, 0.006, 0.008, 0.012, 0.016, 0.024, 0.04)
 _STRIPS = (0.004, 0.008, 0.012)    # height (m) of the bar's face strip the pad overlaps
 _PATCH_MU = 0.6
+_GAPS = tuple(np.geomspace(1e-9, 1e-3, 25))   # the patch model's gaps tried (m)
 _DOWN = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])   # +y closes, +z down
 
 
@@ -173,9 +174,11 @@ def _fit(hold_at, lo: float, hi: float) -> float:
 
 
 def finger_check(*, mus=(0.3, 0.6), grasp_force: float = 20.0,
-                 params: HoldParams | None = None) -> dict:
+                 params: HoldParams | None = None, patch: bool = True) -> dict:
     """Run both checks; return the trials, the model's margins, the critical values and the
-    fitted ``torsion_radius`` / ``patch_radius`` (m)."""
+    fitted ``torsion_radius`` / ``patch_radius`` (m); with ``patch``, also
+    :func:`patch_check` with the fitted finger, and ``torsion_model``: ``patch`` where its
+    critical offsets are nearer the trials' than the uniform lever's (in log offset)."""
     params = replace(params or HoldParams(), grip_force=grasp_force)
     hx, hy, hz = _BAR
     out = {"torsion": [], "tilt": {}, "default_finger": {
@@ -234,18 +237,24 @@ def finger_check(*, mus=(0.3, 0.6), grasp_force: float = 20.0,
                    "com_inside_wall_m": float(w - t / 2 - _tub_com()[1]),
                    "critical_mass_sim_kg": m_sim,
                    "critical_mass_model_kg": tub_hold(params, 1.0)}
-    patch = 0.0
+    patch_fit = 0.0
     if m_sim:
-        patch = _fit(lambda a: tub_hold(replace(tuned, patch_radius=a), m_sim), 0.0, 0.05)
-    out["tilt"]["fitted_patch_radius_m"] = patch
-    out["fitted_finger"] = {"torsion_radius": torsion_fit, "patch_radius": patch}
+        patch_fit = _fit(lambda a: tub_hold(replace(tuned, patch_radius=a), m_sim), 0.0, 0.05)
+    out["tilt"]["fitted_patch_radius_m"] = patch_fit
+    out["fitted_finger"] = {"torsion_radius": torsion_fit, "patch_radius": patch_fit}
+    if patch:
+        out["patch"] = pc = patch_check(replace(tuned, patch_radius=patch_fit),
+                                        grasp_force=grasp_force)
+        out["fitted_finger"]["torsion_model"] = (
+            "patch" if pc["log_error_patch"] < pc["log_error_uniform"] else "uniform")
     return out
 
 
 def _hold_at(grasps, com, mass, mu, params, levers=None):
-    return hold_margin(np.stack([g.contacts for g in grasps]), np.stack([g.normals for g in grasps]),
-                       np.full((len(grasps), 2), mu), np.stack([g.pose for g in grasps]), com,
-                       mass, params, torsion_radii=levers)
+    return hold_margin(np.stack([g.contacts for g in grasps]),
+                       np.stack([g.normals for g in grasps]), np.full((len(grasps), 2), mu),
+                       np.stack([g.pose for g in grasps]), com, mass, params,
+                       torsion_radii=levers)
 
 
 def _model_offset(grasp_at, com, mass, mu, params, mesh=None, patch=None, hi=0.1) -> float:
@@ -284,7 +293,7 @@ def _patch_cases(grasp_force: float):
 
 
 def patch_check(params: HoldParams, *, grasp_force: float = 20.0,
-                gaps=tuple(np.geomspace(1e-9, 1e-3, 25))) -> dict:
+                gaps=_GAPS) -> dict:
     """Run the strip and cylinder trials; return per case the simulator's critical offset
     and the model's with the uniform lever and with the patch model, and the patch model's
     ``gap`` fitted to the cylinders (least squares in log offset over ``gaps``).
@@ -333,5 +342,13 @@ def patch_check(params: HoldParams, *, grasp_force: float = 20.0,
                 *c["_fit"][:3], _PATCH_MU, params, c["_fit"][3], refit)
     for c in cases:
         del c["_fit"]
+
+    def log_error(key):
+        err = [np.log(max(c[key], 1e-4) / c["critical_offset_sim_m"]) for c in cases
+               if c["critical_offset_sim_m"]]
+        return float(np.sqrt(np.mean(np.square(err)))) if err else None
+
     return {"cases": cases, "gap_m": patch.gap, "floor_m": patch.floor,
-            "fitted_gap_m": fitted, "torsion_radius_m": params.contact_radius}
+            "fitted_gap_m": fitted, "torsion_radius_m": params.contact_radius,
+            "log_error_uniform": log_error("critical_offset_uniform_m"),
+            "log_error_patch": log_error("critical_offset_patch_m")}

@@ -71,6 +71,7 @@ def run_grasps(args) -> int:
                 metrics = run_grasp_study(client, backend, objects, config,
                                           progress=sys.stderr.isatty() or not args.json,
                                           finger_mus=(0.3,) if quick else (0.3, 0.6),
+                                          finger_patch=not quick,
                                           journal=os.path.join(args.out, "runs.jsonl"))
     metrics["report"] = write_grasp_report(metrics, args.out, quick=quick, objects=objects)
     if args.json:
@@ -167,6 +168,16 @@ def _tables(metrics: dict, labels: list[str]) -> dict:
         tables["The simulator's finger against the hold model (generated objects)"] = (
             ["check", "critical value, trial", "critical value, soft point finger",
              "fitted finger parameter (m)"], rows)
+        if fc.get("patch"):
+            pc = fc["patch"]
+            tables["Torsion where the pad does not lie flat (generated objects, offset in m)"] = (
+                ["shape", "critical offset, trial", "uniform lever", "patch model",
+                 "levers (m)"],
+                [[f"cylinder, radius {c['radius_m']:g} m" if c["family"] == "cylinder" else
+                  f"bar, pad over a {c['strip_height_m']:g} m strip of its face",
+                  c["critical_offset_sim_m"], c["critical_offset_uniform_m"],
+                  c["critical_offset_patch_m"], ", ".join(f"{v:.4f}" for v in c["levers_m"])]
+                 for c in pc["cases"]])
     if metrics["failed_runs"]:
         tables["Runs that failed"] = (["object", "seed", "error", "message"],
                                       [[f["object"], f["seed"], f["error"], f["message"]]

@@ -86,6 +86,10 @@ class StudyConfig:
         The hold model's finger (m), as identified on generated objects by
         :func:`finger_check.finger_check` before the study; None: the planner's
         defaults (the soft point finger of the Ferrari-Canny metric).
+    torsion_model : {"uniform", "patch"} or None
+        The hold model's torsion levers with that finger (``torsion_radius`` the
+        full pad's with ``patch``), chosen by the finger check; None: ``uniform``
+        when ``torsion_radius`` is given (the request's rule).
     """
 
     seeds: int = 5
@@ -100,11 +104,13 @@ class StudyConfig:
     views: int = 3
     torsion_radius: float | None = None
     patch_radius: float | None = None
+    torsion_model: str | None = None
 
     def finger(self) -> dict:
         """Return the plan options of the identified finger (empty: the defaults)."""
         return {k: v for k, v in (("torsion_radius", self.torsion_radius),
-                                  ("patch_radius", self.patch_radius)) if v is not None}
+                                  ("patch_radius", self.patch_radius),
+                                  ("torsion_model", self.torsion_model)) if v is not None}
 
     def rankings(self) -> dict[str, dict]:
         """Return ``{label: plan options}`` of the compared rankings (``p_hold_soft``: p_hold
@@ -228,7 +234,7 @@ def _soft_scores(mesh_ply: bytes, grasps: list[Grasp], mass: float, config: Stud
 
 
 def run_grasp_study(client, backend_factory, objects, config: StudyConfig = StudyConfig(), *,
-                    progress: bool = False, finger_mus=(0.3, 0.6),
+                    progress: bool = False, finger_mus=(0.3, 0.6), finger_patch: bool = True,
                     journal: str | None = None) -> dict:
     """Run the study on ``objects`` (library names or object files); return the metrics.
 
@@ -244,8 +250,11 @@ def run_grasp_study(client, backend_factory, objects, config: StudyConfig = Stud
     finger_mus : sequence of float
         Frictions of the torsion bars of :func:`finger_check.finger_check`, run first to
         identify the hold model's finger on generated objects (it replaces
-        ``config``'s ``torsion_radius`` and ``patch_radius``); empty: no check, the
-        finger ``config`` gives.
+        ``config``'s ``torsion_radius``, ``patch_radius`` and ``torsion_model``);
+        empty: no check, the finger ``config`` gives.
+    finger_patch : bool
+        The finger check also runs its strip and cylinder trials
+        (:func:`finger_check.patch_check`) and chooses the torsion model by them.
     journal : str, optional
         A JSON-lines file: the finger check and every run are appended to it as they
         finish (the raw material of :func:`summarise`; an existing file is replaced).
@@ -269,7 +278,8 @@ def run_grasp_study(client, backend_factory, objects, config: StudyConfig = Stud
 
             from .finger_check import finger_check
 
-            finger = finger_check(mus=tuple(finger_mus), grasp_force=config.grasp_force)
+            finger = finger_check(mus=tuple(finger_mus), grasp_force=config.grasp_force,
+                                  patch=finger_patch)
             config = replace(config, **finger["fitted_finger"])
             record("finger_check", finger)
             if progress:

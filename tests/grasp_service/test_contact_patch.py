@@ -118,13 +118,13 @@ def test_a_pad_that_touches_nothing_keeps_only_the_floor():
     np.testing.assert_allclose(torsion_levers(box, p, T, R_C), PatchParams.floor)
 
 
-def _antipodal(radii=None, mu=0.5, d=0.01, params=HoldParams(contact_radius=R_C)):
+def _antipodal(radii=None, mu=0.5, d=0.01, params=None):
     p = np.array([[[-0.02, 0, 0], [0.02, 0, 0]]])
     n = np.array([[[1.0, 0, 0], [-1.0, 0, 0]]])
     T = np.eye(4)
     T[:3, :3] = [[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]]   # closing +x, approach down
     return hold_margin(p, n, np.full((1, 2), mu), T[None], np.array([0.0, d, 0.0]), 1.0,
-                       params, torsion_radii=radii)[0][0]
+                       params or HoldParams(contact_radius=R_C), torsion_radii=radii)[0][0]
 
 
 def test_per_contact_levers_enter_the_torsion_analytically():
@@ -153,14 +153,16 @@ def test_uniform_levers_are_bit_for_bit_the_scalar_model():
         a = HoldProblem(p, n, T, np.zeros(3), 0.5, params)
         c = HoldProblem(p, n, T, np.zeros(3), 0.5, params,
                         torsion_radii=np.full((b, 2), params.contact_radius))
-        assert np.array_equal(a._N, c._N) and np.array_equal(a._U, c._U)
+        assert np.array_equal(a._N, c._N)
+        assert np.array_equal(a._U, c._U)
         mu = rng.uniform(0.2, 1.0, size=(b, 2))
         s1, u1 = a.solve(mu)
         s2, u2 = c.solve(mu)
-        assert np.array_equal(s1, s2) and np.array_equal(u1, u2, equal_nan=True)
+        assert np.array_equal(s1, s2)
+        assert np.array_equal(u1, u2, equal_nan=True)
 
 
-@pytest.mark.parametrize("radii, match", [
+@pytest.mark.parametrize(("radii", "match"), [
     (np.full((2, 2), 0.01), r"torsion_radii: expected \(1, 2\) array"),
     (np.full((1, 3), 0.01), r"torsion_radii: expected \(1, 2\) array"),
     (np.array([[-0.001, 0.01]]), r"torsion_radii.*\[0, 0.05\]"),
@@ -173,7 +175,7 @@ def test_bad_torsion_levers_name_the_field(radii, match):
     assert err.value.field == "torsion_radii"
 
 
-@pytest.mark.parametrize("kw, field", [
+@pytest.mark.parametrize(("kw", "field"), [
     ({"torsion_model": "elliptic"}, "torsion_model"), ({"patch_gap": -1e-6}, "gap"),
     ({"patch_floor": 0.5}, "floor"), ({"patch_gap": float("nan")}, "gap")])
 def test_bad_patch_parameters_name_the_field(kw, field):
