@@ -86,3 +86,45 @@ def test_every_library_mass_and_friction_cites_its_source():
             assert p.mass_source, (name, p.name)
             assert p.mass > 0
         assert all("mass_source" in part for part in spec.summary()["parts"])
+
+
+def test_the_cylinder_and_its_mesh():
+    from fgrasp_app.experiment.finger_check import cylinder_object, shape_mesh
+
+    spec = cylinder_object(0.025, 0.6)
+    obj = load_object(spec)
+    assert obj.mass == pytest.approx(0.4)
+    T = obj.world_from_object()
+    mesh = shape_mesh(spec, T)
+    lo, hi = mesh.bounds
+    np.testing.assert_allclose(hi - lo, [0.216, 0.05, 0.05], atol=1e-4)   # plates 8 mm each
+    # the mesh agrees with the object's own signed distance on its surface
+    from robot_bridge.objects.geometry import signed_distance
+
+    pts = mesh.sample(200, seed=0) if "seed" in mesh.sample.__code__.co_varnames else \
+        mesh.sample(200)
+    assert np.abs(signed_distance(obj, pts, world_from_object=T)).max() < 2e-4
+
+
+def test_the_simulated_pad_resists_little_torsion_on_a_cylinder_as_the_patch_model_says():
+    """Ground truth from the simulator: a lying cylinder grasped across 12 mm from its
+    centre of mass drops, while the same grasp at its centre holds; the uniform lever of a
+    flat pad predicts both hold, the patch model predicts the drop."""
+    from dataclasses import replace
+
+    from fgrasp_app.experiment.finger_check import _trials, cylinder_object, shape_mesh
+    from grasp_service.contact_patch import torsion_levers
+
+    r, mu = 0.035, 0.6
+    spec = cylinder_object(r, mu)
+    uniform = HoldParams(contact_radius=0.0139, patch_radius=0.014)
+    patch = replace(uniform, torsion_model="patch")
+    for d, holds in ((0.0, True), (0.012, False)):
+        T, g, res = _trials(spec, lambda T, d=d: top_down_grasp(T, (d, 0.0, r), 2 * r, mu), 20.0)
+        assert res.success is holds, (d, res.reason)
+        com = T[:3, 3] + T[:3, :3] @ [0.0, 0.0, r]
+        args = (g.contacts[None], g.normals[None], np.full((1, 2), mu), g.pose[None], com, 0.4)
+        assert hold_margin(*args, uniform)[0][0] > 1.0
+        levers = torsion_levers(shape_mesh(spec, T), g.contacts[None], g.pose[None], 0.0139)
+        assert np.all(levers < 0.2 * 0.0139)
+        assert bool(hold_margin(*args, patch, torsion_radii=levers)[0][0] >= 1.0) is holds
