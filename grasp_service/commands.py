@@ -98,7 +98,8 @@ def register(subparsers) -> None:
 def add_hold_arguments(p, *, torsion_default: str = "the contact radius, "
                                                    f"{METRIC.contact_radius:g}") -> None:
     """Add the ranking and hold-margin options (``--rank``, ``--object-mass``,
-    ``--density``, ``--grip-force``, ``--torsion-radius``, ``--patch-radius``) to the
+    ``--density``, ``--grip-force``, ``--torsion-radius``, ``--patch-radius``,
+    ``--torsion-model``) to the
     parser ``p`` of ``fgrasp plan`` or ``fgrasp grasp``; :func:`hold_options` reads them."""
     p.add_argument("--rank", choices=("quality", "hold", "p_hold"), default="quality",
                    help="order the grasps by Ferrari-Canny quality, by the hold margin "
@@ -118,6 +119,11 @@ def add_hold_arguments(p, *, torsion_default: str = "the contact radius, "
     p.add_argument("--patch-radius", type=float, default=None, metavar="M",
                    help="finger-pad half-size: the hold margin's fingers also resist tilting "
                         "moments up to this times the normal force (default 0)")
+    p.add_argument("--torsion-model", choices=("uniform", "patch"), default=None,
+                   help="the hold margin's torsion levers: uniform (--torsion-radius at every "
+                        "contact) or patch (each contact's from the patch its pad gets on the "
+                        "mesh, --torsion-radius the full pad's); default uniform when "
+                        "--torsion-radius is given, else the service's default")
 
 
 def format_plan_table(result_dict: dict) -> str:
@@ -207,6 +213,8 @@ def hold_options(args) -> dict:
             raise InputError(f"{flag}: must be a length in [0, 0.05] m, got {value!r}",
                              field=name, code="range")
         out[name] = float(value)
+    if getattr(args, "torsion_model", None) is not None:
+        out["torsion_model"] = args.torsion_model
     return out
 
 
