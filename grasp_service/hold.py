@@ -13,7 +13,9 @@ object frame), the margin at that orientation is the linear programme
 over the linearised soft-finger contact of :mod:`grasp_service.quality`:
 per unit normal force, ``w_ij = [n_i + mu_i u_j ; (p_i - c) x (n_i + mu_i u_j)]``
 for ``m`` cone edges ``u_j`` (``num_edges``), and the two torsion columns
-``[n_i ; (p_i - c) x n_i +/- gamma_i n_i]`` with ``gamma_i = (2/3) mu_i r_c``. So
+``[n_i ; (p_i - c) x n_i +/- gamma_i n_i]`` with ``gamma_i = (2/3) mu_i r_i``: ``r_i =
+r_c`` (``contact_radius``) at every contact, or each contact's lever from the patch its
+pad gets on the mesh (``torsion_model="patch"``, :mod:`grasp_service.contact_patch`). So
 a contact's tangential force ``f_t`` and torsion ``tau`` satisfy
 ``|f_t| / mu + |tau| / gamma <= f_n <= F`` (edge polygon inscribed in the
 cone): the torsion a finger resists grows with its friction and its normal
