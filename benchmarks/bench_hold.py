@@ -14,7 +14,8 @@ with a 2 kg mass (hold near 1 on the low-friction side: many grasps need probes)
 timed with 5000 samples (about 1000 valid candidates, every one scored). The
 target is judged on the hold stage's own clock (``timing["hold"]``): the rest of
 the plan is the same code with or without it. ``hold_stage_cpu_s`` is the CPU
-time of the planner's hold stage (``score_contacts``, single-threaded): on a
+time of the planner's hold stage (``score_contacts`` and, with the patch model,
+``patch_levers``; single-threaded): on a
 loaded machine the wall clocks grow with the load, the CPU time much less.
 The figures are medians of 5 seeds; the ratio is to the baseline in the same
 process, so a loaded machine still gives an honest ratio. The p_hold cases are
@@ -68,6 +69,19 @@ def _timed_score_contacts(*args, **kw):
 
 _score_contacts = planner_module.score_contacts
 planner_module.score_contacts = _timed_score_contacts
+
+
+def _timed_patch_levers(*args, **kw):
+    """The planner's torsion levers (the patch model's rays), CPU time to _HOLD_CPU too."""
+    c0 = time.thread_time()
+    try:
+        return _patch_levers(*args, **kw)
+    finally:
+        _HOLD_CPU[0] += time.thread_time() - c0
+
+
+_patch_levers = planner_module.patch_levers
+planner_module.patch_levers = _timed_patch_levers
 
 
 def _median_plan(mesh, n_samples=1000, **kw) -> tuple[float, float, int, float]:
