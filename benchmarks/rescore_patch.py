@@ -12,12 +12,13 @@ with the patch model, on the re-built mesh; the AUCs of p_hold, hold and
 Ferrari-Canny over the matched trials are printed, before and after::
 
     nice -n 10 .venv/bin/python benchmarks/rescore_patch.py /tmp/gfull_i18b \
-        [--objects cloth_roller toy_blocks] [--out rescore.json]
+        [--objects cloth_roller toy_blocks] [--out rescore.json] [--cache DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -55,16 +56,45 @@ def _match(rows, grasps):
     return out
 
 
-def rescore(folder: str, objects=(), progress: bool = True) -> dict:
+def _perceived(run, finger, config, client, cache):
+    """Return the run's re-built mesh (PLY bytes) and its ``estimated`` plan's grasps (JSON
+    forms), from ``cache`` (a folder) when it holds them, else perceived and planned now."""
+    import os
+
+    from fgrasp_app.experiment.grasp_study import _POOL, _perceive
+    from robot_bridge.objects.library import load_object
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
+
+    name, seed = run["object"], run["seed"]
+    stem = os.path.join(cache, f"{name}_{seed}") if cache else None
+    if stem and os.path.exists(stem + ".json"):
+        with open(stem + ".ply", "rb") as f, open(stem + ".json") as g:
+            return f.read(), json.load(g)
+    spec = load_object(name)
+    with PybulletBackend(name, seed=seed) as robot:
+        _, mesh_ply, _ = _perceive(robot, spec, client(), seed, config)
+    doc = client().plan(mesh_ply, friction="estimated", top_k=_POOL,
+                        n_samples=config.n_candidates, seed=seed, max_tilt=config.max_tilt,
+                        object_mass=spec.mass, grip_force=config.grasp_force,
+                        torsion_radius=finger["torsion_radius"],
+                        patch_radius=finger["patch_radius"])
+    if stem:
+        os.makedirs(cache, exist_ok=True)
+        with open(stem + ".ply", "wb") as f, open(stem + ".json", "w") as g:
+            f.write(mesh_ply)
+            json.dump(doc, g)
+    return mesh_ply, doc
+
+
+def rescore(folder: str, objects=(), progress: bool = True, cache: str | None = None) -> dict:
     from fgrasp_app.experiment.commands import local_service
     from fgrasp_app.experiment.grasp_stats import roc_auc
-    from fgrasp_app.experiment.grasp_study import _POOL, StudyConfig, _perceive
+    from fgrasp_app.experiment.grasp_study import StudyConfig
     from grasp_service.grasp import grasps_from_dicts
     from grasp_service.hold import HoldParams
     from grasp_service.hold_scores import score_grasps
     from meshing.friction_mesh import FrictionMesh
     from robot_bridge.objects.library import load_object
-    from robot_bridge.sim.pybullet_backend import PybulletBackend
 
     finger, runs = _runs(folder, set(objects))
     config = StudyConfig()
@@ -73,18 +103,18 @@ def rescore(folder: str, objects=(), progress: bool = True) -> dict:
     patch = replace(uniform, torsion_model="patch")
     rows = []
     t0 = time.perf_counter()
-    with local_service(workers=1) as client:
+    with contextlib.ExitStack() as stack:
+        service = []
+
+        def client():
+            if not service:  # started only when a run is not in the cache
+                service.append(stack.enter_context(local_service(workers=1)))
+            return service[0]
+
         for run in runs:
             name, seed = run["object"], run["seed"]
             spec = load_object(name)
-            with PybulletBackend(name, seed=seed) as robot:
-                _, mesh_ply, _ = _perceive(robot, spec, client, seed, config)
-            doc = client.plan(mesh_ply, friction="estimated", top_k=_POOL,
-                              n_samples=config.n_candidates, seed=seed,
-                              max_tilt=config.max_tilt, object_mass=spec.mass,
-                              grip_force=config.grasp_force,
-                              torsion_radius=finger["torsion_radius"],
-                              patch_radius=finger["patch_radius"])
+            mesh_ply, doc = _perceived(run, finger, config, client, cache)
             pool = grasps_from_dicts(doc)
             idx = _match(run["calibration"], pool)
             mesh = FrictionMesh.from_ply(mesh_ply)
@@ -141,10 +171,12 @@ def main(argv=None) -> int:
     ap.add_argument("folder")
     ap.add_argument("--objects", nargs="*", default=())
     ap.add_argument("--out")
+    ap.add_argument("--cache", help="folder for the re-built meshes and plans (reused when "
+                                    "there: a second model is scored without perceiving)")
     args = ap.parse_args(argv)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        out = rescore(args.folder, args.objects)
+        out = rescore(args.folder, args.objects, cache=args.cache)
     if args.out:
         with open(args.out, "w") as f:
             json.dump(out, f, indent=1)
