@@ -41,6 +41,8 @@ relative to the full pad's). A pad flat on a face larger than itself gets
 ``r_c`` (the value identified on the flat bar); a face strip of half-height
 ``w`` across the pad, ``r_c sqrt(w / E)``; a cylinder of radius ``R``,
 ``r_c (2 gap R)^(1/4) / sqrt(E)``; a pad that touches nothing, ``floor``.
+The pad's tilting moments (``HoldParams.patch_radius``, the normal force shifted
+within the pad) scale the same way: ``a_i = a sqrt(w_1 w_2) / E``, no floor.
 ``gap`` and ``floor`` are the simulated finger's, identified on generated
 cylinders (:func:`fgrasp_app.experiment.finger_check.patch_check`); the
 README's hold-margin section gives the values and what they mean.
@@ -56,7 +58,7 @@ from fgrasp_core.checks import InputError, check_array
 
 __all__ = ["PatchParams", "PAD_HALF_WIDTH", "PAD_Z", "RAY_BACKOFF", "SUPPORT_WINDOW",
            "FLAT_CURVATURE", "IDENTIFIED_GAP", "POINT_LEVER",
-           "pad_depths", "patch_widths", "torsion_levers", "check_levers"]
+           "pad_depths", "patch_widths", "patch_scales", "torsion_levers", "check_levers"]
 
 #: Half-width (m) of the Panda finger's flat inner face across the fingers (gripper x):
 #: its collision hull's vertices within 1 mm of the inner plane span x = -8.73 .. 8.69 mm
@@ -249,8 +251,29 @@ def patch_widths(depths, tilt, grid: int, gap: float) -> tuple[np.ndarray, np.nd
     return w.reshape(shape + (2,)), full
 
 
+def patch_scales(tm, points, world_from_gripper, params: PatchParams = PatchParams()
+                 ) -> np.ndarray:
+    """Return each contact's patch size relative to the full pad's, ``sqrt(w_1 w_2) / E``.
+
+    Parameters
+    ----------
+    tm : trimesh.Trimesh
+    points : (b, 2, 3) float
+    world_from_gripper : (b, 4, 4) float
+    params : PatchParams
+
+    Returns
+    -------
+    (b, 2) float
+        In [0, 1]: 1 for the full pad flat on a large face, 0 where it touches nothing.
+    """
+    depth, tilt = pad_depths(tm, points, world_from_gripper, params.grid)
+    w, full = patch_widths(depth, tilt, params.grid, params.gap)
+    return np.minimum(np.sqrt(np.clip(w[..., 0] * w[..., 1], 0.0, None)) / full, 1.0)
+
+
 def torsion_levers(tm, points, world_from_gripper, contact_radius: float,
-                   params: PatchParams = PatchParams()) -> np.ndarray:
+                   params: PatchParams = PatchParams(), scales=None) -> np.ndarray:
     """Return the torsion lever ``r_i`` (m) of every contact from its predicted patch.
 
     Parameters
@@ -261,23 +284,23 @@ def torsion_levers(tm, points, world_from_gripper, contact_radius: float,
     contact_radius : float
         ``r_c`` of the full pad flat on a large face (m).
     params : PatchParams
+    scales : (b, 2) float, optional
+        :func:`patch_scales`, when already computed.
 
     Returns
     -------
     (b, 2) float
-        ``max(floor, r_c sqrt(w_1 w_2) / E)``, at most ``r_c``.
+        ``clip(r_c sqrt(w_1 w_2) / E, floor, r_c)``.
     """
-    depth, tilt = pad_depths(tm, points, world_from_gripper, params.grid)
-    w, full = patch_widths(depth, tilt, params.grid, params.gap)
-    ratio = np.sqrt(np.clip(w[..., 0] * w[..., 1], 0.0, None)) / full
-    r = contact_radius * np.minimum(ratio, 1.0)
-    return np.clip(r, min(params.floor, contact_radius), contact_radius)
+    rho = patch_scales(tm, points, world_from_gripper, params) if scales is None else scales
+    return np.clip(contact_radius * rho, min(params.floor, contact_radius), contact_radius)
 
 
 def check_levers(levers, b: int, name: str = "torsion_radii") -> np.ndarray:
-    """Return per-contact levers ``(b, 2)`` checked: finite, in [0, 0.05] m."""
+    """Return per-contact lengths ``(b, 2)`` (torsion levers, pad half-sizes) checked:
+    finite, in [0, 0.05] m."""
     r = check_array(levers, name, (b, 2), allow_empty=True)
     if r.size and (r.min() < 0.0 or r.max() > 0.05):
-        raise InputError(f"{name}: each contact's torsion lever must lie in [0, 0.05] m, got "
+        raise InputError(f"{name}: each contact's value must be a length in [0, 0.05] m, got "
                          f"{r.min():.4g} .. {r.max():.4g}", field=name, code="range")
     return r

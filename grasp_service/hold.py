@@ -402,6 +402,10 @@ class HoldProblem:
         Each contact's soft-finger lever ``r_i`` (m, in [0, 0.05]): its torsion
         columns get ``gamma_i = (2/3) mu_i r_i`` (default: ``params.contact_radius``
         for every contact, bit for bit the uniform model).
+    patch_radii : (b, 2) float, optional
+        Each contact's pad half-size ``a_i`` (m, in [0, 0.05]) for its pad-moment
+        columns, when ``params.patch_radius > 0`` (default ``params.patch_radius``
+        for every contact).
 
     Attributes
     ----------
@@ -414,7 +418,7 @@ class HoldProblem:
 
     def __init__(self, points, normals, world_from_gripper, com, mass: float,
                  params: HoldParams = HoldParams(), *, scale: float = 0.1, com_offsets=None,
-                 torsion_radii=None):
+                 torsion_radii=None, patch_radii=None):
         p = check_array(points, "points", (None, 2, 3), allow_empty=True)
         b = len(p)
         n = check_array(normals, "normals", (b, 2, 3), allow_empty=True)
@@ -434,7 +438,9 @@ class HoldProblem:
         cols1 = contact_wrenches(p, n, zeros + 1.0, c, scale, **kw).reshape(b, 2, ne + 2, 6)
         self._friction = ne + 2               # columns per contact that grow with mu
         if params.patch_radius > 0:
-            patch = _patch_columns(p, n, c, params.patch_radius, scale)      # (b, 2, 4, 6)
+            a = params.patch_radius if patch_radii is None else \
+                check_levers(patch_radii, b, "patch_radii")[:, :, None, None]
+            patch = _patch_columns(p, n, c, a, scale)                           # (b, 2, 4, 6)
             cols0 = np.concatenate([cols0, patch], axis=2)
             cols1 = np.concatenate([cols1, patch], axis=2)
         self._k = cols0.shape[2]
@@ -558,9 +564,10 @@ class HoldProblem:
         return np.nan_to_num(a), np.nan_to_num(np.maximum(bb, 0.0)), np.nan_to_num(c), den
 
 
-def _patch_columns(points, normals, com, a: float, scale: float) -> np.ndarray:
+def _patch_columns(points, normals, com, a, scale: float) -> np.ndarray:
     """Return the four pad-moment columns ``(b, 2, 4, 6)``: no force, moment ``a (t x n)``
-    of the normal force moved ``a`` along each tangent ``+/- t1, t2``."""
+    of the normal force moved ``a`` along each tangent ``+/- t1, t2`` (``a`` a length, or
+    one per contact, ``(b, 2, 1, 1)``)."""
     from .quality import tangent_frames
 
     t1, t2 = tangent_frames(normals, points - com)
@@ -570,7 +577,7 @@ def _patch_columns(points, normals, com, a: float, scale: float) -> np.ndarray:
 
 
 def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
-                params: HoldParams = HoldParams(), *, torsion_radii=None
+                params: HoldParams = HoldParams(), *, torsion_radii=None, patch_radii=None
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Return the hold margin of each grasp and the test stage that limits it.
 
@@ -587,6 +594,8 @@ def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
     params : HoldParams
     torsion_radii : (b, 2) float, optional
         Per-contact torsion levers (m); default ``params.contact_radius`` for all.
+    patch_radii : (b, 2) float, optional
+        Per-contact pad half-sizes (m); default ``params.patch_radius`` for all.
 
     Returns
     -------
@@ -597,7 +606,7 @@ def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
         Index into :data:`STAGES` of the limiting orientation.
     """
     prob = HoldProblem(points, normals, world_from_gripper, com, mass, params,
-                       torsion_radii=torsion_radii)
+                       torsion_radii=torsion_radii, patch_radii=patch_radii)
     mu = check_array(mu, "mu", (prob.b, 2), allow_empty=True)
     if mu.size and mu.min() < 0:
         raise InputError("mu: friction coefficients must be >= 0", field="mu", code="range")

@@ -83,7 +83,7 @@ _EXTRA_BATCHES = 2
 
 def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
                    mass: MassEstimate, params: HoldParams, *, probability: bool = True,
-                   contenders: int | None = None, torsion_radii=None) -> HoldScores:
+                   contenders: int | None = None, finger=None) -> HoldScores:
     """Return hold (and p_hold) of grasps given as arrays.
 
     Parameters
@@ -102,13 +102,15 @@ def score_contacts(points, normals, mu, mu_mean, mu_var, world_from_gripper,
         To rank by p_hold: only grasps that can be among the best ``contenders``
         by (p_hold, hold) get the full estimate (see :func:`_p_hold_of_contenders`);
         the others keep the first-order one (``p_full`` False).
-    torsion_radii : (b, 2) float, optional
-        Per-contact torsion levers (m, :func:`patch_levers`); default
-        ``params.contact_radius`` for every contact.
+    finger : (b, 2, 2) float, optional
+        Per-contact torsion lever and pad half-size (m, :func:`patch_levers`); default
+        ``params.contact_radius`` and ``params.patch_radius`` for every contact.
     """
     offsets = com_offsets(mass, params.com_spread, params.n_com, params.seed)
     prob = HoldProblem(points, normals, world_from_gripper, mass.com, mass.mass, params,
-                       com_offsets=offsets, torsion_radii=torsion_radii)
+                       com_offsets=offsets,
+                       torsion_radii=None if finger is None else finger[..., 0],
+                       patch_radii=None if finger is None else finger[..., 1])
     mu = np.asarray(mu, dtype=np.float64).reshape(prob.b, 2)
     mu_mean = np.asarray(mu_mean, dtype=np.float64).reshape(prob.b, 2)
     s, u = prob.solve(mu)
@@ -237,21 +239,24 @@ def score_grasps(mesh: FrictionMesh, grasps, *, friction: str | FrictionMode | N
     poses = np.stack([g.pose for g in grasps])
     scores = score_contacts(points, np.stack([g.normals for g in grasps]), mu, mean, var,
                             poses, mass, params,
-                            torsion_radii=patch_levers(mesh.mesh, points, poses, params))
+                            finger=patch_levers(mesh.mesh, points, poses, params))
     out = [replace(g, hold=float(scores.hold[i]), p_hold=float(scores.p_hold[i]))
            for i, g in enumerate(grasps)]
     return out, mass
 
 
 def patch_levers(tm, points, world_from_gripper, params: HoldParams) -> np.ndarray | None:
-    """Return the per-contact torsion levers ``(b, 2)`` of ``params``'s torsion model on
-    the mesh ``tm`` (a ``trimesh.Trimesh``), or None for the uniform model."""
+    """Return each contact's torsion lever and pad half-size ``(b, 2, 2)`` (m) of
+    ``params``'s torsion model on the mesh ``tm`` (a ``trimesh.Trimesh``), or None for the
+    uniform model."""
     if params.torsion_model != "patch":
         return None
-    from .contact_patch import PatchParams, torsion_levers
+    from .contact_patch import PatchParams, patch_scales, torsion_levers
 
-    return torsion_levers(tm, points, world_from_gripper, params.contact_radius,
-                          PatchParams(gap=params.patch_gap, floor=params.patch_floor))
+    patch = PatchParams(gap=params.patch_gap, floor=params.patch_floor)
+    rho = patch_scales(tm, points, world_from_gripper, patch)
+    return np.stack([torsion_levers(tm, points, world_from_gripper, params.contact_radius,
+                                    patch, scales=rho), params.patch_radius * rho], axis=-1)
 
 
 def _nearest_faces(mesh: FrictionMesh, points: np.ndarray, k: int = 8) -> np.ndarray:

@@ -345,13 +345,14 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     hold = p_hold = p_full = None
     t_hold = time.perf_counter()
     patch = score_hold and hold_params.torsion_model == "patch"
-    levers = np.full((b, 2), np.nan) if patch else None
+    levers = np.full((b, 2, 2), np.nan) if patch else None
 
     def levers_of(sel):
-        """Each contact's torsion lever of candidates ``sel`` (patch model), computed once."""
+        """Each contact's torsion lever and pad half-size of candidates ``sel`` (patch
+        model), computed once."""
         if levers is None:
             return None
-        todo = sel[np.isnan(levers[sel, 0])]
+        todo = sel[np.isnan(levers[sel, 0, 0])]
         if len(todo):
             levers[todo] = patch_levers(tm, pairs.points[todo], poses[todo, chosen[todo]],
                                         hold_params)
@@ -362,7 +363,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
                                 est_mu[idx], var[idx], poses[idx, chosen[idx]], mass,
                                 hold_params, probability=rank == "p_hold",
                                 contenders=top_k + _P_HOLD_MARGIN,
-                                torsion_radii=levers_of(idx))
+                                finger=levers_of(idx))
         hold, p_hold, p_full = scores.hold, scores.p_hold, scores.p_full
     t_hold = time.perf_counter() - t_hold
     order = rank_order(quality, hold, p_hold, rank)
@@ -382,7 +383,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         kept_p[first] = score_contacts(pairs.points[some], pairs.normals[some], pairs.mu[some],
                                        est_mu[some], var[some], poses[some, chosen[some]],
                                        mass, hold_params,
-                                       torsion_radii=levers_of(some)).p_hold
+                                       finger=levers_of(some)).p_hold
         perm = rank_order(quality[keep], kept_hold, kept_p, rank)
         keep, kept_hold, kept_p = [keep[n] for n in perm], kept_hold[perm], kept_p[perm]
         t_hold += time.perf_counter() - t_kept
@@ -393,7 +394,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         scores = score_contacts(pairs.points[picked], pairs.normals[picked], pairs.mu[picked],
                                 est_mu[picked], var[picked], poses[picked, chosen[picked]],
                                 mass, hold_params,
-                                torsion_radii=levers_of(picked))
+                                finger=levers_of(picked))
         kept_hold = scores.hold if kept_hold is None else kept_hold
         kept_p = scores.p_hold
         if rank == "p_hold":  # the full estimates may reorder them

@@ -36,7 +36,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from grasp_service.contact_patch import PAD_Z, PatchParams, torsion_levers
+from grasp_service.contact_patch import PAD_Z, PatchParams, patch_scales, torsion_levers
 from grasp_service.grasp import Grasp
 from grasp_service.hold import HoldParams, hold_margin
 
@@ -250,11 +250,20 @@ def finger_check(*, mus=(0.3, 0.6), grasp_force: float = 20.0,
     return out
 
 
-def _hold_at(grasps, com, mass, mu, params, levers=None):
+def _hold_at(grasps, com, mass, mu, params, finger=None):
     return hold_margin(np.stack([g.contacts for g in grasps]),
                        np.stack([g.normals for g in grasps]), np.full((len(grasps), 2), mu),
                        np.stack([g.pose for g in grasps]), com, mass, params,
-                       torsion_radii=levers)
+                       torsion_radii=None if finger is None else finger[..., 0],
+                       patch_radii=None if finger is None else finger[..., 1])
+
+
+def _patch_finger(mesh, grasp, params: HoldParams, patch: PatchParams) -> np.ndarray:
+    """Return the patch model's torsion lever and pad half-size ``(1, 2, 2)`` of a grasp."""
+    rho = patch_scales(mesh, grasp.contacts[None], grasp.pose[None], patch)
+    lever = torsion_levers(mesh, grasp.contacts[None], grasp.pose[None], params.contact_radius,
+                           patch, scales=rho)
+    return np.stack([lever, params.patch_radius * rho], axis=-1)
 
 
 def _model_offset(grasp_at, com, mass, mu, params, mesh=None, patch=None, hi=0.1) -> float:
@@ -262,9 +271,8 @@ def _model_offset(grasp_at, com, mass, mu, params, mesh=None, patch=None, hi=0.1
     holds there): uniform levers, or the patch model's on ``mesh`` when ``patch`` is given."""
     def holds(d):
         g = grasp_at(d)
-        lev = None if patch is None else torsion_levers(
-            mesh, g.contacts[None], g.pose[None], params.contact_radius, patch)
-        return _hold_at([g], com, mass, mu, params, lev)[0] >= 1.0
+        finger = None if patch is None else _patch_finger(mesh, g, params, patch)
+        return _hold_at([g], com, mass, mu, params, finger)[0] >= 1.0
 
     lo = 0.0
     if not holds(lo):

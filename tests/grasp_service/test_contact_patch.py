@@ -152,7 +152,8 @@ def test_uniform_levers_are_bit_for_bit_the_scalar_model():
                                                               patch_radius=0.01)):
         a = HoldProblem(p, n, T, np.zeros(3), 0.5, params)
         c = HoldProblem(p, n, T, np.zeros(3), 0.5, params,
-                        torsion_radii=np.full((b, 2), params.contact_radius))
+                        torsion_radii=np.full((b, 2), params.contact_radius),
+                        patch_radii=np.full((b, 2), params.patch_radius))
         assert np.array_equal(a._N, c._N)
         assert np.array_equal(a._U, c._U)
         mu = rng.uniform(0.2, 1.0, size=(b, 2))
@@ -205,3 +206,26 @@ def test_scoring_on_a_cylinder_mesh_gives_it_less_torsion_than_the_uniform_lever
                                                         torsion_model="patch"), **kw)
     assert uni[0].hold > 1.0 > pat[0].hold
     assert pat[0].p_hold < uni[0].p_hold
+
+
+def test_per_contact_pad_sizes_enter_the_tilt_columns():
+    """A pad of half-size 0 at every contact is no pad; larger pads never hold less; a bad
+    array names its field."""
+    p = np.array([[[-0.02, 0, 0], [0.02, 0, 0]]])
+    n = np.array([[[1.0, 0, 0], [-1.0, 0, 0]]])
+    T = np.eye(4)[None]
+    com = np.array([0.0, 0.0, -0.03])          # below the grasp axis: a tilting moment
+    args = (p, n, np.full((1, 2), 0.5), T, com, 1.0)
+    padded = HoldParams(contact_radius=R_C, patch_radius=0.01)
+    point = HoldParams(contact_radius=R_C)
+    none = hold_margin(*args, padded, patch_radii=np.zeros((1, 2)))[0][0]
+    assert none == pytest.approx(hold_margin(*args, point)[0][0], rel=1e-9)
+    holds = [hold_margin(*args, padded, patch_radii=np.full((1, 2), a))[0][0]
+             for a in (0.0, 0.004, 0.01)]
+    assert holds[0] < holds[1] < holds[2]
+    assert holds[2] == pytest.approx(hold_margin(*args, padded)[0][0], rel=1e-12)
+    with pytest.raises(InputError, match=r"patch_radii: expected \(1, 2\) array") as err:
+        hold_margin(*args, padded, patch_radii=np.zeros((2, 2)))
+    assert err.value.field == "patch_radii"
+    with pytest.raises(InputError, match=r"patch_radii.*\[0, 0.05\]"):
+        hold_margin(*args, padded, patch_radii=np.array([[-0.01, 0.0]]))

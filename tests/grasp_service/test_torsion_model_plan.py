@@ -28,7 +28,8 @@ def test_the_patch_model_gives_a_cylinder_less_torsion_on_the_same_grasps():
     assert len(uni.grasps) == len(pat.grasps) > 3   # ranked by quality: the same grasps
     for a, b, c in zip(uni.grasps, pat.grasps, both.grasps, strict=True):
         np.testing.assert_array_equal(a.contacts, b.contacts)
-        assert a.hold == c.hold and a.p_hold == c.p_hold
+        assert a.hold == c.hold
+        assert a.p_hold == c.p_hold
         assert b.hold <= a.hold * (1 + 1e-9)
     assert any(b.hold < 0.7 * a.hold for a, b in zip(uni.grasps, pat.grasps, strict=True))
 
