@@ -101,6 +101,10 @@ def rescore(folder: str, objects=(), progress: bool = True, cache: str | None = 
     uniform = HoldParams(grip_force=config.grasp_force, contact_radius=finger["torsion_radius"],
                          patch_radius=finger["patch_radius"])
     patch = replace(uniform, torsion_model="patch")
+    # the planner's default finger (the soft point finger, r_c 5 mm, no pad), both models
+    soft = HoldParams(grip_force=config.grasp_force, torsion_model="uniform")
+    models = {"uniform": uniform, "patch": patch, "soft_uniform": soft,
+              "soft_patch": replace(soft, torsion_model="patch")}
     rows = []
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
@@ -121,7 +125,7 @@ def rescore(folder: str, objects=(), progress: bool = True, cache: str | None = 
             found = [i for i in idx if i >= 0]
             scored = {}
             if found:
-                for label, params in (("uniform", uniform), ("patch", patch)):
+                for label, params in models.items():
                     gs, _ = score_grasps(mesh, [pool[i] for i in found], object_mass=spec.mass,
                                          params=params)
                     scored[label] = dict(zip(found, gs, strict=True))
@@ -130,9 +134,9 @@ def rescore(folder: str, objects=(), progress: bool = True, cache: str | None = 
                        "quality": r["quality"], "hold": r["hold"], "p_hold": r["p_hold"],
                        "matched": i >= 0}
                 if i >= 0:
-                    u, p = scored["uniform"][i], scored["patch"][i]
-                    row.update(hold_uniform=u.hold, p_hold_uniform=u.p_hold,
-                               hold_patch=p.hold, p_hold_patch=p.p_hold)
+                    for label in models:
+                        row[f"hold_{label}"] = scored[label][i].hold
+                        row[f"p_hold_{label}"] = scored[label][i].p_hold
                 rows.append(row)
             if progress:
                 print(f"{name} seed {seed}: {len(found)}/{len(idx)} matched "
@@ -148,8 +152,9 @@ def rescore(folder: str, objects=(), progress: bool = True, cache: str | None = 
                             "ferrari_canny": roc_auc([r["quality"] for r in m], y)},
            "auc_uniform": {"p_hold": roc_auc([r["p_hold_uniform"] for r in m], y),
                            "hold": roc_auc([r["hold_uniform"] for r in m], y)},
-           "auc_patch": {"p_hold": roc_auc([r["p_hold_patch"] for r in m], y),
-                         "hold": roc_auc([r["hold_patch"] for r in m], y)},
+           **{f"auc_{label}": {"p_hold": roc_auc([r[f"p_hold_{label}"] for r in m], y),
+                               "hold": roc_auc([r[f"hold_{label}"] for r in m], y)}
+              for label in models if label != "uniform"},
            "per_object": {}, "seconds": time.perf_counter() - t0}
     for name in sorted({r["object"] for r in m}):
         mm = [r for r in m if r["object"] == name]
