@@ -42,8 +42,12 @@ def figures() -> dict[str, np.ndarray]:
     planner_module.score_contacts = _capture
     mesh = sphere_on_table()
     out = {}
-    variants = {"model": HoldParams(), "uniform_com": HoldParams(com_spread=0.0, mu_model_sd=0.0),
-                "seed3": HoldParams(seed=3, n_com=5)}
+    # the uniform torsion lever (the patch model off): a record of before the patch model
+    # compares equal
+    off = {"torsion_model": "uniform"}
+    variants = {"model": HoldParams(**off),
+                "uniform_com": HoldParams(com_spread=0.0, mu_model_sd=0.0, **off),
+                "seed3": HoldParams(seed=3, n_com=5, **off)}
     for mass in (None, 2.0):
         for seed in range(3):
             for vname, hp in variants.items():

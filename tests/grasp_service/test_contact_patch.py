@@ -201,7 +201,8 @@ def test_scoring_on_a_cylinder_mesh_gives_it_less_torsion_than_the_uniform_lever
     g = Grasp(T[0], 2 * r, p[0], np.array([[0, 1.0, 0], [0, -1.0, 0]]), np.full(2, 0.6),
               np.zeros(2), 0.0, "uniform:0.6")
     kw = dict(object_mass=0.4, support_z=0.0)
-    uni, _ = score_grasps(mesh, [g], params=HoldParams(contact_radius=R_C), **kw)
+    uni, _ = score_grasps(mesh, [g], params=HoldParams(contact_radius=R_C,
+                                                        torsion_model="uniform"), **kw)
     pat, _ = score_grasps(mesh, [g], params=HoldParams(contact_radius=R_C,
                                                         torsion_model="patch"), **kw)
     assert uni[0].hold > 1.0 > pat[0].hold
