@@ -123,7 +123,7 @@ def add_hold_arguments(p, *, torsion_default: str = "the contact radius, "
                    help="the hold margin's torsion levers: uniform (--torsion-radius at every "
                         "contact) or patch (each contact's from the patch its pad gets on the "
                         "mesh, --torsion-radius the full pad's); default uniform when "
-                        "--torsion-radius is given, else the service's default")
+                        "--torsion-radius is given, else patch")
 
 
 def format_plan_table(result_dict: dict) -> str:
