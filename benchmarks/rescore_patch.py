@@ -99,7 +99,7 @@ def rescore(folder: str, objects=(), progress: bool = True, cache: str | None = 
     finger, runs = _runs(folder, set(objects))
     config = StudyConfig()
     uniform = HoldParams(grip_force=config.grasp_force, contact_radius=finger["torsion_radius"],
-                         patch_radius=finger["patch_radius"])
+                         patch_radius=finger["patch_radius"], torsion_model="uniform")
     patch = replace(uniform, torsion_model="patch")
     # the planner's default finger (the soft point finger, r_c 5 mm, no pad), both models
     soft = HoldParams(grip_force=config.grasp_force, torsion_model="uniform")

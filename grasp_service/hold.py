@@ -99,12 +99,14 @@ DEFAULT_MU_MODEL_SD = 0.13
 DEFAULT_N_COM = 8
 #: The hold model's torsion levers: one for every contact, or each contact's from its patch.
 TORSION_MODELS = ("uniform", "patch")
-#: The default of :attr:`HoldParams.torsion_model`: the patch model predicted the
-#: simulator's critical offsets on generated strips and cylinders with an RMS log error of
-#: 0.42 against the uniform lever's 1.62, and re-scoring the last full grasp study's
-#: calibration trials raised p_hold's AUC from 0.83 to 0.89 (README, "Torsion where the
+#: The default of :attr:`HoldParams.torsion_model`: ``uniform``. With the identified
+#: finger (the grasp study's, which asks for ``patch``) the patch model measured better
+#: (generated strips and cylinders: RMS log error of the critical offset 0.42 against
+#: 1.62; the last full study's trials re-scored: p_hold's AUC 0.83 -> 0.89), but with the
+#: default soft point finger (r_c 5 mm, no pad) p_hold's AUC fell (0.79 -> 0.72) while
+#: hold's rose (0.79 -> 0.83): not better, so not the default (README, "Torsion where the
 #: pad does not lie flat").
-DEFAULT_TORSION_MODEL = "patch"
+DEFAULT_TORSION_MODEL = "uniform"
 #: Stage labels of the sampled orientations.
 STAGES = ("lift", "return", "rotate")
 # Blocks per linprog call: 25-200 cost about the same per block (50 the least, measured).
