@@ -74,8 +74,8 @@ RAY_BACKOFF = 0.01
 #: cylinder of 15 mm radius falls 2.7 mm away across the pad, a face's edge far more.
 SUPPORT_WINDOW = 0.004
 #: Curvature (1/m) below which the surface under the pad counts as flat: a 0.2 m radius
-#: departs 0.19 mm from a plane across the pad, and a reconstructed flat face's fitted
-#: curvature stays well below it.
+#: departs 0.19 mm from a plane across the pad (set beforehand; the re-built faces of the
+#: library's 23 mm toy blocks come out more curved than this, see the README).
 FLAT_CURVATURE = 5.0
 #: The simulated finger's gap (m), identified by ``finger_check.patch_check`` on generated
 #: cylinders of 15, 25 and 35 mm radius (least squares in log critical offset over a
