@@ -14,7 +14,8 @@ with a 2 kg mass (hold near 1 on the low-friction side: many grasps need probes)
 timed with 5000 samples (about 1000 valid candidates, every one scored). The
 target is judged on the hold stage's own clock (``timing["hold"]``): the rest of
 the plan is the same code with or without it. ``hold_stage_cpu_s`` is the CPU
-time of the planner's hold stage (``score_contacts``, single-threaded): on a
+time of the planner's hold stage (``score_contacts`` and, with the patch model,
+``patch_levers``; single-threaded): on a
 loaded machine the wall clocks grow with the load, the CPU time much less.
 The figures are medians of 5 seeds; the ratio is to the baseline in the same
 process, so a loaded machine still gives an honest ratio. The p_hold cases are
@@ -26,6 +27,10 @@ so p_hold draws the centre of mass (and, at the default density, the mass) from
 the parts' densities (:mod:`grasp_service.material_com`); ``cost_of_materials``
 is its hold stage over the generic spread's, and ``mass_estimate_s`` the mass
 estimate with and without the parts (it runs once a plan, outside the hold stage).
+``cost_of_model_terms`` is the ratio of the hold stage with them to without; and
+with each torsion model explicitly (``.../patch``: every scored contact's lever from
+its pad's patch on the mesh, 81 rays a contact; ``.../uniform_lever``: one lever):
+``cost_of_patch_model`` is the ratio of the two hold stages.
 ``first_p_hold_plan_hold_stage_s`` is the hold stage of the process's first plan
 ranked by p_hold (the warm-up): it also loads the compiled loops of
 :mod:`grasp_service.hold_kernels` (~0.4 s; a plan ranked by quality never does).
@@ -35,6 +40,7 @@ Run: .venv/bin/python benchmarks/bench_hold.py
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import statistics
@@ -75,6 +81,19 @@ _score_contacts = planner_module.score_contacts
 planner_module.score_contacts = _timed_score_contacts
 
 
+def _timed_patch_levers(*args, **kw):
+    """The planner's torsion levers (the patch model's rays), CPU time to _HOLD_CPU too."""
+    c0 = time.thread_time()
+    try:
+        return _patch_levers(*args, **kw)
+    finally:
+        _HOLD_CPU[0] += time.thread_time() - c0
+
+
+_patch_levers = planner_module.patch_levers
+planner_module.patch_levers = _timed_patch_levers
+
+
 def _median_plan(mesh, n_samples=1000, **kw) -> tuple[float, float, int, float]:
     """Median plan wall time, hold-stage wall time, valid candidates and hold-stage CPU."""
     totals, holds, valid, cpu = [], [], [], []
@@ -111,15 +130,22 @@ def main() -> dict:
     figures["p_hold_model"] = {"com_spread": hp.com_spread, "mu_model_sd": hp.mu_model_sd,
                                "n_com": hp.n_com, "density_range": list(hp.density_range)}
     uniform_com = HoldParams(com_spread=0.0, mu_model_sd=0.0)
+    # the torsion models: each contact's lever from its pad's patch on the mesh, or one lever
+    models = {"/patch": HoldParams(torsion_model="patch"),
+              "/uniform_lever": HoldParams(torsion_model="uniform")}
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
         for rank, extra, tag in (("p_hold", {}, ""), ("quality", {}, ""),
-                                 ("p_hold", {"hold_params": uniform_com}, "/uniform_com")):
+                                 ("p_hold", {"hold_params": uniform_com}, "/uniform_com"),
+                                 *(("p_hold", {"hold_params": hp}, t) for t, hp in models.items())):
             figures["cases"][f"{label}/rank_{rank}{tag}"] = _case(
                 _median_plan(mesh, rank=rank, object_mass=mass, **extra), base)
         c = figures["cases"]
         figures[f"cost_of_model_terms/{label}"] = round(
             c[f"{label}/rank_p_hold"]["hold_stage_s"]
             / max(c[f"{label}/rank_p_hold/uniform_com"]["hold_stage_s"], 1e-9), 2)
+        figures[f"cost_of_patch_model/{label}"] = round(
+            c[f"{label}/rank_p_hold/patch"]["hold_stage_s"]
+            / max(c[f"{label}/rank_p_hold/uniform_lever"]["hold_stage_s"], 1e-9), 2)
     # the same sphere with its two materials labelled (rubber side 1, the rest 0): p_hold's
     # centre of mass (and, at the default density, mass) drawn from the parts' densities
     # (grasp_service.material_com), against the generic spread above
@@ -145,13 +171,21 @@ def main() -> dict:
     base_big, _, n_big, _ = _median_plan(mesh, n_samples=BIG_SAMPLES, score_hold=False)
     figures["plan_without_hold_big_s"] = round(base_big, 4)
     figures["valid_candidates_big"] = n_big
-    for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
-        figures["cases"][f"{label}/rank_p_hold/{n_big}_valid"] = _case(
-            _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold", object_mass=mass),
-            base_big)
+    for (label, mass), (tag, extra) in itertools.product(
+            (("default_density", None), ("mass_2kg", 2.0)),
+            (("", {}), *((t, {"hold_params": hp}) for t, hp in models.items()))):
+        figures["cases"][f"{label}/rank_p_hold/{n_big}_valid{tag}"] = _case(
+            _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold", object_mass=mass,
+                         **extra), base_big)
     # the hold stage's own clock is the added work (the rest of the plan is the same code);
     # the difference of two plan totals is also shown, but on a loaded machine it is noise
-    mine = {k: c for k, c in figures["cases"].items() if not k.endswith("uniform_com")}
+    # the default model's cases (the patch and uniform-lever cases are one of them, again)
+    mine = {k: c for k, c in figures["cases"].items()
+            if not k.endswith(("uniform_com", "/patch", "/uniform_lever"))}
+    patch = {k: c for k, c in figures["cases"].items() if k.endswith("/patch")}
+    figures["worst_hold_stage_patch_s"] = max(c["hold_stage_s"] for c in patch.values())
+    figures["target_met_patch_1000_samples"] = bool(max(
+        c["hold_stage_s"] for k, c in patch.items() if "_valid" not in k) <= 0.3)
     worst = max(c["hold_stage_s"] for c in mine.values())
     figures["worst_hold_stage_s"] = worst
     figures["worst_added_s"] = max(c["added_s"] for c in mine.values())

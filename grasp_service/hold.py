@@ -13,7 +13,9 @@ object frame), the margin at that orientation is the linear programme
 over the linearised soft-finger contact of :mod:`grasp_service.quality`:
 per unit normal force, ``w_ij = [n_i + mu_i u_j ; (p_i - c) x (n_i + mu_i u_j)]``
 for ``m`` cone edges ``u_j`` (``num_edges``), and the two torsion columns
-``[n_i ; (p_i - c) x n_i +/- gamma_i n_i]`` with ``gamma_i = (2/3) mu_i r_c``. So
+``[n_i ; (p_i - c) x n_i +/- gamma_i n_i]`` with ``gamma_i = (2/3) mu_i r_i``: ``r_i =
+r_c`` (``contact_radius``) at every contact, or each contact's lever from the patch its
+pad gets on the mesh (``torsion_model="patch"``, :mod:`grasp_service.contact_patch`). So
 a contact's tangential force ``f_t`` and torsion ``tau`` satisfy
 ``|f_t| / mu + |tau| / gamma <= f_n <= F`` (edge polygon inscribed in the
 cone): the torsion a finger resists grows with its friction and its normal
@@ -61,6 +63,7 @@ import numpy as np
 from fgrasp_core.checks import InputError, check_array
 from fgrasp_core.tolerances import DIVISION_FLOOR, NO_DIRECTION, ROTATION_TOLERANCE
 
+from .contact_patch import PatchParams, check_levers
 from .material_com import DENSITY_PRIOR, check_density_range
 from .object_mass import check_mass_value
 from .params import METRIC
@@ -68,7 +71,7 @@ from .quality import QualityParams, contact_wrenches
 
 __all__ = ["HoldParams", "HoldProblem", "path_gravity", "hold_margin", "DEFAULT_GRIP_FORCE",
            "MAX_GRIP_FORCE", "GRAVITY", "PANDA_START_ROTATION", "STAGES", "DEFAULT_COM_SPREAD",
-           "DEFAULT_MU_MODEL_SD", "DEFAULT_N_COM"]
+           "DEFAULT_MU_MODEL_SD", "DEFAULT_N_COM", "TORSION_MODELS", "DEFAULT_TORSION_MODEL"]
 
 #: Grip force (N) of the trial (the paper's 20 N, the Panda's finger limit).
 DEFAULT_GRIP_FORCE = 20.0
@@ -98,6 +101,16 @@ DEFAULT_MU_MODEL_SD = 0.13
 #: log loss of {4, 8, 16, 32} on the tuning objects (``benchmarks/tune_hold.py
 #: materials``, seeds 0-29; ``benchmarks/results/tune_hold_materials.json``).
 DEFAULT_N_COM = 8
+#: The hold model's torsion levers: one for every contact, or each contact's from its patch.
+TORSION_MODELS = ("uniform", "patch")
+#: The default of :attr:`HoldParams.torsion_model`: ``uniform``. With the identified
+#: finger (the grasp study's, which asks for ``patch``) the patch model measured better
+#: (generated strips and cylinders: RMS log error of the critical offset 0.42 against
+#: 1.62; the last full study's trials re-scored: p_hold's AUC 0.83 -> 0.89), but with the
+#: default soft point finger (r_c 5 mm, no pad) p_hold's AUC fell (0.79 -> 0.72) while
+#: hold's rose (0.79 -> 0.83): not better, so not the default (README, "Torsion where the
+#: pad does not lie flat").
+DEFAULT_TORSION_MODEL = "uniform"
 #: Stage labels of the sampled orientations.
 STAGES = ("lift", "return", "rotate")
 # Blocks per linprog call: 25-200 cost about the same per block (50 the least, measured).
@@ -157,6 +170,15 @@ class HoldParams:
     density_range : (float, float)
         kg/m^3, the log-uniform prior of each material's density
         (:data:`grasp_service.material_com.DENSITY_PRIOR`).
+    torsion_model : {"uniform", "patch"}
+        ``uniform``: every contact's torsion lever is ``contact_radius``; ``patch``:
+        each contact's lever comes from the patch its pad gets on the mesh
+        (:func:`grasp_service.contact_patch.torsion_levers`, ``contact_radius`` being
+        the full pad's), where the caller has the mesh (:func:`score_grasps
+        <grasp_service.hold_scores.score_grasps>`, the planner).
+    patch_gap, patch_floor : float
+        The patch model's gap and single-point lever (m,
+        :class:`grasp_service.contact_patch.PatchParams`).
     """
 
     grip_force: float = DEFAULT_GRIP_FORCE
@@ -174,8 +196,15 @@ class HoldParams:
     n_com: int = DEFAULT_N_COM
     material_com: bool = True
     density_range: tuple = DENSITY_PRIOR
+    torsion_model: str = DEFAULT_TORSION_MODEL
+    patch_gap: float = PatchParams.gap
+    patch_floor: float = PatchParams.floor
 
     def __post_init__(self):
+        if self.torsion_model not in TORSION_MODELS:
+            raise InputError(f"torsion_model: must be one of {', '.join(TORSION_MODELS)}, got "
+                             f"{self.torsion_model!r}", field="torsion_model", code="format")
+        PatchParams(gap=self.patch_gap, floor=self.patch_floor)
         object.__setattr__(self, "grip_force",
                            check_mass_value(self.grip_force, "grip_force", "N", MAX_GRIP_FORCE))
         QualityParams(self.num_edges, self.contact_radius)
@@ -398,6 +427,14 @@ class HoldProblem:
         Weight of each hypothesis as a multiple of ``mass`` (mass hypotheses; default
         ones). The weight's wrench ``r_k [W ; delta_k x W]`` is still linear, so the
         certificate covers every hypothesis.
+    torsion_radii : (b, 2) float, optional
+        Each contact's soft-finger lever ``r_i`` (m, in [0, 0.05]): its torsion
+        columns get ``gamma_i = (2/3) mu_i r_i`` (default: ``params.contact_radius``
+        for every contact, bit for bit the uniform model).
+    patch_radii : (b, 2) float, optional
+        Each contact's pad half-size ``a_i`` (m, in [0, 0.05]) for its pad-moment
+        columns, when ``params.patch_radius > 0`` (default ``params.patch_radius``
+        for every contact).
 
     Attributes
     ----------
@@ -410,7 +447,7 @@ class HoldProblem:
 
     def __init__(self, points, normals, world_from_gripper, com, mass: float,
                  params: HoldParams = HoldParams(), *, scale: float = 0.1, com_offsets=None,
-                 com_scale=None):
+                 com_scale=None, torsion_radii=None, patch_radii=None):
         p = check_array(points, "points", (None, 2, 3), allow_empty=True)
         b = len(p)
         n = check_array(normals, "normals", (b, 2, 3), allow_empty=True)
@@ -423,12 +460,16 @@ class HoldProblem:
         self.distinct = _distinct(self.directions)
         ne = params.num_edges
         zeros = np.zeros((b, 2))
-        kw = dict(num_edges=ne, contact_radius=params.contact_radius)
+        radius = params.contact_radius if torsion_radii is None else \
+            check_levers(torsion_radii, b)
+        kw = dict(num_edges=ne, contact_radius=radius)
         cols0 = contact_wrenches(p, n, zeros, c, scale, **kw).reshape(b, 2, ne + 2, 6)
         cols1 = contact_wrenches(p, n, zeros + 1.0, c, scale, **kw).reshape(b, 2, ne + 2, 6)
         self._friction = ne + 2               # columns per contact that grow with mu
         if params.patch_radius > 0:
-            patch = _patch_columns(p, n, c, params.patch_radius, scale)      # (b, 2, 4, 6)
+            a = params.patch_radius if patch_radii is None else \
+                check_levers(patch_radii, b, "patch_radii")[:, :, None, None]
+            patch = _patch_columns(p, n, c, a, scale)                           # (b, 2, 4, 6)
             cols0 = np.concatenate([cols0, patch], axis=2)
             cols1 = np.concatenate([cols1, patch], axis=2)
         self._k = cols0.shape[2]
@@ -560,9 +601,10 @@ class HoldProblem:
         return np.nan_to_num(a), np.nan_to_num(np.maximum(bb, 0.0)), np.nan_to_num(c), den
 
 
-def _patch_columns(points, normals, com, a: float, scale: float) -> np.ndarray:
+def _patch_columns(points, normals, com, a, scale: float) -> np.ndarray:
     """Return the four pad-moment columns ``(b, 2, 4, 6)``: no force, moment ``a (t x n)``
-    of the normal force moved ``a`` along each tangent ``+/- t1, t2``."""
+    of the normal force moved ``a`` along each tangent ``+/- t1, t2`` (``a`` a length, or
+    one per contact, ``(b, 2, 1, 1)``)."""
     from .quality import tangent_frames
 
     t1, t2 = tangent_frames(normals, points - com)
@@ -572,7 +614,8 @@ def _patch_columns(points, normals, com, a: float, scale: float) -> np.ndarray:
 
 
 def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
-                params: HoldParams = HoldParams()) -> tuple[np.ndarray, np.ndarray]:
+                params: HoldParams = HoldParams(), *, torsion_radii=None, patch_radii=None
+                ) -> tuple[np.ndarray, np.ndarray]:
     """Return the hold margin of each grasp and the test stage that limits it.
 
     Parameters
@@ -586,6 +629,10 @@ def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
     mass : float
         kg.
     params : HoldParams
+    torsion_radii : (b, 2) float, optional
+        Per-contact torsion levers (m); default ``params.contact_radius`` for all.
+    patch_radii : (b, 2) float, optional
+        Per-contact pad half-sizes (m); default ``params.patch_radius`` for all.
 
     Returns
     -------
@@ -595,7 +642,8 @@ def hold_margin(points, normals, mu, world_from_gripper, com, mass: float,
     stage : (b,) int
         Index into :data:`STAGES` of the limiting orientation.
     """
-    prob = HoldProblem(points, normals, world_from_gripper, com, mass, params)
+    prob = HoldProblem(points, normals, world_from_gripper, com, mass, params,
+                       torsion_radii=torsion_radii, patch_radii=patch_radii)
     mu = check_array(mu, "mu", (prob.b, 2), allow_empty=True)
     if mu.size and mu.min() < 0:
         raise InputError("mu: friction coefficients must be >= 0", field="mu", code="range")
