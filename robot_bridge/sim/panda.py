@@ -43,6 +43,11 @@ IK_SEEDS = (
     np.array([-0.8, 0.2, 0.0, -2.0, 0.0, 2.0, 0.785]),
 )
 _ARM_FORCE = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+# pybullet's IK limits of the arm and both fingers (built once: the IK runs every step)
+_IK_LOWER = list(map(float, JOINT_LOWER)) + [0.0, 0.0]
+_IK_UPPER = list(map(float, JOINT_UPPER)) + [0.04, 0.04]
+_IK_RANGES = list(map(float, JOINT_UPPER - JOINT_LOWER)) + [0.04, 0.04]
+_ARM_FORCE_LIST = list(map(float, _ARM_FORCE))
 
 
 def min_jerk(s: np.ndarray) -> np.ndarray:
@@ -166,9 +171,7 @@ class Panda:
         pos, q_xyzw = pose_to_pb(world_from_gripper)
         q = self.q() if q_seed is None else np.asarray(q_seed, dtype=np.float64)
         rest = list(map(float, q)) + [0.04, 0.04]
-        lower = list(JOINT_LOWER) + [0.0, 0.0]
-        upper = list(JOINT_UPPER) + [0.04, 0.04]
-        ranges = list(JOINT_UPPER - JOINT_LOWER) + [0.04, 0.04]
+        lower, upper, ranges = _IK_LOWER, _IK_UPPER, _IK_RANGES
         for _ in range(iters):
             for j, v in enumerate(q):
                 pb.resetJointState(self.twin, j, float(v), physicsClientId=self.ik_client)
@@ -202,7 +205,7 @@ class Panda:
         qd = np.zeros(7) if qd is None else qd
         self.pb.setJointMotorControlArray(
             self.robot, ARM_JOINTS, self.pb.POSITION_CONTROL, targetPositions=list(map(float, q)),
-            targetVelocities=list(map(float, qd)), forces=list(_ARM_FORCE),
+            targetVelocities=list(map(float, qd)), forces=_ARM_FORCE_LIST,
             positionGains=[0.3] * 7, velocityGains=[1.0] * 7,
             physicsClientId=self.cid)
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..objects.types import ObjectSpec
+from .quaternions import matrix_from_quat, quat_from_matrix
 
 __all__ = ["Scene", "build_scene", "object_pose", "pose_to_pb", "pose_from_pb",
            "TIME_STEP", "TABLE_FRICTION", "TABLE_RGB", "FINGER_FRICTION",
@@ -84,13 +84,13 @@ FINGER_SPINNING_FRICTION = hertz_torsion_lever(GRASP_FORCE_FOR_PATCH, GRASP_SURF
 
 def pose_to_pb(T: np.ndarray) -> tuple[list[float], list[float]]:
     """Return ``(position, q_xyzw)`` lists of a 4x4 pose for pybullet calls."""
-    return list(map(float, T[:3, 3])), list(map(float, Rotation.from_matrix(T[:3, :3]).as_quat()))
+    return list(map(float, T[:3, 3])), quat_from_matrix(T[:3, :3])
 
 
 def pose_from_pb(position, q_xyzw) -> np.ndarray:
     """Return the 4x4 pose of a pybullet ``(position, q_xyzw)`` pair."""
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(np.asarray(q_xyzw, dtype=np.float64)).as_matrix()
+    T[:3, :3] = matrix_from_quat(q_xyzw)
     T[:3, 3] = position
     return T
 
