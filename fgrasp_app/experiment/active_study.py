@@ -122,7 +122,10 @@ def _err(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def _run_object(name: str, seeds: int, budget: int, bar) -> tuple[str, dict]:
+def _run_object(name: str, seeds: int, budget: int, bar,
+                references: dict | None = None) -> tuple[str, dict]:
+    """Run one object's estimation study; return its key and rows. ``references`` keeps
+    each seed's capture and one-stroke estimate by ``(name, seed)`` for the grasp study."""
     from robot_bridge.active_exploration import active_estimate, random_strokes_estimate
     from robot_bridge.sim.pybullet_backend import PybulletBackend
 
@@ -148,6 +151,8 @@ def _run_object(name: str, seeds: int, budget: int, bar) -> tuple[str, dict]:
             refined = ref_un = None
             try:
                 plain, refined = _one_stroke(robot, cloud, spec, T, seed)
+                if references is not None:
+                    references[(name, seed)] = (cloud, plain)
                 ref_un = ~refined.explored
                 row["one_stroke"] = score(spec, T, refined)
                 row["one_stroke_colour_only"] = score(spec, T, plain, ref_un)
@@ -217,7 +222,11 @@ def _summary(rows, budget: int, tolerance: float) -> dict:
     return s
 
 
-def _grasp_study(names, seeds: int, budget: int, bar, top: int = 5) -> dict:
+def _grasp_study(names, seeds: int, budget: int, bar, top: int = 5,
+                 references: dict | None = None) -> dict:
+    """Grasps planned from one library stroke and from active exploration, tried in the
+    simulator. ``references`` (:func:`_run_object`): captures and one-stroke estimates the
+    estimation study made on the same seeded worlds, which give the same ones again."""
     from grasp_service.planner import plan
     from meshing import reconstruct
     from robot_bridge.active_exploration import explore_to_grasp
@@ -237,9 +246,12 @@ def _grasp_study(names, seeds: int, budget: int, bar, top: int = 5) -> dict:
                 key = robot.spec.name
                 planned: dict = {}
                 try:
-                    cloud = robot.capture(3)
-                    plain, _ = _one_stroke(robot, cloud, robot.spec, robot.object_pose(),
-                                           seed)
+                    if (name, seed) in (references or {}):
+                        cloud, plain = references[(name, seed)]
+                    else:
+                        cloud = robot.capture(3)
+                        plain, _ = _one_stroke(robot, cloud, robot.spec, robot.object_pose(),
+                                               seed)
                     planned["one_stroke"] = plan(reconstruct(plain, seed=seed),
                                                  friction="lcb:2", n_samples=1000, top_k=top,
                                                  seed=seed).grasps
@@ -329,15 +341,21 @@ def run_active_study(objects, *, seeds: int = 5, budget: int = 4,
 
     with StageProgress(n_runs, "active study", "run", enabled=None if progress else False,
                        lines=progress) as bar:
+        # the grasp study's objects start from the capture and library stroke their
+        # estimation runs made (same object, same seed): kept, not simulated twice
+        references: dict = {}
+        kept = set(grasp_objects or ())
         for name in objects:
             # every seed is kept, a failed one with its reason: it counts as a failure
-            key, data = _run_object(name, seeds, budget, bar)
+            key, data = _run_object(name, seeds, budget, bar,
+                                    references if name in kept else None)
             data["summary"] = _summary(data["seeds"], budget, tolerance)
             res["objects"][key] = data
             _strokes_summary(res)
             partial()
         if grasp_objects:
-            res["grasps"] = _grasp_study(list(grasp_objects), seeds, budget, bar)
+            res["grasps"] = _grasp_study(list(grasp_objects), seeds, budget, bar,
+                                         references=references)
     res["seconds_total"] = time.perf_counter() - t_start
     return res
 

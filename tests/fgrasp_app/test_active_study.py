@@ -295,7 +295,7 @@ def test_partial_reports_count_failed_runs_and_failed_objects(monkeypatch):
     }
     stages = []
 
-    def run_object(name, seeds, budget, bar):
+    def run_object(name, seeds, budget, bar, references=None):
         bar.stage(f"{name}: capture")
         stages.append(name)
         bar.advance(seeds)
@@ -328,3 +328,65 @@ def test_partial_reports_count_failed_runs_and_failed_objects(monkeypatch):
     assert [r["strokes"] for r in h["active_strokes_to_floor_runs"]] == [4, 4]
     assert partials[1]["strokes_to_floor"] == final
     json.dumps(res, allow_nan=False)
+
+
+def test_the_grasp_study_starts_from_the_estimation_runs_capture_and_stroke(monkeypatch):
+    """An object and seed the estimation study ran already: its capture and one-stroke
+    estimate are taken over (a fresh world of the same seed gives the same ones), not
+    simulated again; any other seed captures and strokes as before."""
+    from types import SimpleNamespace
+
+    import grasp_service.planner
+    import meshing
+    import robot_bridge.active_exploration as exploration
+    import robot_bridge.sim.pybullet_backend as pybullet_backend
+
+    calls = []
+
+    class Robot:
+        def __init__(self, name, seed):
+            self.spec = SimpleNamespace(name=name)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            pass
+
+        def capture(self, views):
+            calls.append("capture")
+            return "fresh cloud"
+
+        def object_pose(self):
+            return np.eye(4)
+
+        def reset(self, seed):
+            calls.append(f"reset {seed}")
+
+        def execute(self, grasp):
+            return SimpleNamespace(success=grasp.endswith("held"))
+
+    def one_stroke(robot, cloud, spec, T, seed):
+        calls.append(f"stroke on {cloud}")
+        return f"estimate of {cloud}", None
+
+    def explore_to_grasp(robot, *, cloud, **kw):
+        calls.append(f"explore from {cloud}")
+        return SimpleNamespace(grasps=["e2g held"], steps=[1, 2])
+
+    monkeypatch.setattr(pybullet_backend, "PybulletBackend", Robot)
+    monkeypatch.setattr(st, "_one_stroke", one_stroke)
+    monkeypatch.setattr(meshing, "reconstruct", lambda est, seed: est)
+    monkeypatch.setattr(grasp_service.planner, "plan", lambda mesh, **kw: SimpleNamespace(
+        grasps=[f"{mesh} held", f"{mesh} dropped"]))
+    monkeypatch.setattr(exploration, "explore_to_grasp", explore_to_grasp)
+    bar = SimpleNamespace(stage=lambda *a: None, advance=lambda *a: None,
+                          write=lambda *a: None, callback=lambda *a: None)
+    out = st._grasp_study(["hammer"], 2, 2, bar, top=2,
+                          references={("hammer", 0): ("kept cloud", "kept estimate")})
+    assert calls == ["reset 0", "explore from kept cloud",                      # seed 0
+                     "capture", "stroke on fresh cloud", "reset 1", "explore from fresh cloud"]
+    g = out["hammer"]
+    assert (g["one_stroke"]["success"], g["one_stroke"]["trials"]) == (2, 4)
+    assert (g["explore_to_grasp"]["success"], g["explore_to_grasp"]["not_planned"]) == (2, 2)
+    assert g["strokes"] == [2, 2]

@@ -87,7 +87,7 @@ def _fake_study(monkeypatch, seen):
     on disk is looked at when the second object starts."""
     from fgrasp_app.experiment import active_study as st
 
-    def run_object(name, seeds, budget, bar):
+    def run_object(name, seeds, budget, bar, references=None):
         if name == "hammer":
             seen.append(json.loads((seen[0] / "metrics.json").read_text()))
         rows = []
