@@ -31,7 +31,7 @@ def _study(path: str) -> dict:
 
 
 def figures(summary: dict, budget: int) -> dict:
-    """Return the figures the issue's targets name, from a :func:`summarise` result."""
+    """Return the figures the generalisation targets name, from a :func:`summarise` result."""
     m = summary[f"mae_unexplored_after_{budget}"]
     u = summary["untouched"]
     return {"median_mae_unexplored": m["median"], "p90_mae_unexplored": m["p90"],
