@@ -169,8 +169,13 @@ def test_trace_is_the_same_when_the_model_normal_is_falsified(monkeypatch):
     with PybulletBackend("sandpaper_board", seed=3) as b:
         lied = b.explore(start, end)
     # what the wrist measures, nothing of the model: the force vector is the sensor's
-    assert set(lied.to_dict()) == {"contact_xyz", "f_tangential", "f_normal", "t", "force"}
+    # the commanded press and the fingertip's ridge (forward kinematics): what the robot knows
+    assert set(lied.to_dict()) == {"contact_xyz", "f_tangential", "f_normal", "t", "force",
+                                   "press", "tip_axis"}
     np.testing.assert_array_equal(lied.force, honest.force)
+    np.testing.assert_array_equal(lied.press, honest.press)
+    np.testing.assert_array_equal(lied.tip_axis, honest.tip_axis)
+    np.testing.assert_allclose(lied.press, np.tile([0.0, 0.0, -1.0], (len(lied.press), 1)))
     np.testing.assert_array_equal(lied.contact_xyz, honest.contact_xyz)
     np.testing.assert_array_equal(lied.f_tangential, honest.f_tangential)
     np.testing.assert_array_equal(lied.f_normal, honest.f_normal)
