@@ -32,7 +32,7 @@ import numpy as np
 
 from fgrasp_core.checks import InputError, check_array, check_points
 
-from .haptics import HapticTrace
+from .haptics import HapticTrace, plane_normal
 from .params import ASSOCIATION
 
 __all__ = ["ContactFit", "locate_contacts", "can_locate"]
@@ -202,11 +202,7 @@ def locate_contacts(trace: HapticTrace, xyz, *,
         near = tree.query_ball_point(xyz_new[i], normal_radius)
         if len(near) < _MIN_PLANE_POINTS:
             continue
-        q = pts[near] - pts[near].mean(axis=0)
-        n = np.linalg.svd(q, full_matrices=False)[2][-1]
-        cos = float(n @ up)
-        if cos < 0:
-            n, cos = -n, -cos
+        n, cos = plane_normal(pts[near], up)
         tilt[i] = float(np.degrees(np.arccos(min(cos, 1.0))))
         if split_on_normal and cos_max <= cos <= cos_min:
             f = trace.force[i]

@@ -22,7 +22,7 @@ from fgrasp_core.tolerances import NO_DIRECTION
 
 from .params import ASSOCIATION
 
-__all__ = ["HapticTrace", "friction_samples", "read_trace",
+__all__ = ["HapticTrace", "plane_normal", "friction_samples", "read_trace",
            "concatenate_traces", "split_on_surface", "SURFACE_NORMAL_MIN_ANGLE",
            "SURFACE_NORMAL_MAX_ANGLE"]
 
@@ -124,6 +124,17 @@ class HapticTrace:
         except InputError as exc:
             raise InputError(f"{where}: {exc}", field=exc.field, code=exc.code) from None
 
+
+
+def plane_normal(points: np.ndarray, towards: np.ndarray) -> tuple[np.ndarray, float]:
+    """Return the least-squares plane normal of ``points`` (k, 3) m, turned to the side of
+    the unit vector ``towards`` (3,), and its cosine with it (>= 0)."""
+    q = points - points.mean(axis=0)
+    n = np.linalg.svd(q, full_matrices=False)[2][-1]
+    c = float(n @ towards)
+    if c < 0:
+        n, c = -n, -c
+    return n, c
 
 def read_trace(source) -> HapticTrace:
     """Read a HapticTrace from a JSON file path, JSON text/bytes or a dict.
@@ -264,11 +275,7 @@ def split_on_surface(trace: HapticTrace, xyz, press_direction, *,
         idx = tree.query_ball_point(pts[near[i]], radius)
         if len(idx) < 6:
             continue
-        q = pts[idx] - pts[idx].mean(axis=0)
-        n = np.linalg.svd(q, full_matrices=False)[2][-1]
-        c = float(n @ out_dir)
-        if c < 0:
-            n, c = -n, -c
+        n, c = plane_normal(pts[idx], out_dir)
         if c > cos_min or c < cos_max:
             continue
         f = trace.force[i]
