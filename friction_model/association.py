@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fgrasp_core.checks import InputError
+from fgrasp_core.checks import InputError, check_points
 from fgrasp_core.tolerances import DIVISION_FLOOR
 
 from .contact import can_locate, locate_contacts
@@ -147,10 +147,12 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
                          field="max_distance", code="range")
     n_resplit = 0
     mixed = None
+    tree = None
     if locate and can_locate(trace):
+        tree = cKDTree(check_points(xyz, "xyz"))     # one tree for the locator and below
         with_rgb = footprint_edges and edge_radius > 0 and rgb is not None
         fit = locate_contacts(trace, xyz, rgb=rgb if with_rgb else None,
-                              color_jump=edge_color_jump)
+                              color_jump=edge_color_jump, tree=tree)
         trace, n_resplit = fit.trace, int(fit.resplit.sum())
         mixed = fit.mixed if with_rgb else None
     mu, keep = friction_samples(trace, min_normal_force=min_normal_force)
@@ -177,7 +179,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
                 f"give |f_t|/|f_n| > {max_mu} (median {np.median(mu):.3g}); are f_tangential "
                 f"and f_normal both in newtons?", field="f_tangential", code="range")
         idx, mu = idx[sane], mu[sane]
-    tree = cKDTree(xyz)
+    if tree is None:
+        tree = cKDTree(xyz)
     dist, nearest = tree.query(trace.contact_xyz[idx], k=1)
     near = dist <= max_distance
     if not near.any():

@@ -110,7 +110,7 @@ def locate_contacts(trace: HapticTrace, xyz, *,
                     relief: float = ASSOCIATION.contact_relief,
                     depth_band: float = ASSOCIATION.contact_depth_band,
                     rgb=None, color_jump: float = ASSOCIATION.edge_color_jump,
-                    color_share: float = ASSOCIATION.edge_share) -> ContactFit:
+                    color_share: float = ASSOCIATION.edge_share, tree=None) -> ContactFit:
     """Return ``trace`` with each contact moved to where its ridge touched the cloud.
 
     Parameters
@@ -142,6 +142,8 @@ def locate_contacts(trace: HapticTrace, xyz, *,
         points of two colours (at least ``color_share`` of them more than
         ``color_jump`` in RGB from the stretch's median colour) is marked ``mixed``:
         the ridge may have touched either material.
+    tree : scipy.spatial.cKDTree, optional
+        A k-d tree of ``xyz`` the caller already built (built here otherwise).
 
     Raises
     ------
@@ -164,7 +166,8 @@ def locate_contacts(trace: HapticTrace, xyz, *,
         raise InputError(f"need 0 <= min_angle < max_angle <= 90 deg, got {min_angle}, "
                          f"{max_angle}", field="min_angle", code="range")
     k = len(trace)
-    tree = cKDTree(pts)
+    if tree is None:
+        tree = cKDTree(pts)
     xyz_new = trace.contact_xyz.copy()
     fn = trace.f_normal.copy()
     ft = trace.f_tangential.copy()
