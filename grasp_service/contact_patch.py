@@ -26,9 +26,10 @@ recedes), whose symmetric part has eigenvalues ``kappa_1 >= kappa_2`` along
 unit directions ``e_1, e_2``. The face's tilt is not counted: two opposing
 fingers turn the object until the pads seat.
 
-- Flat (``kappa_1 <= FLAT_CURVATURE``): the patch is the support, with
+- Flat (``kappa_1 <= flat_curvature``, :data:`FLAT_CURVATURE` by default): the patch is
+  the support, with
   half-widths ``w_k = sqrt(3 lambda_k(C))`` along its principal axes.
-- Curved: along each ``e_k`` with ``kappa_k > FLAT_CURVATURE`` the pad carries
+- Curved: along each ``e_k`` with ``kappa_k > flat_curvature`` the pad carries
   load only where the surface lies within ``gap`` of its plane, a strip of
   half-width ``sqrt(2 gap / kappa_k)``: ``w_k = sqrt(3 min(e_k^T C e_k,
   2 gap / (3 kappa_k)))``; along the other direction ``w = sqrt(3 e^T C e)``.
@@ -43,9 +44,11 @@ relative to the full pad's). A pad flat on a face larger than itself gets
 ``r_c (2 gap R)^(1/4) / sqrt(E)``; a pad that touches nothing, ``floor``.
 The pad's tilting moments (``HoldParams.patch_radius``, the normal force shifted
 within the pad) scale the same way: ``a_i = a sqrt(w_1 w_2) / E``, no floor.
-``gap`` and ``floor`` are the simulated finger's, identified on generated
-cylinders (:func:`fgrasp_app.experiment.finger_check.patch_check`); the
-README's hold-margin section gives the values and what they mean.
+``gap`` and ``flat_curvature`` are the simulated finger's as the planner sees it,
+identified together on the re-built meshes of generated strips and cylinders
+(:func:`fgrasp_app.experiment.finger_check.patch_check`), ``floor`` Bullet's
+spinning friction; the README's hold-margin section gives the values and what
+they mean.
 """
 
 from __future__ import annotations
@@ -57,7 +60,8 @@ import numpy as np
 from fgrasp_core.checks import InputError, check_array
 
 __all__ = ["PatchParams", "PAD_HALF_WIDTH", "PAD_Z", "RAY_BACKOFF", "SUPPORT_WINDOW",
-           "FLAT_CURVATURE", "IDENTIFIED_GAP", "POINT_LEVER",
+           "FLAT_CURVATURE", "IDENTIFIED_GAP", "POINT_LEVER", "FLAT_CURVATURES",
+           "GAPS",
            "pad_depths", "patch_widths", "patch_scales", "torsion_levers", "check_levers"]
 
 #: Half-width (m) of the Panda finger's flat inner face across the fingers (gripper x):
@@ -73,16 +77,27 @@ RAY_BACKOFF = 0.01
 #: Samples hit within this depth (m) of the most proud one form the pad's support: a
 #: cylinder of 15 mm radius falls 2.7 mm away across the pad, a face's edge far more.
 SUPPORT_WINDOW = 0.004
-#: Curvature (1/m) below which the surface under the pad counts as flat: a 0.2 m radius
-#: departs 0.19 mm from a plane across the pad (set beforehand; the re-built faces of the
-#: library's 23 mm toy blocks come out more curved than this, see the README).
-FLAT_CURVATURE = 5.0
-#: The simulated finger's gap (m), identified by ``finger_check.patch_check`` on generated
-#: cylinders of 15, 25 and 35 mm radius (least squares in log critical offset over a
-#: geometric grid, 1 nm to 1 mm, 25 steps): 0.32 um. Far below a physical pad's
-#: compliance: Bullet resists torsion on a curved primitive with only a few contact points
-#: near one place, so a line contact is nearly a point contact there (see the README).
-IDENTIFIED_GAP = 3.16e-7
+#: Curvature (1/m) below which the surface under the pad counts as flat, identified with
+#: :data:`IDENTIFIED_GAP` (below): 10 /m, a 0.1 m radius, which departs 0.38 mm from a
+#: plane across the pad. A re-built mesh is not flat where the object is: the re-built
+#: faces of the generated bar come out curved near its top edge (and the library's 23 mm
+#: toy blocks' at a median 23-34 /m), so the limit set beforehand, 5 /m, read the bar's
+#: face strips as curved.
+FLAT_CURVATURE = 10.0
+#: The simulated finger's gap (m) on the meshes the planner has: identified by
+#: ``finger_check.patch_check`` on the re-built meshes of the generated strips (the bar
+#: grasped over a 4, 8 or 12 mm strip of its face) and cylinders (15, 25, 35 mm radius),
+#: together with :data:`FLAT_CURVATURE`, by least squares in log critical offset over
+#: every case, on the grid :data:`FLAT_CURVATURES` x :data:`GAPS`: 10 um at 10 /m (RMS log
+#: error 1.12 over the six; the uniform lever 1.62; the gap of 0.32 um fitted before on
+#: the exact meshes of the cylinders alone gives 1.47 on the re-built ones). Far below a
+#: physical pad's compliance: Bullet resists torsion on a curved primitive with only a
+#: few contact points near one place, so a line contact is nearly a point contact there
+#: (see the README).
+IDENTIFIED_GAP = 1e-5
+#: The flatness limits (1/m) and gaps (m) the identification tries.
+FLAT_CURVATURES = (5.0, 10.0, 20.0, 30.0, 40.0, 60.0, 80.0)
+GAPS = tuple(float(g) for g in np.geomspace(1e-9, 1e-3, 25))
 #: A single contact point's lever (m): Bullet's spinning friction, the Hertz lever of
 #: the pad (0.32 mm, ``robot_bridge.sim.scene.FINGER_SPINNING_FRICTION``), as the soft
 #: finger's ``(2/3) r``: 0.48 mm, rounded.
@@ -103,13 +118,21 @@ class PatchParams:
         Lever (m) of a single contact point, the least ``r_i``.
     grid : int
         Samples per side of the pad (``grid**2`` rays per contact).
+    flat_curvature : float
+        Curvature (1/m) up to which the surface under the pad counts as flat.
     """
 
     gap: float = IDENTIFIED_GAP
     floor: float = POINT_LEVER
     grid: int = 9
+    flat_curvature: float = FLAT_CURVATURE
 
     def __post_init__(self):
+        v = self.flat_curvature
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) \
+                or not 0.0 <= v <= 1000.0:
+            raise InputError(f"flat_curvature: must be a curvature in [0, 1000] 1/m, got "
+                             f"{v!r}", field="flat_curvature", code="range")
         for name, lo, hi in (("gap", 0.0, 0.01), ("floor", 0.0, 0.05)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) \
@@ -190,7 +213,8 @@ def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
     return depth, tilt
 
 
-def patch_widths(depths, tilt, grid: int, gap: float) -> tuple[np.ndarray, np.ndarray]:
+def patch_widths(depths, tilt, grid: int, gap: float,
+                 flat_curvature: float = FLAT_CURVATURE) -> tuple[np.ndarray, np.ndarray]:
     """Return the patch's half-widths along its two principal directions, and the full pad's.
 
     Parameters
@@ -201,6 +225,8 @@ def patch_widths(depths, tilt, grid: int, gap: float) -> tuple[np.ndarray, np.nd
     grid : int
     gap : float
         m.
+    flat_curvature : float
+        1/m: a surface no more curved than this counts as flat.
 
     Returns
     -------
@@ -242,9 +268,9 @@ def patch_widths(depths, tilt, grid: int, gap: float) -> tuple[np.ndarray, np.nd
         # the patch: the support, capped along each curved direction at sqrt(2 gap / kappa)
         var = np.einsum("nik,nij,njk->nk", vec, cov, vec)                    # along vec
         with np.errstate(divide="ignore", invalid="ignore"):
-            cap = np.where(kappa > FLAT_CURVATURE,
+            cap = np.where(kappa > flat_curvature,
                            2.0 * gap / np.maximum(kappa, 1e-300) / 3.0, np.inf)
-        curved = (kappa > FLAT_CURVATURE).any(axis=1)
+        curved = (kappa > flat_curvature).any(axis=1)
         # a flat patch is the support itself, along its own principal axes
         var = np.where(curved[:, None], np.minimum(var, cap), np.linalg.eigvalsh(cov))
         w[good] = np.sqrt(3.0 * var)
@@ -268,7 +294,7 @@ def patch_scales(tm, points, world_from_gripper, params: PatchParams = PatchPara
         In [0, 1]: 1 for the full pad flat on a large face, 0 where it touches nothing.
     """
     depth, tilt = pad_depths(tm, points, world_from_gripper, params.grid)
-    w, full = patch_widths(depth, tilt, params.grid, params.gap)
+    w, full = patch_widths(depth, tilt, params.grid, params.gap, params.flat_curvature)
     return np.minimum(np.sqrt(np.clip(w[..., 0] * w[..., 1], 0.0, None)) / full, 1.0)
 
 

@@ -25,9 +25,14 @@ strip of its face (``strip``), and cylinders of a few radii lying on their side
 between two square end plates (``cylinder``), each grasped across at growing
 offsets from the centre of mass. The model's critical offset (bisected on the
 offset) is given with the uniform lever ``r_c`` and with the patch model's
-per-contact levers (:mod:`grasp_service.contact_patch`, the patch predicted on
-the generated shape's mesh), and the patch model's ``gap`` is fitted to the
-cylinders.
+per-contact levers (:mod:`grasp_service.contact_patch`), and the patch model's
+``gap`` and flatness limit are fitted together to all six cases. The patch is
+predicted on the mesh the planner would have (``geometry="rebuilt"``, the
+default: the object captured from the
+study's three views, the table removed, and the points re-built by the meshing
+stage's defaults, as in a grasp study) or on the generated shape's exact mesh
+(``"exact"``, a perfect reconstruction): the model is applied to re-built meshes,
+so it is identified on them.
 """
 
 from __future__ import annotations
@@ -36,12 +41,23 @@ from dataclasses import replace
 
 import numpy as np
 
-from grasp_service.contact_patch import PAD_Z, PatchParams, patch_scales, torsion_levers
+from fgrasp_core.errors import InputError
+from grasp_service.contact_patch import (
+    FLAT_CURVATURES,
+    GAPS,
+    PAD_Z,
+    PatchParams,
+    patch_scales,
+    torsion_levers,
+)
 from grasp_service.grasp import Grasp
 from grasp_service.hold import HoldParams, hold_margin
 
 __all__ = ["finger_check", "patch_check", "bar_object", "tub_object", "cylinder_object",
-           "shape_mesh", "top_down_grasp"]
+           "shape_mesh", "rebuilt_mesh", "top_down_grasp", "PATCH_GEOMETRIES"]
+
+#: Where the patch check predicts the pads' patches: the re-built mesh or the exact one.
+PATCH_GEOMETRIES = ("rebuilt", "exact")
 
 _BAR = (0.12, 0.011, 0.015)        # bar half extents, m (the hammer shaft's cross-section)
 _BAR_MASS = 0.4                    # kg
@@ -55,7 +71,6 @@ _CYL_RADII = (0.015, 0.025, 0.035)
 _CYL_OFFSETS = (0.0, 0.002, 0.004, 0.006, 0.008, 0.012, 0.016, 0.024, 0.04)
 _STRIPS = (0.004, 0.008, 0.012)    # height (m) of the bar's face strip the pad overlaps
 _PATCH_MU = 0.6
-_GAPS = tuple(np.geomspace(1e-9, 1e-3, 25))   # the patch model's gaps tried (m)
 _DOWN = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])   # +y closes, +z down
 
 
@@ -116,6 +131,26 @@ def shape_mesh(spec: dict, world_from_object):
             m.apply_transform(np.asarray(world_from_object) @ T)
             parts.append(m)
     return trimesh.util.concatenate(parts)
+
+
+def rebuilt_mesh(spec: dict, views: int = 3):
+    """Return the mesh (``trimesh.Trimesh``, world frame) the planner would get of a
+    generated object: captured from ``views`` camera views in pybullet, the table and
+    stray points removed (:func:`friction_model.filtering.filter_cloud`), re-built with
+    the meshing stage's defaults (:func:`meshing.reconstruct.reconstruct_with_report`;
+    the friction, one value, does not matter to the shape)."""
+    from friction_model.estimated_cloud import EstimatedCloud
+    from friction_model.filtering import filter_cloud
+    from meshing.reconstruct import reconstruct_with_report
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
+
+    with PybulletBackend(spec, seed=0) as robot:
+        cloud = robot.capture(views)
+    obj = cloud.select(filter_cloud(cloud, seed=0).index)
+    n = len(obj)
+    est = EstimatedCloud(obj, np.full(n, _PATCH_MU), np.zeros(n), np.zeros(n, dtype=np.int64),
+                         np.zeros(n, dtype=bool))
+    return reconstruct_with_report(est)[0].mesh
 
 
 def tub_object(mass: float) -> dict:
@@ -301,13 +336,20 @@ def _patch_cases(grasp_force: float):
 
 
 def patch_check(params: HoldParams, *, grasp_force: float = 20.0,
-                gaps=_GAPS) -> dict:
+                gaps=GAPS, flats=FLAT_CURVATURES, geometry: str = "rebuilt") -> dict:
     """Run the strip and cylinder trials; return per case the simulator's critical offset
     and the model's with the uniform lever and with the patch model, and the patch model's
-    ``gap`` fitted to the cylinders (least squares in log offset over ``gaps``).
+    ``gap`` and flatness limit fitted together to every case (least squares in log offset
+    over the grid ``flats`` x ``gaps``; the identified values are
+    :data:`grasp_service.contact_patch.IDENTIFIED_GAP` and ``FLAT_CURVATURE``).
 
-    ``params.contact_radius`` is the full pad's lever (the bar's fit).
+    ``params.contact_radius`` is the full pad's lever (the bar's fit). ``geometry``
+    (:data:`PATCH_GEOMETRIES`): the patches on the re-built mesh (:func:`rebuilt_mesh`,
+    what the planner has) or on the exact one (:func:`shape_mesh`).
     """
+    if geometry not in PATCH_GEOMETRIES:
+        raise InputError(f"geometry: expected one of {', '.join(PATCH_GEOMETRIES)}, got "
+                         f"{geometry!r}", field="geometry", code="format")
     patch = PatchParams(gap=params.patch_gap, floor=params.patch_floor)
     cases = []
     for case, spec, offsets, grasp_of, com_obj, mass in _patch_cases(grasp_force):
@@ -315,7 +357,7 @@ def patch_check(params: HoldParams, *, grasp_force: float = 20.0,
                 for d in offsets]
         T = rows[0][0]
         com = T[:3, 3] + T[:3, :3] @ com_obj
-        mesh = shape_mesh(spec, T)
+        mesh = shape_mesh(spec, T) if geometry == "exact" else rebuilt_mesh(spec)
         ok = [r[2].success for r in rows]
 
         def grasp_at(d, go=grasp_of, T=T):
@@ -333,18 +375,19 @@ def patch_check(params: HoldParams, *, grasp_force: float = 20.0,
                                                                params, mesh, patch),
                       "levers_m": [float(x) for x in levers],
                       "_fit": (grasp_at, com, mass, mesh)})
-    curved = [c for c in cases if c["family"] == "cylinder" and c["critical_offset_sim_m"]]
-    fitted = patch.gap
-    if curved:
-        def loss(gap):
-            pp = PatchParams(gap=float(gap), floor=patch.floor)
+    scored = [c for c in cases if c["critical_offset_sim_m"]]
+    fitted, fitted_flat = patch.gap, patch.flat_curvature
+    if scored:
+        def loss(gap, flat):
+            pp = PatchParams(gap=float(gap), floor=patch.floor, flat_curvature=float(flat))
             err = [np.log(max(_model_offset(*c["_fit"][:3], _PATCH_MU, params, c["_fit"][3],
                                             pp), 1e-4) / c["critical_offset_sim_m"])
-                   for c in curved]
+                   for c in scored]
             return float(np.sum(np.square(err)))
-        losses = [loss(g) for g in gaps]
-        fitted = float(gaps[int(np.argmin(losses))])
-        refit = PatchParams(gap=fitted, floor=patch.floor)
+        grid = [(g, f) for f in flats for g in gaps]
+        losses = [loss(g, f) for g, f in grid]
+        fitted, fitted_flat = (float(v) for v in grid[int(np.argmin(losses))])
+        refit = PatchParams(gap=fitted, floor=patch.floor, flat_curvature=fitted_flat)
         for c in cases:
             c["critical_offset_patch_fitted_gap_m"] = _model_offset(
                 *c["_fit"][:3], _PATCH_MU, params, c["_fit"][3], refit)
@@ -356,7 +399,9 @@ def patch_check(params: HoldParams, *, grasp_force: float = 20.0,
                if c["critical_offset_sim_m"]]
         return float(np.sqrt(np.mean(np.square(err)))) if err else None
 
-    return {"cases": cases, "gap_m": patch.gap, "floor_m": patch.floor,
-            "fitted_gap_m": fitted, "torsion_radius_m": params.contact_radius,
+    return {"cases": cases, "geometry": geometry, "gap_m": patch.gap, "floor_m": patch.floor,
+            "flat_curvature_per_m": patch.flat_curvature, "fitted_gap_m": fitted,
+            "fitted_flat_curvature_per_m": fitted_flat,
+            "torsion_radius_m": params.contact_radius,
             "log_error_uniform": log_error("critical_offset_uniform_m"),
             "log_error_patch": log_error("critical_offset_patch_m")}

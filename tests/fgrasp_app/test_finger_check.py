@@ -107,24 +107,54 @@ def test_the_cylinder_and_its_mesh():
 
 
 def test_the_simulated_pad_resists_little_torsion_on_a_cylinder_as_the_patch_model_says():
-    """Ground truth from the simulator: a lying cylinder grasped across 12 mm from its
+    """Ground truth from the simulator: a lying cylinder grasped across 16 mm from its
     centre of mass drops, while the same grasp at its centre holds; the uniform lever of a
-    flat pad predicts both hold, the patch model predicts the drop."""
+    flat pad predicts both hold, the patch model on the re-built mesh (the planner's view,
+    with the identified gap and flatness limit) predicts the drop."""
     from dataclasses import replace
 
-    from fgrasp_app.experiment.finger_check import _trials, cylinder_object, shape_mesh
+    from fgrasp_app.experiment.finger_check import _trials, cylinder_object, rebuilt_mesh
     from grasp_service.contact_patch import torsion_levers
 
-    r, mu = 0.035, 0.6
+    r, mu = 0.015, 0.6
     spec = cylinder_object(r, mu)
+    mesh = rebuilt_mesh(spec)
     uniform = HoldParams(contact_radius=0.0139, patch_radius=0.014)
     patch = replace(uniform, torsion_model="patch")
-    for d, holds in ((0.0, True), (0.012, False)):
+    for d, holds in ((0.0, True), (0.016, False)):
         T, g, res = _trials(spec, lambda T, d=d: top_down_grasp(T, (d, 0.0, r), 2 * r, mu), 20.0)
         assert res.success is holds, (d, res.reason)
         com = T[:3, 3] + T[:3, :3] @ [0.0, 0.0, r]
         args = (g.contacts[None], g.normals[None], np.full((1, 2), mu), g.pose[None], com, 0.4)
         assert hold_margin(*args, uniform)[0][0] > 1.0
-        levers = torsion_levers(shape_mesh(spec, T), g.contacts[None], g.pose[None], 0.0139)
-        assert np.all(levers < 0.2 * 0.0139)
+        levers = torsion_levers(mesh, g.contacts[None], g.pose[None], 0.0139)
+        assert np.all(levers < 0.35 * 0.0139)   # about 3 mm: a strip, not the pad
         assert bool(hold_margin(*args, patch, torsion_radii=levers)[0][0] >= 1.0) is holds
+
+
+def test_the_patch_check_predicts_patches_on_the_mesh_the_planner_would_have():
+    """The re-built mesh of a generated cylinder is the planner's view: close to the exact
+    shape (within the reconstruction's few mm) but not it; a bad geometry names the field."""
+    from fgrasp_app.experiment.finger_check import (
+        cylinder_object,
+        patch_check,
+        rebuilt_mesh,
+        shape_mesh,
+    )
+    from fgrasp_core.errors import InputError
+
+    spec = cylinder_object(0.025, 0.6)
+    T = load_object(spec).world_from_object()
+    exact, rebuilt = shape_mesh(spec, T), rebuilt_mesh(spec)
+    np.testing.assert_allclose(rebuilt.bounds[1], exact.bounds[1], atol=0.004)
+    # its lower rim is cut at the table, its surface within a few mm of the exact one
+    from robot_bridge.objects.geometry import signed_distance
+
+    pts = rebuilt.vertices[rebuilt.vertices[:, 2] > 0.01]
+    dist = np.abs(signed_distance(load_object(spec), pts, world_from_object=T))
+    assert np.median(dist) < 0.0015
+    assert dist.max() < 0.006
+    assert len(rebuilt.faces) != len(exact.faces)
+    with pytest.raises(InputError, match="geometry") as err:
+        patch_check(HoldParams(), geometry="perfect")
+    assert err.value.field == "geometry"

@@ -91,6 +91,35 @@ def test_a_wider_gap_or_a_flatter_cylinder_gives_a_longer_lever():
     np.testing.assert_allclose(torsion_levers(c15, p15, T15, R_C, tiny), 0.0005)
 
 
+def test_a_surface_below_the_flatness_limit_seats_the_whole_pad():
+    """A 0.15 m cylinder (6.7 /m) is flat for a limit of 10 /m (the full pad's lever) and
+    curved for 5 /m (the strip of ``sqrt(2 gap R)``, a far shorter lever)."""
+    radius, gap = 0.15, 1e-5
+    cyl = _cylinder_along_x(radius)
+    p, T = _grasp((0.0, 0.0, 0.0), radius)
+    flat = PatchParams(gap=gap, floor=0.0, flat_curvature=10.0)
+    curved = PatchParams(gap=gap, floor=0.0, flat_curvature=5.0)
+    d, tilt = pad_depths(cyl, p, T, flat.grid)
+    w_flat, full = patch_widths(d, tilt, flat.grid, gap, 10.0)
+    np.testing.assert_allclose(np.sort(w_flat, axis=-1)[..., 1], full, rtol=1e-6)
+    assert np.all(np.sort(w_flat, axis=-1)[..., 0] > 0.8 * full)   # the pad, not a strip
+    w_curved, _ = patch_widths(d, tilt, flat.grid, gap, 5.0)
+    np.testing.assert_allclose(np.sort(w_curved, axis=-1)[..., 0], np.sqrt(2 * gap * radius),
+                               rtol=0.07)
+    l_flat, l_curved = (torsion_levers(cyl, p, T, R_C, q) for q in (flat, curved))
+    assert np.all(l_flat > 0.9 * R_C)
+    assert np.all(l_curved < 0.6 * R_C)
+    # the default is the identified limit
+    assert PatchParams().flat_curvature == 10.0
+
+
+@pytest.mark.parametrize("value", [-1.0, float("nan"), 2000.0, True, "5"])
+def test_a_bad_flatness_limit_names_the_field(value):
+    with pytest.raises(InputError, match="flat_curvature") as err:
+        PatchParams(flat_curvature=value)
+    assert err.value.field == "flat_curvature"
+
+
 @pytest.mark.parametrize("rows", [2, 4, 6])
 def test_a_face_narrower_than_the_pad_gives_the_clipped_patch(rows):
     """The pad overlaps only the top ``rows`` sample rows of a large face (the finger
