@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -362,10 +363,8 @@ def _solve(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     """Return the LP value ``s (B,)`` and its dual ``u (B, 6)`` of every block.
 
     All blocks go to the batched simplex of :mod:`grasp_service.hold_simplex`
-    first; the few it does not verify optimal are solved with HiGHS, in chunks of
-    :data:`_CHUNK` blocks. A chunk HiGHS cannot solve is retried with presolve,
-    then block by block; a block that still fails gets ``s = 0`` (no claim that
-    it holds) and no dual.
+    first; the few it does not verify optimal are solved with HiGHS
+    (:func:`_solve_rest`).
     """
     from .hold_simplex import solve_hold_blocks
 
@@ -378,17 +377,28 @@ def _solve(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     for a in range(0, B, _SIMPLEX_CHUNK):
         sl = slice(a, min(B, a + _SIMPLEX_CHUNK))
         s[sl], u[sl], ok[sl] = solve_hold_blocks(cols[sl], gw[sl], force, nf)
+    return _solve_rest(s, u, ok, lambda sl: cols[sl], gw, force, nf)
+
+
+def _solve_rest(s, u, ok, columns, gw, force: float, nf: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Solve with HiGHS the blocks the simplex did not verify (``~ok``), in chunks of
+    :data:`_CHUNK` blocks (``columns(index)`` gives their columns ``(len, 2k, 6)``), and
+    return ``max(s, 0)`` and ``u``. A chunk HiGHS cannot solve is retried with presolve,
+    then block by block; a block that still fails gets ``s = 0`` (no claim that it holds)
+    and no dual."""
     u[~ok] = np.nan
     rest = np.flatnonzero(~ok)
     # serially: scipy's HiGHS wrapper holds the GIL for much of a solve, and two threads
     # took 1.7x as long as one here (812 blocks: 0.205 s vs 0.118 s)
     for a in range(0, len(rest), _CHUNK):
         sl = rest[a:a + _CHUNK]
-        out = (_solve_chunk(cols[sl], gw[sl], force, False, nf)
-               or _solve_chunk(cols[sl], gw[sl], force, True, nf))
+        cols = columns(sl)
+        out = (_solve_chunk(cols, gw[sl], force, False, nf)
+               or _solve_chunk(cols, gw[sl], force, True, nf))
         if out is None:
-            for i in sl:
-                single = _solve_chunk(cols[i:i + 1], gw[i:i + 1], force, True, nf)
+            for n, i in enumerate(sl):
+                single = _solve_chunk(cols[n:n + 1], gw[i:i + 1], force, True, nf)
                 if single is not None:
                     s[i], u[i] = single[0][0], single[1][0]
             continue
@@ -539,12 +549,19 @@ class HoldProblem:
         u = np.full((len(grasps), n, 6), np.nan)
         if not len(grasps):
             return s, u
+        from .hold_simplex import solve_hold_lps
+
         gi, oi = np.nonzero(self.distinct[grasps])
-        cols = self.columns(mu, grasps)[gi]
         hyp = None if com is None else np.asarray(com, dtype=np.int64)[gi]
-        vals, duals = _solve(cols, self.gravity_wrench(grasps[gi], oi, hyp),
-                             self.params.grip_force, self._friction)
-        s[gi, oi], u[gi, oi] = vals, duals
+        gw = self.gravity_wrench(grasps[gi], oi, hyp)
+        force, nf = self.params.grip_force, self._friction
+        lp_grasp, lp_mu = grasps[gi], mu[gi]
+        if len(gi):
+            vals, duals, ok = solve_hold_lps(self._N, self._U, lp_grasp, lp_mu, gw, force, nf)
+            vals, duals = _solve_rest(vals, duals, ok,
+                                      lambda sl: self.columns(lp_mu[sl], lp_grasp[sl]), gw,
+                                      force, nf)
+            s[gi, oi], u[gi, oi] = vals, duals
         return s, u
 
     def certificate(self, u: np.ndarray, grasps: np.ndarray, *, every_com: bool = False
@@ -578,6 +595,16 @@ class HoldProblem:
         denominator : (g, n) float, or (g, n, K) with ``every_com``
             ``-u . W / F``; NaN duals and non-positive values give ``+inf`` bounds.
         """
+        if "grasp_service.hold_kernels" in sys.modules:
+            # the same terms, bit for bit, with no (g, n, 2, k) temporaries
+            from .hold_kernels import hold_certificates
+
+            a, bb, c, den = hold_certificates(
+                np.ascontiguousarray(u, dtype=np.float64), self._N, self._U,
+                np.asarray(grasps, dtype=np.int64), self._gw, self._friction,
+                float(self.params.grip_force), self.com_offsets, self.com_scale,
+                self._scale, DIVISION_FLOOR, every_com)
+            return a, bb, c, den if every_com else den[..., 0]
         k, nf = self._k, self._friction
         N = self._N[grasps].reshape(len(grasps), 2, k, 6)
         U = self._U[grasps].reshape(len(grasps), 2, k, 6)

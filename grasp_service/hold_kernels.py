@@ -25,7 +25,79 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["pivot_blocks", "classify_points"]
+__all__ = ["pivot_blocks", "classify_points", "pivot_lps", "check_lps",
+           "hold_certificates"]
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _pivot(W, Wb, n_enter, n_cols, max_pivots, bland_after, tol, ratio, prow, fac
+           ):  # pragma: no cover
+    """Run the simplex on one tableau ``W (m + 1, n_enter + 1)`` and its basis ``Wb (m,)``
+    in place (``ratio (m,)``, ``prow (n_enter + 1,)``, ``fac (m + 1,)``: scratch); return
+    whether it stopped (optimal, or unbounded) within ``max_pivots`` pivots."""
+    m = W.shape[0] - 1
+    width = W.shape[1]
+    for it in range(max_pivots):
+        # entering column
+        e = 0
+        if it < bland_after:
+            best = W[m, 0]
+            for j in range(1, n_enter):
+                if W[m, j] < best:
+                    best = W[m, j]
+                    e = j
+        else:
+            for j in range(n_enter):
+                if W[m, j] < -tol:
+                    e = j
+                    break
+        improving = W[m, e] < -tol
+        # ratio test on max(0, rhs) (np.maximum: -0.0 and NaN pass through)
+        for i in range(m):
+            c = W[i, e]
+            v = W[i, n_enter]
+            if not (v >= 0.0 or v != v):
+                v = 0.0
+            if Wb[i] >= n_enter and abs(c) > tol:
+                ratio[i] = -1.0
+            elif c > tol:
+                ratio[i] = v / c
+            else:
+                ratio[i] = np.inf
+        leave = 0
+        if it >= bland_after:
+            best = ratio[0]
+            for i in range(1, m):
+                if ratio[i] < best:
+                    best = ratio[i]
+            limit = best + tol * max(1.0, abs(best))
+            low = n_cols
+            for i in range(m):
+                key = Wb[i] if ratio[i] <= limit else n_cols
+                if key < low:
+                    low = key
+                    leave = i
+        else:
+            best = ratio[0]
+            for i in range(1, m):
+                if ratio[i] < best:
+                    best = ratio[i]
+                    leave = i
+        if not (improving and np.isfinite(ratio[leave])):
+            return True
+        piv = W[leave, e]
+        for j in range(width):
+            prow[j] = W[leave, j] / piv
+        for i in range(m + 1):
+            fac[i] = W[i, e]
+        for i in range(m + 1):
+            f = fac[i]
+            for j in range(width):
+                W[i, j] = W[i, j] - f * prow[j]
+        for j in range(width):
+            W[leave, j] = prow[j]
+        Wb[leave] = e
+    return False
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
@@ -41,76 +113,163 @@ def pivot_blocks(T, basis, n_enter, n_cols, max_pivots, bland_after, tol):  # pr
     """
     B = T.shape[0]
     m = T.shape[1] - 1
-    width = T.shape[2]
     finished = np.zeros(B, dtype=np.bool_)
     ratio = np.empty(m)
-    prow = np.empty(width)
+    prow = np.empty(T.shape[2])
     fac = np.empty(m + 1)
     for blk in range(B):
-        W = T[blk]
-        Wb = basis[blk]
-        for it in range(max_pivots):
-            # entering column
-            e = 0
-            if it < bland_after:
-                best = W[m, 0]
-                for j in range(1, n_enter):
-                    if W[m, j] < best:
-                        best = W[m, j]
-                        e = j
-            else:
-                for j in range(n_enter):
-                    if W[m, j] < -tol:
-                        e = j
-                        break
-            improving = W[m, e] < -tol
-            # ratio test on max(0, rhs) (np.maximum: -0.0 and NaN pass through)
-            for i in range(m):
-                c = W[i, e]
-                v = W[i, n_enter]
-                if not (v >= 0.0 or v != v):
-                    v = 0.0
-                if Wb[i] >= n_enter and abs(c) > tol:
-                    ratio[i] = -1.0
-                elif c > tol:
-                    ratio[i] = v / c
-                else:
-                    ratio[i] = np.inf
-            leave = 0
-            if it >= bland_after:
-                best = ratio[0]
-                for i in range(1, m):
-                    if ratio[i] < best:
-                        best = ratio[i]
-                limit = best + tol * max(1.0, abs(best))
-                low = n_cols
-                for i in range(m):
-                    key = Wb[i] if ratio[i] <= limit else n_cols
-                    if key < low:
-                        low = key
-                        leave = i
-            else:
-                best = ratio[0]
-                for i in range(1, m):
-                    if ratio[i] < best:
-                        best = ratio[i]
-                        leave = i
-            if not (improving and np.isfinite(ratio[leave])):
-                finished[blk] = True
-                break
-            piv = W[leave, e]
-            for j in range(width):
-                prow[j] = W[leave, j] / piv
-            for i in range(m + 1):
-                fac[i] = W[i, e]
-            for i in range(m + 1):
-                f = fac[i]
-                for j in range(width):
-                    W[i, j] = W[i, j] - f * prow[j]
-            for j in range(width):
-                W[leave, j] = prow[j]
-            Wb[leave] = e
+        finished[blk] = _pivot(T[blk], basis[blk], n_enter, n_cols, max_pivots, bland_after,
+                               tol, ratio, prow, fac)
     return finished
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _fill_data(A, N, U, g, mu, gw, force, k):  # pragma: no cover
+    """Write LP ``g``'s contact columns ``N[g] + mu U[g]`` (a contact's ``k`` columns share
+    its ``mu (2,)``) and gravity column ``gw / force`` into rows 0-5 of ``A``."""
+    kk = 2 * k
+    for c in range(kk):
+        mc = mu[c // k]
+        for r in range(6):
+            A[r, c] = N[g, c, r] + mc * U[g, c, r]
+    for r in range(6):
+        A[r, kk] = gw[r] / force
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _constant_data(kk, nf):  # pragma: no cover
+    """Return the LP data that do not depend on the grasp ``A (m, n_cols)`` and ``rhs (m,)``:
+    finger rows, slacks, artificials (:func:`grasp_service.hold_simplex.solve_hold_blocks`'s
+    layout)."""
+    k = kk // 2
+    pad = k > nf
+    n_ub = 4 if pad else 2
+    m = 6 + n_ub
+    n_x = kk + 1
+    n_enter = n_x + n_ub
+    A = np.zeros((m, n_enter + 6))
+    for c in range(kk):
+        f = c // k
+        fr = (c % k) < nf
+        if fr:
+            A[6 + f, c] = 1.0
+        if pad:
+            A[8 + f, c] = -1.0 if fr else 1.0
+    for i in range(n_ub):
+        A[6 + i, n_x + i] = 1.0
+    for i in range(6):
+        A[i, n_enter + i] = 1.0
+    rhs = np.zeros(m)
+    rhs[6] = 1.0
+    rhs[7] = 1.0
+    return A, rhs
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
+              ):  # pragma: no cover
+    """Build and pivot hold LPs one at a time (:func:`grasp_service.hold_simplex.
+    solve_hold_blocks`'s tableau and pivots, with no ``(L, rows, columns)`` arrays).
+
+    ``N, U (b, 2k, 6)``: contact columns at mu 0 and their growth with mu; LP ``l`` is
+    grasp ``grasp[l]``'s at friction ``mu (L, 2)`` and gravity wrench ``gw (L, 6)``.
+    Returns the final basis ``(L, m)``, the basic values ``max(0, rhs) (L, m)``, the
+    transposed basis matrices ``B^T (L, m, m)`` (``[l, i, r] = A[r, basis[i]]``), the basic
+    costs ``c_B (L, m)`` and ``finished (L,)``: the inputs of the dual solve and of
+    :func:`check_lps`.
+    """
+    L = len(grasp)
+    kk = N.shape[1]
+    k = kk // 2
+    A, rhs = _constant_data(kk, nf)
+    m = A.shape[0]
+    n_enter = A.shape[1] - 6
+    n_cols = A.shape[1]
+    n_x = kk + 1
+    W = np.empty((m + 1, n_enter + 1))
+    ratio = np.empty(m)
+    prow = np.empty(n_enter + 1)
+    fac = np.empty(m + 1)
+    basis = np.empty((L, m), dtype=np.int64)
+    value = np.empty((L, m))
+    basic_t = np.empty((L, m, m))
+    c_basic = np.empty((L, m))
+    finished = np.zeros(L, dtype=np.bool_)
+    for lp in range(L):
+        _fill_data(A, N, U, grasp[lp], mu[lp], gw[lp], force, k)
+        for i in range(m):
+            for j in range(n_enter):
+                W[i, j] = A[i, j]
+            W[i, n_enter] = rhs[i]
+        for j in range(n_enter):
+            W[m, j] = 0.0
+        W[m, kk] = -1.0
+        W[m, n_enter] = 0.0
+        Wb = basis[lp]
+        for i in range(6):
+            Wb[i] = n_enter + i
+        for i in range(m - 6):
+            Wb[6 + i] = n_x + i
+        finished[lp] = _pivot(W, Wb, n_enter, n_cols, max_pivots, bland_after, tol, ratio,
+                              prow, fac)
+        for i in range(m):
+            v = W[i, n_enter]
+            value[lp, i] = v if (v >= 0.0 or v != v) else 0.0   # np.maximum(v, 0.0)
+            c_basic[lp, i] = -1.0 if Wb[i] == kk else 0.0
+            for r in range(m):
+                basic_t[lp, i, r] = A[r, Wb[i]]
+    return basis, value, basic_t, c_basic, finished
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def check_lps(N, U, grasp, mu, gw, force, nf, basis, value, y_all, finished, tol
+              ):  # pragma: no cover
+    """Return ``s (L,)`` and ``ok (L,)`` of :func:`pivot_lps`'s LPs: the value, and whether
+    the basic solution and the duals ``y_all (L, m)`` are feasible with a zero gap on the
+    data, all to ``10 tol`` (:func:`grasp_service.hold_simplex.solve_hold_blocks`'s check)."""
+    L = len(grasp)
+    kk = N.shape[1]
+    k = kk // 2
+    A, rhs = _constant_data(kk, nf)
+    m = A.shape[0]
+    n_cols = A.shape[1]
+    n_enter = n_cols - 6
+    tol10 = tol * 10
+    x = np.empty(n_cols)
+    s = np.empty(L)
+    ok = np.zeros(L, dtype=np.bool_)
+    for lp in range(L):
+        for j in range(n_cols):
+            x[j] = 0.0
+        for i in range(m):
+            x[basis[lp, i]] = value[lp, i]
+        s[lp] = x[kk]
+        if not finished[lp]:
+            continue
+        _fill_data(A, N, U, grasp[lp], mu[lp], gw[lp], force, k)
+        good = True
+        for r in range(m):
+            acc = 0.0
+            for j in range(n_enter):
+                acc += A[r, j] * x[j]
+            if not abs(acc - rhs[r]) <= tol10:
+                good = False
+        for j in range(n_enter):
+            acc = 0.0
+            for r in range(m):
+                acc += A[r, j] * y_all[lp, r]
+            if not (-1.0 if j == kk else 0.0) - acc >= -tol10:
+                good = False
+        for j in range(n_enter, n_cols):
+            if not x[j] <= tol10:
+                good = False
+        gap = 0.0
+        for r in range(m):
+            gap += y_all[lp, r] * rhs[r]
+        if not abs(-x[kk] - gap) <= tol10:
+            good = False
+        ok[lp] = good
+    return s, ok
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
@@ -159,3 +318,89 @@ def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_c
             holds[g, d] = hold
             fails[g, d] = fail
     return holds, fails
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _to_num(v):  # pragma: no cover
+    """np.nan_to_num of a scalar: NaN to 0, +/-inf to the largest finite float."""
+    if v != v:
+        return 0.0
+    if v == np.inf:
+        return 1.7976931348623157e308
+    if v == -np.inf:
+        return -1.7976931348623157e308
+    return v
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _dot6(v, w):  # pragma: no cover
+    """``v . w`` of two 6-vectors in the order of numpy's ``einsum`` (two 128-bit lanes:
+    ``((v0 w0 + v2 w2) + v4 w4) + ((v1 w1 + v3 w3) + v5 w5)``; the certificate's terms are
+    those of :meth:`grasp_service.hold.HoldProblem.certificate` bit for bit, which
+    ``tests/grasp_service/test_hold_kernels.py`` checks)."""
+    return ((v[0] * w[0] + v[2] * w[2]) + v[4] * w[4]) \
+        + ((v[1] * w[1] + v[3] * w[3]) + v[5] * w[5])
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _max_dot(v, cols, start, stop):  # pragma: no cover
+    """``nan_to_num(max(0, max_m v . cols[m]))`` over ``m`` in ``[start, stop)`` (NaN: 0)."""
+    best = 0.0
+    for mm in range(start, stop):
+        acc = _dot6(v, cols[mm])
+        if acc != acc:
+            return 0.0
+        if acc > best:
+            best = acc
+    return _to_num(best)
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def hold_certificates(u, N, U, grasps, gw, nf, force, offsets, com_scale, scale, floor,
+                      every_com):  # pragma: no cover
+    """Return the certificate terms ``a, bb, c (g, n, 2)`` and ``den (g, n, K)`` of
+    :meth:`grasp_service.hold.HoldProblem.certificate` (``K = 1`` without ``every_com``),
+    its arithmetic element by element.
+
+    ``u (g, n, 6)``; ``N, U (b, 2k, 6)``; ``grasps (g,)``; ``gw (b, n, 6)``;
+    ``offsets (K, 3)``, ``com_scale (K,)``; ``scale``: the torque rows' length (m);
+    ``floor``: denominators at or below it (and non-finite ones, and those of a dual with
+    a non-finite ``a``) are ``+inf``.
+    """
+    g_n, n = u.shape[0], u.shape[1]
+    k = N.shape[1] // 2
+    K = offsets.shape[0] if every_com else 1
+    a = np.empty((g_n, n, 2))
+    bb = np.empty((g_n, n, 2))
+    c = np.empty((g_n, n, 2))
+    den = np.empty((g_n, n, K))
+    sc = scale * force
+    for q in range(g_n):
+        g = grasps[q]
+        for o in range(n):
+            v = u[q, o]
+            finite = True
+            for i in range(2):
+                base = i * k
+                acc = _dot6(v, N[g, base])
+                if not np.isfinite(acc):
+                    finite = False
+                a[q, o, i] = _to_num(acc)
+                bb[q, o, i] = _max_dot(v, U[g], base, base + nf)
+                c[q, o, i] = _max_dot(v, N[g], base + nf, base + k) if k > nf else 0.0
+            w = gw[g, o]
+            d0 = -_dot6(v, w) / force
+            if every_com:
+                # np.cross(W_f, u_t) / (scale F), then its einsum with the offsets
+                l0 = (w[1] * v[5] - w[2] * v[4]) / sc
+                l1 = (w[2] * v[3] - w[0] * v[5]) / sc
+                l2 = (w[0] * v[4] - w[1] * v[3]) / sc
+                for h in range(K):
+                    d = (d0 - ((l0 * offsets[h, 0] + l2 * offsets[h, 2])
+                               + l1 * offsets[h, 1])) * com_scale[h]
+                    bad = (not np.isfinite(d)) or d <= floor or not finite
+                    den[q, o, h] = np.inf if bad else d
+            else:
+                bad = (not np.isfinite(d0)) or d0 <= floor or not finite
+                den[q, o, 0] = np.inf if bad else d0
+    return a, bb, c, den

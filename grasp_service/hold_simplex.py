@@ -34,7 +34,7 @@ import sys
 
 import numpy as np
 
-__all__ = ["solve_hold_blocks", "COMPILED_FROM"]
+__all__ = ["solve_hold_blocks", "solve_hold_lps", "COMPILED_FROM"]
 
 # Pivot, optimality and verification tolerance (the data are O(1): unit normal force
 # columns, torque rows scaled by a length of the object's size, gravity wrenches
@@ -121,12 +121,7 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     x = np.zeros((B, n_cols))
     np.put_along_axis(x, basis, np.maximum(T[:, :m, n_enter], 0.0), axis=1)
     basic = np.take_along_axis(A, basis[:, None, :], axis=2)             # (B, m, m)
-    c_basic = cost[basis]
-    y_all = np.full((B, m), np.nan)
-    regular = np.abs(np.linalg.det(basic)) > 1e-12
-    if regular.any():
-        y_all[regular] = np.linalg.solve(basic[regular].transpose(0, 2, 1),
-                                         c_basic[regular][:, :, None])[:, :, 0]
+    y_all = _duals(basic.transpose(0, 2, 1), cost[basis])
     y = y_all[:, :6]
     primal = np.abs(np.einsum("bmn,bn->bm", A[:, :, :n_x + n_ub], x[:, :n_x + n_ub])
                     - rhs).max(axis=1)
@@ -183,3 +178,61 @@ def _pivot_in_numpy(T: np.ndarray, basis: np.ndarray, n_enter: int, n_cols: int)
     if len(active):
         T[active], basis[active] = W, Wb
     return finished
+
+
+def solve_hold_lps(N: np.ndarray, U: np.ndarray, grasps: np.ndarray, mu: np.ndarray,
+                   gw: np.ndarray, force: float, nf: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`solve_hold_blocks` of the LPs with columns ``N[grasps] + mu U[grasps]``.
+
+    Parameters
+    ----------
+    N, U : (b, 2k, 6) float
+        Each grasp's contact columns at zero friction and their growth with it.
+    grasps : (L,) int
+        The grasp of each LP.
+    mu : (L, 2) float
+        Each LP's contact friction (a contact's ``k`` columns share its ``mu``).
+    gw : (L, 6) float
+    force : float
+    nf : int
+
+    Returns
+    -------
+    s, u, ok
+        As :func:`solve_hold_blocks` on ``cols = N[grasps] + mu U[grasps]``, bit for bit.
+        From :data:`COMPILED_FROM` LPs (or once :mod:`grasp_service.hold_kernels` is
+        loaded) each LP's tableau is built, pivoted and checked in the compiled loops
+        (:func:`~grasp_service.hold_kernels.pivot_lps`,
+        :func:`~grasp_service.hold_kernels.check_lps`), with no ``(L, 2k, 6)`` columns or
+        ``(L, rows, columns)`` tableaux in memory; the duals are solved from the final
+        bases in numpy as :func:`solve_hold_blocks` solves them (LAPACK, the same bits).
+    """
+    grasps = np.asarray(grasps, dtype=np.int64)
+    mu = np.ascontiguousarray(mu, dtype=np.float64).reshape(len(grasps), 2)
+    if len(grasps) < COMPILED_FROM and "grasp_service.hold_kernels" not in sys.modules:
+        k = N.shape[1] // 2
+        cols = N[grasps] + np.repeat(mu, k, axis=1)[..., None] * U[grasps]
+        return solve_hold_blocks(cols, gw, force, nf)
+    from .hold_kernels import check_lps, pivot_lps
+
+    N = np.ascontiguousarray(N, dtype=np.float64)
+    U = np.ascontiguousarray(U, dtype=np.float64)
+    gw = np.ascontiguousarray(gw, dtype=np.float64)
+    basis, value, basic_t, c_basic, finished = pivot_lps(
+        N, U, grasps, mu, gw, float(force), int(nf), _MAX_PIVOTS, _BLAND_AFTER, _TOL)
+    y_all = _duals(basic_t, c_basic)
+    s, ok = check_lps(N, U, grasps, mu, gw, float(force), int(nf), basis, value, y_all,
+                      finished, _TOL)
+    return s, y_all[:, :6] / force, ok
+
+
+def _duals(basic_t: np.ndarray, c_basic: np.ndarray) -> np.ndarray:
+    """Return ``y (B, m)`` solving ``B^T y = c_B`` from the transposed basis matrices
+    ``basic_t (B, m, m)``; NaN where ``|det B| <= 1e-12``."""
+    B, m = c_basic.shape
+    y_all = np.full((B, m), np.nan)
+    regular = np.abs(np.linalg.det(basic_t.transpose(0, 2, 1))) > 1e-12
+    if regular.any():
+        y_all[regular] = np.linalg.solve(basic_t[regular], c_basic[regular][:, :, None])[:, :, 0]
+    return y_all
