@@ -275,7 +275,8 @@ def check_lps(N, U, grasp, mu, gw, force, nf, basis, value, y_all, finished, tol
 @numba.njit(cache=True, error_model="numpy", nogil=True)
 def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_com
                     ):  # pragma: no cover
-    """Return ``holds, fails (g, D)`` bool of :func:`classify_draws` (before ``fails & ~holds``).
+    """Return ``holds, fails (g, D)`` bool of :func:`classify_draws` (``fails`` already
+    ``& ~holds``).
 
     ``draws (g, D, 2)``; ``a, bb, c (g, K, n, 2)``; ``thr (g, K, n, H)``: ``(1 - tol) den``,
     ``-inf`` where ``den`` is not finite; ``points (g, K, 2)``; ``outcome (g, K)`` bool;
@@ -291,21 +292,11 @@ def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_c
             m0 = draws[g, d, 0]
             m1 = draws[g, d, 1]
             h = com[d]
-            fail = False
+            # dominance first: a draw proved to hold is not failed whatever the certificates
+            # say (the caller keeps fails & ~holds), so their loop is skipped
             hold = False
+            fail = False
             for k in range(K):
-                if not fail:
-                    for o in range(n):
-                        t0 = a[g, k, o, 0] + m0 * bb[g, k, o, 0] + c[g, k, o, 0]
-                        t1 = a[g, k, o, 1] + m1 * bb[g, k, o, 1] + c[g, k, o, 1]
-                        # np.maximum(0.0, t): NaN passes through
-                        if not (t0 >= 0.0 or t0 != t0):
-                            t0 = 0.0
-                        if not (t1 >= 0.0 or t1 != t1):
-                            t1 = 0.0
-                        if t0 + t1 < thr[g, k, o, h]:
-                            fail = True
-                            break
                 if use_com and point_com[g, k] != h:
                     continue
                 p0 = points[g, k, 0]
@@ -313,9 +304,29 @@ def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_c
                 if outcome[g, k]:
                     if m0 >= p0 and m1 >= p1:
                         hold = True
+                        break
                 elif m0 <= p0 and m1 <= p1:
                     fail = True
-            holds[g, d] = hold
+            if hold:
+                holds[g, d] = True
+                continue
+            for k in range(K):
+                if fail:
+                    break
+                for o in range(n):
+                    th = thr[g, k, o, h]
+                    if th == -np.inf:       # no certificate (t0 + t1 < -inf never holds)
+                        continue
+                    t0 = a[g, k, o, 0] + m0 * bb[g, k, o, 0] + c[g, k, o, 0]
+                    t1 = a[g, k, o, 1] + m1 * bb[g, k, o, 1] + c[g, k, o, 1]
+                    # np.maximum(0.0, t): NaN passes through
+                    if not (t0 >= 0.0 or t0 != t0):
+                        t0 = 0.0
+                    if not (t1 >= 0.0 or t1 != t1):
+                        t1 = 0.0
+                    if t0 + t1 < th:
+                        fail = True
+                        break
             fails[g, d] = fail
     return holds, fails
 

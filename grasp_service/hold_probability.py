@@ -200,7 +200,7 @@ def first_order_p_hold(problem: HoldProblem, s: np.ndarray, u: np.ndarray, mu_me
 def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
                      at_mean: tuple[np.ndarray, np.ndarray] | None = None,
                      params: HoldParams | None = None, rounds: int | None = None,
-                     bounds: bool = False, estimate: bool = True):
+                     bounds: bool = False, estimate: bool = True, draws=None):
     """Return ``p_hold (b,)``, the probability that each grasp of ``problem`` holds.
 
     Parameters
@@ -220,6 +220,9 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
     estimate : bool
         With ``bounds``: False skips the estimate of the undecided draws (``p`` is
         None), for a caller that needs only the bracket.
+    draws : (b, n_draws, 2) float, optional
+        :func:`friction_draws` of ``mu_mean, mu_var`` and ``params``, when the caller has
+        them (rows of a larger batch's: the same values).
 
     Returns
     -------
@@ -235,7 +238,8 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
         return (np.zeros(0),) * 3 if bounds else np.zeros(0)
     if m.min() < 0 or v.min() < 0:
         raise InputError("mu_mean and mu_var must be >= 0", field="mu_var", code="range")
-    draws = friction_draws(m, v, params.n_draws, params.seed, params.mu_model_sd)  # (b, D, 2)
+    draws = friction_draws(m, v, params.n_draws, params.seed, params.mu_model_sd) \
+        if draws is None else check_array(draws, "draws", (b, params.n_draws, 2))  # (b, D, 2)
     v = v + params.mu_model_sd ** 2
     H = len(problem.com_offsets)
     com = draw_com(params.n_draws, H)                                  # (D,)
@@ -259,9 +263,10 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
             # per hypothesis, the corner of its draws opposite the mean's outcome: when the
             # grasp fails at the largest draws (holds at the smallest), it fails (holds)
             # at every draw of that hypothesis
+            # (draw_com: the draws of hypothesis h are h, h + H, ...; a strided view, no copy)
             d = draws[todo]
-            lo = np.stack([d[:, com == h].min(axis=1) for h in range(H)], axis=1)
-            hi = np.stack([d[:, com == h].max(axis=1) for h in range(H)], axis=1)
+            lo = np.stack([d[:, h::H].min(axis=1) for h in range(H)], axis=1)
+            hi = np.stack([d[:, h::H].max(axis=1) for h in range(H)], axis=1)
             pts = np.where(mean_holds[todo, None, None], lo, hi)        # (t, H, 2)
             pcom = np.broadcast_to(np.arange(H), (len(todo), H))
         else:

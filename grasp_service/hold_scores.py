@@ -175,7 +175,7 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
         if not len(sel):
             break
         p[sel] = hold_probability(prob.subset(sel), mu_mean[sel], mu_var[sel],
-                                  at_mean=(s_m[sel], u_m[sel]))
+                                  at_mean=(s_m[sel], u_m[sel]), draws=draws[sel])
         full[sel] = True
         done = np.flatnonzero(full)
         kth = done[np.lexsort((-hold[done], -p[done]))[:contenders]][-1]
@@ -188,7 +188,7 @@ def _p_hold_of_contenders(prob: HoldProblem, s_m, u_m, mu_mean, mu_var, hold,
             cand = np.flatnonzero(can)
             _, _, hi0 = hold_probability(prob.subset(cand), mu_mean[cand], mu_var[cand],
                                          at_mean=(s_m[cand], u_m[cand]), rounds=0,
-                                         bounds=True, estimate=False)
+                                         bounds=True, estimate=False, draws=draws[cand])
             hi[cand] = np.minimum(hi[cand], hi0)
             refined = True
             can = ~full & (hi > p[kth] + _RANK_TOL)

@@ -233,6 +233,8 @@ def _duals(basic_t: np.ndarray, c_basic: np.ndarray) -> np.ndarray:
     B, m = c_basic.shape
     y_all = np.full((B, m), np.nan)
     regular = np.abs(np.linalg.det(basic_t.transpose(0, 2, 1))) > 1e-12
+    if regular.all():   # (each block is solved on its own: the same bits as a subset's)
+        return np.linalg.solve(basic_t, c_basic[:, :, None])[:, :, 0]
     if regular.any():
         y_all[regular] = np.linalg.solve(basic_t[regular], c_basic[regular][:, :, None])[:, :, 0]
     return y_all
