@@ -166,6 +166,41 @@ def _constant_data(kk, nf):  # pragma: no cover
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
+def _abs_det(M, work):  # pragma: no cover
+    """``|det M|`` of ``M (m, m)`` by Gaussian elimination with partial pivoting (``work
+    (m, m)``: scratch); NaN where an entry is not finite."""
+    m = M.shape[0]
+    for i in range(m):
+        for j in range(m):
+            work[i, j] = M[i, j]
+            if not np.isfinite(M[i, j]):
+                return np.nan
+    det = 1.0
+    for j in range(m):
+        p = j
+        best = abs(work[j, j])
+        for i in range(j + 1, m):
+            v = abs(work[i, j])
+            if v > best:
+                best = v
+                p = i
+        det *= best
+        if best == 0.0:
+            return 0.0
+        if p != j:
+            for k in range(j, m):
+                t = work[j, k]
+                work[j, k] = work[p, k]
+                work[p, k] = t
+        piv = work[j, j]
+        for i in range(j + 1, m):
+            f = work[i, j] / piv
+            for k in range(j + 1, m):
+                work[i, k] -= f * work[j, k]
+    return det
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
               ):  # pragma: no cover
     """Build and pivot hold LPs one at a time (:func:`grasp_service.hold_simplex.
@@ -175,7 +210,9 @@ def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
     grasp ``grasp[l]``'s at friction ``mu (L, 2)`` and gravity wrench ``gw (L, 6)``.
     Returns the final basis ``(L, m)``, the basic values ``max(0, rhs) (L, m)``, the
     transposed basis matrices ``B^T (L, m, m)`` (``[l, i, r] = A[r, basis[i]]``), the basic
-    costs ``c_B (L, m)`` and ``finished (L,)``: the inputs of the dual solve and of
+    costs ``c_B (L, m)``, ``finished (L,)`` and an estimate of ``|det B| (L,)`` (this
+    loop's own elimination, not LAPACK's: :func:`grasp_service.hold_simplex.solve_hold_lps`
+    asks LAPACK where it is near the threshold): the inputs of the dual solve and of
     :func:`check_lps`.
     """
     L = len(grasp)
@@ -195,6 +232,8 @@ def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
     basic_t = np.empty((L, m, m))
     c_basic = np.empty((L, m))
     finished = np.zeros(L, dtype=np.bool_)
+    det = np.empty(L)
+    work = np.empty((m, m))
     for lp in range(L):
         _fill_data(A, N, U, grasp[lp], mu[lp], gw[lp], force, k)
         for i in range(m):
@@ -218,7 +257,8 @@ def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
             c_basic[lp, i] = -1.0 if Wb[i] == kk else 0.0
             for r in range(m):
                 basic_t[lp, i, r] = A[r, Wb[i]]
-    return basis, value, basic_t, c_basic, finished
+        det[lp] = _abs_det(basic_t[lp], work)
+    return basis, value, basic_t, c_basic, finished, det
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)

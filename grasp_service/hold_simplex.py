@@ -43,6 +43,10 @@ _TOL = 1e-9
 # Pivots after which the entering rule turns from Dantzig's to Bland's (no cycling).
 _BLAND_AFTER = 40
 _MAX_PIVOTS = 200
+# A determinant estimate above (below) this is surely above (below) the 1e-12 of the
+# regularity test (see _duals).
+_SURELY_REGULAR = 1e-10
+_SURELY_SINGULAR = 1e-14
 #: Blocks from which a call pivots in the compiled loop (:mod:`grasp_service.hold_kernels`);
 #: smaller calls use the same loop in numpy until that is loaded, so scoring a plan's ten
 #: returned grasps does not pay numba's import and the compiled code's load (~0.4 s once a
@@ -219,20 +223,32 @@ def solve_hold_lps(N: np.ndarray, U: np.ndarray, grasps: np.ndarray, mu: np.ndar
     N = np.ascontiguousarray(N, dtype=np.float64)
     U = np.ascontiguousarray(U, dtype=np.float64)
     gw = np.ascontiguousarray(gw, dtype=np.float64)
-    basis, value, basic_t, c_basic, finished = pivot_lps(
+    basis, value, basic_t, c_basic, finished, det = pivot_lps(
         N, U, grasps, mu, gw, float(force), int(nf), _MAX_PIVOTS, _BLAND_AFTER, _TOL)
-    y_all = _duals(basic_t, c_basic)
+    y_all = _duals(basic_t, c_basic, det)
     s, ok = check_lps(N, U, grasps, mu, gw, float(force), int(nf), basis, value, y_all,
                       finished, _TOL)
     return s, y_all[:, :6] / force, ok
 
 
-def _duals(basic_t: np.ndarray, c_basic: np.ndarray) -> np.ndarray:
+def _duals(basic_t: np.ndarray, c_basic: np.ndarray, det_estimate=None) -> np.ndarray:
     """Return ``y (B, m)`` solving ``B^T y = c_B`` from the transposed basis matrices
-    ``basic_t (B, m, m)``; NaN where ``|det B| <= 1e-12``."""
+    ``basic_t (B, m, m)``; NaN where ``|det B| <= 1e-12`` (LAPACK's determinant).
+
+    ``det_estimate (B,)``: ``|det B|`` by another elimination (:func:`grasp_service.
+    hold_kernels.pivot_lps`'s). Where it is above ``1e-10`` or below ``1e-14`` LAPACK's
+    is on the same side of ``1e-12`` (the two differ by rounding, ``~1e-16`` relative
+    to the data a pivot; a factor 100 needs a basis that loses all precision), so only
+    the blocks in between are factorised twice."""
     B, m = c_basic.shape
     y_all = np.full((B, m), np.nan)
-    regular = np.abs(np.linalg.det(basic_t.transpose(0, 2, 1))) > 1e-12
+    if det_estimate is None:
+        regular = np.abs(np.linalg.det(basic_t.transpose(0, 2, 1))) > 1e-12
+    else:
+        regular = det_estimate > _SURELY_REGULAR
+        near = ~(regular | (det_estimate < _SURELY_SINGULAR))
+        if near.any():
+            regular[near] = np.abs(np.linalg.det(basic_t[near].transpose(0, 2, 1))) > 1e-12
     if regular.all():   # (each block is solved on its own: the same bits as a subset's)
         return np.linalg.solve(basic_t, c_basic[:, :, None])[:, :, 0]
     if regular.any():
