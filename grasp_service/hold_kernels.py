@@ -313,7 +313,7 @@ def check_lps(N, U, grasp, mu, gw, force, nf, basis, value, y_all, finished, tol
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_com
+def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_com, skip
                     ):  # pragma: no cover
     """Return ``holds, fails (g, D)`` bool of :func:`classify_draws` (``fails`` already
     ``& ~holds``).
@@ -321,7 +321,9 @@ def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_c
     ``draws (g, D, 2)``; ``a, bb, c (g, K, n, 2)``; ``thr (g, K, n, H)``: ``(1 - tol) den``,
     ``-inf`` where ``den`` is not finite; ``points (g, K, 2)``; ``outcome (g, K)`` bool;
     ``com (D,)`` int (the column of ``thr`` of each draw); ``point_com (g, K)`` int;
-    ``use_com``: a point proves by dominance only the draws of its own hypothesis.
+    ``use_com``: a point proves by dominance only the draws of its own hypothesis;
+    ``skip (g, D)`` int8: 2, a draw already known to hold (not tested), 1, one known to fail
+    (tested only for holding).
     """
     g_n, D = draws.shape[0], draws.shape[1]
     K, n = a.shape[1], a.shape[2]
@@ -329,6 +331,9 @@ def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_c
     fails = np.zeros((g_n, D), dtype=np.bool_)
     for g in range(g_n):
         for d in range(D):
+            known = skip[g, d]
+            if known == 2:
+                continue
             m0 = draws[g, d, 0]
             m1 = draws[g, d, 1]
             h = com[d]
@@ -349,6 +354,8 @@ def classify_points(draws, a, bb, c, thr, points, outcome, com, point_com, use_c
                     fail = True
             if hold:
                 holds[g, d] = True
+                continue
+            if known == 1:
                 continue
             for k in range(K):
                 if fail:

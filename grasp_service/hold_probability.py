@@ -79,8 +79,8 @@ def draw_com(n_draws: int, n_com: int) -> np.ndarray:
     return np.arange(int(n_draws)) % max(1, int(n_com))
 
 
-def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=None,
+                   known=None) -> tuple[np.ndarray, np.ndarray]:
     """Return which draws the LPs solved at ``points`` prove to hold, and to fail.
 
     Parameters
@@ -97,6 +97,11 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         Each draw's centre-of-mass hypothesis; then ``den`` is ``(g, K, n, H)`` (at every
         hypothesis, ``HoldProblem.certificate(..., every_com=True)``) and a point
         proves by monotonicity only the draws of its own hypothesis ``point_com (g, K)``.
+    known : (holds, fails), optional
+        ``(g, D)`` bool each: what earlier LPs proved, for a caller that merges the
+        answer into them (``holds |= h; fails = (fails | f) & ~holds``). The compiled test
+        then skips a draw known to hold, and only tests a draw known to fail for holding
+        (the merged result is the same; the returned ``h, f`` may lack those draws).
 
     Returns
     -------
@@ -117,6 +122,10 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
     thr = np.where(np.isfinite(den), (1.0 - _BOUND_TOL) * den, -np.inf)
     if com is None:
         thr, com, point_com = thr[..., None], np.zeros(D, dtype=np.int64), None
+    if known is None:
+        skip = np.zeros((g, D), dtype=np.int8)
+    else:   # 2: known to hold, 1: known to fail (and not to hold)
+        skip = np.where(known[0], 2, np.where(known[1], 1, 0)).astype(np.int8)
     holds, fails = classify_points(
         np.ascontiguousarray(draws, dtype=np.float64), np.ascontiguousarray(a, dtype=np.float64),
         np.ascontiguousarray(bb, dtype=np.float64), np.ascontiguousarray(c, dtype=np.float64),
@@ -127,7 +136,7 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         np.ascontiguousarray(com, dtype=np.int64),
         np.zeros(np.shape(thr)[:2], dtype=np.int64) if point_com is None else
         np.ascontiguousarray(np.broadcast_to(point_com, np.shape(thr)[:2]), dtype=np.int64),
-        point_com is not None)
+        point_com is not None, skip)
     return holds, fails & ~holds
 
 
@@ -317,7 +326,7 @@ class _Evidence:
         ``pcom (t, K)`` with margins ``margin (t, K)`` (min over orientations) and
         certificate terms ``(a, b, c (t, K, n, 2), den (t, K, n, H))``."""
         h, f = classify_draws(self.draws[grasps], cert, pts, margin >= 1.0, com=self.com,
-                              point_com=pcom)
+                              point_com=pcom, known=(self.holds[grasps], self.fails[grasps]))
         self.holds[grasps] |= h
         self.fails[grasps] |= f
         self.fails &= ~self.holds
