@@ -50,6 +50,7 @@ README's hold-margin section gives the values and what they mean.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,6 +90,9 @@ IDENTIFIED_GAP = 3.16e-7
 POINT_LEVER = 0.0005
 #: Below this many support samples no patch is fitted: the pad touches a point.
 _MIN_SUPPORT = 6
+# Contacts from which the support's moments are summed in the compiled loop (numba's load
+# is not paid for a plan's ten returned grasps).
+_COMPILED_FROM = 256
 
 
 @dataclass(frozen=True)
@@ -170,6 +174,15 @@ def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
     # the first face each ray hits (half the cost of asking for the hit points), and the
     # hit's distance from that face's plane
     tri = np.asarray(tm.ray.intersects_first(origins, dirs))
+    if 2 * b >= _COMPILED_FROM or "grasp_service.hold_kernels" in sys.modules:
+        from .hold_kernels import ray_hits
+
+        d, tl = ray_hits(tri.astype(np.int64), origins, dirs,
+                         np.ascontiguousarray(tm.face_normals, dtype=np.float64),
+                         np.ascontiguousarray(tm.vertices, dtype=np.float64),
+                         np.ascontiguousarray(tm.faces, dtype=np.int64), np.ascontiguousarray(R),
+                         2 * m, RAY_BACKOFF)
+        return d.reshape(b, 2, m), tl.reshape(b, 2, m, 2)
     ray = np.flatnonzero(tri >= 0)
     if len(ray):
         nrm = np.asarray(tm.face_normals)[tri[ray]]
@@ -225,17 +238,11 @@ def patch_widths(depths, tilt, grid: int, gap: float) -> tuple[np.ndarray, np.nd
     good = cnt >= _MIN_SUPPORT
     if good.any():
         wt = sup[good].astype(np.float64)
-        n = wt.sum(axis=1)
-        x = np.stack(np.broadcast_arrays(u[None], v[None]), axis=-1)        # (1, m, 2)
-        mean = (wt[..., None] * x).sum(axis=1) / n[:, None]
-        dx = x - mean[:, None]                                               # (N, m, 2)
-        cov = np.einsum("nm,nmi,nmj->nij", wt, dx, dx) / n[:, None, None] + cell * np.eye(2)
         # the surface's curvature from its normals: n_t = c + S dx over the support (least
         # squares); a convex surface's normal tilts towards where it recedes, S = Hessian
-        A = np.concatenate([np.ones(dx.shape[:2] + (1,)), dx], axis=-1)     # (N, m, 3)
-        Aw = A * wt[..., None]
-        M = np.einsum("nmi,nmj->nij", Aw, A) + 1e-12 * np.eye(3)
-        rhs = np.einsum("nmi,nmk->nik", Aw, np.nan_to_num(nt[good]))
+        n, cov, M, rhs = _support_moments(wt, u, v, np.nan_to_num(nt[good]))
+        cov = cov / n[:, None, None] + cell * np.eye(2)
+        M = M + 1e-12 * np.eye(3)
         coef = np.linalg.solve(M, rhs)                                       # (N, 3, 2)
         S = coef[:, 1:, :].transpose(0, 2, 1)                                # d n_t / d x
         kappa, vec = np.linalg.eigh(0.5 * (S + S.transpose(0, 2, 1)))
@@ -249,6 +256,27 @@ def patch_widths(depths, tilt, grid: int, gap: float) -> tuple[np.ndarray, np.nd
         var = np.where(curved[:, None], np.minimum(var, cap), np.linalg.eigvalsh(cov))
         w[good] = np.sqrt(3.0 * var)
     return w.reshape(shape + (2,)), full
+
+
+def _support_moments(wt, u, v, tilt):
+    """Return the support's size ``n (N,)`` and the sums ``cov (N, 2, 2)``, ``M (N, 3, 3)``,
+    ``rhs (N, 3, 2)`` of :func:`patch_widths` (``wt (N, m)`` 0/1 weights, ``tilt (N, m, 2)``
+    finite): in the compiled loop of :func:`grasp_service.hold_kernels.pad_moments` from
+    :data:`_COMPILED_FROM` contacts or once it is loaded (the same bits), else in numpy."""
+    if len(wt) >= _COMPILED_FROM or "grasp_service.hold_kernels" in sys.modules:
+        from .hold_kernels import pad_moments
+
+        n, _, cov, M, rhs = pad_moments(np.ascontiguousarray(wt), np.ascontiguousarray(u),
+                                        np.ascontiguousarray(v), np.ascontiguousarray(tilt))
+        return n, cov, M, rhs
+    n = wt.sum(axis=1)
+    x = np.stack(np.broadcast_arrays(u[None], v[None]), axis=-1)            # (1, m, 2)
+    mean = (wt[..., None] * x).sum(axis=1) / n[:, None]
+    dx = x - mean[:, None]                                                   # (N, m, 2)
+    cov = np.einsum("nm,nmi,nmj->nij", wt, dx, dx)
+    A = np.concatenate([np.ones(dx.shape[:2] + (1,)), dx], axis=-1)         # (N, m, 3)
+    Aw = A * wt[..., None]
+    return n, cov, np.einsum("nmi,nmj->nij", Aw, A), np.einsum("nmi,nmk->nik", Aw, tilt)
 
 
 def patch_scales(tm, points, world_from_gripper, params: PatchParams = PatchParams()

@@ -462,3 +462,87 @@ def hold_certificates(u, N, U, grasps, gw, nf, force, offsets, com_scale, scale,
                 bad = (not np.isfinite(d0)) or d0 <= floor or not finite
                 den[q, o, 0] = np.inf if bad else d0
     return a, bb, c, den
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def pad_moments(wt, u, v, tilt):  # pragma: no cover
+    """Return the support moments of :func:`grasp_service.contact_patch.patch_widths`.
+
+    ``wt (N, m)``: 1 on a contact's support samples, else 0; ``u, v (m,)``: the samples'
+    pad coordinates; ``tilt (N, m, 2)``: the hit normals' components (finite). Returns
+    the support's size ``n (N,)``, centroid ``mean (N, 2)``, and the sums over samples
+    ``cov (N, 2, 2)`` of ``w dx_i dx_j``, ``M (N, 3, 3)`` of ``w A_i A_j`` and ``rhs (N, 3, 2)``
+    of ``w A_i tilt_k`` (``dx`` about the centroid, ``A = (1, dx)``), each summed over the
+    samples in order as numpy's reductions and einsums over that axis do (the same bits).
+    """
+    N, m = wt.shape
+    n = np.empty(N)
+    mean = np.empty((N, 2))
+    cov = np.zeros((N, 2, 2))
+    M = np.zeros((N, 3, 3))
+    rhs = np.zeros((N, 3, 2))
+    A = np.empty(3)
+    for q in range(N):
+        cnt = 0.0
+        for k in range(m):
+            cnt += wt[q, k]
+        n[q] = cnt
+        s0 = wt[q, 0] * u[0]
+        s1 = wt[q, 0] * v[0]
+        for k in range(1, m):
+            s0 = s0 + wt[q, k] * u[k]
+            s1 = s1 + wt[q, k] * v[k]
+        m0 = s0 / cnt
+        m1 = s1 / cnt
+        mean[q, 0] = m0
+        mean[q, 1] = m1
+        for k in range(m):
+            w = wt[q, k]
+            A[0] = 1.0
+            A[1] = u[k] - m0
+            A[2] = v[k] - m1
+            for i in range(2):
+                wd = w * A[1 + i]
+                for j in range(2):
+                    cov[q, i, j] += wd * A[1 + j]
+            for i in range(3):
+                aw = A[i] * w
+                for j in range(3):
+                    M[q, i, j] += aw * A[j]
+                for c in range(2):
+                    rhs[q, i, c] += aw * tilt[q, k, c]
+    return n, mean, cov, M, rhs
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def ray_hits(tri, origins, dirs, face_normals, vertices, faces, R, rays_per_grasp, backoff
+             ):  # pragma: no cover
+    """Return each pad ray's depth ``(L,)`` and hit-normal components ``(L, 2)`` of
+    :func:`grasp_service.contact_patch.pad_depths` from the first faces ``tri (L,)`` the
+    rays ``origins, dirs (L, 3)`` hit (-1: none): NaN where a ray misses or its hit is
+    more than ``backoff`` beyond. ``R (b, 3, 3)``: grasp rotations, ``rays_per_grasp``
+    consecutive rays each. The three-term dot products are summed as numpy's einsum
+    sums them (``(x0 + x2) + x1``: the same bits)."""
+    L = len(tri)
+    depth = np.full(L, np.nan)
+    tilt = np.full((L, 2), np.nan)
+    for r in range(L):
+        f = tri[r]
+        if f < 0:
+            continue
+        n0 = face_normals[f, 0]
+        n1 = face_normals[f, 1]
+        n2 = face_normals[f, 2]
+        v = faces[f, 0]
+        den = (dirs[r, 0] * n0 + dirs[r, 2] * n2) + dirs[r, 1] * n1
+        num = ((vertices[v, 0] - origins[r, 0]) * n0 + (vertices[v, 2] - origins[r, 2]) * n2) \
+            + (vertices[v, 1] - origins[r, 1]) * n1
+        t = num / den - backoff
+        if not (np.isfinite(t) and t <= backoff):
+            continue
+        depth[r] = t
+        g = r // rays_per_grasp
+        for i in range(2):
+            col = 2 * i                     # the pad's u (gripper x) and v (gripper z) axes
+            tilt[r, i] = (R[g, 0, col] * n0 + R[g, 2, col] * n2) + R[g, 1, col] * n1
+    return depth, tilt

@@ -227,3 +227,49 @@ def test_hold_probability_takes_the_callers_draws():
                                   hold_probability(prob, mean, var))
     with pytest.raises(InputError, match="draws"):
         hold_probability(prob, mean, var, draws=draws[:, :10])
+
+
+def _patch_scene():
+    """Pads on a sphere, a thin cylinder and a box's edges: hits, misses, curved and flat
+    supports, and supports too small to fit."""
+    import trimesh
+
+    parts = [trimesh.creation.icosphere(subdivisions=3, radius=0.03),
+             trimesh.creation.cylinder(radius=0.008, height=0.12, sections=64),
+             trimesh.creation.box((0.02, 0.05, 0.04))]
+    parts[1].apply_translation((0.1, 0.0, 0.0))
+    parts[2].apply_translation((-0.1, 0.0, 0.0))
+    mesh = trimesh.util.concatenate(parts)
+    rng = np.random.default_rng(9)
+    centres = np.repeat([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]], 50, axis=0)
+    centres += rng.normal(scale=0.01, size=centres.shape)
+    b = len(centres)
+    R = Rotation.from_rotvec(rng.normal(scale=0.6, size=(b, 3))).as_matrix()
+    T = np.tile(np.eye(4), (b, 1, 1))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = centres
+    half = rng.uniform(0.005, 0.03, size=(b, 1))
+    points = centres[:, None, :] + np.stack([-half, half], axis=1) * R[:, None, :, 1]
+    return mesh, points, T
+
+
+def test_compiled_pad_rays_and_moments_are_the_numpy_ones_bit_for_bit(monkeypatch):
+    import grasp_service.contact_patch as contact_patch
+    import grasp_service.hold_kernels  # noqa: F401
+
+    mesh, points, T = _patch_scene()
+    params = contact_patch.PatchParams()
+    compiled = contact_patch.pad_depths(mesh, points, T, params.grid)
+    widths = contact_patch.patch_widths(*compiled, params.grid, params.gap)
+    monkeypatch.setattr(contact_patch, "_COMPILED_FROM", 10 ** 9)
+    monkeypatch.delitem(sys.modules, "grasp_service.hold_kernels")
+    in_numpy = contact_patch.pad_depths(mesh, points, T, params.grid)
+    for x, y in zip(compiled, in_numpy, strict=True):
+        np.testing.assert_array_equal(x, y)
+    depth = compiled[0]
+    assert np.isnan(depth).any()
+    assert np.isfinite(depth).mean() > 0.3
+    np.testing.assert_array_equal(widths[0], contact_patch.patch_widths(
+        *in_numpy, params.grid, params.gap)[0])
+    assert (widths[0] == 0).any()
+    assert (widths[0] > 0).mean() > 0.5
