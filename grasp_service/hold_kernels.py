@@ -34,9 +34,13 @@ def _pivot(W, Wb, n_enter, n_cols, max_pivots, bland_after, tol, ratio, prow, fa
            ):  # pragma: no cover
     """Run the simplex on one tableau ``W (m + 1, n_enter + 1)`` and its basis ``Wb (m,)``
     in place (``ratio (m,)``, ``prow (n_enter + 1,)``, ``fac (m + 1,)``: scratch); return
-    whether it stopped (optimal, or unbounded) within ``max_pivots`` pivots."""
+    whether it stopped (optimal, or unbounded) within ``max_pivots`` pivots, and the
+    product of the pivots' magnitudes: ``|det|`` of the final basis matrix (the first
+    basis, unit columns, has ``|det| = 1``; a pivot multiplies it by the pivot element),
+    to rounding."""
     m = W.shape[0] - 1
     width = W.shape[1]
+    det = 1.0
     for it in range(max_pivots):
         # entering column
         e = 0
@@ -84,20 +88,23 @@ def _pivot(W, Wb, n_enter, n_cols, max_pivots, bland_after, tol, ratio, prow, fa
                     best = ratio[i]
                     leave = i
         if not (improving and np.isfinite(ratio[leave])):
-            return True
+            return True, det
         piv = W[leave, e]
+        det *= abs(piv)
         for j in range(width):
             prow[j] = W[leave, j] / piv
         for i in range(m + 1):
             fac[i] = W[i, e]
         for i in range(m + 1):
+            if i == leave:                  # (overwritten below)
+                continue
             f = fac[i]
             for j in range(width):
                 W[i, j] = W[i, j] - f * prow[j]
         for j in range(width):
             W[leave, j] = prow[j]
         Wb[leave] = e
-    return False
+    return False, det
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
@@ -119,7 +126,7 @@ def pivot_blocks(T, basis, n_enter, n_cols, max_pivots, bland_after, tol):  # pr
     fac = np.empty(m + 1)
     for blk in range(B):
         finished[blk] = _pivot(T[blk], basis[blk], n_enter, n_cols, max_pivots, bland_after,
-                               tol, ratio, prow, fac)
+                               tol, ratio, prow, fac)[0]
     return finished
 
 
@@ -166,41 +173,6 @@ def _constant_data(kk, nf):  # pragma: no cover
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def _abs_det(M, work):  # pragma: no cover
-    """``|det M|`` of ``M (m, m)`` by Gaussian elimination with partial pivoting (``work
-    (m, m)``: scratch); NaN where an entry is not finite."""
-    m = M.shape[0]
-    for i in range(m):
-        for j in range(m):
-            work[i, j] = M[i, j]
-            if not np.isfinite(M[i, j]):
-                return np.nan
-    det = 1.0
-    for j in range(m):
-        p = j
-        best = abs(work[j, j])
-        for i in range(j + 1, m):
-            v = abs(work[i, j])
-            if v > best:
-                best = v
-                p = i
-        det *= best
-        if best == 0.0:
-            return 0.0
-        if p != j:
-            for k in range(j, m):
-                t = work[j, k]
-                work[j, k] = work[p, k]
-                work[p, k] = t
-        piv = work[j, j]
-        for i in range(j + 1, m):
-            f = work[i, j] / piv
-            for k in range(j + 1, m):
-                work[i, k] -= f * work[j, k]
-    return det
-
-
-@numba.njit(cache=True, error_model="numpy", nogil=True)
 def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
               ):  # pragma: no cover
     """Build and pivot hold LPs one at a time (:func:`grasp_service.hold_simplex.
@@ -210,8 +182,8 @@ def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
     grasp ``grasp[l]``'s at friction ``mu (L, 2)`` and gravity wrench ``gw (L, 6)``.
     Returns the final basis ``(L, m)``, the basic values ``max(0, rhs) (L, m)``, the
     transposed basis matrices ``B^T (L, m, m)`` (``[l, i, r] = A[r, basis[i]]``), the basic
-    costs ``c_B (L, m)``, ``finished (L,)`` and an estimate of ``|det B| (L,)`` (this
-    loop's own elimination, not LAPACK's: :func:`grasp_service.hold_simplex.solve_hold_lps`
+    costs ``c_B (L, m)``, ``finished (L,)`` and an estimate of ``|det B| (L,)`` (the
+    product of the pivots, not LAPACK's: :func:`grasp_service.hold_simplex.solve_hold_lps`
     asks LAPACK where it is near the threshold): the inputs of the dual solve and of
     :func:`check_lps`.
     """
@@ -233,7 +205,6 @@ def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
     c_basic = np.empty((L, m))
     finished = np.zeros(L, dtype=np.bool_)
     det = np.empty(L)
-    work = np.empty((m, m))
     for lp in range(L):
         _fill_data(A, N, U, grasp[lp], mu[lp], gw[lp], force, k)
         for i in range(m):
@@ -249,15 +220,14 @@ def pivot_lps(N, U, grasp, mu, gw, force, nf, max_pivots, bland_after, tol
             Wb[i] = n_enter + i
         for i in range(m - 6):
             Wb[6 + i] = n_x + i
-        finished[lp] = _pivot(W, Wb, n_enter, n_cols, max_pivots, bland_after, tol, ratio,
-                              prow, fac)
+        finished[lp], det[lp] = _pivot(W, Wb, n_enter, n_cols, max_pivots, bland_after, tol,
+                                       ratio, prow, fac)
         for i in range(m):
             v = W[i, n_enter]
             value[lp, i] = v if (v >= 0.0 or v != v) else 0.0   # np.maximum(v, 0.0)
             c_basic[lp, i] = -1.0 if Wb[i] == kk else 0.0
             for r in range(m):
                 basic_t[lp, i, r] = A[r, Wb[i]]
-        det[lp] = _abs_det(basic_t[lp], work)
     return basis, value, basic_t, c_basic, finished, det
 
 

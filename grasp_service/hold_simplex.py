@@ -235,11 +235,11 @@ def _duals(basic_t: np.ndarray, c_basic: np.ndarray, det_estimate=None) -> np.nd
     """Return ``y (B, m)`` solving ``B^T y = c_B`` from the transposed basis matrices
     ``basic_t (B, m, m)``; NaN where ``|det B| <= 1e-12`` (LAPACK's determinant).
 
-    ``det_estimate (B,)``: ``|det B|`` by another elimination (:func:`grasp_service.
-    hold_kernels.pivot_lps`'s). Where it is above ``1e-10`` or below ``1e-14`` LAPACK's
-    is on the same side of ``1e-12`` (the two differ by rounding, ``~1e-16`` relative
-    to the data a pivot; a factor 100 needs a basis that loses all precision), so only
-    the blocks in between are factorised twice."""
+    ``det_estimate (B,)``: ``|det B|`` computed otherwise (the product of the simplex's
+    pivots, :func:`grasp_service.hold_kernels.pivot_lps`). Where it is above ``1e-10`` or
+    below ``1e-14`` LAPACK's is on the same side of ``1e-12`` (the two differ by
+    rounding, ``~1e-16`` relative to the data a pivot; a factor 100 needs a basis that
+    loses all precision), so LAPACK factorises only the blocks in between twice."""
     B, m = c_basic.shape
     y_all = np.full((B, m), np.nan)
     if det_estimate is None:

@@ -152,23 +152,27 @@ def test_compiled_certificate_is_the_einsum_terms_bit_for_bit(monkeypatch, every
 
 
 def test_regularity_uses_lapack_only_near_the_threshold(monkeypatch):
-    from grasp_service.hold_kernels import _abs_det
+    from grasp_service.hold_kernels import pivot_lps
 
-    rng = np.random.default_rng(2)
-    M = rng.normal(size=(200, 8, 8))
-    work = np.empty((8, 8))
-    est = np.array([_abs_det(m, work) for m in M])
-    np.testing.assert_allclose(est, np.abs(np.linalg.det(M)), rtol=1e-10)
-    bad = M[0].copy()
-    bad[2, 3] = np.nan
-    assert np.isnan(_abs_det(bad, work))
-    # bases with |det| from 1e-16 to 1e-8 (one small pivot): the same duals and NaNs with
-    # the estimate as with LAPACK's determinant everywhere, LAPACK asked only in between
+    # the pivots' product is |det| of the final basis: LAPACK's, to rounding
+    prob, rng = _problem(0.008)
+    L = 300
+    grasps = rng.integers(0, prob.b, size=L)
+    mu = rng.uniform(0.0, 1.2, size=(L, 2))
+    gw = prob.gravity_wrench(grasps, np.zeros(L, dtype=np.int64))
+    *_, basic_t, _, finished, est = pivot_lps(prob._N, prob._U, grasps, mu, gw,
+                                               prob.params.grip_force, prob._friction, 200,
+                                               40, 1e-9)
+    assert finished.all()
+    np.testing.assert_allclose(est, np.abs(np.linalg.det(basic_t)), rtol=1e-9)
+    # bases with |det| from 1e-16 to 1e-8 (one small column): the same duals and NaNs
+    # with an estimate as with LAPACK's determinant everywhere, LAPACK asked only between
+    # 1e-14 and 1e-10
     scale = 10.0 ** np.linspace(-16, -8, 200)
     B = np.tile(np.eye(8), (200, 1, 1)) + 0.1 * rng.normal(size=(200, 8, 8))
     B[:, :, 5] *= scale[:, None] / np.abs(np.linalg.det(B))[:, None]
     c = rng.normal(size=(200, 8))
-    est = np.array([_abs_det(b, work) for b in B])
+    est = np.abs(np.linalg.det(B)) * (1.0 + 1e-9 * rng.normal(size=200))
     asked = []
     real_det = np.linalg.det
     monkeypatch.setattr(np.linalg, "det", lambda a: (asked.append(len(a)), real_det(a))[1])
