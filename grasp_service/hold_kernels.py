@@ -516,3 +516,59 @@ def ray_hits(tri, origins, dirs, face_normals, vertices, faces, R, rays_per_gras
             col = 2 * i                     # the pad's u (gripper x) and v (gripper z) axes
             tilt[r, i] = (R[g, 0, col] * n0 + R[g, 2, col] * n2) + R[g, 1, col] * n1
     return depth, tilt
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def minimal_draws(draws, open_, com):  # pragma: no cover
+    """Return ``(t, D)`` bool: the undecided draws (``open_ (t, D)``) with no other undecided
+    draw of their hypothesis (``com (D,)``) below them in both contacts (``draws (t, D,
+    2)``), :func:`grasp_service.hold_probability._probe_points`'s candidates."""
+    t, D = open_.shape
+    out = np.zeros((t, D), dtype=np.bool_)
+    for g in range(t):
+        for i in range(D):
+            if not open_[g, i]:
+                continue
+            x0 = draws[g, i, 0]
+            x1 = draws[g, i, 1]
+            h = com[i]
+            low = True
+            for j in range(D):
+                if j != i and open_[g, j] and com[j] == h and draws[g, j, 0] <= x0 \
+                        and draws[g, j, 1] <= x1:
+                    low = False
+                    break
+            out[g, i] = low
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def nearest_counts(draws, open_, pts, margin, hyp, com, sd):  # pragma: no cover
+    """Return per grasp ``(s,)`` how many undecided draws (``open_ (s, D)``) hold at the
+    nearest solved point of their hypothesis: ``pts (s, E, 2)`` (``inf``: none),
+    ``margin (s, E)``, ``hyp (s, E)``, ``com (D,)``, distance in units of ``sd (s, 2)``
+    (:meth:`grasp_service.hold_probability._Evidence.nearest_outcome`'s arithmetic and its
+    first-nearest ties, element by element)."""
+    s_n, D = open_.shape
+    E = pts.shape[1]
+    out = np.zeros(s_n)
+    for g in range(s_n):
+        cnt = 0.0
+        for d in range(D):
+            if not open_[g, d]:
+                continue
+            best = np.inf
+            at = 0
+            for e in range(E):
+                if hyp[g, e] != com[d]:
+                    continue
+                z0 = (draws[g, d, 0] - pts[g, e, 0]) / sd[g, 0]
+                z1 = (draws[g, d, 1] - pts[g, e, 1]) / sd[g, 1]
+                dist = np.sqrt(z0 * z0 + z1 * z1)
+                if np.isfinite(dist) and dist < best:
+                    best = dist
+                    at = e
+            if margin[g, at] >= 1.0:
+                cnt += 1.0
+        out[g] = cnt
+    return out

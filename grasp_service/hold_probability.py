@@ -278,6 +278,15 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
             hi = np.stack([d[:, h::H].max(axis=1) for h in range(H)], axis=1)
             pts = np.where(mean_holds[todo, None, None], lo, hi)        # (t, H, 2)
             pcom = np.broadcast_to(np.arange(H), (len(todo), H))
+        elif "grasp_service.hold_kernels" in sys.modules:   # the same picks, no (t, D, D)
+            from .hold_kernels import minimal_draws
+
+            dt, op = draws[todo], ev.open[todo]
+            pick = _probe_points(dt, op, None, com, minimal=minimal_draws(
+                np.ascontiguousarray(dt), np.ascontiguousarray(op),
+                np.ascontiguousarray(com, dtype=np.int64)))
+            pts = draws[todo[:, None], pick]
+            pcom = com[pick]
         else:
             if order is None:  # the draws' partial order, once: [g, i, j] = draw j <= draw i
                 order_of = np.full(b, -1)
@@ -348,6 +357,17 @@ class _Evidence:
             c += p.shape[1]
         open_ = self.open
         sel = np.flatnonzero(open_.any(axis=1))
+        if "grasp_service.hold_kernels" in sys.modules:   # the same counts, no (s, D, E)
+            from .hold_kernels import nearest_counts
+
+            out = np.zeros(b)
+            out[sel] = nearest_counts(
+                np.ascontiguousarray(self.draws[sel]), np.ascontiguousarray(open_[sel]),
+                np.ascontiguousarray(pts[sel]), np.ascontiguousarray(margin[sel]),
+                np.ascontiguousarray(hyp[sel], dtype=np.int64),
+                np.ascontiguousarray(self.com, dtype=np.int64),
+                np.sqrt(np.maximum(var[sel], 1e-18)))
+            return out
         sd = np.sqrt(np.maximum(var[sel], 1e-18))[:, None, None, :]
         z = (self.draws[sel, :, None, :] - pts[sel, None, :, :]) / sd
         d = np.sqrt(z[..., 0] * z[..., 0] + z[..., 1] * z[..., 1])  # np.linalg.norm's sum
@@ -359,7 +379,7 @@ class _Evidence:
         return out
 
 
-def _probe_points(draws, open_, below, com) -> np.ndarray:
+def _probe_points(draws, open_, below, com, minimal=None) -> np.ndarray:
     """Return the ``(t, K)`` indices of the draws to solve next, for grasps with undecided
     draws: :data:`_PROBES` (at least one per centre-of-mass hypothesis) undecided draws
     with no undecided draw of their hypothesis below them (both contacts), spread over
@@ -367,10 +387,13 @@ def _probe_points(draws, open_, below, com) -> np.ndarray:
     ``mu_1 - mu_2``. If one holds, so does every draw of its hypothesis above it; if it
     fails, every draw below it fails and its certificate is tight on the band.
     ``below (t, D, D)``: ``[g, i, j]``, draw ``j`` <= draw ``i`` (both contacts, same
-    hypothesis), computed once per call of :func:`hold_probability`; ``com (D,)``."""
-    below = below & open_[:, None, :]
-    np.einsum("gii->gi", below)[...] = False
-    minimal = open_ & ~below.any(axis=2)
+    hypothesis), computed once per call of :func:`hold_probability`; ``com (D,)``;
+    ``minimal (t, D)``: the candidates when already known
+    (:func:`grasp_service.hold_kernels.minimal_draws`; ``below`` is then not used)."""
+    if minimal is None:
+        below = below & open_[:, None, :]
+        np.einsum("gii->gi", below)[...] = False
+        minimal = open_ & ~below.any(axis=2)
     spread = draws[..., 0] - draws[..., 1]
     key = com[None, :] * (2.0 * np.abs(spread).max() + 1.0) + spread
     along = np.where(minimal, key, np.inf)
