@@ -31,6 +31,9 @@ estimate with and without the parts (it runs once a plan, outside the hold stage
 with each torsion model explicitly (``.../patch``: every scored contact's lever from
 its pad's patch on the mesh, 81 rays a contact; ``.../uniform_lever``: one lever):
 ``cost_of_patch_model`` is the ratio of the two hold stages.
+``target_met`` judges the worst hold stage by its wall clock, ``target_met_cpu`` by its
+CPU time (every case, both torsion models): on a loaded machine the wall clock also counts
+the time other processes ran, so ``load_average_1min`` is recorded with them.
 ``first_p_hold_plan_hold_stage_s`` is the hold stage of the process's first plan
 ranked by p_hold (the warm-up): it also loads the compiled loops of
 :mod:`grasp_service.hold_kernels` (~0.4 s; a plan ranked by quality never does).
@@ -191,6 +194,12 @@ def main() -> dict:
     figures["worst_added_s"] = max(c["added_s"] for c in mine.values())
     figures["worst_hold_stage_cpu_s"] = max(c["hold_stage_cpu_s"] for c in mine.values())
     figures["target_met"] = bool(worst <= 0.3)
+    # the same judged on the hold stage's CPU time (single-threaded: its thread's clock):
+    # on a loaded machine the wall clock above counts the time other processes ran, the
+    # CPU time does not; the 1000-valid cases of both torsion models included
+    figures["worst_hold_stage_cpu_patch_s"] = max(c["hold_stage_cpu_s"] for c in patch.values())
+    figures["target_met_cpu"] = bool(max(figures["worst_hold_stage_cpu_s"],
+                                         figures["worst_hold_stage_cpu_patch_s"]) <= 0.3)
     # "1000 candidates" is the plan's 1000 samples (the study's n_candidates); the
     # 5000-sample case scores about 1000 valid ones
     figures["target_met_1000_samples"] = bool(max(

@@ -277,3 +277,39 @@ def test_compiled_pad_rays_and_moments_are_the_numpy_ones_bit_for_bit(monkeypatc
         *in_numpy, params.grid, params.gap)[0])
     assert (widths[0] == 0).any()
     assert (widths[0] > 0).mean() > 0.5
+
+
+def test_probe_candidates_and_nearest_counts_are_the_numpy_ones(monkeypatch):
+    from grasp_service.hold_kernels import minimal_draws
+
+    rng = np.random.default_rng(5)
+    t, D, H = 6, 64, 4
+    draws = np.round(rng.uniform(0.0, 1.0, size=(t, D, 2)), 1)      # many ties
+    open_ = rng.random((t, D)) < 0.6
+    com = draw_com(D, H)
+    below = ((draws[:, None, :, 0] <= draws[:, :, None, 0])
+             & (draws[:, None, :, 1] <= draws[:, :, None, 1])
+             & (com[:, None] == com[None, :])[None])
+    below = below & open_[:, None, :]
+    np.einsum("gii->gi", below)[...] = False
+    expected = open_ & ~below.any(axis=2)
+    got = minimal_draws(draws, open_, com)
+    np.testing.assert_array_equal(got, expected)
+    assert 0 < got.sum() < open_.sum()
+    # nearest solved point: through _Evidence, compiled and in numpy
+    ev = _Evidence(rng.uniform(0.0, 1.0, size=(t, D, 2)), com)
+    ev.holds[:] = rng.random((t, D)) < 0.2
+    ev.fails[:] = ~ev.holds & (rng.random((t, D)) < 0.2)
+    for grasps in (np.arange(t), np.array([1, 3, 4])):
+        K = 5
+        ev.points.append((grasps, rng.uniform(0.0, 1.0, size=(len(grasps), K, 2)),
+                          rng.uniform(0.5, 1.5, size=(len(grasps), K)),
+                          rng.integers(0, H, size=(len(grasps), K))))
+    var = rng.uniform(0.0, 0.02, size=(t, 2))
+    var[0] = 0.0
+    import grasp_service.hold_kernels  # noqa: F401
+
+    compiled = ev.nearest_outcome(var)
+    monkeypatch.delitem(sys.modules, "grasp_service.hold_kernels")
+    np.testing.assert_array_equal(compiled, ev.nearest_outcome(var))
+    assert compiled.sum() > 0
