@@ -45,9 +45,10 @@ the trial's 1.5 rad/s) are not modelled. ``hold`` is exactly inversely
 proportional to the mass: a 10 % heavier object has a 10 % smaller margin, and
 ranking by ``hold`` on one object does not depend on the mass at all.
 
-LPs are solved by the batched tableau simplex of :mod:`grasp_service.hold_simplex`
-(the pivots compiled, each answer verified optimal on the original data in numpy:
-~0.006 ms a block); the rare block it does not verify goes to
+LPs are solved by the tableau simplex of :mod:`grasp_service.hold_simplex`, one
+LP at a time in compiled loops that build the tableau from the contact columns, pivot,
+and verify the answer optimal on the original data (the duals solved from the final
+basis by LAPACK: ~2 us an LP, CPU); the rare LP it does not verify goes to
 scipy's HiGHS (dual simplex, presolve off: ~0.15 ms a block) in block-diagonal
 programmes of :data:`_CHUNK` blocks.
 """

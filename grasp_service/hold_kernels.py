@@ -6,15 +6,28 @@
   blocks of a batch (~40 us a block); compiled, a block's tableau (9 x 24) stays
   in cache (~1 us a block, measured on bench_hold's LPs; the check of the
   answers in numpy adds ~5 us).
+- :func:`pivot_lps`, :func:`check_lps`: the same tableau simplex for
+  :func:`grasp_service.hold_simplex.solve_hold_lps`, one LP at a time, its tableau built
+  from a grasp's columns and the LP's friction and its answer checked on the data (the
+  duals between the two are LAPACK's, in numpy).
+- :func:`hold_certificates`: the certificate terms of
+  :meth:`grasp_service.hold.HoldProblem.certificate`.
 - :func:`classify_points`: the certificate and dominance tests of
   :func:`grasp_service.hold_probability.classify_draws`, draw by draw, with no
   ``(grasps, draws, orientations)`` temporaries.
+- :func:`minimal_draws`, :func:`nearest_counts`: p_hold's probe candidates and the
+  nearest solved point of each undecided draw.
+- :func:`ray_hits`, :func:`pad_moments`: the patch model's ray hits and support moments
+  (:mod:`grasp_service.contact_patch`).
 
 Each does the arithmetic of the numpy code it replaced in the same order, element
 by element (IEEE division, ``a + mu * b + c`` and ``w - f * p`` with no fused
-multiply-add: numba's default, no ``fastmath``), and takes its decisions with
-the same comparisons and first-index ties, so the pivots, the values and duals,
-and the draws proved to hold or fail are bit for bit those of the numpy code.
+multiply-add: numba's default, no ``fastmath``; sums in the order numpy's einsum and
+reductions take, two 128-bit lanes for a contiguous axis of 3 or 6, in order along
+another axis), and takes its decisions with the same comparisons and first-index ties,
+so the pivots, the values and duals, the certificates, the levers and the draws proved
+to hold or fail are bit for bit those of the numpy code
+(``tests/grasp_service/test_hold_speed.py`` checks each against it).
 
 Imported by their callers when first used: numba and the compilation (cached on
 disk after the first run) load only then.
@@ -26,7 +39,7 @@ import numba
 import numpy as np
 
 __all__ = ["pivot_blocks", "classify_points", "pivot_lps", "check_lps",
-           "hold_certificates"]
+           "hold_certificates", "minimal_draws", "nearest_counts", "ray_hits", "pad_moments"]
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)

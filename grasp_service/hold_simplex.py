@@ -7,7 +7,10 @@ columns. HiGHS through ``scipy.optimize.linprog`` spends ~0.15 ms on each (60 %
 of it input checks and set-up, measured); here every LP of a batch is one slice
 of a ``(B, rows, columns)`` tableau built and checked in numpy, and the pivots
 run block by block in the compiled loop of :mod:`grasp_service.hold_kernels`
-(15-40 pivots; ~1 us a block, ~6 us with the set-up and the check, CPU). Calls
+(~7 pivots on bench_hold's LPs; ~1 us a block, ~6 us with the set-up and the check,
+CPU). :func:`solve_hold_lps`, the hold problems' entry, builds, pivots and checks each
+LP in compiled loops instead, from the grasps' columns and each LP's friction (~2 us an
+LP with the duals, which LAPACK still solves, in numpy, as here). Calls
 of fewer than :data:`COMPILED_FROM` blocks, until that loop is loaded, pivot
 in numpy (all blocks in lockstep, a few array operations a pivot, ~40 us a
 block): the same arithmetic and choices, so the same answers bit for bit
