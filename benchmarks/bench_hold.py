@@ -18,7 +18,9 @@ time of the planner's hold stage (``score_contacts`` and, with the patch model,
 ``patch_levers``; single-threaded): on a
 loaded machine the wall clocks grow with the load, the CPU time much less.
 The figures are medians of 5 seeds; the ratio is to the baseline in the same
-process, so a loaded machine still gives an honest ratio. The p_hold cases are
+process, so a loaded machine still gives an honest ratio: each case's baseline plan
+(``plan_without_s``) runs just before it, seed by seed, so the two see the same load
+(``plan_without_hold_s`` is the first baseline alone). The p_hold cases are
 also run with p_hold's centre-of-mass spread and friction model error off
 (``.../uniform_com``, the p_hold of before those terms), in the same process:
 ``cost_of_model_terms`` is the ratio of the hold stage with them to without.
@@ -97,30 +99,39 @@ _patch_levers = planner_module.patch_levers
 planner_module.patch_levers = _timed_patch_levers
 
 
-def _median_plan(mesh, n_samples=1000, **kw) -> tuple[float, float, int, float]:
-    """Median plan wall time, hold-stage wall time, valid candidates and hold-stage CPU."""
-    totals, holds, valid, cpu = [], [], [], []
+def _median_plan(mesh, n_samples=1000, paired=False, **kw) -> tuple:
+    """Median plan wall time, hold-stage wall time, valid candidates and hold-stage CPU;
+    with ``paired``, also the median of a plan without the hold stage run just before each
+    (the same seed and samples), so both see the same load."""
+    totals, holds, valid, cpu, base = [], [], [], [], []
     for seed in SEEDS:
+        if paired:
+            base.append(plan(mesh, friction="estimated", n_samples=n_samples, top_k=10,
+                             seed=seed, score_hold=False).timing["total"])
         _HOLD_CPU[0] = 0.0
         r = plan(mesh, friction="estimated", n_samples=n_samples, top_k=10, seed=seed, **kw)
         cpu.append(_HOLD_CPU[0])
         totals.append(r.timing["total"])
         holds.append(r.timing.get("hold", 0.0))
         valid.append(r.n_valid)
-    return (statistics.median(totals), statistics.median(holds), int(statistics.median(valid)),
-            statistics.median(cpu))
+    out = (statistics.median(totals), statistics.median(holds), int(statistics.median(valid)),
+           statistics.median(cpu))
+    return out + ((statistics.median(base),) if paired else ())
 
 
 def _case(measured, base: float) -> dict:
-    """Return a case's figures from :func:`_median_plan`'s ``measured`` and the plan
-    without the hold stage ``base`` (s)."""
-    total, hold, _, cpu = measured
+    """Return a case's figures from :func:`_median_plan`'s ``measured`` (paired: its own
+    baseline) or else the plan without the hold stage ``base`` (s)."""
+    total, hold, _, cpu, *paired = measured
+    base = paired[0] if paired else base
     return {"plan_s": round(total, 4), "hold_stage_s": round(hold, 4),
+            "plan_without_s": round(base, 4),
             "added_s": round(total - base, 4), "ratio_to_plan_without": round(total / base, 3),
             "hold_stage_cpu_s": round(cpu, 4)}
 
 
 def main() -> dict:
+    load_start = round(os.getloadavg()[0], 2)
     mesh = sphere_on_table()
     # warm-up: BVH, embree, pools, HiGHS, and the compiled hold loops (numba's import and
     # their load from the on-disk cache, or their compilation on a machine's first run)
@@ -141,7 +152,7 @@ def main() -> dict:
                                  ("p_hold", {"hold_params": uniform_com}, "/uniform_com"),
                                  *(("p_hold", {"hold_params": hp}, t) for t, hp in models.items())):
             figures["cases"][f"{label}/rank_{rank}{tag}"] = _case(
-                _median_plan(mesh, rank=rank, object_mass=mass, **extra), base)
+                _median_plan(mesh, rank=rank, object_mass=mass, paired=True, **extra), base)
         c = figures["cases"]
         figures[f"cost_of_model_terms/{label}"] = round(
             c[f"{label}/rank_p_hold"]["hold_stage_s"]
@@ -156,7 +167,7 @@ def main() -> dict:
                             (mesh.face_mu > 0.5).astype(np.int32))
     for label, mass in (("default_density", None), ("mass_2kg", 2.0)):
         figures["cases"][f"{label}/rank_p_hold/materials"] = _case(
-            _median_plan(labelled, rank="p_hold", object_mass=mass), base)
+            _median_plan(labelled, rank="p_hold", object_mass=mass, paired=True), base)
         c = figures["cases"]
         figures[f"cost_of_materials/{label}"] = round(
             c[f"{label}/rank_p_hold/materials"]["hold_stage_s"]
@@ -179,7 +190,7 @@ def main() -> dict:
             (("", {}), *((t, {"hold_params": hp}) for t, hp in models.items()))):
         figures["cases"][f"{label}/rank_p_hold/{n_big}_valid{tag}"] = _case(
             _median_plan(mesh, n_samples=BIG_SAMPLES, rank="p_hold", object_mass=mass,
-                         **extra), base_big)
+                         paired=True, **extra), base_big)
     # the hold stage's own clock is the added work (the rest of the plan is the same code);
     # the difference of two plan totals is also shown, but on a loaded machine it is noise
     # the default model's cases (the patch and uniform-lever cases are one of them, again)
@@ -204,6 +215,7 @@ def main() -> dict:
     # 5000-sample case scores about 1000 valid ones
     figures["target_met_1000_samples"] = bool(max(
         c["hold_stage_s"] for k, c in mine.items() if "_valid" not in k) <= 0.3)
+    figures["load_average_1min_at_start"] = load_start
     figures["load_average_1min"] = round(os.getloadavg()[0], 2)
     for k, v in figures.items():
         if k != "cases":
