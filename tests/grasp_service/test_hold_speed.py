@@ -27,7 +27,7 @@ from grasp_service.hold_probability import (
 from grasp_service.hold_scores import score_contacts
 from grasp_service.object_mass import MassEstimate, com_offsets
 
-from .hold_grasps import TOP_DOWN, random_grasps
+from .hold_grasps import random_grasps
 
 # (mass kg, per-contact levers): (digest, sum of hold, sum of p_hold, full estimates),
 # recorded with commit 225525b (LAPACK duals, einsum certificates, numpy set-up)
@@ -45,15 +45,7 @@ PINNED = {
 
 def _pinned_case(mass, lever, seed=11, b=90):
     rng = np.random.default_rng(seed)
-    p = rng.normal(scale=0.005, size=(b, 2, 3))
-    p[:, 0, 0] -= 0.02
-    p[:, 1, 0] += 0.02
-    n = np.stack([np.array([1.0, 0, 0]) + rng.normal(scale=0.15, size=(b, 3)),
-                  np.array([-1.0, 0, 0]) + rng.normal(scale=0.15, size=(b, 3))], axis=1)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    R = Rotation.from_rotvec(rng.normal(scale=0.3, size=(b, 3))).as_matrix() @ TOP_DOWN
-    T = np.tile(np.eye(4), (b, 1, 1))
-    T[:, :3, :3] = R
+    p, n, T = random_grasps(rng, b)
     mean = rng.uniform(0.15, 0.8, size=(b, 2))
     var = rng.uniform(0.0, 0.01, size=(b, 2))
     finger = None
