@@ -79,8 +79,8 @@ def draw_com(n_draws: int, n_com: int) -> np.ndarray:
     return np.arange(int(n_draws)) % max(1, int(n_com))
 
 
-def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=None,
+                   known=None) -> tuple[np.ndarray, np.ndarray]:
     """Return which draws the LPs solved at ``points`` prove to hold, and to fail.
 
     Parameters
@@ -97,6 +97,11 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         Each draw's centre-of-mass hypothesis; then ``den`` is ``(g, K, n, H)`` (at every
         hypothesis, ``HoldProblem.certificate(..., every_com=True)``) and a point
         proves by monotonicity only the draws of its own hypothesis ``point_com (g, K)``.
+    known : (holds, fails), optional
+        ``(g, D)`` bool each: what earlier LPs proved, for a caller that merges the
+        answer into them (``holds |= h; fails = (fails | f) & ~holds``). The compiled test
+        then skips a draw known to hold, and only tests a draw known to fail for holding
+        (the merged result is the same; the returned ``h, f`` may lack those draws).
 
     Returns
     -------
@@ -117,6 +122,10 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
     thr = np.where(np.isfinite(den), (1.0 - _BOUND_TOL) * den, -np.inf)
     if com is None:
         thr, com, point_com = thr[..., None], np.zeros(D, dtype=np.int64), None
+    if known is None:
+        skip = np.zeros((g, D), dtype=np.int8)
+    else:   # 2: known to hold, 1: known to fail (and not to hold)
+        skip = np.where(known[0], 2, np.where(known[1], 1, 0)).astype(np.int8)
     holds, fails = classify_points(
         np.ascontiguousarray(draws, dtype=np.float64), np.ascontiguousarray(a, dtype=np.float64),
         np.ascontiguousarray(bb, dtype=np.float64), np.ascontiguousarray(c, dtype=np.float64),
@@ -127,7 +136,7 @@ def classify_draws(draws, certificate, points, outcome, *, com=None, point_com=N
         np.ascontiguousarray(com, dtype=np.int64),
         np.zeros(np.shape(thr)[:2], dtype=np.int64) if point_com is None else
         np.ascontiguousarray(np.broadcast_to(point_com, np.shape(thr)[:2]), dtype=np.int64),
-        point_com is not None)
+        point_com is not None, skip)
     return holds, fails & ~holds
 
 
@@ -200,7 +209,7 @@ def first_order_p_hold(problem: HoldProblem, s: np.ndarray, u: np.ndarray, mu_me
 def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
                      at_mean: tuple[np.ndarray, np.ndarray] | None = None,
                      params: HoldParams | None = None, rounds: int | None = None,
-                     bounds: bool = False, estimate: bool = True):
+                     bounds: bool = False, estimate: bool = True, draws=None):
     """Return ``p_hold (b,)``, the probability that each grasp of ``problem`` holds.
 
     Parameters
@@ -220,6 +229,9 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
     estimate : bool
         With ``bounds``: False skips the estimate of the undecided draws (``p`` is
         None), for a caller that needs only the bracket.
+    draws : (b, n_draws, 2) float, optional
+        :func:`friction_draws` of ``mu_mean, mu_var`` and ``params``, when the caller has
+        them (rows of a larger batch's: the same values).
 
     Returns
     -------
@@ -235,7 +247,8 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
         return (np.zeros(0),) * 3 if bounds else np.zeros(0)
     if m.min() < 0 or v.min() < 0:
         raise InputError("mu_mean and mu_var must be >= 0", field="mu_var", code="range")
-    draws = friction_draws(m, v, params.n_draws, params.seed, params.mu_model_sd)  # (b, D, 2)
+    draws = friction_draws(m, v, params.n_draws, params.seed, params.mu_model_sd) \
+        if draws is None else check_array(draws, "draws", (b, params.n_draws, 2))  # (b, D, 2)
     v = v + params.mu_model_sd ** 2
     H = len(problem.com_offsets)
     com = draw_com(params.n_draws, H)                                  # (D,)
@@ -259,11 +272,21 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
             # per hypothesis, the corner of its draws opposite the mean's outcome: when the
             # grasp fails at the largest draws (holds at the smallest), it fails (holds)
             # at every draw of that hypothesis
+            # (draw_com: the draws of hypothesis h are h, h + H, ...; a strided view, no copy)
             d = draws[todo]
-            lo = np.stack([d[:, com == h].min(axis=1) for h in range(H)], axis=1)
-            hi = np.stack([d[:, com == h].max(axis=1) for h in range(H)], axis=1)
+            lo = np.stack([d[:, h::H].min(axis=1) for h in range(H)], axis=1)
+            hi = np.stack([d[:, h::H].max(axis=1) for h in range(H)], axis=1)
             pts = np.where(mean_holds[todo, None, None], lo, hi)        # (t, H, 2)
             pcom = np.broadcast_to(np.arange(H), (len(todo), H))
+        elif "grasp_service.hold_kernels" in sys.modules:   # the same picks, no (t, D, D)
+            from .hold_kernels import minimal_draws
+
+            dt, op = draws[todo], ev.open[todo]
+            pick = _probe_points(dt, op, None, com, minimal=minimal_draws(
+                np.ascontiguousarray(dt), np.ascontiguousarray(op),
+                np.ascontiguousarray(com, dtype=np.int64)))
+            pts = draws[todo[:, None], pick]
+            pcom = com[pick]
         else:
             if order is None:  # the draws' partial order, once: [g, i, j] = draw j <= draw i
                 order_of = np.full(b, -1)
@@ -312,7 +335,7 @@ class _Evidence:
         ``pcom (t, K)`` with margins ``margin (t, K)`` (min over orientations) and
         certificate terms ``(a, b, c (t, K, n, 2), den (t, K, n, H))``."""
         h, f = classify_draws(self.draws[grasps], cert, pts, margin >= 1.0, com=self.com,
-                              point_com=pcom)
+                              point_com=pcom, known=(self.holds[grasps], self.fails[grasps]))
         self.holds[grasps] |= h
         self.fails[grasps] |= f
         self.fails &= ~self.holds
@@ -334,6 +357,17 @@ class _Evidence:
             c += p.shape[1]
         open_ = self.open
         sel = np.flatnonzero(open_.any(axis=1))
+        if "grasp_service.hold_kernels" in sys.modules:   # the same counts, no (s, D, E)
+            from .hold_kernels import nearest_counts
+
+            out = np.zeros(b)
+            out[sel] = nearest_counts(
+                np.ascontiguousarray(self.draws[sel]), np.ascontiguousarray(open_[sel]),
+                np.ascontiguousarray(pts[sel]), np.ascontiguousarray(margin[sel]),
+                np.ascontiguousarray(hyp[sel], dtype=np.int64),
+                np.ascontiguousarray(self.com, dtype=np.int64),
+                np.sqrt(np.maximum(var[sel], 1e-18)))
+            return out
         sd = np.sqrt(np.maximum(var[sel], 1e-18))[:, None, None, :]
         z = (self.draws[sel, :, None, :] - pts[sel, None, :, :]) / sd
         d = np.sqrt(z[..., 0] * z[..., 0] + z[..., 1] * z[..., 1])  # np.linalg.norm's sum
@@ -345,7 +379,7 @@ class _Evidence:
         return out
 
 
-def _probe_points(draws, open_, below, com) -> np.ndarray:
+def _probe_points(draws, open_, below, com, minimal=None) -> np.ndarray:
     """Return the ``(t, K)`` indices of the draws to solve next, for grasps with undecided
     draws: :data:`_PROBES` (at least one per centre-of-mass hypothesis) undecided draws
     with no undecided draw of their hypothesis below them (both contacts), spread over
@@ -353,10 +387,13 @@ def _probe_points(draws, open_, below, com) -> np.ndarray:
     ``mu_1 - mu_2``. If one holds, so does every draw of its hypothesis above it; if it
     fails, every draw below it fails and its certificate is tight on the band.
     ``below (t, D, D)``: ``[g, i, j]``, draw ``j`` <= draw ``i`` (both contacts, same
-    hypothesis), computed once per call of :func:`hold_probability`; ``com (D,)``."""
-    below = below & open_[:, None, :]
-    np.einsum("gii->gi", below)[...] = False
-    minimal = open_ & ~below.any(axis=2)
+    hypothesis), computed once per call of :func:`hold_probability`; ``com (D,)``;
+    ``minimal (t, D)``: the candidates when already known
+    (:func:`grasp_service.hold_kernels.minimal_draws`; ``below`` is then not used)."""
+    if minimal is None:
+        below = below & open_[:, None, :]
+        np.einsum("gii->gi", below)[...] = False
+        minimal = open_ & ~below.any(axis=2)
     spread = draws[..., 0] - draws[..., 1]
     key = com[None, :] * (2.0 * np.abs(spread).max() + 1.0) + spread
     along = np.where(minimal, key, np.inf)

@@ -7,7 +7,10 @@ columns. HiGHS through ``scipy.optimize.linprog`` spends ~0.15 ms on each (60 %
 of it input checks and set-up, measured); here every LP of a batch is one slice
 of a ``(B, rows, columns)`` tableau built and checked in numpy, and the pivots
 run block by block in the compiled loop of :mod:`grasp_service.hold_kernels`
-(15-40 pivots; ~1 us a block, ~6 us with the set-up and the check, CPU). Calls
+(~7 pivots on bench_hold's LPs; ~1 us a block, ~6 us with the set-up and the check,
+CPU). :func:`solve_hold_lps`, the hold problems' entry, builds, pivots and checks each
+LP in compiled loops instead, from the grasps' columns and each LP's friction (~2 us an
+LP with the duals, which LAPACK still solves, in numpy, as here). Calls
 of fewer than :data:`COMPILED_FROM` blocks, until that loop is loaded, pivot
 in numpy (all blocks in lockstep, a few array operations a pivot, ~40 us a
 block): the same arithmetic and choices, so the same answers bit for bit
@@ -34,7 +37,7 @@ import sys
 
 import numpy as np
 
-__all__ = ["solve_hold_blocks", "COMPILED_FROM"]
+__all__ = ["solve_hold_blocks", "solve_hold_lps", "COMPILED_FROM"]
 
 # Pivot, optimality and verification tolerance (the data are O(1): unit normal force
 # columns, torque rows scaled by a length of the object's size, gravity wrenches
@@ -43,6 +46,10 @@ _TOL = 1e-9
 # Pivots after which the entering rule turns from Dantzig's to Bland's (no cycling).
 _BLAND_AFTER = 40
 _MAX_PIVOTS = 200
+# A determinant estimate above (below) this is surely above (below) the 1e-12 of the
+# regularity test (see _duals).
+_SURELY_REGULAR = 1e-10
+_SURELY_SINGULAR = 1e-14
 #: Blocks from which a call pivots in the compiled loop (:mod:`grasp_service.hold_kernels`);
 #: smaller calls use the same loop in numpy until that is loaded, so scoring a plan's ten
 #: returned grasps does not pay numba's import and the compiled code's load (~0.4 s once a
@@ -121,12 +128,7 @@ def solve_hold_blocks(cols: np.ndarray, gw: np.ndarray, force: float, nf: int
     x = np.zeros((B, n_cols))
     np.put_along_axis(x, basis, np.maximum(T[:, :m, n_enter], 0.0), axis=1)
     basic = np.take_along_axis(A, basis[:, None, :], axis=2)             # (B, m, m)
-    c_basic = cost[basis]
-    y_all = np.full((B, m), np.nan)
-    regular = np.abs(np.linalg.det(basic)) > 1e-12
-    if regular.any():
-        y_all[regular] = np.linalg.solve(basic[regular].transpose(0, 2, 1),
-                                         c_basic[regular][:, :, None])[:, :, 0]
+    y_all = _duals(basic.transpose(0, 2, 1), cost[basis])
     y = y_all[:, :6]
     primal = np.abs(np.einsum("bmn,bn->bm", A[:, :, :n_x + n_ub], x[:, :n_x + n_ub])
                     - rhs).max(axis=1)
@@ -183,3 +185,75 @@ def _pivot_in_numpy(T: np.ndarray, basis: np.ndarray, n_enter: int, n_cols: int)
     if len(active):
         T[active], basis[active] = W, Wb
     return finished
+
+
+def solve_hold_lps(N: np.ndarray, U: np.ndarray, grasps: np.ndarray, mu: np.ndarray,
+                   gw: np.ndarray, force: float, nf: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`solve_hold_blocks` of the LPs with columns ``N[grasps] + mu U[grasps]``.
+
+    Parameters
+    ----------
+    N, U : (b, 2k, 6) float
+        Each grasp's contact columns at zero friction and their growth with it.
+    grasps : (L,) int
+        The grasp of each LP.
+    mu : (L, 2) float
+        Each LP's contact friction (a contact's ``k`` columns share its ``mu``).
+    gw : (L, 6) float
+    force : float
+    nf : int
+
+    Returns
+    -------
+    s, u, ok
+        As :func:`solve_hold_blocks` on ``cols = N[grasps] + mu U[grasps]``, bit for bit.
+        From :data:`COMPILED_FROM` LPs (or once :mod:`grasp_service.hold_kernels` is
+        loaded) each LP's tableau is built, pivoted and checked in the compiled loops
+        (:func:`~grasp_service.hold_kernels.pivot_lps`,
+        :func:`~grasp_service.hold_kernels.check_lps`), with no ``(L, 2k, 6)`` columns or
+        ``(L, rows, columns)`` tableaux in memory; the duals are solved from the final
+        bases in numpy as :func:`solve_hold_blocks` solves them (LAPACK, the same bits).
+    """
+    grasps = np.asarray(grasps, dtype=np.int64)
+    mu = np.ascontiguousarray(mu, dtype=np.float64).reshape(len(grasps), 2)
+    if len(grasps) < COMPILED_FROM and "grasp_service.hold_kernels" not in sys.modules:
+        k = N.shape[1] // 2
+        cols = N[grasps] + np.repeat(mu, k, axis=1)[..., None] * U[grasps]
+        return solve_hold_blocks(cols, gw, force, nf)
+    from .hold_kernels import check_lps, pivot_lps
+
+    N = np.ascontiguousarray(N, dtype=np.float64)
+    U = np.ascontiguousarray(U, dtype=np.float64)
+    gw = np.ascontiguousarray(gw, dtype=np.float64)
+    basis, value, basic_t, c_basic, finished, det = pivot_lps(
+        N, U, grasps, mu, gw, float(force), int(nf), _MAX_PIVOTS, _BLAND_AFTER, _TOL)
+    y_all = _duals(basic_t, c_basic, det)
+    s, ok = check_lps(N, U, grasps, mu, gw, float(force), int(nf), basis, value, y_all,
+                      finished, _TOL)
+    return s, y_all[:, :6] / force, ok
+
+
+def _duals(basic_t: np.ndarray, c_basic: np.ndarray, det_estimate=None) -> np.ndarray:
+    """Return ``y (B, m)`` solving ``B^T y = c_B`` from the transposed basis matrices
+    ``basic_t (B, m, m)``; NaN where ``|det B| <= 1e-12`` (LAPACK's determinant).
+
+    ``det_estimate (B,)``: ``|det B|`` computed otherwise (the product of the simplex's
+    pivots, :func:`grasp_service.hold_kernels.pivot_lps`). Where it is above ``1e-10`` or
+    below ``1e-14`` LAPACK's is on the same side of ``1e-12`` (the two differ by
+    rounding, ``~1e-16`` relative to the data a pivot; a factor 100 needs a basis that
+    loses all precision), so LAPACK factorises only the blocks in between twice."""
+    B, m = c_basic.shape
+    y_all = np.full((B, m), np.nan)
+    if det_estimate is None:
+        regular = np.abs(np.linalg.det(basic_t.transpose(0, 2, 1))) > 1e-12
+    else:
+        regular = det_estimate > _SURELY_REGULAR
+        near = ~(regular | (det_estimate < _SURELY_SINGULAR))
+        if near.any():
+            regular[near] = np.abs(np.linalg.det(basic_t[near].transpose(0, 2, 1))) > 1e-12
+    if regular.all():   # (each block is solved on its own: the same bits as a subset's)
+        return np.linalg.solve(basic_t, c_basic[:, :, None])[:, :, 0]
+    if regular.any():
+        y_all[regular] = np.linalg.solve(basic_t[regular], c_basic[regular][:, :, None])[:, :, 0]
+    return y_all
