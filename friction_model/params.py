@@ -210,6 +210,10 @@ class SpatialParams:
         "model's (the nearest learned material's) towards prior_mu; tuned on seeds 0-29 over "
         "0 / 0.5 / 1: 0.5 (median unexplored MAE 0.152 against 0.157 with 0 and 0.164 with 1, "
         "coverage equal)", "tuned")
+    reading_error_sd: float = param(
+        0.0, "PLACEHOLDER", "tuned")
+    min_class_samples: int = param(
+        1, "PLACEHOLDER", "tuned")
     prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "

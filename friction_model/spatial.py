@@ -13,8 +13,10 @@ with ``s_i`` the GMR standard deviation of region i, ``tau`` the spread that
 colour does not explain (``residual_sd``), ``d_ij`` the centroid distance (m),
 ``c_ij`` the RGB distance, ``l`` and ``l_c`` the two length scales. Each
 touched region is observed through the median of its samples (noise
-``max(noise_sd^2, robust SD^2) / n``, the robust SD from the median absolute
-deviation, so a few samples associated across a material edge do not shift it).
+``max(noise_sd^2, robust SD^2) / n + reading_error_sd^2``, the robust SD from the
+median absolute deviation, so a few samples associated across a material edge do
+not shift it; the last term is the reading's own error, shared by all the samples
+of a region, which more samples do not average away).
 A region whose median lies more than three prior SDs (``sqrt(s_i^2 + tau^2)``)
 from the colour model is left out: its samples were taken across an edge. The
 posterior mean is added to every point of the region; each point's variance becomes
@@ -44,7 +46,8 @@ from .params import ASSOCIATION, SPATIAL
 
 __all__ = ["spatial_update", "unexplained_colour_floor", "DEFAULT_LENGTH_SCALE",
            "DEFAULT_COLOR_SCALE", "DEFAULT_RESIDUAL_SD", "DEFAULT_UNEXPLAINED_SD",
-           "DEFAULT_UNEXPLAINED_PRIOR_WEIGHT", "DEFAULT_PRIOR_MU"]
+           "DEFAULT_UNEXPLAINED_PRIOR_WEIGHT", "DEFAULT_PRIOR_MU", "DEFAULT_READING_ERROR_SD",
+           "DEFAULT_MIN_CLASS_SAMPLES"]
 
 #: Spatial correlation length (m) of the friction residual.
 DEFAULT_LENGTH_SCALE = SPATIAL.length_scale
@@ -59,6 +62,11 @@ DEFAULT_UNEXPLAINED_SD = SPATIAL.unexplained_sd
 DEFAULT_UNEXPLAINED_PRIOR_WEIGHT = SPATIAL.unexplained_prior_weight
 #: Friction of a material nothing is known about.
 DEFAULT_PRIOR_MU = SPATIAL.prior_mu
+#: SD of a region's median reading about the region's true friction that more
+#: samples do not average away (association, normal, sensor bias).
+DEFAULT_READING_ERROR_SD = SPATIAL.reading_error_sd
+#: Samples a colour class must hold before it counts as touched.
+DEFAULT_MIN_CLASS_SAMPLES = SPATIAL.min_class_samples
 _JITTER = 1e-10
 _GATE = SPATIAL.gate  # prior SDs beyond which an observation is an association error
 _NEAREST_POWER = SPATIAL.nearest_power  # inverse-distance power of the "nearest" mean
@@ -70,6 +78,8 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    residual_sd: float = DEFAULT_RESIDUAL_SD, noise_sd: float = SPATIAL.noise_sd,
                    mean: str = "nearest", unexplained_sd: float = DEFAULT_UNEXPLAINED_SD,
                    unexplained_prior_weight: float = DEFAULT_UNEXPLAINED_PRIOR_WEIGHT,
+                   reading_error_sd: float = DEFAULT_READING_ERROR_SD,
+                   min_class_samples: int = DEFAULT_MIN_CLASS_SAMPLES,
                    max_distance: float = ASSOCIATION.max_distance,
                    min_normal_force: float = ASSOCIATION.min_normal_force,
                    edge_radius: float = ASSOCIATION.edge_radius,
@@ -139,7 +149,10 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     sn = check_positive(noise_sd, "noise_sd")
     _check_unexplained_sd(unexplained_sd)
     _check_fraction(unexplained_prior_weight, "unexplained_prior_weight")
-    floor = {"sd": unexplained_sd, "prior_weight": unexplained_prior_weight}
+    read_sd = _check_non_negative(reading_error_sd, "reading_error_sd")
+    _check_min_samples(min_class_samples)
+    floor = {"sd": unexplained_sd, "prior_weight": unexplained_prior_weight,
+             "min_samples": min_class_samples}
     cloud = estimated.cloud
     assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
                       min_normal_force=min_normal_force, edge_radius=edge_radius,
@@ -148,6 +161,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     if len(assoc) == 0:
         raise InputError(f"trace: no sample lies within {max_distance} m of the cloud",
                          field="trace", code="range")
+    floor["sample_index"] = assoc.point_index
     labels, ridx = np.unique(estimated.region, return_inverse=True)
     ridx = ridx.ravel()
     r = len(labels)
@@ -172,7 +186,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
             EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
                            estimated.region, estimated.explored), **floor)
     obs, n_o, median_o, spread = obs[keep], n_o[keep], median_o[keep], spread[keep]
-    noise = np.maximum(sn ** 2, spread ** 2) / n_o
+    noise = np.maximum(sn ** 2, spread ** 2) / n_o + read_sd ** 2
 
     def kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         d2 = np.sum((centroid[a, None, :] - centroid[None, b, :]) ** 2, axis=2)
@@ -198,17 +212,31 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored), **floor)
 
 
+def _check_non_negative(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) \
+            or not np.isfinite(value) or value < 0:
+        raise InputError(f"{name} must be a finite number >= 0, got {value!r}", field=name,
+                         code="range")
+    return float(value)
+
+
 def _check_unexplained_sd(sd) -> None:
-    if isinstance(sd, bool) or not isinstance(sd, int | float) or not np.isfinite(sd) \
-            or sd < 0:
-        raise InputError(f"unexplained_sd must be a finite number >= 0, got {sd!r}",
-                         field="unexplained_sd", code="range")
+    _check_non_negative(sd, "unexplained_sd")
+
+
+def _check_min_samples(n) -> int:
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise InputError(f"min_class_samples must be an int >= 1, got {n!r}",
+                         field="min_class_samples", code="range")
+    return int(n)
 
 
 def unexplained_colour_floor(estimated: EstimatedCloud,
                              sd: float = DEFAULT_UNEXPLAINED_SD, *,
                              prior_weight: float = DEFAULT_UNEXPLAINED_PRIOR_WEIGHT,
-                             prior_mu: float = DEFAULT_PRIOR_MU) -> EstimatedCloud:
+                             prior_mu: float = DEFAULT_PRIOR_MU,
+                             sample_index: np.ndarray | None = None,
+                             min_samples: int = DEFAULT_MIN_CLASS_SAMPLES) -> EstimatedCloud:
     """Return ``estimated`` with the friction SD of every colour class no stroke touched
     raised to at least ``sd`` and its friction drawn towards the prior's.
 
@@ -216,10 +244,17 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
     grey of steel for a grey of rubber), with that material's small variance; but a
     colour no sample explains may be any material. Each region's colour class is
     :func:`friction_model.color_classes.color_classes`; a class with no explored
-    region is unexplained and its points get ``mu_var >= sd^2`` and ``mu = (1 - w)
+    region (or, given ``sample_index``, with fewer than ``min_samples`` samples on
+    its points) is unexplained and its points get ``mu_var >= sd^2`` and ``mu = (1 - w)
     mu + w prior_mu`` (``w = prior_weight``; 0 keeps the colour model's ``mu``).
     Nothing changes without an explored region (a prior), or with ``sd`` and ``w`` 0.
 
+    Why a sample count: a stroke running along a material edge leaves one or two
+    samples on the far side (a 12 mm fingertip ridge, contacts located to a few mm).
+    The mixture makes no material of so few samples
+    (``GMMRegularization.min_material_share``), so the far colour's explored points
+    are absorbed into the touched material's component and GMR lends them its
+    small variance, although their friction was never observed.
     Parameters
     ----------
     estimated : EstimatedCloud
@@ -231,6 +266,12 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
     prior_mu : float
         >= 0, the friction of a material nothing is known about (the median of the
         household range, :data:`DEFAULT_PRIOR_MU`).
+    sample_index : (k,) int, optional
+        The cloud point each associated sample lies on
+        (:attr:`friction_model.association.Association.point_index`); None: a class
+        is touched when any of its regions is explored.
+    min_samples : int
+        >= 1: samples a class must hold to count as touched (with ``sample_index``).
 
     Returns
     -------
@@ -239,9 +280,11 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
     Raises
     ------
     InputError
-        ``sd`` negative, ``prior_weight`` outside [0, 1], ``prior_mu`` negative.
+        ``sd`` negative, ``prior_weight`` outside [0, 1], ``prior_mu`` negative,
+        ``min_samples`` not an int >= 1, ``sample_index`` outside the cloud.
     """
     _check_unexplained_sd(sd)
+    min_samples = _check_min_samples(min_samples)
     w = _check_fraction(prior_weight, "prior_weight")
     if isinstance(prior_mu, bool) or not isinstance(prior_mu, int | float) \
             or not np.isfinite(prior_mu) or prior_mu < 0:
@@ -253,8 +296,18 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
     ridx = ridx.ravel()
     cls = colour_classes_of(estimated.cloud.rgb, estimated.region)
     explored_region = np.bincount(ridx, estimated.explored.astype(float), len(labels)) > 0
-    touched = np.zeros(int(cls.max()) + 1, bool)
+    n_cls = int(cls.max()) + 1
+    touched = np.zeros(n_cls, bool)
     touched[cls[explored_region]] = True
+    if sample_index is not None:
+        idx = np.asarray(sample_index)
+        if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer) or (
+                len(idx) and (idx.min() < 0 or idx.max() >= len(estimated))):
+            raise InputError(f"sample_index must be (k,) ints in [0, {len(estimated)}), got "
+                             f"shape {idx.shape} dtype {idx.dtype}", field="sample_index",
+                             code="range")
+        per_class = np.bincount(cls[ridx[idx]], minlength=n_cls)
+        touched &= per_class >= min_samples
     unexplained = ~touched[cls[ridx]]
     if not unexplained.any():
         return estimated

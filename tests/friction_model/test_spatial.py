@@ -180,3 +180,100 @@ def test_an_unexplained_colour_moves_towards_the_prior_friction():
     with pytest.raises(InputError, match="unexplained_prior_weight must be a number") as info:
         spatial_update(e, trace, unexplained_prior_weight=-1)
     assert info.value.field == "unexplained_prior_weight"
+
+
+def _two_colour_plate(seed: int = 0):
+    """A 10 x 10 cm plate of 2500 points: red (x < 5 cm) and blue, 16 regions of 2.5 cm."""
+    rng = np.random.default_rng(seed)
+    g = (np.arange(50) + 0.5) * 0.002
+    x, y = np.meshgrid(g, g, indexing="ij")
+    xyz = np.column_stack([x.ravel(), y.ravel(), rng.normal(0, 1e-4, x.size)])
+    red = xyz[:, 0] < 0.05
+    rgb = np.where(red[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    region = (xyz[:, 0] // 0.025).astype(int) * 4 + (xyz[:, 1] // 0.025).astype(int)
+    return PointCloud(xyz, rgb), region, red
+
+
+def _samples(points: np.ndarray, mu: float, t0: float = 0.0) -> HapticTrace:
+    k = len(points)
+    return HapticTrace(points, np.full(k, 5.0 * mu), np.full(k, 5.0), t0 + 0.01 * np.arange(k))
+
+
+def test_a_colour_with_one_stray_sample_is_still_unexplained():
+    from friction_model.spatial import unexplained_colour_floor
+
+    cloud, region, red = _two_colour_plate()
+    n = len(cloud)
+    explored = np.isin(region, [0, 8])           # a red region and a blue one
+    est = EstimatedCloud(cloud, np.full(n, 0.3), np.full(n, 0.01), region, explored)
+    on_red = np.flatnonzero(region == 0)[:40]
+    on_blue = np.flatnonzero(region == 8)[:1]    # one sample across the edge
+    idx = np.r_[on_red, on_blue]
+    # every explored region counts: blue keeps red's variance
+    same = unexplained_colour_floor(est, 0.6, prior_weight=0.0, sample_index=idx, min_samples=1)
+    assert np.allclose(same.mu_var, 0.01)
+    out = unexplained_colour_floor(est, 0.6, prior_weight=0.5, prior_mu=0.65, sample_index=idx,
+                                   min_samples=5)
+    assert np.allclose(out.mu_var[~red], 0.36)   # the prior's variance, unexplained_sd^2
+    assert np.allclose(out.mu[~red], 0.475)
+    assert np.allclose(out.mu_var[red], 0.01)    # 40 samples: red is explained
+    assert np.array_equal(out.mu[red], est.mu[red])
+    for kw, match in (({"min_samples": 0}, "min_class_samples must be an int >= 1, got 0"),
+                      ({"min_samples": 2.5}, "min_class_samples must be an int >= 1"),
+                      ({"min_samples": True}, "min_class_samples must be an int >= 1"),
+                      ({"sample_index": np.array([n])}, r"sample_index must be \(k,\) ints "
+                       r"in \[0, 2500\)"),
+                      ({"sample_index": np.array([0.5])}, "sample_index must be")):
+        with pytest.raises(InputError, match=match):
+            unexplained_colour_floor(est, 0.6, **{"sample_index": idx, **kw})
+
+
+def test_a_never_touched_material_gets_the_prior_variance_through_the_whole_estimate():
+    from friction_model.estimator import FrictionEstimator
+    from friction_model.params import SPATIAL
+
+    cloud, region, red = _two_colour_plate()
+    xyz = cloud.xyz
+    # a stroke of 100 samples on red, and one stray sample on blue (a contact located
+    # across the edge): the mixture makes no material of one sample in 101
+    line = np.flatnonzero(red & (np.abs(xyz[:, 0] - 0.021) < 1e-3) & (xyz[:, 1] > 0.01)
+                          & (xyz[:, 1] < 0.09))
+    on_red = xyz[np.resize(line, 100)]
+    stray = xyz[[np.argmin(np.linalg.norm(xyz[:, :2] - [0.08, 0.05], axis=1))]]
+    trace = concatenate_traces([_samples(on_red, 0.3), _samples(stray, 0.9, t0=2.0)])
+    fe = FrictionEstimator(random_state=0).fit(cloud, region, trace)
+    assert fe.n_materials_ == 1
+    dist = fe.predict_distribution(cloud)
+    colour = EstimatedCloud(cloud, dist.mean, dist.var, region, fe.explored_)
+    assert np.median(colour.mu_sd[~red]) < 0.2           # red's component lends its variance
+    before = spatial_update(colour, trace, min_class_samples=1, reading_error_sd=0.0)
+    after = spatial_update(colour, trace, min_class_samples=5, reading_error_sd=0.0)
+    assert np.median(before.mu_sd[~red]) < 0.3
+    np.testing.assert_allclose(after.mu_var[~red], SPATIAL.unexplained_sd ** 2)
+    np.testing.assert_array_equal(after.mu_var[red], before.mu_var[red])
+    assert np.median(after.mu_sd[~red]) >= 3 * np.median(after.mu_sd[red])
+
+
+def test_the_reading_error_adds_its_variance_to_each_observation():
+    # one region, one colour: the GP has one observation, the median residual r0 of n
+    # samples with no spread, noise N = noise_sd^2 / n + reading_error_sd^2, and every
+    # point's variance is p N / (p + N) with p = v + tau^2 (v the colour model's)
+    cloud, _, _ = _two_colour_plate()
+    n_pts = len(cloud)
+    cloud = PointCloud(cloud.xyz, np.tile([0.5, 0.5, 0.5], (n_pts, 1)))
+    region = np.zeros(n_pts, np.int64)
+    v, tau, sn, m0, mu, n = 0.02, 0.2, 0.1, 0.3, 0.5, 40
+    est = EstimatedCloud(cloud, np.full(n_pts, m0), np.full(n_pts, v), region,
+                         np.ones(n_pts, bool))
+    trace = _samples(cloud.xyz[np.arange(0, n_pts, n_pts // n)[:n]], mu)
+    p = v + tau ** 2
+    for e in (0.0, 0.05, 0.1):
+        out = spatial_update(est, trace, residual_sd=tau, noise_sd=sn, reading_error_sd=e,
+                             mean="gp", edge_radius=0.0, force_ratio=None)
+        noise = sn ** 2 / n + e ** 2
+        np.testing.assert_allclose(out.mu_var, p * noise / (p + noise), rtol=1e-6)
+        np.testing.assert_allclose(out.mu, m0 + p / (p + noise) * (mu - m0), rtol=1e-6)
+    with pytest.raises(InputError, match="reading_error_sd must be a finite number >= 0"):
+        spatial_update(est, trace, reading_error_sd=-0.1)
+    with pytest.raises(InputError, match="min_class_samples must be an int >= 1"):
+        spatial_update(est, trace, min_class_samples=0)
