@@ -19,13 +19,15 @@ values chosen and never looked at when choosing:
 1. ``min_class_samples`` (samples a colour class must hold to count as touched),
    over :data:`GRID` at ``reading_error_sd`` 0: the value with the most never-touched
    materials whose median SD is 3x the touched materials' median; ties go to the
-   smaller mean of the median and the 90th percentile of the unexplored MAE, then to
-   the smaller value.
+   smaller mean of the median and the 90th percentile of the unexplored MAE (to 3
+   decimals), then to the larger mean within-2-SD share (to 3 decimals), then to the
+   smaller value.
 2. ``reading_error_sd`` (the reading's own error, added to each touched region's
    observation noise) at that count: the smallest value of :data:`GRID` whose mean
-   within-2-SD share over the tuning objects reaches :data:`TARGET_COVERAGE`. The
-   value maximising the mean Gaussian log-likelihood of the errors is printed
-   beside it, for comparison only.
+   within-2-SD share over the tuning objects that ran reaches :data:`TARGET_COVERAGE`
+   (a failed object has no estimate to calibrate; the study's own figure, a failure
+   counted 0, is printed beside it). The value maximising the mean Gaussian
+   log-likelihood of the errors is printed too, for comparison only.
 
 Per object the scores are those of ``fgrasp experiment generalise``
 (:func:`fgrasp_app.experiment.generalise.score_run`'s definitions): the unexplored MAE,
@@ -48,8 +50,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-GRID = {"min_class_samples": (1, 3, 5, 10),
-        "reading_error_sd": (0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.12, 0.15)}
+GRID = {"min_class_samples": (1, 2, 3, 5, 10),
+        "reading_error_sd": (0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25)}
 #: The within-2-SD share a calibrated Gaussian gives is 0.954; the issue's target is 0.9.
 TARGET_COVERAGE = 0.9
 BEFORE = {"min_class_samples": 1, "reading_error_sd": 0.0}
@@ -93,7 +95,8 @@ def _score(case: dict, est, k: int) -> dict:
     for i in np.flatnonzero(~touched):
         sel = p == i
         if sel.sum() >= MIN_MATERIAL_POINTS and sd_t:
-            ratios.append(float(np.median(sd[sel]) / sd_t))
+            ratios.append({"name": case["name"], "material": int(i),
+                           "ratio": float(np.median(sd[sel]) / sd_t)})
     z = err / np.maximum(sd, 1e-6)
     return {"name": case["name"],
             "mae_unexplored": float(err[un].mean() if un.any() else err.mean()),
@@ -105,9 +108,60 @@ def _score(case: dict, est, k: int) -> dict:
             "untouched_ratios": ratios}
 
 
+def _samples_per_part(case: dict, trace) -> np.ndarray:
+    """Return (m,) the associated samples (as the estimator associates them) on each
+    true material of ``case``."""
+    from friction_model.association import associate
+    from friction_model.params import ASSOCIATION as A
+
+    obj = case["obj"]
+    assoc = associate(trace, obj.xyz, obj.rgb, max_distance=A.max_distance,
+                      min_normal_force=A.min_normal_force, edge_radius=A.edge_radius,
+                      edge_color_jump=A.edge_color_jump, force_ratio=A.force_ratio,
+                      max_mu=A.max_mu)
+    part = case["part"][assoc.point_index]
+    return np.bincount(part[part >= 0], minlength=len(case["mu_true"]))
+
+
+def why_untouched(cases: list[dict], min_class_samples: int) -> list[dict]:
+    """Return, for every never-touched material of ``cases``, why its SD may not stand
+    out: its colour's distance to the nearest touched material's (largest RGB channel
+    difference; the generator's similar pairs differ by <= 0.05), the samples the
+    estimator associated with it, and the touched materials no sample landed on.
+
+    ``kind``: ``"similar colour"`` (within 0.05 of a touched material: no colour-based
+    estimator can tell them apart), ``"sampled"`` (at least ``min_class_samples``
+    samples lie on it: the fingertip's ridge felt it, though no recorded contact came
+    within the study's 6 mm), ``"touched median unsampled"`` (a material the study
+    counts as touched has no sample, so the touched median is itself a prior's SD),
+    else ``"distinct colour"`` (its SD is the estimator's to get right).
+    """
+    from benchmarks.diagnose_generalise import SIMILAR, _touched
+    from friction_model.haptics import concatenate_traces
+
+    out = []
+    for c in cases:
+        k = min(2, len(c["traces"]))
+        touched = _touched(c, k)
+        if not touched.any() or c["part_rgb"] is None:
+            continue
+        n_s = _samples_per_part(c, concatenate_traces(c["traces"][:k]))
+        rgb = c["part_rgb"]
+        for i in np.flatnonzero(~touched):
+            dist = min(float(np.abs(rgb[i] - rgb[j]).max()) for j in np.flatnonzero(touched))
+            unsampled = [int(j) for j in np.flatnonzero(touched) if n_s[j] == 0]
+            kind = ("similar colour" if dist <= SIMILAR + 1e-9 else
+                    "sampled" if n_s[i] >= min_class_samples else
+                    "touched median unsampled" if unsampled else "distinct colour")
+            out.append({"name": c["name"], "material": int(i), "kind": kind,
+                        "colour_distance": round(dist, 3), "samples_on_it": int(n_s[i]),
+                        "touched_without_samples": unsampled})
+    return out
+
+
 def _summary(scores: list[dict], n_failed: int) -> dict:
     mae = np.array([s["mae_unexplored"] for s in scores])
-    ratios = [r for s in scores for r in s["untouched_ratios"]]
+    ratios = [r["ratio"] for s in scores for r in s["untouched_ratios"]]
     near = [s["within_2sd_touched_regions"] for s in scores
             if s["within_2sd_touched_regions"] is not None]
     return {"n": len(scores), "n_failed": n_failed,
@@ -122,7 +176,10 @@ def _summary(scores: list[dict], n_failed: int) -> dict:
             "untouched_n": len(ratios),
             "untouched_meeting_3x": int(sum(r >= 3.0 for r in ratios)),
             "untouched_min_ratio": min(ratios) if ratios else None,
-            "untouched_ratios": [round(r, 3) for r in ratios]}
+            "untouched": [{**r, "ratio": round(r["ratio"], 3)} for s in scores
+                          for r in s["untouched_ratios"]],
+            "objects": [{"name": s["name"], "mae_unexplored": round(s["mae_unexplored"], 4),
+                         "within_2sd": round(s["within_2sd"], 4)} for s in scores]}
 
 
 def evaluate(cases: list[dict], variants: list[dict], n_failed: int = 0) -> list[dict]:
@@ -144,7 +201,7 @@ def evaluate(cases: list[dict], variants: list[dict], n_failed: int = 0) -> list
 def _key_count(s: dict, v: dict) -> tuple:
     return (-s["untouched_meeting_3x"],
             round(0.5 * (s["median_mae_unexplored"] + s["p90_mae_unexplored"]), 3),
-            v["min_class_samples"])
+            -round(s["within_2sd_mean"], 3), v["min_class_samples"])
 
 
 def choose(tuning: list[dict]) -> tuple[dict, list[dict]]:
@@ -169,8 +226,9 @@ def choose(tuning: list[dict]) -> tuple[dict, list[dict]]:
 
 
 def _line(name: str, s: dict) -> str:
-    return (f"{name:<28} n {s['n']:>2} (+{s['n_failed']} failed) median {s['median_mae_unexplored']:.3f} "
-            f"p90 {s['p90_mae_unexplored']:.3f} within 2 SD {s['within_2sd_mean']:.3f} "
+    return (f"{name:<28} n {s['n']:>2} (+{s['n_failed']} failed) median "
+            f"{s['median_mae_unexplored']:.3f} p90 {s['p90_mae_unexplored']:.3f} within 2 SD "
+            f"{s['within_2sd_mean']:.3f} "
             f"(failed as 0: {s['within_2sd_mean_failed_0']:.3f}) "
             f"(touched regions {s['within_2sd_touched_regions_mean']:.3f}) loglik "
             f"{s['log_likelihood_mean']:+.3f} | never-touched 3x: {s['untouched_meeting_3x']} "
@@ -197,7 +255,18 @@ def main() -> int:
         print(_line(f"{label} before {BEFORE}", before_s))
         print(_line(f"{label} after {after}", after_s))
         out[label] = {"before": {"values": BEFORE, "summary": before_s},
-                      "after": {"values": after, "summary": after_s}}
+                      "after": {"values": after, "summary": after_s},
+                      "never_touched": why_untouched(cs, after["min_class_samples"])}
+        ratio = {(u["name"], u["material"]): (u["ratio"], v["ratio"]) for u, v in
+                 zip(before_s["untouched"], after_s["untouched"], strict=True)}
+        for w in out[label]["never_touched"]:
+            b, a = ratio.get((w["name"], w["material"]), (None, None))
+            w["ratio_before"], w["ratio_after"] = b, a
+            if b is not None:
+                print(f"  {w['name']} m{w['material']}: ratio {b:.2f} -> {a:.2f}  "
+                      f"{w['kind']} (colour distance {w['colour_distance']:.3f}, "
+                      f"{w['samples_on_it']} samples on it, touched without samples "
+                      f"{w['touched_without_samples']})")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
     return 0

@@ -211,9 +211,25 @@ class SpatialParams:
         "0 / 0.5 / 1: 0.5 (median unexplored MAE 0.152 against 0.157 with 0 and 0.164 with 1, "
         "coverage equal)", "tuned")
     reading_error_sd: float = param(
-        0.0, "PLACEHOLDER", "tuned")
+        0.1, "model error of a touched region's reading: SD of its median sample about the "
+        "region's true friction that more samples do not average away (the samples share "
+        "the contact's association, the split's normal and the sensor's bias; the replayed "
+        "strokes of the tuning seeds put the mean reading error at 0.115: association "
+        "0.062, normal 0.054, sensor 0.024), added as a variance to each region's "
+        "observation noise, so it widens surface near a stroke and leaves far surface (the "
+        "GP prior) as it was; tuned on seeds 0-29 (benchmarks/calibrate_sd.py) over 0-0.25 "
+        "as the smallest value whose mean within-2-SD share reaches 0.9: 0.904 at 0.1 "
+        "against 0.826 at 0 (near the strokes 0.86 against 0.54), never-touched materials "
+        "at 3x the touched SD 9 of 11 either way (8 at 0.15); the errors' likelihood "
+        "peaks at 0.25 or beyond, which leaves 6 of 11", "tuned")
     min_class_samples: int = param(
-        1, "PLACEHOLDER", "tuned")
+        5, "samples a colour class must hold to count as touched: fewer are a contact "
+        "located across an edge, of which the mixture makes no material (GMMRegularization"
+        ".min_samples_per_material is 5, min_material_share 2 %), so its colour was absorbed "
+        "into a touched material's component with that material's small variance; on seeds "
+        "0-29 (benchmarks/calibrate_sd.py) 1 / 2 / 3 / 5 tie on the never-touched materials "
+        "(9 of 11 at 3x) and the MAE, 5 covers best (within-2-SD 0.826 against 0.823), 10 "
+        "raises the median unexplored MAE 0.083 -> 0.119", "tuned")
     prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "
