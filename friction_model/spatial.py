@@ -224,10 +224,9 @@ def _check_unexplained_sd(sd) -> None:
     _check_non_negative(sd, "unexplained_sd")
 
 
-def _check_min_samples(n) -> int:
+def _check_min_samples(n, name: str = "min_class_samples") -> int:
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise InputError(f"min_class_samples must be an int >= 1, got {n!r}",
-                         field="min_class_samples", code="range")
+        raise InputError(f"{name} must be an int >= 1, got {n!r}", field=name, code="range")
     return int(n)
 
 
@@ -255,6 +254,7 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
     (``GMMRegularization.min_material_share``), so the far colour's explored points
     are absorbed into the touched material's component and GMR lends them its
     small variance, although their friction was never observed.
+
     Parameters
     ----------
     estimated : EstimatedCloud
@@ -284,12 +284,9 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
         ``min_samples`` not an int >= 1, ``sample_index`` outside the cloud.
     """
     _check_unexplained_sd(sd)
-    min_samples = _check_min_samples(min_samples)
+    min_samples = _check_min_samples(min_samples, "min_samples")
     w = _check_fraction(prior_weight, "prior_weight")
-    if isinstance(prior_mu, bool) or not isinstance(prior_mu, int | float) \
-            or not np.isfinite(prior_mu) or prior_mu < 0:
-        raise InputError(f"prior_mu must be a finite number >= 0, got {prior_mu!r}",
-                         field="prior_mu", code="range")
+    _check_non_negative(prior_mu, "prior_mu")
     if (sd == 0 and w == 0) or not estimated.explored.any():
         return estimated
     labels, ridx = np.unique(estimated.region, return_inverse=True)

@@ -218,14 +218,15 @@ def test_a_colour_with_one_stray_sample_is_still_unexplained():
     assert np.allclose(out.mu[~red], 0.475)
     assert np.allclose(out.mu_var[red], 0.01)    # 40 samples: red is explained
     assert np.array_equal(out.mu[red], est.mu[red])
-    for kw, match in (({"min_samples": 0}, "min_class_samples must be an int >= 1, got 0"),
-                      ({"min_samples": 2.5}, "min_class_samples must be an int >= 1"),
-                      ({"min_samples": True}, "min_class_samples must be an int >= 1"),
+    for kw, match in (({"min_samples": 0}, "min_samples must be an int >= 1, got 0"),
+                      ({"min_samples": 2.5}, "min_samples must be an int >= 1"),
+                      ({"min_samples": True}, "min_samples must be an int >= 1"),
                       ({"sample_index": np.array([n])}, r"sample_index must be \(k,\) ints "
                        r"in \[0, 2500\)"),
                       ({"sample_index": np.array([0.5])}, "sample_index must be")):
-        with pytest.raises(InputError, match=match):
+        with pytest.raises(InputError, match=match) as info:
             unexplained_colour_floor(est, 0.6, **{"sample_index": idx, **kw})
+        assert info.value.field == next(iter(kw))
 
 
 def test_a_never_touched_material_gets_the_prior_variance_through_the_whole_estimate():
