@@ -34,8 +34,10 @@ Per object the scores are those of ``fgrasp experiment generalise``
 the share of object points within 2 SD, and for every material no stroke came within
 :data:`fgrasp_app.experiment.generalise.TOUCH_DISTANCE` of (with at least
 :data:`~fgrasp_app.experiment.generalise.MIN_MATERIAL_POINTS` points) its median SD over
-the touched materials'. "before" is ``reading_error_sd`` 0 and ``min_class_samples`` 1
-(the estimator before this calibration); "after" the chosen values.
+the touched materials' (and again with a material counted as touched when an
+associated sample lies on it, the estimator's own view: ``unsampled``). "before" is
+``reading_error_sd`` 0 and ``min_class_samples`` 1 (the estimator before this
+calibration); "after" the chosen values.
 """
 
 from __future__ import annotations
@@ -77,10 +79,27 @@ def _cases(runs: list[str], *, tuning: bool) -> tuple[list[dict], int]:
     return cases, failed
 
 
-def _score(case: dict, est, k: int) -> dict:
-    """Return the generalisation study's scores of one estimate (see the module doc)."""
-    from benchmarks.diagnose_generalise import _touched
+def _ratios(p: np.ndarray, sd: np.ndarray, touched: np.ndarray, name: str) -> list[dict]:
+    """Return the median SD of each untouched material (enough points) over the touched
+    materials' median, for points of true material ``p`` with SD ``sd``."""
     from fgrasp_app.experiment.generalise import MIN_MATERIAL_POINTS
+
+    on_t = touched[p]
+    sd_t = float(np.median(sd[on_t])) if on_t.any() else None
+    out = []
+    for i in np.flatnonzero(~touched):
+        sel = p == i
+        if sel.sum() >= MIN_MATERIAL_POINTS and sd_t:
+            out.append({"name": name, "material": int(i),
+                        "ratio": float(np.median(sd[sel]) / sd_t)})
+    return out
+
+
+def _score(case: dict, est, k: int, samples_per_part: np.ndarray) -> dict:
+    """Return the generalisation study's scores of one estimate (see the module doc),
+    and the never-touched ratios again with "touched" meaning "holds an associated
+    sample" (``samples_per_part`` (m,))."""
+    from benchmarks.diagnose_generalise import _touched
 
     part = case["part"]
     on = part >= 0
@@ -88,15 +107,8 @@ def _score(case: dict, est, k: int) -> dict:
     err = np.abs(est.mu[on] - case["mu_true"][p])
     sd = np.sqrt(est.mu_var[on])
     un = ~est.explored[on]
-    touched = _touched(case, k)
-    on_t = touched[p]
-    sd_t = float(np.median(sd[on_t])) if on_t.any() else None
-    ratios = []
-    for i in np.flatnonzero(~touched):
-        sel = p == i
-        if sel.sum() >= MIN_MATERIAL_POINTS and sd_t:
-            ratios.append({"name": case["name"], "material": int(i),
-                           "ratio": float(np.median(sd[sel]) / sd_t)})
+    ratios = _ratios(p, sd, _touched(case, k), case["name"])
+    ratios_sampled = _ratios(p, sd, samples_per_part > 0, case["name"])
     z = err / np.maximum(sd, 1e-6)
     return {"name": case["name"],
             "mae_unexplored": float(err[un].mean() if un.any() else err.mean()),
@@ -105,7 +117,7 @@ def _score(case: dict, est, k: int) -> dict:
             if (~un).any() else None,
             "log_likelihood": float(np.mean(-0.5 * z ** 2 - np.log(np.maximum(sd, 1e-6))
                                             - 0.5 * np.log(2 * np.pi))),
-            "untouched_ratios": ratios}
+            "untouched_ratios": ratios, "unsampled_ratios": ratios_sampled}
 
 
 def _samples_per_part(case: dict, trace) -> np.ndarray:
@@ -178,6 +190,12 @@ def _summary(scores: list[dict], n_failed: int) -> dict:
             "untouched_min_ratio": min(ratios) if ratios else None,
             "untouched": [{**r, "ratio": round(r["ratio"], 3)} for s in scores
                           for r in s["untouched_ratios"]],
+            # the same with "touched" = "an associated sample lies on it"
+            "unsampled_meeting_3x": int(sum(r["ratio"] >= 3.0 for s in scores
+                                            for r in s["unsampled_ratios"])),
+            "unsampled_n": sum(len(s["unsampled_ratios"]) for s in scores),
+            "unsampled": [{**r, "ratio": round(r["ratio"], 3)} for s in scores
+                          for r in s["unsampled_ratios"]],
             "objects": [{"name": s["name"], "mae_unexplored": round(s["mae_unexplored"], 4),
                          "within_2sd": round(s["within_2sd"], 4)} for s in scores]}
 
@@ -193,8 +211,9 @@ def evaluate(cases: list[dict], variants: list[dict], n_failed: int = 0) -> list
     for c in cases:
         k = min(2, len(c["traces"]))
         colour, trace = fit_case(c, k)
+        n_s = _samples_per_part(c, trace)
         for i, v in enumerate(variants):
-            scores[i].append(_score(c, spatial_update(colour, trace, **v), k))
+            scores[i].append(_score(c, spatial_update(colour, trace, **v), k, n_s))
     return [_summary(s, n_failed) for s in scores]
 
 
@@ -232,7 +251,8 @@ def _line(name: str, s: dict) -> str:
             f"(failed as 0: {s['within_2sd_mean_failed_0']:.3f}) "
             f"(touched regions {s['within_2sd_touched_regions_mean']:.3f}) loglik "
             f"{s['log_likelihood_mean']:+.3f} | never-touched 3x: {s['untouched_meeting_3x']} "
-            f"of {s['untouched_n']}, min {s['untouched_min_ratio']:.2f}")
+            f"of {s['untouched_n']}, min {s['untouched_min_ratio']:.2f} (unsampled 3x: "
+            f"{s['unsampled_meeting_3x']} of {s['unsampled_n']})")
 
 
 def main() -> int:
