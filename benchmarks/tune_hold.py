@@ -22,7 +22,7 @@ written to ``DIR`` (``trials.jsonl``, ``meshes/``).
 one (uniform density over the reconstructed mesh) in half extents along the
 reconstructed solid's principal axes; ``mu_model_sd`` the model error that
 gives the estimate's standardised friction error at the executed contacts a
-unit mean square. **These are the chosen values** (``grasp_service/hold.py``).
+unit mean square. **These are the chosen values** (``grasp_service/hold_params.py``).
 
 ``materials``: the material hypotheses (``grasp_service/material_com.py``: the
 centre of mass, per part of the mesh's materials, from a log-uniform density
