@@ -27,12 +27,11 @@ offsets from the centre of mass. The model's critical offset (bisected on the
 offset) is given with the uniform lever ``r_c`` and with the patch model's
 per-contact levers (:mod:`grasp_service.contact_patch`), and the patch model's
 ``gap`` and flatness limit are fitted together to all six cases. The patch is
-predicted on the mesh the planner would have (``geometry="rebuilt"``, the
-default: the object captured from the
-study's three views, the table removed, and the points re-built by the meshing
-stage's defaults, as in a grasp study) or on the generated shape's exact mesh
-(``"exact"``, a perfect reconstruction): the model is applied to re-built meshes,
-so it is identified on them.
+predicted on the mesh the planner would have (``geometry="rebuilt"``, the default:
+the object captured from the study's three views, the table removed, and the
+points re-built by the meshing stage's defaults, as in a grasp study) or on the
+generated shape's exact mesh (``"exact"``, a perfect reconstruction): the model is
+applied to re-built meshes, so it is identified on them.
 """
 
 from __future__ import annotations
