@@ -338,12 +338,14 @@ def test_vhacd_cache_is_keyed_by_the_mesh_content(tmp_path, monkeypatch):
     from robot_bridge.sim import mesh_shapes
 
     # the cache is under test, not the decomposition: a coarse V-HACD voxel grid (its
-    # parameters are part of the cache key, so this cannot reuse a fine one)
+    # parameters are part of the cache key, so this cannot reuse a fine one), and rings as
+    # tall as they are wide: pybullet's V-HACD puts 64 voxels across the mesh's thinnest
+    # side, so a flat ring is millions of voxels (6 s of CPU each), a 7 cm one 0.7 s
     monkeypatch.setattr(mesh_shapes, "VHACD_PARAMS",
                         {**mesh_shapes.VHACD_PARAMS, "resolution": 5000, "depth": 4,
                          "concavity": 0.05})
 
-    ring = trimesh.creation.annulus(r_min=0.02, r_max=0.03, height=0.02, sections=24)
+    ring = trimesh.creation.annulus(r_min=0.02, r_max=0.03, height=0.07, sections=24)
     ring.export(str(tmp_path / "ring.obj"))
     part = _box_part("ring", "ring.obj", units="m")
     f = _write(tmp_path / "ring.json", {"format": "fgrasp-object/1", "name": "ring",
@@ -362,7 +364,7 @@ def test_vhacd_cache_is_keyed_by_the_mesh_content(tmp_path, monkeypatch):
     assert again == c1
     assert os.stat(c1).st_mtime_ns == stamp
     # the same file name, other content: a new decomposition, never the old one
-    wider = trimesh.creation.annulus(r_min=0.02, r_max=0.035, height=0.02, sections=24)
+    wider = trimesh.creation.annulus(r_min=0.02, r_max=0.035, height=0.07, sections=24)
     wider.export(str(tmp_path / "ring.obj"))
     md2, c2 = pieces()
     assert md2.sha256 != md1.sha256
