@@ -19,6 +19,13 @@ a line ending in ``&`` starts in the background, the test waits until it
 prints a line containing ``ready`` (``fgrasp serve`` and the robot driver do),
 and stops it when the test ends. A ``python`` block runs as one script.
 
+A plain ``.venv/bin/fgrasp ...`` line (words only, at most a trailing ``> FILE``) and a
+``python`` block run in a process forked from :mod:`tests.readme_forkserver`, which has
+imported numpy, scipy, trimesh and the fgrasp packages once: a process of its own per
+command (folder, environment, output, exit status), without a fresh interpreter's
+imports each time. The first ``fgrasp`` line of a run, every background line and every
+other shell line still run through bash and the console script.
+
 Endpoints: the README's service commands use the default endpoint, which
 ``FGRASP_ENDPOINT`` moves (see :mod:`fgrasp_core.zenoh`), so the test
 sets it to a free port; endpoints the README writes out (``tcp/127.0.0.1:7447``
@@ -40,12 +47,15 @@ would fail for the missing file, not pass by accident.
 
 from __future__ import annotations
 
+import json
 import os
 import queue
 import re
+import shlex
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -56,6 +66,8 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 _MARK = re.compile(r"^<!--\s*readme-test:\s*(run|slow|skip)\b(.*?)-->\s*$")
 _FENCE = re.compile(r"^```(\w*)\s*$")
+#: A word of a command line the fork server may run: no shell syntax in it.
+_PLAIN_WORD = re.compile(r"[\w./:,=+@%-]+")
 
 
 #: README commands run test-sized: (what the README says, what the test runs). Each is the
@@ -141,6 +153,8 @@ class ReadmeRunner:
                     "FGRASP_ENDPOINT": f"tcp/127.0.0.1:{self.service_port}"}
         self.background: list[subprocess.Popen] = []
         self.log: list[str] = []
+        self.forks: ForkServer | None = None
+        self.console_script_run = False
 
     def rewrite(self, code: str) -> str:
         for readme, test_sized in TEST_SIZED:
@@ -154,13 +168,18 @@ class ReadmeRunner:
         if block["lang"] == "python":
             script = self.folder / f"readme_{block['line']}.py"
             script.write_text(code + "\n")
-            self._run([sys.executable, str(script)], f"{where} (python block)")
+            self._forked(["python", str(script)], None, f"{where} (python block)")
             return
         assert block["lang"] in ("sh", "bash"), f"{where}: cannot run a {block['lang']} block"
         for cmd in _commands(code):
             if re.search(r"&\s*(#.*)?$", cmd):
                 self._start(re.sub(r"&\s*(#.*)?$", "", cmd), where)
+                continue
+            plain = plain_fgrasp(cmd)
+            if plain is not None and self.console_script_run:
+                self._forked(*plain, f"{where}: {cmd}")
             else:
+                self.console_script_run |= plain is not None
                 self._run(["bash", "-o", "pipefail", "-c", cmd], f"{where}: {cmd}")
 
     def _run(self, argv: list[str], what: str) -> None:
@@ -170,6 +189,19 @@ class ReadmeRunner:
         self.log.append(f"{time.monotonic() - t0:6.1f} s  {what}")
         assert proc.returncode == 0, (f"{what} exited {proc.returncode}\n--- stdout\n"
                                       f"{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}")
+
+    def _forked(self, argv: list[str], redirect: str | None, what: str) -> None:
+        """Run ``argv`` (``fgrasp ...`` or ``python SCRIPT``) in a process forked from the
+        fork server, stdout to ``redirect`` (a file in the folder) when given; as
+        :meth:`_run`, it must exit 0 within the timeout."""
+        if self.forks is None:
+            self.forks = ForkServer(self.folder, self.env)
+        t0 = time.monotonic()
+        status, out, err = self.forks.run(argv, None if redirect is None else
+                                          self.folder / redirect, timeout=self.timeout)
+        self.log.append(f"{time.monotonic() - t0:6.1f} s  {what}")
+        assert status == 0, (f"{what} exited {status}\n--- stdout\n"
+                             f"{out[-3000:]}\n--- stderr\n{err[-3000:]}")
 
     def _start(self, cmd: str, where: str) -> None:
         proc = subprocess.Popen(["bash", "-c", f"exec {cmd}"], cwd=self.folder, env=self.env,
@@ -199,6 +231,8 @@ class ReadmeRunner:
                 raise AssertionError(f"{where}: {cmd!r} did not get ready:\n{''.join(seen)}")
 
     def close(self) -> None:
+        if self.forks is not None:
+            self.forks.close()
         for proc in self.background:
             if proc.poll() is None:
                 os.killpg(proc.pid, signal.SIGTERM)
@@ -208,6 +242,82 @@ class ReadmeRunner:
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(10)
+
+
+def plain_fgrasp(cmd: str) -> tuple[list[str], str | None] | None:
+    """``(["fgrasp", *args], redirect)`` for a line that runs ``.venv/bin/fgrasp`` with plain
+    words only (a trailing ``# comment`` and ``> FILE`` allowed); None for any other line,
+    which runs through bash."""
+    try:
+        words = shlex.split(cmd, comments=True)
+    except ValueError:
+        return None
+    redirect = None
+    if len(words) >= 3 and words[-2] == ">":
+        words, redirect = words[:-2], words[-1]
+    if not words or words[0] != ".venv/bin/fgrasp":
+        return None
+    if not all(_PLAIN_WORD.fullmatch(w) for w in words[1:] + [redirect or "x"]):
+        return None
+    return ["fgrasp", *words[1:]], redirect
+
+
+class ForkServer:
+    """The :mod:`tests.readme_forkserver` process of one ReadmeRunner: started with the
+    runner's folder and environment, stopped by :meth:`close`."""
+
+    def __init__(self, folder: Path, env: dict):
+        self.io = Path(tempfile.mkdtemp(prefix="readme-io-"))
+        self.proc = subprocess.Popen([sys.executable, "-m", "tests.readme_forkserver"],
+                                     cwd=folder, env=env, stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True, bufsize=1)
+        self.replies: queue.Queue = queue.Queue()
+        threading.Thread(target=self._drain, daemon=True).start()
+        self.n = 0
+
+    def _drain(self) -> None:
+        for line in self.proc.stdout:
+            self.replies.put(json.loads(line))
+        self.replies.put(None)
+
+    def _reply(self, timeout: float | None) -> dict:
+        try:
+            reply = self.replies.get(timeout=timeout)
+        except queue.Empty:
+            reply = {}
+        if reply is None:
+            raise RuntimeError(f"the README fork server ended (exit {self.proc.wait()})")
+        return reply
+
+    def run(self, argv: list[str], stdout: Path | None, *, timeout: float
+            ) -> tuple[int, str, str]:
+        """Run ``argv`` in a forked child; return (exit status, stdout, stderr). Raises
+        subprocess.TimeoutExpired (the child killed) past ``timeout`` s."""
+        self.n += 1
+        out = stdout or self.io / f"{self.n}.out"
+        err = self.io / f"{self.n}.err"
+        self.proc.stdin.write(json.dumps({"argv": argv, "stdout": str(out),
+                                          "stderr": str(err)}) + "\n")
+        self.proc.stdin.flush()
+        pid = self._reply(120)["pid"]
+        reply = self._reply(timeout)
+        if "status" not in reply:
+            os.kill(pid, signal.SIGKILL)
+            self._reply(30)
+            raise subprocess.TimeoutExpired(argv, timeout)
+        text = [p.read_text(errors="replace") if p.exists() else "" for p in (out, err)]
+        return reply["status"], text[0], text[1]
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        try:
+            self.proc.wait(30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(10)
+        for p in self.io.iterdir():
+            p.unlink()
+        self.io.rmdir()
 
 
 def run_standalone(folder: Path, command: str) -> ReadmeRunner:
