@@ -16,8 +16,10 @@ from tests.readme_blocks import (
     SIZE_OPTIONS,
     STANDALONE_FILES,
     TEST_SIZED,
+    ForkServer,
     ReadmeRunner,
     _commands,
+    plain_fgrasp,
     readme_blocks,
     standalone_blocks,
     standalone_command,
@@ -94,6 +96,43 @@ def test_each_test_sized_experiment_runs_standalone_in_its_own_file():
         standalone_command({"mark": "slow", "line": 1,
                             "code": "\n".join(readme for readme, _ in TEST_SIZED)})
     assert standalone_command({"mark": "run", "line": 1, "code": TEST_SIZED[0][0]}) is None
+
+
+def test_only_plain_fgrasp_lines_run_in_forked_processes():
+    # words and one trailing redirect: forked; anything bash would treat otherwise: bash
+    assert plain_fgrasp(".venv/bin/fgrasp plan mug.ply --friction lcb:2 --json > g.json"
+                        "   # note") == (["fgrasp", "plan", "mug.ply", "--friction", "lcb:2",
+                                          "--json"], "g.json")
+    assert plain_fgrasp(".venv/bin/fgrasp demo") == (["fgrasp", "demo"], None)
+    for shell in (".venv/bin/fgrasp plan m.ply | head", ".venv/bin/fgrasp plan $HOME/m.ply",
+                  ".venv/bin/fgrasp plan m.ply >> g.json", ".venv/bin/fgrasp a && ls",
+                  ".venv/bin/fgrasp plan m.ply 2> err", "fgrasp demo",
+                  ".venv/bin/python -m robot_bridge.driver", ".venv/bin/fgrasp plan 'a b",
+                  ".venv/bin/fgrasp plan *.ply"):
+        assert plain_fgrasp(shell) is None, shell
+
+
+def test_forked_commands_give_their_exit_status_and_output(tmp_path):
+    """A forked README command fails as the process would: its exit status (2 for a bad
+    input, as the console script returns), its stderr, and a ``> FILE`` of its stdout."""
+    runner = ReadmeRunner(tmp_path, timeout=120)
+    try:
+        runner.console_script_run = True
+        with pytest.raises(AssertionError, match=r"exited 2\n(.|\n)*no-such\.ply"):
+            runner.run({"lang": "sh", "line": 1,
+                        "code": ".venv/bin/fgrasp plan no-such.ply --json > g.json"})
+        assert (tmp_path / "g.json").read_text() == ""
+        runner.run({"lang": "python", "line": 2,
+                    "code": "import sys\nprint('to stdout')\nsys.exit(0)"})
+        with pytest.raises(AssertionError, match=r"python block\) exited 3"):
+            runner.run({"lang": "python", "line": 3, "code": "raise SystemExit(3)"})
+        status, out, err = runner.forks.run(["fgrasp", "--version"], None, timeout=60)
+        assert (status, err) == (0, "")
+        assert out.startswith("fgrasp")
+    finally:
+        runner.close()
+    assert isinstance(runner.forks, ForkServer)
+    assert runner.forks.proc.returncode == 0
 
 
 def test_slow_blocks_come_after_every_run_block():
