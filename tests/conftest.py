@@ -26,11 +26,11 @@ ROOT_FILES = Path(__file__).resolve().parents[1]
 #: place after these. The README's two experiments run in files of their own
 #: (``tests/readme_blocks.py``), so no one file holds a worker for minutes.
 LONGEST_FIRST = (
-    "tests/test_readme.py",                              # ~110 s: run blocks, trials
+    "tests/test_readme.py",                              # ~75 s: run blocks, trials
     "tests/test_readme_active.py",                       # ~100 s
     "tests/robot_bridge/test_pybullet_backend.py",       # ~80 s
     "tests/robot_bridge/test_active.py",                 # ~70 s
-    "tests/robot_bridge/test_object_files.py",           # ~65 s
+    "tests/robot_bridge/test_object_files.py",           # ~55 s
     "tests/fgrasp_app/test_experiment.py",             # ~60 s
     "tests/fgrasp_app/test_active_study.py",           # ~55 s
     "tests/robot_bridge/test_stroke_posture.py",         # ~45 s

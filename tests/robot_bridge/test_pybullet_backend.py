@@ -128,7 +128,7 @@ def test_grasp_on_rubber_holds_same_grasp_on_glaze_slips(mug):
 
 
 @pytest.mark.slow
-def test_fast_trial_settings_agree_with_the_first_release_and_step_less():
+def test_fast_trial_settings_agree_with_the_first_release_and_step_less(mug):
     from robot_bridge.sim.execution import LEGACY_TRIAL_PARAMS
 
     # at 8 N, as above: the band holds the mug, the glaze lets it slip (at the full 20 N
@@ -136,8 +136,8 @@ def test_fast_trial_settings_agree_with_the_first_release_and_step_less():
     grasps = {"band": (top_grasp(0.5, 0.0, 0.075), True),        # holds
               "glaze": (top_grasp(0.5, 0.0, 0.098), False),      # slips
               "air": (top_grasp(0.5, 0.12, 0.075), False)}       # closes on nothing
-    with PybulletBackend("yellow_mug", seed=0) as new, \
-            PybulletBackend("yellow_mug", seed=0, trial_params=LEGACY_TRIAL_PARAMS) as old:
+    new = mug           # the module's world: seed 0, today's trial settings
+    with PybulletBackend("yellow_mug", seed=0, trial_params=LEGACY_TRIAL_PARAMS) as old:
         for name, (g, ok) in grasps.items():
             steps = {}
             for label, robot in (("old", old), ("new", new)):
