@@ -299,7 +299,10 @@ class ForkServer:
         self.proc.stdin.write(json.dumps({"argv": argv, "stdout": str(out),
                                           "stderr": str(err)}) + "\n")
         self.proc.stdin.flush()
-        pid = self._reply(120)["pid"]
+        started = self._reply(120)
+        if "pid" not in started:
+            raise RuntimeError("the README fork server did not fork within 120 s")
+        pid = started["pid"]
         reply = self._reply(timeout)
         if "status" not in reply:
             os.kill(pid, signal.SIGKILL)
