@@ -19,8 +19,8 @@ a line ending in ``&`` starts in the background, the test waits until it
 prints a line containing ``ready`` (``fgrasp serve`` and the robot driver do),
 and stops it when the test ends. A ``python`` block runs as one script.
 
-A plain ``.venv/bin/fgrasp ...`` line (words only, at most a trailing ``> FILE``) and a
-``python`` block run in a process forked from :mod:`tests.readme_forkserver`, which has
+A plain ``.venv/bin/fgrasp ...`` line (words only, at most a trailing ``> FILE``) runs
+in a process forked from :mod:`tests.readme_forkserver`, which has
 imported numpy, scipy, trimesh and the fgrasp packages once: a process of its own per
 command (folder, environment, output, exit status), without a fresh interpreter's
 imports each time. The first ``fgrasp`` line of a run, every background line and every
@@ -168,7 +168,7 @@ class ReadmeRunner:
         if block["lang"] == "python":
             script = self.folder / f"readme_{block['line']}.py"
             script.write_text(code + "\n")
-            self._forked(["python", str(script)], None, f"{where} (python block)")
+            self._run([sys.executable, str(script)], f"{where} (python block)")
             return
         assert block["lang"] in ("sh", "bash"), f"{where}: cannot run a {block['lang']} block"
         for cmd in _commands(code):
@@ -191,9 +191,9 @@ class ReadmeRunner:
                                       f"{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}")
 
     def _forked(self, argv: list[str], redirect: str | None, what: str) -> None:
-        """Run ``argv`` (``fgrasp ...`` or ``python SCRIPT``) in a process forked from the
-        fork server, stdout to ``redirect`` (a file in the folder) when given; as
-        :meth:`_run`, it must exit 0 within the timeout."""
+        """Run ``argv`` (``fgrasp ...``) in a process forked from the fork server, stdout
+        to ``redirect`` (a file in the folder) when given; as :meth:`_run`, it must exit 0
+        within the timeout."""
         if self.forks is None:
             self.forks = ForkServer(self.folder, self.env)
         t0 = time.monotonic()

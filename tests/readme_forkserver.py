@@ -5,15 +5,17 @@ runs in a process of its own (its own working folder, environment, stdout and st
 status), as ``.venv/bin/fgrasp`` would run it, but without paying the ~0.5-1 s of CPU its
 imports cost in a fresh interpreter; the README has some thirty such commands.
 
-Nothing is preloaded that prints on import or starts threads a fork would lose: pybullet
-(it prints its build time on stdout, which a ``> file`` redirect would then miss) and zenoh
-load in the child, as in a fresh process. The ReadmeRunner still runs the first ``fgrasp``
+Nothing is preloaded that prints on import or runs threads of its own a fork would lose:
+pybullet (it prints its build time on stdout, which a ``> file`` redirect would then miss)
+and zenoh (its runtime) load in the child, as in a fresh process (OpenBLAS re-makes its
+thread pool after a fork itself). The ReadmeRunner still runs the first ``fgrasp``
 command of each README run and every background one through bash and the console script.
 
 Protocol (one JSON document a line): the parent writes ``{"argv", "stdout", "stderr"}``
-(``argv[0]`` ``fgrasp`` or ``python``; the two paths are files the child writes), the server
+(the two paths are files the child writes), the server
 answers ``{"pid"}`` once it has forked and ``{"status"}`` when the child has ended
-(``-N`` for a child killed by signal N, as :mod:`subprocess` reports it).
+(``-N`` for a child killed by signal N, as :mod:`subprocess` reports it). ``argv[0]`` is
+``fgrasp``; the README's ``python`` blocks run as scripts of their own (``python FILE``).
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ import os
 import sys
 import traceback
 
-#: Imported once by the server: what every ``fgrasp`` command loads, nothing that prints or
-#: starts threads on import (checked in :func:`serve`).
+#: Imported once by the server: what every ``fgrasp`` command loads, nothing that prints on
+#: import or runs a runtime of its own (checked in :func:`serve`).
 PRELOAD = ("numpy", "scipy.spatial", "scipy.optimize", "trimesh", "fgrasp_app.cli",
            "meshing.friction_mesh", "friction_model.commands", "robot_bridge.objects.library")
 #: Modules the server must not have loaded before it forks (see the module docstring).
@@ -53,21 +55,11 @@ def _child(request: dict) -> None:
         for fd, target in ((null, 0), (out, 1), (err, 2)):
             os.dup2(fd, target)
             os.close(fd)
-        argv = request["argv"]
-        sys.argv = list(argv[1:]) if argv[0] == "python" else ["fgrasp", *argv[1:]]
+        sys.argv = ["fgrasp", *request["argv"][1:]]
         try:
-            if argv[0] == "python":
-                import runpy
+            from fgrasp_app.cli import main
 
-                sys.path[0] = os.path.dirname(os.path.abspath(argv[1]))
-                runpy.run_path(argv[1], run_name="__main__")
-                status = 0
-            else:
-                from fgrasp_app.cli import main
-
-                sys.path[0] = os.path.abspath(os.path.join(".venv", "bin"))   # as the script
-
-                status = _exit_status(main())
+            status = _exit_status(main())
         except SystemExit as exc:
             status = _exit_status(exc.code)
         except BaseException:

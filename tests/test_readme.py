@@ -122,10 +122,8 @@ def test_forked_commands_give_their_exit_status_and_output(tmp_path):
             runner.run({"lang": "sh", "line": 1,
                         "code": ".venv/bin/fgrasp plan no-such.ply --json > g.json"})
         assert (tmp_path / "g.json").read_text() == ""
-        runner.run({"lang": "python", "line": 2,
-                    "code": "import sys\nprint('to stdout')\nsys.exit(0)"})
-        with pytest.raises(AssertionError, match=r"python block\) exited 3"):
-            runner.run({"lang": "python", "line": 3, "code": "raise SystemExit(3)"})
+        with pytest.raises(AssertionError, match=r"exited 2\n(.|\n)*invalid choice"):
+            runner.run({"lang": "sh", "line": 2, "code": ".venv/bin/fgrasp no-such-command"})
         status, out, err = runner.forks.run(["fgrasp", "--version"], None, timeout=60)
         assert (status, err) == (0, "")
         assert out.startswith("fgrasp")
