@@ -54,7 +54,7 @@ sys.path.insert(0, str(ROOT))
 
 GRID = {"min_class_samples": (1, 2, 3, 5, 10),
         "reading_error_sd": (0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25)}
-#: The within-2-SD share a calibrated Gaussian gives is 0.954; the issue's target is 0.9.
+#: The within-2-SD share a calibrated Gaussian gives is 0.954; the target is 0.9.
 TARGET_COVERAGE = 0.9
 BEFORE = {"min_class_samples": 1, "reading_error_sd": 0.0}
 

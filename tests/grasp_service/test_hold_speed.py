@@ -26,8 +26,7 @@ from grasp_service.hold_probability import (
 )
 from grasp_service.hold_scores import score_contacts
 from grasp_service.object_mass import MassEstimate, com_offsets
-
-from .hold_grasps import random_grasps
+from tests.grasp_service.hold_grasps import random_grasps
 
 # (mass kg, per-contact levers): (digest, sum of hold, sum of p_hold, full estimates),
 # recorded with commit 225525b (LAPACK duals, einsum certificates, numpy set-up)
