@@ -57,38 +57,37 @@ def _runs(folder: str):
 
 def rescore(folder: str) -> dict:
     """Return the AUCs (and log loss, Brier) of p_hold and hold under each variant."""
-    import grasp_service.contact_patch as cp
     from fgrasp_app.experiment.grasp_stats import roc_auc
     from grasp_service.hold import HoldParams
-    from grasp_service.hold_scores import score_contacts
+    from grasp_service.hold_scores import patch_levers, score_contacts
     from grasp_service.object_mass import estimate_mass
     from meshing.friction_mesh import FrictionMesh
 
     finger, runs = _runs(folder)
     base = HoldParams(grip_force=20.0, contact_radius=finger["torsion_radius"],
                       patch_radius=finger["patch_radius"], torsion_model="patch")
-    variants = {"exact meshes (gap 0.32 um, flat 5 /m)": (replace(base, patch_gap=EXACT_GAP),
-                                                          EXACT_FLAT),
-                "re-built meshes (the defaults)": (base, cp.FLAT_CURVATURE),
-                "uniform lever": (replace(base, torsion_model="uniform"), cp.FLAT_CURVATURE)}
+    variants = {"exact meshes (gap 0.32 um, flat 5 /m)": replace(
+                    base, patch_gap=EXACT_GAP, patch_flat_curvature=EXACT_FLAT),
+                "re-built meshes (the defaults)": base,
+                "uniform lever": replace(base, torsion_model="uniform")}
     cases = []
     for run in runs:
         mesh = FrictionMesh.from_ply(base64.b64decode(run["mesh_ply_b64"]))
         cases.append((mesh, estimate_mass(mesh, object_mass=run["object_mass"]["kg"]),
-                      run["calibration"], run["object"]))
-    rows = [r for _, _, rr, _ in cases for r in rr]
+                      run["calibration"]))
+    rows = [r for _, _, rr in cases for r in rr]
     y = np.array([r["success"] for r in rows], dtype=float)
     out = {"study": folder, "trials": len(rows), "held": int(y.sum()),
            "study_p_hold_auc": roc_auc([r["p_hold"] for r in rows], y),
            "study_hold_auc": roc_auc([r["hold"] for r in rows], y), "variants": {}}
-    for label, (params, flat) in variants.items():
+    for label, params in variants.items():
         p_all, h_all = [], []
-        for mesh, mass, rr, _ in cases:
+        for mesh, mass, rr in cases:
             pts = np.array([r["contacts"] for r in rr])
             pose = np.array([r["pose"] for r in rr])
             mu, var = np.array([r["mu"] for r in rr]), np.array([r["mu_var"] for r in rr])
             sc = score_contacts(pts, np.array([r["normals"] for r in rr]), mu, mu, var, pose,
-                                mass, params, finger=_levers(mesh, pts, pose, params, flat))
+                                mass, params, finger=patch_levers(mesh.mesh, pts, pose, params))
             p_all += [float(v) for v in sc.p_hold]
             h_all += [float(v) for v in sc.hold]
         p = np.asarray(p_all)
@@ -98,19 +97,6 @@ def rescore(folder: str) -> dict:
             "log_loss": float(-np.mean(y * np.log(q) + (1 - y) * np.log(1 - q))),
             "brier": float(np.mean((p - y) ** 2))}
     return out
-
-
-def _levers(mesh, pts, pose, params, flat):
-    """Per-contact torsion levers and pad half-sizes ``(b, 2, 2)`` with the flatness limit
-    ``flat`` (None: the uniform lever), as :func:`grasp_service.hold_scores.patch_levers`."""
-    from grasp_service.contact_patch import PatchParams, patch_scales, torsion_levers
-
-    if params.torsion_model != "patch":
-        return None
-    patch = PatchParams(gap=params.patch_gap, floor=params.patch_floor, flat_curvature=flat)
-    rho = patch_scales(mesh.mesh, pts, pose, patch)
-    return np.stack([torsion_levers(mesh.mesh, pts, pose, params.contact_radius, patch,
-                                    scales=rho), params.patch_radius * rho], axis=-1)
 
 
 def main(argv=None) -> int:

@@ -123,6 +123,8 @@ class HoldParams:
     patch_gap, patch_floor : float
         The patch model's gap and single-point lever (m,
         :class:`grasp_service.contact_patch.PatchParams`).
+    patch_flat_curvature : float
+        The patch model's flatness limit (1/m, ``PatchParams.flat_curvature``).
     """
 
     grip_force: float = DEFAULT_GRIP_FORCE
@@ -143,12 +145,18 @@ class HoldParams:
     torsion_model: str = DEFAULT_TORSION_MODEL
     patch_gap: float = PatchParams.gap
     patch_floor: float = PatchParams.floor
+    patch_flat_curvature: float = PatchParams.flat_curvature
+
+    def patch_params(self) -> PatchParams:
+        """Return the patch model's :class:`~grasp_service.contact_patch.PatchParams`."""
+        return PatchParams(gap=self.patch_gap, floor=self.patch_floor,
+                           flat_curvature=self.patch_flat_curvature)
 
     def __post_init__(self):
         if self.torsion_model not in TORSION_MODELS:
             raise InputError(f"torsion_model: must be one of {', '.join(TORSION_MODELS)}, got "
                              f"{self.torsion_model!r}", field="torsion_model", code="format")
-        PatchParams(gap=self.patch_gap, floor=self.patch_floor)
+        self.patch_params()
         object.__setattr__(self, "grip_force",
                            check_mass_value(self.grip_force, "grip_force", "N", MAX_GRIP_FORCE))
         QualityParams(self.num_edges, self.contact_radius)

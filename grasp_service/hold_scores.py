@@ -252,9 +252,9 @@ def patch_levers(tm, points, world_from_gripper, params: HoldParams) -> np.ndarr
     uniform model."""
     if params.torsion_model != "patch":
         return None
-    from .contact_patch import PatchParams, patch_scales, torsion_levers
+    from .contact_patch import patch_scales, torsion_levers
 
-    patch = PatchParams(gap=params.patch_gap, floor=params.patch_floor)
+    patch = params.patch_params()
     rho = patch_scales(tm, points, world_from_gripper, patch)
     return np.stack([torsion_levers(tm, points, world_from_gripper, params.contact_radius,
                                     patch, scales=rho), params.patch_radius * rho], axis=-1)

@@ -349,7 +349,7 @@ def patch_check(params: HoldParams, *, grasp_force: float = 20.0,
     if geometry not in PATCH_GEOMETRIES:
         raise InputError(f"geometry: expected one of {', '.join(PATCH_GEOMETRIES)}, got "
                          f"{geometry!r}", field="geometry", code="format")
-    patch = PatchParams(gap=params.patch_gap, floor=params.patch_floor)
+    patch = params.patch_params()
     cases = []
     for case, spec, offsets, grasp_of, com_obj, mass in _patch_cases(grasp_force):
         rows = [_trials(spec, lambda T, d=d, go=grasp_of: go(T, d), grasp_force)

@@ -111,6 +111,9 @@ def test_a_surface_below_the_flatness_limit_seats_the_whole_pad():
     assert np.all(l_curved < 0.6 * R_C)
     # the default is the identified limit
     assert PatchParams().flat_curvature == 10.0
+    # the hold model's parameters carry it to the planner's patch model
+    assert HoldParams(patch_flat_curvature=5.0).patch_params() == curved.__class__(
+        gap=HoldParams().patch_gap, floor=HoldParams().patch_floor, flat_curvature=5.0)
 
 
 @pytest.mark.parametrize("value", [-1.0, float("nan"), 2000.0, True, "5"])
@@ -207,7 +210,8 @@ def test_bad_torsion_levers_name_the_field(radii, match):
 
 @pytest.mark.parametrize(("kw", "field"), [
     ({"torsion_model": "elliptic"}, "torsion_model"), ({"patch_gap": -1e-6}, "gap"),
-    ({"patch_floor": 0.5}, "floor"), ({"patch_gap": float("nan")}, "gap")])
+    ({"patch_floor": 0.5}, "floor"), ({"patch_gap": float("nan")}, "gap"),
+    ({"patch_flat_curvature": -1.0}, "flat_curvature")])
 def test_bad_patch_parameters_name_the_field(kw, field):
     with pytest.raises(InputError, match=field) as err:
         HoldParams(**kw)
