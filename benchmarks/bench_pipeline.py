@@ -16,7 +16,12 @@ the same (shared, loaded) machine:
   ``fgrasp plan``);
 - over zenoh: ``fgrasp grasp --remote`` and ``GraspClient.grasp`` against a
   loopback service started here (2 workers, warmed by one request);
-- start-up: ``fgrasp --help`` against ``python -c "import numpy"``.
+- start-up: ``fgrasp --help`` against ``python -c "import numpy"``;
+- the floor of a cold process: a bare interpreter importing only the
+  third-party modules ``fgrasp grasp`` loads (numpy, scipy.spatial,
+  scipy.optimize, scipy.sparse, trimesh, fcl, embreex, fast_simplification),
+  plus the in-process work with the new settings. What ``fgrasp grasp`` adds
+  to it is our own start-up (argument parsing, our modules, reading, output).
 
 Targets: ``fgrasp grasp`` under 0.5x the depth-8 Poisson; ``--remote`` within
 1.1x of it. Writes benchmarks/results/pipeline.json.
@@ -131,6 +136,11 @@ def in_process(cloud, trace, repeats: int) -> dict:
     return out
 
 
+#: The third-party modules ``fgrasp grasp`` imports (checked against sys.modules after a run).
+FLOOR_IMPORTS = "import numpy, scipy.spatial, scipy.optimize, scipy.sparse, trimesh, fcl, " \
+                "embreex, fast_simplification"
+
+
 def command_line(cloud_path: str, trace_path: str, tmp: str, repeats: int) -> dict:
     est, mesh = os.path.join(tmp, "est.ply"), os.path.join(tmp, "mesh.ply")
 
@@ -141,11 +151,13 @@ def command_line(cloud_path: str, trace_path: str, tmp: str, repeats: int) -> di
         return t + _run([*FGRASP, "plan", mesh, "--friction", "lcb:2", "--top", "5"])
     grasp = [*FGRASP, "grasp", cloud_path, trace_path, "--top", "5", "--json"]
     # interleaved, so a change of the machine's load hits both sides of a ratio alike
-    helps, numpys = [], []
+    helps, numpys, floors = [], [], []
     for _ in range(max(repeats, 5)):
         helps.append(_run([*FGRASP, "--help"]))
         numpys.append(_run([sys.executable, "-c", "import numpy"]))
+        floors.append(_run([sys.executable, "-c", FLOOR_IMPORTS]))
     return {"grasp_s": float(np.median([_run(grasp) for _ in range(repeats)])),
+            "third_party_imports_s": float(np.median(floors)),
             "three_commands_old_s": float(np.median([three() for _ in range(repeats)])),
             "help_s": float(np.median(helps)), "import_numpy_s": float(np.median(numpys))}
 
@@ -217,6 +229,9 @@ def main(argv=None) -> int:
         "mesh_new_over_old": stages["new"]["mesh_s"] / stages["old"]["mesh_s"],
         "plan_cached_over_uncached_old": stages["new"]["plan_s"] / stages["old"]["plan_s"],
         "help_over_import_numpy": cli["help_s"] / cli["import_numpy_s"],
+        # the least a cold ``fgrasp grasp`` could take: its imports plus its work
+        "floor_over_poisson_d8": (cli["third_party_imports_s"] + stages["new"]["total_s"]) / base,
+        "third_party_imports_over_poisson_d8": cli["third_party_imports_s"] / base,
     }
     targets = {"fgrasp grasp < 0.5x depth-8 Poisson": ratios["fgrasp_grasp_over_poisson_d8"] < 0.5,
                "fgrasp grasp --remote <= 1.1x fgrasp grasp":
@@ -247,6 +262,9 @@ def main(argv=None) -> int:
     print(f"command line: fgrasp grasp {cli['grasp_s']:.3f} s; old estimate+mesh+plan "
           f"{cli['three_commands_old_s']:.3f} s; --help {cli['help_s']:.3f} s vs import numpy "
           f"{cli['import_numpy_s']:.3f} s")
+    print(f"floor of a cold process: third-party imports {cli['third_party_imports_s']:.3f} s "
+          f"+ in-process work {n['total_s']:.3f} s = "
+          f"{cli['third_party_imports_s'] + n['total_s']:.3f} s")
     print(f"zenoh: fgrasp grasp --remote {zen['cli_remote_s']:.3f} s (local, interleaved with "
           f"it: {zen['cli_local_interleaved_s']:.3f} s); GraspClient.grasp "
           f"{zen['client_grasp_s']:.3f} s")
