@@ -31,6 +31,12 @@ prior): how they cover the true centre of mass (the rank of the true offset amon
 each ``n_com`` of :data:`N_COMS` (and with the generic spread, before), on the
 executed grasps (meshes collected before the material labels have none: re-collect).
 
+``pad-friction``: each contact's friction from the faces its pad bears on
+(``HoldParams.pad_friction``) against the nearest face's, with the study's finger
+(the patch model), on the executed grasps of the tuning folder (the choice: the
+lower log loss), then reported on a held-out folder and, with ``--study``, on a
+grasp study's calibration trials (its ``runs.jsonl``).
+
 ``sweep``: re-score the executed grasps with every ``(com_spread, mu_model_sd)``
 of the grid (no new trials: the outcomes do not depend on the model), and print
 the mean log loss (a proper scoring rule, so it rewards calibration, not only
@@ -53,6 +59,7 @@ Usage::
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py materials tune   # n_com, coverage
     nice -n 10 .venv/bin/python benchmarks/tune_hold.py materials held
     .venv/bin/python benchmarks/tune_hold.py rescore-study out-grasps   # same trials, old p_hold
+    .venv/bin/python benchmarks/tune_hold.py pad-friction tune --held-out held --study DIR
 """
 
 from __future__ import annotations
@@ -402,6 +409,57 @@ def rescore_study(folders, spread: float = 0.0, sd: float = 0.0) -> dict:
     return out
 
 
+def _calibration(p, y) -> dict:
+    from fgrasp_app.experiment.grasp_stats import roc_auc
+
+    p, y = np.asarray(p, dtype=float), np.asarray(y, dtype=float)
+    q = np.clip(p, _EPS, 1 - _EPS)
+    return {"log_loss": float(-np.mean(y * np.log(q) + (1 - y) * np.log(1 - q))),
+            "brier": float(np.mean((p - y) ** 2)), "auc": roc_auc(p, y), "n": int(len(y)),
+            "rate": float(y.mean()), "mean_p": float(p.mean())}
+
+
+def study_pad_friction(folder: str) -> dict:
+    """Return p_hold's and hold's calibration on a grasp study's calibration trials with
+    and without the pad's friction (each run's mesh, mass and the study's finger)."""
+    import base64
+
+    from fgrasp_app.experiment.grasp_stats import roc_auc
+    from grasp_service.grasp import Grasp
+    from grasp_service.hold import HoldParams
+    from grasp_service.hold_scores import score_grasps
+    from meshing.friction_mesh import FrictionMesh
+
+    finger, runs = None, []
+    for line in open(Path(folder, "runs.jsonl")):
+        doc = json.loads(line)
+        if doc["kind"] == "finger_check":
+            finger = doc["doc"]["fitted_finger"]
+        elif doc["kind"] == "run" and doc["doc"]["calibration"]:
+            runs.append(doc["doc"])
+    out = {}
+    for on in (False, True):
+        params = HoldParams(grip_force=20.0, contact_radius=finger["torsion_radius"],
+                            patch_radius=finger["patch_radius"], torsion_model="patch",
+                            pad_friction=on)
+        p, h, y = [], [], []
+        for run in runs:
+            mesh = FrictionMesh.from_ply(base64.b64decode(run["mesh_ply_b64"]))
+            rows = run["calibration"]
+            grasps = [Grasp(pose=np.array(r["pose"]), width=0.0,
+                            contacts=np.array(r["contacts"]), normals=np.array(r["normals"]),
+                            contact_mu=np.array(r["mu"]), contact_mu_var=np.array(r["mu_var"]),
+                            quality=r["quality"], friction_mode="estimated") for r in rows]
+            scored, _ = score_grasps(mesh, grasps, object_mass=run["object_mass"]["kg"],
+                                     params=params)
+            p += [g.p_hold for g in scored]
+            h += [g.hold for g in scored]
+            y += [r["success"] for r in rows]
+        out["pad" if on else "nearest face"] = {**_calibration(p, y),
+                                                "auc_hold": roc_auc(h, y)}
+    return out
+
+
 def _line(r: dict) -> str:
     auc = "n/a" if r["auc"] is None else f"{r['auc']:.3f}"
     return (f"com_spread {r['com_spread']:<5g} mu_model_sd {r['mu_model_sd']:<5g} "
@@ -424,6 +482,12 @@ def main(argv=None) -> int:
     mm = sub.add_parser("materials", help="the material hypotheses: coverage of the true "
                         "centre of mass, and p_hold's calibration per n_com")
     mm.add_argument("folder")
+    pf = sub.add_parser("pad-friction", help="the pad's friction against the nearest "
+                        "face's: chosen on FOLDER, reported on the others")
+    pf.add_argument("folder")
+    pf.add_argument("--held-out")
+    pf.add_argument("--study", help="a grasp study's folder (runs.jsonl) to report on")
+    pf.add_argument("--json", help="write the figures here")
     s = sub.add_parser("sweep")
     s.add_argument("folder")
     s.add_argument("--at", nargs=2, type=float, metavar=("SPREAD", "SD"),
@@ -455,6 +519,29 @@ def main(argv=None) -> int:
                   + _line(r) + f"  ({r['seconds']:.0f} s)")
         out["sweep"] = rows
         Path(args.folder, "materials.json").write_text(json.dumps(out, indent=1))
+        return 0
+    if args.cmd == "pad-friction":
+        configs = [{"torsion_model": "patch", "pad_friction": on} for on in (False, True)]
+        out = {}
+        for label, folder in (("tuning", args.folder), ("held_out", args.held_out)):
+            if folder:
+                rows = score(folder, configs)
+                out[label] = {"nearest face": rows[0], "pad": rows[1]}
+        if args.study:
+            out["study"] = study_pad_friction(args.study)
+        tuned = out["tuning"]
+        out["chosen"] = min(("nearest face", "pad"), key=lambda k: tuned[k]["log_loss"])
+        for label, block in out.items():
+            if label == "chosen":
+                continue
+            for k, r in block.items():
+                auc = "n/a" if r["auc"] is None else f"{r['auc']:.3f}"
+                print(f"{label:9s} {k:13s} log loss {r['log_loss']:.3f}  Brier "
+                      f"{r['brier']:.3f}  AUC p_hold {auc}  ({r['n']} trials)"
+                      + (f"  AUC hold {r['auc_hold']:.3f}" if "auc_hold" in r else ""))
+        print(f"chosen on the tuning folder (lower log loss): {out['chosen']}")
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
         return 0
     pairs = [tuple(args.at)] if args.at else [(a, b) for a in SPREADS for b in MODEL_SDS]
     t0 = time.perf_counter()

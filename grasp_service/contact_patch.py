@@ -63,7 +63,8 @@ from fgrasp_core.checks import InputError, check_array
 __all__ = ["PatchParams", "PAD_HALF_WIDTH", "PAD_Z", "RAY_BACKOFF", "SUPPORT_WINDOW",
            "FLAT_CURVATURE", "IDENTIFIED_GAP", "POINT_LEVER", "FLAT_CURVATURES",
            "GAPS",
-           "pad_depths", "patch_widths", "patch_scales", "torsion_levers", "check_levers"]
+           "pad_depths", "pad_support", "patch_widths", "patch_scales", "pad_patches",
+           "pad_friction", "torsion_levers", "check_levers"]
 
 #: Half-width (m) of the Panda finger's flat inner face across the fingers (gripper x):
 #: its collision hull's vertices within 1 mm of the inner plane span x = -8.73 .. 8.69 mm
@@ -157,10 +158,10 @@ def _pad_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
     return uu.ravel(), vv.ravel()
 
 
-def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
-               ) -> tuple[np.ndarray, np.ndarray]:
+def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid,
+               faces: bool = False) -> tuple[np.ndarray, ...]:
     """Return each pad sample's surface depth beyond its contact's plane, and the surface's
-    slope there.
+    slope there (and, with ``faces``, the face each sample's ray hit).
 
     Parameters
     ----------
@@ -179,6 +180,8 @@ def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
     tilt : (b, 2, grid * grid, 2) float
         The hit face's outward unit normal along the pad's ``u`` (gripper x) and ``v``
         (gripper z) axes (0 where the pad's plane is parallel to the face; NaN: no hit).
+    hit_faces : (b, 2, grid * grid) int
+        Only with ``faces``: the index of the face each ray hit (-1 where ``depth`` is NaN).
     """
     p = np.asarray(points, dtype=np.float64)
     R = np.asarray(world_from_gripper, dtype=np.float64)[:, :3, :3]
@@ -188,7 +191,7 @@ def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
     depth = np.full((b, 2, m), np.nan)
     tilt = np.full((b, 2, m, 2), np.nan)
     if not b:
-        return depth, tilt
+        return (depth, tilt, np.full((b, 2, m), -1, dtype=np.int64)) if faces else (depth, tilt)
     close = np.stack([R[:, :, 1], -R[:, :, 1]], axis=1)                    # (b, 2, 3)
     offs = u[None, :, None] * R[:, None, :, 0] + v[None, :, None] * R[:, None, :, 2]
     origins = (p[:, :, None, :] + offs[:, None] - RAY_BACKOFF * close[:, :, None, :])
@@ -205,7 +208,8 @@ def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
                          np.ascontiguousarray(tm.vertices, dtype=np.float64),
                          np.ascontiguousarray(tm.faces, dtype=np.int64), np.ascontiguousarray(R),
                          2 * m, RAY_BACKOFF)
-        return d.reshape(b, 2, m), tl.reshape(b, 2, m, 2)
+        depth, tilt = d.reshape(b, 2, m), tl.reshape(b, 2, m, 2)
+        return (depth, tilt, _hit_faces(tri, depth)) if faces else (depth, tilt)
     ray = np.flatnonzero(tri >= 0)
     if len(ray):
         nrm = np.asarray(tm.face_normals)[tri[ray]]
@@ -223,7 +227,32 @@ def pad_depths(tm, points, world_from_gripper, grid: int = PatchParams.grid
         tl = np.full((len(origins), 2), np.nan)
         tl[ray] = np.einsum("nij,nj->ni", axes[owner], nrm)
         tilt = tl.reshape(b, 2, m, 2)
-    return depth, tilt
+    return (depth, tilt, _hit_faces(tri, depth)) if faces else (depth, tilt)
+
+
+def _hit_faces(tri: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """Return the hit face of each sample of ``depth`` (its shape), -1 where it has none."""
+    return np.where(np.isfinite(depth), tri.reshape(depth.shape), -1).astype(np.int64)
+
+
+def pad_support(depths, tilt) -> np.ndarray:
+    """Return which pad samples bear on the surface: hit within :data:`SUPPORT_WINDOW` of
+    the most proud one, with a finite slope.
+
+    Parameters
+    ----------
+    depths : (..., m) float
+    tilt : (..., m, 2) float
+        :func:`pad_depths`.
+
+    Returns
+    -------
+    (..., m) bool
+    """
+    d = np.asarray(depths, dtype=np.float64)
+    top = np.nanmin(np.where(np.isnan(d), np.inf, d), axis=-1)
+    sup = np.isfinite(d) & (d <= top[..., None] + SUPPORT_WINDOW)
+    return sup & np.isfinite(np.asarray(tilt, dtype=np.float64)).all(axis=-1)
 
 
 def patch_widths(depths, tilt, grid: int, gap: float,
@@ -256,9 +285,7 @@ def patch_widths(depths, tilt, grid: int, gap: float,
     u, v = _pad_grid(grid)
     cell = (2.0 * PAD_HALF_WIDTH / (grid - 1)) ** 2 / 12.0    # a sample stands for its cell
     full = float(np.sqrt(3.0 * (np.var(u) + cell)))
-    top = np.nanmin(np.where(np.isnan(d), np.inf, d), axis=1)
-    sup = np.isfinite(d) & (d <= top[:, None] + SUPPORT_WINDOW)            # (N, m)
-    sup &= np.isfinite(nt).all(axis=-1)
+    sup = pad_support(d, nt)                                                 # (N, m)
     cnt = sup.sum(axis=1)
     w = np.zeros((len(d), 2))
     good = cnt >= _MIN_SUPPORT
@@ -321,9 +348,67 @@ def patch_scales(tm, points, world_from_gripper, params: PatchParams = PatchPara
     (b, 2) float
         In [0, 1]: 1 for the full pad flat on a large face, 0 where it touches nothing.
     """
-    depth, tilt = pad_depths(tm, points, world_from_gripper, params.grid)
+    return pad_patches(tm, points, world_from_gripper, params)[0]
+
+
+def pad_patches(tm, points, world_from_gripper, params: PatchParams = PatchParams()
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return each contact's :func:`patch_scales`, and the faces its pad bears on, from one
+    cast of the pad's rays.
+
+    Returns
+    -------
+    scales : (b, 2) float
+    hit_faces : (b, 2, grid * grid) int
+        The face under each pad sample (-1: none).
+    support : (b, 2, grid * grid) bool
+        The samples that bear (:func:`pad_support`).
+    """
+    depth, tilt, hit = pad_depths(tm, points, world_from_gripper, params.grid, faces=True)
     w, full = patch_widths(depth, tilt, params.grid, params.gap, params.flat_curvature)
-    return np.minimum(np.sqrt(np.clip(w[..., 0] * w[..., 1], 0.0, None)) / full, 1.0)
+    scales = np.minimum(np.sqrt(np.clip(w[..., 0] * w[..., 1], 0.0, None)) / full, 1.0)
+    return scales, hit, pad_support(depth, tilt) & (hit >= 0)
+
+
+def pad_friction(face_mu, face_mu_var, hit_faces, support, mu, mu_var
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Return each contact's friction under its pad: the mean and variance over the faces
+    the pad bears on.
+
+    A pad resists sliding with ``sum_j mu_j f_j`` over the points it presses; where
+    on the support the normal force gathers is not known, so the friction is the
+    support's mean ``mu_j`` and its variance the faces' mean variance (their
+    estimates' error, shared within a material) plus the ``mu_j``'s own spread over
+    the support (the force may sit on any of them). A pad on one material gets that
+    material's mean and variance exactly; a pad across a boundary, a blend whose
+    variance grows with the two materials' difference. Contacts whose support has
+    fewer than six samples (the pad touches a point) keep ``mu, mu_var``.
+
+    Parameters
+    ----------
+    face_mu, face_mu_var : (F,) float
+        The mesh's per-face friction and variance.
+    hit_faces, support : (b, 2, m)
+        :func:`pad_patches`.
+    mu, mu_var : (b, 2) float
+        Each contact's own (nearest face's) friction and variance.
+
+    Returns
+    -------
+    mean, var : (b, 2) float
+    """
+    face_mu = np.asarray(face_mu, dtype=np.float64)
+    face_mu_var = np.asarray(face_mu_var, dtype=np.float64)
+    sup = np.asarray(support, dtype=bool)
+    idx = np.where(sup, hit_faces, 0)
+    n = sup.sum(axis=-1)
+    w = sup / np.maximum(n, 1)[..., None]
+    m_j = face_mu[idx]
+    mean = (w * m_j).sum(axis=-1)
+    var = (w * face_mu_var[idx]).sum(axis=-1) + (w * (m_j - mean[..., None]) ** 2).sum(axis=-1)
+    ok = n >= _MIN_SUPPORT
+    return (np.where(ok, mean, np.asarray(mu, dtype=np.float64)),
+            np.where(ok, var, np.asarray(mu_var, dtype=np.float64)))
 
 
 def torsion_levers(tm, points, world_from_gripper, contact_radius: float,

@@ -24,7 +24,7 @@ from .quality import QualityParams
 
 __all__ = ["HoldParams", "DEFAULT_GRIP_FORCE", "MAX_GRIP_FORCE", "GRAVITY",
            "PANDA_START_ROTATION", "DEFAULT_COM_SPREAD", "DEFAULT_MU_MODEL_SD", "DEFAULT_N_COM",
-           "TORSION_MODELS", "DEFAULT_TORSION_MODEL"]
+           "TORSION_MODELS", "DEFAULT_TORSION_MODEL", "DEFAULT_PAD_FRICTION"]
 
 #: Grip force (N) of the trial (the paper's 20 N, the Panda's finger limit).
 DEFAULT_GRIP_FORCE = 20.0
@@ -64,6 +64,16 @@ TORSION_MODELS = ("uniform", "patch")
 #: hold's rose (0.79 -> 0.83): not better, so not the default (README, "Torsion where the
 #: pad does not lie flat").
 DEFAULT_TORSION_MODEL = "uniform"
+
+
+#: The default of :attr:`HoldParams.pad_friction`: on. Chosen on the tuning objects
+#: (generated, uneven density, seeds 0-29: 284 executed grasps) by p_hold's log loss,
+#: 0.842 with the pad's friction against 0.864 with the nearest face's (AUC 0.756 against
+#: 0.744); on the held-out seeds 1000-1029 (279 grasps) 1.167 against 1.172
+#: (``benchmarks/tune_hold.py pad-friction``, ``benchmarks/results/pad_friction.json``).
+#: The pad spans 17 x 17 mm; across a material boundary the contact point's friction is
+#: not the one the pad gets.
+DEFAULT_PAD_FRICTION = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,6 +135,11 @@ class HoldParams:
         :class:`grasp_service.contact_patch.PatchParams`).
     patch_flat_curvature : float
         The patch model's flatness limit (1/m, ``PatchParams.flat_curvature``).
+    pad_friction : bool
+        With the ``patch`` model, each contact's friction (the hold margin's, through
+        the friction mode, and p_hold's mean and variance) is that of the faces its pad
+        bears on (:func:`grasp_service.contact_patch.pad_friction`) instead of the
+        nearest face's. :data:`DEFAULT_PAD_FRICTION`. No effect with ``uniform``.
     """
 
     grip_force: float = DEFAULT_GRIP_FORCE
@@ -146,6 +161,7 @@ class HoldParams:
     patch_gap: float = PatchParams.gap
     patch_floor: float = PatchParams.floor
     patch_flat_curvature: float = PatchParams.flat_curvature
+    pad_friction: bool = DEFAULT_PAD_FRICTION
 
     def patch_params(self) -> PatchParams:
         """Return the patch model's :class:`~grasp_service.contact_patch.PatchParams`."""
@@ -175,6 +191,9 @@ class HoldParams:
                              code="format")
         object.__setattr__(self, "start_rotation", R)
         object.__setattr__(self, "density_range", check_density_range(self.density_range))
+        if not isinstance(self.pad_friction, bool | np.bool_):
+            raise InputError(f"pad_friction: expected true or false, got "
+                             f"{self.pad_friction!r}", field="pad_friction", code="format")
         if not isinstance(self.material_com, bool | np.bool_):
             raise InputError(f"material_com: expected true or false, got "
                              f"{self.material_com!r}", field="material_com", code="format")

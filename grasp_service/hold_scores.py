@@ -27,8 +27,9 @@ from .hold_probability import (
 )
 from .object_mass import MassEstimate, com_hypotheses, estimate_mass
 
-__all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "check_rank", "score_contacts",
-           "score_grasps", "rank_order", "hold_summary"]
+__all__ = ["RANKINGS", "P_HOLD_PREDICTS", "HoldScores", "PadModel", "check_rank",
+           "score_contacts", "score_grasps", "patch_levers", "pad_model", "rank_order",
+           "hold_summary"]
 
 #: What a plan may be ranked by.
 RANKINGS = ("quality", "hold", "p_hold")
@@ -236,11 +237,13 @@ def score_grasps(mesh: FrictionMesh, grasps, *, friction: str | FrictionMode | N
     points = np.stack([g.contacts for g in grasps])
     faces = _nearest_faces(mesh, points.reshape(-1, 3)).reshape(-1, 2)
     mean, var = mesh.face_mu[faces], mesh.face_mu_var[faces]
-    mu = np.stack([md.contact_mu(mean[i], var[i]) for i, md in enumerate(modes)])
     poses = np.stack([g.pose for g in grasps])
+    pad = pad_model(mesh, points, poses, params, mean, var)
+    if pad is not None:
+        mean, var = pad.mu, pad.mu_var
+    mu = np.stack([md.contact_mu(mean[i], var[i]) for i, md in enumerate(modes)])
     scores = score_contacts(points, np.stack([g.normals for g in grasps]), mu, mean, var,
-                            poses, mass, params,
-                            finger=patch_levers(mesh.mesh, points, poses, params))
+                            poses, mass, params, finger=None if pad is None else pad.finger)
     out = [replace(g, hold=float(scores.hold[i]), p_hold=float(scores.p_hold[i]))
            for i, g in enumerate(grasps)]
     return out, mass
@@ -252,12 +255,57 @@ def patch_levers(tm, points, world_from_gripper, params: HoldParams) -> np.ndarr
     uniform model."""
     if params.torsion_model != "patch":
         return None
-    from .contact_patch import patch_scales, torsion_levers
+    from .contact_patch import patch_scales
 
-    patch = params.patch_params()
-    rho = patch_scales(tm, points, world_from_gripper, patch)
-    return np.stack([torsion_levers(tm, points, world_from_gripper, params.contact_radius,
-                                    patch, scales=rho), params.patch_radius * rho], axis=-1)
+    rho = patch_scales(tm, points, world_from_gripper, params.patch_params())
+    return _levers(rho, params)
+
+
+def _levers(rho: np.ndarray, params: HoldParams) -> np.ndarray:
+    """Return the torsion lever and pad half-size ``(b, 2, 2)`` of patch scales ``rho``."""
+    from .contact_patch import torsion_levers
+
+    lever = torsion_levers(None, None, None, params.contact_radius, params.patch_params(),
+                           scales=rho)
+    return np.stack([lever, params.patch_radius * rho], axis=-1)
+
+
+@dataclass(frozen=True)
+class PadModel:
+    """What the patch model gives each contact of ``b`` grasps.
+
+    Attributes
+    ----------
+    finger : (b, 2, 2) float
+        Torsion lever and pad half-size (m), as :func:`patch_levers`.
+    mu, mu_var : (b, 2) float
+        The friction and its variance the hold model uses: the pad's
+        (:func:`grasp_service.contact_patch.pad_friction`) with ``pad_friction``, else
+        the contacts' own.
+    """
+
+    finger: np.ndarray
+    mu: np.ndarray
+    mu_var: np.ndarray
+
+
+def pad_model(mesh: FrictionMesh, points, world_from_gripper, params: HoldParams,
+              mu, mu_var, tm=None) -> PadModel | None:
+    """Return the patch model's levers and friction for contacts ``points (b, 2, 3)`` at
+    poses ``(b, 4, 4)`` with own friction ``mu, mu_var (b, 2)``, from one cast of the pads'
+    rays (on ``tm``, a ``trimesh.Trimesh`` of the mesh's geometry and face order, such as
+    the planner's cached one; default ``mesh.mesh``); None for the uniform model."""
+    if params.torsion_model != "patch":
+        return None
+    from .contact_patch import pad_friction, pad_patches
+
+    rho, hit, support = pad_patches(mesh.mesh if tm is None else tm, points,
+                                    world_from_gripper, params.patch_params())
+    mu = np.asarray(mu, dtype=np.float64)
+    mu_var = np.asarray(mu_var, dtype=np.float64)
+    if params.pad_friction:
+        mu, mu_var = pad_friction(mesh.face_mu, mesh.face_mu_var, hit, support, mu, mu_var)
+    return PadModel(_levers(rho, params), mu, mu_var)
 
 
 def _nearest_faces(mesh: FrictionMesh, points: np.ndarray, k: int = 8) -> np.ndarray:

@@ -21,7 +21,7 @@ from meshing.friction_mesh import FrictionMesh
 from .grasp import FrictionMode, Grasp
 from .gripper import PandaHand
 from .hold import DEFAULT_GRIP_FORCE, HoldParams
-from .hold_scores import check_rank, hold_summary, patch_levers, rank_order, score_contacts
+from .hold_scores import check_rank, hold_summary, pad_model, rank_order, score_contacts
 from .object_mass import MassEstimate, estimate_mass
 from .params import METRIC, SAMPLER
 from .planning_cache import PLANNING_CACHE, PlanningCache, build_structures
@@ -345,25 +345,32 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     hold = p_hold = p_full = None
     t_hold = time.perf_counter()
     patch = score_hold and hold_params.torsion_model == "patch"
+    # the patch model's levers and friction per candidate, computed once (NaN: not yet)
     levers = np.full((b, 2, 2), np.nan) if patch else None
+    hold_mu, hold_est, hold_var = pairs.mu.copy(), est_mu.copy(), var.copy()
 
-    def levers_of(sel):
-        """Each contact's torsion lever and pad half-size of candidates ``sel`` (patch
-        model), computed once."""
-        if levers is None:
-            return None
-        todo = sel[np.isnan(levers[sel, 0, 0])]
-        if len(todo):
-            levers[todo] = patch_levers(tm, pairs.points[todo], poses[todo, chosen[todo]],
-                                        hold_params)
-        return levers[sel]
+    def hold_inputs(sel):
+        """Return the hold model's (friction of the mode, estimated friction, its
+        variance, finger levers or None) for candidates ``sel``."""
+        if levers is not None:
+            todo = sel[np.isnan(levers[sel, 0, 0])]
+            if len(todo):
+                pad = pad_model(mesh, pairs.points[todo], poses[todo, chosen[todo]],
+                                hold_params, est_mu[todo], var[todo], tm=tm)
+                levers[todo] = pad.finger
+                hold_est[todo], hold_var[todo] = pad.mu, pad.mu_var
+                hold_mu[todo] = mode.contact_mu(pad.mu, pad.mu_var)
+        return (hold_mu[sel], hold_est[sel], hold_var[sel],
+                None if levers is None else levers[sel])
+
+    def score(sel, **kw):
+        mu_sel, est_sel, var_sel, finger = hold_inputs(sel)
+        return score_contacts(pairs.points[sel], pairs.normals[sel], mu_sel, est_sel,
+                              var_sel, poses[sel, chosen[sel]], mass, hold_params,
+                              finger=finger, **kw)
 
     if rank != "quality":  # every valid candidate is scored to be ranked
-        scores = score_contacts(pairs.points[idx], pairs.normals[idx], pairs.mu[idx],
-                                est_mu[idx], var[idx], poses[idx, chosen[idx]], mass,
-                                hold_params, probability=rank == "p_hold",
-                                contenders=top_k + _P_HOLD_MARGIN,
-                                finger=levers_of(idx))
+        scores = score(idx, probability=rank == "p_hold", contenders=top_k + _P_HOLD_MARGIN)
         hold, p_hold, p_full = scores.hold, scores.p_hold, scores.p_full
     t_hold = time.perf_counter() - t_hold
     order = rank_order(quality, hold, p_hold, rank)
@@ -380,10 +387,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         t_kept = time.perf_counter()
         some = picked[first]
         kept_p = kept_p.copy()
-        kept_p[first] = score_contacts(pairs.points[some], pairs.normals[some], pairs.mu[some],
-                                       est_mu[some], var[some], poses[some, chosen[some]],
-                                       mass, hold_params,
-                                       finger=levers_of(some)).p_hold
+        kept_p[first] = score(some).p_hold
         perm = rank_order(quality[keep], kept_hold, kept_p, rank)
         keep, kept_hold, kept_p = [keep[n] for n in perm], kept_hold[perm], kept_p[perm]
         t_hold += time.perf_counter() - t_kept
@@ -391,10 +395,7 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         kept_p = None
     if score_hold and len(keep) and (kept_hold is None or kept_p is None):
         t_kept = time.perf_counter()
-        scores = score_contacts(pairs.points[picked], pairs.normals[picked], pairs.mu[picked],
-                                est_mu[picked], var[picked], poses[picked, chosen[picked]],
-                                mass, hold_params,
-                                finger=levers_of(picked))
+        scores = score(picked)
         kept_hold = scores.hold if kept_hold is None else kept_hold
         kept_p = scores.p_hold
         if rank == "p_hold":  # the full estimates may reorder them
