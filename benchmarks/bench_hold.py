@@ -15,7 +15,7 @@ timed with 5000 samples (about 1000 valid candidates, every one scored). The
 target is judged on the hold stage's own clock (``timing["hold"]``): the rest of
 the plan is the same code with or without it. ``hold_stage_cpu_s`` is the CPU
 time of the planner's hold stage (``score_contacts`` and, with the patch model,
-``patch_levers``; single-threaded): on a
+``pad_model``; single-threaded): on a
 loaded machine the wall clocks grow with the load, the CPU time much less.
 The figures are medians of 5 seeds; the ratio is to the baseline in the same
 process, so a loaded machine still gives an honest ratio: each case's baseline plan
@@ -86,17 +86,18 @@ _score_contacts = planner_module.score_contacts
 planner_module.score_contacts = _timed_score_contacts
 
 
-def _timed_patch_levers(*args, **kw):
-    """The planner's torsion levers (the patch model's rays), CPU time to _HOLD_CPU too."""
+def _timed_pad_model(*args, **kw):
+    """The planner's patch model (the pads' rays: levers and friction), CPU time to
+    _HOLD_CPU too."""
     c0 = time.thread_time()
     try:
-        return _patch_levers(*args, **kw)
+        return _pad_model(*args, **kw)
     finally:
         _HOLD_CPU[0] += time.thread_time() - c0
 
 
-_patch_levers = planner_module.patch_levers
-planner_module.patch_levers = _timed_patch_levers
+_pad_model = planner_module.pad_model
+planner_module.pad_model = _timed_pad_model
 
 
 def _median_plan(mesh, n_samples=1000, paired=False, **kw) -> tuple:
