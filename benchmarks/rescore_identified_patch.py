@@ -42,17 +42,9 @@ EXACT_GAP, EXACT_FLAT = 3.16e-7, 5.0
 
 
 def _runs(folder: str):
-    finger, runs = None, []
-    for line in open(Path(folder, "runs.jsonl")):
-        doc = json.loads(line)
-        if doc["kind"] == "finger_check":
-            finger = doc["doc"]["fitted_finger"]
-        elif doc["kind"] == "run" and doc["doc"]["calibration"]:
-            runs.append(doc["doc"])
-    if finger is None or not runs or any("mesh_ply_b64" not in r for r in runs):
-        raise SystemExit(f"{folder}: needs a study's runs.jsonl with its finger check and the "
-                         "runs' meshes (fgrasp experiment grasps, full run)")
-    return finger, runs
+    from fgrasp_app.experiment.grasp_study import read_journal
+
+    return read_journal(folder)
 
 
 def rescore(folder: str) -> dict:

@@ -425,18 +425,13 @@ def study_pad_friction(folder: str) -> dict:
     import base64
 
     from fgrasp_app.experiment.grasp_stats import roc_auc
+    from fgrasp_app.experiment.grasp_study import read_journal
     from grasp_service.grasp import Grasp
     from grasp_service.hold import HoldParams
     from grasp_service.hold_scores import score_grasps
     from meshing.friction_mesh import FrictionMesh
 
-    finger, runs = None, []
-    for line in open(Path(folder, "runs.jsonl")):
-        doc = json.loads(line)
-        if doc["kind"] == "finger_check":
-            finger = doc["doc"]["fitted_finger"]
-        elif doc["kind"] == "run" and doc["doc"]["calibration"]:
-            runs.append(doc["doc"])
+    finger, runs = read_journal(folder)
     out = {}
     for on in (False, True):
         params = HoldParams(grip_force=20.0, contact_radius=finger["torsion_radius"],

@@ -44,8 +44,8 @@ from robot_bridge.objects.strokes import hand_placed_stroke, hand_press_directio
 from .grasp_stats import reliability_bins, roc_auc, stratified_sample, success_cell
 from .runner import select_low_side, shifted_stroke
 
-__all__ = ["StudyConfig", "run_grasp_study", "summarise", "study_targets", "RANKINGS",
-           "SANITY", "QUICK_OBJECTS"]
+__all__ = ["StudyConfig", "run_grasp_study", "read_journal", "summarise", "study_targets",
+           "RANKINGS", "SANITY", "QUICK_OBJECTS"]
 
 #: The sanity check's label: the paper's selection, built to fail.
 SANITY = "uniform_low_side"
@@ -330,6 +330,37 @@ def run_grasp_study(client, backend_factory, objects, config: StudyConfig = Stud
                                "density_range": list(hp.density_range)}
     metrics["seconds_total"] = round(time.perf_counter() - t_all, 1)
     return metrics
+
+
+def read_journal(folder) -> tuple[dict, list[dict]]:
+    """Return a full study's identified finger and its runs with calibration trials, from
+    ``folder/runs.jsonl`` (the ``journal`` of :func:`run_grasp_study`), for re-scoring its
+    trials offline (each run keeps its mesh, ``mesh_ply_b64``).
+
+    Raises
+    ------
+    InputError
+        No such journal, or one without a finger check or without runs that kept their
+        meshes and calibration trials.
+    """
+    import os
+
+    path = os.path.join(os.fspath(folder), "runs.jsonl")
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: no such file (the runs.jsonl of fgrasp experiment grasps "
+                         f"-o DIR)", field="study", code="missing")
+    finger, runs = None, []
+    with open(path) as fh:
+        for line in fh:
+            doc = json.loads(line)
+            if doc["kind"] == "finger_check":
+                finger = doc["doc"]["fitted_finger"]
+            elif doc["kind"] == "run" and doc["doc"]["calibration"]:
+                runs.append(doc["doc"])
+    if finger is None or not runs or any("mesh_ply_b64" not in r for r in runs):
+        raise InputError(f"{path}: needs a full study's journal, with its finger check and the "
+                         f"runs' meshes and calibration trials", field="study", code="format")
+    return finger, runs
 
 
 def _run_line(run: dict) -> str:

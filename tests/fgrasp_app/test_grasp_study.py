@@ -11,7 +11,14 @@ from fgrasp_app.experiment.grasp_stats import (
     success_cell,
     wilson,
 )
-from fgrasp_app.experiment.grasp_study import SANITY, StudyConfig, study_targets, summarise
+from fgrasp_app.experiment.grasp_study import (
+    SANITY,
+    StudyConfig,
+    read_journal,
+    study_targets,
+    summarise,
+)
+from fgrasp_core.checks import InputError
 
 
 def test_wilson_interval_known_values():
@@ -150,3 +157,28 @@ def test_the_p_hold_ranking_auc_breaks_p_hold_ties_by_hold():
     assert auc["p_hold_ranking"] == pytest.approx(4.5 / 6)
     assert auc["p_hold"] == pytest.approx(4.0 / 6)   # p ties at 1.0 count half
     assert auc["p_hold_decided"] == pytest.approx(0.8)
+
+
+def _journal(tmp_path, lines) -> str:
+    (tmp_path / "runs.jsonl").write_text("".join(json.dumps(d) + "\n" for d in lines))
+    return str(tmp_path)
+
+
+def test_read_journal_returns_the_finger_and_the_runs_with_trials(tmp_path):
+    finger = {"torsion_radius": 0.0139, "patch_radius": 0.0139, "torsion_model": "patch"}
+    run = {"object": "brush", "calibration": [{"success": True}], "mesh_ply_b64": "cGx5"}
+    empty = {"object": "rasp", "calibration": [], "mesh_ply_b64": ""}
+    folder = _journal(tmp_path, [{"kind": "finger_check", "doc": {"fitted_finger": finger}},
+                                 {"kind": "run", "doc": run}, {"kind": "run", "doc": empty}])
+    got_finger, runs = read_journal(folder)
+    assert got_finger == finger
+    assert [r["object"] for r in runs] == ["brush"]
+
+
+def test_read_journal_names_a_missing_or_partial_journal(tmp_path):
+    with pytest.raises(InputError, match="runs.jsonl: no such file"):
+        read_journal(tmp_path / "nothing")
+    run = {"object": "brush", "calibration": [{"success": True}], "mesh_ply_b64": "cGx5"}
+    folder = _journal(tmp_path, [{"kind": "run", "doc": run}])   # no finger check
+    with pytest.raises(InputError, match="needs a full study's journal"):
+        read_journal(folder)
