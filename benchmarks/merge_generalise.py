@@ -30,8 +30,20 @@ def _study(path: str) -> dict:
     return d.get("generalise", d)
 
 
-def figures(summary: dict, budget: int) -> dict:
-    """Return the figures the generalisation targets name, from a :func:`summarise` result."""
+def sampled(rows: list[dict]) -> dict:
+    """Return how many objects had every material touched by a stroke (failed runs count
+    as not), and how many materials no stroke touched on the runs that ran."""
+    ok = [r for r in rows if r.get("ok")]
+    return {"objects_every_material_sampled": sum(all(m["touched"] for m in r["materials"])
+                                                  for r in ok),
+            "never_touched_materials": sum(not m["touched"] for r in ok
+                                           for m in r["materials"]),
+            "n_objects": len(rows)}
+
+
+def figures(summary: dict, budget: int, rows: list[dict] | None = None) -> dict:
+    """Return the figures the generalisation targets name, from a :func:`summarise` result
+    (and, given the ``rows``, :func:`sampled`'s)."""
     m = summary[f"mae_unexplored_after_{budget}"]
     u = summary["untouched"]
     return {"median_mae_unexplored": m["median"], "p90_mae_unexplored": m["p90"],
@@ -39,7 +51,8 @@ def figures(summary: dict, budget: int) -> dict:
             "within_2sd_pooled_ok": summary["within_2sd_pooled_ok"],
             "n_failed": summary["n_failed"],
             "untouched_meeting_3x": f"{u['n_meeting']} of {len(u['ratios'])}",
-            "untouched_min_ratio": u["min_ratio"]}
+            "untouched_min_ratio": u["min_ratio"],
+            **({} if rows is None else sampled(rows))}
 
 
 def main() -> int:
@@ -62,13 +75,13 @@ def main() -> int:
            "held_out": all(s["held_out"] for s in studies), "rows": rows,
            "summary": summarise(rows, budget),
            "seconds_total": sum(s["seconds_total"] for s in studies)}
-    out["figures"] = figures(out["summary"], budget)
+    out["figures"] = figures(out["summary"], budget, rows)
     if args.before:
         b = _study(args.before)
         brows = [r for r in b["rows"] if r["seed"] in set(seeds)]
         if len(brows) == len(rows):
             out["before"] = {"file": args.before,
-                             "figures": figures(summarise(brows, budget), budget)}
+                             "figures": figures(summarise(brows, budget), budget, brows)}
     Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
     print(json.dumps({"seeds": out["seeds"], "figures": out["figures"],
                       "before": out.get("before")}, indent=1))

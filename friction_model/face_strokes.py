@@ -218,6 +218,7 @@ def _check_all(params: PlannerParams) -> tuple[float, float, np.ndarray, np.ndar
         raise InputError(f"focus_weight must be a finite number >= 0, got "
                          f"{params.focus_weight!r}", field="focus_weight", code="range")
     check_positive(params.focus_radius, "focus_radius")
+    check_positive(params.informed_sd, "informed_sd")
     return geometry
 
 

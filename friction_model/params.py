@@ -321,6 +321,13 @@ class PlannerParams:
                                    "are a stray point at the finger's edge)")
     revisit_weight: float = param(0.0, "in [0, 1]: the gain left in a region a stroke touched "
                                     "(0: touching it again teaches nothing)")
+    informed_sd: float = param(
+        0.2, "friction SD a region a stroke informs is expected to reach, when the explored "
+        "regions are known worse (a first stroke that kept 3-5 samples leaves them at SD "
+        "0.4-0.6, and informing a region would otherwise remove nothing anywhere, so the "
+        "second stroke went back to the material already touched): the median predicted SD "
+        "of the touched materials after the first stroke on the tuning seeds (0.20, seeds "
+        "0-29, benchmarks/diagnose_strokes.py)", "tuned")
     focus_weight: float = param(4.0, ">= 0: extra weight of the variance near a focus point "
                                   "(1 + w exp(-d^2 / 2 r^2)), e.g. a planned grasp's contact")
     focus_radius: float = param(0.03, "m: the focus weight's spread, and how near a focus point "
@@ -368,11 +375,20 @@ class SideStrokeParams:
                                 "round, a mug's glaze read 0.14 for 0.10")
     same_face: float = param(0.7, "cosine above which two face normals are one face (45 deg)")
     side_score_ratio: float = param(
-        1.0, "after the first stroke a side face's best proposal replaces the top's when it "
-        "removes more than this times the top's area-weighted variance (inf: the top always "
-        "wins while a stroke fits there, the first round's rule); 1, a priori: both scores "
+        1.0, "after the first stroke a face's best proposal (a side face's, a short top "
+        "stroke's) replaces the one kept before it in the order of preference when it "
+        "removes more than this times that one's area-weighted variance (inf: the top always "
+        "wins while a stroke fits there, the first round's rule); 1, a priori: the scores "
         "are the same quantity over the same estimate; kept after the tuning-seed study "
         "(seeds 0-29) against the first round's rule", "physics")
+    fallback_score_ratio: float = param(
+        2.0, "after the first stroke a fallback (a tier of faces and lengths the first-fit "
+        "rule leaves untried once an earlier one fits: the side faces further round, the "
+        "short top strokes) replaces the proposal kept when it removes more than this times "
+        "its area-weighted variance; the material the first stroke left out is often "
+        "reachable only there (benchmarks/diagnose_strokes.py, seeds 0-29), but such a "
+        "stroke is pressed obliquely or is short and keeps fewer samples; inf: the first tier "
+        "that fits only, the rule before", "tuned")
     retries: int = param(3, "proposals tried again when the robot refuses a stroke")
     short_length: float = param(0.025, "m: the shortest top stroke, tried when nothing longer "
                                     "fits (a 2.5 cm chord of a 6 cm bend leaves its ridge by "

@@ -60,7 +60,8 @@ def region_gains(estimated: EstimatedCloud, touched_xyz, params: PlannerParams =
     A region counts as touched when a point of it is explored, or lies within
     ``params.finger_radius`` + 2 mm of ``touched_xyz`` (k, 3); a touched region
     gives ``params.revisit_weight`` times its gain. Informed, a region becomes as
-    well known as the explored ones are now (their median variance). Near
+    well known as the explored ones are now (their median variance), or as
+    ``params.informed_sd`` when they are known worse. Near
     ``focus_xyz`` (f, 3) the variance is weighted by ``1 + focus_weight *
     exp(-d^2 / (2 focus_radius^2))``.
     """
@@ -76,8 +77,11 @@ def region_gains(estimated: EstimatedCloud, touched_xyz, params: PlannerParams =
                                           + 0.002)[0]
         touched |= np.bincount(ridx, np.isfinite(near).astype(float), r) > 0
     var = estimated.mu_var
-    # a region a stroke informs becomes as well known as the explored ones are now
+    # a region a stroke informs becomes as well known as the explored ones are now, or as
+    # a stroke that kept its samples makes it when they are known worse (a stroke of a
+    # few samples leaves them as unknown as the rest, and no region would gain)
     known = float(np.median(var[estimated.explored])) if estimated.explored.any() else 0.0
+    known = min(known, float(params.informed_sd) ** 2)
     a = point_areas(xyz, params.voxel_size)
     w = np.ones(len(xyz))
     if focus_xyz is not None and len(focus_xyz):

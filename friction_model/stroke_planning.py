@@ -53,10 +53,15 @@ def plan_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *, s
     side face the robot can press, at least ``side.min_side_height`` above the
     table; failing both, a short top stroke (``side.short_length``, then
     ``side.shortest_length`` with ``side.shortest_margin`` margins). After the
-    first stroke (``strokes`` not empty) the best side proposal replaces the top's
-    when its score (the area-weighted variance it removes) is more than
-    ``side.side_score_ratio`` times the top's: a band round the side that no
-    stroke touched beats a top already stroked.
+    first stroke (``strokes`` not empty) the faces compete: in the order of
+    preference below (the top, the side faces facing the base, those further round,
+    the short top strokes) a proposal replaces the one kept when its score (the
+    area-weighted variance it removes) is more than ``side.side_score_ratio`` times
+    that one's, and a fallback (a tier the first-fit rule leaves untried once an
+    earlier one fits) when it is more than ``side.fallback_score_ratio`` times: a
+    band round the side, or the end of a bent tube only a short stroke fits on,
+    that no stroke touched beats a top already stroked (``fallback_score_ratio``
+    inf: the first tier that fits only).
 
     Side faces: first those facing the robot's base (at the origin) and turned
     ``side.side_turn`` deg either way, with normals within ``side.side_angle`` of
@@ -192,18 +197,23 @@ def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStroke
         top_p = on(params, TOP)
     except InputError as exc:
         first = exc
-    # after the first stroke the side faces compete with the top on the variance a stroke
-    # removes: a top of one colour already stroked teaches nothing, a band round the side
-    # may be the material no stroke has touched
+    # after the first stroke the faces compete on the variance a stroke removes: a top of
+    # one colour already stroked teaches nothing, a band round the side may be the
+    # material no stroke has touched
     strokes = call.get("strokes")
-    compare = (top_p is not None and not random and math.isfinite(side.side_score_ratio)
+    compare = (not random and math.isfinite(side.side_score_ratio)
                and strokes is not None and len(strokes) > 0)
     if top_p is not None and not compare:
         return top_p
+    # every tier of faces and lengths, not only the first that fits, once a stroke was
+    # made: the faces further round and the short top strokes may reach what it left
+    every = compare and math.isfinite(side.fallback_score_ratio)
     lo, hi = check_length(params.length)
     user_reach = check_reach(params.reach)
     colours = None
-    best, best_key = None, None
+    # the best of each tier tried, in order of preference, and whether the first-fit
+    # rule would have left it untried (a fallback)
+    tiers: list[tuple[StrokeProposal, bool]] = []
     # the faces looking at the base first, pressed square; failing them (a small curved
     # object: a duck, a lying bent tube) the faces further round, with a wider band of
     # normals (the robot follows a face up to max_press_tilt from the press)
@@ -211,8 +221,9 @@ def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStroke
     facing = (0.0, -side.side_turn, side.side_turn)
     for turns, angle in ((facing, side.side_angle), (tuple(side.wide_turns), side.side_angle),
                          (facing + tuple(side.wide_turns), side.wide_side_angle)):
-        if best is not None:
+        if tiers and not every:
             break
+        best, best_key = None, None
         for floor in (side.level_hand_height, side.min_side_height):
             if top < floor + side.side_min_length:
                 continue  # no side stroke fits above this floor
@@ -244,10 +255,9 @@ def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStroke
                                              end=p.end + side.side_offset * up), key
             if best is not None and random:
                 break  # the baseline draws where it can, level first; no colour preference
-    if top_p is not None:
-        return best if best is not None and best.score > side.side_score_ratio * top_p.score \
-            else top_p
-    if best is None and lo > side.short_length:
+        if best is not None:
+            tiers.append((best, bool(tiers)))
+    if (every or (top_p is None and not tiers)) and lo > side.short_length:
         # a curved object with neither a flat top nor a flat side (a bent tube lying, a
         # duck): a short stroke along the top still fits where a 4 cm chord leaves it,
         # and failing that a 2 cm one with 5 mm margins
@@ -256,9 +266,22 @@ def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStroke
             face = replace(params, length=(short, max(hi, short)),
                            **({} if margin is None else {"margin": margin}))
             try:
-                return on(face, TOP)
+                tiers.append((on(face, TOP), top_p is not None or bool(tiers)))
             except InputError:
-                pass
-    if best is None:
+                continue
+            if not every:
+                break
+    pool = ([] if top_p is None else [(top_p, False)]) + tiers
+    if not pool:
         raise first
-    return best
+    if not compare:
+        return pool[0][0]
+    # a proposal later in the order of preference replaces the one kept when it removes
+    # more than side_score_ratio times its variance, a fallback (further round, shorter:
+    # pressed obliquely, fewer samples) fallback_score_ratio times
+    chosen = pool[0][0]
+    for p, fallback in pool[1:]:
+        ratio = side.fallback_score_ratio if fallback else side.side_score_ratio
+        if p.score > ratio * chosen.score:
+            chosen = p
+    return chosen

@@ -9,7 +9,9 @@ import pytest
 from friction_model import EstimatedCloud, InputError, PointCloud
 from friction_model.face_strokes import propose_stroke
 from friction_model.params import SIDE, PlannerParams
+from friction_model.stroke_gain import region_gains
 from friction_model.stroke_planning import plan_random_stroke, plan_stroke, side_face_normals
+from friction_model.uncertainty import point_areas
 from tests.friction_model.friction_scenes import cup_estimate
 
 CUP_AXIS = np.array([0.5, 0.0])  # cup_estimate's axis (x, y), m
@@ -142,3 +144,118 @@ def test_after_a_stroke_a_side_face_no_stroke_touched_beats_a_known_top():
     old = plan_stroke(est, strokes=stroke, touched_xyz=touched, seed=0,
                       side=replace(SIDE, side_score_ratio=float("inf")))
     assert old.up[2] > 0.99
+
+
+def _box_blue_side(n=16000, seed=0, known_var=1e-4):
+    """An EstimatedCloud of a 10 cm box 9 cm tall at x 0.5, red but for its +y side (blue,
+    SD 0.6), and the one stroke along its top that made red known (variance
+    ``known_var``: the colour model spreads one touch of red over all of it). The blue
+    side is turned 90 deg from facing the robot's base (at the origin): the faces facing
+    it are red."""
+    rng = np.random.default_rng(seed)
+    top = np.c_[rng.uniform(0.45, 0.55, n // 2), rng.uniform(-0.05, 0.05, n // 2),
+                np.full(n // 2, 0.09)]
+    k = n // 8
+    side, blue = [], []
+    for axis, value in ((0, 0.45), (0, 0.55), (1, -0.05), (1, 0.05)):
+        p = np.c_[rng.uniform(0.45, 0.55, k), rng.uniform(-0.05, 0.05, k),
+                  rng.uniform(0.004, 0.088, k)]
+        p[:, axis] = value
+        side.append(p)
+        blue.append(np.full(k, axis == 1 and value > 0))
+    xyz = np.vstack([top, *side]) + rng.normal(0, 3e-4, (n, 3))
+    is_blue = np.r_[np.zeros(n // 2, bool), *blue]
+    rgb = np.where(is_blue[:, None], [0.1, 0.1, 0.8], [0.8, 0.1, 0.1])
+    on_top = np.r_[np.ones(n // 2, bool), np.zeros(n - n // 2, bool)]
+    region = (np.floor(xyz[:, 0] / 0.02) * 1000 + np.floor(xyz[:, 1] / 0.02) * 10
+              + np.floor(xyz[:, 2] / 0.02) + 5000 * on_top + 7000 * is_blue).astype(int)
+    stroke = np.array([[[0.46, 0.0, 0.09], [0.54, 0.0, 0.09]]])
+    touched = np.linspace(stroke[0, 0], stroke[0, 1], 40)
+    explored = np.isin(region, region[np.linalg.norm(
+        xyz[:, None] - touched[None, ::4], axis=2).min(axis=1) < 0.006])
+    est = EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.4),
+                         np.where(is_blue, 0.36, known_var), region, explored)
+    return est, stroke, touched, is_blue
+
+
+def _on_blue(est, is_blue, p, radius=0.006):
+    """Share of the proposal's line within ``radius`` of a blue point, over its length."""
+    line = np.linspace(p.start, p.end, 30)
+    d = np.linalg.norm(line[:, None] - est.cloud.xyz[is_blue][None], axis=2).min(axis=1)
+    return float(np.mean(d < radius))
+
+
+def test_after_a_stroke_the_colour_it_missed_is_stroked_on_a_face_further_round():
+    est, stroke, touched, is_blue = _box_blue_side()
+    p = plan_stroke(est, QUICK, strokes=stroke, touched_xyz=touched, seed=0)
+    # the blue +y side, 90 deg round from facing the base, pressed sideways along -y
+    assert p.up @ [0.0, 1.0, 0.0] > 0.99
+    assert _on_blue(est, is_blue, p) == 1.0
+    assert p.score > 0
+    assert p.new_regions
+    # the rule before: only the first tier of faces that fits (the red ones facing the
+    # base) competes with the top, and neither teaches anything: red again
+    old = plan_stroke(est, QUICK, strokes=stroke, touched_xyz=touched, seed=0,
+                      side=replace(SIDE, fallback_score_ratio=float("inf")))
+    assert _on_blue(est, is_blue, old) == 0.0
+
+
+def test_a_first_stroke_of_few_samples_still_leaves_a_gain_off_its_line():
+    # the first stroke kept a few samples: what it touched is known as badly as the rest
+    # (SD 0.6); a region informed is expected to reach informed_sd, so every region off
+    # the stroke still gains and the second stroke leaves the first one's line
+    est, stroke, touched, is_blue = _box_blue_side(known_var=0.36)
+    g = region_gains(est, touched, QUICK)
+    assert np.all(g.var_gain[~g.new] == 0)                       # touched: nothing left
+    assert g.var_gain[g.new].min() > 0
+    sd_informed = QUICK.informed_sd
+    area = np.bincount(g.region_index, point_areas(est.cloud.xyz, QUICK.voxel_size))
+    np.testing.assert_allclose(g.var_gain[g.new], area[g.new] * (0.36 - sd_informed ** 2))
+    p = plan_stroke(est, QUICK, strokes=stroke, touched_xyz=touched, seed=0)
+    assert p.score > 0
+    assert set(p.regions) == set(p.new_regions)                   # off the first line
+    # informed only as well as the explored ones are (the rule before): nothing gains
+    # anywhere, and the choice is left to the tie-breaks
+    old = replace(QUICK, informed_sd=1e3)
+    assert np.all(region_gains(est, touched, old).var_gain == 0)
+    assert plan_stroke(est, old, strokes=stroke, touched_xyz=touched, seed=0).score == 0
+
+
+def test_informed_sd_must_be_positive():
+    est, stroke, touched, _ = _box_blue_side(n=4000)
+    for bad in (0.0, -0.1, float("nan")):
+        with pytest.raises(InputError, match="informed_sd") as exc:
+            plan_stroke(est, replace(QUICK, informed_sd=bad), strokes=stroke, seed=0)
+        assert exc.value.field == "informed_sd"
+
+
+def _domed_cylinder(n=20000, seed=0):
+    """An EstimatedCloud of a cylinder 4 cm in radius, 7 cm tall, under a hemispherical
+    dome (no flat top a 4 cm stroke fits on), at (0.5, 0, 0); before any stroke."""
+    rng = np.random.default_rng(seed)
+    m = int(n * 0.6)
+    theta = rng.uniform(0.0, 2 * np.pi, n)
+    z = rng.uniform(0.004, 0.07, m)
+    wall = np.c_[0.5 + 0.04 * np.cos(theta[:m]), 0.04 * np.sin(theta[:m]), z]
+    phi = np.arccos(rng.uniform(0.0, 1.0, n - m))          # uniform over the dome's area
+    dome = np.c_[0.5 + 0.04 * np.sin(phi) * np.cos(theta[m:]),
+                 0.04 * np.sin(phi) * np.sin(theta[m:]), 0.07 + 0.04 * np.cos(phi)]
+    xyz = np.vstack([wall, dome]) + rng.normal(0.0, 3e-4, (n, 3))
+    region = (np.floor(np.arctan2(xyz[:, 1], xyz[:, 0] - 0.5) / 0.5) * 10
+              + np.floor(xyz[:, 2] / 0.02)).astype(np.int64)
+    rgb = np.where((xyz[:, 2] > 0.04)[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    return EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), np.full(n, 0.3), region,
+                          np.zeros(n, bool))
+
+
+def test_a_curved_object_with_no_flat_top_gets_a_side_stroke():
+    est = _domed_cylinder()
+    with pytest.raises(InputError, match="fits on the object's top surface"):
+        propose_stroke(est, QUICK, seed=0)
+    p = plan_stroke(est, QUICK, seed=0)
+    assert abs(p.up[2]) < 0.2                                   # pressed sideways
+    assert np.linalg.norm(p.end - p.start) >= SIDE.side_min_length - 1e-9
+    assert min(p.start[2], p.end[2]) >= SIDE.min_side_height - 1e-9
+    for end in (p.start, p.end):                                # on the wall
+        assert np.linalg.norm(end[:2] - CUP_AXIS) == pytest.approx(0.04 + SIDE.side_offset,
+                                                                   abs=0.003)
