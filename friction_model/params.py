@@ -387,8 +387,10 @@ class SideStrokeParams:
         "short top strokes) replaces the proposal kept when it removes more than this times "
         "its area-weighted variance; the material the first stroke left out is often "
         "reachable only there (benchmarks/diagnose_strokes.py, seeds 0-29), but such a "
-        "stroke is pressed obliquely or is short and keeps fewer samples; inf: the first tier "
-        "that fits only, the rule before", "tuned")
+        "stroke is pressed obliquely or is short and keeps fewer samples; chosen on the "
+        "tuning seeds 0-29 among 1, 2 and 4: mean unexplored MAE after two strokes 0.165, "
+        "0.160, 0.166 (inf, the first tier that fits only, the rule before: 0.168), objects "
+        "with every material sampled 19, 18, 19 (15)", "tuned")
     retries: int = param(3, "proposals tried again when the robot refuses a stroke")
     short_length: float = param(0.025, "m: the shortest top stroke, tried when nothing longer "
                                     "fits (a 2.5 cm chord of a 6 cm bend leaves its ridge by "
