@@ -157,6 +157,23 @@ def _avoid(refused, up, side: SideStrokeParams):
     return np.concatenate(ends) if ends else np.zeros((0, 3))
 
 
+def _no_face(top_error: InputError, top: float, lo: float, side: SideStrokeParams
+             ) -> InputError:
+    """Return the error of an object no face of which takes a stroke: the top's, then why
+    no side face and no short top stroke did (``top``: the cloud's highest point, m)."""
+    lowest = side.min_side_height + side.side_min_length
+    why_side = (f"the object is {top:.3f} m tall and a side stroke needs "
+                f"{lowest:.3f} m (min_side_height {side.min_side_height:g} m + "
+                f"side_min_length {side.side_min_length:g} m)" if top < lowest else
+                f"no side face has a straight stretch of {side.side_min_length:g} m above "
+                f"{side.min_side_height:g} m that the finger can follow")
+    short = "" if lo <= side.short_length else (
+        f"; nor does a short top stroke of {side.short_length:g} or "
+        f"{side.shortest_length:g} m")
+    return InputError(f"{top_error} (no side stroke either: {why_side}{short})",
+                      field=top_error.field or "length", code="range")
+
+
 def _region_colours(estimated: EstimatedCloud, color_tolerance: float) -> dict:
     """Return ``{region label: colour class}`` of the cloud's regions."""
     labels = np.unique(estimated.region)
@@ -273,7 +290,7 @@ def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStroke
                 break
     pool = ([] if top_p is None else [(top_p, False)]) + tiers
     if not pool:
-        raise first
+        raise _no_face(first, top, lo, side)
     if not compare:
         return pool[0][0]
     # a proposal later in the order of preference replaces the one kept when it removes

@@ -259,3 +259,25 @@ def test_a_curved_object_with_no_flat_top_gets_a_side_stroke():
     for end in (p.start, p.end):                                # on the wall
         assert np.linalg.norm(end[:2] - CUP_AXIS) == pytest.approx(0.04 + SIDE.side_offset,
                                                                    abs=0.003)
+
+
+def test_an_object_no_face_of_which_takes_a_stroke_says_why_for_each():
+    # a dome 2 cm tall and 4 cm across: no 4 cm top stroke, too low for a side stroke
+    # above min_side_height, too round for a 2 cm one
+    rng = np.random.default_rng(0)
+    n = 6000
+    theta = rng.uniform(0.0, 2 * np.pi, n)
+    phi = np.arccos(rng.uniform(0.0, 1.0, n))
+    xyz = np.c_[0.5 + 0.02 * np.sin(phi) * np.cos(theta), 0.02 * np.sin(phi) * np.sin(theta),
+                0.02 * np.cos(phi)] + rng.normal(0.0, 3e-4, (n, 3))
+    est = EstimatedCloud(PointCloud(xyz, np.full((n, 3), 0.5)), np.full(n, 0.5),
+                         np.full(n, 0.3), (np.floor(theta / 0.5)).astype(np.int64),
+                         np.zeros(n, bool))
+    lowest = SIDE.min_side_height + SIDE.side_min_length
+    with pytest.raises(InputError, match=(
+            rf"fits on the object's top surface.*no side stroke either: the object is "
+            rf"0\.0[12]\d m tall and a side stroke needs {lowest:.3f} m \(min_side_height.*"
+            rf"nor does a short top stroke of {SIDE.short_length:g} or "
+            rf"{SIDE.shortest_length:g} m")) as exc:
+        plan_stroke(est, QUICK, seed=0)
+    assert exc.value.field == "length"
