@@ -165,8 +165,9 @@ def _no_face(top_error: InputError, top: float, lo: float, side: SideStrokeParam
     why_side = (f"the object is {top:.3f} m tall and a side stroke needs "
                 f"{lowest:.3f} m (min_side_height {side.min_side_height:g} m + "
                 f"side_min_length {side.side_min_length:g} m)" if top < lowest else
-                f"no side face has a straight stretch of {side.side_min_length:g} m above "
-                f"{side.min_side_height:g} m that the finger can follow")
+                f"no side face takes a straight stroke of {side.side_min_length:g} m above "
+                f"{side.min_side_height:g} m (too curved, out of reach, or next to a "
+                f"refused stroke)")
     short = "" if lo <= side.short_length else (
         f"; nor does a short top stroke of {side.short_length:g} or "
         f"{side.shortest_length:g} m")
