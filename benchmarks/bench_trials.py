@@ -19,7 +19,13 @@ Targets: outcomes >= 95 % the same; a trial at most 1 s on primitive
 objects and 2 s on mesh objects. Writes benchmarks/results/trials.json (with
 the grasps, so the set can be replayed).
 
-Run:  .venv/bin/python benchmarks/bench_trials.py [--per-mode 3]
+With ``--replay RESULTS.json`` the grasps are not planned: the ``grasp_set`` of an
+earlier run's results is executed again, so a change of the planner or the
+meshing since does not change the set compared
+(``benchmarks/results/trials_set_0743.json`` is the 54-grasp set of the run that
+first met the target).
+
+Run:  .venv/bin/python benchmarks/bench_trials.py [--per-mode 3] [--replay RESULTS.json]
 """
 
 from __future__ import annotations
@@ -138,9 +144,18 @@ def main(argv=None) -> int:
     ap.add_argument("--per-mode", type=int, default=3,
                     help="grasps per friction mode and object (default 3: 54 grasps)")
     ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--replay", metavar="RESULTS.json",
+                    help="execute the grasp_set of an earlier run instead of planning one")
     args = ap.parse_args(argv)
     from fgrasp_core.checks import InputError
-    from grasp_service.grasp import grasps_to_dicts
+    from grasp_service.grasp import grasps_from_dicts, grasps_to_dicts
+
+    replay = None
+    if args.replay:
+        with open(args.replay) as fh:
+            replay = json.load(fh).get("grasp_set")
+        if not replay:
+            raise SystemExit(f"{args.replay}: no grasp_set to replay")
 
     results, all_grasps = {}, {}
     t_start = time.perf_counter()
@@ -151,7 +166,8 @@ def main(argv=None) -> int:
             label = os.path.splitext(os.path.basename(name))[0]
             print(f"{label}: planning ...", file=sys.stderr)
             try:
-                grasps = grasp_set(name, stroke, args.per_mode)
+                grasps = (grasps_from_dicts(replay.get(label, [])) if replay is not None
+                          else grasp_set(name, stroke, args.per_mode))
             except InputError as exc:          # counted, not hidden: no grasps from it
                 results[label] = {"kind": kind, "trials": [], "error": str(exc)}
                 print(f"{label}: {exc}", file=sys.stderr)
@@ -197,7 +213,8 @@ def main(argv=None) -> int:
                "mesh trial <= 2 s (mean CPU, new)":
                    summary.get("mesh", {}).get("new_cpu_s_mean", 9) <= 2.0}
     result = {"benchmark": "rotate-and-hold trial, new vs first-release settings, same grasps",
-              "command": "python benchmarks/bench_trials.py",
+              "command": "python benchmarks/bench_trials.py"
+                         + (f" --replay {args.replay}" if args.replay else ""),
               "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "load_average_1_5_15": [round(x, 2) for x in load],
                           "note": "2 cores shared with other jobs: compare the ratio"},
