@@ -122,7 +122,8 @@ def add_hold_arguments(p, *, torsion_default: str = "the contact radius, "
     p.add_argument("--torsion-model", choices=("uniform", "patch"), default=None,
                    help="the hold margin's torsion levers: uniform (--torsion-radius at every "
                         "contact) or patch (each contact's from the patch its pad gets on the "
-                        "mesh, --torsion-radius the full pad's); default uniform")
+                        "mesh, --torsion-radius the full pad's, and its friction that of the "
+                        "faces the pad bears on); default uniform")
 
 
 def format_plan_table(result_dict: dict) -> str:
