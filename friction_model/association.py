@@ -195,7 +195,7 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     mu_k, dist_k = mu[near], dist[near]
     dropped_edge = 0
     if edge_radius > 0 and rgb is not None and len(point):
-        edge = _near_colour_edge(tree, xyz, rgb, point, edge_radius, edge_color_jump)
+        edge = near_colour_edge(tree, xyz, rgb, point, edge_radius, edge_color_jump)
         if mixed is not None:
             edge |= mixed[sample]
         if not edge.all():
@@ -212,7 +212,7 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
                        dropped_implausible=dropped_implausible, n_resplit=n_resplit)
 
 
-def _near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:
+def near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:
     """Return (j,) True where a sample's point has a colour edge within ``radius``."""
     k = min(ASSOCIATION.edge_k, len(xyz))
     d, nb = tree.query(xyz[point], k=k, distance_upper_bound=radius)

@@ -219,6 +219,11 @@ def _check_all(params: PlannerParams) -> tuple[float, float, np.ndarray, np.ndar
                          f"{params.focus_weight!r}", field="focus_weight", code="range")
     check_positive(params.focus_radius, "focus_radius")
     check_positive(params.informed_sd, "informed_sd")
+    if not isinstance(params.credit_kept_samples, bool | np.bool_):
+        raise InputError(f"credit_kept_samples must be True or False, got "
+                         f"{params.credit_kept_samples!r}", field="credit_kept_samples",
+                         code="format")
+    check_positive(params.kept_sample_radius, "kept_sample_radius")
     return geometry
 
 

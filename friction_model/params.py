@@ -308,6 +308,19 @@ class PlannerParams:
                          "physics")
     min_color_length: float = param(0.008, "m a stroke must run over a colour to teach it (its "
                                         "samples survive the edge radius)")
+    credit_kept_samples: bool = param(
+        True, "credit a colour only over the stretches of a line whose samples the "
+        "association keeps (the points under the line of that colour, none within "
+        "ASSOCIATION.edge_radius of a colour edge): on the tuning seeds' runs a top stroke "
+        "laid along the edge of two colours was credited 5 cm of each and kept 1 sample of "
+        "248 (benchmarks/diagnose_class_samples.py)", "tuned")
+    kept_sample_radius: float = param(
+        0.002, "m from the line within which the points a sample may land on are tested "
+        "for credit_kept_samples: about the point spacing of a merged capture; on the tuning "
+        "seeds' runs (benchmarks/diagnose_class_samples.py) 2 mm took the credit from all 4 "
+        "colours the strokes ran over that kept fewer than SPATIAL.min_class_samples samples "
+        "and from 7 of the 45 that kept enough (3 mm: 8, the finger's whole width with one "
+        "colour across it: 13)", "tuned")
     finger_radius: float = param(0.005, "m across the line that the finger touches", "physics")
     margin: float = param(0.008, "m the line must stay on the surface past each end")
     top_angle: float = param(30.0, "deg between a point's normal and up for a top surface")

@@ -16,9 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .association import near_colour_edge
 from .color_classes import color_classes
 from .estimated_cloud import EstimatedCloud
-from .params import PLANNER, PlannerParams
+from .params import ASSOCIATION, PLANNER, PlannerParams
 from .stroke_geometry import SAMPLE_STEP, StrokeSurface, covered_points
 from .uncertainty import point_areas
 
@@ -43,6 +44,10 @@ class RegionGain:
         Region labels.
     color_id : (r,) int
         Colour class of each region (:func:`friction_model.color_classes.color_classes`).
+    near_edge : (n,) bool or None
+        Points within the association's edge radius of a colour edge
+        (``ASSOCIATION.edge_radius``, as :func:`friction_model.association.associate`
+        sets samples there aside); None: no point is.
     """
 
     region_index: np.ndarray
@@ -51,6 +56,7 @@ class RegionGain:
     new: np.ndarray
     labels: np.ndarray
     color_id: np.ndarray
+    near_edge: np.ndarray | None = None
 
 
 def region_gains(estimated: EstimatedCloud, touched_xyz, params: PlannerParams = PLANNER,
@@ -93,9 +99,16 @@ def region_gains(estimated: EstimatedCloud, touched_xyz, params: PlannerParams =
     factor = np.where(touched, float(params.revisit_weight), 1.0)
     color_id = color_classes(estimated.cloud.rgb, estimated.region,
                              chroma_tolerance=float(params.color_tolerance))
+    near_edge = None
+    if params.credit_kept_samples and ASSOCIATION.edge_radius > 0:
+        near_edge = np.zeros(len(xyz), bool)
+        if len(xyz) > 1:
+            near_edge = near_colour_edge(cKDTree(xyz), xyz, estimated.cloud.rgb,
+                                          np.arange(len(xyz)), ASSOCIATION.edge_radius,
+                                          ASSOCIATION.edge_color_jump)
     return RegionGain(region_index=ridx, var_gain=np.bincount(ridx, dvar, r) * factor,
                       sd_gain=np.bincount(ridx, dsd, r) * factor / a.sum(), new=~touched,
-                      labels=labels, color_id=color_id)
+                      labels=labels, color_id=color_id, near_edge=near_edge)
 
 
 def line_cover(surf: StrokeSurface, start: np.ndarray, end: np.ndarray, min_region_points: int,
@@ -112,6 +125,14 @@ def line_cover(surf: StrokeSurface, start: np.ndarray, end: np.ndarray, min_regi
     params.min_color_length``: the samples of a shorter stretch fall within the
     association's edge radius of a colour edge or in the stroke's start and
     stop, and are dropped; a longer one samples more of the colour's shades.
+
+    With ``params.credit_kept_samples`` (and ``gain.near_edge``) ``l`` counts only
+    the stretches (``SAMPLE_STEP`` bins) whose covered points within
+    ``params.kept_sample_radius`` of the line (where a sample's point lies) are all
+    of that class and none within the association's edge radius of a colour edge:
+    the stretches whose samples the association keeps. A line running along the
+    edge between two colours then teaches neither, as the association sets aside
+    every sample it takes.
     """
     r = len(gain.labels)
     k = int(gain.color_id.max()) + 1
@@ -121,6 +142,8 @@ def line_cover(surf: StrokeSurface, start: np.ndarray, end: np.ndarray, min_regi
     taught = np.zeros((len(start), k))
     top_region = gain.region_index[surf.top]
     top_class = gain.color_id[top_region]
+    kept_only = bool(params.credit_kept_samples) and gain.near_edge is not None
+    top_edge = gain.near_edge[surf.top] if kept_only else None
     trim = params.end_trim
     for sl, hit, t in covered_points(surf, start, end, params.finger_radius, params.cover_dz):
         m = hit.shape[0]
@@ -131,13 +154,37 @@ def line_cover(surf: StrokeSurface, start: np.ndarray, end: np.ndarray, min_regi
         L = lengths[sl][ci]
         along = t[ci, pi] * L
         inner = (along >= trim) & (along <= L - trim)
-        key = (ci[inner] * k + top_class[pi[inner]]) * n_bins \
-            + np.floor(along[inner] / SAMPLE_STEP).astype(np.int64)
+        ci, pi, along = ci[inner], pi[inner], along[inner]
+        bins = np.floor(along / SAMPLE_STEP).astype(np.int64)
+        if kept_only and len(ci):
+            ci, pi, bins = _keepable(ci, pi, bins, t, surf, start[sl], end[sl], top_class,
+                                     top_edge, k, n_bins, float(params.kept_sample_radius))
+        key = (ci * k + top_class[pi]) * n_bins + bins
         per = (np.bincount(np.unique(key) // n_bins, minlength=m * k) * SAMPLE_STEP
                ).reshape(m, k)
         taught[sl] = np.where(per >= params.min_color_length - 1e-9,
                               np.minimum(per / params.full_color_length, 1.0), 0.0)
     return out, taught
+
+
+def _keepable(ci, pi, bins, t, surf, start, end, top_class, top_edge, k, n_bins, radius):
+    """Return the (line, covered point, bin) triples ``ci, pi, bins`` ((j,) each) of the
+    bins whose samples the association would keep: the covered points within ``radius``
+    (m) of the line, where a sample's point lies, are all of one colour class and none
+    is near a colour edge (``top_edge`` (t,) bool)."""
+    a = (start @ surf.frame.T)[:, :2]
+    b = (end @ surf.frame.T)[:, :2]
+    foot = a[ci] + t[ci, pi][:, None] * (b[ci] - a[ci])
+    centre = np.linalg.norm(surf.xy[pi] - foot, axis=1) <= radius
+    ci, pi, bins = ci[centre], pi[centre], bins[centre]
+    ucell, inv = np.unique(ci * n_bins + bins, return_inverse=True)
+    nc = len(ucell)
+    lo = np.full(nc, k)
+    hi = np.full(nc, -1)
+    np.minimum.at(lo, inv, top_class[pi])
+    np.maximum.at(hi, inv, top_class[pi])
+    good = ((lo == hi) & ~(np.bincount(inv, top_edge[pi].astype(float), nc) > 0))[inv]
+    return ci[good], pi[good], bins[good]
 
 
 def line_scores(cover: np.ndarray, taught: np.ndarray, gain: RegionGain, color_weight: float
