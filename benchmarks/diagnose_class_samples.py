@@ -32,7 +32,9 @@ cloud point of its recorded contact) is put in the first stage of
 - ``kept``: kept on this class.
 
 The study's touched rule (a contact within ``TOUCH_DISTANCE`` of the material,
-ground truth) is given beside each starved class's materials, for scoring only.
+ground truth) is given beside each starved class's main material, with how many
+recorded contacts lie within ``TOUCH_DISTANCE`` and within ``ON_SURFACE`` of it,
+for the diagnosis only.
 """
 
 from __future__ import annotations
@@ -51,6 +53,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+#: m: a recorded contact this close to a material's surface is on it (the contact's
+#: penetration and the mesh's facets), for the diagnosis only.
+ON_SURFACE = 0.002
 FATES = ("low force", "transient", "implausible", "far", "edge radius", "footprint",
          "other class", "kept")
 
@@ -158,7 +163,8 @@ def diagnose_object(runs_dir: str, folder: str) -> dict:
         warnings.simplefilter("ignore")
         est, _ = estimate_friction(cloud, trace_all, seed=seed)
         est = spatial_update(est, trace_all, max_distance=ASSOCIATION.max_distance)
-    gain = region_gains(est, None, PLANNER)
+    # with the kept-stretch test's edge points, for planned_keepable_m
+    gain = region_gains(est, None, replace(PLANNER, credit_kept_samples=True))
     cls_pt = gain.color_id[gain.region_index]
     n_cls = int(cls_pt.max()) + 1
     part = part_index(spec, est.cloud.xyz, world_from_object=T, max_distance=0.01)
@@ -175,9 +181,11 @@ def diagnose_object(runs_dir: str, folder: str) -> dict:
         raw_cls = cls_pt[cKDTree(est.cloud.xyz).query(tr.contact_xyz)[1]]
         touched = part_index(spec, tr.contact_xyz, world_from_object=T,
                              max_distance=TOUCH_DISTANCE)
+        on_part = part_index(spec, tr.contact_xyz, world_from_object=T,
+                             max_distance=ON_SURFACE)
         per_stroke.append({"lengths": lengths, "kept_lengths": kept_lengths, "fate": fate,
                            "acls": acls,
-                           "raw_cls": raw_cls, "touched_part": touched,
+                           "raw_cls": raw_cls, "touched_part": touched, "on_part": on_part,
                            "side": abs(float(np.asarray(up)[2])) <= 0.9,
                            "length": float(np.linalg.norm(np.subtract(s["end"], s["start"])))})
     study_touched = np.zeros(n_mat, bool)
@@ -211,6 +219,12 @@ def diagnose_object(runs_dir: str, folder: str) -> dict:
             "materials": {int(m): int(mats[m]) for m in range(n_mat) if mats[m]},
             "main_material": main_mat,
             "main_touched_by_study": bool(main_mat >= 0 and study_touched[main_mat]),
+            # recorded contacts within the study's touch distance of the main material,
+            # and within ON_SURFACE of it (on it, not beside it)
+            "contacts_near_main": int(sum(np.sum(p["touched_part"] == main_mat)
+                                          for p in per_stroke)) if main_mat >= 0 else 0,
+            "contacts_on_main": int(sum(np.sum(p["on_part"] == main_mat)
+                                        for p in per_stroke)) if main_mat >= 0 else 0,
             "mu_true": float(spec.parts[main_mat].mu) if main_mat >= 0 else None,
             "mu_est_median": float(np.median(est.mu[on])),
             "sd_median": float(np.median(sd[on]))})
@@ -241,7 +255,9 @@ def main() -> int:
                 f = {k: v for k, v in c["fates_of_samples_recorded_over_it"].items() if v}
                 print(f"{r['name']} class {c['class']} ({c['n_points']} pts, mat "
                       f"{c['main_material']} mu {c['mu_true']}, study-touched "
-                      f"{c['main_touched_by_study']}): planned {c['planned_m']} m "
+                      f"{c['main_touched_by_study']}, contacts within 6 / 2 mm "
+                      f"{c['contacts_near_main']} / {c['contacts_on_main']}): planned "
+                      f"{c['planned_m']} m "
                       f"(keepable {c['planned_keepable_m']}), kept "
                       f"{c['kept']}, sd {c['sd_median']:.2f}, est {c['mu_est_median']:.2f}; "
                       f"{f}")

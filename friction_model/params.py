@@ -309,11 +309,16 @@ class PlannerParams:
     min_color_length: float = param(0.008, "m a stroke must run over a colour to teach it (its "
                                         "samples survive the edge radius)")
     credit_kept_samples: bool = param(
-        True, "credit a colour only over the stretches of a line whose samples the "
-        "association keeps (the points under the line of that colour, none within "
-        "ASSOCIATION.edge_radius of a colour edge): on the tuning seeds' runs a top stroke "
-        "laid along the edge of two colours was credited 5 cm of each and kept 1 sample of "
-        "248 (benchmarks/diagnose_class_samples.py)", "tuned")
+        False, "credit a colour only over the stretches of a line whose samples the "
+        "association would keep (the points under the line of that colour, none within "
+        "ASSOCIATION.edge_radius of a colour edge). Off: on the tuning seeds' runs the old "
+        "credit was wrong for 4 of the 49 colours strokes ran over (a top stroke along the "
+        "edge of two colours, credited 5 cm of each, kept 1 of the 321 samples recorded over them; "
+        "benchmarks/diagnose_class_samples.py), but with it on the same 30 objects did "
+        "worse: median unexplored MAE 0.084 -> 0.098, 5 objects better and 11 worse by "
+        "0.005, never-touched materials 12 -> 14 (the finger's whole width instead of "
+        "kept_sample_radius: 0.109, 6 better, 9 worse; "
+        "benchmarks/results/class_samples_tuning.json)", "tuned")
     kept_sample_radius: float = param(
         0.002, "m from the line within which the points a sample may land on are tested "
         "for credit_kept_samples: about the point spacing of a merged capture; on the tuning "

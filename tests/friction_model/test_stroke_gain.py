@@ -1,5 +1,6 @@
 """Tests of what the stroke planner credits a line with (friction_model.stroke_gain):
-a colour is taught only over the stretches whose samples the association keeps."""
+with ``PlannerParams.credit_kept_samples`` a colour is taught only over the stretches
+whose samples the association keeps."""
 
 from dataclasses import replace
 
@@ -100,7 +101,8 @@ def _far_from_edge(p) -> float:
 
 def test_the_proposal_on_two_colours_no_longer_follows_the_edge():
     est, _ = _plate()
-    params = replace(PLANNER, n_candidates=256, color_weight=1.0, length=(0.04, 0.06))
+    params = replace(PLANNER, n_candidates=256, color_weight=1.0, length=(0.04, 0.06),
+                     credit_kept_samples=True)
     for seed in range(3):
         old = propose_stroke(est, replace(params, credit_kept_samples=False), seed=seed)
         new = propose_stroke(est, params, seed=seed)
