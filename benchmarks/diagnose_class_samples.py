@@ -139,6 +139,8 @@ def planned_lengths(est, start, end, up, gain, credit_kept: bool) -> np.ndarray:
 
 
 def diagnose_object(runs_dir: str, folder: str) -> dict:
+    from scipy.spatial import cKDTree
+
     from fgrasp_app.experiment.generalise import TOUCH_DISTANCE, load_run
     from friction_model.haptics import concatenate_traces
     from friction_model.params import ASSOCIATION, PLANNER, SPATIAL, TUNING_SEEDS
@@ -169,16 +171,19 @@ def diagnose_object(runs_dir: str, folder: str) -> dict:
     n_cls = int(cls_pt.max()) + 1
     part = part_index(spec, est.cloud.xyz, world_from_object=T, max_distance=0.01)
     sd = np.sqrt(est.mu_var)
-    kept_per_class = np.zeros(n_cls, int)
+    # the fates over every stroke at once, as spatial_update associates them (the steady
+    # force band is the median of all strokes' samples)
+    fate_all, acls_all = sample_fates(trace_all, est.cloud.xyz, est.cloud.rgb, cls_pt)
+    kept_per_class = np.bincount(acls_all[acls_all >= 0], minlength=n_cls)
+    first = np.cumsum([0] + [len(tr) for tr in traces])
+    tree = cKDTree(est.cloud.xyz)
     per_stroke = []
-    for s, tr in zip(meta["strokes"], traces, strict=True):
+    for i, (s, tr) in enumerate(zip(meta["strokes"], traces, strict=True)):
         up = s["up"] if s["up"] is not None else (0.0, 0.0, 1.0)
         lengths = planned_lengths(est, s["start"], s["end"], up, gain, False)
         kept_lengths = planned_lengths(est, s["start"], s["end"], up, gain, True)
-        fate, acls = sample_fates(tr, est.cloud.xyz, est.cloud.rgb, cls_pt)
-        kept_per_class += np.bincount(acls[acls >= 0], minlength=n_cls)
-        from scipy.spatial import cKDTree
-        raw_cls = cls_pt[cKDTree(est.cloud.xyz).query(tr.contact_xyz)[1]]
+        fate, acls = fate_all[first[i]:first[i + 1]], acls_all[first[i]:first[i + 1]]
+        raw_cls = cls_pt[tree.query(tr.contact_xyz)[1]]
         touched = part_index(spec, tr.contact_xyz, world_from_object=T,
                              max_distance=TOUCH_DISTANCE)
         on_part = part_index(spec, tr.contact_xyz, world_from_object=T,

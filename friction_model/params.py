@@ -311,10 +311,11 @@ class PlannerParams:
     credit_kept_samples: bool = param(
         False, "credit a colour only over the stretches of a line whose samples the "
         "association would keep (the points under the line of that colour, none within "
-        "ASSOCIATION.edge_radius of a colour edge). Off: on the tuning seeds' runs the old "
-        "credit was wrong for 4 of the 49 colours strokes ran over (a top stroke along the "
-        "edge of two colours, credited 5 cm of each, kept 1 of the 321 samples recorded over them; "
-        "benchmarks/diagnose_class_samples.py), but with it on the same 30 objects did "
+        "ASSOCIATION.edge_radius of a colour edge). Off: on the tuning seeds' runs 5 of the "
+        "49 colours strokes ran over kept fewer than SPATIAL.min_class_samples samples, 4 of "
+        "them set aside near a colour edge (a top stroke along the edge of two colours, "
+        "credited 5 cm of each, kept 1 of the 321 samples recorded over them; "
+        "benchmarks/diagnose_class_samples.py), but with the test on the same 30 objects did "
         "worse: median unexplored MAE 0.084 -> 0.098, 5 objects better and 11 worse by "
         "0.005, never-touched materials 12 -> 14 (the finger's whole width instead of "
         "kept_sample_radius: 0.109, 6 better, 9 worse; "
@@ -322,10 +323,10 @@ class PlannerParams:
     kept_sample_radius: float = param(
         0.002, "m from the line within which the points a sample may land on are tested "
         "for credit_kept_samples: about the point spacing of a merged capture; on the tuning "
-        "seeds' runs (benchmarks/diagnose_class_samples.py) 2 mm took the credit from all 4 "
+        "seeds' runs (benchmarks/diagnose_class_samples.py) 2 mm took the credit from all 5 "
         "colours the strokes ran over that kept fewer than SPATIAL.min_class_samples samples "
-        "and from 7 of the 45 that kept enough (3 mm: 8, the finger's whole width with one "
-        "colour across it: 13)", "tuned")
+        "and from 6 of the 44 that kept enough (3 mm: 7, the finger's whole width with one "
+        "colour across it: 12)", "tuned")
     finger_radius: float = param(0.005, "m across the line that the finger touches", "physics")
     margin: float = param(0.008, "m the line must stay on the surface past each end")
     top_angle: float = param(30.0, "deg between a point's normal and up for a top surface")
