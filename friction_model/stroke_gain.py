@@ -47,7 +47,7 @@ class RegionGain:
     near_edge : (n,) bool or None
         Points within the association's edge radius of a colour edge
         (``ASSOCIATION.edge_radius``, as :func:`friction_model.association.associate`
-        sets samples there aside); None: no point is.
+        sets samples there aside); None when ``credit_kept_samples`` is off.
     """
 
     region_index: np.ndarray
