@@ -186,7 +186,6 @@ def score(folder: str, pairs) -> list[dict]:
     """Return, per ``(com_spread, mu_model_sd)`` pair (or dict of further HoldParams
     fields, e.g. ``{"com_spread": 0.08, "mu_model_sd": 0.13, "n_com": 16}``), the
     calibration of p_hold on the executed grasps of ``folder``."""
-    from fgrasp_app.experiment.grasp_stats import roc_auc
     from grasp_service.grasp import grasps_from_dicts
     from grasp_service.hold import HoldParams
     from grasp_service.hold_scores import score_grasps
@@ -211,18 +210,14 @@ def score(folder: str, pairs) -> list[dict]:
                                      params=params)
             p += [g.p_hold for g in scored]
             y += [t["success"] for t in r["trials"]]
-        p, y = np.asarray(p), np.asarray(y, dtype=float)
-        q = np.clip(p, _EPS, 1 - _EPS)
+        p = np.asarray(p)
         out.append({"com_spread": spread, "mu_model_sd": sd, "n_com": params.n_com,
                     "material_com": params.material_com,
                     "labelled_objects": sum(m.face_material is not None and
                                             len(np.unique(m.face_material)) > 1
                                             for m in meshes.values()),
                     "seconds": round(time.perf_counter() - t0, 1),
-                    "log_loss": float(-np.mean(y * np.log(q) + (1 - y) * np.log(1 - q))),
-                    "brier": float(np.mean((p - y) ** 2)), "auc": roc_auc(p, y),
-                    "extreme": float(np.mean((p == 0) | (p == 1))),
-                    "mean_p": float(p.mean()), "rate": float(y.mean()), "n": int(len(y)),
+                    **_calibration(p, y), "extreme": float(np.mean((p == 0) | (p == 1))),
                     "objects": len(runs)})
     return out
 
@@ -441,7 +436,8 @@ def study_pad_friction(folder: str) -> dict:
         for run in runs:
             mesh = FrictionMesh.from_ply(base64.b64decode(run["mesh_ply_b64"]))
             rows = run["calibration"]
-            grasps = [Grasp(pose=np.array(r["pose"]), width=0.0,
+            grasps = [Grasp(pose=np.array(r["pose"]),
+                            width=float(np.linalg.norm(np.subtract(*r["contacts"]))),
                             contacts=np.array(r["contacts"]), normals=np.array(r["normals"]),
                             contact_mu=np.array(r["mu"]), contact_mu_var=np.array(r["mu_var"]),
                             quality=r["quality"], friction_mode="estimated") for r in rows]

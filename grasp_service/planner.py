@@ -347,7 +347,9 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     patch = score_hold and hold_params.torsion_model == "patch"
     # the patch model's levers and friction per candidate, computed once (NaN: not yet)
     levers = np.full((b, 2, 2), np.nan) if patch else None
-    hold_mu, hold_est, hold_var = pairs.mu.copy(), est_mu.copy(), var.copy()
+    # the friction the hold model uses: the contacts' own, the pads' where computed
+    hold_mu, hold_est, hold_var = ((pairs.mu.copy(), est_mu.copy(), var.copy()) if patch
+                                   else (pairs.mu, est_mu, var))
 
     def hold_inputs(sel):
         """Return the hold model's (friction of the mode, estimated friction, its
