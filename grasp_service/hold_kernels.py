@@ -15,8 +15,7 @@
 - :func:`classify_points`: the certificate and dominance tests of
   :func:`grasp_service.hold_probability.classify_draws`, draw by draw, with no
   ``(grasps, draws, orientations)`` temporaries.
-- :func:`minimal_draws`, :func:`nearest_counts`: p_hold's probe candidates and the
-  nearest solved point of each undecided draw.
+- :func:`minimal_draws`: p_hold's probe candidates.
 - :func:`ray_hits`, :func:`pad_moments`: the patch model's ray hits and support moments
   (:mod:`grasp_service.contact_patch`).
 
@@ -39,7 +38,7 @@ import numba
 import numpy as np
 
 __all__ = ["pivot_blocks", "classify_points", "pivot_lps", "check_lps",
-           "hold_certificates", "minimal_draws", "nearest_counts", "ray_hits", "pad_moments"]
+           "hold_certificates", "minimal_draws", "ray_hits", "pad_moments"]
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
@@ -552,36 +551,4 @@ def minimal_draws(draws, open_, com):  # pragma: no cover
                     low = False
                     break
             out[g, i] = low
-    return out
-
-
-@numba.njit(cache=True, error_model="numpy", nogil=True)
-def nearest_counts(draws, open_, pts, margin, hyp, com, sd):  # pragma: no cover
-    """Return per grasp ``(s,)`` how many undecided draws (``open_ (s, D)``) hold at the
-    nearest solved point of their hypothesis: ``pts (s, E, 2)`` (``inf``: none),
-    ``margin (s, E)``, ``hyp (s, E)``, ``com (D,)``, distance in units of ``sd (s, 2)``
-    (:meth:`grasp_service.hold_probability._Evidence.nearest_outcome`'s arithmetic and its
-    first-nearest ties, element by element)."""
-    s_n, D = open_.shape
-    E = pts.shape[1]
-    out = np.zeros(s_n)
-    for g in range(s_n):
-        cnt = 0.0
-        for d in range(D):
-            if not open_[g, d]:
-                continue
-            best = np.inf
-            at = 0
-            for e in range(E):
-                if hyp[g, e] != com[d]:
-                    continue
-                z0 = (draws[g, d, 0] - pts[g, e, 0]) / sd[g, 0]
-                z1 = (draws[g, d, 1] - pts[g, e, 1]) / sd[g, 1]
-                dist = np.sqrt(z0 * z0 + z1 * z1)
-                if np.isfinite(dist) and dist < best:
-                    best = dist
-                    at = e
-            if margin[g, at] >= 1.0:
-                cnt += 1.0
-        out[g] = cnt
     return out

@@ -24,10 +24,15 @@ to the mean's outcome, then in up to :data:`_ROUNDS` rounds at :data:`_PROBES`
 undecided draws a grasp (undecided draws with no undecided draw below them,
 spread along the band between "holds" and "fails"); each such LP decides its
 own draw, adds a certificate and a dominance point. Draws still undecided after
-the last round take the outcome of the nearest solved point. The proved bracket
-(draws proved to hold, and not proved to fail) always contains the exact
-fraction; ``tests/grasp_service/test_hold_probability.py`` checks the estimate
-against one LP per draw.
+the last round get one LP each, in one batch, so p_hold is the exact fraction of
+draws that hold (``tests/grasp_service/test_hold_probability.py`` checks it
+against one LP per draw). The rounds only save LPs: the proved bracket (draws
+proved to hold, and not proved to fail) is what :func:`_p_hold_of_contenders
+<grasp_service.hold_scores._p_hold_of_contenders>` bounds the rest by. (Filling
+the undecided draws with the outcome of the nearest solved point instead was up
+to 0.40 off, rms 0.064, with the patch finger on the generated hold-tuning
+objects; the exact count costs ~0.04 s CPU more a plan ranked by p_hold at ~950 valid
+candidates, ``benchmarks/bench_hold.py``.)
 
 **Centre of mass and model error.** A robot does not know how the density is
 spread inside what it picks up, so each draw also takes one of ``n_com``
@@ -57,7 +62,8 @@ __all__ = ["hold_probability", "first_order_p_hold", "friction_draws", "classify
            "draw_com"]
 
 # Rounds of probe LPs, and undecided draws solved per grasp in each (see _probe_points):
-# against one LP per draw on the library's meshes, max error 0.04, rms 0.003.
+# each decides many draws by certificate and dominance, leaving fewer for one LP each; on
+# bench_hold's sphere 3 x 6 was as fast as 0-2 rounds or 12 probes a round.
 _ROUNDS = 3
 _PROBES = 6
 
@@ -310,8 +316,20 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
     hi = (~ev.fails).sum(axis=1) / params.n_draws
     if bounds and not estimate:
         return None, lo, hi
-    p = lo + (ev.nearest_outcome(v) / params.n_draws if ev.open.any() else 0.0)
+    p = lo + _open_draws_that_hold(problem, ev) / params.n_draws
     return (p, lo, hi) if bounds else p
+
+
+def _open_draws_that_hold(problem: HoldProblem, ev: _Evidence) -> np.ndarray:
+    """Return per grasp ``(b,)`` how many of its still undecided draws hold: one LP at
+    each (its own centre-of-mass hypothesis), all in one batch, so p_hold is the exact
+    fraction of draws that hold."""
+    grasps, draw = np.nonzero(ev.open)
+    out = np.zeros(problem.b)
+    if len(grasps):
+        s, _ = problem.solve(ev.draws[grasps, draw], grasps, ev.com[draw])
+        np.add.at(out, grasps, s.min(axis=1) >= 1.0)
+    return out
 
 
 class _Evidence:
@@ -323,7 +341,6 @@ class _Evidence:
         b, D = draws.shape[:2]
         self.holds = np.zeros((b, D), dtype=bool)
         self.fails = np.zeros((b, D), dtype=bool)
-        self.points: list[tuple[np.ndarray, ...]] = []
 
     @property
     def open(self) -> np.ndarray:
@@ -339,44 +356,6 @@ class _Evidence:
         self.holds[grasps] |= h
         self.fails[grasps] |= f
         self.fails &= ~self.holds
-        self.points.append((grasps, pts, margin, pcom))
-
-    def nearest_outcome(self, var) -> np.ndarray:
-        """Return per grasp how many undecided draws hold at the nearest solved point of the
-        same centre-of-mass hypothesis (distance in standard deviations)."""
-        b = len(self.draws)
-        K = sum(p[1].shape[1] for p in self.points)
-        pts = np.full((b, K, 2), np.inf)
-        margin = np.zeros((b, K))
-        hyp = np.full((b, K), -1)
-        c = 0
-        for grasps, p, mg, pc in self.points:
-            pts[grasps, c:c + p.shape[1]] = p
-            margin[grasps, c:c + p.shape[1]] = mg
-            hyp[grasps, c:c + p.shape[1]] = pc
-            c += p.shape[1]
-        open_ = self.open
-        sel = np.flatnonzero(open_.any(axis=1))
-        if "grasp_service.hold_kernels" in sys.modules:   # the same counts, no (s, D, E)
-            from .hold_kernels import nearest_counts
-
-            out = np.zeros(b)
-            out[sel] = nearest_counts(
-                np.ascontiguousarray(self.draws[sel]), np.ascontiguousarray(open_[sel]),
-                np.ascontiguousarray(pts[sel]), np.ascontiguousarray(margin[sel]),
-                np.ascontiguousarray(hyp[sel], dtype=np.int64),
-                np.ascontiguousarray(self.com, dtype=np.int64),
-                np.sqrt(np.maximum(var[sel], 1e-18)))
-            return out
-        sd = np.sqrt(np.maximum(var[sel], 1e-18))[:, None, None, :]
-        z = (self.draws[sel, :, None, :] - pts[sel, None, :, :]) / sd
-        d = np.sqrt(z[..., 0] * z[..., 0] + z[..., 1] * z[..., 1])  # np.linalg.norm's sum
-        same = self.com[None, :, None] == hyp[sel][:, None, :]
-        d = np.where(np.isfinite(d) & same, d, np.inf)                        # (s, D, E)
-        won = np.take_along_axis(margin[sel], np.argmin(d, axis=2), axis=1) >= 1.0
-        out = np.zeros(b)
-        out[sel] = np.sum(open_[sel] & won, axis=1)
-        return out
 
 
 def _probe_points(draws, open_, below, com, minimal=None) -> np.ndarray:

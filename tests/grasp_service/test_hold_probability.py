@@ -41,7 +41,7 @@ def test_without_uncertainty_p_hold_is_whether_it_holds():
 
 
 @pytest.mark.parametrize("patch", [0.0, 0.01])
-def test_matches_one_lp_per_draw_within_its_proved_bracket(patch):
+def test_is_one_lp_per_draw_and_within_its_proved_bracket(patch):
     rng = np.random.default_rng(7)
     params = HoldParams(n_draws=128, patch_radius=patch)
     prob = _problem(rng, b=16, mass=1.2, params=params)
@@ -54,8 +54,11 @@ def test_matches_one_lp_per_draw_within_its_proved_bracket(patch):
     assert np.all(lo <= exact + 1e-12)
     assert np.all(exact <= hi + 1e-12)
     assert np.all((lo <= p) & (p <= hi))
-    assert np.abs(p - exact).max() <= 0.06
-    assert np.abs(p - exact).mean() <= 0.01
+    np.testing.assert_array_equal(p, exact)
+    # with no probe rounds many more draws are left undecided; each gets its own LP
+    p0, lo0, hi0 = hold_probability(prob, mean, var, rounds=0, bounds=True)
+    assert (hi0 - lo0).sum() > (hi - lo).sum() + 0.5
+    np.testing.assert_array_equal(p0, exact)
 
 
 def test_more_probe_rounds_never_widen_the_bracket():

@@ -29,16 +29,17 @@ from grasp_service.object_mass import MassEstimate, com_offsets
 from tests.grasp_service.hold_grasps import random_grasps
 
 # (mass kg, per-contact levers): (digest, sum of hold, sum of p_hold, full estimates),
-# recorded with commit 225525b (LAPACK duals, einsum certificates, numpy set-up)
+# recorded with commit 225525b (LAPACK duals, einsum certificates, numpy set-up) and
+# re-recorded when p_hold's undecided draws got one LP each (the same holds; p_hold exact)
 PINNED = {
-    (0.5, False): ("6b20d9a3458424c98573fbf558294a9c", "0x1.50097db0c7674p+6",
-                   "0x1.2a37fba078bddp+5", 12),
-    (2.0, False): ("842589e5c6872f0d3689aa591cb2b134", "0x1.50097db0c7674p+4",
+    (0.5, False): ("6fc8fc535ec1e102b07d2fb145b5b9bc", "0x1.50097db0c7674p+6",
+                   "0x1.2a5ffba078bddp+5", 12),
+    (2.0, False): ("103f5f10e158e7f67edfca90beb562c4", "0x1.50097db0c7674p+4",
                    "0x1.79737dfe49b41p+0", 13),
-    (0.5, True): ("cca6ce171896c9ae58739218188acb58", "0x1.e58f79054afe0p+5",
-                  "0x1.8bc3bbe94cf68p+4", 12),
-    (2.0, True): ("ca0acc425528a3dd5d638da65807f14e", "0x1.e58f79054afe0p+3",
-                  "0x1.7a00000000000p-1", 12),
+    (0.5, True): ("46ec4308b205db3ae0e60ab73ffd7f83", "0x1.e58f79054afe0p+5",
+                  "0x1.90c3bbe94cf68p+4", 12),
+    (2.0, True): ("f966aac07938caac05733fbffe29df5d", "0x1.e58f79054afe0p+3",
+                  "0x1.8400000000000p-1", 12),
 }
 
 
@@ -270,7 +271,7 @@ def test_compiled_pad_rays_and_moments_are_the_numpy_ones_bit_for_bit(monkeypatc
     assert (widths[0] > 0).mean() > 0.5
 
 
-def test_probe_candidates_and_nearest_counts_are_the_numpy_ones(monkeypatch):
+def test_probe_candidates_are_the_numpy_ones():
     from grasp_service.hold_kernels import minimal_draws
 
     rng = np.random.default_rng(5)
@@ -287,20 +288,3 @@ def test_probe_candidates_and_nearest_counts_are_the_numpy_ones(monkeypatch):
     got = minimal_draws(draws, open_, com)
     np.testing.assert_array_equal(got, expected)
     assert 0 < got.sum() < open_.sum()
-    # nearest solved point: through _Evidence, compiled and in numpy
-    ev = _Evidence(rng.uniform(0.0, 1.0, size=(t, D, 2)), com)
-    ev.holds[:] = rng.random((t, D)) < 0.2
-    ev.fails[:] = ~ev.holds & (rng.random((t, D)) < 0.2)
-    for grasps in (np.arange(t), np.array([1, 3, 4])):
-        K = 5
-        ev.points.append((grasps, rng.uniform(0.0, 1.0, size=(len(grasps), K, 2)),
-                          rng.uniform(0.5, 1.5, size=(len(grasps), K)),
-                          rng.integers(0, H, size=(len(grasps), K))))
-    var = rng.uniform(0.0, 0.02, size=(t, 2))
-    var[0] = 0.0
-    import grasp_service.hold_kernels  # noqa: F401
-
-    compiled = ev.nearest_outcome(var)
-    monkeypatch.delitem(sys.modules, "grasp_service.hold_kernels")
-    np.testing.assert_array_equal(compiled, ev.nearest_outcome(var))
-    assert compiled.sum() > 0
