@@ -255,7 +255,6 @@ def hold_probability(problem: HoldProblem, mu_mean, mu_var, *,
         raise InputError("mu_mean and mu_var must be >= 0", field="mu_var", code="range")
     draws = friction_draws(m, v, params.n_draws, params.seed, params.mu_model_sd) \
         if draws is None else check_array(draws, "draws", (b, params.n_draws, 2))  # (b, D, 2)
-    v = v + params.mu_model_sd ** 2
     H = len(problem.com_offsets)
     com = draw_com(params.n_draws, H)                                  # (D,)
     # the LP at the mean is solved at the uniform centre of mass: one of the hypotheses
