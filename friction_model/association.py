@@ -14,6 +14,17 @@ to different materials. Left in, such samples make a spurious component (the
 colour of one material with the friction of the other) that drags the
 estimate of the whole material. If every sample is near an edge (a finely
 textured object), none is set aside.
+
+Setting aside can starve a colour the stroke did cross: a narrow band, or a
+stroke run beside an edge, leaves every sample of that colour within the edge
+radius, and the colour is then treated as never touched. Given each point's
+colour class (``point_class``), :func:`associate` re-admits, only for a class
+that would otherwise keep fewer than ``readmit_below`` samples, the set-aside
+samples of that class with no colour edge within the smaller
+``readmit_edge_radius`` (and, unless ``readmit_footprint``, a one-coloured
+fingertip footprint), and only when that brings the class to ``readmit_below``.
+They are marked (:attr:`Association.readmitted`) so that the spatial model can
+give their reading the larger error of a sample near an edge.
 """
 
 from __future__ import annotations
@@ -62,6 +73,10 @@ class Association:
     n_resplit : int
         Samples of the trace whose force was split about the cloud's normal at
         their located contact (:func:`friction_model.contact.locate_contacts`).
+    readmitted : (j,) bool or None
+        True for a used sample that the edge tests set aside and that was re-admitted
+        for its starved colour class (see the module docstring); None when
+        re-admission was not asked for.
     """
 
     point_index: np.ndarray
@@ -75,6 +90,12 @@ class Association:
     dropped_transient: int = 0
     dropped_implausible: int = 0
     n_resplit: int = 0
+    readmitted: np.ndarray | None = None
+
+    @property
+    def n_readmitted(self) -> int:
+        """Used samples re-admitted for a starved colour class."""
+        return 0 if self.readmitted is None else int(self.readmitted.sum())
 
     def __len__(self) -> int:
         return len(self.point_index)
@@ -88,7 +109,11 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
               force_ratio: float | None = None,
               max_mu: float | None = None,
               locate: bool = ASSOCIATION.locate_contacts,
-              footprint_edges: bool = ASSOCIATION.footprint_edges) -> Association:
+              footprint_edges: bool = ASSOCIATION.footprint_edges,
+              point_class: np.ndarray | None = None,
+              readmit_below: int = 0,
+              readmit_edge_radius: float = ASSOCIATION.readmit_edge_radius,
+              readmit_footprint: bool = ASSOCIATION.readmit_footprint) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
 
     Parameters
@@ -126,13 +151,31 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
         With ``locate``, colours and ``edge_radius > 0``: a sample is also set aside
         as an edge one when the stretch of the fingertip that may have touched covers
         two colours (``ContactFit.mixed``).
+    point_class : (n,) int or None
+        Colour class of every point of ``xyz``
+        (:func:`friction_model.color_classes.color_classes` of its region); needed
+        only for re-admission.
+    readmit_below : int
+        >= 0. With ``point_class`` and the edge test on: a colour class keeping
+        fewer than this many samples after the edge tests gets back its set-aside
+        samples that pass the milder test below, when they bring it to this many
+        (:attr:`Association.readmitted`). 0 (default) re-admits none.
+    readmit_edge_radius : float
+        >= 0, m, < ``edge_radius``: a set-aside sample is re-admitted only with no
+        colour edge (as ``edge_radius``'s test) within this radius of its point; 0
+        skips that test.
+    readmit_footprint : bool
+        Whether a sample set aside because its fingertip footprint covers two
+        colours may be re-admitted.
 
     Raises
     ------
     InputError
         ``code="empty"`` when the trace has no sample, or none with enough
         normal force; ``code="units"`` when no sample lies within
-        ``max_distance`` of the cloud (wrong frame or units).
+        ``max_distance`` of the cloud (wrong frame or units); ``code="range"`` for
+        a bad ``readmit_below`` or ``readmit_edge_radius``, ``code="shape"`` for a
+        ``point_class`` that does not match ``xyz``.
     """
     from scipy.spatial import cKDTree
 
@@ -145,6 +188,14 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     if not max_distance > 0:
         raise InputError(f"max_distance must be > 0 m, got {max_distance}",
                          field="max_distance", code="range")
+    _check_readmit(readmit_below, readmit_edge_radius, edge_radius)
+    if point_class is not None:
+        point_class = np.asarray(point_class)
+        if point_class.shape != (len(xyz),) or not np.issubdtype(point_class.dtype,
+                                                                  np.integer):
+            raise InputError(f"point_class must be ({len(xyz)},) ints, one per cloud point, "
+                             f"got shape {point_class.shape} dtype {point_class.dtype}",
+                             field="point_class", code="shape")
     n_resplit = 0
     mixed = None
     tree = None
@@ -194,22 +245,69 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     point, sample = nearest[near].astype(np.int64), idx[near].astype(np.int64)
     mu_k, dist_k = mu[near], dist[near]
     dropped_edge = 0
+    readmitted = None if point_class is None or readmit_below == 0 else \
+        np.zeros(len(point), bool)
     if edge_radius > 0 and rgb is not None and len(point):
         edge = near_colour_edge(tree, xyz, rgb, point, edge_radius, edge_color_jump)
-        if mixed is not None:
-            edge |= mixed[sample]
+        footprint = mixed[sample] if mixed is not None else np.zeros(len(point), bool)
+        edge |= footprint
         if not edge.all():
-            keep_k = ~edge
-            dropped_edge = int(edge.sum())
+            back = np.zeros(len(point), bool)
+            if readmitted is not None and edge.any():
+                back = _readmit_starved(tree, xyz, rgb, point, edge, footprint,
+                                        point_class[point], readmit_below,
+                                        readmit_edge_radius, edge_color_jump,
+                                        readmit_footprint)
+            keep_k = ~edge | back
+            dropped_edge = int((~keep_k).sum())
             point, sample, mu_k, dist_k = (point[keep_k], sample[keep_k], mu_k[keep_k],
                                            dist_k[keep_k])
+            if readmitted is not None:
+                readmitted = back[keep_k]
     return Association(point_index=point, sample_index=sample, mu=mu_k, distance=dist_k,
                        n_samples=k,
                        dropped_low_force=(int(k - len(idx)) - dropped_transient
                                           - dropped_implausible),
                        dropped_far=int((~near).sum()), dropped_edge=dropped_edge,
                        dropped_transient=dropped_transient,
-                       dropped_implausible=dropped_implausible, n_resplit=n_resplit)
+                       dropped_implausible=dropped_implausible, n_resplit=n_resplit,
+                       readmitted=readmitted)
+
+
+def _check_readmit(below, radius, edge_radius) -> None:
+    if isinstance(below, bool) or not isinstance(below, int | np.integer) or below < 0:
+        raise InputError(f"readmit_below must be an int >= 0, got {below!r}",
+                         field="readmit_below", code="range")
+    if isinstance(radius, bool) or not isinstance(radius, int | float) \
+            or not np.isfinite(radius) or radius < 0 or (edge_radius > 0
+                                                          and radius >= edge_radius):
+        raise InputError(f"readmit_edge_radius must be a number of m in [0, edge_radius "
+                         f"{edge_radius}), got {radius!r}", field="readmit_edge_radius",
+                         code="range")
+
+
+def _readmit_starved(tree, xyz, rgb, point, edge, footprint, cls, below, radius, jump,
+                     allow_footprint) -> np.ndarray:
+    """Return (j,) True for the set-aside samples given back to their starved class.
+
+    A class (``cls`` of each sample's point) is starved when fewer than ``below`` of
+    its samples survived the edge tests (``edge`` False); its set-aside samples with
+    no colour edge within ``radius`` (and, unless ``allow_footprint``, a one-coloured
+    footprint) come back, all of them, when they bring the class to ``below``.
+    """
+    kept = np.bincount(cls[~edge], minlength=int(cls.max()) + 1)
+    starved = kept[cls] < below
+    cand = edge & starved
+    if not allow_footprint:
+        cand &= ~footprint
+    if radius > 0 and cand.any():
+        idx = np.flatnonzero(cand)
+        cand[idx[near_colour_edge(tree, xyz, rgb, point[idx], radius, jump)]] = False
+    if not cand.any():
+        return cand
+    gain = np.bincount(cls[cand], minlength=len(kept))
+    enough = kept + gain >= below
+    return cand & enough[cls]
 
 
 def near_colour_edge(tree, xyz, rgb, point, radius, jump) -> np.ndarray:

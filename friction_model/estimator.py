@@ -15,10 +15,11 @@ import numpy as np
 from fgrasp_core.checks import InputError, check_colors, check_vector
 
 from .association import Association, associate
+from .color_classes import color_classes
 from .gmm import DEFAULT_REGULARIZATION, GMMRegularization, fit_gmm, select_gmm
 from .gmr import Conditional, condition
 from .haptics import HapticTrace
-from .params import ASSOCIATION, MIXTURE
+from .params import ASSOCIATION, MIXTURE, SPATIAL
 from .pointcloud import PointCloud
 
 __all__ = ["FrictionEstimator"]
@@ -51,6 +52,10 @@ class FrictionEstimator:
         median are transients and are dropped; None keeps them.
     max_mu : float or None
         Samples with a larger friction ratio are dropped as implausible.
+    readmit_starved : bool
+        Give a colour class left with fewer than ``SPATIAL.min_class_samples``
+        samples by the edge tests back its set-aside samples away from the edge
+        (``readmit_below`` of :func:`friction_model.association.associate`).
     max_visual_points : int
         At most this many explored-region colours (drawn at random) enter EM;
         the colour statistics are settled long before, and EM cost is linear
@@ -90,6 +95,7 @@ class FrictionEstimator:
                  edge_color_jump: float = ASSOCIATION.edge_color_jump,
                  force_ratio: float | None = ASSOCIATION.force_ratio,
                  max_mu: float | None = ASSOCIATION.max_mu,
+                 readmit_starved: bool = ASSOCIATION.readmit_starved,
                  max_visual_points: int = MIXTURE.max_visual_points,
                  regularization: GMMRegularization = DEFAULT_REGULARIZATION,
                  random_state=None):
@@ -103,6 +109,7 @@ class FrictionEstimator:
         self.edge_color_jump = edge_color_jump
         self.force_ratio = force_ratio
         self.max_mu = max_mu
+        self.readmit_starved = readmit_starved
         self.max_visual_points = max_visual_points
         self.regularization = regularization
         self.random_state = random_state
@@ -137,11 +144,16 @@ class FrictionEstimator:
         if isinstance(trace, Association):
             assoc = trace
         else:
+            readmit = {}
+            if self.readmit_starved:
+                _, ridx = np.unique(regions, return_inverse=True)
+                readmit = {"point_class": color_classes(cloud.rgb, regions)[ridx.ravel()],
+                           "readmit_below": SPATIAL.min_class_samples}
             assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=self.max_distance,
                               min_normal_force=self.min_normal_force,
                               edge_radius=self.edge_radius,
                               edge_color_jump=self.edge_color_jump,
-                              force_ratio=self.force_ratio, max_mu=self.max_mu)
+                              force_ratio=self.force_ratio, max_mu=self.max_mu, **readmit)
         explored_regions = np.unique(regions[assoc.point_index])
         explored = np.isin(regions, explored_regions)
         va = cloud.rgb[explored]

@@ -119,6 +119,18 @@ class AssociationParams:
         0.008, "m round a located contact of the plane fitted for its normal (as "
         "split_on_surface; 12 mm did worse on the tuning seeds' replayed strokes, 0.075-0.083)",
         "tuned")
+    readmit_starved: bool = param(
+        True, "give a colour class the stroke crossed but the edge tests starved (fewer "
+        "than SPATIAL.min_class_samples kept) back its set-aside samples that pass the "
+        "milder readmit_edge_radius test: on the tuning seeds' runs the edge radius and "
+        "the footprint test set aside 361 of the 366 samples recorded over such classes, "
+        "and the class stayed at the prior although its friction was measured", "tuned")
+    readmit_edge_radius: float = param(
+        0.004, "m: a set-aside sample comes back only with no colour edge this close to its "
+        "point (half the edge radius: the fingertip's half width)", "tuned")
+    readmit_footprint: bool = param(
+        False, "whether a sample set aside because its fingertip footprint covers two "
+        "colours may come back", "tuned")
     edge_k: int = param(
         96, "neighbours searched round a sample: reaches edge_radius in a merged 3-view "
         "capture (~2 mm spacing); 24 stopped at ~4 mm and missed edges")
@@ -230,6 +242,11 @@ class SpatialParams:
         "0-29 (benchmarks/calibrate_sd.py) 1 / 2 / 3 / 5 tie on the never-touched materials "
         "(9 of 11 at 3x) and the MAE, 5 covers best (within-2-SD 0.826 against 0.823), 10 "
         "raises the median unexplored MAE 0.083 -> 0.119", "tuned")
+    readmit_reading_sd: float = param(
+        0.15, "SD added (as reading_error_sd is) to the median reading of a region whose "
+        "samples were re-admitted for a starved colour class (ASSOCIATION.readmit_starved), "
+        "in proportion to their share: near a colour edge a sample may carry the other "
+        "material's friction", "tuned")
     prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "

@@ -84,7 +84,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    min_normal_force: float = ASSOCIATION.min_normal_force,
                    edge_radius: float = ASSOCIATION.edge_radius,
                    force_ratio: float | None = ASSOCIATION.force_ratio,
-                   max_mu: float | None = ASSOCIATION.max_mu) -> EstimatedCloud:
+                   max_mu: float | None = ASSOCIATION.max_mu,
+                   readmit_starved: bool = ASSOCIATION.readmit_starved,
+                   readmit_reading_sd: float = SPATIAL.readmit_reading_sd) -> EstimatedCloud:
     """Return ``estimated`` with friction and variance corrected by where the samples lie.
 
     Parameters
@@ -119,6 +121,15 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         (:func:`unexplained_colour_floor`; 0 keeps the colour model's).
     max_distance, min_normal_force, edge_radius, force_ratio, max_mu
         Association of samples to points, as in :func:`friction_model.estimate_friction`.
+    readmit_starved : bool
+        Give a colour class with fewer than ``min_class_samples`` samples after the
+        edge tests back its set-aside samples away from the edge
+        (:func:`friction_model.association.associate`'s ``readmit_below``).
+    readmit_reading_sd : float
+        >= 0: SD added to the reading error of a region in proportion to the share
+        of its samples that were re-admitted so (their friction may be the
+        neighbouring material's); a re-admitted class whose regions are all left out
+        by the gate stays unexplained.
 
     Returns
     -------
@@ -151,20 +162,26 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     _check_fraction(unexplained_prior_weight, "unexplained_prior_weight")
     read_sd = _check_non_negative(reading_error_sd, "reading_error_sd")
     _check_min_samples(min_class_samples)
+    readmit_sd = _check_non_negative(readmit_reading_sd, "readmit_reading_sd")
     floor = {"sd": unexplained_sd, "prior_weight": unexplained_prior_weight,
              "min_samples": min_class_samples}
     cloud = estimated.cloud
-    assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
-                      min_normal_force=min_normal_force, edge_radius=edge_radius,
-                      edge_color_jump=ASSOCIATION.edge_color_jump, force_ratio=force_ratio,
-                      max_mu=max_mu)
-    if len(assoc) == 0:
-        raise InputError(f"trace: no sample lies within {max_distance} m of the cloud",
-                         field="trace", code="range")
-    floor["sample_index"] = assoc.point_index
     labels, ridx = np.unique(estimated.region, return_inverse=True)
     ridx = ridx.ravel()
     r = len(labels)
+    readmit = {}
+    if readmit_starved:
+        readmit = {"point_class": colour_classes_of(cloud.rgb, estimated.region)[ridx],
+                   "readmit_below": min_class_samples}
+    assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
+                      min_normal_force=min_normal_force, edge_radius=edge_radius,
+                      edge_color_jump=ASSOCIATION.edge_color_jump, force_ratio=force_ratio,
+                      max_mu=max_mu, **readmit)
+    if len(assoc) == 0:
+        raise InputError(f"trace: no sample lies within {max_distance} m of the cloud",
+                         field="trace", code="range")
+    back = assoc.readmitted if assoc.readmitted is not None else np.zeros(len(assoc), bool)
+    floor["sample_index"] = assoc.point_index
     cnt = np.bincount(ridx, minlength=r).astype(float)
     centroid = np.stack([np.bincount(ridx, cloud.xyz[:, a], r) for a in range(3)], 1) / cnt[:, None]
     colour = np.stack([np.bincount(ridx, cloud.rgb[:, a], r) for a in range(3)], 1) / cnt[:, None]
@@ -181,12 +198,19 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     # allows was touched across an edge (the finger on a thicker handle, the
     # samples associated with the blade beside it): it is left out
     keep = np.abs(median_o) <= _GATE * np.sqrt(gmr_var[obs] + tau ** 2)
+    if back.any():
+        # a re-admitted sample in a region the gate leaves out does not make its class
+        # touched: its reading was not believed
+        gated = np.zeros(r, bool)
+        gated[obs[~keep]] = True
+        floor["sample_index"] = assoc.point_index[~(back & gated[sreg])]
     if not keep.any():
         return unexplained_colour_floor(
             EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
                            estimated.region, estimated.explored), **floor)
     obs, n_o, median_o, spread = obs[keep], n_o[keep], median_o[keep], spread[keep]
-    noise = np.maximum(sn ** 2, spread ** 2) / n_o + read_sd ** 2
+    back_share = np.bincount(sreg, back.astype(float), r)[obs] / n_o
+    noise = np.maximum(sn ** 2, spread ** 2) / n_o + read_sd ** 2 + back_share * readmit_sd ** 2
 
     def kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         d2 = np.sum((centroid[a, None, :] - centroid[None, b, :]) ** 2, axis=2)

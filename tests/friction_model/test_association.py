@@ -151,3 +151,57 @@ def test_force_split_keeps_the_press_on_a_flat_face_and_without_force():
     with pytest.raises(InputError, match="force"):
         HapticTrace(trace.contact_xyz, trace.f_tangential, trace.f_normal, trace.t,
                     np.zeros((3, 3)))
+
+
+def _red_blue(cloud):
+    """Red for x < 5 cm, blue beyond; the edge lies between x = 4.5 and 5 cm."""
+    blue = cloud[:, 0] >= 0.0499
+    return np.where(blue[:, None], [0.1, 0.1, 0.8], [0.8, 0.1, 0.1]), blue.astype(np.int64)
+
+
+def test_a_starved_colour_gets_its_set_aside_samples_back():
+    cloud = _grid()
+    rgb, cls = _red_blue(cloud)
+    far_red = cloud[np.isclose(cloud[:, 0], 0.02)][:12]     # 25 mm from the edge
+    near_red = cloud[np.isclose(cloud[:, 0], 0.045)][:6]    # 5 mm: within the edge radius
+    near_blue = cloud[np.isclose(cloud[:, 0], 0.05)][:8]    # 5 mm on the other side
+    tr = _trace(np.r_[far_red, near_red, near_blue])
+    plain = associate(tr, cloud, rgb, edge_radius=0.008)
+    assert plain.readmitted is None and plain.n_readmitted == 0
+    assert plain.dropped_edge == 14                           # blue keeps nothing
+    assert (cls[plain.point_index] == 0).all()
+    a = associate(tr, cloud, rgb, edge_radius=0.008, point_class=cls, readmit_below=5,
+                  readmit_edge_radius=0.004)
+    # blue's 8 come back (no red point within 4 mm); red's 6 stay aside, red kept 12
+    np.testing.assert_array_equal(a.sample_index, np.r_[0:12, 18:26])
+    np.testing.assert_array_equal(a.readmitted, np.arange(20) >= 12)
+    assert a.n_readmitted == 8 and a.dropped_edge == 6
+    # a milder test that still sees the edge (6 mm > 5 mm) gives nothing back
+    b = associate(tr, cloud, rgb, edge_radius=0.008, point_class=cls, readmit_below=5,
+                  readmit_edge_radius=0.006)
+    assert b.n_readmitted == 0 and b.dropped_edge == 14
+    # nor when the samples would not bring the class to readmit_below
+    c = associate(tr, cloud, rgb, edge_radius=0.008, point_class=cls, readmit_below=9,
+                  readmit_edge_radius=0.004)
+    assert c.n_readmitted == 0
+    # readmit_below 0: nothing asked, nothing marked
+    assert associate(tr, cloud, rgb, edge_radius=0.008, point_class=cls).readmitted is None
+
+
+def test_readmission_parameters_are_checked():
+    cloud = _grid()
+    rgb, cls = _red_blue(cloud)
+    tr = _trace(cloud[:5])
+    for kw, field, match in (
+            ({"readmit_below": -1}, "readmit_below", "readmit_below must be an int >= 0"),
+            ({"readmit_below": 2.5}, "readmit_below", "readmit_below must be an int >= 0"),
+            ({"readmit_edge_radius": 0.008}, "readmit_edge_radius",
+             r"readmit_edge_radius must be a number of m in \[0, edge_radius 0.008\)"),
+            ({"readmit_edge_radius": -0.001}, "readmit_edge_radius", "readmit_edge_radius"),
+            ({"point_class": cls[:-1]}, "point_class",
+             r"point_class must be \(400,\) ints, one per cloud point"),
+            ({"point_class": cls.astype(float)}, "point_class", "point_class must be")):
+        with pytest.raises(InputError, match=match) as info:
+            associate(tr, cloud, rgb, edge_radius=0.008, **{"point_class": cls,
+                                                            "readmit_below": 5, **kw})
+        assert info.value.field == field

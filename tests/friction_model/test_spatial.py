@@ -278,3 +278,50 @@ def test_the_reading_error_adds_its_variance_to_each_observation():
         spatial_update(est, trace, reading_error_sd=-0.1)
     with pytest.raises(InputError, match="min_class_samples must be an int >= 1"):
         spatial_update(est, trace, min_class_samples=0)
+
+
+def test_a_colour_starved_by_the_edge_test_gets_its_measured_friction_with_more_variance():
+    from friction_model.estimator import FrictionEstimator
+    from friction_model.params import SPATIAL
+
+    cloud, region, red = _two_colour_plate()
+    xyz = cloud.xyz
+
+    def column(x, lo, hi):
+        return np.flatnonzero((np.abs(xyz[:, 0] - x) < 1e-3) & (xyz[:, 1] > lo)
+                              & (xyz[:, 1] < hi))
+
+    on_red = _samples(xyz[np.resize(column(0.021, 0.01, 0.09), 100)], 0.3)
+    # 40 samples of mu 0.9 on blue 4 mm past the edge (inside the 8 mm edge radius,
+    # outside the 4 mm re-admission radius), or the same 40 well inside blue
+    near = concatenate_traces([on_red, _samples(xyz[np.resize(column(0.053, 0.03, 0.07), 40)],
+                                                0.9, t0=2.0)])
+    far = concatenate_traces([on_red, _samples(xyz[np.resize(column(0.079, 0.03, 0.07), 40)],
+                                               0.9, t0=2.0)])
+
+    def estimate(trace, on, sd=SPATIAL.readmit_reading_sd):
+        fe = FrictionEstimator(random_state=0, readmit_starved=on).fit(cloud, region, trace)
+        d = fe.predict_distribution(cloud)
+        colour = EstimatedCloud(cloud, d.mean, d.var, region, fe.explored_)
+        return spatial_update(colour, trace, readmit_starved=on, readmit_reading_sd=sd), fe
+
+    without, fe = estimate(near, False)
+    assert fe.association_.readmitted is None
+    np.testing.assert_allclose(without.mu_var[~red], SPATIAL.unexplained_sd ** 2)  # the prior
+    with_fix, fe = estimate(near, True)
+    assert fe.association_.n_readmitted == 40 and fe.n_materials_ == 2
+    assert abs(np.median(with_fix.mu[~red]) - 0.9) < 0.02
+    well, _ = estimate(far, True)                    # nothing to re-admit there
+    assert abs(np.median(well.mu[~red]) - 0.9) < 0.02
+    # the re-admitted reading is less certain than the same readings away from the edge,
+    # by the added error only: with readmit_reading_sd 0 they are equally certain
+    assert np.median(with_fix.mu_sd[~red]) > np.median(well.mu_sd[~red]) + 0.005
+    plain, _ = estimate(near, True, sd=0.0)
+    np.testing.assert_allclose(np.median(plain.mu_sd[~red]), np.median(well.mu_sd[~red]),
+                               rtol=1e-6)
+    # red, far from blue in colour, is all but untouched by it
+    np.testing.assert_allclose(with_fix.mu_var[red], without.mu_var[red], rtol=1e-2)
+    with pytest.raises(InputError, match="readmit_reading_sd must be a finite number >= 0") \
+            as info:
+        spatial_update(with_fix, near, readmit_reading_sd=-0.1)
+    assert info.value.field == "readmit_reading_sd"
