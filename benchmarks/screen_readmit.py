@@ -10,7 +10,8 @@ estimate is rebuilt from the run's own strokes as the active loop builds it
 (:func:`benchmarks.diagnose_generalise.estimate_case` on every stroke, cached in
 ``RUN_DIR/diagnose-cache``), once without re-admission and once per variant of
 ``ASSOCIATION.readmit_edge_radius``, ``ASSOCIATION.readmit_footprint`` and
-``SPATIAL.readmit_reading_sd``. Printed and written: the
+``SPATIAL.readmit_reading_sd``, with the re-admitted samples in the colour mixture's
+fit too or in the spatial model only. Printed and written: the
 :func:`benchmarks.diagnose_generalise.summary` of each, the mean unexplored MAE, the
 objects better / worse by more than 0.005 than without, and the re-admitted
 samples. The strokes are fixed: a live run's second stroke would follow its first
@@ -30,17 +31,17 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-#: (name, readmit_edge_radius m, readmit_footprint, readmit_reading_sd); the first is
-#: re-admission off.
-VARIANTS = (("off", None, None, None),
-            ("r0 fp", 0.0, True, 0.15),
-            ("r0", 0.0, False, 0.15),
-            ("r3 fp", 0.003, True, 0.15),
-            ("r4 fp", 0.004, True, 0.15),
-            ("r4", 0.004, False, 0.15),
-            ("r6 fp", 0.006, True, 0.15),
-            ("r4 fp sd0", 0.004, True, 0.0),
-            ("r4 fp sd0.3", 0.004, True, 0.3))
+#: (name, readmit_edge_radius m, readmit_footprint, readmit_reading_sd, also in the
+#: mixture's fit); the first is re-admission off.
+VARIANTS = (("off", None, None, None, None),
+            ("r4 fp", 0.004, True, 0.15, True),
+            ("r4 fp spatial only", 0.004, True, 0.15, False),
+            ("r0 fp spatial only", 0.0, True, 0.15, False),
+            ("r3 fp spatial only", 0.003, True, 0.15, False),
+            ("r5 fp spatial only", 0.005, True, 0.15, False),
+            ("r4 spatial only", 0.004, False, 0.15, False),
+            ("r4 fp spatial only sd0", 0.004, True, 0.0, False),
+            ("r4 fp spatial only sd0.3", 0.004, True, 0.3, False))
 PAIRED = 0.005  # MAE change that counts an object better / worse
 
 
@@ -65,7 +66,7 @@ def main() -> int:
     saved = AS.associate
     out: dict = {"description": __doc__.split("\n")[0], "variants": {}}
     base = None
-    for name, radius, footprint, sd in VARIANTS:
+    for name, radius, footprint, sd, in_mixture in VARIANTS:
         on = radius is not None
         if on:
             E.associate = S.associate = functools.partial(
@@ -79,7 +80,8 @@ def main() -> int:
                     kw = {"readmit_starved": on}
                     if on:
                         kw["readmit_reading_sd"] = sd
-                    est, trace = dg.estimate_case(c, k, estimator={"readmit_starved": on},
+                    mix = {"readmit_starved": bool(on and in_mixture)}
+                    est, trace = dg.estimate_case(c, k, estimator=mix,
                                                   **kw)
                     if on:
                         n_back += _readmitted(c, trace, radius, footprint)

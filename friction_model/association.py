@@ -20,7 +20,8 @@ stroke run beside an edge, leaves every sample of that colour within the edge
 radius, and the colour is then treated as never touched. Given each point's
 colour class (``point_class``), :func:`associate` re-admits, only for a class
 that would otherwise keep fewer than ``readmit_below`` samples, the set-aside
-samples of that class with no colour edge within the smaller
+samples of that class whose point has the class's own colour and no colour
+edge within the smaller
 ``readmit_edge_radius`` (and, unless ``readmit_footprint``, a one-coloured
 fingertip footprint), and only when that brings the class to ``readmit_below``.
 They are marked (:attr:`Association.readmitted`) so that the spatial model can
@@ -255,7 +256,7 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
             back = np.zeros(len(point), bool)
             if readmitted is not None and edge.any():
                 back = _readmit_starved(tree, xyz, rgb, point, edge, footprint,
-                                        point_class[point], readmit_below,
+                                        point_class, readmit_below,
                                         readmit_edge_radius, edge_color_jump,
                                         readmit_footprint)
             keep_k = ~edge | back
@@ -286,20 +287,27 @@ def _check_readmit(below, radius, edge_radius) -> None:
                          code="range")
 
 
-def _readmit_starved(tree, xyz, rgb, point, edge, footprint, cls, below, radius, jump,
-                     allow_footprint) -> np.ndarray:
+def _readmit_starved(tree, xyz, rgb, point, edge, footprint, point_class, below, radius,
+                     jump, allow_footprint) -> np.ndarray:
     """Return (j,) True for the set-aside samples given back to their starved class.
 
-    A class (``cls`` of each sample's point) is starved when fewer than ``below`` of
-    its samples survived the edge tests (``edge`` False); its set-aside samples with
-    no colour edge within ``radius`` (and, unless ``allow_footprint``, a one-coloured
-    footprint) come back, all of them, when they bring the class to ``below``.
+    A class (``point_class`` of each sample's point) is starved when fewer than
+    ``below`` of its samples survived the edge tests (``edge`` False); its set-aside
+    samples whose point has the class's own colour (within ``jump`` of the class's
+    median: a region cut across an edge joins one class with points of both colours)
+    and no colour edge within ``radius`` (and, unless ``allow_footprint``, a
+    one-coloured footprint) come back, all of them, when they bring the class to
+    ``below``.
     """
-    kept = np.bincount(cls[~edge], minlength=int(cls.max()) + 1)
-    starved = kept[cls] < below
-    cand = edge & starved
+    cls = point_class[point]
+    kept = np.bincount(cls[~edge], minlength=int(point_class.max()) + 1)
+    cand = edge & (kept[cls] < below)
     if not allow_footprint:
         cand &= ~footprint
+    for c in np.unique(cls[cand]):
+        own = np.median(rgb[point_class == c], axis=0)
+        of_c = cand & (cls == c)
+        cand[of_c] = ((rgb[point[of_c]] - own) ** 2).sum(axis=1) <= jump ** 2
     if radius > 0 and cand.any():
         idx = np.flatnonzero(cand)
         cand[idx[near_colour_edge(tree, xyz, rgb, point[idx], radius, jump)]] = False

@@ -55,7 +55,9 @@ class FrictionEstimator:
     readmit_starved : bool
         Give a colour class left with fewer than ``SPATIAL.min_class_samples``
         samples by the edge tests back its set-aside samples away from the edge
-        (``readmit_below`` of :func:`friction_model.association.associate`).
+        (``readmit_below`` of :func:`friction_model.association.associate`) in the
+        mixture's fit; off by default (``MIXTURE.readmit_starved``), the spatial
+        model (:func:`friction_model.spatial.spatial_update`) uses them.
     max_visual_points : int
         At most this many explored-region colours (drawn at random) enter EM;
         the colour statistics are settled long before, and EM cost is linear
@@ -95,7 +97,7 @@ class FrictionEstimator:
                  edge_color_jump: float = ASSOCIATION.edge_color_jump,
                  force_ratio: float | None = ASSOCIATION.force_ratio,
                  max_mu: float | None = ASSOCIATION.max_mu,
-                 readmit_starved: bool = ASSOCIATION.readmit_starved,
+                 readmit_starved: bool = MIXTURE.readmit_starved,
                  max_visual_points: int = MIXTURE.max_visual_points,
                  regularization: GMMRegularization = DEFAULT_REGULARIZATION,
                  random_state=None):

@@ -121,16 +121,22 @@ class AssociationParams:
         "tuned")
     readmit_starved: bool = param(
         True, "give a colour class the stroke crossed but the edge tests starved (fewer "
-        "than SPATIAL.min_class_samples kept) back its set-aside samples that pass the "
-        "milder readmit_edge_radius test: on the tuning seeds' runs the edge radius and "
-        "the footprint test set aside 361 of the 366 samples recorded over such classes, "
-        "and the class stayed at the prior although its friction was measured", "tuned")
+        "than SPATIAL.min_class_samples kept) back its set-aside samples of the class's own "
+        "colour that pass the milder readmit_edge_radius test, in the spatial model "
+        "(MIXTURE.readmit_starved for the mixture): on the tuning seeds' runs the edge "
+        "radius and the footprint test set aside 361 of the 366 samples recorded over such "
+        "classes, and the class stayed at the prior although its friction was measured",
+        "tuned")
     readmit_edge_radius: float = param(
         0.004, "m: a set-aside sample comes back only with no colour edge this close to its "
-        "point (half the edge radius: the fingertip's half width)", "tuned")
+        "point; on the tuning seeds' recorded strokes 3-5 mm did alike (seed 20 0.032 -> "
+        "0.023, no object worse), 0 (every set-aside sample) gave seed 8's yellow class "
+        "readings of the blue beside it (0.102 -> 0.167)", "tuned")
     readmit_footprint: bool = param(
-        False, "whether a sample set aside because its fingertip footprint covers two "
-        "colours may come back", "tuned")
+        True, "a sample set aside because its fingertip footprint covers two colours may "
+        "come back: on the tuning seeds every starved class's set-aside samples had a "
+        "two-coloured footprint (none came back without it), and readmit_edge_radius keeps "
+        "those whose point is away from the edge", "tuned")
     edge_k: int = param(
         96, "neighbours searched round a sample: reaches edge_radius in a merged 3-view "
         "capture (~2 mm spacing); 24 stopped at ~4 mm and missed edges")
@@ -189,6 +195,13 @@ class MixtureParams:
     max_visual_points: int = param(1000, "explored points the mixture is fitted on at most "
                                       "(a seeded subsample): EM time stays bounded on a "
                                       "dense capture")
+    readmit_starved: bool = param(
+        False, "fit the mixture on the samples re-admitted for a starved colour class too "
+        "(ASSOCIATION.readmit_starved; the spatial model uses them either way): off, because "
+        "on the tuning seeds' recorded strokes (benchmarks/screen_readmit.py) the mixture "
+        "made of them, with their edge regions' mixed colours, a broad component that also "
+        "claimed a colour no stroke touched (seed 8: unexplored MAE 0.102 -> 0.178; spatial "
+        "model only: 0.102 -> 0.101)", "tuned")
 
 
 @dataclass(frozen=True)
@@ -246,7 +259,10 @@ class SpatialParams:
         0.15, "SD added (as reading_error_sd is) to the median reading of a region whose "
         "samples were re-admitted for a starved colour class (ASSOCIATION.readmit_starved), "
         "in proportion to their share: near a colour edge a sample may carry the other "
-        "material's friction", "tuned")
+        "material's friction (seed 8's 0 mm variant read 0.09 on a 0.56 material); 0, 0.15 "
+        "and 0.3 scored alike on the tuning seeds' recorded strokes, so it is the size of "
+        "that error the edge radius guards against, the difference of two neighbours' "
+        "readings halved", "tuned")
     prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "

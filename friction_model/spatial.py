@@ -268,7 +268,7 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
     colour no sample explains may be any material. Each region's colour class is
     :func:`friction_model.color_classes.color_classes`; a class with no explored
     region (or, given ``sample_index``, with fewer than ``min_samples`` samples on
-    its points) is unexplained and its points get ``mu_var >= sd^2`` and ``mu = (1 - w)
+    its points, explored or not) is unexplained and its points get ``mu_var >= sd^2`` and ``mu = (1 - w)
     mu + w prior_mu`` (``w = prior_weight``; 0 keeps the colour model's ``mu``).
     Nothing changes without an explored region (a prior), or with ``sd`` and ``w`` 0.
 
@@ -327,8 +327,9 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
             raise InputError(f"sample_index must be (k,) ints in [0, {len(estimated)}), got "
                              f"shape {idx.shape} dtype {idx.dtype}", field="sample_index",
                              code="range")
-        per_class = np.bincount(cls[ridx[idx]], minlength=n_cls)
-        touched &= per_class >= min_samples
+        # the samples decide, explored or not: those re-admitted for a starved class
+        # (associate's readmit_below) lie in regions the mixture did not explore
+        touched = np.bincount(cls[ridx[idx]], minlength=n_cls) >= min_samples
     unexplained = ~touched[cls[ridx]]
     if not unexplained.any():
         return estimated

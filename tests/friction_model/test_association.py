@@ -167,7 +167,8 @@ def test_a_starved_colour_gets_its_set_aside_samples_back():
     near_blue = cloud[np.isclose(cloud[:, 0], 0.05)][:8]    # 5 mm on the other side
     tr = _trace(np.r_[far_red, near_red, near_blue])
     plain = associate(tr, cloud, rgb, edge_radius=0.008)
-    assert plain.readmitted is None and plain.n_readmitted == 0
+    assert plain.readmitted is None
+    assert plain.n_readmitted == 0
     assert plain.dropped_edge == 14                           # blue keeps nothing
     assert (cls[plain.point_index] == 0).all()
     a = associate(tr, cloud, rgb, edge_radius=0.008, point_class=cls, readmit_below=5,
@@ -175,11 +176,13 @@ def test_a_starved_colour_gets_its_set_aside_samples_back():
     # blue's 8 come back (no red point within 4 mm); red's 6 stay aside, red kept 12
     np.testing.assert_array_equal(a.sample_index, np.r_[0:12, 18:26])
     np.testing.assert_array_equal(a.readmitted, np.arange(20) >= 12)
-    assert a.n_readmitted == 8 and a.dropped_edge == 6
+    assert a.n_readmitted == 8
+    assert a.dropped_edge == 6
     # a milder test that still sees the edge (6 mm > 5 mm) gives nothing back
     b = associate(tr, cloud, rgb, edge_radius=0.008, point_class=cls, readmit_below=5,
                   readmit_edge_radius=0.006)
-    assert b.n_readmitted == 0 and b.dropped_edge == 14
+    assert b.n_readmitted == 0
+    assert b.dropped_edge == 14
     # nor when the samples would not bring the class to readmit_below
     c = associate(tr, cloud, rgb, edge_radius=0.008, point_class=cls, readmit_below=9,
                   readmit_edge_radius=0.004)
