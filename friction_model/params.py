@@ -259,10 +259,9 @@ class SpatialParams:
         0.15, "SD added (as reading_error_sd is) to the median reading of a region whose "
         "samples were re-admitted for a starved colour class (ASSOCIATION.readmit_starved), "
         "in proportion to their share: near a colour edge a sample may carry the other "
-        "material's friction (seed 8's 0 mm variant read 0.09 on a 0.56 material); 0, 0.15 "
-        "and 0.3 scored alike on the tuning seeds' recorded strokes, so it is the size of "
-        "that error the edge radius guards against, the difference of two neighbours' "
-        "readings halved", "tuned")
+        "material's friction (seed 8's 0 mm variant read 0.09 on a 0.56 material); on the "
+        "tuning seeds' recorded strokes 0 / 0.15 / 0.3 / 0.5 gave the same MAE, and seed 8 "
+        "within 2 SD 0.981 with 0 against 0.984 from 0.15 up, the smallest that covers", "tuned")
     prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "

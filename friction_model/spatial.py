@@ -268,8 +268,9 @@ def unexplained_colour_floor(estimated: EstimatedCloud,
     colour no sample explains may be any material. Each region's colour class is
     :func:`friction_model.color_classes.color_classes`; a class with no explored
     region (or, given ``sample_index``, with fewer than ``min_samples`` samples on
-    its points, explored or not) is unexplained and its points get ``mu_var >= sd^2`` and ``mu = (1 - w)
-    mu + w prior_mu`` (``w = prior_weight``; 0 keeps the colour model's ``mu``).
+    its points, explored or not) is unexplained and its points get
+    ``mu_var >= sd^2`` and ``mu = (1 - w) mu + w prior_mu`` (``w = prior_weight``; 0
+    keeps the colour model's ``mu``).
     Nothing changes without an explored region (a prior), or with ``sd`` and ``w`` 0.
 
     Why a sample count: a stroke running along a material edge leaves one or two
