@@ -329,3 +329,21 @@ def test_a_colour_starved_by_the_edge_test_gets_its_measured_friction_with_more_
             as info:
         spatial_update(with_fix, near, readmit_reading_sd=-0.1)
     assert info.value.field == "readmit_reading_sd"
+
+
+def test_samples_outside_the_explored_regions_still_make_their_colour_touched():
+    # samples re-admitted for a starved colour lie in regions the mixture did not
+    # explore; the floor counts them all the same, and counts nothing else
+    from friction_model.spatial import unexplained_colour_floor
+
+    cloud, region, red = _two_colour_plate()
+    n = len(cloud)
+    est = EstimatedCloud(cloud, np.full(n, 0.3), np.full(n, 0.01), region, np.isin(region, [0]))
+    on_red = np.flatnonzero(region == 0)[:40]
+    on_blue = np.flatnonzero(region == 9)[:6]            # blue, unexplored
+    out = unexplained_colour_floor(est, 0.6, prior_weight=0.5, sample_index=np.r_[on_red,
+                                                                              on_blue])
+    np.testing.assert_array_equal(out.mu_var, est.mu_var)
+    less = unexplained_colour_floor(est, 0.6, prior_weight=0.5,
+                                    sample_index=np.r_[on_red, on_blue[:4]])
+    assert np.allclose(less.mu_var[~red], 0.36)
