@@ -124,14 +124,15 @@ class AssociationParams:
         "than SPATIAL.min_class_samples kept) back its set-aside samples of the class's own "
         "colour that pass the milder readmit_edge_radius test, in the spatial model "
         "(MIXTURE.readmit_starved for the mixture): on the tuning seeds' runs the edge "
-        "radius and the footprint test set aside 361 of the 366 samples recorded over such "
-        "classes, and the class stayed at the prior although its friction was measured",
+        "radius and the footprint test set aside 361 of the 434 samples recorded over such "
+        "classes (68 were transients, 5 kept), and the class stayed at the prior although "
+        "its friction was measured; on, seed 20 0.032 -> 0.023 and no object worse",
         "tuned")
     readmit_edge_radius: float = param(
         0.004, "m: a set-aside sample comes back only with no colour edge this close to its "
         "point; on the tuning seeds' recorded strokes 3-5 mm did alike (seed 20 0.032 -> "
-        "0.023, no object worse), 0 (every set-aside sample) gave seed 8's yellow class "
-        "readings of the blue beside it (0.102 -> 0.167)", "tuned")
+        "0.023, no object worse), 0 (every set-aside sample) gave seed 8's blue class the "
+        "readings of the yellow beside it (0.102 -> 0.314)", "tuned")
     readmit_footprint: bool = param(
         True, "a sample set aside because its fingertip footprint covers two colours may "
         "come back: on the tuning seeds every starved class's set-aside samples had a "
@@ -200,8 +201,8 @@ class MixtureParams:
         "(ASSOCIATION.readmit_starved; the spatial model uses them either way): off, because "
         "on the tuning seeds' recorded strokes (benchmarks/screen_readmit.py) the mixture "
         "made of them, with their edge regions' mixed colours, a broad component that also "
-        "claimed a colour no stroke touched (seed 8: unexplored MAE 0.102 -> 0.178; spatial "
-        "model only: 0.102 -> 0.101)", "tuned")
+        "claimed a colour no stroke touched (seed 8: unexplored MAE 0.102 -> 0.178; in the "
+        "spatial model only it stays 0.102)", "tuned")
 
 
 @dataclass(frozen=True)
