@@ -119,6 +119,25 @@ class AssociationParams:
         0.008, "m round a located contact of the plane fitted for its normal (as "
         "split_on_surface; 12 mm did worse on the tuning seeds' replayed strokes, 0.075-0.083)",
         "tuned")
+    readmit_starved: bool = param(
+        True, "give a colour class the stroke crossed but the edge tests starved (fewer "
+        "than SPATIAL.min_class_samples kept) back its set-aside samples of the class's own "
+        "colour that pass the milder readmit_edge_radius test, in the spatial model "
+        "(MIXTURE.readmit_starved for the mixture): on the tuning seeds' runs the edge "
+        "radius and the footprint test set aside 361 of the 434 samples recorded over such "
+        "classes (68 were transients, 5 kept), and the class stayed at the prior although "
+        "its friction was measured; on, seed 20 0.032 -> 0.023 and no object worse",
+        "tuned")
+    readmit_edge_radius: float = param(
+        0.004, "m: a set-aside sample comes back only with no colour edge this close to its "
+        "point; on the tuning seeds' recorded strokes 3-5 mm did alike (seed 20 0.032 -> "
+        "0.023, no object worse), 0 (every set-aside sample) gave seed 8's blue class the "
+        "readings of the yellow beside it (0.102 -> 0.314)", "tuned")
+    readmit_footprint: bool = param(
+        True, "a sample set aside because its fingertip footprint covers two colours may "
+        "come back: on the tuning seeds every starved class's set-aside samples had a "
+        "two-coloured footprint (none came back without it), and readmit_edge_radius keeps "
+        "those whose point is away from the edge", "tuned")
     edge_k: int = param(
         96, "neighbours searched round a sample: reaches edge_radius in a merged 3-view "
         "capture (~2 mm spacing); 24 stopped at ~4 mm and missed edges")
@@ -177,6 +196,13 @@ class MixtureParams:
     max_visual_points: int = param(1000, "explored points the mixture is fitted on at most "
                                       "(a seeded subsample): EM time stays bounded on a "
                                       "dense capture")
+    readmit_starved: bool = param(
+        False, "fit the mixture on the samples re-admitted for a starved colour class too "
+        "(ASSOCIATION.readmit_starved; the spatial model uses them either way): off, because "
+        "on the tuning seeds' recorded strokes (benchmarks/screen_readmit.py) the mixture "
+        "made of them, with their edge regions' mixed colours, a broad component that also "
+        "claimed a colour no stroke touched (seed 8: unexplored MAE 0.102 -> 0.178; in the "
+        "spatial model only it stays 0.102)", "tuned")
 
 
 @dataclass(frozen=True)
@@ -230,6 +256,13 @@ class SpatialParams:
         "0-29 (benchmarks/calibrate_sd.py) 1 / 2 / 3 / 5 tie on the never-touched materials "
         "(9 of 11 at 3x) and the MAE, 5 covers best (within-2-SD 0.826 against 0.823), 10 "
         "raises the median unexplored MAE 0.083 -> 0.119", "tuned")
+    readmit_reading_sd: float = param(
+        0.15, "SD added (as reading_error_sd is) to the median reading of a region whose "
+        "samples were re-admitted for a starved colour class (ASSOCIATION.readmit_starved), "
+        "in proportion to their share: near a colour edge a sample may carry the other "
+        "material's friction (seed 8's 0 mm variant read 0.09 on a 0.56 material); on the "
+        "tuning seeds' recorded strokes 0 / 0.15 / 0.3 / 0.5 gave the same MAE, and seed 8 "
+        "within 2 SD 0.981 with 0 against 0.984 from 0.15 up, the smallest that covers", "tuned")
     prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "

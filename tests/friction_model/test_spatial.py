@@ -278,3 +278,72 @@ def test_the_reading_error_adds_its_variance_to_each_observation():
         spatial_update(est, trace, reading_error_sd=-0.1)
     with pytest.raises(InputError, match="min_class_samples must be an int >= 1"):
         spatial_update(est, trace, min_class_samples=0)
+
+
+def test_a_colour_starved_by_the_edge_test_gets_its_measured_friction_with_more_variance():
+    from friction_model.estimator import FrictionEstimator
+    from friction_model.params import SPATIAL
+
+    cloud, region, red = _two_colour_plate()
+    xyz = cloud.xyz
+
+    def column(x, lo, hi):
+        return np.flatnonzero((np.abs(xyz[:, 0] - x) < 1e-3) & (xyz[:, 1] > lo)
+                              & (xyz[:, 1] < hi))
+
+    on_red = _samples(xyz[np.resize(column(0.021, 0.01, 0.09), 100)], 0.3)
+    # 40 samples of mu 0.9 on blue 4 mm past the edge (inside the 8 mm edge radius,
+    # outside the 4 mm re-admission radius), or the same 40 well inside blue
+    near = concatenate_traces([on_red, _samples(xyz[np.resize(column(0.053, 0.03, 0.07), 40)],
+                                                0.9, t0=2.0)])
+    far = concatenate_traces([on_red, _samples(xyz[np.resize(column(0.079, 0.03, 0.07), 40)],
+                                               0.9, t0=2.0)])
+
+    def estimate(trace, on, sd=SPATIAL.readmit_reading_sd, in_mixture=False):
+        fe = FrictionEstimator(random_state=0, readmit_starved=in_mixture).fit(cloud, region,
+                                                                               trace)
+        d = fe.predict_distribution(cloud)
+        colour = EstimatedCloud(cloud, d.mean, d.var, region, fe.explored_)
+        return spatial_update(colour, trace, readmit_starved=on, readmit_reading_sd=sd), fe
+
+    without, fe = estimate(near, False)
+    assert fe.n_materials_ == 1                      # the mixture saw red only
+    np.testing.assert_allclose(without.mu_var[~red], SPATIAL.unexplained_sd ** 2)  # the prior
+    with_fix, _ = estimate(near, True)
+    assert abs(np.median(with_fix.mu[~red]) - 0.9) < 0.02
+    well, _ = estimate(far, True)                    # nothing to re-admit there
+    assert abs(np.median(well.mu[~red]) - 0.9) < 0.02
+    # the re-admitted readings are less certain than well-placed ones, and by the added
+    # error only: with readmit_reading_sd 0 they are as certain as their count makes them
+    assert np.median(with_fix.mu_sd[~red]) > np.median(well.mu_sd[~red]) + 0.005
+    plain, _ = estimate(near, True, sd=0.0)
+    assert np.median(plain.mu_sd[~red]) < np.median(with_fix.mu_sd[~red]) - 0.005
+    # red, far from blue in colour, is all but untouched by it
+    np.testing.assert_allclose(with_fix.mu_var[red], without.mu_var[red], rtol=1e-2)
+    # in the mixture too, the re-admitted samples make blue a material of its own
+    mixed, fe = estimate(near, True, in_mixture=True)
+    assert fe.association_.n_readmitted == 40
+    assert fe.n_materials_ == 2
+    assert abs(np.median(mixed.mu[~red]) - 0.9) < 0.02
+    with pytest.raises(InputError, match="readmit_reading_sd must be a finite number >= 0") \
+            as info:
+        spatial_update(with_fix, near, readmit_reading_sd=-0.1)
+    assert info.value.field == "readmit_reading_sd"
+
+
+def test_samples_outside_the_explored_regions_still_make_their_colour_touched():
+    # samples re-admitted for a starved colour lie in regions the mixture did not
+    # explore; the floor counts them all the same, and counts nothing else
+    from friction_model.spatial import unexplained_colour_floor
+
+    cloud, region, red = _two_colour_plate()
+    n = len(cloud)
+    est = EstimatedCloud(cloud, np.full(n, 0.3), np.full(n, 0.01), region, np.isin(region, [0]))
+    on_red = np.flatnonzero(region == 0)[:40]
+    on_blue = np.flatnonzero(region == 9)[:6]            # blue, unexplored
+    out = unexplained_colour_floor(est, 0.6, prior_weight=0.5, sample_index=np.r_[on_red,
+                                                                              on_blue])
+    np.testing.assert_array_equal(out.mu_var, est.mu_var)
+    less = unexplained_colour_floor(est, 0.6, prior_weight=0.5,
+                                    sample_index=np.r_[on_red, on_blue[:4]])
+    assert np.allclose(less.mu_var[~red], 0.36)
