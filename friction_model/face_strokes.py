@@ -35,6 +35,7 @@ from .stroke_geometry import (
     n_covered,
     segment_distance,
     stroke_surface,
+    surface_tilt,
     unit_vector,
     validate_lines,
 )
@@ -262,6 +263,28 @@ def _no_line(lo: float, margin: float, reach) -> InputError:
                       field="length", code="range")
 
 
+def _pressable(estimated: EstimatedCloud, up: np.ndarray, params: PlannerParams):
+    """Return ``test(start (n, 3), end (n, 3)) -> (n,) bool``: the lines whose ends and
+    midpoint lie where the cloud's surface (:func:`friction_model.stroke_geometry.surface_tilt`
+    over ``params.tilt_radius``) is tilted at most ``params.max_end_tilt`` deg from
+    ``up``, the face the finger presses (every line when ``max_end_tilt`` is None)."""
+    limit = params.max_end_tilt
+    if limit is None:
+        return lambda start, end: np.ones(len(start), bool)
+    from scipy.spatial import cKDTree
+
+    xyz = estimated.cloud.xyz
+    tree = cKDTree(xyz)
+
+    def test(start, end):
+        pts = np.concatenate([start, 0.5 * (start + end), end])
+        tilt = surface_tilt(xyz, tree, pts, up, float(params.tilt_radius)).reshape(3, -1)
+        # too few points to fit (a sparse grazing face): the support test decides
+        return ~(np.nan_to_num(tilt, nan=0.0) > float(limit)).any(axis=0)
+
+    return test
+
+
 # ---------------------------------------------------------------------- candidates
 def _draw(surf: StrokeSurface, rng: np.random.Generator, n: int, lo: float, hi: float,
           weight: np.ndarray | None, axis_spread: float):
@@ -404,11 +427,14 @@ def propose_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *
     rng = np.random.default_rng(seed)
     diversity = float(params.direction_diversity) if (
         len(previous) and not edge_within_a_colour(estimated, gain, params.edge_mu)) else 0.0
+    pressable = _pressable(estimated, up, params)
 
     def evaluate(lines):
         centre, direction, lens = lines
         ok, start, end = validate_lines(surf, centre, direction, lens, margin, reach_box,
                                         params)
+        if ok.any():
+            ok[ok] &= pressable(start[ok], end[ok])
         if avoid_xyz is not None and len(avoid_xyz):
             for p in (start, end):
                 d = np.linalg.norm(p[:, None, :] - avoid_xyz[None, :, :], axis=2)
@@ -490,6 +516,7 @@ def random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *,
     fitted_normals = _check_normals(fitted_normals, len(estimated))
     surf = stroke_surface(estimated, up, float(params.top_angle), params, fitted_normals)
     rng = np.random.default_rng(seed)
+    pressable = _pressable(estimated, up, params)
     tried, n_ok = 0, 0
     while tried < max_tries:
         # batches of draws, so a roomy surface costs one small batch
@@ -497,6 +524,8 @@ def random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *,
         centre, direction, lens = _draw(surf, rng, m, lo, hi, None, params.axis_spread)
         ok, start, end = validate_lines(surf, centre, direction, lens, params.margin,
                                         reach_box, params)
+        if ok.any():
+            ok[ok] &= pressable(start[ok], end[ok])
         tried += m
         if ok.any():
             n_ok = int(ok.sum())

@@ -330,6 +330,18 @@ class PlannerParams:
     finger_radius: float = param(0.005, "m across the line that the finger touches", "physics")
     margin: float = param(0.008, "m the line must stay on the surface past each end")
     top_angle: float = param(30.0, "deg between a point's normal and up for a top surface")
+    max_end_tilt: float | None = param(
+        30.0, "deg the captured surface at a stroke's ends and midpoint (the plane fitted "
+        "to the cloud over tilt_radius) may tilt from the face's up, the press; a face with "
+        "no such stroke is planned without the test (stroke_planning); None: never tested. "
+        "SIDE.max_press_tilt (40 deg, the most the robot follows) less the fitted plane's "
+        "error: on the tuning seeds' captures (seeds 0-29, 2440 points 15-60 deg from up) "
+        "it is within -10 / +11 deg of the model's normal for 90 % of them (8 mm; 6 and 10 "
+        "mm the same), so an end 30 deg round in the cloud is at most about 40 in truth",
+        "physics")
+    tilt_radius: float = param(0.008, "m round a point over which the cloud's plane is "
+                               "fitted for max_end_tilt: the fingertip's 5 mm half width and "
+                               "depth noise of 2-3 mm")
     color_weight: float = param(0.5, "share of the score given to colour coverage")
     direction_diversity: float = param(0.5, "how strongly a stroke turns away from earlier ones "
                                          "while no edge within a colour is known")

@@ -25,7 +25,7 @@ from .pointcloud import PointCloud
 
 __all__ = ["SAMPLE_STEP", "StrokeSurface", "unit_vector", "estimate_normals", "top_surface",
            "stroke_surface", "validate_lines", "bridge_gaps", "masked_slope", "masked_mean",
-           "segment_distance", "covered_points", "n_covered"]
+           "segment_distance", "covered_points", "n_covered", "surface_tilt"]
 
 #: Spacing (m) of the samples along a line (support test, coverage along a stroke).
 SAMPLE_STEP = 0.0025
@@ -219,6 +219,37 @@ def validate_lines(surf: StrokeSurface, centre: np.ndarray, direction: np.ndarra
         for p in (start, end):
             ok &= np.all((p >= reach[0]) & (p <= reach[1]), axis=1)
     return ok, start, end
+
+
+def surface_tilt(xyz: np.ndarray, tree, points: np.ndarray, up: np.ndarray, radius: float,
+                 k: int = 32, min_points: int = 6) -> np.ndarray:
+    """Return the (n,) angles (deg) between the unit ``up`` (3,) and the plane fitted to the
+    cloud points ``xyz`` (c, 3) within ``radius`` (m) of each of ``points`` (n, 3).
+
+    ``tree`` is a ``scipy.spatial.cKDTree`` over ``xyz``; at most the ``k`` nearest
+    points are fitted (least squares, the plane through their mean). What the
+    camera saw, never the object model: a stroke pressed along ``-up`` whose end
+    lies where the cloud turns away more than the finger follows is refused by the
+    robot, so the planner tests it first. NaN where fewer than ``min_points`` points
+    lie within ``radius``.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = len(points)
+    if n == 0:
+        return np.zeros(0)
+    k = int(min(k, len(xyz)))
+    d, j = tree.query(points, k=k, distance_upper_bound=radius)
+    d, j = np.asarray(d).reshape(n, k), np.asarray(j).reshape(n, k)
+    found = np.isfinite(d)
+    cnt = found.sum(axis=1)
+    nb = np.where(found[..., None], xyz[np.minimum(j, len(xyz) - 1)], 0.0)   # (n, k, 3)
+    mean = nb.sum(axis=1) / np.maximum(cnt, 1)[:, None]
+    q = np.where(found[..., None], nb - mean[:, None, :], 0.0)
+    cov = np.einsum("nki,nkj->nij", q, q)
+    _, vec = np.linalg.eigh(cov)
+    cos = np.abs(vec[:, :, 0] @ np.asarray(up, dtype=np.float64))
+    tilt = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+    return np.where(cnt >= min_points, tilt, np.nan)
 
 
 def bridge_gaps(supported: np.ndarray, h: np.ndarray, max_gap: float = PLANNER.max_gap

@@ -111,7 +111,7 @@ def plan_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *, s
     check_planner_params(params)
     call = {"seed": seed, "touched_xyz": touched_xyz, "strokes": strokes,
             "focus_xyz": focus_xyz}
-    return _on_faces(estimated, params, side, refused, call, random=False)
+    return _pressable_first(estimated, params, side, refused, call, random=False)
 
 
 def plan_random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *,
@@ -128,7 +128,7 @@ def plan_random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNE
     """
     check_estimated(estimated)
     check_stroke_geometry(params)
-    return _on_faces(estimated, params, side, None, {"seed": seed}, random=True)
+    return _pressable_first(estimated, params, side, None, {"seed": seed}, random=True)
 
 
 def side_face_normals(xyz: np.ndarray, turns, side: SideStrokeParams = SIDE
@@ -161,10 +161,10 @@ def _no_face(top_error: InputError, top: float, lo: float, side: SideStrokeParam
              ) -> InputError:
     """Return the error of an object no face of which takes a stroke: the top's, then why
     no side face and no short top stroke did (``top``: the cloud's highest point, m)."""
-    lowest = side.min_side_height + side.side_min_length
+    lowest = side.min_side_height + side.side_margin
     why_side = (f"the object is {top:.3f} m tall and a side stroke needs "
                 f"{lowest:.3f} m (min_side_height {side.min_side_height:g} m + "
-                f"side_min_length {side.side_min_length:g} m)" if top < lowest else
+                f"side_margin {side.side_margin:g} m under the top edge)" if top < lowest else
                 f"no side face takes a straight stroke of {side.side_min_length:g} m above "
                 f"{side.min_side_height:g} m (too curved, out of reach, or next to a "
                 f"refused stroke)")
@@ -187,6 +187,24 @@ def _side_key(p: StrokeProposal, colours: dict, level: bool) -> tuple:
     """Return the preference of a side proposal: colour classes it runs over, then a
     level hand, then its score."""
     return (len({colours.get(int(r)) for r in p.regions}), level, p.score)
+
+
+def _pressable_first(estimated: EstimatedCloud, params: PlannerParams,
+                     side: SideStrokeParams, refused, call: dict, *, random: bool
+                     ) -> StrokeProposal:
+    """:func:`_on_faces` with the cloud's tilt test (``params.max_end_tilt``), and when no
+    face takes a stroke with it, without it: the fitted plane is off by up to 11 deg
+    (95th percentile on the tuning seeds' captures), so the test steers the choice to
+    ends the robot can press but never leaves an object with no stroke (tuning seeds 9
+    and 10: the only strokes that fit have an end the cloud shows 35-45 deg round, and
+    the robot ran both)."""
+    try:
+        return _on_faces(estimated, params, side, refused, call, random=random)
+    except InputError:
+        if params.max_end_tilt is None:
+            raise
+    return _on_faces(estimated, replace(params, max_end_tilt=None), side, refused, call,
+                     random=random)
 
 
 def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStrokeParams,
@@ -242,8 +260,12 @@ def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStroke
         if tiers and not every:
             break
         best, best_key = None, None
-        for floor in (side.level_hand_height, side.min_side_height):
-            if top < floor + side.side_min_length:
+        # the level hand's floor needs room for a vertical stroke; the lowest floor only
+        # for a level one (a short box, a lying tube: side_margin under the top edge),
+        # whose length the line test checks
+        for floor, room in ((side.level_hand_height, side.side_min_length),
+                            (side.min_side_height, side.side_margin)):
+            if top < floor + room:
                 continue  # no side stroke fits above this floor
             box = np.array([[-1e3, -1e3, floor], [1e3, 1e3, 1e3]])
             if user_reach is not None:

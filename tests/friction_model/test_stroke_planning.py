@@ -12,6 +12,7 @@ from friction_model.params import SIDE, PlannerParams
 from friction_model.stroke_gain import region_gains
 from friction_model.stroke_planning import plan_random_stroke, plan_stroke, side_face_normals
 from friction_model.uncertainty import point_areas
+from robot_bridge.active_exploration import proposal_press_direction
 from tests.friction_model.friction_scenes import cup_estimate
 
 CUP_AXIS = np.array([0.5, 0.0])  # cup_estimate's axis (x, y), m
@@ -273,7 +274,7 @@ def test_an_object_no_face_of_which_takes_a_stroke_says_why_for_each():
     est = EstimatedCloud(PointCloud(xyz, np.full((n, 3), 0.5)), np.full(n, 0.5),
                          np.full(n, 0.3), (np.floor(theta / 0.5)).astype(np.int64),
                          np.zeros(n, bool))
-    lowest = SIDE.min_side_height + SIDE.side_min_length
+    lowest = SIDE.min_side_height + SIDE.side_margin
     with pytest.raises(InputError, match=(
             rf"fits on the object's top surface.*no side stroke either: the object is "
             rf"0\.0[12]\d m tall and a side stroke needs {lowest:.3f} m \(min_side_height.*"
@@ -281,3 +282,106 @@ def test_an_object_no_face_of_which_takes_a_stroke_says_why_for_each():
             rf"{SIDE.shortest_length:g} m")) as exc:
         plan_stroke(est, QUICK, seed=0)
     assert exc.value.field == "length"
+
+
+def _lidless_block(height, n=12000, seed=0):
+    """An EstimatedCloud of a block 8 cm (x) by 10 cm (y) at (0.5, 0), ``height`` tall,
+    whose lid returned no depth (glossy black: the camera saw only its vertical walls),
+    in two colours split at y = 0; before any stroke."""
+    rng = np.random.default_rng(seed)
+    xs, ys = (0.46, 0.54), (-0.05, 0.05)
+    side = rng.integers(0, 4, n)
+    u = rng.uniform(0.0, 1.0, n)
+    z = rng.uniform(0.003, height, n)
+    x = np.where(side < 2, np.where(side == 0, xs[0], xs[1]), xs[0] + u * (xs[1] - xs[0]))
+    y = np.where(side < 2, ys[0] + u * (ys[1] - ys[0]), np.where(side == 2, ys[0], ys[1]))
+    xyz = np.c_[x, y, z] + rng.normal(0.0, 3e-4, (n, 3))
+    region = (np.floor((xyz[:, 0] - 0.46) / 0.02) * 100 + np.floor((xyz[:, 1] + 0.05) / 0.02) * 10
+              + np.floor(xyz[:, 2] / 0.01)).astype(np.int64)
+    rgb = np.where((xyz[:, 1] > 0)[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    return EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), np.full(n, 0.3), region,
+                          np.zeros(n, bool))
+
+
+def test_a_short_block_with_no_top_stroke_gets_a_level_side_stroke_low_on_its_wall():
+    # 4 cm tall: a vertical side stroke above min_side_height does not fit (2 + 2.5 cm),
+    # but a level one 2-4 cm above the table does, on the wall facing the robot
+    est = _lidless_block(0.040)
+    assert est.cloud.xyz[:, 2].max() < SIDE.min_side_height + SIDE.side_min_length
+    with pytest.raises(InputError, match="no top surface"):
+        propose_stroke(est, QUICK, seed=0)
+    p = plan_stroke(est, QUICK, seed=0)
+    assert p.up @ [-1.0, 0.0, 0.0] > np.cos(np.radians(SIDE.side_turn + 1))  # faces the base
+    assert abs(p.up[2]) < 1e-9
+    # pressed into the wall the cloud shows (the face's normal), not along the path
+    np.testing.assert_allclose(proposal_press_direction(p), -p.up, atol=1e-12)
+    for end in (p.start, p.end):
+        assert end[0] == pytest.approx(0.46 - SIDE.side_offset, abs=0.003)   # on the wall
+        assert -0.05 < end[1] < 0.05
+        assert SIDE.min_side_height - 1e-9 <= end[2] <= 0.040 - SIDE.side_margin + 0.003
+    assert abs(p.end[2] - p.start[2]) < 0.01                   # level: 1 cm of room
+    assert np.linalg.norm(p.end - p.start) >= SIDE.side_min_length - 1e-9
+
+
+def test_a_block_too_low_for_any_side_stroke_names_the_height_it_needs():
+    # 2.4 cm tall: the wall's 4 mm above min_side_height leave the finger no room
+    est = _lidless_block(0.024)
+    lowest = SIDE.min_side_height + SIDE.side_margin
+    with pytest.raises(InputError, match=(
+            rf"no side stroke either: the object is 0\.02[45] m tall and a side stroke "
+            rf"needs {lowest:.3f} m \(min_side_height {SIDE.min_side_height:g} m \+ "
+            rf"side_margin {SIDE.side_margin:g} m")) as exc:
+        plan_stroke(est, QUICK, seed=0)
+    assert exc.value.field == "estimated"                     # the top's: no points
+
+
+def _lying_tube(n=12000, seed=0, radius=0.02):
+    """An EstimatedCloud of a tube of ``radius`` lying on the table along y at x = 0.5,
+    12 cm long, its upper half seen with 1.5 mm of depth noise, one colour per 3 cm."""
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0.0, np.pi, n)                   # from +x over the top to -x
+    y = rng.uniform(-0.06, 0.06, n)
+    xyz = np.c_[0.5 + radius * np.cos(a), y, radius + radius * np.sin(a)]
+    xyz += rng.normal(0.0, 1.5e-3, (n, 3))
+    region = np.floor((y + 0.06) / 0.03).astype(np.int64)
+    rgb = np.where((region % 2 == 0)[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    return EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), np.full(n, 0.3), region,
+                          np.zeros(n, bool))
+
+
+def test_a_top_stroke_on_a_round_ridge_keeps_its_ends_where_the_finger_can_press():
+    # on a lying tube the noisy fitted normals put points more than top_angle (30 deg)
+    # round in its top, and a line along the ridge can end or pass 40-50 deg round,
+    # where the robot refuses it (it follows max_press_tilt, 40 deg); max_end_tilt keeps
+    # the ends and midpoint within 30 deg of up as the cloud's fitted plane shows it
+    est = _lying_tube()
+
+    def worst_tilt(params, seed):
+        p = plan_stroke(est, params, seed=seed)
+        assert p.up[2] == pytest.approx(1.0)
+        # the tube's normal is radial: at x its tilt from up is asin((x - 0.5) / r)
+        off = max(abs(q[0] - 0.5) for q in (p.start, 0.5 * (p.start + p.end), p.end))
+        return np.degrees(np.arcsin(min(off / 0.02, 1.0)))
+
+    on = [worst_tilt(QUICK, seed) for seed in range(6)]
+    off = [worst_tilt(replace(QUICK, max_end_tilt=None), seed) for seed in range(6)]
+    assert max(on) <= QUICK.max_end_tilt + 4                   # the fitted plane's noise
+    assert max(off) > SIDE.max_press_tilt                      # without it: refused
+
+
+def test_surface_tilt_is_the_angle_of_the_fitted_plane():
+    from scipy.spatial import cKDTree
+
+    from friction_model.stroke_geometry import surface_tilt
+
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(-0.05, 0.05, (4000, 2))
+    t = np.radians(25.0)
+    xyz = np.c_[xy, np.tan(t) * xy[:, 0]] + rng.normal(0.0, 3e-4, (4000, 3))
+    tree = cKDTree(xyz)
+    q = np.array([[0.0, 0.0, 0.0], [0.02, -0.01, np.tan(t) * 0.02], [0.3, 0.0, 0.0]])
+    tilt = surface_tilt(xyz, tree, q, np.array([0.0, 0.0, 1.0]), 0.008)
+    np.testing.assert_allclose(tilt[:2], 25.0, atol=2.5)
+    assert np.isnan(tilt[2])                                   # no point within 8 mm
+    side = surface_tilt(xyz, tree, q[:1], np.array([np.sin(t), 0.0, -np.cos(t)]), 0.008)
+    assert side[0] == pytest.approx(0.0, abs=2.5)              # square to that press
