@@ -332,8 +332,9 @@ class PlannerParams:
     top_angle: float = param(30.0, "deg between a point's normal and up for a top surface")
     max_end_tilt: float | None = param(
         30.0, "deg the captured surface at a stroke's ends and midpoint (the plane fitted "
-        "to the cloud over tilt_radius) may tilt from the face's up, the press; a face with "
-        "no such stroke is planned without the test (stroke_planning); None: never tested. "
+        "to the cloud over tilt_radius) may tilt from the face's up, the press; when no face "
+        "takes such a stroke the plan is made without the test (stroke_planning.plan_stroke): "
+        "it steers, never leaves an object with no stroke; None: never tested. "
         "SIDE.max_press_tilt (40 deg, the most the robot follows) less the fitted plane's "
         "error: on the tuning seeds' captures (seeds 0-29, 2440 points 15-60 deg from up) "
         "it is within -10 / +11 deg of the model's normal for 90 % of them (8 mm; 6 and 10 "
@@ -341,7 +342,7 @@ class PlannerParams:
         "physics")
     tilt_radius: float = param(0.008, "m round a point over which the cloud's plane is "
                                "fitted for max_end_tilt: the fingertip's 5 mm half width and "
-                               "depth noise of 2-3 mm")
+                               "depth noise of 2-3 mm (6 and 10 mm fit as well)", "physics")
     color_weight: float = param(0.5, "share of the score given to colour coverage")
     direction_diversity: float = param(0.5, "how strongly a stroke turns away from earlier ones "
                                          "while no edge within a colour is known")
@@ -398,7 +399,10 @@ class SideStrokeParams:
         "deg apart and captured normals are off by a few degrees")
     side_avoid: float = param(0.01, "m round a refused side stroke's ends: a cup's side is a few "
                                  "cm high, the top's 3 cm would close it")
-    side_margin: float = param(0.01, "m a side stroke keeps from the face's edges (a cup's rim)")
+    side_margin: float = param(0.01, "m a side stroke keeps from the face's edges (a cup's rim); "
+                               "also the wall the lowest floor (min_side_height) needs above "
+                               "it for a level stroke on a short object (a vertical one needs "
+                               "side_min_length)")
     side_min_length: float = param(0.025, "m: the shortest side stroke")
     side_offset: float = param(0.002, "m the ends are set outside the measured face: depth noise "
                                    "on a thin wall")
