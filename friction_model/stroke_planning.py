@@ -67,7 +67,12 @@ def plan_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *, s
     ``side.side_turn`` deg either way, with normals within ``side.side_angle`` of
     horizontal; failing them those ``side.wide_turns`` round, then all of them with
     the wider band ``side.wide_side_angle`` (the robot follows a face up to
-    ``side.max_press_tilt`` from the press). A stroke above
+    ``side.max_press_tilt`` from the press). On an object too short for a vertical side
+    stroke above ``side.min_side_height`` (less than ``side_min_length`` above it) a
+    level one still fits where the wall rises ``side.side_margin`` above that floor.
+    On every face the ends and midpoint lie where the cloud's fitted plane is within
+    ``params.max_end_tilt`` of the press; when no face takes such a stroke the plan is
+    made again without that test. A stroke above
     ``side.level_hand_height`` (pressed with the hand level, the flat of the
     fingertip on the face) is preferred to one reaching lower (the hand pitched,
     its rim on the face) unless the lower one runs over more colour classes: on
