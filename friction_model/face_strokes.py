@@ -188,6 +188,12 @@ def check_stroke_geometry(params: PlannerParams
     if not 0.0 < float(params.top_angle) < 90.0:
         raise InputError(f"top_angle must be in (0, 90) degrees, got {params.top_angle!r}",
                          field="top_angle", code="range")
+    tilt = params.max_end_tilt
+    if tilt is not None and not (isinstance(tilt, int | float | np.number)
+                                 and not isinstance(tilt, bool) and 0.0 < float(tilt) <= 90.0):
+        raise InputError(f"max_end_tilt must be None or in (0, 90] degrees, got {tilt!r}",
+                         field="max_end_tilt", code="range")
+    check_positive(params.tilt_radius, "tilt_radius")
     up = unit_vector(TOP if params.up is None else params.up, "up")
     return lo, hi, up, check_reach(params.reach)
 

@@ -201,8 +201,8 @@ def _pressable_first(estimated: EstimatedCloud, params: PlannerParams,
     face takes a stroke with it, without it: the fitted plane is off by up to 11 deg
     (95th percentile on the tuning seeds' captures), so the test steers the choice to
     ends the robot can press but never leaves an object with no stroke (tuning seeds 9
-    and 10: the only strokes that fit have an end the cloud shows 35-45 deg round, and
-    the robot ran both)."""
+    and 10: the only strokes that fit have an end the cloud shows more than 30 deg
+    round, seed 9's more than 40, and the robot ran both)."""
     try:
         return _on_faces(estimated, params, side, refused, call, random=random)
     except InputError:

@@ -94,6 +94,11 @@ def test_bad_input_is_named_before_any_face_is_tried(cup):
         plan_random_stroke(cup, PlannerParams(length=0.1))
     with pytest.raises(InputError, match="top_angle must be in"):
         plan_stroke(cup, PlannerParams(top_angle=95))
+    for tilt in (0.0, 120.0, "30", True):
+        with pytest.raises(InputError, match=r"max_end_tilt must be None or in \(0, 90\]"):
+            plan_stroke(cup, PlannerParams(max_end_tilt=tilt))
+    with pytest.raises(InputError, match="tilt_radius"):
+        plan_random_stroke(cup, PlannerParams(tilt_radius=-0.01))
     with pytest.raises(InputError, match=r"reach: expected \(2, 3\)"):
         plan_stroke(cup, PlannerParams(reach=[0, 1]))
     with pytest.raises(InputError, match="expected an EstimatedCloud"):
