@@ -70,9 +70,9 @@ def plan_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *, s
     ``side.max_press_tilt`` from the press). On an object too short for a vertical side
     stroke above ``side.min_side_height`` (less than ``side_min_length`` above it) a
     level one still fits where the wall rises ``side.side_margin`` above that floor.
-    On every face the ends and midpoint lie where the cloud's fitted plane is within
-    ``params.max_end_tilt`` of the press; when no face takes such a stroke the plan is
-    made again without that test. A stroke above
+    Once the robot has refused a stroke (``refused`` not empty), the ends and midpoint
+    must lie where the cloud's fitted plane is within ``params.max_end_tilt`` of the
+    press; when no face takes such a stroke the plan is made again without that test. A stroke above
     ``side.level_hand_height`` (pressed with the hand level, the flat of the
     fingertip on the face) is preferred to one reaching lower (the hand pitched,
     its rim on the face) unless the lower one runs over more colour classes: on
@@ -197,17 +197,24 @@ def _side_key(p: StrokeProposal, colours: dict, level: bool) -> tuple:
 def _pressable_first(estimated: EstimatedCloud, params: PlannerParams,
                      side: SideStrokeParams, refused, call: dict, *, random: bool
                      ) -> StrokeProposal:
-    """:func:`_on_faces` with the cloud's tilt test (``params.max_end_tilt``), and when no
-    face takes a stroke with it, without it: the fitted plane is off by up to 11 deg
-    (95th percentile on the tuning seeds' captures), so the test steers the choice to
-    ends the robot can press but never leaves an object with no stroke (tuning seeds 9
-    and 10: the only strokes that fit have an end the cloud shows more than 30 deg
-    round, seed 9's more than 40, and the robot ran both)."""
-    try:
-        return _on_faces(estimated, params, side, refused, call, random=random)
-    except InputError:
-        if params.max_end_tilt is None:
-            raise
+    """:func:`_on_faces`; once the robot has refused a stroke (``refused`` not empty),
+    first with the cloud's tilt test (``params.max_end_tilt``) and, when no face takes a
+    stroke with it, without it.
+
+    The test steers a stroke's ends to where the robot can press (tuning seed 15: the
+    first proposal caught on a ridge, the next ended 40 deg round and was refused), but
+    it also moves strokes that would have run: applied to every first stroke it changed
+    47 of 100 first strokes on seeds 2000-2099 and read the materials worse there (62
+    -> 53 of 95 objects within 20 %), and on the held-out seeds 11 objects got worse and
+    4 better. The fitted plane is off by up to 11 deg (95th percentile on the tuning
+    seeds' captures), so without the test an object never goes without a stroke (tuning
+    seeds 9 and 10: the only strokes that fit have an end the cloud shows more than 30
+    deg round, and the robot ran both)."""
+    if refused and params.max_end_tilt is not None:
+        try:
+            return _on_faces(estimated, params, side, refused, call, random=random)
+        except InputError:
+            pass
     return _on_faces(estimated, replace(params, max_end_tilt=None), side, refused, call,
                      random=random)
 

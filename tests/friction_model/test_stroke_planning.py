@@ -67,9 +67,12 @@ def test_refused_side_strokes_are_avoided_on_their_face_only(cup, cup_stroke):
     q = plan_stroke(cup, QUICK, seed=0, refused=[(ends, p.up)])
     for end in (q.start, q.end):
         assert np.linalg.norm(ends - end, axis=1).min() > SIDE.side_avoid
-    # refused on the opposite face: this face's proposal is unchanged
+    # refused on the opposite face: this face's proposal is the one after a refusal
+    # far away (a refusal turns the tilt test on, which may move it)
     r = plan_stroke(cup, QUICK, seed=0, refused=[(ends, -p.up)])
-    np.testing.assert_array_equal(r.start, p.start)
+    far = plan_stroke(cup, QUICK, seed=0, refused=[(ends + 3.0, None)])
+    np.testing.assert_array_equal(r.start, far.start)
+    np.testing.assert_array_equal(r.end, far.end)
 
 
 def test_a_face_given_in_the_params_is_the_only_one_tried(cup):
@@ -357,21 +360,25 @@ def _lying_tube(n=12000, seed=0, radius=0.02):
 def test_a_top_stroke_on_a_round_ridge_keeps_its_ends_where_the_finger_can_press():
     # on a lying tube the noisy fitted normals put points more than top_angle (30 deg)
     # round in its top, and a line along the ridge can end or pass 40-50 deg round,
-    # where the robot refuses it (it follows max_press_tilt, 40 deg); max_end_tilt keeps
-    # the ends and midpoint within 30 deg of up as the cloud's fitted plane shows it
+    # where the robot refuses it (it follows max_press_tilt, 40 deg); once a stroke was
+    # refused, max_end_tilt keeps the ends and midpoint within 30 deg of up as the
+    # cloud's fitted plane shows it
     est = _lying_tube()
+    far = [(np.array([[3.0, 3.0, 0.0], [3.0, 3.1, 0.0]]), None)]   # refused, elsewhere
 
-    def worst_tilt(params, seed):
-        p = plan_stroke(est, params, seed=seed)
+    def worst_tilt(params, seed, refused=None):
+        p = plan_stroke(est, params, seed=seed, refused=refused)
         assert p.up[2] == pytest.approx(1.0)
         # the tube's normal is radial: at x its tilt from up is asin((x - 0.5) / r)
         off = max(abs(q[0] - 0.5) for q in (p.start, 0.5 * (p.start + p.end), p.end))
         return np.degrees(np.arcsin(min(off / 0.02, 1.0)))
 
-    on = [worst_tilt(QUICK, seed) for seed in range(6)]
-    off = [worst_tilt(replace(QUICK, max_end_tilt=None), seed) for seed in range(6)]
+    on = [worst_tilt(QUICK, seed, far) for seed in range(6)]
+    off = [worst_tilt(replace(QUICK, max_end_tilt=None), seed, far) for seed in range(6)]
+    first = [worst_tilt(QUICK, seed) for seed in range(6)]
     assert max(on) <= QUICK.max_end_tilt + 4                   # the fitted plane's noise
     assert max(off) > SIDE.max_press_tilt                      # without it: refused
+    assert first == off            # before any refusal the planner does not steer
 
 
 def test_surface_tilt_is_the_angle_of_the_fitted_plane():
