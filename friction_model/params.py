@@ -365,9 +365,11 @@ class PlannerParams:
     top_angle: float = param(30.0, "deg between a point's normal and up for a top surface")
     max_end_tilt: float | None = param(
         30.0, "deg the captured surface at a stroke's ends and midpoint (the plane fitted "
-        "to the cloud over tilt_radius) may tilt from the face's up, the press; when no face "
-        "takes such a stroke the plan is made without the test (stroke_planning.plan_stroke): "
-        "it steers, never leaves an object with no stroke; None: never tested. "
+        "to the cloud over tilt_radius) may tilt from the face's up, the press, once the "
+        "robot has refused a stroke; when no face takes such a stroke the plan is made "
+        "without the test (stroke_planning.plan_stroke): it steers, never leaves an object "
+        "with no stroke; None: never tested. Applied to every stroke it made 11 held-out "
+        "objects worse and 4 better (generalise_nostroke_held_out.json). "
         "SIDE.max_press_tilt (40 deg, the most the robot follows) less the fitted plane's "
         "error: on the tuning seeds' captures (seeds 0-29, 2440 points 15-60 deg from up) "
         "it is within -10 / +11 deg of the model's normal for 90 % of them (8 mm; 6 and 10 "
