@@ -474,6 +474,12 @@ class SideStrokeParams:
         "2 mm, the 5 mm pad half width)", "physics")
     shortest_margin: float = param(0.005, "m margins of the shortest stroke: the fingertip's "
                                        "half width", "physics")
+    short_search_candidates: int = param(
+        16384, "lines drawn, each at exactly the short length, in the last search for a "
+        "short top stroke when no face takes one otherwise; chosen on validation seeds "
+        "2019 and 2091 (7 cm scanned ducks, whose head is the only top, 3 cm across): of "
+        "random 2 cm lines on seed 2019's 1 in 4096 fits, so 16384 leaves about 4 after "
+        "the first draw for the local search to start from", "tuned")
     wide_turns: tuple = param(
         (45.0, -45.0, 90.0, -90.0, 135.0, -135.0), "deg from facing the base of the side "
         "faces tried when none facing it fits, a priori (not tuned; first set on held-out "

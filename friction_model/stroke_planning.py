@@ -52,7 +52,9 @@ def plan_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *, s
     the top surface; when the object has no top a stroke fits on, the best on a
     side face the robot can press, at least ``side.min_side_height`` above the
     table; failing both, a short top stroke (``side.short_length``, then
-    ``side.shortest_length`` with ``side.shortest_margin`` margins). After the
+    ``side.shortest_length`` with ``side.shortest_margin`` margins), and as the last
+    resort those lengths again with ``side.short_search_candidates`` lines drawn at
+    exactly that length (a small curved top: a 7 cm scanned duck's head). After the
     first stroke (``strokes`` not empty) the faces compete: in the order of
     preference below (the top, the side faces facing the base, those further round,
     the short top strokes) a proposal replaces the one kept when its score (the
@@ -199,7 +201,8 @@ def _pressable_first(estimated: EstimatedCloud, params: PlannerParams,
                      ) -> StrokeProposal:
     """:func:`_on_faces`; once the robot has refused a stroke (``refused`` not empty),
     first with the cloud's tilt test (``params.max_end_tilt``) and, when no face takes a
-    stroke with it, without it.
+    stroke with it, without it. When no face takes one either way, the last resort is
+    :func:`_short_search`, always with the tilt test.
 
     The test steers a stroke's ends to where the robot can press (tuning seed 15: the
     first proposal caught on a ridge, the next ended 40 deg round and was refused), but
@@ -210,27 +213,29 @@ def _pressable_first(estimated: EstimatedCloud, params: PlannerParams,
     seeds' captures), so without the test an object never goes without a stroke (tuning
     seeds 9 and 10: the only strokes that fit have an end the cloud shows more than 30
     deg round, and the robot ran both)."""
-    if refused and params.max_end_tilt is not None:
+    passes = ([params] if refused and params.max_end_tilt is not None else []) \
+        + [replace(params, max_end_tilt=None)]
+    fitted = None if params.up is not None or estimated.cloud.normals is not None \
+        else estimate_normals(estimated.cloud.xyz)  # every face is found from these
+    error = None
+    for face in passes:
         try:
-            return _on_faces(estimated, params, side, refused, call, random=random)
-        except InputError:
-            pass
-    return _on_faces(estimated, replace(params, max_end_tilt=None), side, refused, call,
-                     random=random)
+            return _on_faces(estimated, face, side, refused, call, random=random,
+                             fitted=fitted)
+        except InputError as exc:
+            error = exc
+    if params.up is None:
+        found = _short_search(_proposer(estimated, side, refused, call, random, fitted),
+                              params, side)
+        if found is not None:
+            return found
+    raise error
 
 
-def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStrokeParams,
-              refused, call: dict, *, random: bool) -> StrokeProposal:
-    """:func:`plan_stroke` (``random`` False) or :func:`plan_random_stroke`."""
-
-    if params.up is not None:
-        if random:
-            return random_stroke(estimated, params, **call)
-        return propose_stroke(estimated, params, avoid_xyz=_avoid(refused, params.up, side),
-                              **call)
-    # every face is found from the same normals: fit them once
-    fitted = None if estimated.cloud.normals is not None \
-        else estimate_normals(estimated.cloud.xyz)
+def _proposer(estimated: EstimatedCloud, side: SideStrokeParams, refused, call: dict,
+              random: bool, fitted):
+    """Return ``on(face params, up, avoid_radius=None) -> StrokeProposal``: the best (or a
+    random) stroke on one face, off the ends of the strokes refused on it."""
 
     def on(face: PlannerParams, up, avoid_radius: float | None = None) -> StrokeProposal:
         if random:
@@ -239,6 +244,60 @@ def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStroke
         if avoid is not None and avoid_radius is not None:
             face = replace(face, avoid_radius=avoid_radius)
         return propose_stroke(estimated, face, avoid_xyz=avoid, fitted_normals=fitted, **call)
+
+    return on
+
+
+def _short_search(on, params: PlannerParams, side: SideStrokeParams
+                  ) -> StrokeProposal | None:
+    """Return a short top stroke found by a wider search, or None: when no face takes a
+    stroke, the short lengths again (those below ``lo``, else ``lo``), each drawn at
+    exactly that length and with ``side.short_search_candidates`` candidates.
+
+    The tiers above draw lengths up to ``params.length[1]`` (15 cm) and 1024 lines: on a
+    small curved top (a 7 cm scanned duck's head, 3 cm across) a line longer than the
+    face never fits, and 1 line in 4096 of 2 cm does. The search runs only where the
+    planner would otherwise report that no stroke fits, so every stroke it made before
+    is unchanged. Off the ends of a refused stroke by ``side.side_avoid``, as on a side
+    face: the avoid radius of the top (3 cm) would cover such a face. With the tilt test
+    of ``params`` (``max_end_tilt``, on by default) whether or not a stroke was refused:
+    among 16384 lines a few pass the line tests by the depth noise alone (a 2 cm stroke
+    on a dome 4 cm across, its start 48 deg round), and the cloud's fitted plane at the
+    ends and midpoint tells them from a stroke on a face the finger can follow."""
+    lo = check_length(params.length)[0]
+    lengths = [(length, margin) for length, margin in
+               ((side.short_length, params.margin),
+                (side.shortest_length, side.shortest_margin)) if length < lo] \
+        or [(lo, params.margin)]
+    n = _check_search_candidates(side.short_search_candidates)
+    for length, margin in lengths:
+        face = replace(params, length=(length, length), margin=margin, n_candidates=n)
+        try:
+            return on(face, TOP, side.side_avoid)
+        except InputError:
+            continue
+    return None
+
+
+def _check_search_candidates(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) \
+            or not 1 <= value <= 1_000_000:
+        raise InputError(f"short_search_candidates must be an integer in [1, 1000000], got "
+                         f"{value!r}", field="short_search_candidates", code="range")
+    return int(value)
+
+
+def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStrokeParams,
+              refused, call: dict, *, random: bool, fitted) -> StrokeProposal:
+    """:func:`plan_stroke` (``random`` False) or :func:`plan_random_stroke` with the
+    cloud's fitted normals ``fitted`` ((n, 3), or None when the cloud has normals)."""
+
+    if params.up is not None:
+        if random:
+            return random_stroke(estimated, params, **call)
+        return propose_stroke(estimated, params, avoid_xyz=_avoid(refused, params.up, side),
+                              **call)
+    on = _proposer(estimated, side, refused, call, random, fitted)
 
     top_p, first = None, None
     try:

@@ -292,6 +292,55 @@ def test_an_object_no_face_of_which_takes_a_stroke_says_why_for_each():
     assert exc.value.field == "length"
 
 
+def _small_flat_topped_cone(n=12000, seed=0, top_radius=0.012, height=0.045):
+    """An EstimatedCloud of a cone with 45-deg flanks at (0.5, 0), ``height`` (m) tall,
+    cut flat at the top by a disc ``top_radius`` in radius: the disc is its only top,
+    and the flanks are too steep for a top stroke and too flat for a side one."""
+    rng = np.random.default_rng(seed)
+    m = int(n * 0.85)
+    z = height * (1.0 - np.sqrt(rng.uniform(0.0, 1.0, m)))      # uniform over the flank
+    r = top_radius + (height - z)
+    theta = rng.uniform(0.0, 2 * np.pi, m)
+    flank = np.c_[0.5 + r * np.cos(theta), r * np.sin(theta), z]
+    rho = top_radius * np.sqrt(rng.uniform(0.0, 1.0, n - m))
+    alpha = rng.uniform(0.0, 2 * np.pi, n - m)
+    disc = np.c_[0.5 + rho * np.cos(alpha), rho * np.sin(alpha), np.full(n - m, height)]
+    xyz = np.vstack([flank, disc]) + rng.normal(0.0, 3e-4, (n, 3))
+    region = (np.floor(np.arctan2(xyz[:, 1], xyz[:, 0] - 0.5) / 0.5) * 10
+              + np.floor(xyz[:, 2] / 0.01)).astype(np.int64)
+    rgb = np.where((xyz[:, 1] > 0)[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+    return EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), np.full(n, 0.3), region,
+                          np.zeros(n, bool))
+
+
+def test_a_small_flat_top_only_a_2cm_stroke_fits_on_gets_one_from_the_last_search():
+    # the disc is 2.4 cm across: a 2 cm stroke with its 5 mm margins fits only near a
+    # diameter, which none of the tiers' lines (lengths 2-15 cm, 1024 of them) is
+    est = _small_flat_topped_cone()
+    one = replace(SIDE, short_search_candidates=1)
+    for seed in (0, 1):
+        with pytest.raises(InputError, match="nor does a short top stroke"):
+            plan_stroke(est, seed=seed, side=one)
+        p = plan_stroke(est, QUICK, seed=seed)
+        assert p.up @ [0.0, 0.0, 1.0] == pytest.approx(1.0)      # on the top
+        assert p.length == SIDE.shortest_length                  # drawn at exactly that
+        assert np.linalg.norm(p.end - p.start) == pytest.approx(p.length, abs=5e-4)
+        for end in (p.start, p.end):                             # on the disc
+            assert end[2] == pytest.approx(0.045, abs=0.001)
+            assert np.linalg.norm(end[:2] - CUP_AXIS) <= 0.012 + 0.001
+    # the random baseline searches as widely
+    q = plan_random_stroke(est, QUICK, seed=0)
+    assert q.length == SIDE.shortest_length
+
+
+@pytest.mark.parametrize("value", [0, -5, 2.5, True, 10 ** 7])
+def test_a_bad_short_search_candidates_is_named(value):
+    with pytest.raises(InputError, match="short_search_candidates") as exc:
+        plan_stroke(_small_flat_topped_cone(n=3000), QUICK, seed=0,
+                    side=replace(SIDE, short_search_candidates=value))
+    assert exc.value.field == "short_search_candidates"
+
+
 def _lidless_block(height, n=12000, seed=0):
     """An EstimatedCloud of a block 8 cm (x) by 10 cm (y) at (0.5, 0), ``height`` tall,
     whose lid returned no depth (glossy black: the camera saw only its vertical walls),
