@@ -25,8 +25,8 @@ from fgrasp_core.fileio import atomic_write
 
 from ..objects.mesh_parts import MeshData, mesh_sdf
 
-__all__ = ["VHACD_PARAMS", "MAX_PROUD", "MAX_FOREIGN", "TILE_AREA", "TILE_DEPTH", "visual_file",
-           "collision_file", "read_hulls"]
+__all__ = ["VHACD_PARAMS", "MAX_PROUD", "MAX_PROUD_SHARED", "MAX_FOREIGN", "TILE_AREA",
+           "TILE_DEPTH", "visual_file", "collision_file", "read_hulls"]
 
 #: V-HACD parameters (pybullet ``p.vhacd`` keywords); part of the cache key.
 VHACD_PARAMS = {"resolution": 50000, "depth": 20, "concavity": 0.0025,
@@ -34,6 +34,13 @@ VHACD_PARAMS = {"resolution": 50000, "depth": 20, "concavity": 0.0025,
 #: Largest distance (m) the collision pieces may stand out from the mesh (99th
 #: percentile of samples on their surface) before V-HACD's pieces are replaced by tiles.
 MAX_PROUD = 0.002
+#: The same for a material's share of a multi-material mesh: a piece standing out at its
+#: edge makes a ridge the finger rides on over the neighbouring material's face, feeling
+#: this material's friction there (validation seed 2008, a tapered tube: a V-HACD piece
+#: 1.7 mm proud at the 99th percentile and 2.3 mm along the boundary; 120 samples over
+#: the neighbour's face, friction 0.97, read 0.15, this material's). Surface tiles stand
+#: 0.0 mm out on the generated objects.
+MAX_PROUD_SHARED = 0.0005
 #: Surface tiles: about one per this area (m^2), at most this thick (m).
 TILE_AREA = 0.012 ** 2
 TILE_DEPTH = 0.004
@@ -222,7 +229,8 @@ def collision_file(md: MeshData, pb) -> str:
     A convex mesh is its own hull (the visual OBJ). A concave one is
     decomposed by V-HACD once, into ``<hash>-vhacd-<params>.obj`` in the
     cache; where V-HACD's pieces stand more than :data:`MAX_PROUD` out of the
-    surface (it stops splitting small, thin or open shapes early), or cover more
+    surface (it stops splitting small, thin or open shapes early; a material's share
+    of a mesh: :data:`MAX_PROUD_SHARED`), or cover more
     than :data:`MAX_FOREIGN` of their surface with another material's faces, they
     are replaced by surface tiles, saved under the same name, so the check runs
     once too.
@@ -232,7 +240,8 @@ def collision_file(md: MeshData, pb) -> str:
         return src
     if md.whole is not None:
         src = _slice_file(md)
-    key = json.dumps({"vhacd": VHACD_PARAMS, "max_proud": MAX_PROUD, "tile_area": TILE_AREA,
+    max_proud = MAX_PROUD if md.whole is None else MAX_PROUD_SHARED
+    key = json.dumps({"vhacd": VHACD_PARAMS, "max_proud": max_proud, "tile_area": TILE_AREA,
                       "tile_depth": TILE_DEPTH, "max_foreign": MAX_FOREIGN,
                       "on_surface": ON_SURFACE, "foreign_distance": FOREIGN_DISTANCE},
                      sort_keys=True)
@@ -249,10 +258,12 @@ def collision_file(md: MeshData, pb) -> str:
     hulls = read_hulls(tmp) if tmp.exists() else []
     q = _hull_samples(md, hulls)
     proud = _proud(md, q)
-    foreign = _foreign(md, q) if proud <= MAX_PROUD else 0.0
-    if proud > MAX_PROUD or foreign > MAX_FOREIGN:
-        why = (f"stand {proud * 1000:.1f} mm out of the surface" if proud > MAX_PROUD else
-               f"put {100 * foreign:.0f} % of their outer surface on other materials' faces")
+    foreign = _foreign(md, q) if np.isfinite(proud) else 0.0
+    if proud > max_proud or foreign > MAX_FOREIGN:
+        why = " and ".join(
+            ([f"stand {proud * 1000:.1f} mm out of the surface"] if proud > max_proud else [])
+            + ([f"put {100 * foreign:.0f} % of their outer surface on other materials' faces"]
+               if foreign > MAX_FOREIGN else []))
         print(f"  V-HACD's {len(hulls)} piece(s) {why}: surface tiles instead",
               file=sys.stderr)
         hulls = _tiles(md)

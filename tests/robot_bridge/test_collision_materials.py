@@ -67,3 +67,35 @@ def test_pieces_over_other_materials_faces_become_tiles(tmp_path):
     # the whole object's tiles, kept before, put most of their outer surface elsewhere
     whole_q = mesh_shapes._hull_samples(md, mesh_shapes._tiles(md.whole))
     assert mesh_shapes._foreign(md, whole_q) > 0.3
+
+
+class _ProudTilesVhacd:
+    """Stands in for V-HACD with pieces over the asked material's own faces only, but
+    standing ``out`` (m) out of the surface: its tiles, pushed out along their normals."""
+
+    def __init__(self, md, out):
+        self.md, self.out = md, out
+
+    def vhacd(self, src, out, log, **params):
+        hulls = []
+        for h in mesh_shapes._tiles(self.md):
+            c = h.mean(axis=0)
+            direction = c - self.md.whole.center / self.md.scale   # outward from the centre
+            direction /= np.linalg.norm(direction)
+            hulls.append(h + direction * self.out / self.md.scale)
+        mesh_shapes._write_hulls(Path(out), hulls, "proud tiles")
+
+
+def test_a_shares_pieces_standing_out_a_millimetre_become_tiles(tmp_path):
+    # a piece 1 mm proud at a boundary is a ridge the finger rides on over the
+    # neighbour's face: within MAX_PROUD of a single-material mesh, past a share's limit
+    _, shares = _shares(tmp_path, 2)
+    md = shares[0]
+    assert mesh_shapes.MAX_PROUD_SHARED < 0.001 < mesh_shapes.MAX_PROUD
+    fake = _ProudTilesVhacd(md, 0.001)
+    path = Path(mesh_shapes.collision_file(md, fake))
+    first = path.read_text().splitlines()[0]
+    assert "surface tiles" in first
+    assert "mm out of the surface" in first
+    tiles = mesh_shapes._hull_samples(md, mesh_shapes.read_hulls(path))
+    assert mesh_shapes._proud(md, tiles) <= mesh_shapes.MAX_PROUD_SHARED
