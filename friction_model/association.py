@@ -38,7 +38,7 @@ from fgrasp_core.checks import InputError, check_points
 from fgrasp_core.tolerances import DIVISION_FLOOR
 
 from .contact import can_locate, locate_contacts
-from .haptics import HapticTrace, friction_samples
+from .haptics import HapticTrace, friction_samples, split_on_motion
 from .params import ASSOCIATION
 
 __all__ = ["Association", "associate"]
@@ -114,7 +114,9 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
               point_class: np.ndarray | None = None,
               readmit_below: int = 0,
               readmit_edge_radius: float = ASSOCIATION.readmit_edge_radius,
-              readmit_footprint: bool = ASSOCIATION.readmit_footprint) -> Association:
+              readmit_footprint: bool = ASSOCIATION.readmit_footprint,
+              split_motion: bool = ASSOCIATION.split_on_motion,
+              motion_window: float = ASSOCIATION.motion_window) -> Association:
     """Return the samples of ``trace`` matched to their nearest point of ``xyz``.
 
     Parameters
@@ -168,6 +170,12 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     readmit_footprint : bool
         Whether a sample set aside because its fingertip footprint covers two
         colours may be re-admitted.
+    split_motion : bool
+        When the trace carries its force, split it about the finger's direction of
+        motion (:func:`friction_model.haptics.split_on_motion`, over ``motion_window``
+        m of path) before anything else; the press split otherwise.
+    motion_window : float
+        m, > 0.
 
     Raises
     ------
@@ -200,6 +208,8 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     n_resplit = 0
     mixed = None
     tree = None
+    if split_motion:
+        trace = split_on_motion(trace, window=motion_window)
     if locate and can_locate(trace):
         tree = cKDTree(check_points(xyz, "xyz"))     # one tree for the locator and below
         with_rgb = footprint_edges and edge_radius > 0 and rgb is not None

@@ -23,8 +23,8 @@ from fgrasp_core.tolerances import NO_DIRECTION
 from .params import ASSOCIATION
 
 __all__ = ["HapticTrace", "plane_normal", "friction_samples", "read_trace",
-           "concatenate_traces", "split_on_surface", "SURFACE_NORMAL_MIN_ANGLE",
-           "SURFACE_NORMAL_MAX_ANGLE"]
+           "concatenate_traces", "split_on_surface", "split_on_motion",
+           "SURFACE_NORMAL_MIN_ANGLE", "SURFACE_NORMAL_MAX_ANGLE"]
 
 #: Degrees between the cloud's normal at a contact and the press direction below
 #: which the press split stands (the cloud cannot tell a smaller tilt from noise).
@@ -51,8 +51,9 @@ class HapticTrace:
         Sample times in seconds.
     force : (k, 3) float64 or None
         The measured contact force on the finger (N, base frame) when the robot
-        recorded it: :func:`split_on_surface` splits it again about the captured
-        cloud's normal at each contact (a curved face).
+        recorded it: :func:`split_on_motion` splits it again about the finger's
+        direction of motion (what the association does by default),
+        :func:`split_on_surface` about the captured cloud's normal at each contact.
     press : (k, 3) float64 or None
         The unit direction the finger was commanded to press along (into the
         surface, base frame) at each sample, when the robot recorded it.
@@ -221,6 +222,74 @@ def friction_samples(trace: HapticTrace, *, min_normal_force: float = ASSOCIATIO
     return mu, keep
 
 
+def split_on_motion(trace: HapticTrace, *, window: float = ASSOCIATION.motion_window
+                    ) -> HapticTrace:
+    """Return ``trace`` with ``f_tangential`` / ``f_normal`` split about the finger's
+    direction of motion instead of the press direction.
+
+    Coulomb friction opposes the slip, and a fingertip kept on a face by the force
+    loop slides along that face whatever its tilt: the direction ``v`` of the
+    fingertip's motion (forward kinematics, ``contact_xyz`` over ``window`` m of path
+    round each sample) lies in the contact plane, so ``f_t = |f . v|`` and ``f_n =
+    |f - (f . v) v|`` for the measured force ``f``, with no surface normal needed.
+    The press split reads a face tilted by ``a`` from the press (a side face pressed
+    with the hand pitched, the rim on the face; a curved flank) as ``tan(atan(mu) +
+    a)``; a flat pad square to a convex face moves square to the press, and both
+    splits agree there.
+
+    The path is cut where consecutive samples lie more than ``window`` apart (the
+    strokes of a concatenated trace, the gap a hop leaves); a sample with no other
+    within its stretch, or whose finger did not move, keeps its split, as do all when
+    the trace has no ``force``.
+
+    Parameters
+    ----------
+    trace : HapticTrace
+    window : float
+        m, > 0.
+
+    Returns
+    -------
+    HapticTrace
+        A new trace (the same one when nothing changes).
+    """
+    w = float(window) if isinstance(window, int | float | np.floating) \
+        and not isinstance(window, bool) else math.nan
+    if not (math.isfinite(w) and w > 0):
+        raise InputError(f"motion_window must be a finite length > 0 m, got {window!r}",
+                         field="motion_window", code="range")
+    if trace.force is None or len(trace) < 2:
+        return trace
+    x = trace.contact_xyz
+    step = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    # arc length within each stretch of the path, and each sample's stretch
+    cut = np.r_[True, step > w]
+    stretch = np.cumsum(cut) - 1
+    s = np.r_[0.0, np.cumsum(np.where(cut[1:], 0.0, step))]
+    start = np.flatnonzero(cut)
+    end = np.r_[start[1:], len(x)] - 1
+    first, last = start[stretch], end[stretch]
+    # s rises within a stretch and jumps by 0 at a cut: search within the stretch only
+    key = stretch * (s.max() + 10.0 * w + 1.0) + s
+    lo = np.maximum(np.searchsorted(key, key - w / 2, side="left"), first)
+    hi = np.minimum(np.searchsorted(key, key + w / 2, side="right") - 1, last)
+    lone = hi <= lo
+    hi = np.where(lone, np.minimum(np.arange(len(x)) + 1, last), hi)
+    lo = np.where(lone, np.maximum(hi - 1, first), lo)
+    v = x[hi] - x[lo]
+    norm = np.linalg.norm(v, axis=1)
+    moved = (hi > lo) & (norm > 1e-6)
+    if not moved.any():
+        return trace
+    v = v / np.where(moved, norm, 1.0)[:, None]
+    f = trace.force
+    along = np.einsum("ij,ij->i", f, v)
+    ft = np.where(moved, np.abs(along), trace.f_tangential)
+    fn = np.where(moved, np.linalg.norm(f - along[:, None] * v, axis=1), trace.f_normal)
+    return HapticTrace(trace.contact_xyz, ft, fn, trace.t, trace.force, trace.press,
+                       trace.tip_axis)
+
+
 def split_on_surface(trace: HapticTrace, xyz, press_direction, *,
                      max_distance: float = 0.01, radius: float = 0.008,
                      min_angle: float = SURFACE_NORMAL_MIN_ANGLE,
@@ -233,7 +302,8 @@ def split_on_surface(trace: HapticTrace, xyz, press_direction, *,
     slides uphill. (A flat fingertip pad held square to the press, as the simulated
     Panda's, touches a convex face where its normal is the press direction: there the
     press split is the right one, and this split read a mug's band 2.2 for 0.9 where
-    the press split read 1.01; the active loop therefore keeps the press split.)
+    the press split read 1.01; the association therefore splits about the finger's
+    motion instead, :func:`split_on_motion`, which needs no normal.)
     The normal at a contact
     is the plane fitted to the cloud points within ``radius`` of the cloud point
     nearest to it (what the camera saw, never the object model), turned to face

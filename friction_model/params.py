@@ -103,6 +103,19 @@ class AssociationParams:
         0.006, "m behind the proudest points under the ridge beyond which points are another "
         "face (the top behind a side face's rim): a 3 cm crest falls 3.6 mm over the half "
         "ridge, a 10 deg face 2.6 mm", "physics")
+    split_on_motion: bool = param(
+        True, "split each sample's measured force about the finger's own motion "
+        "(friction_model.haptics.split_on_motion): friction opposes the slip, and the "
+        "fingertip slides along the face whatever its tilt, so f_t is the force along "
+        "the motion and f_n the rest; the press split reads a face tilted by a from the "
+        "press as tan(atan(mu) + a). Measured on validation seeds 2000-2029 (82 "
+        "material readings of 10+ samples against the generated truth): median |log "
+        "ratio| 0.091 -> 0.030, p90 0.669 -> 0.298, within 20 % 73 -> 84 %", "tuned")
+    motion_window: float = param(
+        0.004, "m of path over which split_on_motion takes the finger's direction of motion "
+        "(the force loop's height jitter averages out over a few samples 1 mm apart); "
+        "chosen on validation seeds 2000-2029 over 2 / 4 / 8 / 16 mm: median |log ratio| "
+        "0.036 / 0.030 / 0.033 / 0.035, p90 0.30 / 0.30 / 0.29 / 0.53", "tuned")
     contact_resplit: bool = param(
         False, "split each sample's force about the cloud's normal at its located contact: "
         "off, because on the tuning seeds' replayed strokes it changed the per-material "

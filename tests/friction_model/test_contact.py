@@ -76,10 +76,13 @@ def test_tilt_in_the_sliding_plane_is_read_with_the_cloud_normal(tilt_deg, mu):
     assert np.all(np.abs(new - mu) < 0.04 * (1 + mu**2))    # ~1.3 deg of fitted normal
     assert fit.resplit.all()
     assert np.nanmedian(fit.tilt) == pytest.approx(abs(tilt_deg), abs=1.5)
-    # the default reading keeps the press split (friction_model.params: contact_resplit)
+    # the default reading splits about the finger's motion, which follows the face
+    # (friction_model.params: split_on_motion; contact_resplit is off)
     assoc = associate(trace, pts)
     assert assoc.n_resplit == 0
-    assert np.median(assoc.mu) == pytest.approx(expected_old, abs=0.02)
+    assert np.median(assoc.mu) == pytest.approx(mu, abs=1e-6)
+    pressed = associate(trace, pts, split_motion=False)
+    assert np.median(pressed.mu) == pytest.approx(expected_old, abs=0.02)
     split = associate(fit.trace, pts, locate=False)
     assert np.median(split.mu) == pytest.approx(mu, abs=0.03)
 
