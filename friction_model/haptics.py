@@ -31,6 +31,8 @@ __all__ = ["HapticTrace", "plane_normal", "friction_samples", "read_trace",
 SURFACE_NORMAL_MIN_ANGLE = ASSOCIATION.surface_normal_min_angle
 #: Degrees beyond which the cloud's normal is not believed (an edge, a stray point).
 SURFACE_NORMAL_MAX_ANGLE = ASSOCIATION.surface_normal_max_angle
+#: m of path under which a finger did not slide (its split is kept).
+_MIN_MOTION = 1e-6
 #: The optional (k, 3) fields of a trace, in the order of the constructor.
 _OPTIONAL = ("force", "press", "tip_axis")
 
@@ -278,7 +280,7 @@ def split_on_motion(trace: HapticTrace, *, window: float = ASSOCIATION.motion_wi
     lo = np.where(lone, np.maximum(hi - 1, first), lo)
     v = x[hi] - x[lo]
     norm = np.linalg.norm(v, axis=1)
-    moved = (hi > lo) & (norm > 1e-6)
+    moved = (hi > lo) & (norm > _MIN_MOTION)
     if not moved.any():
         return trace
     v = v / np.where(moved, norm, 1.0)[:, None]
