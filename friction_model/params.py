@@ -260,7 +260,11 @@ class SpatialParams:
         "as the smallest value whose mean within-2-SD share reaches 0.9: 0.904 at 0.1 "
         "against 0.826 at 0 (near the strokes 0.86 against 0.54), never-touched materials "
         "at 3x the touched SD 9 of 11 either way (8 at 0.15); the errors' likelihood "
-        "peaks at 0.25 or beyond, which leaves 6 of 11", "tuned")
+        "peaks at 0.25 or beyond, which leaves 6 of 11; re-checked with the force split "
+        "about the finger's motion (calibrate_sd_motion_split.json, tuning seeds): the "
+        "coverage rule would now take 0.02 (within 2 SD 0.910), the likelihood peaks at "
+        "0.15, 0.1 gives 0.951, never-touched at 3x 8 of 10 for every value up to 0.15; "
+        "kept", "tuned")
     min_class_samples: int = param(
         5, "samples a colour class must hold to count as touched: fewer are a contact "
         "located across an edge, of which the mixture makes no material (GMMRegularization"
