@@ -173,7 +173,9 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     split_motion : bool
         When the trace carries its force, split it about the finger's direction of
         motion (:func:`friction_model.haptics.split_on_motion`, over ``motion_window``
-        m of path) before anything else; the press split otherwise.
+        m of path) before anything else, replacing the split the trace carries (the
+        press split, or one a caller made about the cloud's normal); off, the trace's
+        own split stands.
     motion_window : float
         m, > 0.
 

@@ -36,9 +36,11 @@ def test_tilted_press_on_a_flat_board_reads_true_friction_with_the_cloud_normal(
     np.testing.assert_allclose(np.linalg.norm(trace.tip_axis, axis=1), 0.0145)
     fit = locate_contacts(trace, obj.xyz, split_on_normal=True)
     assert fit.resplit.mean() > 0.8
-    new = associate(fit.trace, obj.xyz, locate=False)
-    old = associate(trace, obj.xyz, locate=False)
-    for assoc, ok in ((new, True), (old, False)):
+    new = associate(fit.trace, obj.xyz, locate=False, split_motion=False)
+    old = associate(trace, obj.xyz, locate=False, split_motion=False)
+    # the default split, about the finger's motion, needs no normal and reads it too
+    moving = associate(trace, obj.xyz, locate=False)
+    for assoc, ok in ((new, True), (old, False), (moving, True)):
         truth = true_friction(b.spec, obj.xyz[assoc.point_index],
                               world_from_object=b.object_pose())
         for value in (0.3, 1.0):
