@@ -42,7 +42,7 @@ from .stroke_geometry import (
 
 __all__ = ["StrokeProposal", "propose_stroke", "random_stroke", "check_estimated",
            "check_length", "check_reach", "check_stroke_geometry", "check_planner_params",
-           "DEFAULT_STROKE_LENGTH",
+           "check_count", "DEFAULT_STROKE_LENGTH",
            "TOP"]
 
 #: Bounds (m) of a proposed stroke's length (the library strokes are up to 15 cm).
@@ -153,7 +153,9 @@ def check_reach(reach) -> np.ndarray | None:
     return box
 
 
-def _check_count(value, name: str, lo: int, hi: int) -> int:
+def check_count(value, name: str, lo: int, hi: int) -> int:
+    """Return ``value`` as an int after checking it is one in [``lo``, ``hi``] (a bool is
+    not); the error names ``name``."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or not lo <= value <= hi:
         raise InputError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}",
                          field=name, code="range")
@@ -214,8 +216,8 @@ def _check_all(params: PlannerParams) -> tuple[float, float, np.ndarray, np.ndar
     """Check every setting :func:`propose_stroke` uses; return
     :func:`check_stroke_geometry`'s."""
     geometry = check_stroke_geometry(params)
-    _check_count(params.n_candidates, "n_candidates", 1, 1_000_000)
-    _check_count(params.min_region_points, "min_region_points", 1, 1_000_000)
+    check_count(params.n_candidates, "n_candidates", 1, 1_000_000)
+    check_count(params.min_region_points, "min_region_points", 1, 1_000_000)
     _check_unit_interval(params.revisit_weight, "revisit_weight")
     _check_unit_interval(params.color_weight, "color_weight")
     check_positive(params.color_tolerance, "color_tolerance")
@@ -516,7 +518,7 @@ def random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *,
     InputError
         As :func:`propose_stroke`.
     """
-    max_tries = _check_count(max_tries, "max_tries", 1, 1_000_000)
+    max_tries = check_count(max_tries, "max_tries", 1, 1_000_000)
     check_estimated(estimated)
     lo, hi, up, reach_box = check_stroke_geometry(params)
     fitted_normals = _check_normals(fitted_normals, len(estimated))

@@ -28,6 +28,7 @@ from .estimated_cloud import EstimatedCloud
 from .face_strokes import (
     TOP,
     StrokeProposal,
+    check_count,
     check_estimated,
     check_length,
     check_planner_params,
@@ -269,7 +270,7 @@ def _short_search(on, params: PlannerParams, side: SideStrokeParams
                ((side.short_length, params.margin),
                 (side.shortest_length, side.shortest_margin)) if length < lo] \
         or [(lo, params.margin)]
-    n = _check_search_candidates(side.short_search_candidates)
+    n = check_count(side.short_search_candidates, "short_search_candidates", 1, 1_000_000)
     for length, margin in lengths:
         face = replace(params, length=(length, length), margin=margin, n_candidates=n)
         try:
@@ -277,14 +278,6 @@ def _short_search(on, params: PlannerParams, side: SideStrokeParams
         except InputError:
             continue
     return None
-
-
-def _check_search_candidates(value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) \
-            or not 1 <= value <= 1_000_000:
-        raise InputError(f"short_search_candidates must be an integer in [1, 1000000], got "
-                         f"{value!r}", field="short_search_candidates", code="range")
-    return int(value)
 
 
 def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStrokeParams,

@@ -250,9 +250,17 @@ def _domed_cylinder(n=20000, seed=0):
     dome = np.c_[0.5 + 0.04 * np.sin(phi) * np.cos(theta[m:]),
                  0.04 * np.sin(phi) * np.sin(theta[m:]), 0.07 + 0.04 * np.cos(phi)]
     xyz = np.vstack([wall, dome]) + rng.normal(0.0, 3e-4, (n, 3))
+    return _round_object(xyz, 0.02, xyz[:, 2] > 0.04)
+
+
+def _round_object(xyz, layer, red):
+    """An EstimatedCloud before any stroke of the points ``xyz`` (n, 3) round the axis
+    at (0.5, 0): regions 0.5 rad round by ``layer`` (m) tall, red where ``red`` (n,)
+    bool, blue elsewhere."""
+    n = len(xyz)
     region = (np.floor(np.arctan2(xyz[:, 1], xyz[:, 0] - 0.5) / 0.5) * 10
-              + np.floor(xyz[:, 2] / 0.02)).astype(np.int64)
-    rgb = np.where((xyz[:, 2] > 0.04)[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
+              + np.floor(xyz[:, 2] / layer)).astype(np.int64)
+    rgb = np.where(red[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
     return EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), np.full(n, 0.3), region,
                           np.zeros(n, bool))
 
@@ -306,11 +314,7 @@ def _small_flat_topped_cone(n=12000, seed=0, top_radius=0.012, height=0.045):
     alpha = rng.uniform(0.0, 2 * np.pi, n - m)
     disc = np.c_[0.5 + rho * np.cos(alpha), rho * np.sin(alpha), np.full(n - m, height)]
     xyz = np.vstack([flank, disc]) + rng.normal(0.0, 3e-4, (n, 3))
-    region = (np.floor(np.arctan2(xyz[:, 1], xyz[:, 0] - 0.5) / 0.5) * 10
-              + np.floor(xyz[:, 2] / 0.01)).astype(np.int64)
-    rgb = np.where((xyz[:, 1] > 0)[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
-    return EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), np.full(n, 0.3), region,
-                          np.zeros(n, bool))
+    return _round_object(xyz, 0.01, xyz[:, 1] > 0)
 
 
 def test_a_small_flat_top_only_a_2cm_stroke_fits_on_gets_one_from_the_last_search():
