@@ -75,13 +75,15 @@ def plan_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *, s
     level one still fits where the wall rises ``side.side_margin`` above that floor.
     Once the robot has refused a stroke (``refused`` not empty), the ends and midpoint
     must lie where the cloud's fitted plane is within ``params.max_end_tilt`` of the
-    press; when no face takes such a stroke the plan is made again without that test. A stroke above
+    press; when no face takes such a stroke the plan is made again without that test.
+    For the first stroke, within a tier of side faces, a stroke above
     ``side.level_hand_height`` (pressed with the hand level, the flat of the
     fingertip on the face) is preferred to one reaching lower (the hand pitched,
     its rim on the face) unless the lower one runs over more colour classes: on
     the library mug a 2-10 cm stroke over glaze, band and glaze read the upper
     glaze 15 % low and scored 0.035 against 0.024 for the 5.7-10 cm one over the
-    same colours. A side stroke keeps ``side.side_margin`` from the face's edges,
+    same colours; after it, the side faces' proposals compete on their score as the
+    tiers do. A side stroke keeps ``side.side_margin`` from the face's edges,
     is at least ``side.side_min_length`` long, and its ends are set
     ``side.side_offset`` outside the measured face (depth noise on a thin wall can
     put a point nearer the inner surface than the outer one).
@@ -348,6 +350,15 @@ def _on_faces(estimated: EstimatedCloud, params: PlannerParams, side: SideStroke
                     continue
                 if random:
                     key = (level, 0.0)
+                elif compare:
+                    # after a stroke, the variance it removes, which counts the colours it
+                    # teaches: counting the classes crossed first preferred a line over a
+                    # learned colour and an untouched one's edge to a line down the middle
+                    # of the untouched one (validation seed 2003: scores 7.2e-4 against
+                    # 1.6e-3). Before the force was split about the finger's motion, the
+                    # faces further round that this reaches over-read (1.05 read 1.38),
+                    # and it did worse (generalise_side_by_score_rejected.json)
+                    key = (p.score,)
                 else:
                     if colours is None:
                         colours = _region_colours(estimated, params.color_tolerance)

@@ -364,6 +364,33 @@ def _lidless_block(height, n=12000, seed=0):
                           np.zeros(n, bool))
 
 
+def test_after_a_stroke_side_faces_compete_on_the_variance_they_remove(monkeypatch, cup):
+    # of the cup's faces looking at the base, the one square to it has a line over both
+    # colours, those turned side_turn either way lines removing twice the variance over
+    # one colour. The first stroke prefers more colours; after it the score decides (what
+    # the tiers already compete on)
+    import friction_model.stroke_planning as planning
+
+    red = np.unique(cup.region[cup.cloud.xyz[:, 2] > 0.045])
+    blue = np.unique(cup.region[cup.cloud.xyz[:, 2] < 0.035])
+    real = planning.propose_stroke
+
+    def propose(estimated, face, **kw):
+        p = real(estimated, face, **kw)
+        if face.up is None or abs(face.up[2]) > 0.5:
+            return p
+        if face.up @ [-1.0, 0.0, 0.0] > 0.999:        # square to the base
+            return replace(p, score=1.0, regions=(int(red[0]), int(blue[0])))
+        return replace(p, score=2.0, regions=(int(red[0]), int(red[1])))
+
+    monkeypatch.setattr(planning, "propose_stroke", propose)
+    first = planning.plan_stroke(cup, QUICK, seed=0)
+    assert first.score == 1.0                               # two colours first
+    stroke = np.array([[first.start, first.end]])
+    second = planning.plan_stroke(cup, QUICK, seed=0, strokes=stroke)
+    assert second.score == 2.0                              # then the variance removed
+
+
 def test_a_short_block_with_no_top_stroke_gets_a_level_side_stroke_low_on_its_wall():
     # 4 cm tall: a vertical side stroke above min_side_height does not fit (2 + 2.5 cm),
     # but a level one 2-4 cm above the table does, on the wall facing the robot
