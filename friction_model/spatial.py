@@ -169,10 +169,10 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     labels, ridx = np.unique(estimated.region, return_inverse=True)
     ridx = ridx.ravel()
     r = len(labels)
+    region_class = colour_classes_of(cloud.rgb, estimated.region)   # (r,) per region
     readmit = {}
     if readmit_starved:
-        readmit = {"point_class": colour_classes_of(cloud.rgb, estimated.region)[ridx],
-                   "readmit_below": min_class_samples}
+        readmit = {"point_class": region_class[ridx], "readmit_below": min_class_samples}
     assoc = associate(trace, cloud.xyz, cloud.rgb, max_distance=max_distance,
                       min_normal_force=min_normal_force, edge_radius=edge_radius,
                       edge_color_jump=ASSOCIATION.edge_color_jump, force_ratio=force_ratio,
@@ -225,8 +225,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     if mean == "gp":
         post_mean = K_ao @ cho_solve(fac, median_o)
     else:
-        post_mean = _nearest_mean(centroid, colour_classes_of(cloud.rgb, estimated.region),
-                                  obs, median_o)
+        post_mean = _nearest_mean(centroid, region_class, obs, median_o)
     prior_var = s ** 2 + tau ** 2
     post_var = prior_var - np.einsum("ij,ji->i", K_ao, cho_solve(fac, K_ao.T))
     ratio = np.clip(post_var / prior_var, 0.0, 1.0)
