@@ -16,7 +16,7 @@ import numpy as np
 from fgrasp_core.checks import InputError
 
 __all__ = ["PandaHand", "GripperCollisionChecker", "LEGACY_HAND", "PANDA_MAX_WIDTH",
-           "WIDTH_ROUND_OFF", "width_refusal"]
+           "PALM_MARGIN", "WIDTH_ROUND_OFF", "width_refusal"]
 
 #: The Franka Hand's largest finger opening (m): the planner's :attr:`PandaHand.max_width`,
 #: and the widest grasp the simulated (``robot_bridge.sim``) and the real
@@ -31,6 +31,23 @@ WIDTH_ROUND_OFF = 1e-9
 #: Field metadata of the dimensions measured on the Panda's collision meshes (the
 #: ``chosen`` of :func:`fgrasp_core.params.describe_groups`).
 _MEASURED = {"chosen": "physics"}
+
+#: The default of :attr:`PandaHand.palm_margin` (m). Chosen on the executed grasps of the
+#: generated tuning objects (seeds 0-29, 284 trials, ``benchmarks/palm_margin.py``): every
+#: trial that failed because the object rested on the palm had planned the palm within
+#: 10 mm of the mesh, none beyond. Over margins of 0-20 mm the rule was the success rate
+#: of the grasps kept and predicted to hold (p_hold >= 0.5), the smallest margin within
+#: one trial of the best: 0 mm 0.762, 2 mm 0.775, 6 mm 0.783, 10 mm 0.787 (the best);
+#: 6 mm is kept, removing 13 % of those grasps (palm contacts 12 -> 2).
+PALM_MARGIN = 0.006
+_PALM_MARGIN_CHOICE = {
+    "chosen": "tuned",
+    "why": "m the planned surface must stay in front of the palm's face: a palm planned "
+           "closer lands on the real rim (the mesh is a Poisson surface of a noisy "
+           "cloud). Chosen on the generated tuning objects' executed grasps (seeds 0-29): "
+           "the smallest margin whose kept grasps predicted to hold succeed within one "
+           "trial of the best rate over 0-20 mm (0 mm 0.762, 6 mm 0.783, best 10 mm "
+           "0.787); every palm-contact failure had the palm within 10 mm"}
 
 
 def width_refusal(width: float, hand: str) -> str | None:
@@ -77,6 +94,12 @@ class PandaHand:
     approach_distance : float
         The hand comes in along +z from this far back (the pre-grasp
         stand-off), metres; collision checks cover the whole path.
+    palm_margin : float
+        How far in front of the palm's face (m, along +z) the planned surface must
+        stay clear (:data:`PALM_MARGIN`): the mesh is a Poisson surface of a noisy
+        cloud, and a palm planned within a few mm of it lands on the real rim,
+        where the object rests on the hand instead of between the fingers. 0: no
+        margin (the palm may touch the mesh).
     """
 
     max_width: float = field(default=PANDA_MAX_WIDTH, metadata=_MEASURED)
@@ -90,6 +113,7 @@ class PandaHand:
                                                    metadata=_MEASURED)
     clearance: float = 0.01
     approach_distance: float = 0.10
+    palm_margin: float = field(default=PALM_MARGIN, metadata=_PALM_MARGIN_CHOICE)
 
     def __post_init__(self):
         if not (np.isfinite(self.max_width) and 0.0 < self.max_width <= 0.3):
@@ -101,6 +125,9 @@ class PandaHand:
         if not (np.isfinite(self.clearance) and 0.0 <= self.clearance <= 0.05):
             raise InputError(f"clearance: expected [0, 0.05] m, got {self.clearance!r}",
                              field="clearance", code="range")
+        if not (np.isfinite(self.palm_margin) and 0.0 <= self.palm_margin <= 0.05):
+            raise InputError(f"palm_margin: expected [0, 0.05] m, got {self.palm_margin!r}",
+                             field="palm_margin", code="range")
         if not (np.isfinite(self.approach_distance) and 0.0 <= self.approach_distance <= 0.5):
             raise InputError(f"approach_distance: expected [0, 0.5] m, got "
                              f"{self.approach_distance!r}", field="approach_distance",
@@ -109,6 +136,11 @@ class PandaHand:
     def finger_offset(self) -> float:
         """Return the finger tip's z extent above the contact point (m)."""
         return self.finger_z + self.finger_size[2] / 2
+
+    @property
+    def palm_face_z(self) -> float:
+        """Return the z of the palm's face (the plane the fingers stand on)."""
+        return self.finger_z - self.finger_size[2] / 2
 
     @property
     def palm_z(self) -> float:
@@ -204,6 +236,10 @@ class GripperCollisionChecker:
         _, half = self.hand.boxes(np.zeros(1), swept=True)
         self._boxes = [fcl.CollisionObject(fcl.Box(*(2 * h)), fcl.Transform()) for h in half]
         self._request = fcl.CollisionRequest()
+        # The slab in front of the palm's face that the surface must stay out of.
+        margin = self.hand.palm_margin
+        self._slab = None if margin <= 0.0 else fcl.CollisionObject(
+            fcl.Box(self.hand.palm_size[0], self.hand.palm_size[1], margin), fcl.Transform())
 
     def in_collision(self, poses: np.ndarray, opening: np.ndarray) -> np.ndarray:
         """Return which hand poses touch the object, at the pose or on the way to it.
@@ -238,4 +274,35 @@ class GripperCollisionChecker:
                 if fcl.collide(box, self._object, self._request, fcl.CollisionResult()):
                     out[i] = True
                     break
+        return out
+
+    def palm_too_close(self, poses: np.ndarray) -> np.ndarray:
+        """Return which hand poses have the surface within ``hand.palm_margin`` in front
+        of the palm's face (the slab of the palm's width and height, that deep).
+
+        A pose :meth:`in_collision` passes has nothing behind the face, so this is the
+        palm's clearance along the approach being under the margin. All False when the
+        margin is 0.
+
+        Parameters
+        ----------
+        poses : (b, 4, 4) float
+            ``world_from_gripper`` in the mesh's frame.
+
+        Returns
+        -------
+        (b,) bool
+        """
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+            raise InputError(f"poses: expected (b, 4, 4) array, got {poses.shape}",
+                             field="poses", code="shape")
+        out = np.zeros(len(poses), dtype=bool)
+        if self._slab is None:
+            return out
+        fcl = self._fcl
+        centre = np.array([0.0, 0.0, self.hand.palm_face_z + self.hand.palm_margin / 2])
+        for i, T in enumerate(poses):
+            self._slab.setTransform(fcl.Transform(T[:3, :3], T[:3, :3] @ centre + T[:3, 3]))
+            out[i] = fcl.collide(self._slab, self._object, self._request, fcl.CollisionResult())
         return out

@@ -36,7 +36,8 @@ log = logging.getLogger(__name__)
 #: qhull could not build the wrench hull even with joggled input, so the quality is
 #: unknown (not counted as ``no_force_closure``).
 REJECTION_STAGES = ("ray_escaped", "outside_cone", "width", "approach_tilt", "support_plane",
-                    "collision", "qhull_failed", "no_force_closure", "duplicate")
+                    "collision", "palm_margin", "qhull_failed", "no_force_closure",
+                    "duplicate")
 #: Upper bound on ``n_samples`` for one call.
 MAX_SAMPLES = 200_000
 # Ranking by p_hold, this many candidates beyond top_k get the full p_hold estimate (the
@@ -306,6 +307,8 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         bar = tqdm(total=len(todo), desc="collision", unit="cand", file=sys.stderr, leave=False)
     # Try approach k for every candidate still without one, k = 0, 1, ...:
     # batched per approach, and most candidates are done after the first.
+    # ``near``: some approach of the candidate was free but put the palm within the margin.
+    near = np.zeros(b, dtype=bool)
     for k in range(A):
         if len(todo) == 0:
             break
@@ -313,6 +316,10 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
         if len(cand):
             hits = checker.in_collision(poses[cand, k], opening[cand])
             free = cand[~hits]
+            if len(free):
+                close = checker.palm_too_close(poses[free, k])
+                near[free[close]] = True
+                free = free[~close]
             chosen[free] = k
             if bar is not None:
                 bar.update(len(free))
@@ -320,7 +327,9 @@ def plan(mesh: FrictionMesh, *, friction: str | FrictionMode = "estimated",
     if bar is not None:
         bar.close()
     collision_free = chosen >= 0
-    rejections["collision"] = int((any_above & ~collision_free).sum())
+    rejected = any_above & ~collision_free
+    rejections["palm_margin"] = int((rejected & near).sum())
+    rejections["collision"] = int((rejected & ~near).sum())
     timing["collision"] = time.perf_counter() - t
 
     t = time.perf_counter()

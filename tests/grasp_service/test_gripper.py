@@ -43,6 +43,8 @@ def test_lowest_point_of_a_top_down_hand():
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"max_width": 0.0}, "max_width"), ({"max_width": 80.0}, "max_width"),
     ({"min_width": 0.09}, "min_width"), ({"clearance": -0.01}, "clearance"),
+    ({"palm_margin": -0.001}, "palm_margin"), ({"palm_margin": 6.0}, "palm_margin"),
+    ({"palm_margin": float("nan")}, "palm_margin"),
 ])
 def test_hand_dimensions_out_of_range(kwargs, match):
     with pytest.raises(InputError, match=match):
@@ -63,3 +65,29 @@ def test_the_approach_path_is_checked_not_only_the_pose():
         T[None], np.array([0.03]))[0]
     # ... but it came in through the box
     assert checker.in_collision(T[None], np.array([0.03]))[0]
+
+
+@pytest.mark.parametrize("margin", [0.002, 0.006, 0.01])
+def test_palm_margin_is_the_palm_faces_clearance_along_the_approach(margin):
+    # A 4 cm cube, the hand coming straight down the z axis onto its top: pose z is the
+    # grasp centre, the palm's face 39 mm above it. Clearance = face height - cube top.
+    hand = PandaHand(palm_margin=margin)
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    checker = GripperCollisionChecker(box.vertices, box.faces, hand)
+    clearances = np.array([0.5, 1.5, 3.0, 5.0, 7.0, 9.0, 11.0, 20.0]) * 1e-3
+    T = np.tile(np.eye(4), (len(clearances), 1, 1))
+    T[:, :3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[:, 2, 3] = 0.02 + clearances + hand.palm_face_z      # palm_face_z < 0
+    assert not checker.in_collision(T, np.full(len(T), 0.06)).any()
+    np.testing.assert_array_equal(checker.palm_too_close(T), clearances < margin)
+
+
+def test_no_palm_margin_never_rejects():
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    checker = GripperCollisionChecker(box.vertices, box.faces, PandaHand(palm_margin=0.0))
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 0.02 + 1e-4 + checker.hand.palm_face_z
+    assert not checker.palm_too_close(T[None])[0]
+    with pytest.raises(InputError, match="poses"):
+        checker.palm_too_close(np.eye(4))

@@ -8,7 +8,7 @@ from grasp_service.gripper import PandaHand
 from grasp_service.planner import REJECTION_STAGES, plan
 from grasp_service.quality import ferrari_canny_l1
 from meshing.friction_mesh import FrictionMesh
-from tests.grasp_service.friction_meshes import standing_box, two_material_box
+from tests.grasp_service.friction_meshes import mug_mesh, standing_box, two_material_box
 
 
 def test_counts_account_for_every_sample(box_mesh):
@@ -74,6 +74,37 @@ def test_returned_poses_do_not_collide_with_object_or_table():
                             np.array([min(g.width + 2 * hand.clearance, 0.08)
                                       for g in r.grasps]))
     assert low.min() >= 0.0
+
+
+def _palm_clearance(g, hand, points):
+    """Smallest distance (m) along the approach from the palm's face to the points in
+    front of it within the palm's width and height."""
+    local = (points - g.pose[:3, 3]) @ g.pose[:3, :3]
+    inside = ((np.abs(local[:, 0]) < hand.palm_size[0] / 2)
+              & (np.abs(local[:, 1]) < hand.palm_size[1] / 2))
+    return float(local[inside, 2].min() - hand.palm_face_z) if inside.any() else np.inf
+
+
+def test_grasps_keep_the_palm_clear_of_a_cups_rim():
+    mug = mug_mesh()
+    # The rim of a mug is where a palm lands: with no margin some top-down grasps bring
+    # the palm's face within 6 mm of it; with the default none does, and the
+    # candidates that were only too close are counted as palm_margin.
+    points = mug.mesh.sample(40000, seed=0)
+    kw = dict(friction="uniform:0.6", n_samples=800, top_k=200, seed=2)
+    loose = plan(mug, hand=PandaHand(palm_margin=0.0), **kw)
+    margin = PandaHand().palm_margin
+    assert margin == pytest.approx(0.006)
+    assert loose.rejections["palm_margin"] == 0
+    near = [g for g in loose.grasps if _palm_clearance(g, PandaHand(), points) < margin]
+    assert near
+    kept = plan(mug, **kw)
+    assert kept.rejections["palm_margin"] > 0
+    assert sum(kept.rejections.values()) + kept.n_valid == kept.n_candidates
+    assert kept.grasps
+    # the slab is checked against the triangles, the points are a sample of them
+    clear = [_palm_clearance(g, PandaHand(), points) for g in kept.grasps]
+    assert min(clear) >= margin - 1e-3
 
 
 def test_estimated_mode_prefers_high_friction_faces():
