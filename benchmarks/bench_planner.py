@@ -17,6 +17,7 @@ import time
 import numpy as np
 import trimesh
 
+from grasp_service.gripper import PandaHand
 from grasp_service.planner import plan
 from grasp_service.quality import ferrari_canny_l1_batch, ferrari_canny_l1_reference
 from meshing.friction_mesh import FrictionMesh
@@ -50,6 +51,12 @@ def main() -> dict:
     uncached_s = statistics.median(t["total"] for t in uncached)
     setup_uncached_s = statistics.median(t["setup"] for t in uncached)
 
+    # the same plans without the palm's margin (its slab query per collision-free pose)
+    no_margin = [plan(mesh, friction="estimated", n_samples=1000, top_k=10, seed=seed,
+                      hand=PandaHand(palm_margin=0.0)).timing for seed in range(5)]
+    no_margin_s = statistics.median(t["total"] for t in no_margin)
+    no_margin_collision_s = statistics.median(t["collision"] for t in no_margin)
+
     # The metric on the same contacts: all valid candidates of one plan.
     r = plan(mesh, friction="estimated", n_samples=1000, top_k=1000, seed=0)
     P = np.stack([g.contacts for g in r.grasps])
@@ -74,6 +81,9 @@ def main() -> dict:
         "plan_uncached_s": round(uncached_s, 4),
         "setup_uncached_s": round(setup_uncached_s, 4),
         "cached_over_uncached": round(plan_s / uncached_s, 3),
+        "plan_without_palm_margin_s": round(no_margin_s, 4),
+        "collision_stage_without_palm_margin_s": round(no_margin_collision_s, 4),
+        "with_over_without_palm_margin": round(plan_s / no_margin_s, 3),
         "grasps_scored": int(len(P)),
         "ferrari_canny_ms_per_grasp": round(fc_ms, 4),
         "ferrari_canny_target_ms": 1.0,
