@@ -38,7 +38,7 @@ _MEASURED = {"chosen": "physics"}
 #: 10 mm of the mesh, none beyond. Over margins of 0-20 mm the rule was the success rate
 #: of the grasps kept and predicted to hold (p_hold >= 0.5), the smallest margin within
 #: one trial of the best: 0 mm 0.762, 2 mm 0.775, 6 mm 0.783, 10 mm 0.787 (the best);
-#: 6 mm is kept, removing 13 % of those grasps (palm contacts 12 -> 2).
+#: 6 mm is kept: it removes 36 of the 284 grasps (15 of which held), palm contacts 12 -> 2.
 PALM_MARGIN = 0.006
 _PALM_MARGIN_CHOICE = {
     "chosen": "tuned",
