@@ -255,10 +255,7 @@ class GripperCollisionChecker:
         -------
         (b,) bool
         """
-        poses = np.asarray(poses, dtype=np.float64)
-        if poses.ndim != 3 or poses.shape[1:] != (4, 4):
-            raise InputError(f"poses: expected (b, 4, 4) array, got {poses.shape}",
-                             field="poses", code="shape")
+        poses = _check_poses(poses)
         fcl = self._fcl
         centers, _ = self.hand.boxes(opening, swept=True)
         R = poses[:, :3, :3]
@@ -293,10 +290,7 @@ class GripperCollisionChecker:
         -------
         (b,) bool
         """
-        poses = np.asarray(poses, dtype=np.float64)
-        if poses.ndim != 3 or poses.shape[1:] != (4, 4):
-            raise InputError(f"poses: expected (b, 4, 4) array, got {poses.shape}",
-                             field="poses", code="shape")
+        poses = _check_poses(poses)
         out = np.zeros(len(poses), dtype=bool)
         if self._slab is None:
             return out
@@ -306,3 +300,12 @@ class GripperCollisionChecker:
             self._slab.setTransform(fcl.Transform(T[:3, :3], T[:3, :3] @ centre + T[:3, 3]))
             out[i] = fcl.collide(self._slab, self._object, self._request, fcl.CollisionResult())
         return out
+
+
+def _check_poses(poses) -> np.ndarray:
+    """Return ``poses`` as a (b, 4, 4) float64 array, or raise InputError naming them."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise InputError(f"poses: expected (b, 4, 4) array, got {poses.shape}",
+                         field="poses", code="shape")
+    return poses
