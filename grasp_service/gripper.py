@@ -32,13 +32,8 @@ WIDTH_ROUND_OFF = 1e-9
 #: ``chosen`` of :func:`fgrasp_core.params.describe_groups`).
 _MEASURED = {"chosen": "physics"}
 
-#: The default of :attr:`PandaHand.palm_margin` (m). Chosen on the executed grasps of the
-#: generated tuning objects (seeds 0-29, 284 trials, ``benchmarks/palm_margin.py``): every
-#: trial that failed because the object rested on the palm had planned the palm within
-#: 10 mm of the mesh, none beyond. Over margins of 0-20 mm the rule was the success rate
-#: of the grasps kept and predicted to hold (p_hold >= 0.5), the smallest margin within
-#: one trial of the best: 0 mm 0.762, 2 mm 0.775, 6 mm 0.783, 10 mm 0.787 (the best);
-#: 6 mm is kept: it removes 36 of the 284 grasps (15 of which held), palm contacts 12 -> 2.
+#: The default of :attr:`PandaHand.palm_margin` (m); how it was chosen is the field's
+#: ``why`` (``docs/parameters.md``, ``benchmarks/palm_margin.py``).
 PALM_MARGIN = 0.006
 _PALM_MARGIN_CHOICE = {
     "chosen": "tuned",
@@ -145,7 +140,7 @@ class PandaHand:
     @property
     def palm_z(self) -> float:
         """Return the z of the palm box centre."""
-        return self.finger_z - self.finger_size[2] / 2 - self.palm_size[2] / 2
+        return self.palm_face_z - self.palm_size[2] / 2
 
     @property
     def wrist_z(self) -> float:
