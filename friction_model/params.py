@@ -287,6 +287,19 @@ class SpatialParams:
     gate: float = param(
         3.0, "prior SDs beyond which a region's median sample is an association error (taken "
         "across an edge) and is left out")
+    shrink_sparse: bool = param(
+        True, "the 'nearest' mean spreads each touched region's median residual shrunk "
+        "towards the colour model by its sampling reliability, v / (v + max(noise_sd^2, "
+        "spread^2) / n) with v the region's prior variance s^2 + residual_sd^2: a region of "
+        "one to four samples spread 0.6 apart otherwise lends its neighbours a raw +0.4 "
+        "(seed 3); the reading error is shared by all of a class's regions, so it does not "
+        "enter (shrinking by it too, the GP's own posterior at the observed regions, undid "
+        "the correction of a colour the mixture never fitted: seed 2, 0.085 -> 0.205). "
+        "Chosen on the tuning seeds' recorded strokes (benchmarks/diagnose_generalise.py "
+        "caches): median unexplored MAE 0.0739 -> 0.0740, within 2 SD 0.959 -> 0.964, one "
+        "object better by more than 0.005 (seed 3, 0.056 -> 0.033), one worse (seed 4, "
+        "0.160 -> 0.167); validation seeds 2000-2029: 0.0874 -> 0.0834, 2 better, none "
+        "worse", "tuned")
     nearest_power: int = param(
         8, "inverse-distance power of the 'nearest' mean: nearly the nearest touched region's "
         "value, since friction changes in steps")

@@ -22,7 +22,10 @@ from the colour model is left out: its samples were taken across an edge. The
 posterior mean is added to every point of the region; each point's variance becomes
 ``(mu_var + tau^2)`` times the region's posterior-to-prior variance ratio, so
 surface far from every stroke keeps at least ``tau^2`` of uncertainty and
-touched surface is as certain as its samples.
+touched surface is as certain as its samples. The default ``"nearest"`` mean
+spreads each touched region's median within its colour class, shrunk towards
+the colour model as far as its few or scattered samples leave it unsure
+(``shrink_sparse``).
 
 The spatial factor is the exponential (Matern-1/2) kernel: friction changes in
 steps at material edges, and a smooth squared-exponential kernel extrapolated
@@ -86,7 +89,8 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    force_ratio: float | None = ASSOCIATION.force_ratio,
                    max_mu: float | None = ASSOCIATION.max_mu,
                    readmit_starved: bool = ASSOCIATION.readmit_starved,
-                   readmit_reading_sd: float = SPATIAL.readmit_reading_sd) -> EstimatedCloud:
+                   readmit_reading_sd: float = SPATIAL.readmit_reading_sd,
+                   shrink_sparse: bool = SPATIAL.shrink_sparse) -> EstimatedCloud:
     """Return ``estimated`` with friction and variance corrected by where the samples lie.
 
     Parameters
@@ -130,6 +134,12 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         of its samples that were re-admitted so (their friction may be the
         neighbouring material's); a re-admitted class whose regions are all left out
         by the gate stays unexplained.
+    shrink_sparse : bool
+        With ``mean="nearest"``, spread each touched region's median residual ``m``
+        shrunk to ``m v / (v + max(noise_sd^2, spread^2) / n)``: ``v = s^2 + tau^2``
+        its prior variance, ``n`` its samples and ``spread`` their robust SD. A region
+        of a few scattered samples then lends its neighbours little of its median; one
+        of many keeps all of it (see ``SPATIAL.shrink_sparse``).
 
     Returns
     -------
@@ -163,6 +173,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     read_sd = _check_non_negative(reading_error_sd, "reading_error_sd")
     _check_min_samples(min_class_samples)
     readmit_sd = _check_non_negative(readmit_reading_sd, "readmit_reading_sd")
+    if not isinstance(shrink_sparse, bool | np.bool_):
+        raise InputError(f"shrink_sparse must be True or False, got {shrink_sparse!r}",
+                         field="shrink_sparse", code="range")
     floor = {"sd": unexplained_sd, "prior_weight": unexplained_prior_weight,
              "min_samples": min_class_samples}
     cloud = estimated.cloud
@@ -225,7 +238,11 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     if mean == "gp":
         post_mean = K_ao @ cho_solve(fac, median_o)
     else:
-        post_mean = _nearest_mean(centroid, region_class, obs, median_o)
+        value = median_o
+        if shrink_sparse:
+            prior_o = s[obs] ** 2 + tau ** 2
+            value = median_o * prior_o / (prior_o + np.maximum(sn ** 2, spread ** 2) / n_o)
+        post_mean = _nearest_mean(centroid, region_class, obs, value)
     prior_var = s ** 2 + tau ** 2
     post_var = prior_var - np.einsum("ij,ji->i", K_ao, cho_solve(fac, K_ao.T))
     ratio = np.clip(post_var / prior_var, 0.0, 1.0)

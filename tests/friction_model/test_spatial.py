@@ -347,3 +347,41 @@ def test_samples_outside_the_explored_regions_still_make_their_colour_touched():
     less = unexplained_colour_floor(est, 0.6, prior_weight=0.5,
                                     sample_index=np.r_[on_red, on_blue[:4]])
     assert np.allclose(less.mu_var[~red], 0.36)
+
+
+def test_a_region_of_few_scattered_samples_lends_its_neighbours_a_shrunk_residual():
+    # one colour, 16 regions; region 0 holds 40 samples reading 0.5, region 15 (the far
+    # corner) one sample or three scattered ones with median 0.9. The "nearest" mean gives
+    # each region its nearest touched region's median residual r shrunk by the sampling
+    # reliability p / (p + max(noise_sd^2, spread^2) / n), p = v + tau^2
+    cloud, region, _ = _two_colour_plate()
+    n_pts = len(cloud)
+    cloud = PointCloud(cloud.xyz, np.tile([0.5, 0.5, 0.5], (n_pts, 1)))
+    v, tau, sn, m0 = 0.02, 0.2, 0.1, 0.3
+    p = v + tau ** 2
+    est = EstimatedCloud(cloud, np.full(n_pts, m0), np.full(n_pts, v), region,
+                         np.isin(region, [0, 15]))
+    a = np.flatnonzero(region == 0)
+    b = np.flatnonzero(region == 15)
+    many = _samples(cloud.xyz[a[:40]], 0.5)
+    kw = {"residual_sd": tau, "noise_sd": sn, "reading_error_sd": 0.0, "edge_radius": 0.0,
+          "force_ratio": None, "max_mu": None}
+    for readings in ([0.9], [0.3, 0.9, 1.5]):
+        k = len(readings)
+        few = HapticTrace(np.tile(cloud.xyz[b[len(b) // 2]], (k, 1)),
+                          5.0 * np.asarray(readings), np.full(k, 5.0), 1.0 + 0.01 * np.arange(k))
+        trace = concatenate_traces([many, few])
+        spread = 1.4826 * np.median(np.abs(np.asarray(readings) - 0.9))
+        shrink = p / (p + max(sn ** 2, spread ** 2) / k)
+        on = spatial_update(est, trace, **kw)
+        off = spatial_update(est, trace, shrink_sparse=False, **kw)
+        np.testing.assert_allclose(off.mu[b], 0.9, rtol=1e-6)
+        np.testing.assert_allclose(on.mu[b], m0 + shrink * (0.9 - m0), rtol=1e-6)
+        # 40 samples without spread keep nearly all of theirs: p / (p + sn^2 / 40)
+        np.testing.assert_allclose(on.mu[a], m0 + p / (p + sn ** 2 / 40) * 0.2, rtol=1e-6)
+        # the variance is the GP's either way
+        np.testing.assert_allclose(on.mu_var, off.mu_var)
+    assert shrink < 0.2 < p / (p + sn ** 2) < 1.0      # three scattered ones lend little
+    with pytest.raises(InputError, match="shrink_sparse must be True or False") as info:
+        spatial_update(est, trace, shrink_sparse="yes")
+    assert info.value.field == "shrink_sparse"
