@@ -232,6 +232,10 @@ def _check_all(params: PlannerParams) -> tuple[float, float, np.ndarray, np.ndar
         raise InputError(f"credit_kept_samples must be True or False, got "
                          f"{params.credit_kept_samples!r}", field="credit_kept_samples",
                          code="format")
+    if not isinstance(params.teach_brushed, bool | np.bool_):
+        raise InputError(f"teach_brushed must be True or False, got "
+                         f"{params.teach_brushed!r}", field="teach_brushed",
+                         code="format")
     check_positive(params.kept_sample_radius, "kept_sample_radius")
     return geometry
 

@@ -418,6 +418,20 @@ class PlannerParams:
                                    "are a stray point at the finger's edge)")
     revisit_weight: float = param(0.0, "in [0, 1]: the gain left in a region a stroke touched "
                                     "(0: touching it again teaches nothing)")
+    teach_brushed: bool = param(
+        True, "the colour term of a line's score counts every region of the colour classes "
+        "it teaches, those a stroke touched or passed within finger_radius + 2 mm of too, "
+        "without revisit_weight: teaching a colour on other surface informs them through the "
+        "colour model, and a colour no sample explained keeps its prior variance wherever "
+        "the finger passed. On a small object of few regions a first stroke passing next to "
+        "the one region of a second colour left that colour no gain at all (tuning seed 24: "
+        "class gain 1.8e-5 against 3.9e-4; 6 of the 60 tuning and validation objects have an "
+        "unexplained colour mostly hidden so). Online with SPATIAL.shrink_sparse, against "
+        "main without either: tuning seeds 0-29 median unexplored MAE 0.0739 -> 0.0740, p90 "
+        "0.172 -> 0.177, within 2 SD 0.959 -> 0.964, 3 objects better and 2 worse (seed 24's "
+        "second stroke now reaches the second colour, whose samples the association then "
+        "sets aside); validation seeds 2000-2029 median 0.0874 -> 0.0675, p90 0.214 -> "
+        "0.210, 9 better and 1 worse (2001 0.694 -> 0.289)", "tuned")
     informed_sd: float = param(
         0.2, "friction SD a region a stroke informs is expected to reach, when the explored "
         "regions are known worse (a first stroke that kept 3-5 samples leaves them at SD "

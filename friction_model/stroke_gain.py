@@ -48,6 +48,11 @@ class RegionGain:
         Points within the association's edge radius of a colour edge
         (``ASSOCIATION.edge_radius``, as :func:`friction_model.association.associate`
         sets samples there aside); None when ``credit_kept_samples`` is off.
+    class_var_gain : (r,) float64 or None
+        The variance each region gives through its colour class (``var_gain`` without
+        the revisit weight, with ``teach_brushed``); None: ``var_gain``.
+    class_sd_gain : (r,) float64 or None
+        ``sd_gain`` likewise.
     """
 
     region_index: np.ndarray
@@ -57,6 +62,8 @@ class RegionGain:
     labels: np.ndarray
     color_id: np.ndarray
     near_edge: np.ndarray | None = None
+    class_var_gain: np.ndarray | None = None
+    class_sd_gain: np.ndarray | None = None
 
 
 def region_gains(estimated: EstimatedCloud, touched_xyz, params: PlannerParams = PLANNER,
@@ -65,7 +72,9 @@ def region_gains(estimated: EstimatedCloud, touched_xyz, params: PlannerParams =
 
     A region counts as touched when a point of it is explored, or lies within
     ``params.finger_radius`` + 2 mm of ``touched_xyz`` (k, 3); a touched region
-    gives ``params.revisit_weight`` times its gain. Informed, a region becomes as
+    gives ``params.revisit_weight`` times its gain when a line crosses it, and (with
+    ``params.teach_brushed``) all of it through its colour class when a line teaches
+    that colour elsewhere. Informed, a region becomes as
     well known as the explored ones are now (their median variance), or as
     ``params.informed_sd`` when they are known worse. Near
     ``focus_xyz`` (f, 3) the variance is weighted by ``1 + focus_weight *
@@ -106,9 +115,13 @@ def region_gains(estimated: EstimatedCloud, touched_xyz, params: PlannerParams =
             near_edge = near_colour_edge(cKDTree(xyz), xyz, estimated.cloud.rgb,
                                           np.arange(len(xyz)), ASSOCIATION.edge_radius,
                                           ASSOCIATION.edge_color_jump)
-    return RegionGain(region_index=ridx, var_gain=np.bincount(ridx, dvar, r) * factor,
-                      sd_gain=np.bincount(ridx, dsd, r) * factor / a.sum(), new=~touched,
-                      labels=labels, color_id=color_id, near_edge=near_edge)
+    var_gain = np.bincount(ridx, dvar, r)
+    sd_gain = np.bincount(ridx, dsd, r) / a.sum()
+    brushed = bool(params.teach_brushed)
+    return RegionGain(region_index=ridx, var_gain=var_gain * factor, sd_gain=sd_gain * factor,
+                      new=~touched, labels=labels, color_id=color_id, near_edge=near_edge,
+                      class_var_gain=var_gain if brushed else None,
+                      class_sd_gain=sd_gain if brushed else None)
 
 
 def line_cover(surf: StrokeSurface, start: np.ndarray, end: np.ndarray, min_region_points: int,
@@ -194,14 +207,17 @@ def line_scores(cover: np.ndarray, taught: np.ndarray, gain: RegionGain, color_w
 
     ``(1 - w)`` times the gain of the regions crossed plus ``w`` times the gain of
     the regions of each colour class times the share the line teaches of it
-    (touching a colour informs all surface of that colour in the colour model).
+    (touching a colour informs all surface of that colour in the colour model,
+    touched regions too: ``gain.class_var_gain`` when given).
     """
     c = cover.astype(float)
     score, sd = c @ gain.var_gain, c @ gain.sd_gain
     if color_weight > 0:
         k = taught.shape[1]
-        class_var = np.bincount(gain.color_id, gain.var_gain, k)
-        class_sd = np.bincount(gain.color_id, gain.sd_gain, k)
+        by_class_var = gain.var_gain if gain.class_var_gain is None else gain.class_var_gain
+        by_class_sd = gain.sd_gain if gain.class_sd_gain is None else gain.class_sd_gain
+        class_var = np.bincount(gain.color_id, by_class_var, k)
+        class_sd = np.bincount(gain.color_id, by_class_sd, k)
         score = (1 - color_weight) * score + color_weight * (taught @ class_var)
         sd = (1 - color_weight) * sd + color_weight * (taught @ class_sd)
     return score, sd

@@ -1,6 +1,7 @@
 """Tests of what the stroke planner credits a line with (friction_model.stroke_gain):
 with ``PlannerParams.credit_kept_samples`` a colour is taught only over the stretches
-whose samples the association keeps."""
+whose samples the association keeps; with ``PlannerParams.teach_brushed`` a colour's
+regions the finger passed count in what teaching that colour gives."""
 
 from dataclasses import replace
 
@@ -12,7 +13,7 @@ from friction_model.association import associate
 from friction_model.face_strokes import propose_stroke
 from friction_model.haptics import HapticTrace
 from friction_model.params import ASSOCIATION, PLANNER
-from friction_model.stroke_gain import line_cover, region_gains
+from friction_model.stroke_gain import line_cover, line_scores, region_gains
 from friction_model.stroke_geometry import SAMPLE_STEP, stroke_surface
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -112,8 +113,44 @@ def test_the_proposal_on_two_colours_no_longer_follows_the_edge():
         assert _far_from_edge(new) > 0.5
 
 
+def test_teaching_a_colour_counts_its_regions_the_finger_passed():
+    # red (y < 0) known from a stroke, blue unexplained (var 0.36); a first stroke ran along
+    # x = -0.05 and passed over blue's end there without keeping a sample on it
+    est, blue = _plate()
+    xyz = est.cloud.xyz
+    var = np.where(blue, 0.36, 0.01)
+    explored = ~blue & (xyz[:, 0] < -0.04)
+    est = EstimatedCloud(est.cloud, est.mu, var, est.region, explored)
+    brushed_xyz = np.c_[np.full(30, -0.05), np.linspace(-0.04, 0.04, 30), np.full(30, Z)]
+    on = region_gains(est, brushed_xyz, replace(PLANNER, teach_brushed=True))
+    off = region_gains(est, brushed_xyz, replace(PLANNER, teach_brushed=False))
+    blue_region = np.bincount(on.region_index, blue.astype(float)) > 0
+    passed = blue_region & ~on.new
+    assert passed.any()
+    assert (blue_region & on.new).any()
+    # the crossing gain of a touched region is revisit_weight (0) times its own either way
+    np.testing.assert_array_equal(on.var_gain, off.var_gain)
+    assert np.all(on.var_gain[passed] == 0.0)
+    assert np.all(on.class_var_gain[passed] > 0.0)
+    assert off.class_var_gain is None
+    # a line that crosses no region and teaches all of blue: w times the class gain
+    k = int(on.color_id.max()) + 1
+    cls_blue = int(on.color_id[blue_region][0])
+    cover = np.zeros((1, len(on.labels)), bool)
+    taught = np.zeros((1, k))
+    taught[0, cls_blue] = 1.0
+    w = 0.5
+    s_on, _ = line_scores(cover, taught, on, w)
+    s_off, _ = line_scores(cover, taught, off, w)
+    same = on.color_id == cls_blue
+    np.testing.assert_allclose(s_on, w * on.class_var_gain[same].sum())
+    np.testing.assert_allclose(s_off, w * off.var_gain[same].sum())
+    np.testing.assert_allclose(s_on - s_off, w * on.class_var_gain[passed].sum())
+
+
 @pytest.mark.parametrize(("field", "value", "match"), [
     ("credit_kept_samples", "yes", "credit_kept_samples must be True or False"),
+    ("teach_brushed", 1, "teach_brushed must be True or False"),
     ("kept_sample_radius", 0.0, "kept_sample_radius"),
     ("kept_sample_radius", float("nan"), "kept_sample_radius")])
 def test_bad_kept_sample_settings_are_named(field, value, match):
