@@ -21,6 +21,9 @@ unexplored MAE and within-2-SD share, and splits the error into
   error the strokes themselves carry; touched materials only);
 - ``mean``: the estimate minus the median reading (association, GMR, spatial
   spread; touched materials), or minus the truth (untouched materials);
+- in the summary, ``error_share_touched_split``: the touched materials' share of the
+  unexplored error split into what their readings explain (a point's error up to
+  ``|reading - mu|``) and the rest (association, colour model, spatial spread);
 
 and the two oracles of :func:`oracle_mae`: every point given its own material's
 median reading (an untouched material the prior median 0.65 of the generator's
@@ -196,6 +199,11 @@ def diagnose(case: dict, k: int, est) -> dict:
             continue
         su = sel & un
         kind = "touched" if touched[i] else ("similar" if similar[i] else "untouched")
+        # a touched material's unexplored error: the part its own reading explains (at most
+        # |reading - mu| a point) and the rest (association, colour model, spatial spread)
+        r_err = abs(read[i] - float(mu_true[i])) if (touched[i] and i in read) else None
+        from_reading = float(np.minimum(err[su], r_err).mean()) if (r_err is not None
+                                                                    and su.any()) else None
         mats.append({
             "material": i, "kind": kind, "mu": float(mu_true[i]),
             "share_unexplored": float(su.sum() / max(un.sum(), 1)),
@@ -204,7 +212,8 @@ def diagnose(case: dict, k: int, est) -> dict:
             "sd_median": float(np.median(sd[sel])),
             "est_median": float(np.median(mu[sel])),
             "reading": read.get(i),
-            "reading_error": None if i not in read else read[i] - float(mu_true[i])})
+            "reading_error": None if i not in read else read[i] - float(mu_true[i]),
+            "mae_unexplored_from_reading": from_reading})
     sel = un if un.any() else np.ones(len(un), bool)
     return {"name": case["name"], "mae_unexplored": float(err[sel].mean()),
             "within_2sd": float(np.mean(err <= 2 * sd)), "n_points": int(on.sum()),
@@ -233,6 +242,12 @@ def summary(rows: list[dict]) -> dict:
                     m["mae_unexplored"] * m["share_unexplored"]
     total = sum(contrib.values()) or 1.0
     out["error_share_by_kind"] = {k: v / total for k, v in contrib.items()}
+    # the touched materials' share split: what their readings explain, and the rest
+    reading = sum(m["mae_unexplored_from_reading"] * m["share_unexplored"] for r in rows
+                  for m in r["materials"] if m["mae_unexplored_from_reading"] is not None)
+    touched = contrib.get("touched", 0.0)
+    out["error_share_touched_split"] = {"reading": reading / total,
+                                        "association_and_spread": (touched - reading) / total}
     out["n_materials_by_kind"] = {k: sum(m["kind"] == k for r in rows for m in r["materials"])
                                   for k in ("touched", "similar", "untouched")}
     return out

@@ -49,3 +49,25 @@ def test_error_split_and_oracles_on_a_known_case():
     assert sum(s["error_share_by_kind"].values()) == pytest.approx(1.0)
     assert s["error_share_by_kind"]["untouched"] == pytest.approx(0.55 * 0.4 / (
         0.05 * 0.2 + 0.55 * 0.4 + 0.15 * 0.4))
+
+
+def test_a_touched_materials_error_splits_into_its_reading_and_the_rest():
+    case = _case()
+    explored = case["labels"] == 0
+    # material 0's unexplored points: half at its reading 0.35 (error 0.05, all of it the
+    # reading's), half at 0.45 (error 0.15: 0.05 the reading's, 0.10 the spread's)
+    mu = np.full(300, 0.35)
+    mu[75:100] = 0.45
+    est = EstimatedCloud(case["obj"], mu, np.full(300, 0.01), case["labels"], explored)
+    r = dg.diagnose(case, 1, est)
+    m0, m1 = r["materials"][0], r["materials"][1]
+    assert m0["mae_unexplored"] == pytest.approx(0.10)
+    assert m0["mae_unexplored_from_reading"] == pytest.approx(0.05)
+    assert m1["mae_unexplored_from_reading"] is None           # untouched: no reading
+    s = dg.summary([r])
+    total = 0.10 * 0.2 + 0.55 * 0.4 + 0.15 * 0.4
+    split = s["error_share_touched_split"]
+    assert split["reading"] == pytest.approx(0.05 * 0.2 / total)
+    assert split["association_and_spread"] == pytest.approx(0.05 * 0.2 / total)
+    assert split["reading"] + split["association_and_spread"] == pytest.approx(
+        s["error_share_by_kind"]["touched"])
