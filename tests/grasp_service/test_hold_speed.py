@@ -1,10 +1,16 @@
 """The hold stage's compiled loops give the values of the numpy code they replace, bit for bit.
 
-``test_hold_and_p_hold_are_pinned`` pins hold, p_hold, which p_hold are full estimates and
-the limiting stages of 90 seeded grasps (four cases: two masses, the uniform lever and
-per-contact levers; ranked by p_hold with 6 contenders, so the branch and bound, its
-refinement and extra batches all run) to digests recorded with the code before the
-compiled LP loop (commit 225525b), with the compiled loops and with numpy alone.
+``test_hold_and_p_hold_are_pinned`` scores 90 seeded grasps in four cases (two masses, the
+uniform lever and per-contact levers; ranked by p_hold with 6 contenders, so the branch and
+bound, its refinement and extra batches all run) with the compiled loops and with numpy
+alone, in one process, and asks for the same hold, p_hold, full estimates and limiting
+stages. The sum of hold and the number of full estimates are pinned to the values recorded
+with the code before the compiled LP loop (commit 225525b). p_hold is not pinned across
+machines: the first-order p_hold of the grasps that get no full estimate comes from the
+LPs' duals, which a degenerate LP does not fix, and on an AMD EPYC (no AVX-512) the sum of
+the 90 came out 35.9 against the 37.3 recorded on the machine the pins were taken on,
+with the same hold and the same 12 full estimates. The full estimates are exact, one LP
+per undecided draw (``tests/grasp_service/test_hold_probability.py``).
 """
 
 import hashlib
@@ -28,18 +34,14 @@ from grasp_service.hold_scores import score_contacts
 from grasp_service.object_mass import MassEstimate, com_offsets
 from tests.grasp_service.hold_grasps import random_grasps
 
-# (mass kg, per-contact levers): (digest, sum of hold, sum of p_hold, full estimates),
-# recorded with commit 225525b (LAPACK duals, einsum certificates, numpy set-up) and
-# re-recorded when p_hold's undecided draws got one LP each (the same holds; p_hold exact)
+# (mass kg, per-contact levers): (sum of hold, full estimates), recorded with commit 225525b
+# (LAPACK duals, einsum certificates, numpy set-up) and re-recorded when p_hold's undecided
+# draws got one LP each (the same holds)
 PINNED = {
-    (0.5, False): ("6fc8fc535ec1e102b07d2fb145b5b9bc", "0x1.50097db0c7674p+6",
-                   "0x1.2a5ffba078bddp+5", 12),
-    (2.0, False): ("103f5f10e158e7f67edfca90beb562c4", "0x1.50097db0c7674p+4",
-                   "0x1.79737dfe49b41p+0", 13),
-    (0.5, True): ("46ec4308b205db3ae0e60ab73ffd7f83", "0x1.e58f79054afe0p+5",
-                  "0x1.90c3bbe94cf68p+4", 12),
-    (2.0, True): ("f966aac07938caac05733fbffe29df5d", "0x1.e58f79054afe0p+3",
-                  "0x1.8400000000000p-1", 12),
+    (0.5, False): ("0x1.50097db0c7674p+6", 12),
+    (2.0, False): ("0x1.50097db0c7674p+4", 13),
+    (0.5, True): ("0x1.e58f79054afe0p+5", 12),
+    (2.0, True): ("0x1.e58f79054afe0p+3", 12),
 }
 
 
@@ -66,24 +68,26 @@ def _digest(scores) -> str:
     return h.hexdigest()[:32]
 
 
-@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("case", list(PINNED))
-def test_hold_and_p_hold_are_pinned(monkeypatch, case, compiled):
-    if compiled:
-        import grasp_service.hold_kernels  # noqa: F401
-    else:  # numpy alone, as before numba is loaded
-        monkeypatch.setattr(hold_simplex, "COMPILED_FROM", 10 ** 9)
-        monkeypatch.delitem(sys.modules, "grasp_service.hold_kernels", raising=False)
-    scores = _pinned_case(*case)
-    assert ("grasp_service.hold_kernels" in sys.modules) == compiled
-    digest, hold_sum, p_sum, n_full = PINNED[case]
-    assert float(np.sum(scores.hold)).hex() == hold_sum
-    assert float(np.sum(scores.p_hold)).hex() == p_sum
-    assert int(scores.p_full.sum()) == n_full
-    assert _digest(scores) == digest
-    # the case is one that exercises the ranking: some hold, some do not, some first-order
-    assert 0 < (scores.hold >= 1).sum() < len(scores.hold)
-    assert 6 < n_full < len(scores.hold)
+def test_hold_and_p_hold_are_pinned(monkeypatch, case):
+    with monkeypatch.context() as m:   # numpy alone, as before numba is loaded
+        m.setattr(hold_simplex, "COMPILED_FROM", 10 ** 9)
+        m.delitem(sys.modules, "grasp_service.hold_kernels", raising=False)
+        in_numpy = _pinned_case(*case)
+        assert "grasp_service.hold_kernels" not in sys.modules
+    import grasp_service.hold_kernels  # noqa: F401
+
+    compiled = _pinned_case(*case)
+    assert _digest(compiled) == _digest(in_numpy)
+    for scores in (compiled, in_numpy):
+        hold_sum, n_full = PINNED[case]
+        assert float(np.sum(scores.hold)).hex() == hold_sum
+        assert int(scores.p_full.sum()) == n_full
+        assert np.all((scores.p_hold >= 0) & (scores.p_hold <= 1))
+        # the case is one that exercises the ranking: some hold, some do not, some
+        # first-order
+        assert 0 < (scores.hold >= 1).sum() < len(scores.hold)
+        assert 6 < n_full < len(scores.hold)
 
 
 def _problem(patch_radius=0.0, b=40, seed=4, mass=0.6):
