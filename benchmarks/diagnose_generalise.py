@@ -56,7 +56,7 @@ SIMILAR = 0.05
 
 def build_cache(runs_dir: str, cache_dir: str) -> list[str]:
     """Write one pickle per kept run of ``runs_dir`` into ``cache_dir``; return the paths."""
-    from fgrasp_app.experiment.generalise import TOUCH_DISTANCE, load_run
+    from fgrasp_app.experiment.generalise import load_pressed_parts, load_run, touched_parts
     from friction_model.filtering import filter_cloud
     from friction_model.supervoxels import supervoxels
     from robot_bridge.objects.geometry import part_index
@@ -79,8 +79,9 @@ def build_cache(runs_dir: str, cache_dir: str) -> list[str]:
         obj = cloud.select(filt.index)
         sv = supervoxels(obj.xyz, obj.rgb, obj.normals)  # the defaults, as estimate_friction
         part = part_index(spec, obj.xyz, world_from_object=T, max_distance=0.01)
-        contact = [part_index(spec, t.contact_xyz, world_from_object=T,
-                              max_distance=TOUCH_DISTANCE) for t in traces]
+        pressed = load_pressed_parts(folder) or [None] * len(traces)
+        # the study's touched rule: the simulator's pressed parts where the run kept them
+        contact = [touched_parts(spec, T, t, p) for t, p in zip(traces, pressed, strict=True)]
         rgb = np.array([p.rgb for p in spec.parts], float) if hasattr(spec.parts[0], "rgb") \
             else None
         case = {"name": name, "seed": seed, "T": T, "obj": obj, "labels": sv.labels,

@@ -10,8 +10,9 @@ no threshold) and every estimate is scored against the object's generated truth:
   stroke touched (the MAE over all points when every region was touched);
 - ``within_2sd``: share of the object's points whose true friction lies within
   two predicted SDs;
-- for a material no stroke touched (no sample within 6 mm of it): the median
-  predicted SD on its points over the median on the touched materials' points.
+- for a material no stroke touched (the simulator's contacts: no sample at which
+  the hand pressed it, :func:`touched_parts`): the median predicted SD on its points
+  over the median on the touched materials' points.
 
 A run that fails (the object cannot be generated or loaded, no stroke could be
 made, the estimator refused) is a failure in the summary: its MAE counts as
@@ -37,7 +38,8 @@ import numpy as np
 
 from fgrasp_core.checks import InputError
 
-__all__ = ["run_generalise", "score_run", "summarise", "generalise_targets", "load_run",
+__all__ = ["run_generalise", "score_run", "touched_parts", "summarise", "generalise_targets",
+           "load_run", "load_pressed_parts",
            "SECTION", "DEFAULT_N", "DEFAULT_BUDGET", "TOUCH_DISTANCE", "MIN_MATERIAL_POINTS",
            "UNTOUCHED_SD_RATIO"]
 
@@ -56,7 +58,44 @@ _SURFACE = 0.01     # points farther (m) from every part are not object surface
 
 
 # ---------------------------------------------------------------------- scoring
-def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None) -> dict:
+def touched_parts(spec, T: np.ndarray, trace, pressed=None) -> np.ndarray:
+    """Return the (k,) part each sample of ``trace`` touched (-1: none), ground truth.
+
+    ``pressed`` ((k,) int, the simulator's :attr:`~robot_bridge.sim.pybullet_backend.
+    PybulletBackend.pressed_parts` of the strokes, concatenated) is the part whose link
+    the hand pressed most at each sample, and is taken as it is. Without it (a run kept
+    before it was recorded) a sample touched the part within :data:`TOUCH_DISTANCE` of
+    its recorded contact point. That point is the fingertip's middle, and a flat pad
+    touches a curved or bumpy face where the face stands proudest under it: checked
+    against pybullet's contacts on tuning seeds 5, 6, 8, 12 and 18, the distance rule
+    missed a material the pad pressed on 3 of them (seed 5: none of 64 samples, the
+    point 8 mm off a scanned blob) and credited one it never pressed on one (seed 8: 53
+    samples).
+
+    Parameters
+    ----------
+    spec : ObjectSpec
+    T : (4, 4) float
+        world_from_object.
+    trace : HapticTrace
+    pressed : (k,) int, optional
+    """
+    from robot_bridge.objects.geometry import part_index
+
+    if pressed is not None:
+        pressed = np.asarray(pressed)
+        if pressed.shape != (len(trace),) or not np.issubdtype(pressed.dtype, np.integer) \
+                or (len(pressed) and (pressed.min() < -1 or pressed.max() >= len(spec.parts))):
+            raise InputError(f"pressed: expected ({len(trace)},) part indices in [-1, "
+                             f"{len(spec.parts)}), got shape {pressed.shape} dtype "
+                             f"{pressed.dtype}", field="pressed", code="shape")
+        return pressed.astype(np.int64)
+    return part_index(spec, trace.contact_xyz, world_from_object=T,
+                      max_distance=TOUCH_DISTANCE)
+
+
+def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None,
+              pressed: np.ndarray | None = None) -> dict:
     """Return the scores of one estimate of a generated object.
 
     Parameters
@@ -70,6 +109,9 @@ def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None
     part : (n,) int, optional
         The true part of each cloud point (-1 off the object), when already known
         (:func:`robot_bridge.objects.geometry.part_index` with 1 cm); computed otherwise.
+    pressed : (k,) int, optional
+        The part the hand pressed at each sample of ``trace`` (the simulator's), which
+        decides which materials were touched (:func:`touched_parts`).
 
     Returns
     -------
@@ -77,8 +119,8 @@ def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None
         ``mae_unexplored``, ``mae``, ``within_2sd``, ``n_points``, ``materials``
         (per material: ``mu``, ``mu_est`` mean, ``sd_median``, ``n_points``,
         ``touched``), ``sd_touched_median``, ``untouched`` (materials with at
-        least :data:`MIN_MATERIAL_POINTS` points and no sample on them, each with
-        its ``sd_ratio``).
+        least :data:`MIN_MATERIAL_POINTS` points that no sample touched
+        (:func:`touched_parts`), each with its ``sd_ratio``).
     """
     from robot_bridge.objects.geometry import part_index
 
@@ -92,8 +134,7 @@ def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None
     err = np.abs(est.mu[on] - mu_true)
     sd = est.mu_sd[on]
     un = ~est.explored[on]
-    touched_part = part_index(spec, trace.contact_xyz, world_from_object=T,
-                              max_distance=TOUCH_DISTANCE)
+    touched_part = touched_parts(spec, T, trace, pressed)
     touched = np.zeros(len(spec.parts), bool)
     touched[np.unique(touched_part[touched_part >= 0])] = True
     p_on = part[on]
@@ -118,7 +159,7 @@ def score_run(spec, T: np.ndarray, est, trace, *, part: np.ndarray | None = None
 
 
 # ---------------------------------------------------------------------- running
-def _save_run(folder: str, cloud, T: np.ndarray, steps) -> None:
+def _save_run(folder: str, cloud, T: np.ndarray, steps, pressed=None) -> None:
     from fgrasp_core.fileio import atomic_write
 
     os.makedirs(folder, exist_ok=True)
@@ -128,7 +169,9 @@ def _save_run(folder: str, cloud, T: np.ndarray, steps) -> None:
         name = f"stroke_{i}.json"
         s.trace.to_json(os.path.join(folder, name))
         strokes.append({"start": s.start.tolist(), "end": s.end.tolist(), "trace": name,
-                        "up": None if s.proposal is None else s.proposal.up.tolist()})
+                        "up": None if s.proposal is None else s.proposal.up.tolist(),
+                        **({} if pressed is None
+                           else {"pressed_part": [int(x) for x in pressed[i]]})})
     atomic_write(os.path.join(folder, "run.json"),
                  json.dumps({"world_from_object": T.tolist(), "strokes": strokes}, indent=1))
 
@@ -143,6 +186,17 @@ def load_run(folder: str):
     cloud = PointCloud.from_ply(os.path.join(folder, "cloud.ply"))
     traces = [read_trace(os.path.join(folder, s["trace"])) for s in meta["strokes"]]
     return cloud, np.asarray(meta["world_from_object"], float), traces
+
+
+def load_pressed_parts(folder: str) -> list[np.ndarray] | None:
+    """Return the simulator's pressed part of each sample, one (k,) array per stroke of a
+    kept run (:attr:`~robot_bridge.sim.pybullet_backend.PybulletBackend.pressed_parts`),
+    or None when the run did not record them."""
+    with open(os.path.join(folder, "run.json")) as fh:
+        strokes = json.load(fh)["strokes"]
+    if not strokes or any("pressed_part" not in s for s in strokes):
+        return None
+    return [np.asarray(s["pressed_part"], np.int64) for s in strokes]
 
 
 def _run_one(seed: int, out_dir: str, budget: int, options: dict, force: bool) -> dict:
@@ -168,13 +222,20 @@ def _run_one(seed: int, out_dir: str, budget: int, options: dict, force: bool) -
             stage = "explore"
             res = active_estimate(robot, budget=budget, sd_threshold=None, seed=seed,
                                   cloud=cloud, **options)
+            # the simulator's record of what the hand pressed, one per stroke made
+            pressed = list(robot.pressed_parts)
         stage = "score"
         from friction_model.haptics import concatenate_traces
 
+        if len(pressed) != len(res.steps) or any(
+                len(p) != len(s.trace) for p, s in zip(pressed, res.steps, strict=False)):
+            raise RuntimeError(f"the simulator recorded {len(pressed)} strokes' pressed "
+                               f"parts for {len(res.steps)} strokes made")
         per = []
         for i, s in enumerate(res.steps):
             sc = score_run(spec, T, s.estimated, concatenate_traces(
-                [x.trace for x in res.steps[:i + 1]]))
+                [x.trace for x in res.steps[:i + 1]]),
+                pressed=np.concatenate(pressed[:i + 1]))
             per.append({"mae_unexplored": sc["mae_unexplored"], "mae": sc["mae"],
                         "within_2sd": sc["within_2sd"], "n_samples": len(s.trace),
                         "start": s.start.tolist(), "end": s.end.tolist(),
@@ -184,7 +245,7 @@ def _run_one(seed: int, out_dir: str, budget: int, options: dict, force: bool) -
         row.update({"ok": True, "strokes": per, "n_strokes": len(res.steps),
                     "stop_reason": res.stop_reason.value,
                     "failed_strokes": [f["error"] for f in res.failed]})
-        _save_run(os.path.join(out_dir, "runs", g.name), cloud, T, res.steps)
+        _save_run(os.path.join(out_dir, "runs", g.name), cloud, T, res.steps, pressed)
     except Exception as exc:  # every failure is a row of the study, never dropped
         row.update({"ok": False, "stage": stage, "error": f"{type(exc).__name__}: {exc}"})
     row["seconds"] = time.perf_counter() - t0

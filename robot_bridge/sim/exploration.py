@@ -162,16 +162,33 @@ class _Sensor:
         return self.raw() - self.bias + self.rng.normal(scale=self.sigma, size=3)
 
 
+def pressed_part(scene: Scene) -> int:
+    """Return the part (index into ``scene.spec.parts``) whose link carries the most normal
+    force from the hand now, or -1 when the hand touches no part: ground truth, for
+    scoring only."""
+    import pybullet as pb
+
+    by: dict[int, float] = {}
+    for c in pb.getContactPoints(scene.robot, scene.body, physicsClientId=scene.client):
+        by[c[4]] = by.get(c[4], 0.0) + c[9]
+    if not by or max(by.values()) <= 0.0:
+        return -1
+    link = max(by, key=by.get)
+    return int(scene.link_part[link]) if 0 <= link < len(scene.link_part) else -1
+
+
 def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
                rng: np.random.Generator, params: ExploreParams = ExploreParams(),
-               press_direction=None) -> HapticTrace:
+               press_direction=None, pressed: list | None = None) -> HapticTrace:
     """Slide the closed fingertips from ``start`` to ``end`` (world, m); return the trace.
 
     The finger presses along ``press_direction`` ((3,) world, default straight
     down): the force loop, the approach and the ``f_t`` / ``f_n`` split all use it.
     On a side face the hand is pitched and its wrist turned so the arm clears the
     table (:mod:`robot_bridge.sim.stroke_posture`); each sample's contact point is
-    the fingertip point that touches.
+    the fingertip point that touches. Given a list ``pressed``, it is filled with the
+    part the hand pressed at each sample (:func:`pressed_part`: ground truth for
+    scoring, never part of the trace).
 
     Raises
     ------
@@ -318,7 +335,8 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
                     break
                 elif k >= k_quiet and abs(float(f_meas @ n) - f_set) < 0.5 * f_set:
                     samples.append((tip_now, ft, float(f_meas @ n), k * TIME_STEP,
-                                    f_meas.copy(), G[:3, 1] * TIP_RIDGE_HALF))
+                                    f_meas.copy(), G[:3, 1] * TIP_RIDGE_HALF,
+                                    pressed_part(scene) if pressed is not None else -1))
             if phase == "slide" and s >= length:
                 break
         if not contact or not samples:
@@ -335,6 +353,8 @@ def run_stroke(panda: Panda, scene: Scene, start, end, *, normal_force: float,
     finally:
         pb.removeConstraint(hold, physicsClientId=scene.client)
         pb.changeConstraint(scene.gear, maxForce=50, physicsClientId=scene.client)
+    if pressed is not None:
+        pressed[:] = [s_[6] for s_ in samples]
     xyz = np.array([s_[0] for s_ in samples])
     return HapticTrace(xyz, np.array([s_[1] for s_ in samples]),
                        np.array([s_[2] for s_ in samples]), np.array([s_[3] for s_ in samples]),

@@ -47,6 +47,12 @@ class PybulletBackend(RobotBackend):
         Camera model (default: Kinect v1 at 640x480).
     trial_params, explore_params : optional
         Settings of the rotate-and-hold test and of the stroke.
+
+    Attributes
+    ----------
+    pressed_parts : list of (k,) int64
+        For each stroke made, the part the hand pressed most at each of its samples
+        (-1: none), from pybullet's contacts: ground truth for scoring only.
     """
 
     def __init__(self, object_name_or_spec: str | ObjectSpec, *, seed: int = 0,
@@ -62,6 +68,7 @@ class PybulletBackend(RobotBackend):
         self._cid: int | None = None
         self._dirty = True
         self._snapshot: int | None = None
+        self.pressed_parts: list[np.ndarray] = []
         self._ik_cid: int | None = None
         import pybullet as pb
         import pybullet_data
@@ -173,16 +180,22 @@ class PybulletBackend(RobotBackend):
         still until then. A path that misses the object, a press direction along
         the path, a force outside [0.5, 15] N or a path out of reach raises
         InputError (the world is rebuilt so the backend stays usable).
+
+        Each stroke made appends to :attr:`pressed_parts` the (k,) part the hand
+        pressed most at each sample (-1: none): the simulator's ground truth, for
+        scoring a study only (a real robot has none; the trace does not carry it).
         """
         self._fresh()
         panda = self.panda
+        pressed: list[int] = []
         try:
             trace = run_stroke(panda, self.scene, start, end, normal_force=normal_force,
                                rng=self.rng, params=self.explore_params,
-                               press_direction=press_direction)
+                               press_direction=press_direction, pressed=pressed)
         except BaseException:
             self._build()
             raise
+        self.pressed_parts.append(np.asarray(pressed, np.int64))
         return trace
 
     def execute(self, grasp: Grasp, *, grasp_force: float = DEFAULT_GRASP_FORCE) -> TrialResult:

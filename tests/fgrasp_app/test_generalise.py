@@ -10,10 +10,14 @@ import pytest
 
 from fgrasp_app.experiment.generalise import (
     generalise_targets,
+    load_pressed_parts,
+    load_run,
     run_generalise,
     score_run,
     summarise,
+    touched_parts,
 )
+from fgrasp_core.checks import InputError
 from friction_model.estimated_cloud import EstimatedCloud
 from friction_model.haptics import HapticTrace
 from friction_model.pointcloud import PointCloud
@@ -87,6 +91,30 @@ def test_score_run_against_the_generated_truth(tmp_path):
     assert all(u["sd_ratio"] == pytest.approx(0.3 / 0.02) for u in s["untouched"])
 
 
+def test_the_simulators_pressed_parts_decide_what_was_touched(tmp_path):
+    g = generate_object(5, tmp_path, kind="primitive")
+    spec = load_object(g.file)
+    T = spec.world_from_object()
+    xyz, _, part = sample_surface(spec, 3000, seed=1, world_from_object=T)
+    est = EstimatedCloud(PointCloud(xyz, np.full((len(xyz), 3), 0.5)), spec.mu[part],
+                         np.full(len(xyz), 0.01), np.zeros(len(xyz), int), part == 0)
+    on0 = xyz[part == 0][:20]
+    trace = HapticTrace(on0, np.ones(20), np.full(20, 5.0), np.arange(20) * 0.01)
+    # the recorded contacts lie on material 0, but the hand pressed material 1 at every
+    # sample but the first (and nothing at the first): the pressed parts decide
+    pressed = np.r_[-1, np.ones(19, int)]
+    np.testing.assert_array_equal(touched_parts(spec, T, trace, pressed), pressed)
+    np.testing.assert_array_equal(touched_parts(spec, T, trace), np.zeros(20))
+    s = score_run(spec, T, est, trace, pressed=pressed)
+    assert [m["touched"] for m in s["materials"]][:2] == [False, True]
+    assert 0 in [u["material"] for u in s["untouched"]]
+    for bad in (np.ones(19, int), np.ones(20), np.full(20, len(spec.parts)),
+                np.full(20, -2)):
+        with pytest.raises(InputError, match="pressed: expected") as info:
+            touched_parts(spec, T, trace, bad)
+        assert info.value.field == "pressed"
+
+
 def test_report_table_and_figures_from_a_study(tmp_path):
     from fgrasp_app.experiment.generalise_commands import _table, format_generalise_summary
     from fgrasp_app.experiment.generalise_figures import write_generalise_section
@@ -144,3 +172,13 @@ def test_one_generated_object_end_to_end(tmp_path, capsys):
     assert math.isfinite(row["mae_unexplored"])
     assert os.path.exists(tmp_path / "report.html")
     assert os.path.exists(tmp_path / "runs" / row["name"] / "stroke_1.json")
+    # the simulator's pressed part of every sample is kept beside the traces, and every
+    # material the study calls touched was pressed at some sample
+    folder = str(tmp_path / "runs" / row["name"])
+    pressed = load_pressed_parts(folder)
+    _, _, traces = load_run(folder)
+    assert [len(p) for p in pressed] == [len(t) for t in traces]
+    seen = set(np.concatenate(pressed).tolist())
+    assert (seen - {-1}) <= set(range(len(row["materials"])))
+    assert seen != {-1}
+    assert {k for k, m in enumerate(row["materials"]) if m["touched"]} == seen - {-1}

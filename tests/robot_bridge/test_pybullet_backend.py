@@ -8,6 +8,7 @@ from fgrasp_core.checks import InputError
 from friction_model.haptics import friction_samples
 from robot_bridge.backend import FailureStage
 from robot_bridge.objects import load_object, signed_distance, true_friction
+from robot_bridge.objects.geometry import part_index
 from robot_bridge.sim.pybullet_backend import PybulletBackend
 from tests.robot_bridge.grasps import top_grasp
 
@@ -75,6 +76,14 @@ def test_stroke_measures_true_friction_on_flat_parts(board):
         assert abs(np.median(mu[sel]) - value) < 0.05
     # the contact points follow the path on the surface
     assert np.abs(trace.contact_xyz[:, 2] - 0.013).max() < 0.003
+    # the simulator's record of the part pressed at each sample (ground truth, not in the
+    # trace) agrees with the part under the contact away from the boundary
+    pressed = board.pressed_parts[-1]
+    assert pressed.shape == (len(trace),)
+    part = part_index(board.spec, trace.contact_xyz, world_from_object=board.object_pose())
+    assert np.mean(pressed[keep] == part[keep]) > 0.9
+    assert set(pressed[keep].tolist()) == set(part[keep].tolist())
+    assert len(set(part[keep].tolist())) == 2          # both materials of the path
 
 
 @pytest.mark.slow
