@@ -228,7 +228,7 @@ def _run_one(seed: int, out_dir: str, budget: int, options: dict, force: bool) -
         from friction_model.haptics import concatenate_traces
 
         if len(pressed) != len(res.steps) or any(
-                len(p) != len(s.trace) for p, s in zip(pressed, res.steps, strict=False)):
+                len(p) != len(s.trace) for p, s in zip(pressed, res.steps, strict=True)):
             raise RuntimeError(f"the simulator recorded {len(pressed)} strokes' pressed "
                                f"parts for {len(res.steps)} strokes made")
         per = []
