@@ -49,11 +49,7 @@ def _pressed_links(robot, start, end, press):
     read = ex._Sensor.read
 
     def spy(self):
-        s = self.panda.scene
-        by: dict[int, float] = {}
-        for c in self.pb.getContactPoints(s.robot, s.body, physicsClientId=s.client):
-            by[c[4]] = by.get(c[4], 0.0) + c[9]
-        steps.append((by, self.panda.link_pose()))
+        steps.append((ex.link_normal_forces(self.panda.scene), self.panda.link_pose()))
         return read(self)
 
     ex._Sensor.read = spy

@@ -162,15 +162,22 @@ class _Sensor:
         return self.raw() - self.bias + self.rng.normal(scale=self.sigma, size=3)
 
 
-def pressed_part(scene: Scene) -> int:
-    """Return the part (index into ``scene.spec.parts``) whose link carries the most normal
-    force from the hand now, or -1 when the hand touches no part: ground truth, for
-    scoring only."""
+def link_normal_forces(scene: Scene) -> dict[int, float]:
+    """Return ``{object link: summed normal force (N) from the hand}`` now, from
+    pybullet's contact points: ground truth, for scoring and diagnosis only."""
     import pybullet as pb
 
     by: dict[int, float] = {}
     for c in pb.getContactPoints(scene.robot, scene.body, physicsClientId=scene.client):
         by[c[4]] = by.get(c[4], 0.0) + c[9]
+    return by
+
+
+def pressed_part(scene: Scene) -> int:
+    """Return the part (index into ``scene.spec.parts``) whose link carries the most normal
+    force from the hand now (:func:`link_normal_forces`), or -1 when the hand touches no
+    part: ground truth, for scoring only."""
+    by = link_normal_forces(scene)
     if not by or max(by.values()) <= 0.0:
         return -1
     link = max(by, key=by.get)
