@@ -161,11 +161,8 @@ def trim_to_pressable(estimated: EstimatedCloud, proposal: StrokeProposal, refus
     :func:`friction_model.stroke_geometry.surface_tilt` over ``params.tilt_radius``
     (what the camera saw, never the object model; a point with too few neighbours to
     fit passes, as there). Nothing is cut unless the cloud shows the refused end
-    itself beyond the limit. The new end keeps ``params.tilt_radius`` clear of every
-    place beyond the limit it passed (the fitted plane averages the surface over that
-    radius, so an end closer to a steep stretch may lie on it), and the cut stroke must
-    keep the face's shortest length (``side.side_min_length`` on a side face,
-    ``side.shortest_length`` on the top).
+    itself beyond the limit, and the cut stroke must keep the face's shortest length
+    (``side.side_min_length`` on a side face, ``side.shortest_length`` on the top).
 
     Parameters
     ----------
@@ -213,11 +210,7 @@ def trim_to_pressable(estimated: EstimatedCloud, proposal: StrokeProposal, refus
     on_side = abs(float(np.asarray(proposal.up, float)[2])) < math.cos(math.radians(45))
     shortest = side.side_min_length if on_side else side.shortest_length
     left = length * (1.0 - t[:, 0])
-    # the fitted plane averages the surface over tilt_radius: an end that close past a
-    # steep stretch may itself lie on it, so the new end keeps that far clear of it
-    clear = int(math.ceil(float(params.tilt_radius) / (length / (k - 1))))
-    steep_behind = np.convolve(end_over.astype(np.int64), np.ones(clear + 1, np.int64))[:k] > 0
-    fits = ~steep_behind & ~mid_over & (left >= shortest - 1e-9)
+    fits = ~end_over & ~mid_over & (left >= shortest - 1e-9)
     if not fits.any():
         return None
     i = int(np.argmax(fits))

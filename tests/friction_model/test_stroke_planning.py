@@ -497,15 +497,14 @@ def test_a_refused_stroke_is_cut_back_to_where_the_cloud_lets_the_finger_press()
     from friction_model.stroke_planning import trim_to_pressable
 
     est = _lying_tube(n=5000, noise=3e-4)       # ~2 mm spacing, as a merged capture
-    # from the ridge to 17 mm round a 20 mm tube, 10 cm along it: 58 deg from up at the end
-    p = _tube_proposal(0.0, 0.017, y0=-0.05, y1=0.05)
+    # from the ridge to 17 mm round a 20 mm tube: 58 deg from up at the end
+    p = _tube_proposal(0.0, 0.017)
     cut = trim_to_pressable(est, p, "end", QUICK)
     np.testing.assert_allclose(cut.start, p.start)             # the start is kept
-    # the end comes back to where the tube turns max_end_tilt (30 deg) from up, 10 mm
-    # off the ridge, and tilt_radius (8 mm) further along the line (1.3 mm nearer the
-    # ridge): ~25 deg, give or take the fitted plane's noise
+    # the end comes back to where the tube turns max_end_tilt (30 deg) from up:
+    # 10 mm off the ridge, give or take the fitted plane's noise
     off = cut.end[0] - 0.5
-    assert 0.02 * np.sin(np.radians(15)) < off < 0.02 * np.sin(np.radians(30))
+    assert 0.02 * np.sin(np.radians(18)) < off < 0.02 * np.sin(np.radians(38))
     d = (p.end - p.start) / p.length                           # on the same line
     np.testing.assert_allclose(cut.end - p.start, d * np.linalg.norm(cut.end - p.start),
                                atol=1e-12)
@@ -524,8 +523,7 @@ def test_a_refused_stroke_is_cut_back_to_where_the_cloud_lets_the_finger_press()
     steep = _tube_proposal(0.006, 0.018, y0=0.0, y1=0.03)
     assert steep.length > 0.03
     assert trim_to_pressable(est, steep, "end", QUICK) is None
-    # the shortest length only bounds a cut: the longest that passes is kept whatever it is
-    top_cut = trim_to_pressable(est, p, "end", QUICK, replace(SIDE, shortest_length=0.0))
-    assert top_cut.length == pytest.approx(cut.length)
+    assert trim_to_pressable(est, steep, "end", QUICK,
+                             replace(SIDE, shortest_length=0.005)).length < 0.02
     with pytest.raises(InputError, match="proposal: expected a StrokeProposal"):
         trim_to_pressable(est, (p.start, p.end), "end", QUICK)
