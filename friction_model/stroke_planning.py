@@ -38,9 +38,9 @@ from .face_strokes import (
     random_stroke,
 )
 from .params import PLANNER, SIDE, PlannerParams, SideStrokeParams
-from .stroke_geometry import SAMPLE_STEP, estimate_normals, surface_tilt
+from .stroke_geometry import estimate_normals
 
-__all__ = ["plan_stroke", "plan_random_stroke", "side_face_normals", "trim_to_pressable"]
+__all__ = ["plan_stroke", "plan_random_stroke", "side_face_normals"]
 
 
 def plan_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNER, *, seed: int = 0,
@@ -139,84 +139,6 @@ def plan_random_stroke(estimated: EstimatedCloud, params: PlannerParams = PLANNE
     check_estimated(estimated)
     check_stroke_geometry(params)
     return _pressable_first(estimated, params, side, None, {"seed": seed}, random=True)
-
-
-def trim_to_pressable(estimated: EstimatedCloud, proposal: StrokeProposal, refused_end: str,
-                      params: PlannerParams = PLANNER, side: SideStrokeParams = SIDE
-                      ) -> StrokeProposal | None:
-    """Return ``proposal`` cut back to the stretch of its line the finger can press, or None.
-
-    A robot refuses a stroke, or its finger slides off before it touches, where the
-    surface at an end turns further from the press than the finger follows (a
-    curved flank, the rim of a band). The planner tests the ends only once a stroke
-    was refused (``params.max_end_tilt``), and its next proposal keeps away from the
-    refused ends: the material that stroke was aimed at is then often left for one
-    the first stroke already touched. Cut back instead, the same stroke still teaches
-    what it was planned for.
-
-    The refused end is moved towards the other one in steps of
-    :data:`friction_model.stroke_geometry.SAMPLE_STEP` until the planner's own test
-    of a line (``params.max_end_tilt``, after a refusal) passes: the captured
-    surface's tilt from the face's ``up`` at both ends and the midpoint,
-    :func:`friction_model.stroke_geometry.surface_tilt` over ``params.tilt_radius``
-    (what the camera saw, never the object model; a point with too few neighbours to
-    fit passes, as there). Nothing is cut unless the cloud shows the refused end
-    itself beyond the limit, and the cut stroke must keep the face's shortest length
-    (``side.side_min_length`` on a side face, ``side.shortest_length`` on the top).
-
-    Parameters
-    ----------
-    estimated : EstimatedCloud
-        The estimate the stroke was planned on (its cloud is used).
-    proposal : StrokeProposal
-        The refused stroke.
-    refused_end : str
-        ``"start"`` or ``"end"``: where the robot found the surface too steep (the
-        ``field`` of its error); anything else returns None.
-    params, side : PlannerParams, SideStrokeParams
-
-    Returns
-    -------
-    StrokeProposal or None
-        The longest cut stroke that passes (its scores are those of the line it was
-        cut from), or None when ``params.max_end_tilt`` is None, the cloud does not
-        show the refused end beyond the limit or shows the other end beyond it too, or
-        no cut that passes keeps the face's shortest length.
-    """
-    check_estimated(estimated)
-    if not isinstance(proposal, StrokeProposal):
-        raise InputError(f"proposal: expected a StrokeProposal, got {type(proposal).__name__}",
-                         field="proposal", code="format")
-    limit = params.max_end_tilt
-    if limit is None or refused_end not in ("start", "end"):
-        return None
-    from scipy.spatial import cKDTree
-
-    start, end = np.asarray(proposal.start, float), np.asarray(proposal.end, float)
-    length = float(np.linalg.norm(end - start))
-    k = max(int(length / SAMPLE_STEP) + 1, 3)
-    # the refused end moves along the line towards the kept one: moved[i] is its place
-    # after i steps
-    t = np.linspace(0.0, 1.0, k)[:, None]
-    kept_end, refused = (end, start) if refused_end == "start" else (start, end)
-    moved = refused + t * (kept_end - refused)
-    xyz = estimated.cloud.xyz
-    tilt = surface_tilt(xyz, cKDTree(xyz), np.concatenate([moved, 0.5 * (moved + kept_end)]),
-                        np.asarray(proposal.up, float), float(params.tilt_radius))
-    over = np.nan_to_num(tilt, nan=0.0) > float(limit)
-    end_over, mid_over = over[:k], over[k:]
-    if not end_over[0] or end_over[-1]:
-        return None        # the cloud does not see why, or the kept end is as steep
-    on_side = abs(float(np.asarray(proposal.up, float)[2])) < math.cos(math.radians(45))
-    shortest = side.side_min_length if on_side else side.shortest_length
-    left = length * (1.0 - t[:, 0])
-    fits = ~end_over & ~mid_over & (left >= shortest - 1e-9)
-    if not fits.any():
-        return None
-    i = int(np.argmax(fits))
-    a, b = (moved[i], kept_end) if refused_end == "start" else (kept_end, moved[i])
-    kept = float(np.linalg.norm(b - a))
-    return replace(proposal, start=a, end=b, length=kept)
 
 
 def side_face_normals(xyz: np.ndarray, turns, side: SideStrokeParams = SIDE

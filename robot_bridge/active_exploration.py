@@ -36,7 +36,7 @@ from friction_model.pipeline import estimate_friction
 from friction_model.pointcloud import PointCloud
 from friction_model.spatial import spatial_update
 from friction_model.stroke_geometry import SAMPLE_STEP
-from friction_model.stroke_planning import plan_random_stroke, plan_stroke, trim_to_pressable
+from friction_model.stroke_planning import plan_random_stroke, plan_stroke
 from friction_model.uncertainty import area_weighted_sd, prior_cloud
 
 from .backend import (
@@ -191,17 +191,9 @@ class _Loop:
 
     def stroke(self, choose, first=None) -> bool:
         """Run one stroke (``first`` or ``choose(attempt)``), refit; False when none worked."""
-        # the last refused proposal cut back to where the finger can press, and the seconds
-        # the cut took
-        cut: tuple[StrokeProposal, float] | None = None
         for attempt in range(self.side.retries + 1):
             if first is not None and attempt == 0:
                 proposal, (start, end, press) = None, first
-            elif cut is not None:
-                self.report(f"shorten the refused stroke (try {attempt + 1})")
-                (proposal, t_prop), cut = cut, None
-                start, end, press = proposal.start, proposal.end, \
-                    proposal_press_direction(proposal)
             else:
                 self.report("choose the stroke" if attempt == 0 else
                             f"choose another stroke (try {attempt + 1})")
@@ -226,11 +218,6 @@ class _Loop:
                                     "end": [float(x) for x in end], "error": str(exc),
                                     "up": None if proposal is None
                                     else [float(x) for x in proposal.up]})
-                if proposal is not None:
-                    t = time.perf_counter()
-                    short = trim_to_pressable(self.prior, proposal, exc.field, self.planner,
-                                              self.side)
-                    cut = None if short is None else (short, time.perf_counter() - t)
                 continue
             t_exp = time.perf_counter() - t
             self.estimate(start, end, proposal, trace,
@@ -278,12 +265,9 @@ def active_estimate(backend: RobotBackend, *, budget: int = 4, sd_threshold: flo
     the next stroke (:func:`friction_model.stroke_planning.plan_stroke`, avoiding
     every point touched so far, turned away from earlier strokes while no edge
     within one colour is known). A stroke the robot refuses (InputError from
-    ``explore``) is marked touched and tried again, up to ``side.retries`` times:
-    cut back to the stretch the captured surface lets the finger press when the
-    cloud shows the end the robot named too steep
-    (:func:`friction_model.stroke_planning.trim_to_pressable`), else the next-best
-    proposal, with no end within ``planner.avoid_radius`` (on a side face
-    ``side.side_avoid``) of the ends of a stroke refused on that face.
+    ``explore``) is marked touched and the next-best proposal is tried, up to
+    ``side.retries`` times, with no end within ``planner.avoid_radius`` (on a
+    side face ``side.side_avoid``) of the ends of a stroke refused on that face.
     An object with no top surface a stroke fits on gets strokes on its vertical
     faces that look towards the robot (above ``side.min_side_height``), unless
     ``planner.up`` is set.

@@ -423,14 +423,14 @@ def test_a_block_too_low_for_any_side_stroke_names_the_height_it_needs():
     assert exc.value.field == "estimated"                     # the top's: no points
 
 
-def _lying_tube(n=12000, seed=0, radius=0.02, noise=1.5e-3):
+def _lying_tube(n=12000, seed=0, radius=0.02):
     """An EstimatedCloud of a tube of ``radius`` lying on the table along y at x = 0.5,
-    12 cm long, its upper half seen with ``noise`` (m) of depth noise, one colour per 3 cm."""
+    12 cm long, its upper half seen with 1.5 mm of depth noise, one colour per 3 cm."""
     rng = np.random.default_rng(seed)
     a = rng.uniform(0.0, np.pi, n)                   # from +x over the top to -x
     y = rng.uniform(-0.06, 0.06, n)
     xyz = np.c_[0.5 + radius * np.cos(a), y, radius + radius * np.sin(a)]
-    xyz += rng.normal(0.0, noise, (n, 3))
+    xyz += rng.normal(0.0, 1.5e-3, (n, 3))
     region = np.floor((y + 0.06) / 0.03).astype(np.int64)
     rgb = np.where((region % 2 == 0)[:, None], [0.8, 0.1, 0.1], [0.1, 0.1, 0.8])
     return EstimatedCloud(PointCloud(xyz, rgb), np.full(n, 0.5), np.full(n, 0.3), region,
@@ -477,53 +477,3 @@ def test_surface_tilt_is_the_angle_of_the_fitted_plane():
     assert np.isnan(tilt[2])                                   # no point within 8 mm
     side = surface_tilt(xyz, tree, q[:1], np.array([np.sin(t), 0.0, -np.cos(t)]), 0.008)
     assert side[0] == pytest.approx(0.0, abs=2.5)              # square to that press
-
-
-def _tube_proposal(dx0, dx1, y0=-0.03, y1=0.03, radius=0.02):
-    """A top stroke on :func:`_lying_tube` from ``dx0`` to ``dx1`` (m) off its ridge."""
-    from friction_model.face_strokes import StrokeProposal
-
-    def on(dx, y):
-        return np.array([0.5 + dx, y, radius + np.sqrt(radius ** 2 - dx ** 2)])
-
-    a, b = on(dx0, y0), on(dx1, y1)
-    return StrokeProposal(start=a, end=b, score=1e-3, expected_sd_reduction=0.1,
-                          n_points_covered=50, regions=(1, 2), new_regions=(2,),
-                          length=float(np.linalg.norm(b - a)), focus_distance=float("nan"),
-                          n_candidates=256, n_valid=100, seed=3, up=np.array([0.0, 0.0, 1.0]))
-
-
-def test_a_refused_stroke_is_cut_back_to_where_the_cloud_lets_the_finger_press():
-    from friction_model.stroke_planning import trim_to_pressable
-
-    est = _lying_tube(n=5000, noise=3e-4)       # ~2 mm spacing, as a merged capture
-    # from the ridge to 17 mm round a 20 mm tube: 58 deg from up at the end
-    p = _tube_proposal(0.0, 0.017)
-    cut = trim_to_pressable(est, p, "end", QUICK)
-    np.testing.assert_allclose(cut.start, p.start)             # the start is kept
-    # the end comes back to where the tube turns max_end_tilt (30 deg) from up:
-    # 10 mm off the ridge, give or take the fitted plane's noise
-    off = cut.end[0] - 0.5
-    assert 0.02 * np.sin(np.radians(18)) < off < 0.02 * np.sin(np.radians(38))
-    d = (p.end - p.start) / p.length                           # on the same line
-    np.testing.assert_allclose(cut.end - p.start, d * np.linalg.norm(cut.end - p.start),
-                               atol=1e-12)
-    assert cut.length == pytest.approx(np.linalg.norm(cut.end - cut.start))
-    assert SIDE.shortest_length < cut.length < p.length
-    np.testing.assert_array_equal(cut.up, p.up)
-    assert (cut.score, cut.regions, cut.seed) == (p.score, p.regions, p.seed)
-    # the robot named the start, where the cloud is level: nothing to cut there
-    assert trim_to_pressable(est, p, "start", QUICK) is None
-    # an error about something else than an end
-    assert trim_to_pressable(est, p, "press_direction", QUICK) is None
-    # the planner's test switched off: no cut either
-    assert trim_to_pressable(est, p, "end", replace(QUICK, max_end_tilt=None)) is None
-    # what would be left (6-10 mm off the ridge, 1.4 of 3.3 cm) is shorter than the
-    # top's shortest stroke (2 cm)
-    steep = _tube_proposal(0.006, 0.018, y0=0.0, y1=0.03)
-    assert steep.length > 0.03
-    assert trim_to_pressable(est, steep, "end", QUICK) is None
-    assert trim_to_pressable(est, steep, "end", QUICK,
-                             replace(SIDE, shortest_length=0.005)).length < 0.02
-    with pytest.raises(InputError, match="proposal: expected a StrokeProposal"):
-        trim_to_pressable(est, (p.start, p.end), "end", QUICK)

@@ -7,14 +7,12 @@ tested without pybullet.
 """
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from friction_model import EstimatedCloud, HapticTrace, InputError, PointCloud
 from friction_model.params import PlannerParams
-from friction_model.stroke_planning import plan_stroke
 from robot_bridge.active_exploration import (
     active_estimate,
     explore_to_grasp,
@@ -201,62 +199,6 @@ def test_refused_strokes_are_marked_and_another_is_tried():
     stuck = FakeBackend(scene, label_fn, refuse=lambda a, b: True)
     with pytest.raises(InputError, match="no stroke could be run"):
         active_estimate(stuck, budget=2)
-
-
-def test_a_refused_stroke_cut_back_is_run_before_another_is_planned(monkeypatch):
-    import robot_bridge.active_exploration as loop_module
-
-    scene, _, label_fn = three_material_scene()
-    refusals = []
-
-    def steep_end(a, b):
-        if not refusals:
-            refusals.append((a, b))
-            raise InputError("stroke: the surface at its end is tilted 50 deg from the press",
-                             field="end", code="range")
-        return False
-
-    cuts, plans = [], []
-
-    def cut_half(estimated, proposal, refused_end, params, side):
-        cuts.append(refused_end)
-        mid = 0.5 * (proposal.start + proposal.end)
-        return replace(proposal, start=proposal.start, end=mid,
-                       length=float(np.linalg.norm(mid - proposal.start)))
-
-    def counted(*args, **kwargs):
-        plans.append(1)
-        return plan_stroke(*args, **kwargs)
-
-    monkeypatch.setattr(loop_module, "trim_to_pressable", cut_half)
-    monkeypatch.setattr(loop_module, "plan_stroke", counted)
-    heard = []
-    robot = FakeBackend(scene, label_fn, refuse=steep_end)
-    r = active_estimate(robot, budget=1, sd_threshold=None, seed=0,
-                        on_stage=lambda stage, done: heard.append(stage))
-    assert cuts == ["end"]                          # the end the robot named
-    assert len(plans) == 1                          # no second plan: the cut was run
-    (a, b), = refusals
-    np.testing.assert_array_equal(robot.paths[0][0], a)
-    np.testing.assert_allclose(robot.paths[0][1], 0.5 * (a + b))
-    np.testing.assert_allclose(r.steps[0].end, 0.5 * (a + b))
-    assert r.steps[0].proposal.length == pytest.approx(0.5 * np.linalg.norm(b - a))
-    assert [f["error"][:40] for f in r.failed] == ["stroke: the surface at its end is tilted"]
-    assert "shorten the refused stroke (try 2)" in heard
-    assert "choose another stroke (try 2)" not in heard
-
-
-def test_a_refused_stroke_the_cloud_shows_pressable_is_planned_again():
-    # the fake scene is a flat box top: its cloud shows no end too steep, so the real
-    # trim_to_pressable cuts nothing and the planner is asked again
-    scene, _, label_fn = three_material_scene()
-    tries = []
-    robot = FakeBackend(scene, label_fn, refuse=lambda a, b: tries.append(a) or len(tries) == 1)
-    heard = []
-    active_estimate(robot, budget=1, sd_threshold=None, seed=0,
-                    on_stage=lambda stage, done: heard.append(stage))
-    assert "choose another stroke (try 2)" in heard
-    assert not any(h.startswith("shorten") for h in heard)
 
 
 def test_loop_errors():

@@ -6,10 +6,7 @@ tall. Before the planner tested the captured surface under a stroke's ends
 first proposals ended where the cloud turns 35-47 deg from the press: one caught on
 the ridge and kept no sample, the robot refused the next (40 deg at its end), and the
 areas round both refused strokes left no line anywhere ("no stroke could be run on
-the object"). Then the planner steered the next to a level stroke low on the flank.
-Now the first still fails, its start 43 deg round in the cloud, and the loop cuts it
-back to the stretch the cloud lets the finger press
-(:func:`friction_model.stroke_planning.trim_to_pressable`): the ridge stroke runs.
+the object"). Now the first still fails, and the next one runs.
 """
 
 import numpy as np
@@ -31,17 +28,13 @@ def test_the_lying_bent_tube_of_tuning_seed_15_gets_a_stroke_that_reads_its_mate
         spec = robot.spec
         res = active_estimate(robot, budget=1, sd_threshold=None, seed=15)
     assert len(res.steps) == 1                                 # (before: no stroke at all)
-    # the first proposal (no tilt test before a refusal) fails on the ridge, and it is
-    # run again cut back at the start the robot named: the same line, its end kept
-    assert len(res.failed) == 1
-    assert res.failed[0]["error"] == "stroke: the finger never touched the object"
-    a, b = (np.asarray(res.failed[0][k]) for k in ("start", "end"))
+    # the first proposal (no tilt test before a refusal) fails on the ridge; the next,
+    # steered to ends the cloud shows within max_end_tilt, runs: a level stroke low on
+    # the flank (the refused ridge stroke's surroundings are kept clear on the top)
+    assert 1 <= len(res.failed) <= 2
     s = res.steps[0]
-    np.testing.assert_allclose(s.end, b, atol=1e-9)
-    d = (b - a) / np.linalg.norm(b - a)
-    np.testing.assert_allclose(s.start - a, d * float((s.start - a) @ d), atol=1e-9)
-    assert 0.0 < float((s.start - a) @ d) < 0.5 * np.linalg.norm(b - a)
-    assert s.proposal.up[2] == pytest.approx(1.0)              # the top, pressed down
+    assert abs(s.proposal.up[2]) < 0.2                         # a side face, pressed level
+    assert min(s.start[2], s.end[2]) >= 0.02 - 0.002           # not below the side floor
     part = part_index(spec, s.trace.contact_xyz, world_from_object=T, max_distance=0.006)
     mu = s.trace.f_tangential / s.trace.f_normal
     judged = 0
@@ -49,6 +42,6 @@ def test_the_lying_bent_tube_of_tuning_seed_15_gets_a_stroke_that_reads_its_mate
         sel = part == k
         if sel.sum() >= 5:
             judged += 1
-            # the press split on a ridge sloping a few degrees downhill reads ~12 % low
+            # the flank turns under the level path: it reads ~13 % high
             assert np.median(mu[sel]) == pytest.approx(spec.mu[k], rel=0.2)
     assert judged >= 1
