@@ -24,6 +24,9 @@ unexplored MAE and within-2-SD share, and splits the error into
 - in the summary, ``error_share_touched_split``: the touched materials' share of the
   unexplored error split into what their readings explain (a point's error up to
   ``|reading - mu|``) and the rest (association, colour model, spatial spread);
+  and ``error_share_touched_unexplained``: the part of that share on touched materials
+  the estimate treats as never touched (an unexplained colour's SD: their samples were
+  set aside at a colour edge or located on another material);
 
 and the two oracles of :func:`oracle_mae`: every point given its own material's
 median reading (an untouched material the prior median 0.65 of the generator's
@@ -52,6 +55,10 @@ sys.path.insert(0, str(ROOT))
 PRIOR_MEDIAN = 0.65
 #: Per-channel RGB difference of the generator's similar-colour pairs.
 SIMILAR = 0.05
+#: A touched material whose median predicted SD is at least this share of
+#: ``SPATIAL.unexplained_sd`` is one the estimate treats as never touched (the floor
+#: sets an unexplained colour's SD to at least that value).
+UNEXPLAINED_SHARE_OF_FLOOR = 0.9
 
 
 def build_cache(runs_dir: str, cache_dir: str) -> list[str]:
@@ -183,6 +190,8 @@ def oracle_mae(case: dict, k: int, est) -> dict:
 
 def diagnose(case: dict, k: int, est) -> dict:
     """Return the per-material breakdown of ``case``'s estimate after ``k`` strokes."""
+    from friction_model.params import SPATIAL
+
     part = case["part"]
     on = part >= 0
     mu_true = case["mu_true"]
@@ -205,12 +214,17 @@ def diagnose(case: dict, k: int, est) -> dict:
         r_err = abs(read[i] - float(mu_true[i])) if (touched[i] and i in read) else None
         from_reading = float(np.minimum(err[su], r_err).mean()) if (r_err is not None
                                                                     and su.any()) else None
+        sd_median = float(np.median(sd[sel]))
         mats.append({
             "material": i, "kind": kind, "mu": float(mu_true[i]),
+            # pressed, but the estimate gives it an unexplained colour's SD: its samples
+            # were set aside or located on another material
+            "unexplained": bool(touched[i] and sd_median >= UNEXPLAINED_SHARE_OF_FLOOR
+                                * SPATIAL.unexplained_sd),
             "share_unexplored": float(su.sum() / max(un.sum(), 1)),
             "mae_unexplored": float(err[su].mean()) if su.any() else None,
             "within_2sd": float(np.mean(err[sel] <= 2 * sd[sel])),
-            "sd_median": float(np.median(sd[sel])),
+            "sd_median": sd_median,
             "est_median": float(np.median(mu[sel])),
             "reading": read.get(i),
             "reading_error": None if i not in read else read[i] - float(mu_true[i]),
@@ -249,6 +263,12 @@ def summary(rows: list[dict]) -> dict:
     touched = contrib.get("touched", 0.0)
     out["error_share_touched_split"] = {"reading": reading / total,
                                         "association_and_spread": (touched - reading) / total}
+    # of the touched materials' share, the part on those the estimate calls unexplained
+    unexplained = sum(m["mae_unexplored"] * m["share_unexplored"] for r in rows
+                      for m in r["materials"] if m["unexplained"]
+                      and m["mae_unexplored"] is not None)
+    out["error_share_touched_unexplained"] = unexplained / total
+    out["n_touched_unexplained"] = sum(m["unexplained"] for r in rows for m in r["materials"])
     out["n_materials_by_kind"] = {k: sum(m["kind"] == k for r in rows for m in r["materials"])
                                   for k in ("touched", "similar", "untouched")}
     return out

@@ -71,3 +71,25 @@ def test_a_touched_materials_error_splits_into_its_reading_and_the_rest():
     assert split["association_and_spread"] == pytest.approx(0.05 * 0.2 / total)
     assert split["reading"] + split["association_and_spread"] == pytest.approx(
         s["error_share_by_kind"]["touched"])
+
+
+def test_a_touched_material_the_estimate_calls_unexplained_is_counted_apart():
+    from friction_model.params import SPATIAL
+
+    case = _case()
+    explored = case["labels"] == 0
+    # material 0 pressed, but given an unexplained colour's SD (its samples set aside)
+    var = np.where(case["part"] == 0, SPATIAL.unexplained_sd ** 2, 0.01)
+    est = EstimatedCloud(case["obj"], np.full(300, 0.35), var, case["labels"], explored)
+    r = dg.diagnose(case, 1, est)
+    assert [m["unexplained"] for m in r["materials"]] == [True, False, False]
+    s = dg.summary([r])
+    assert s["n_touched_unexplained"] == 1
+    assert s["error_share_touched_unexplained"] == pytest.approx(
+        s["error_share_by_kind"]["touched"])
+    # at the SD of a material its samples explain, nothing is counted apart
+    est = EstimatedCloud(case["obj"], np.full(300, 0.35), np.full(300, 0.01),
+                         case["labels"], explored)
+    s = dg.summary([dg.diagnose(case, 1, est)])
+    assert s["n_touched_unexplained"] == 0
+    assert s["error_share_touched_unexplained"] == 0.0
