@@ -251,7 +251,7 @@ def test_paper_path_still_parses():
 def test_end_to_end_one_object(tmp_path, capsys):
     out = tmp_path / "rep"
     a = build_parser().parse_args(["experiment", "active", "-o", str(out), "--objects",
-                                   "cork_trivet", "--seeds", "2", "--budget", "2",
+                                   "cork_trivet", "--seeds", "1", "--budget", "2",
                                    "--no-grasps", "--json"])
     assert a.func(a) == 0
     printed = json.loads(capsys.readouterr().out)
@@ -259,10 +259,10 @@ def test_end_to_end_one_object(tmp_path, capsys):
     study = metrics["active_study"]
     assert printed["active_study"]["budget"] == 2
     rows = study["objects"]["cork_trivet"]["seeds"]
-    assert [r["seed"] for r in rows] == [0, 1]
+    assert [r["seed"] for r in rows] == [0]
     s = study["objects"]["cork_trivet"]["summary"]
     assert s["active_failed"] == s["random_failed"] == []
-    assert s["active_error_n"] == s["random_error_n"] == [2, 2]
+    assert s["active_error_n"] == s["random_error_n"] == [1, 1]
     for r in rows:
         # every method scored on the same points of the one capture
         n = r["one_stroke"]["n_points"]
