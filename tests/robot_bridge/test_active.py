@@ -131,8 +131,11 @@ def test_on_stage_hears_every_stage_of_every_stroke():
 
 def test_active_estimate_is_deterministic_for_a_seed():
     scene, _, label_fn = three_material_scene()
-    a = active_estimate(FakeBackend(scene, label_fn), budget=2, sd_threshold=None, seed=3)
-    b = active_estimate(FakeBackend(scene, label_fn), budget=2, sd_threshold=None, seed=3)
+    quick = PlannerParams(n_candidates=256)    # the same search, a quarter of the draws
+    a = active_estimate(FakeBackend(scene, label_fn), budget=2, sd_threshold=None, seed=3,
+                        planner=quick)
+    b = active_estimate(FakeBackend(scene, label_fn), budget=2, sd_threshold=None, seed=3,
+                        planner=quick)
     for s, t in zip(a.steps, b.steps, strict=True):
         np.testing.assert_array_equal(s.start, t.start)
         np.testing.assert_array_equal(s.end, t.end)
@@ -185,7 +188,9 @@ def test_refused_strokes_are_marked_and_another_is_tried():
     scene, _, label_fn = three_material_scene()
     # the robot cannot reach x > 0.07 (the green band's far end)
     robot = FakeBackend(scene, label_fn, refuse=lambda a, b: max(a[0], b[0]) > 0.07)
-    r = active_estimate(robot, budget=3, sd_threshold=None, seed=0)
+    # (a quarter of the default candidates: the retries are tested, not the planner)
+    r = active_estimate(robot, budget=3, sd_threshold=None, seed=0,
+                        planner=PlannerParams(n_candidates=256))
     assert len(r.steps) == 3
     for s in r.steps:
         assert max(s.start[0], s.end[0]) <= 0.07
