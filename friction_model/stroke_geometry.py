@@ -173,11 +173,36 @@ def validate_lines(surf: StrokeSurface, centre: np.ndarray, direction: np.ndarra
     within the support radius (but for gaps of up to ``params.max_gap``, see
     :func:`bridge_gaps`), its height profile is smooth (``params.max_jump``,
     ``max_range``, ``max_turn``) and both ends lie in ``reach`` ((2, 3) box or None).
-    The ends are base-frame points at the mean height of the samples nearest them.
+    The ends are base-frame points at the mean height of the samples nearest them (at
+    height 0 for a line whose extended ends have no face point near them: invalid).
     """
     n = len(centre)
     m = int(math.ceil((length.max() + 2 * margin) / SAMPLE_STEP)) + 1
     s = np.linspace(-0.5, 0.5, m)                            # fraction of the extended length
+    # the gaps bridged lie inside a line (bridge_gaps): one whose first or last sample has
+    # no face point within the support radius is invalid, so only the others are sampled
+    # whole (most random candidates run off a small face)
+    span = length + 2 * margin
+    ends = centre[:, None, :] + (span[:, None] * s[[0, -1]])[..., None] * direction[:, None, :]
+    d_end, _ = surf.tree.query(ends.reshape(-1, 2), k=1, distance_upper_bound=surf.support)
+    live = np.isfinite(d_end).reshape(n, 2).all(axis=1)
+    half = (length / 2)[:, None]
+    ok = np.zeros(n, bool)
+    start = np.column_stack([centre - half * direction, np.zeros(n)]) @ surf.frame
+    end = np.column_stack([centre + half * direction, np.zeros(n)]) @ surf.frame
+    if live.any():
+        ok[live], start[live], end[live] = _sampled_lines(
+            surf, centre[live], direction[live], length[live], margin, reach, params, s)
+    return ok, start, end
+
+
+def _sampled_lines(surf: StrokeSurface, centre: np.ndarray, direction: np.ndarray,
+                   length: np.ndarray, margin: float, reach: np.ndarray | None,
+                   params: PlannerParams, s: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`validate_lines` on lines sampled at the fractions ``s`` (m,) of their
+    extended length."""
+    n, m = len(centre), len(s)
     ext = (length + 2 * margin)[:, None] * s[None, :]        # (n, m) signed distance from centre
     pts = centre[:, None, :] + ext[..., None] * direction[:, None, :]
     # the surface height under a sample: mean of its nearest top points (depth noise

@@ -299,6 +299,42 @@ def test_a_short_gap_in_the_cloud_is_bridged_a_long_one_is_not():
         propose_stroke(gap6, PlannerParams(length=(0.14, 0.15)), seed=0)
 
 
+def test_a_line_whose_extended_end_runs_off_the_face_is_invalid_without_being_sampled():
+    from friction_model.stroke_geometry import (
+        SAMPLE_STEP,
+        _sampled_lines,
+        stroke_surface,
+        validate_lines,
+    )
+
+    est = _estimated(lambda x: np.ones(len(x)))
+    params = PlannerParams()
+    surf = stroke_surface(est, np.array([0.0, 0.0, 1.0]), params.top_angle, params)
+    # the top is 20 x 10 cm about the origin: lines along x at y = 0, centred further and
+    # further out, the last ones reaching past its edge (ends extended by the margin)
+    cx = np.linspace(0.0, 0.09, 10)
+    centre = np.c_[cx, np.zeros(10)] @ surf.frame[:2, :2].T
+    direction = np.tile(np.array([1.0, 0.0]) @ surf.frame[:2, :2].T, (10, 1))
+    length = np.full(10, 0.06)
+    ok, start, end = validate_lines(surf, centre, direction, length, params.margin, None,
+                                    params)
+    off = cx + 0.03 + params.margin > 0.1 + surf.support     # the extended end is past it
+    assert off.any()
+    assert not off.all()
+    assert not ok[off].any()
+    assert ok[~off].all()
+    # off-face lines keep their ends on the line, at height 0
+    np.testing.assert_allclose((start[off] @ surf.frame.T)[:, 2], 0.0, atol=1e-12)
+    # on the lines it samples, the answer is that of sampling every line whole
+    m = int(np.ceil((length.max() + 2 * params.margin) / SAMPLE_STEP)) + 1
+    ok_all, start_all, end_all = _sampled_lines(surf, centre, direction, length, params.margin,
+                                                None, params, np.linspace(-0.5, 0.5, m))
+    np.testing.assert_array_equal(ok, ok_all)
+    np.testing.assert_array_equal(start[ok], start_all[ok])
+    np.testing.assert_array_equal(end[ok], end_all[ok])
+    assert start[ok][:, 2] == pytest.approx(H, abs=0.003)
+
+
 def _after_stroke_along_x(mu_fn=None):
     """The box after one stroke along y = 0: that strip explored and known."""
     def explored(x):

@@ -1,0 +1,131 @@
+"""Benchmark of the stroke planner's line test (friction_model.stroke_geometry.validate_lines).
+
+A plan draws ~1000 candidate lines per face and tries several faces
+(:func:`friction_model.stroke_planning.plan_stroke`); on a small face most candidates run
+off it. ``validate_lines`` tests each line's two extended ends for a face point first and
+samples only the lines both of whose ends have one. The baseline, run here in the same
+process, samples every line whole (the same code, ``_sampled_lines`` on all lines): the
+planner's answer must be identical, bit for bit.
+
+Scenes: the three-material box (a 10 x 6 cm flat top, 10k points) and the cup with no flat
+top (side faces, 20k points), both from the tests' synthetic scenes, before any stroke; and
+a three-stroke active loop on the box behind the tests' fake robot (after the first stroke
+the side faces and short strokes compete with the top).
+
+Run: ``.venv/bin/python benchmarks/bench_stroke_planner.py [--runs N] [--out PATH]``.
+Prints the figures and writes them as JSON (default
+``benchmarks/results/stroke_planner.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from contextlib import contextmanager
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, ".."))  # the repository root: its tests' scenes
+
+import friction_model.face_strokes as face_strokes  # noqa: E402
+from friction_model import stroke_geometry  # noqa: E402
+from friction_model.stroke_planning import plan_stroke  # noqa: E402
+from friction_model.uncertainty import prior_cloud  # noqa: E402
+from tests.friction_model.friction_scenes import (  # noqa: E402
+    cup_estimate,
+    three_material_scene,
+)
+
+RESULTS = os.path.join(HERE, "results", "stroke_planner.json")
+
+
+def sample_every_line(surf, centre, direction, length, margin, reach,
+                      params=stroke_geometry.PLANNER):
+    """The baseline: every candidate sampled whole, none tested at its ends first."""
+    m = int(np.ceil((length.max() + 2 * margin) / stroke_geometry.SAMPLE_STEP)) + 1
+    return stroke_geometry._sampled_lines(surf, centre, direction, length, margin, reach,
+                                          params, np.linspace(-0.5, 0.5, m))
+
+
+@contextmanager
+def line_test(fn):
+    """Let the planner test its candidate lines with ``fn``."""
+    kept = face_strokes.validate_lines
+    face_strokes.validate_lines = fn
+    try:
+        yield
+    finally:
+        face_strokes.validate_lines = kept
+
+
+def timed_plans(estimated, runs: int) -> tuple[float, list]:
+    """Return (median seconds, proposals) of ``runs`` plans, seeds 0 .. runs - 1."""
+    seconds, proposals = [], []
+    for seed in range(runs):
+        t = time.perf_counter()
+        proposals.append(plan_stroke(estimated, seed=seed))
+        seconds.append(time.perf_counter() - t)
+    return statistics.median(seconds), proposals
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--out", default=RESULTS)
+    args = ap.parse_args(argv)
+    scene, _, _ = three_material_scene()
+    scenes = {"three-material box (flat top)": prior_cloud(scene.cloud, seed=0),
+              "cup (side faces)": cup_estimate()}
+    out = {"runs": args.runs, "machine": platform.processor() or platform.machine(),
+           "scenes": {}}
+    for name, est in scenes.items():
+        plan_stroke(est, seed=99)                          # warm-up: imports, trees
+        with line_test(sample_every_line):
+            base_s, base_p = timed_plans(est, args.runs)
+        new_s, new_p = timed_plans(est, args.runs)
+        same = all(np.array_equal(a.start, b.start) and np.array_equal(a.end, b.end)
+                   and a.score == b.score for a, b in zip(base_p, new_p, strict=True))
+        row = {"plan_s": round(new_s, 3), "baseline_plan_s": round(base_s, 3),
+               "speedup": round(base_s / new_s, 2), "identical_proposals": same}
+        out["scenes"][name] = row
+        print(f"{name:>32}: plan {new_s:.2f} s, every line sampled {base_s:.2f} s "
+              f"({base_s / new_s:.2f}x), proposals identical: {same}")
+        if not same:
+            print("  the proposals differ: the end test changed the planner's answer")
+            return 1
+    # a whole loop: three strokes on the box, each planned over every face that competes
+    from robot_bridge.active_exploration import active_estimate
+    from tests.robot_bridge.test_active import FakeBackend
+
+    def loop():
+        t = time.perf_counter()
+        r = active_estimate(FakeBackend(scene, label_fn), budget=3, sd_threshold=None, seed=0)
+        return time.perf_counter() - t, [(s.start, s.end) for s in r.steps]
+
+    scene, _, label_fn = three_material_scene()
+    with line_test(sample_every_line):
+        base_s, base_strokes = loop()
+    new_s, new_strokes = loop()
+    same = all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+               for a, b in zip(base_strokes, new_strokes, strict=True))
+    out["active_loop_3_strokes"] = {"seconds": round(new_s, 3),
+                                    "baseline_seconds": round(base_s, 3),
+                                    "speedup": round(base_s / new_s, 2),
+                                    "identical_strokes": same}
+    print(f"{'active loop, 3 strokes (fake robot)':>32}: {new_s:.2f} s, every line sampled "
+          f"{base_s:.2f} s ({base_s / new_s:.2f}x), strokes identical: {same}")
+    if not same:
+        return 1
+    with open(args.out, "w") as fh:
+        json.dump(out, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
