@@ -5,7 +5,9 @@ A plan draws ~1000 candidate lines per face and tries several faces
 off it. ``validate_lines`` tests each line's two extended ends for a face point first and
 samples only the lines both of whose ends have one. The baseline, run here in the same
 process, samples every line whole (the same code, ``_sampled_lines`` on all lines): the
-planner's answer must be identical, bit for bit.
+planner's answer must be identical, bit for bit. And
+:func:`friction_model.uncertainty.point_areas` (once per face tried), whose voxels are one
+int64 key each, against a unique over the voxel rows.
 
 Scenes: the three-material box (a 10 x 6 cm flat top, 10k points) and the cup with no flat
 top (side faces, 20k points), both from the tests' synthetic scenes, before any stroke; and
@@ -36,7 +38,7 @@ sys.path.insert(0, os.path.join(HERE, ".."))  # the repository root: its tests' 
 import friction_model.face_strokes as face_strokes  # noqa: E402
 from friction_model import stroke_geometry  # noqa: E402
 from friction_model.stroke_planning import plan_stroke  # noqa: E402
-from friction_model.uncertainty import prior_cloud  # noqa: E402
+from friction_model.uncertainty import point_areas, prior_cloud  # noqa: E402
 from tests.friction_model.friction_scenes import (  # noqa: E402
     cup_estimate,
     three_material_scene,
@@ -99,6 +101,33 @@ def main(argv=None) -> int:
         if not same:
             print("  the proposals differ: the end test changed the planner's answer")
             return 1
+    # the area each point stands for (region_gains, once per face tried), against the
+    # voxels told apart by a unique over rows
+    xyz = cup_estimate().cloud.xyz
+
+    def rows_unique(points, voxel=0.005):
+        keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+        _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+        return voxel ** 2 / counts[inv.ravel()]
+
+    def best_of(fn, k=7):
+        times = []
+        for _ in range(k):
+            t = time.perf_counter()
+            value = fn(xyz)
+            times.append(time.perf_counter() - t)
+        return min(times), value
+
+    base_s, base_a = best_of(rows_unique)
+    new_s, new_a = best_of(point_areas)
+    same = bool(np.array_equal(base_a, new_a))
+    out["point_areas_20k"] = {"seconds": round(new_s, 5), "baseline_seconds": round(base_s, 5),
+                              "speedup": round(base_s / new_s, 1), "identical": same}
+    print(f"{'point_areas, 20k points':>32}: {new_s * 1e3:.1f} ms, unique over rows "
+          f"{base_s * 1e3:.1f} ms ({base_s / new_s:.1f}x), identical: {same}")
+    if not same:
+        return 1
+
     # a whole loop: three strokes on the box, each planned over every face that competes
     from robot_bridge.active_exploration import active_estimate
     from tests.robot_bridge.test_active import FakeBackend

@@ -37,7 +37,14 @@ def point_areas(xyz: np.ndarray, voxel_size: float = DEFAULT_VOXEL_SIZE) -> np.n
     if len(xyz) == 0:
         return np.zeros(0)
     keys = np.floor((xyz - xyz.min(axis=0)) / voxel_size).astype(np.int64)
-    _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    extent = keys.max(axis=0) + 1
+    if float(np.prod(extent.astype(np.float64))) < 2.0 ** 62:
+        # one int64 per voxel (row-major over the extents): a 1-D unique, several times
+        # faster than unique over rows, with the same voxels
+        flat = (keys[:, 0] * extent[1] + keys[:, 1]) * extent[2] + keys[:, 2]
+        _, inv, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    else:
+        _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     return voxel_size ** 2 / counts[inv.ravel()]
 
 

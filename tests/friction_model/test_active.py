@@ -79,6 +79,15 @@ def test_point_areas_share_each_voxel():
                     [0.011, 0.001, 0]])
     a = point_areas(xyz, 0.005)
     np.testing.assert_allclose(a, np.array([0.25, 0.25, 0.25, 0.25, 1.0]) * 0.005 ** 2)
+    # voxels told apart along every axis (one int64 key each): a point moved along y or z
+    # leaves its voxel
+    moved = xyz + np.array([[0, 0, 0], [0, 0.005, 0], [0, 0, 0.005], [0, 0, 0], [0, 0, 0]])
+    np.testing.assert_allclose(point_areas(moved, 0.005),
+                               np.array([0.5, 1.0, 1.0, 0.5, 1.0]) * 0.005 ** 2)
+    # a cloud too wide for one int64 per voxel keeps the row-wise voxels
+    far = np.vstack([xyz, [[1e9, 1e9, 1e9]]])
+    np.testing.assert_allclose(point_areas(far, 0.005),
+                               np.array([0.25, 0.25, 0.25, 0.25, 1.0, 1.0]) * 0.005 ** 2)
 
 
 def test_area_weighted_sd_is_not_fooled_by_density():
