@@ -324,11 +324,19 @@ def masked_mean(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Return (c, p) distances from points (p, d) to segments a -> b ((c, d) each)."""
+    return _distance_and_place(points, a, b)[0]
+
+
+def _distance_and_place(points: np.ndarray, a: np.ndarray, b: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Return (distance (c, p), place (c, p) in [0, 1]) of points (p, d) from segments
+    a -> b ((c, d) each): the place is the fraction of the segment's length at the
+    point's foot on it."""
     ab = b - a
     L2 = np.maximum(np.einsum("cd,cd->c", ab, ab), 1e-18)
     ap = points[None, :, :] - a[:, None, :]                  # (c, p, d)
     t = np.clip(np.einsum("cpd,cd->cp", ap, ab) / L2[:, None], 0.0, 1.0)
-    return np.linalg.norm(ap - t[..., None] * ab[:, None, :], axis=2)
+    return np.linalg.norm(ap - t[..., None] * ab[:, None, :], axis=2), t
 
 
 def covered_points(surf: StrokeSurface, start: np.ndarray, end: np.ndarray,
@@ -342,10 +350,7 @@ def covered_points(surf: StrokeSurface, start: np.ndarray, end: np.ndarray,
     for c0 in range(0, len(start), _CHUNK):
         sl = slice(c0, c0 + _CHUNK)
         a, b = local_s[sl], local_e[sl]
-        d = segment_distance(surf.xy, a[:, :2], b[:, :2])
-        ab = b[:, :2] - a[:, :2]
-        t = np.clip(np.einsum("cpd,cd->cp", surf.xy[None] - a[:, None, :2], ab)
-                    / np.maximum(np.einsum("cd,cd->c", ab, ab), 1e-18)[:, None], 0.0, 1.0)
+        d, t = _distance_and_place(surf.xy, a[:, :2], b[:, :2])
         h_line = a[:, None, 2] + t * (b[:, None, 2] - a[:, None, 2])
         yield sl, (d <= finger_radius) & (np.abs(surf.h[None] - h_line) <= cover_dz), t
 
