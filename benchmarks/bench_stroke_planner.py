@@ -50,9 +50,9 @@ RESULTS = os.path.join(HERE, "results", "stroke_planner.json")
 def sample_every_line(surf, centre, direction, length, margin, reach,
                       params=stroke_geometry.PLANNER):
     """The baseline: every candidate sampled whole, none tested at its ends first."""
-    m = int(np.ceil((length.max() + 2 * margin) / stroke_geometry.SAMPLE_STEP)) + 1
     return stroke_geometry._sampled_lines(surf, centre, direction, length, margin, reach,
-                                          params, np.linspace(-0.5, 0.5, m))
+                                          params,
+                                          stroke_geometry.sample_fractions(length, margin))
 
 
 @contextmanager

@@ -24,7 +24,8 @@ from .params import PLANNER, PlannerParams
 from .pointcloud import PointCloud
 
 __all__ = ["SAMPLE_STEP", "StrokeSurface", "unit_vector", "estimate_normals", "top_surface",
-           "stroke_surface", "validate_lines", "bridge_gaps", "masked_slope", "masked_mean",
+           "stroke_surface", "sample_fractions", "validate_lines", "bridge_gaps",
+           "masked_slope", "masked_mean",
            "segment_distance", "covered_points", "n_covered", "surface_tilt"]
 
 #: Spacing (m) of the samples along a line (support test, coverage along a stroke).
@@ -177,8 +178,7 @@ def validate_lines(surf: StrokeSurface, centre: np.ndarray, direction: np.ndarra
     height 0 for a line whose extended ends have no face point near them: invalid).
     """
     n = len(centre)
-    m = int(math.ceil((length.max() + 2 * margin) / SAMPLE_STEP)) + 1
-    s = np.linspace(-0.5, 0.5, m)                            # fraction of the extended length
+    s = sample_fractions(length, margin)
     # the gaps bridged lie inside a line (bridge_gaps): one whose first or last sample has
     # no face point within the support radius is invalid, so only the others are sampled
     # whole (most random candidates run off a small face)
@@ -194,6 +194,14 @@ def validate_lines(surf: StrokeSurface, centre: np.ndarray, direction: np.ndarra
         ok[live], start[live], end[live] = _sampled_lines(
             surf, centre[live], direction[live], length[live], margin, reach, params, s)
     return ok, start, end
+
+
+def sample_fractions(length: np.ndarray, margin: float) -> np.ndarray:
+    """Return the (m,) places, as fractions in [-0.5, 0.5] of each line's length extended
+    by ``margin`` (m) at both ends, where :func:`validate_lines` samples lines of
+    ``length`` (n,): every :data:`SAMPLE_STEP` along the longest."""
+    m = int(math.ceil((length.max() + 2 * margin) / SAMPLE_STEP)) + 1
+    return np.linspace(-0.5, 0.5, m)
 
 
 def _sampled_lines(surf: StrokeSurface, centre: np.ndarray, direction: np.ndarray,

@@ -310,8 +310,8 @@ def test_a_short_gap_in_the_cloud_is_bridged_a_long_one_is_not():
 
 def test_a_line_whose_extended_end_runs_off_the_face_is_invalid_without_being_sampled():
     from friction_model.stroke_geometry import (
-        SAMPLE_STEP,
         _sampled_lines,
+        sample_fractions,
         stroke_surface,
         validate_lines,
     )
@@ -335,9 +335,9 @@ def test_a_line_whose_extended_end_runs_off_the_face_is_invalid_without_being_sa
     # off-face lines keep their ends on the line, at height 0
     np.testing.assert_allclose((start[off] @ surf.frame.T)[:, 2], 0.0, atol=1e-12)
     # on the lines it samples, the answer is that of sampling every line whole
-    m = int(np.ceil((length.max() + 2 * params.margin) / SAMPLE_STEP)) + 1
     ok_all, start_all, end_all = _sampled_lines(surf, centre, direction, length, params.margin,
-                                                None, params, np.linspace(-0.5, 0.5, m))
+                                                None, params,
+                                                sample_fractions(length, params.margin))
     np.testing.assert_array_equal(ok, ok_all)
     np.testing.assert_array_equal(start[ok], start_all[ok])
     np.testing.assert_array_equal(end[ok], end_all[ok])
