@@ -1,13 +1,24 @@
-"""Benchmark of the stroke planner's line test (friction_model.stroke_geometry.validate_lines).
+"""Benchmark of the stroke planner and the active loop's refits.
 
 A plan draws ~1000 candidate lines per face and tries several faces
 (:func:`friction_model.stroke_planning.plan_stroke`); on a small face most candidates run
-off it. ``validate_lines`` tests each line's two extended ends for a face point first and
-samples only the lines both of whose ends have one. The baseline, run here in the same
-process, samples every line whole (the same code, ``_sampled_lines`` on all lines): the
-planner's answer must be identical, bit for bit. And
-:func:`friction_model.uncertainty.point_areas` (once per face tried), whose voxels are one
-int64 key each, against a unique over the voxel rows.
+off it. What is measured against a baseline run here in the same process, with the
+planner's answer identical, bit for bit:
+
+- ``validate_lines`` tests each line's two extended ends for a face point first and
+  samples only the lines both of whose ends have one; the baseline samples every line
+  whole (the same code, ``_sampled_lines`` on all lines);
+- the line cover's distance of every face point from every line
+  (``stroke_geometry._distance_and_place``) is one (c, p) array per coordinate updated in
+  place; the baseline forms the (c, p, 2) differences and takes ``einsum`` and ``norm``
+  (:func:`einsum_distance_and_place`);
+- :func:`friction_model.uncertainty.point_areas` (once per face tried), whose voxels are
+  one int64 key each, against a unique over the voxel rows;
+- in the active loop, each stroke's samples are located on the cloud once
+  (:func:`friction_model.contact.locate_contacts` keeps them), not at every refit and
+  again in the spatial update; the baseline locates every sample every time.
+
+The plans and the loop's baseline has all three old parts.
 
 Scenes: the three-material box (a 10 x 6 cm flat top, 10k points) and the cup with no flat
 top (side faces, 20k points), both from the tests' synthetic scenes, before any stroke; and
@@ -35,6 +46,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))  # the repository root: its tests' scenes
 
+import friction_model.contact as contact  # noqa: E402
 import friction_model.face_strokes as face_strokes  # noqa: E402
 from friction_model import stroke_geometry  # noqa: E402
 from friction_model.stroke_planning import plan_stroke  # noqa: E402
@@ -55,15 +67,30 @@ def sample_every_line(surf, centre, direction, length, margin, reach,
                                           stroke_geometry.sample_fractions(length, margin))
 
 
+def einsum_distance_and_place(points, a, b):
+    """The baseline's distance and place of points (p, d) from segments a -> b ((c, d)
+    each): the (c, p, d) differences, ``einsum`` and ``norm``."""
+    ab = b - a
+    L2 = np.maximum(np.einsum("cd,cd->c", ab, ab), 1e-18)
+    ap = points[None, :, :] - a[:, None, :]
+    t = np.clip(np.einsum("cpd,cd->cp", ap, ab) / L2[:, None], 0.0, 1.0)
+    return np.linalg.norm(ap - t[..., None] * ab[:, None, :], axis=2), t
+
+
 @contextmanager
-def line_test(fn):
-    """Let the planner test its candidate lines with ``fn``."""
-    kept = face_strokes.validate_lines
-    face_strokes.validate_lines = fn
+def baseline():
+    """Run the planner and the loop as the baseline: every line sampled whole, the
+    distances by ``einsum``, every sample located at every refit."""
+    kept = (face_strokes.validate_lines, stroke_geometry._distance_and_place,
+            contact._cloud_store)
+    face_strokes.validate_lines = sample_every_line
+    stroke_geometry._distance_and_place = einsum_distance_and_place
+    contact._cloud_store = lambda *args: {}
     try:
         yield
     finally:
-        face_strokes.validate_lines = kept
+        (face_strokes.validate_lines, stroke_geometry._distance_and_place,
+         contact._cloud_store) = kept
 
 
 def timed_plans(estimated, runs: int) -> tuple[float, list]:
@@ -88,7 +115,7 @@ def main(argv=None) -> int:
            "scenes": {}}
     for name, est in scenes.items():
         plan_stroke(est, seed=99)                          # warm-up: imports, trees
-        with line_test(sample_every_line):
+        with baseline():
             base_s, base_p = timed_plans(est, args.runs)
         new_s, new_p = timed_plans(est, args.runs)
         same = all(np.array_equal(a.start, b.start) and np.array_equal(a.end, b.end)
@@ -96,10 +123,10 @@ def main(argv=None) -> int:
         row = {"plan_s": round(new_s, 3), "baseline_plan_s": round(base_s, 3),
                "speedup": round(base_s / new_s, 2), "identical_proposals": same}
         out["scenes"][name] = row
-        print(f"{name:>32}: plan {new_s:.2f} s, every line sampled {base_s:.2f} s "
+        print(f"{name:>32}: plan {new_s:.2f} s, baseline {base_s:.2f} s "
               f"({base_s / new_s:.2f}x), proposals identical: {same}")
         if not same:
-            print("  the proposals differ: the end test changed the planner's answer")
+            print("  the proposals differ: the changes changed the planner's answer")
             return 1
     # the area each point stands for (region_gains, once per face tried), against the
     # voxels told apart by a unique over rows
@@ -117,6 +144,22 @@ def main(argv=None) -> int:
             value = fn(xyz)
             times.append(time.perf_counter() - t)
         return min(times), value
+
+    # the line cover's distances: 64 lines over the cup's 20k points
+    rng = np.random.default_rng(0)
+    xy = xyz[:, :2]
+    a = xy[rng.integers(len(xy), size=64)]
+    b = a + rng.normal(0.0, 0.02, (64, 2))
+    base_s, base_d = best_of(lambda _: einsum_distance_and_place(xy, a, b))
+    new_s, new_d = best_of(lambda _: stroke_geometry._distance_and_place(xy, a, b))
+    same = all(np.array_equal(u, v) for u, v in zip(base_d, new_d, strict=True))
+    out["distance_64_lines_20k"] = {"seconds": round(new_s, 5),
+                                    "baseline_seconds": round(base_s, 5),
+                                    "speedup": round(base_s / new_s, 1), "identical": same}
+    print(f"{'distances, 64 lines x 20k points':>32}: {new_s * 1e3:.1f} ms, einsum "
+          f"{base_s * 1e3:.1f} ms ({base_s / new_s:.1f}x), identical: {same}")
+    if not same:
+        return 1
 
     base_s, base_a = best_of(rows_unique)
     new_s, new_a = best_of(point_areas)
@@ -138,7 +181,7 @@ def main(argv=None) -> int:
         return time.perf_counter() - t, [(s.start, s.end) for s in r.steps]
 
     scene, _, label_fn = three_material_scene()
-    with line_test(sample_every_line):
+    with baseline():
         base_s, base_strokes = loop()
     new_s, new_strokes = loop()
     same = all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
@@ -147,7 +190,7 @@ def main(argv=None) -> int:
                                     "baseline_seconds": round(base_s, 3),
                                     "speedup": round(base_s / new_s, 2),
                                     "identical_strokes": same}
-    print(f"{'active loop, 3 strokes (fake robot)':>32}: {new_s:.2f} s, every line sampled "
+    print(f"{'active loop, 3 strokes (fake robot)':>32}: {new_s:.2f} s, baseline "
           f"{base_s:.2f} s ({base_s / new_s:.2f}x), strokes identical: {same}")
     if not same:
         return 1

@@ -26,6 +26,9 @@ split about it instead of the press.
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,12 +38,18 @@ from fgrasp_core.checks import InputError, check_array, check_points
 from .haptics import HapticTrace, plane_normal
 from .params import ASSOCIATION
 
-__all__ = ["ContactFit", "locate_contacts", "can_locate"]
+__all__ = ["ContactFit", "locate_contacts", "can_locate", "clear_located"]
 
 _GRID = 59              # positions along the ridge (0.5 mm apart on the Panda's)
 _TOP_PERCENTILE = 98.0  # the proudest points under the ridge (one stray sample aside)
 _MIN_CANDIDATES = 3     # fewer cloud points under the ridge: the sample keeps its point
 _MIN_PLANE_POINTS = 6   # fewer points round a contact: no normal is fitted
+_CACHED_CLOUDS = 4      # clouds whose located samples are kept (see locate_contacts)
+
+#: Located samples by cloud: {cloud key: {sample key: (xyz, f_n, f_t, tilt, resplit,
+#: mixed)}}, the last _CACHED_CLOUDS clouds used, oldest first.
+_located: OrderedDict[bytes, dict[bytes, tuple]] = OrderedDict()
+_located_lock = threading.Lock()
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,6 +103,76 @@ def _touching(s: np.ndarray, h: np.ndarray, half: float, tolerance: float,
         float(top[-1])
 
 
+def clear_located() -> None:
+    """Forget every located sample :func:`locate_contacts` keeps."""
+    with _located_lock:
+        _located.clear()
+
+
+def _cloud_store(pts: np.ndarray, rgb, params: tuple) -> dict:
+    """Return the located samples kept for the cloud ``pts`` (n, 3), ``rgb`` ((n, 3) or
+    None) and the locator's ``params``, a new empty store when none is kept; it becomes
+    the most recent of the :data:`_CACHED_CLOUDS` kept."""
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(np.ascontiguousarray(pts, np.float64).tobytes())
+    digest.update(b"no rgb" if rgb is None else np.ascontiguousarray(rgb, np.float64).tobytes())
+    digest.update(repr(params).encode())
+    key = digest.digest()
+    with _located_lock:
+        store = _located.pop(key, None)
+        _located[key] = store = {} if store is None else store
+        while len(_located) > _CACHED_CLOUDS:
+            _located.popitem(last=False)
+    return store
+
+
+def _locate_one(trace, i, half, pts, tree, rgb, half_width, height_tolerance, normal_radius,
+                split_on_normal, min_angle, max_angle, relief, depth_band, color_jump,
+                color_share) -> tuple:
+    """Return ``(xyz (3,), f_normal, f_tangential, tilt, resplit, mixed)`` of sample ``i``
+    of ``trace``, whose ridge is ``half`` m long on either side (see
+    :func:`locate_contacts`, whose parameters the others are)."""
+    c, up = trace.contact_xyz[i], -trace.press[i]
+    xyz_new = c.copy()
+    fn, ft = float(trace.f_normal[i]), float(trace.f_tangential[i])
+    reach = np.sqrt(half**2 + half_width**2) + height_tolerance
+    mixed = False
+    idx = np.asarray(tree.query_ball_point(c, float(reach) + depth_band), int)
+    if len(idx) >= _MIN_CANDIDATES and half > 0:
+        rel = pts[idx] - c
+        h = rel @ up
+        u = trace.tip_axis[i] / half
+        along = rel @ u
+        across = rel - np.outer(h, up) - np.outer(along, u)
+        under = (np.abs(along) <= half) & (np.linalg.norm(across, axis=1) <= half_width)
+        if under.sum() >= _MIN_CANDIDATES:
+            under &= h >= np.percentile(h[under], _TOP_PERCENTILE) - depth_band
+        if under.sum() >= _MIN_CANDIDATES and np.ptp(along[under]) > half:
+            fit = _touching(along[under], h[under], half, height_tolerance, relief)
+            if fit is not None:
+                s_at, h_at, lo, hi = fit
+                xyz_new = c + s_at * u + h_at * up
+                if rgb is not None:
+                    foot = idx[under & (along >= lo - half_width)
+                               & (along <= hi + half_width)]
+                    if len(foot) >= _MIN_CANDIDATES:
+                        col = rgb[foot]
+                        far = np.linalg.norm(col - np.median(col, axis=0), axis=1)
+                        mixed = float(np.mean(far > color_jump)) >= color_share
+    near = tree.query_ball_point(xyz_new, normal_radius)
+    if len(near) < _MIN_PLANE_POINTS:
+        return xyz_new, fn, ft, np.nan, False, mixed
+    n, cos = plane_normal(pts[near], up)
+    tilt = float(np.degrees(np.arccos(min(cos, 1.0))))
+    cos_min, cos_max = np.cos(np.radians(min_angle)), np.cos(np.radians(max_angle))
+    if split_on_normal and cos_max <= cos <= cos_min:
+        f = trace.force[i]
+        fn = float(f @ n)
+        ft = float(np.linalg.norm(f - fn * n))
+        return xyz_new, fn, ft, tilt, True, mixed
+    return xyz_new, fn, ft, tilt, False, mixed
+
+
 def can_locate(trace: HapticTrace) -> bool:
     """Return True when ``trace`` carries what :func:`locate_contacts` needs (``force``,
     ``press`` and ``tip_axis``)."""
@@ -145,6 +224,16 @@ def locate_contacts(trace: HapticTrace, xyz, *,
     tree : scipy.spatial.cKDTree, optional
         A k-d tree of ``xyz`` the caller already built (built here otherwise).
 
+    Notes
+    -----
+    Each sample is located from its own fields and the cloud alone, so a sample seen
+    before on the same cloud (the same bytes of ``xyz`` and ``rgb``, the same parameters)
+    is not located again: the results are kept for the last few clouds. An active
+    exploration refits on all its strokes after each new one, and the estimator and the
+    spatial update both associate the same strokes; each sample is located once. The
+    answer is the same, bit for bit, as locating every sample (:func:`clear_located`
+    empties the store).
+
     Raises
     ------
     InputError
@@ -166,52 +255,34 @@ def locate_contacts(trace: HapticTrace, xyz, *,
         raise InputError(f"need 0 <= min_angle < max_angle <= 90 deg, got {min_angle}, "
                          f"{max_angle}", field="min_angle", code="range")
     k = len(trace)
-    if tree is None:
-        tree = cKDTree(pts)
-    xyz_new = trace.contact_xyz.copy()
-    fn = trace.f_normal.copy()
-    ft = trace.f_tangential.copy()
-    tilt = np.full(k, np.nan)
-    resplit = np.zeros(k, bool)
-    cos_min, cos_max = np.cos(np.radians(min_angle)), np.cos(np.radians(max_angle))
-    half = np.linalg.norm(trace.tip_axis, axis=1)
-    reach = np.sqrt(half**2 + half_width**2) + height_tolerance
-    mixed = np.zeros(k, bool)
-    for i in range(k):
-        c, up = trace.contact_xyz[i], -trace.press[i]
-        idx = np.asarray(tree.query_ball_point(c, float(reach[i]) + depth_band), int)
-        if len(idx) >= _MIN_CANDIDATES and half[i] > 0:
-            rel = pts[idx] - c
-            h = rel @ up
-            u = trace.tip_axis[i] / half[i]
-            along = rel @ u
-            across = rel - np.outer(h, up) - np.outer(along, u)
-            under = (np.abs(along) <= half[i]) & (np.linalg.norm(across, axis=1)
-                                                  <= half_width)
-            if under.sum() >= _MIN_CANDIDATES:
-                under &= h >= np.percentile(h[under], _TOP_PERCENTILE) - depth_band
-            if under.sum() >= _MIN_CANDIDATES and np.ptp(along[under]) > half[i]:
-                fit = _touching(along[under], h[under], half[i], height_tolerance, relief)
-                if fit is not None:
-                    s_at, h_at, lo, hi = fit
-                    xyz_new[i] = c + s_at * u + h_at * up
-                    if rgb is not None:
-                        foot = idx[under & (along >= lo - half_width)
-                                   & (along <= hi + half_width)]
-                        if len(foot) >= _MIN_CANDIDATES:
-                            col = rgb[foot]
-                            far = np.linalg.norm(col - np.median(col, axis=0), axis=1)
-                            mixed[i] = float(np.mean(far > color_jump)) >= color_share
-        near = tree.query_ball_point(xyz_new[i], normal_radius)
-        if len(near) < _MIN_PLANE_POINTS:
-            continue
-        n, cos = plane_normal(pts[near], up)
-        tilt[i] = float(np.degrees(np.arccos(min(cos, 1.0))))
-        if split_on_normal and cos_max <= cos <= cos_min:
-            f = trace.force[i]
-            fn[i] = float(f @ n)
-            ft[i] = float(np.linalg.norm(f - fn[i] * n))
-            resplit[i] = True
+    params = (half_width, height_tolerance, normal_radius, bool(split_on_normal), min_angle,
+              max_angle, relief, depth_band, color_jump, color_share)
+    store = _cloud_store(pts, rgb, params)
+    rows = np.ascontiguousarray(np.column_stack(
+        [trace.contact_xyz, trace.f_tangential, trace.f_normal, trace.force, trace.press,
+         trace.tip_axis]), dtype=np.float64)
+    keys = [rows[i].tobytes() for i in range(k)]
+    with _located_lock:
+        found = [store.get(key) for key in keys]
+    missing = [i for i in range(k) if found[i] is None]
+    if missing:
+        if tree is None:
+            tree = cKDTree(pts)
+        half = np.linalg.norm(trace.tip_axis, axis=1)
+        for i in missing:
+            found[i] = _locate_one(trace, i, float(half[i]), pts, tree, rgb, half_width,
+                                   height_tolerance, normal_radius, bool(split_on_normal),
+                                   min_angle, max_angle, relief, depth_band, color_jump,
+                                   color_share)
+        with _located_lock:
+            store.update((keys[i], found[i]) for i in missing)
+    if k:
+        xyz_new = np.array([f[0] for f in found], float).reshape(k, 3)
+        fn, ft, tilt = (np.array([f[j] for f in found], float) for j in (1, 2, 3))
+        resplit, mixed = (np.array([f[j] for f in found], bool) for j in (4, 5))
+    else:
+        xyz_new, fn, ft, tilt = trace.contact_xyz.copy(), np.zeros(0), np.zeros(0), np.zeros(0)
+        resplit, mixed = np.zeros(0, bool), np.zeros(0, bool)
     moved = np.linalg.norm(xyz_new - trace.contact_xyz, axis=1)
     out = HapticTrace(xyz_new, ft, fn, trace.t, trace.force, trace.press, trace.tip_axis)
     return ContactFit(trace=out, moved=moved, tilt=tilt, resplit=resplit, mixed=mixed)

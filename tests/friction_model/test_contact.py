@@ -12,9 +12,10 @@ import math
 import numpy as np
 import pytest
 
+import friction_model.contact as contact
 from fgrasp_core.checks import InputError
 from friction_model.association import associate
-from friction_model.contact import can_locate, locate_contacts
+from friction_model.contact import can_locate, clear_located, locate_contacts
 from friction_model.haptics import HapticTrace, concatenate_traces, friction_samples, read_trace
 
 HALF = 0.0145   # half the ridge (m)
@@ -139,6 +140,51 @@ def test_convex_cylinder_contact_is_where_the_face_is_square_to_the_press():
     fit = locate_contacts(trace, pts)
     assert np.all(np.abs(fit.trace.contact_xyz[:, 1]) < 0.003)
     np.testing.assert_allclose(friction_samples(fit.trace)[0], 0.4, atol=0.04)
+
+
+def _fields(fit):
+    return (fit.trace.contact_xyz, fit.trace.f_normal, fit.trace.f_tangential, fit.tilt,
+            fit.resplit, fit.mixed, fit.moved)
+
+
+def test_a_sample_is_located_once_per_cloud_and_the_answer_is_the_same(monkeypatch):
+    """A plane leaning 12 deg along the path, two colours meeting beside it, one stroke
+    then a second: the second call locates only the new stroke's samples; the answer
+    equals locating every sample; a cloud with one point moved, other colours or other
+    parameters is located again."""
+    rng = np.random.default_rng(5)
+    normal = np.array([math.sin(math.radians(12.0)), 0.0, math.cos(math.radians(12.0))])
+    pts = _plane(normal, rng)
+    rgb = np.where((pts[:, 1] > 0.004)[:, None], [0.8, 0.2, 0.1], [0.1, 0.3, 0.8])
+    x = np.linspace(-0.02, 0.02, 20)
+    on = _on_plane(normal, x, np.zeros_like(x))
+    first = _stroke(on, normal, 0.4)
+    second = _stroke(on + [0.0, -0.01, 0.0], normal, 0.7)
+    both = concatenate_traces([first, second])
+    calls = []
+    real = contact._locate_one
+    monkeypatch.setattr(contact, "_locate_one", lambda *a: calls.append(a[1]) or real(*a))
+
+    clear_located()
+    alone = locate_contacts(both, pts, rgb=rgb, split_on_normal=True)
+    assert len(calls) == 40
+    assert alone.resplit.any()
+    assert alone.mixed.any()
+    clear_located()
+    calls.clear()
+    locate_contacts(first, pts, rgb=rgb, split_on_normal=True)
+    again = locate_contacts(both, pts, rgb=rgb, split_on_normal=True)
+    assert sorted(calls) == list(range(20)) + list(range(20, 40))   # first's, then second's
+    for a, b in zip(_fields(again), _fields(alone), strict=True):
+        np.testing.assert_array_equal(a, b)
+    calls.clear()
+    moved = pts.copy()
+    moved[0, 2] += 1e-6
+    locate_contacts(first, moved, rgb=rgb, split_on_normal=True)
+    locate_contacts(first, pts, rgb=rgb[::-1].copy(), split_on_normal=True)
+    locate_contacts(first, pts, rgb=rgb, split_on_normal=False)
+    assert len(calls) == 60
+    clear_located()
 
 
 def test_trace_fields_round_trip_and_concatenate():
