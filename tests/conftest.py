@@ -31,8 +31,8 @@ LONGEST_FIRST = (
     "tests/robot_bridge/test_pybullet_backend.py",       # ~80 s
     "tests/robot_bridge/test_active.py",                 # ~70 s
     "tests/robot_bridge/test_object_files.py",           # ~55 s
-    "tests/fgrasp_app/test_experiment.py",             # ~60 s
-    "tests/fgrasp_app/test_active_study.py",           # ~55 s
+    "tests/fgrasp_app/test_experiment.py",             # ~20 s
+    "tests/fgrasp_app/test_active_study.py",           # ~10 s
     "tests/robot_bridge/test_stroke_posture.py",         # ~45 s
     "tests/test_readme_paper.py",                        # ~40 s
     "tests/robot_bridge/test_franka_sim.py",             # ~35 s

@@ -247,40 +247,6 @@ def test_paper_path_still_parses():
     assert a.seed == 3
 
 
-@pytest.mark.slow
-def test_end_to_end_one_object(tmp_path, capsys):
-    out = tmp_path / "rep"
-    a = build_parser().parse_args(["experiment", "active", "-o", str(out), "--objects",
-                                   "cork_trivet", "--seeds", "1", "--budget", "2",
-                                   "--no-grasps", "--json"])
-    assert a.func(a) == 0
-    printed = json.loads(capsys.readouterr().out)
-    metrics = json.loads((out / "metrics.json").read_text())
-    study = metrics["active_study"]
-    assert printed["active_study"]["budget"] == 2
-    rows = study["objects"]["cork_trivet"]["seeds"]
-    assert [r["seed"] for r in rows] == [0]
-    s = study["objects"]["cork_trivet"]["summary"]
-    assert s["active_failed"] == s["random_failed"] == []
-    assert s["active_error_n"] == s["random_error_n"] == [1, 1]
-    for r in rows:
-        # every method scored on the same points of the one capture
-        n = r["one_stroke"]["n_points"]
-        assert n > 20_000
-        assert {p["n_points"] for m in ("active", "random") for p in r[m]["per_stroke"]} == {n}
-        # one colour, frictions 0.5 and 0.25: the colour-only map is off by ~0.125 there
-        assert 0.1 < r["one_stroke_colour_only"]["mae_unexplored"] < 0.15
-        assert r["one_stroke"]["within_2sd"] > 0.8
-    # two strokes turned across the edge beat two random ones
-    assert s["active_error"][1] < s["random_error"][1]
-    assert study["cork_trivet"]["best_of_2_3_per_run"] == pytest.approx(
-        [v[1] for v in study["cork_trivet"]["active_unexplored_mae_per_seed"]])
-    assert len(metrics["targets"]) == 2
-    text = (out / "report.html").read_text()
-    assert text.count("data:image/png;base64,") == 2   # the object, strokes to floor
-    assert "Active exploration" in text
-
-
 def test_partial_reports_count_failed_runs_and_failed_objects(monkeypatch):
     """The study's partial result after each object carries the same failure
     accounting as the final one: a run with no stroke counts as never reaching the

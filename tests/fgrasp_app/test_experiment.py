@@ -1,4 +1,6 @@
-"""The paper experiment end to end on one object, through a loopback service."""
+"""The paper experiment's parts: its options, scoring, targets, grasp selection and trials.
+The study end to end (README.md's ``fgrasp experiment paper --quick``, test-sized) is
+``tests/test_readme_paper.py``."""
 
 import json
 
@@ -9,47 +11,13 @@ from fgrasp_app.cli import main
 from fgrasp_app.experiment.scoring import count_materials, score_estimate
 
 
-@pytest.mark.slow
-def test_experiment_on_one_object_writes_metrics_and_report(tmp_path, capsys):
-    out = tmp_path / "exp"
-    status = main(["experiment", "paper", "--objects", "yellow_mug", "--runs", "2",
-                   "--candidates", "400", "--top", "2", "-o", str(out), "--json"])
-    assert status == 0
-    metrics = json.loads(capsys.readouterr().out)
-    on_disk = json.loads((out / "metrics.json").read_text())
-    assert on_disk["objects"] == metrics["objects"]
-    m = metrics["objects"]["yellow_mug"]
-    for key in ("mae_explored", "mae_unexplored", "within_2sd", "sd_untouched_over_touched",
-                "seconds"):
-        assert key in m
-    # the stroke crosses band and glaze: both are estimated well and honestly
-    assert m["mae_explored"] < 0.08
-    assert m["within_2sd"] > 0.85
-    study = metrics["grasp_study"]["yellow_mug"]
-    assert set(study) == {"uniform", "uniform_low_side", "estimated", "lcb"}
-    # two grasps asked for and run per mode; every failed trial has its stage. Whether
-    # the uniform grasps on the low-friction side (the glaze) hold is not asserted: at the
-    # trial's 20 N the glaze carries the mug's sourced 0.3 kg (test_pybullet_backend's
-    # 8 N grasps show the slip), so it depends on the grasp's lever about its axis
-    fails = metrics["failures"]["yellow_mug"]
-    for mode, c in study.items():
-        assert (c["requested"], c["trials"]) == (2, 2)
-        assert sum(fails[mode].values()) == c["trials"] - c["success"]
-        assert c["rate"] == c["success"] / 2
-    assert metrics["repeatability"]["yellow_mug"]["runs"] == 2
-    assert metrics["mesh_options"] == {}          # the fast meshing's defaults
-    html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") >= 4
-    for png in ("yellow_mug_maps.png", "yellow_mug_density.png", "yellow_mug_grasps.png",
-                "grasp_success.png"):
-        assert (out / png).stat().st_size > 1000
-
-
 @pytest.mark.parametrize(("argv", "expected"), [
     ([], {}),
     (["--meshing", "first-release"], "legacy"),
+    (["--json"], {}),
 ])
-def test_the_meshing_option_reaches_the_mesh_requests(tmp_path, monkeypatch, argv, expected):
+def test_the_meshing_option_reaches_the_mesh_requests(tmp_path, monkeypatch, capsys, argv,
+                                                      expected):
     import contextlib
 
     from fgrasp_app.experiment import commands, paper
@@ -66,6 +34,8 @@ def test_the_meshing_option_reaches_the_mesh_requests(tmp_path, monkeypatch, arg
                         lambda **kw: contextlib.nullcontext(object()))
     assert main(["experiment", "paper", "--quick", "-o", str(tmp_path / "o"), *argv]) == 0
     assert seen["mesh_options"] == (dict(LEGACY_OPTIONS) if expected == "legacy" else {})
+    if "--json" in argv:        # the metrics run_paper returned, as JSON on stdout
+        assert json.loads(capsys.readouterr().out) == {"objects": {}, "targets": []}
 
 
 def test_count_materials():

@@ -125,3 +125,10 @@ def test_experiment_active_writes_a_partial_report_after_each_object(tmp_path, m
     text = capsys.readouterr().out
     assert text.strip().splitlines()[-1].startswith("took ")
     assert np.isfinite(final["seconds_total"])
+    # --json: the final metrics on stdout, as metrics.json has them
+    assert main(["experiment", "active", "-o", str(out), "--force", "--objects", "cork_trivet",
+                 "--seeds", "1", "--budget", "2", "--no-grasps", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert printed["active_study"]["budget"] == 2
+    assert {k: v for k, v in printed.items() if k != "report"} == on_disk
