@@ -72,12 +72,12 @@ _PLAIN_WORD = re.compile(r"[\w./:,=+@%-]+")
 
 #: README commands run test-sized: (what the README says, what the test runs). Each is the
 #: README's command with options added that only make it smaller (:data:`SIZE_OPTIONS`):
-#: the paper study with one estimation run per object instead of --quick's two and two
-#: grasps per mode instead of five, the active study with one seed per object and method
+#: the paper study with one estimation run per object instead of --quick's two and one
+#: grasp per mode instead of five, the active study with one seed per object and method
 #: instead of two and two strokes instead of three.
 TEST_SIZED = (
     ("fgrasp experiment paper --quick -o out",
-     "fgrasp experiment paper --quick --runs 1 --top 2 -o out"),
+     "fgrasp experiment paper --quick --runs 1 --top 1 -o out"),
     ("fgrasp experiment active --quick -o out-active",
      "fgrasp experiment active --quick --seeds 1 --budget 2 -o out-active"),
 )

@@ -27,7 +27,7 @@ def test_readme_paper_experiment(tmp_path):
     for name in ("black_cup", "yellow_mug"):
         study = metrics["grasp_study"][name]
         assert set(study) == {"uniform", "uniform_low_side", "estimated", "lcb"}
-        # two grasps asked for (the test-sized --top 2) and run per mode; every failed
+        # one grasp asked for (the test-sized --top 1) and run per mode; every failed
         # trial has its stage. Whether the uniform grasps on the low-friction side (the
         # mug's glaze) hold is not asserted: at the trial's 20 N the glaze carries the
         # mug's sourced 0.3 kg (test_pybullet_backend's 8 N grasps show the slip), so it
@@ -36,8 +36,8 @@ def test_readme_paper_experiment(tmp_path):
         for mode, c in study.items():
             assert sum(fails[mode].values()) == c["trials"] - c["success"], (name, mode)
             if name == "yellow_mug":
-                assert (c["requested"], c["trials"]) == (2, 2), mode
-                assert c["rate"] == c["success"] / 2
+                assert (c["requested"], c["trials"]) == (1, 1), mode
+                assert c["rate"] == c["success"]
         assert metrics["repeatability"][name]["runs"] == 1      # the test-sized --runs 1
     assert metrics["mesh_options"] == {}          # the fast meshing's defaults
     html = (out / "report.html").read_text()

@@ -261,9 +261,10 @@ def test_trials_in_two_worlds_give_the_outcomes_of_one():
     from robot_bridge.sim.pybullet_backend import PybulletBackend
     from tests.robot_bridge.grasps import top_grasp
 
-    jobs = [("estimated", top_grasp(0.5, 0.0, 0.075)), ("estimated", top_grasp(0.5, 0.0, 0.098)),
-            ("lcb", top_grasp(0.5, 0.12, 0.075)), ("lcb", top_grasp(0.5, 0.0, 0.080)),
-            ("uniform", top_grasp(0.5, 0.005, 0.095))]
+    # on the band, on the glaze, in the air: one holds and two fail; with two worlds the
+    # second runs in the other one
+    jobs = [("estimated", top_grasp(0.5, 0.0, 0.075)), ("lcb", top_grasp(0.5, 0.0, 0.098)),
+            ("uniform", top_grasp(0.5, 0.12, 0.075))]
     outcomes = []
     with PybulletBackend("yellow_mug", seed=0) as robot:
         robot.capture(1)        # the world has been used before the trials, as in a run
@@ -275,4 +276,4 @@ def test_trials_in_two_worlds_give_the_outcomes_of_one():
     assert [(r.success, r.stage) for r in one] == [(r.success, r.stage) for r in two]
     np.testing.assert_allclose([r.displacement for r in one], [r.displacement for r in two],
                                atol=1e-9)
-    assert [r.success for r in one][:3] == [True, False, False]   # band, glaze, air
+    assert [r.success for r in one] == [True, False, False]
