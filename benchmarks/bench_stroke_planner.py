@@ -21,9 +21,11 @@ planner's answer identical, bit for bit:
 The plans and the loop's baseline has all three old parts.
 
 Scenes: the three-material box (a 10 x 6 cm flat top, 10k points) and the cup with no flat
-top (side faces, 20k points), both from the tests' synthetic scenes, before any stroke; and
-a three-stroke active loop on the box behind the tests' fake robot (after the first stroke
-the side faces and short strokes compete with the top).
+top (side faces, 20k points), both from the tests' synthetic scenes, before any stroke; a
+three-stroke active loop on the box behind the tests' fake robot (after the first stroke
+the side faces and short strokes compete with the top); and three active strokes on the
+cork trivet in pybullet (the simulated arm and wrist sensor, whose strokes carry what the
+contact locator needs).
 
 Run: ``.venv/bin/python benchmarks/bench_stroke_planner.py [--runs N] [--out PATH]``.
 Prints the figures and writes them as JSON (default
@@ -192,6 +194,31 @@ def main(argv=None) -> int:
                                     "identical_strokes": same}
     print(f"{'active loop, 3 strokes (fake robot)':>32}: {new_s:.2f} s, baseline "
           f"{base_s:.2f} s ({base_s / new_s:.2f}x), strokes identical: {same}")
+    if not same:
+        return 1
+
+    # the same in pybullet: three strokes on the cork trivet, with the contact locator
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
+
+    def pybullet_loop():
+        with PybulletBackend("cork_trivet", seed=0) as robot:
+            t = time.perf_counter()
+            r = active_estimate(robot, budget=3, sd_threshold=None, seed=0)
+            return time.perf_counter() - t, [(s.start, s.end, s.trace.f_tangential)
+                                             for s in r.steps]
+
+    with baseline():
+        base_s, base_strokes = pybullet_loop()
+    new_s, new_strokes = pybullet_loop()
+    same = len(base_strokes) == len(new_strokes) == 3 and all(
+        all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+        for a, b in zip(base_strokes, new_strokes, strict=True))
+    out["pybullet_cork_trivet_3_strokes"] = {"seconds": round(new_s, 2),
+                                             "baseline_seconds": round(base_s, 2),
+                                             "speedup": round(base_s / new_s, 2),
+                                             "identical_strokes": same}
+    print(f"{'cork trivet, 3 strokes (pybullet)':>32}: {new_s:.1f} s, baseline {base_s:.1f} s "
+          f"({base_s / new_s:.2f}x), strokes identical: {same}")
     if not same:
         return 1
     with open(args.out, "w") as fh:

@@ -21,28 +21,30 @@ import pytest
 #: The repository's root: LONGEST_FIRST's paths are relative to it.
 ROOT_FILES = Path(__file__).resolve().parents[1]
 
-#: Test files that take the longest (wall, seconds on a 2-core machine, measured with
-#: ``pytest --durations`` under load and halved), longest first. A file not listed keeps its
-#: place after these. The README's two experiments run in files of their own
-#: (``tests/readme_blocks.py``), so no one file holds a worker for minutes.
+#: Test files that take the longest (seconds of test time on the 2-core machine, the sum of
+#: ``pytest --durations=0`` over the file's tests with both workers busy), longest first.
+#: A file not listed keeps its place after these. The README's two experiments run in
+#: files of their own (``tests/readme_blocks.py``), so no one file holds a worker for
+#: minutes.
 LONGEST_FIRST = (
-    "tests/test_readme.py",                              # ~75 s: run blocks, trials
-    "tests/test_readme_active.py",                       # ~100 s
-    "tests/robot_bridge/test_pybullet_backend.py",       # ~80 s
-    "tests/robot_bridge/test_active.py",                 # ~70 s
-    "tests/robot_bridge/test_object_files.py",           # ~55 s
-    "tests/fgrasp_app/test_experiment.py",             # ~20 s
-    "tests/fgrasp_app/test_active_study.py",           # ~10 s
+    "tests/test_readme.py",                              # ~85 s: run blocks, trials
+    "tests/test_readme_active.py",                       # ~80 s
+    "tests/robot_bridge/test_pybullet_backend.py",       # ~70 s
+    "tests/test_readme_paper.py",                        # ~60 s
+    "tests/robot_bridge/test_active.py",                 # ~55 s
+    "tests/robot_bridge/test_object_files.py",           # ~50 s
+    "tests/robot_bridge/test_franka_sim.py",             # ~45 s
     "tests/robot_bridge/test_stroke_posture.py",         # ~45 s
-    "tests/test_readme_paper.py",                        # ~40 s
-    "tests/robot_bridge/test_franka_sim.py",             # ~35 s
-    "tests/grasp_service/test_service.py",               # ~30 s
+    "tests/grasp_service/test_service.py",               # ~45 s
+    "tests/robot_bridge/test_hardware.py",               # ~40 s
+    "tests/grasp_service/test_client.py",                # ~25 s
     "tests/robot_bridge/test_generator.py",              # ~25 s
-    "tests/robot_bridge/test_hardware.py",               # ~25 s
-    "tests/friction_model/test_active.py",               # ~20 s
-    "tests/grasp_service/test_grasp_pipeline.py",        # ~20 s
-    "tests/fuzz/test_fuzz.py",                           # ~20 s
-    "tests/grasp_service/test_client.py",                # ~15 s
+    "tests/friction_model/test_stroke_planning.py",      # ~20 s
+    "tests/fgrasp_app/test_generalise.py",               # ~15 s
+    "tests/robot_bridge/test_driver_protocol.py",        # ~15 s
+    "tests/grasp_service/test_grasp_pipeline.py",        # ~15 s
+    "tests/fuzz/test_fuzz.py",                           # ~15 s
+    "tests/fgrasp_app/test_experiment.py",               # ~15 s
 )
 
 
