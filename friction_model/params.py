@@ -273,6 +273,19 @@ class SpatialParams:
         "0-29 (benchmarks/calibrate_sd.py) 1 / 2 / 3 / 5 tie on the never-touched materials "
         "(9 of 11 at 3x) and the MAE, 5 covers best (within-2-SD 0.826 against 0.823), 10 "
         "raises the median unexplored MAE 0.083 -> 0.119", "tuned")
+    background_like_sd: float = param(
+        0.4, "colour-model friction SD at or above which a point's colour is like no material "
+        "the strokes taught (the mixture's background component predicts it: its friction SD "
+        "is at least GMMRegularization.background_mu_sd 0.45, a learned material's at most "
+        "0.37 on the tuning seeds' recorded strokes): such a point, where the spatial model "
+        "learned nothing (a region no stroke explored whose variance the GP lowered by less "
+        "than 5 %), gets at least unexplained_sd, as an unexplained colour class does, when "
+        "its class counts as touched (a class that joins two colours: validation seeds 2010 "
+        "and 2017 kept SD 0.49 there). Only the SD: also moving its friction towards "
+        "prior_mu as the class floor does gave validation p90 unexplored MAE 0.210 -> 0.250. "
+        "On the recorded strokes (benchmarks/diagnose_generalise.py caches) the SD alone "
+        "leaves the tuning seeds as they were and the MAE everywhere, and brings 7 of 12 "
+        "never-touched materials of the validation seeds to 3x the touched SD against 5", "tuned")
     readmit_reading_sd: float = param(
         0.15, "SD added (as reading_error_sd is) to the median reading of a region whose "
         "samples were re-admitted for a starved colour class (ASSOCIATION.readmit_starved), "

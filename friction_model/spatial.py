@@ -47,10 +47,10 @@ from .estimated_cloud import EstimatedCloud
 from .haptics import HapticTrace
 from .params import ASSOCIATION, SPATIAL
 
-__all__ = ["spatial_update", "unexplained_colour_floor", "DEFAULT_LENGTH_SCALE",
-           "DEFAULT_COLOR_SCALE", "DEFAULT_RESIDUAL_SD", "DEFAULT_UNEXPLAINED_SD",
-           "DEFAULT_UNEXPLAINED_PRIOR_WEIGHT", "DEFAULT_PRIOR_MU", "DEFAULT_READING_ERROR_SD",
-           "DEFAULT_MIN_CLASS_SAMPLES"]
+__all__ = ["spatial_update", "unexplained_colour_floor", "background_like_floor",
+           "DEFAULT_LENGTH_SCALE", "DEFAULT_COLOR_SCALE", "DEFAULT_RESIDUAL_SD",
+           "DEFAULT_UNEXPLAINED_SD", "DEFAULT_UNEXPLAINED_PRIOR_WEIGHT", "DEFAULT_PRIOR_MU",
+           "DEFAULT_READING_ERROR_SD", "DEFAULT_MIN_CLASS_SAMPLES", "DEFAULT_BACKGROUND_LIKE_SD"]
 
 #: Spatial correlation length (m) of the friction residual.
 DEFAULT_LENGTH_SCALE = SPATIAL.length_scale
@@ -70,6 +70,12 @@ DEFAULT_PRIOR_MU = SPATIAL.prior_mu
 DEFAULT_READING_ERROR_SD = SPATIAL.reading_error_sd
 #: Samples a colour class must hold before it counts as touched.
 DEFAULT_MIN_CLASS_SAMPLES = SPATIAL.min_class_samples
+#: Colour-model friction SD from which a point is like no learned material
+#: (:func:`background_like_floor`).
+DEFAULT_BACKGROUND_LIKE_SD = SPATIAL.background_like_sd
+#: Share of the prior variance the spatial model must remove from a region before the
+#: strokes count as having informed it (:func:`background_like_floor`).
+_UNINFORMED_SHARE = 0.05
 _JITTER = 1e-10
 _GATE = SPATIAL.gate  # prior SDs beyond which an observation is an association error
 _NEAREST_POWER = SPATIAL.nearest_power  # inverse-distance power of the "nearest" mean
@@ -90,7 +96,8 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    max_mu: float | None = ASSOCIATION.max_mu,
                    readmit_starved: bool = ASSOCIATION.readmit_starved,
                    readmit_reading_sd: float = SPATIAL.readmit_reading_sd,
-                   shrink_sparse: bool = SPATIAL.shrink_sparse) -> EstimatedCloud:
+                   shrink_sparse: bool = SPATIAL.shrink_sparse,
+                   background_like_sd: float = DEFAULT_BACKGROUND_LIKE_SD) -> EstimatedCloud:
     """Return ``estimated`` with friction and variance corrected by where the samples lie.
 
     Parameters
@@ -140,6 +147,10 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         its prior variance, ``n`` its samples and ``spread`` their robust SD. A region
         of a few scattered samples then lends its neighbours little of its median; one
         of many keeps all of it (see ``SPATIAL.shrink_sparse``).
+    background_like_sd : float
+        > 0: a point of an unexplored region whose colour-model SD is at least this gets
+        at least ``unexplained_sd`` too, whatever its colour class
+        (:func:`background_like_floor`).
 
     Returns
     -------
@@ -176,6 +187,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     if not isinstance(shrink_sparse, bool | np.bool_):
         raise InputError(f"shrink_sparse must be True or False, got {shrink_sparse!r}",
                          field="shrink_sparse", code="range")
+    like = check_positive(background_like_sd, "background_like_sd")
     floor = {"sd": unexplained_sd, "prior_weight": unexplained_prior_weight,
              "min_samples": min_class_samples}
     cloud = estimated.cloud
@@ -218,9 +230,10 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         gated[obs[~keep]] = True
         floor["sample_index"] = assoc.point_index[~(back & gated[sreg])]
     if not keep.any():
-        return unexplained_colour_floor(
+        return background_like_floor(unexplained_colour_floor(
             EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
-                           estimated.region, estimated.explored), **floor)
+                           estimated.region, estimated.explored), **floor),
+            estimated.mu_var, unexplained_sd, like, informed=estimated.explored)
     obs, n_o, median_o, spread = obs[keep], n_o[keep], median_o[keep], spread[keep]
     back_share = np.bincount(sreg, back.astype(float), r)[obs] / n_o
     noise = np.maximum(sn ** 2, spread ** 2) / n_o + read_sd ** 2 + back_share * readmit_sd ** 2
@@ -248,8 +261,40 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     ratio = np.clip(post_var / prior_var, 0.0, 1.0)
     mu = np.maximum(estimated.mu + post_mean[ridx], 0.0)
     var = (estimated.mu_var + tau ** 2) * ratio[ridx]
-    return unexplained_colour_floor(
-        EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored), **floor)
+    # the strokes told the GP something about a region when its variance fell by more
+    # than _UNINFORMED_SHARE of the prior's
+    informed = estimated.explored | (ratio[ridx] < 1.0 - _UNINFORMED_SHARE)
+    return background_like_floor(unexplained_colour_floor(
+        EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored), **floor),
+        estimated.mu_var, unexplained_sd, like, informed=informed)
+
+
+def background_like_floor(estimated: EstimatedCloud, colour_var: np.ndarray, sd: float,
+                          like_sd: float = DEFAULT_BACKGROUND_LIKE_SD, *,
+                          informed: np.ndarray | None = None) -> EstimatedCloud:
+    """Return ``estimated`` with the friction SD raised to at least ``sd`` on every point
+    the strokes did not inform (``informed`` (n,) bool False; default: outside the
+    explored regions) whose colour-model variance ``colour_var`` (n,) is at least
+    ``like_sd^2``; its friction is left as it is.
+
+    The colour model predicts a colour like none of the materials it learned from the
+    background component, whose friction SD is at least
+    ``GMMRegularization.background_mu_sd``: it knows the colour is unexplained. The
+    class floor (:func:`unexplained_colour_floor`) misses such a point when its colour
+    class also holds a touched colour (single linkage through regions that straddle an
+    edge can join two colours far apart); the spatial model then gives it the prior
+    variance, ``colour_var + residual_sd^2``, below ``sd^2``. A point whose variance the
+    spatial model lowered (samples of its colour nearby, re-admitted ones included) was
+    informed and keeps it.
+    """
+    colour_var = np.asarray(colour_var, float)
+    informed = estimated.explored if informed is None else np.asarray(informed, bool)
+    raise_sd = ~informed & (colour_var >= like_sd ** 2) & (estimated.mu_var < sd ** 2)
+    if sd == 0 or not raise_sd.any():
+        return estimated
+    var = np.where(raise_sd, sd ** 2, estimated.mu_var)
+    return EstimatedCloud(estimated.cloud, estimated.mu, var, estimated.region,
+                          estimated.explored)
 
 
 def _check_non_negative(value, name: str) -> float:

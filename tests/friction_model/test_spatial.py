@@ -385,3 +385,47 @@ def test_a_region_of_few_scattered_samples_lends_its_neighbours_a_shrunk_residua
     with pytest.raises(InputError, match="shrink_sparse must be True or False") as info:
         spatial_update(est, trace, shrink_sparse="yes")
     assert info.value.field == "shrink_sparse"
+
+
+def test_a_colour_the_colour_model_calls_background_gets_the_unexplained_sd_in_a_touched_class():
+    """One red plate in two halves 40 cm apart, one colour class: 100 samples on the left
+    half; the colour model gives the right half the background's SD (0.45, its colour
+    like no learned material, as when a class joins two colours) or a learned material's
+    (0.2). The spatial model alone leaves the right half, out of the samples' reach, at
+    the prior variance ``0.45^2 + residual_sd^2`` (SD 0.49); the point-wise floor raises
+    it to unexplained_sd and leaves its friction, the touched half and a learned
+    material's SD as they were."""
+    from friction_model.params import SPATIAL
+    from friction_model.spatial import background_like_floor
+
+    cloud, region, left = _two_colour_plate()
+    xyz = cloud.xyz + np.where(left, 0.0, 0.4)[:, None] * [1.0, 0.0, 0.0]
+    cloud = PointCloud(xyz, np.tile([0.8, 0.1, 0.1], (len(cloud), 1)))
+    line = np.flatnonzero(left & (np.abs(xyz[:, 0] - 0.011) < 1e-3) & (xyz[:, 1] > 0.01)
+                          & (xyz[:, 1] < 0.09))
+    trace = _samples(xyz[np.resize(line, 100)], 0.3)
+    n = len(cloud)
+    explored = np.isin(region, np.unique(region[line]))
+    far = ~left
+    for colour_sd, raised in ((0.45, True), (0.2, False)):
+        var = np.where(left, 0.01, colour_sd ** 2)
+        colour = EstimatedCloud(cloud, np.full(n, 0.3), var, region, explored)
+        out = spatial_update(colour, trace, reading_error_sd=0.0)
+        kept = spatial_update(colour, trace, reading_error_sd=0.0, background_like_sd=1e9)
+        np.testing.assert_allclose(kept.mu_var[far], colour_sd ** 2 + SPATIAL.residual_sd ** 2,
+                                   rtol=0.01)
+        if raised:
+            np.testing.assert_allclose(out.mu_sd[far], SPATIAL.unexplained_sd)
+        else:
+            np.testing.assert_array_equal(out.mu_var[far], kept.mu_var[far])
+        np.testing.assert_array_equal(out.mu, kept.mu)
+        np.testing.assert_array_equal(out.mu_var[explored], kept.mu_var[explored])
+    # a point of an explored region keeps its variance, whatever the colour model said
+    wide = EstimatedCloud(cloud, np.full(n, 0.3), np.full(n, 0.25), region, explored)
+    floored = background_like_floor(wide, wide.mu_var, 0.6)
+    assert np.allclose(floored.mu_var[explored], 0.25)
+    assert np.allclose(floored.mu_var[~explored], 0.36)
+    assert background_like_floor(wide, wide.mu_var, 0.0) is wide
+    with pytest.raises(InputError, match="background_like_sd") as info:
+        spatial_update(colour, trace, background_like_sd=0.0)
+    assert info.value.field == "background_like_sd"
