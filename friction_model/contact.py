@@ -45,6 +45,7 @@ _TOP_PERCENTILE = 98.0  # the proudest points under the ridge (one stray sample 
 _MIN_CANDIDATES = 3     # fewer cloud points under the ridge: the sample keeps its point
 _MIN_PLANE_POINTS = 6   # fewer points round a contact: no normal is fitted
 _CACHED_CLOUDS = 4      # clouds whose located samples are kept (see locate_contacts)
+_CACHED_SAMPLES = 100_000   # located samples kept per cloud at most (~20 MB)
 
 #: Located samples by cloud: {cloud key: {sample key: (xyz, f_n, f_t, tilt, resplit,
 #: mixed)}}, the last _CACHED_CLOUDS clouds used, oldest first.
@@ -275,7 +276,9 @@ def locate_contacts(trace: HapticTrace, xyz, *,
                                    min_angle, max_angle, relief, depth_band, color_jump,
                                    color_share)
         with _located_lock:
-            store.update((keys[i], found[i]) for i in missing)
+            if len(store) + len(missing) > _CACHED_SAMPLES:
+                store.clear()       # a service estimating many strokes on one cloud
+            store.update((keys[i], found[i]) for i in missing[:_CACHED_SAMPLES])
     if k:
         xyz_new = np.array([f[0] for f in found], float).reshape(k, 3)
         fn, ft, tilt = (np.array([f[j] for f in found], float) for j in (1, 2, 3))

@@ -184,6 +184,15 @@ def test_a_sample_is_located_once_per_cloud_and_the_answer_is_the_same(monkeypat
     locate_contacts(first, pts, rgb=rgb[::-1].copy(), split_on_normal=True)
     locate_contacts(first, pts, rgb=rgb, split_on_normal=False)
     assert len(calls) == 60
+    # the store of one cloud is bounded: past its size it starts again
+    monkeypatch.setattr(contact, "_CACHED_SAMPLES", 30)
+    clear_located()
+    calls.clear()
+    locate_contacts(first, pts, rgb=rgb, split_on_normal=True)
+    locate_contacts(second, pts, rgb=rgb, split_on_normal=True)    # 40 > 30: cleared
+    locate_contacts(second, pts, rgb=rgb, split_on_normal=True)    # kept
+    assert len(calls) == 40
+    assert len(next(iter(contact._located.values()))) == 20
     clear_located()
 
 
