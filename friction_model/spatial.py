@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fgrasp_core.checks import InputError, check_positive
+from fgrasp_core.checks import InputError, check_array, check_positive
 
 from .association import associate
 from .color_classes import color_classes as colour_classes_of
@@ -148,8 +148,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         of a few scattered samples then lends its neighbours little of its median; one
         of many keeps all of it (see ``SPATIAL.shrink_sparse``).
     background_like_sd : float
-        > 0: a point of an unexplored region whose colour-model SD is at least this gets
-        at least ``unexplained_sd`` too, whatever its colour class
+        > 0: a point the strokes did not inform (in a region no stroke explored, whose
+        variance the GP lowered by less than 5 %) whose colour-model SD is at least this
+        gets at least ``unexplained_sd`` too, whatever its colour class
         (:func:`background_like_floor`).
 
     Returns
@@ -287,8 +288,9 @@ def background_like_floor(estimated: EstimatedCloud, colour_var: np.ndarray, sd:
     spatial model lowered (samples of its colour nearby, re-admitted ones included) was
     informed and keeps it.
     """
-    colour_var = np.asarray(colour_var, float)
-    informed = estimated.explored if informed is None else np.asarray(informed, bool)
+    colour_var = check_array(colour_var, "colour_var", (len(estimated),))
+    informed = estimated.explored if informed is None else \
+        check_array(informed, "informed", (len(estimated),)).astype(bool)
     raise_sd = ~informed & (colour_var >= like_sd ** 2) & (estimated.mu_var < sd ** 2)
     if sd == 0 or not raise_sd.any():
         return estimated

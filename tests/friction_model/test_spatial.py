@@ -426,6 +426,9 @@ def test_a_colour_the_colour_model_calls_background_gets_the_unexplained_sd_in_a
     assert np.allclose(floored.mu_var[explored], 0.25)
     assert np.allclose(floored.mu_var[~explored], 0.36)
     assert background_like_floor(wide, wide.mu_var, 0.0) is wide
+    with pytest.raises(InputError, match="colour_var") as info:
+        background_like_floor(wide, wide.mu_var[:-1], 0.6)
+    assert info.value.field == "colour_var"
     with pytest.raises(InputError, match="background_like_sd") as info:
         spatial_update(colour, trace, background_like_sd=0.0)
     assert info.value.field == "background_like_sd"
