@@ -95,6 +95,26 @@ def baseline():
          contact._cloud_store) = kept
 
 
+def compare_loops(run, n_strokes: int = 3) -> dict:
+    """Time the active loop ``run()`` (returning an ActiveResult) as the baseline and as it
+    is; the row of figures, with whether both made ``n_strokes`` identical strokes (ends
+    and readings, bit for bit)."""
+    def strokes():
+        t = time.perf_counter()
+        r = run()
+        return time.perf_counter() - t, [(s.start, s.end, s.trace.f_tangential)
+                                         for s in r.steps]
+
+    with baseline():
+        base_s, base = strokes()
+    new_s, new = strokes()
+    same = len(base) == len(new) == n_strokes and all(
+        all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+        for a, b in zip(base, new, strict=True))
+    return {"seconds": round(new_s, 3), "baseline_seconds": round(base_s, 3),
+            "speedup": round(base_s / new_s, 2), "identical_strokes": same}
+
+
 def timed_plans(estimated, runs: int) -> tuple[float, list]:
     """Return (median seconds, proposals) of ``runs`` plans, seeds 0 .. runs - 1."""
     seconds, proposals = [], []
@@ -175,52 +195,30 @@ def main(argv=None) -> int:
 
     # a whole loop: three strokes on the box, each planned over every face that competes
     from robot_bridge.active_exploration import active_estimate
+    from robot_bridge.sim.pybullet_backend import PybulletBackend
     from tests.robot_bridge.test_active import FakeBackend
 
-    def loop():
-        t = time.perf_counter()
-        r = active_estimate(FakeBackend(scene, label_fn), budget=3, sd_threshold=None, seed=0)
-        return time.perf_counter() - t, [(s.start, s.end) for s in r.steps]
-
     scene, _, label_fn = three_material_scene()
-    with baseline():
-        base_s, base_strokes = loop()
-    new_s, new_strokes = loop()
-    same = all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
-               for a, b in zip(base_strokes, new_strokes, strict=True))
-    out["active_loop_3_strokes"] = {"seconds": round(new_s, 3),
-                                    "baseline_seconds": round(base_s, 3),
-                                    "speedup": round(base_s / new_s, 2),
-                                    "identical_strokes": same}
-    print(f"{'active loop, 3 strokes (fake robot)':>32}: {new_s:.2f} s, baseline "
-          f"{base_s:.2f} s ({base_s / new_s:.2f}x), strokes identical: {same}")
-    if not same:
-        return 1
+
+    def fake_loop():
+        return active_estimate(FakeBackend(scene, label_fn), budget=3, sd_threshold=None,
+                               seed=0)
 
     # the same in pybullet: three strokes on the cork trivet, with the contact locator
-    from robot_bridge.sim.pybullet_backend import PybulletBackend
-
     def pybullet_loop():
         with PybulletBackend("cork_trivet", seed=0) as robot:
-            t = time.perf_counter()
-            r = active_estimate(robot, budget=3, sd_threshold=None, seed=0)
-            return time.perf_counter() - t, [(s.start, s.end, s.trace.f_tangential)
-                                             for s in r.steps]
+            return active_estimate(robot, budget=3, sd_threshold=None, seed=0)
 
-    with baseline():
-        base_s, base_strokes = pybullet_loop()
-    new_s, new_strokes = pybullet_loop()
-    same = len(base_strokes) == len(new_strokes) == 3 and all(
-        all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
-        for a, b in zip(base_strokes, new_strokes, strict=True))
-    out["pybullet_cork_trivet_3_strokes"] = {"seconds": round(new_s, 2),
-                                             "baseline_seconds": round(base_s, 2),
-                                             "speedup": round(base_s / new_s, 2),
-                                             "identical_strokes": same}
-    print(f"{'cork trivet, 3 strokes (pybullet)':>32}: {new_s:.1f} s, baseline {base_s:.1f} s "
-          f"({base_s / new_s:.2f}x), strokes identical: {same}")
-    if not same:
-        return 1
+    for key, label, run in (("active_loop_3_strokes", "active loop, 3 strokes (fake robot)",
+                             fake_loop),
+                            ("pybullet_cork_trivet_3_strokes",
+                             "cork trivet, 3 strokes (pybullet)", pybullet_loop)):
+        row = compare_loops(run)
+        out[key] = row
+        print(f"{label:>32}: {row['seconds']:.2f} s, baseline {row['baseline_seconds']:.2f} s "
+              f"({row['speedup']:.2f}x), strokes identical: {row['identical_strokes']}")
+        if not row["identical_strokes"]:
+            return 1
     with open(args.out, "w") as fh:
         json.dump(out, fh, indent=1)
     return 0
