@@ -45,7 +45,7 @@ _TOP_PERCENTILE = 98.0  # the proudest points under the ridge (one stray sample 
 _MIN_CANDIDATES = 3     # fewer cloud points under the ridge: the sample keeps its point
 _MIN_PLANE_POINTS = 6   # fewer points round a contact: no normal is fitted
 _CACHED_CLOUDS = 4      # clouds whose located samples are kept (see locate_contacts)
-_CACHED_SAMPLES = 100_000   # located samples kept per cloud at most (~20 MB)
+_CACHED_SAMPLES = 20_000    # located samples kept per cloud at most (~0.5 kB each: 10 MB)
 
 #: Located samples by cloud: {cloud key: {sample key: (xyz, f_n, f_t, tilt, resplit,
 #: mixed)}}, the last _CACHED_CLOUDS clouds used, oldest first.
