@@ -144,11 +144,16 @@ def _touched(case: dict, k: int) -> np.ndarray:
 
 
 def _readings(case: dict, k: int) -> dict:
-    """Return {material: median stroke reading} of the touched materials."""
-    from friction_model.haptics import friction_samples
+    """Return {material: median stroke reading} of the touched materials, the force split
+    as the association splits it (about the finger's motion with
+    ``ASSOCIATION.split_on_motion``, else the split the trace carries)."""
+    from friction_model.haptics import friction_samples, split_on_motion
+    from friction_model.params import ASSOCIATION
 
     mus, parts = [], []
     for t, cp in zip(case["traces"][:k], case["contact_part"][:k], strict=True):
+        if ASSOCIATION.split_on_motion:
+            t = split_on_motion(t, window=ASSOCIATION.motion_window)
         mu, keep = friction_samples(t)
         mus.append(mu[keep])
         parts.append(cp[keep])

@@ -395,7 +395,10 @@ class PlannerParams:
         "worse: median unexplored MAE 0.084 -> 0.098, 5 objects better and 11 worse by "
         "0.005, never-touched materials 12 -> 14 (the finger's whole width instead of "
         "kept_sample_radius: 0.109, 6 better, 9 worse; "
-        "benchmarks/results/class_samples_tuning.json)", "tuned")
+        "benchmarks/results/class_samples_tuning.json). Measured again online with the "
+        "later pipeline (benchmarks/results/generalise_credit_kept_rerun.json): tuning "
+        "0.074 -> 0.065 but 6 better, 12 worse; validation 0.0727 -> 0.0755, p90 0.210 -> "
+        "0.291, 4 better, 14 worse", "tuned")
     kept_sample_radius: float = param(
         0.002, "m from the line within which the points a sample may land on are tested "
         "for credit_kept_samples: about the point spacing of a merged capture; on the tuning "

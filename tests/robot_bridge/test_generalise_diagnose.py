@@ -93,3 +93,28 @@ def test_a_touched_material_the_estimate_calls_unexplained_is_counted_apart():
     s = dg.summary([dg.diagnose(case, 1, est)])
     assert s["n_touched_unexplained"] == 0
     assert s["error_share_touched_unexplained"] == 0.0
+
+
+def test_the_reading_is_the_force_split_about_the_fingers_motion():
+    # the finger slides along +x on a face tilted 20 deg from the press: the measured
+    # force is mu = 0.3 along the motion, the rest square to it; the trace carries the
+    # press split, which reads the tilt as tan(atan(0.3) + 20 deg)
+    case = _case()
+    k = 20
+    tilt = np.radians(20.0)
+    motion = np.array([np.cos(tilt), 0.0, np.sin(tilt)])
+    normal = np.array([-np.sin(tilt), 0.0, np.cos(tilt)])
+    x = case["obj"].xyz[10:30, 0]
+    contact = np.c_[x, np.zeros(k), x * np.tan(tilt)]
+    force = np.tile(5.0 * normal - 0.3 * 5.0 * motion, (k, 1))
+    press_fn = np.abs(force[:, 2])                      # along the press, -z
+    press_ft = np.linalg.norm(force[:, :2], axis=1)
+    case["traces"] = [HapticTrace(contact, press_ft, press_fn, np.arange(k) * 0.01,
+                                  force=force, press=np.tile([0.0, 0.0, -1.0], (k, 1)))]
+    assert np.median(press_ft / press_fn) > 0.6         # what the press split reads
+    explored = case["labels"] == 0
+    est = EstimatedCloud(case["obj"], np.full(300, 0.3), np.full(300, 0.01), case["labels"],
+                         explored)
+    m0 = dg.diagnose(case, 1, est)["materials"][0]
+    assert m0["reading"] == pytest.approx(0.3, abs=1e-6)
+    assert m0["reading_error"] == pytest.approx(0.0, abs=1e-6)
