@@ -293,6 +293,19 @@ class SpatialParams:
         "material's friction (seed 8's 0 mm variant read 0.09 on a 0.56 material); on the "
         "tuning seeds' recorded strokes 0 / 0.15 / 0.3 / 0.5 gave the same MAE, and seed 8 "
         "within 2 SD 0.981 with 0 against 0.984 from 0.15 up, the smallest that covers", "tuned")
+    rehome_starved: bool = param(
+        True, "give a starved colour class the set-aside samples of its colour that lie in a "
+        "supervoxel of another class across the edge (friction_model.rehoming), when they "
+        "read unlike every touched class: on, tuning seeds 0-29 median unexplored MAE "
+        "0.074 -> 0.070 (2 objects better, none worse), validation 2000-2029 0.0727 -> "
+        "0.062 (2 better, none worse); held out, run once, unchanged but 1023 0.010 -> 0.028 "
+        "(benchmarks/results/generalise_rehome.json)", "tuned")
+    rehome_distinct_mu: float = param(
+        0.1, "friction by which such samples' median reading must differ from every "
+        "touched class's median reading: closer, they may have been pressed on that "
+        "material (the pad lags the recorded contact; tuning seed 8's 0.56 material read "
+        "its 0.11 neighbour's 0.02-0.1); 0.1 and 0.2 alike on the tuning and validation "
+        "seeds' recorded strokes", "tuned")
     prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "

@@ -46,6 +46,7 @@ from .color_classes import color_classes as colour_classes_of
 from .estimated_cloud import EstimatedCloud
 from .haptics import HapticTrace
 from .params import ASSOCIATION, SPATIAL
+from .rehoming import rehome_starved as rehome
 
 __all__ = ["spatial_update", "unexplained_colour_floor", "background_like_floor",
            "DEFAULT_LENGTH_SCALE", "DEFAULT_COLOR_SCALE", "DEFAULT_RESIDUAL_SD",
@@ -97,7 +98,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
                    readmit_starved: bool = ASSOCIATION.readmit_starved,
                    readmit_reading_sd: float = SPATIAL.readmit_reading_sd,
                    shrink_sparse: bool = SPATIAL.shrink_sparse,
-                   background_like_sd: float = DEFAULT_BACKGROUND_LIKE_SD) -> EstimatedCloud:
+                   background_like_sd: float = DEFAULT_BACKGROUND_LIKE_SD,
+                   rehome_starved: bool = SPATIAL.rehome_starved,
+                   rehome_distinct_mu: float = SPATIAL.rehome_distinct_mu) -> EstimatedCloud:
     """Return ``estimated`` with friction and variance corrected by where the samples lie.
 
     Parameters
@@ -147,6 +150,15 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         its prior variance, ``n`` its samples and ``spread`` their robust SD. A region
         of a few scattered samples then lends its neighbours little of its median; one
         of many keeps all of it (see ``SPATIAL.shrink_sparse``).
+    rehome_starved : bool
+        With ``readmit_starved``, also give a starved colour class the set-aside samples
+        whose point has its colour but lies in a region of another class (a supervoxel
+        across the edge), moved to the nearest point of its own regions, when their
+        median reading differs by more than ``rehome_distinct_mu`` from every touched
+        class's (:func:`friction_model.rehoming.rehome_starved`); they count as
+        re-admitted.
+    rehome_distinct_mu : float
+        >= 0, friction.
     background_like_sd : float
         > 0: a point the strokes did not inform (in a region no stroke explored, whose
         variance the GP lowered by less than 5 %) whose colour-model SD is at least this
@@ -189,6 +201,10 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         raise InputError(f"shrink_sparse must be True or False, got {shrink_sparse!r}",
                          field="shrink_sparse", code="range")
     like = check_positive(background_like_sd, "background_like_sd")
+    if not isinstance(rehome_starved, bool | np.bool_):
+        raise InputError(f"rehome_starved must be True or False, got {rehome_starved!r}",
+                         field="rehome_starved", code="range")
+    rehome_mu = _check_non_negative(rehome_distinct_mu, "rehome_distinct_mu")
     floor = {"sd": unexplained_sd, "prior_weight": unexplained_prior_weight,
              "min_samples": min_class_samples}
     cloud = estimated.cloud
@@ -206,6 +222,12 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     if len(assoc) == 0:
         raise InputError(f"trace: no sample lies within {max_distance} m of the cloud",
                          field="trace", code="range")
+    if readmit_starved and rehome_starved:
+        assoc = rehome(trace, cloud.xyz, cloud.rgb, assoc, region_class[ridx],
+                       min_samples=min_class_samples, distinct_mu=rehome_mu,
+                       color_jump=ASSOCIATION.edge_color_jump, max_shift=edge_radius,
+                       max_distance=max_distance, min_normal_force=min_normal_force,
+                       force_ratio=force_ratio, max_mu=max_mu)
     back = assoc.readmitted if assoc.readmitted is not None else np.zeros(len(assoc), bool)
     floor["sample_index"] = assoc.point_index
     cnt = np.bincount(ridx, minlength=r).astype(float)
