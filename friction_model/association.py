@@ -41,7 +41,32 @@ from .contact import can_locate, locate_contacts
 from .haptics import HapticTrace, friction_samples, split_on_motion
 from .params import ASSOCIATION
 
-__all__ = ["Association", "associate"]
+__all__ = ["Association", "SetAside", "associate"]
+
+
+@dataclass(frozen=True, eq=False)
+class SetAside:
+    """Samples the edge tests of :func:`associate` set aside.
+
+    Attributes
+    ----------
+    point_index : (a,) int64
+        The cloud point nearest each one's contact.
+    sample_index : (a,) int64
+        Its index in the trace.
+    mu : (a,) float64
+        Its Coulomb friction ``|f_t| / |f_n|``.
+    contact_xyz : (a, 3) float64
+        Its contact (m, as located on the cloud when the association locates contacts).
+    """
+
+    point_index: np.ndarray
+    sample_index: np.ndarray
+    mu: np.ndarray
+    contact_xyz: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.point_index)
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,6 +103,9 @@ class Association:
         True for a used sample that the edge tests set aside and that was re-admitted
         for its starved colour class (see the module docstring); None when
         re-admission was not asked for.
+    set_aside : SetAside or None
+        The samples the edge tests set aside and did not re-admit; None when the edge
+        test did not run.
     """
 
     point_index: np.ndarray
@@ -92,6 +120,7 @@ class Association:
     dropped_implausible: int = 0
     n_resplit: int = 0
     readmitted: np.ndarray | None = None
+    set_aside: SetAside | None = None
 
     @property
     def n_readmitted(self) -> int:
@@ -260,6 +289,7 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
     dropped_edge = 0
     readmitted = None if point_class is None or readmit_below == 0 else \
         np.zeros(len(point), bool)
+    set_aside = None
     if edge_radius > 0 and rgb is not None and len(point):
         edge = near_colour_edge(tree, xyz, rgb, point, edge_radius, edge_color_jump)
         footprint = mixed[sample] if mixed is not None else np.zeros(len(point), bool)
@@ -273,6 +303,9 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
                                         readmit_footprint)
             keep_k = ~edge | back
             dropped_edge = int((~keep_k).sum())
+            set_aside = SetAside(point_index=point[~keep_k], sample_index=sample[~keep_k],
+                                 mu=mu_k[~keep_k],
+                                 contact_xyz=trace.contact_xyz[sample[~keep_k]])
             point, sample, mu_k, dist_k = (point[keep_k], sample[keep_k], mu_k[keep_k],
                                            dist_k[keep_k])
             if readmitted is not None:
@@ -284,7 +317,7 @@ def associate(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray | None = None
                        dropped_far=int((~near).sum()), dropped_edge=dropped_edge,
                        dropped_transient=dropped_transient,
                        dropped_implausible=dropped_implausible, n_resplit=n_resplit,
-                       readmitted=readmitted)
+                       readmitted=readmitted, set_aside=set_aside)
 
 
 def _check_readmit(below, radius, edge_radius) -> None:

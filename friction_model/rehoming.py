@@ -18,31 +18,31 @@ recorded contact), one that reads like no touched material was not.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from fgrasp_core.checks import InputError
 
-from .association import Association, associate
-from .haptics import HapticTrace
+from .association import Association, SetAside
 
 __all__ = ["rehome_starved"]
 
 
-def rehome_starved(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray, assoc: Association,
+def rehome_starved(xyz: np.ndarray, rgb: np.ndarray, assoc: Association,
                    point_class: np.ndarray, *, min_samples: int, distinct_mu: float,
-                   color_jump: float, max_shift: float, **association) -> Association:
+                   color_jump: float, max_shift: float) -> Association:
     """Return ``assoc`` with the re-homed samples of its starved colour classes appended.
 
     Parameters
     ----------
-    trace : HapticTrace
-        The strokes ``assoc`` was made from.
     xyz : (n, 3) float
         Cloud points (m).
     rgb : (n, 3) float
         Their colours in [0, 1].
     assoc : Association
-        The samples kept by the edge tests (and re-admitted, if asked).
+        The samples kept by the edge tests (and re-admitted, if asked), with those they
+        set aside (:attr:`~friction_model.association.Association.set_aside`).
     point_class : (n,) int
         Colour class of every point (:func:`friction_model.color_classes.color_classes`
         of its region).
@@ -58,11 +58,6 @@ def rehome_starved(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray, assoc: 
     max_shift : float
         m: a candidate moves to the nearest point of the class's regions within this
         distance, or is left out.
-    **association
-        Keyword arguments of :func:`friction_model.association.associate` that
-        ``assoc`` was made with (``max_distance``, ``min_normal_force``,
-        ``force_ratio``, ``max_mu``); the edge radius is not one (all samples are
-        associated again without it).
 
     Returns
     -------
@@ -76,7 +71,8 @@ def rehome_starved(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray, assoc: 
     if point_class.shape != (len(xyz),):
         raise InputError(f"point_class must be ({len(xyz)},), one class per cloud point, got "
                          f"shape {point_class.shape}", field="point_class", code="shape")
-    if len(assoc) == 0 or len(xyz) == 0:
+    aside = assoc.set_aside
+    if len(assoc) == 0 or len(xyz) == 0 or aside is None or not len(aside):
         return assoc
     k = int(point_class.max()) + 1
     kept_class = point_class[assoc.point_index]
@@ -85,18 +81,12 @@ def rehome_starved(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray, assoc: 
     touched = np.flatnonzero(kept >= min_samples)
     if not len(starved) or not len(touched):
         return assoc
-    everything = associate(trace, xyz, rgb, edge_radius=0.0, **association)
-    aside = ~np.isin(everything.sample_index, assoc.sample_index)
-    if not aside.any():
-        return assoc
-    point = everything.point_index[aside]
-    mu = everything.mu[aside]
-    sample = everything.sample_index[aside]
+    point, mu = aside.point_index, aside.mu
     own = np.stack([np.median(rgb[point_class == c], axis=0) for c in range(k)])
     colour = rgb[point]
     to_own_region = np.linalg.norm(colour - own[point_class[point]], axis=1)
     touched_mu = np.array([np.median(assoc.mu[kept_class == c]) for c in touched])
-    new_point, new_sample, new_mu = [], [], []
+    moved, new_point = [], []
     # each sample goes to the starved class nearest its point's colour at most
     nearest_starved = starved[np.argmin(np.linalg.norm(
         colour[:, None, :] - own[starved][None, :, :], axis=2), axis=1)]
@@ -114,20 +104,21 @@ def rehome_starved(trace: HapticTrace, xyz: np.ndarray, rgb: np.ndarray, assoc: 
         near = np.isfinite(dist)
         if near.sum() < min_samples:
             continue
+        moved.append(np.flatnonzero(cand)[near])
         new_point.append(of_c[nearest[near]])
-        new_sample.append(sample[cand][near])
-        new_mu.append(mu[cand][near])
-    if not new_point:
+    if not moved:
         return assoc
-    p, s, m = (np.concatenate(x) for x in (new_point, new_sample, new_mu))
+    a, p = np.concatenate(moved), np.concatenate(new_point).astype(np.int64)
+    left = np.ones(len(aside), bool)
+    left[a] = False
     back = np.zeros(len(assoc), bool) if assoc.readmitted is None else assoc.readmitted
-    return Association(
-        point_index=np.r_[assoc.point_index, p].astype(np.int64),
-        sample_index=np.r_[assoc.sample_index, s].astype(np.int64),
-        mu=np.r_[assoc.mu, m], distance=np.r_[assoc.distance, np.linalg.norm(
-            trace.contact_xyz[s] - xyz[p], axis=1)],
-        n_samples=assoc.n_samples, dropped_low_force=assoc.dropped_low_force,
-        dropped_far=assoc.dropped_far, dropped_edge=assoc.dropped_edge - len(p),
-        dropped_transient=assoc.dropped_transient,
-        dropped_implausible=assoc.dropped_implausible, n_resplit=assoc.n_resplit,
-        readmitted=np.r_[back, np.ones(len(p), bool)])
+    return replace(
+        assoc, point_index=np.r_[assoc.point_index, p],
+        sample_index=np.r_[assoc.sample_index, aside.sample_index[a]],
+        mu=np.r_[assoc.mu, mu[a]],
+        distance=np.r_[assoc.distance, np.linalg.norm(aside.contact_xyz[a] - xyz[p], axis=1)],
+        dropped_edge=assoc.dropped_edge - len(a),
+        readmitted=np.r_[back, np.ones(len(a), bool)],
+        set_aside=SetAside(point_index=aside.point_index[left],
+                           sample_index=aside.sample_index[left], mu=mu[left],
+                           contact_xyz=aside.contact_xyz[left]))

@@ -223,11 +223,9 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         raise InputError(f"trace: no sample lies within {max_distance} m of the cloud",
                          field="trace", code="range")
     if readmit_starved and rehome_starved:
-        assoc = rehome(trace, cloud.xyz, cloud.rgb, assoc, region_class[ridx],
+        assoc = rehome(cloud.xyz, cloud.rgb, assoc, region_class[ridx],
                        min_samples=min_class_samples, distinct_mu=rehome_mu,
-                       color_jump=ASSOCIATION.edge_color_jump, max_shift=edge_radius,
-                       max_distance=max_distance, min_normal_force=min_normal_force,
-                       force_ratio=force_ratio, max_mu=max_mu)
+                       color_jump=ASSOCIATION.edge_color_jump, max_shift=edge_radius)
     back = assoc.readmitted if assoc.readmitted is not None else np.zeros(len(assoc), bool)
     floor["sample_index"] = assoc.point_index
     cnt = np.bincount(ridx, minlength=r).astype(float)

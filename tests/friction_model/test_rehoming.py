@@ -69,6 +69,9 @@ def test_the_strips_samples_lie_in_red_regions_and_are_all_set_aside():
     a = _kept(cloud, _trace(0.9), cls)
     assert np.all(cls[a.point_index] == red_class)  # nothing kept or re-admitted for blue
     assert a.dropped_edge == 40
+    assert len(a.set_aside) == 40                    # kept for re-homing, in trace order
+    np.testing.assert_array_equal(a.set_aside.sample_index, np.arange(40, 80))
+    np.testing.assert_allclose(a.set_aside.mu, 0.9)
 
 
 def test_a_starved_colour_gets_its_samples_moved_onto_its_own_regions():
@@ -76,7 +79,7 @@ def test_a_starved_colour_gets_its_samples_moved_onto_its_own_regions():
     cls = _classes(cloud, region)
     trace = _trace(0.9)
     a = _kept(cloud, trace, cls)
-    b = rehome_starved(trace, cloud.xyz, cloud.rgb, a, cls, **KW)
+    b = rehome_starved(cloud.xyz, cloud.rgb, a, cls, **KW)
     new = slice(len(a), None)
     assert len(b) == len(a) + 40
     np.testing.assert_array_equal(b.point_index[: len(a)], a.point_index)
@@ -88,6 +91,7 @@ def test_a_starved_colour_gets_its_samples_moved_onto_its_own_regions():
     assert b.readmitted is not None
     assert b.readmitted[new].all()
     assert b.dropped_edge == a.dropped_edge - 40
+    assert len(b.set_aside) == 0
 
 
 def test_the_spatial_model_learns_the_strips_friction_instead_of_the_prior():
@@ -114,7 +118,7 @@ def test_samples_that_read_like_the_touched_colour_are_not_moved():
     cls = _classes(cloud, region)
     trace = _trace(0.35)               # within 0.1 of the red stroke's 0.3
     a = _kept(cloud, trace, cls)
-    assert rehome_starved(trace, cloud.xyz, cloud.rgb, a, cls, **KW) is a
+    assert rehome_starved(cloud.xyz, cloud.rgb, a, cls, **KW) is a
 
 
 def test_too_few_samples_or_too_far_from_the_colour_are_not_moved():
@@ -122,11 +126,11 @@ def test_too_few_samples_or_too_far_from_the_colour_are_not_moved():
     cls = _classes(cloud, region)
     few = _trace(0.9, blue_samples=SPATIAL.min_class_samples - 1)
     a = _kept(cloud, few, cls)
-    assert rehome_starved(few, cloud.xyz, cloud.rgb, a, cls, **KW) is a
+    assert rehome_starved(cloud.xyz, cloud.rgb, a, cls, **KW) is a
     trace = _trace(0.9)
     a = _kept(cloud, trace, cls)
     # the blue regions start 3 mm from the strip's samples
-    assert rehome_starved(trace, cloud.xyz, cloud.rgb, a, cls,
+    assert rehome_starved(cloud.xyz, cloud.rgb, a, cls,
                           **{**KW, "max_shift": 0.002}) is a
 
 
@@ -136,7 +140,7 @@ def test_bad_point_classes_and_settings_are_named():
     trace = _trace(0.9)
     a = _kept(cloud, trace, cls)
     with pytest.raises(InputError, match="point_class must be"):
-        rehome_starved(trace, cloud.xyz, cloud.rgb, a, cls[:-1], **KW)
+        rehome_starved(cloud.xyz, cloud.rgb, a, cls[:-1], **KW)
     n = len(cloud)
     est = EstimatedCloud(cloud, np.full(n, 0.5), np.full(n, 0.04), region, np.zeros(n, bool))
     with pytest.raises(InputError, match="rehome_starved must be True or False"):
