@@ -32,7 +32,7 @@ from fgrasp_core.checks import InputError, check_positive
 
 from .params import COLOUR
 
-__all__ = ["color_classes", "DEFAULT_CHROMA_TOLERANCE", "DEFAULT_BRIGHTNESS_RATIO"]
+__all__ = ["color_classes", "chromaticity", "DEFAULT_CHROMA_TOLERANCE", "DEFAULT_BRIGHTNESS_RATIO"]
 
 #: Largest chromaticity difference of two linked regions.
 DEFAULT_CHROMA_TOLERANCE = COLOUR.chroma_tolerance
@@ -45,9 +45,16 @@ _DIM = COLOUR.dim  # mean brightness below which chromaticity spread is noise
 _NOISE_FACTOR = COLOUR.noise_factor  # tolerances >= this times the median region spread
 
 
+def chromaticity(rgb: np.ndarray) -> np.ndarray:
+    """Return the (n, 2) chromaticity ``(r, g) / (r + g + b)`` of colours (n, 3) in [0, 1]:
+    shading scales a material's colour, and leaves this as it is (black is floored)."""
+    s = np.maximum(rgb.sum(axis=1), 3 * _DARK)
+    return rgb[:, :2] / s[:, None]
+
+
 def _features(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     s = np.maximum(rgb.sum(axis=1), 3 * _DARK)
-    return rgb[:, :2] / s[:, None], np.log(s / 3.0)
+    return chromaticity(rgb), np.log(s / 3.0)
 
 
 def color_classes(rgb, region, *, chroma_tolerance: float = DEFAULT_CHROMA_TOLERANCE,

@@ -297,7 +297,7 @@ class SpatialParams:
         True, "give a starved colour class the set-aside samples of its colour that lie in a "
         "supervoxel of another class across the edge (friction_model.rehoming), when they "
         "read unlike every touched class: on, tuning seeds 0-29 median unexplored MAE "
-        "0.074 -> 0.070 (2 objects better, none worse), validation 2000-2029 0.0727 -> "
+        "0.074 -> 0.068 (3 objects better, none worse), validation 2000-2029 0.0727 -> "
         "0.062 (2 better, none worse); held out, run once, unchanged but 1023 0.010 -> 0.028 "
         "(benchmarks/results/generalise_rehome.json)", "tuned")
     rehome_distinct_mu: float = param(
@@ -306,6 +306,13 @@ class SpatialParams:
         "material (the pad lags the recorded contact; tuning seed 8's 0.56 material read "
         "its 0.11 neighbour's 0.02-0.1); 0.1 and 0.2 alike on the tuning and validation "
         "seeds' recorded strokes", "tuned")
+    rehome_chroma_tolerance: float = param(
+        0.03, "chromaticity distance within which a set-aside sample's point has a starved "
+        "class's colour: shading changes a material's brightness, not its chromaticity "
+        "(tuning seed 10's shaded side face lay 0.30 in RGB from its class's median, 0.000 "
+        "in chromaticity; 0.30 missed the edge jump 0.2, which the first version used); "
+        "0.02 and 0.03 alike on the tuning and validation seeds' recorded strokes, the "
+        "library's colour tolerance", "tuned")
     prior_mu: float = param(
         0.65, "friction of a material nothing is known about: the middle of the household "
         "range 0.1-1.2 (REFERENCES.md; the generator draws uniformly in it), the value that "

@@ -9,11 +9,12 @@ band's samples land on belong to a region of the neighbouring colour, and the
 class stays as if never touched although its friction was measured.
 
 :func:`rehome_starved` gives such a class the set-aside samples whose point has
-the class's own colour, moved to the nearest point of one of the class's regions,
-when they are enough (``min_samples``) and their median reading is unlike every
-touched class's (by more than ``distinct_mu``): a sample near an edge that reads
-like the material across it may have been pressed there (the pad lags the
-recorded contact), one that reads like no touched material was not.
+the class's own colour (its chromaticity: a side face in shade is darker), moved to
+the nearest point of one of the class's regions, when they are enough
+(``min_samples``) and their median reading is unlike every touched class's (by more
+than ``distinct_mu``): a sample near an edge that reads like the material across it
+may have been pressed there (the pad lags the recorded contact), one that reads like
+no touched material was not.
 """
 
 from __future__ import annotations
@@ -25,13 +26,14 @@ import numpy as np
 from fgrasp_core.checks import InputError
 
 from .association import Association, SetAside
+from .color_classes import chromaticity
 
 __all__ = ["rehome_starved"]
 
 
 def rehome_starved(xyz: np.ndarray, rgb: np.ndarray, assoc: Association,
                    point_class: np.ndarray, *, min_samples: int, distinct_mu: float,
-                   color_jump: float, max_shift: float) -> Association:
+                   chroma_tolerance: float, max_shift: float) -> Association:
     """Return ``assoc`` with the re-homed samples of its starved colour classes appended.
 
     Parameters
@@ -52,9 +54,10 @@ def rehome_starved(xyz: np.ndarray, rgb: np.ndarray, assoc: Association,
     distinct_mu : float
         >= 0: the candidates' median reading must differ by more than this from the
         median kept reading of every class that kept ``min_samples``.
-    color_jump : float
-        RGB distance: a candidate's point lies within it of the class's median colour,
-        and nearer it than the colour of its own region's class.
+    chroma_tolerance : float
+        Chromaticity distance (:func:`friction_model.color_classes.chromaticity`, which
+        shading leaves as it is): a candidate's point lies within it of the class's
+        median, and nearer it than its own region's class's median.
     max_shift : float
         m: a candidate moves to the nearest point of the class's regions within this
         distance, or is left out.
@@ -82,8 +85,9 @@ def rehome_starved(xyz: np.ndarray, rgb: np.ndarray, assoc: Association,
     if not len(starved) or not len(touched):
         return assoc
     point, mu = aside.point_index, aside.mu
-    own = np.stack([np.median(rgb[point_class == c], axis=0) for c in range(k)])
-    colour = rgb[point]
+    chroma = chromaticity(rgb)
+    own = np.stack([np.median(chroma[point_class == c], axis=0) for c in range(k)])
+    colour = chroma[point]
     to_own_region = np.linalg.norm(colour - own[point_class[point]], axis=1)
     touched_mu = np.array([np.median(assoc.mu[kept_class == c]) for c in touched])
     moved, new_point = [], []
@@ -92,7 +96,7 @@ def rehome_starved(xyz: np.ndarray, rgb: np.ndarray, assoc: Association,
         colour[:, None, :] - own[starved][None, :, :], axis=2), axis=1)]
     for c in starved:
         d = np.linalg.norm(colour - own[c], axis=1)
-        cand = (nearest_starved == c) & (d <= color_jump) & (
+        cand = (nearest_starved == c) & (d <= chroma_tolerance) & (
             (point_class[point] == c) | (d < to_own_region))
         if cand.sum() < min_samples:
             continue

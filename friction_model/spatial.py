@@ -225,7 +225,8 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     if readmit_starved and rehome_starved:
         assoc = rehome(cloud.xyz, cloud.rgb, assoc, region_class[ridx],
                        min_samples=min_class_samples, distinct_mu=rehome_mu,
-                       color_jump=ASSOCIATION.edge_color_jump, max_shift=edge_radius)
+                       chroma_tolerance=SPATIAL.rehome_chroma_tolerance,
+                       max_shift=edge_radius)
     back = assoc.readmitted if assoc.readmitted is not None else np.zeros(len(assoc), bool)
     floor["sample_index"] = assoc.point_index
     cnt = np.bincount(ridx, minlength=r).astype(float)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from friction_model import InputError
-from friction_model.color_classes import color_classes
+from friction_model.color_classes import chromaticity, color_classes
 
 
 def _regions(colours, n=40, noise=0.01, seed=0):
@@ -76,3 +76,12 @@ def test_two_materials_of_nearly_one_colour_are_two_classes_on_a_clean_camera():
     # inside a region): the tolerance widens to three times that and they are one class
     noisy, region = _regions([c * s for c in (a, b) for s in shades], noise=0.02)
     assert len(np.unique(color_classes(noisy, region))) == 1
+
+
+def test_chromaticity_is_the_same_in_shade():
+    rgb = np.array([[0.8, 0.4, 0.2], [0.4, 0.2, 0.1], [0.0, 0.0, 0.0]])
+    c = chromaticity(rgb)
+    assert c.shape == (3, 2)
+    np.testing.assert_allclose(c[0], [0.8 / 1.4, 0.4 / 1.4])
+    np.testing.assert_allclose(c[1], c[0])
+    np.testing.assert_array_equal(c[2], [0.0, 0.0])      # black: floored, no division by 0

@@ -16,14 +16,16 @@ RED, BLUE = (0.8, 0.1, 0.1), (0.1, 0.1, 0.8)
 EDGES = (-0.06, -0.034, -0.014, 0.006, 0.026, 0.046, 0.066)
 
 
-def _plate():
+def _plate(strip_shade: float = 1.0):
     """Red for y < 0, blue for y >= 0; the regions are y-bands cut at ``EDGES`` and
-    x < 0 / x >= 0, so the band [-0.014, 0.006) holds 14 mm of red and 6 mm of blue."""
+    x < 0 / x >= 0, so the band [-0.014, 0.006) holds 14 mm of red and 6 mm of blue
+    (its colour times ``strip_shade``: in shade)."""
     g = np.arange(-0.06, 0.06 + 1e-9, 0.002)
     x, y = np.meshgrid(g, g[g < 0.066])
     xyz = np.c_[x.ravel(), y.ravel(), np.full(x.size, Z)]
     blue = xyz[:, 1] >= 0
     rgb = np.where(blue[:, None], BLUE, RED)
+    rgb[blue & (xyz[:, 1] < EDGES[3])] *= strip_shade
     region = np.searchsorted(EDGES, xyz[:, 1], side="right") * 2 + (xyz[:, 0] >= 0)
     n = len(xyz)
     return PointCloud(xyz, rgb, np.tile([0.0, 0.0, 1.0], (n, 1))), region, blue
@@ -50,7 +52,8 @@ def _classes(cloud, region):
 
 
 KW = {"min_samples": SPATIAL.min_class_samples, "distinct_mu": 0.1,
-      "color_jump": ASSOCIATION.edge_color_jump, "max_shift": ASSOCIATION.edge_radius}
+      "chroma_tolerance": SPATIAL.rehome_chroma_tolerance,
+      "max_shift": ASSOCIATION.edge_radius}
 
 
 def _kept(cloud, trace, point_class):
@@ -111,6 +114,20 @@ def test_the_spatial_model_learns_the_strips_friction_instead_of_the_prior():
     # red is unchanged by it
     red = cloud.xyz[:, 1] < -0.02
     np.testing.assert_allclose(on.mu[red], off.mu[red])
+
+
+def test_a_strip_in_shade_has_its_colour_by_chromaticity():
+    # the strip at 0.6 of the blue's brightness: 0.33 from it in RGB, past the edge jump,
+    # the same chromaticity
+    cloud, region, _ = _plate(strip_shade=0.6)
+    assert np.linalg.norm(np.subtract(BLUE, np.multiply(BLUE, 0.6))) > \
+        ASSOCIATION.edge_color_jump
+    cls = _classes(cloud, region)
+    trace = _trace(0.9)
+    a = _kept(cloud, trace, cls)
+    b = rehome_starved(cloud.xyz, cloud.rgb, a, cls, **KW)
+    assert len(b) == len(a) + 40
+    np.testing.assert_allclose(cloud.xyz[b.point_index[len(a):], 1], 0.006, atol=1e-9)
 
 
 def test_samples_that_read_like_the_touched_colour_are_not_moved():
