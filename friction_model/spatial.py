@@ -251,11 +251,15 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
         gated = np.zeros(r, bool)
         gated[obs[~keep]] = True
         floor["sample_index"] = assoc.point_index[~(back & gated[sreg])]
-    if not keep.any():
+    def floors(mu: np.ndarray, var: np.ndarray, informed: np.ndarray) -> EstimatedCloud:
+        """The refined estimate with the unexplained colour's and the background-like
+        colours' SD floors."""
         return background_like_floor(unexplained_colour_floor(
-            EstimatedCloud(cloud, estimated.mu.copy(), estimated.mu_var + tau ** 2,
-                           estimated.region, estimated.explored), **floor),
-            estimated.mu_var, unexplained_sd, like, informed=estimated.explored)
+            EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored), **floor),
+            estimated.mu_var, unexplained_sd, like, informed=informed)
+
+    if not keep.any():
+        return floors(estimated.mu.copy(), estimated.mu_var + tau ** 2, estimated.explored)
     obs, n_o, median_o, spread = obs[keep], n_o[keep], median_o[keep], spread[keep]
     back_share = np.bincount(sreg, back.astype(float), r)[obs] / n_o
     noise = np.maximum(sn ** 2, spread ** 2) / n_o + read_sd ** 2 + back_share * readmit_sd ** 2
@@ -285,10 +289,7 @@ def spatial_update(estimated: EstimatedCloud, trace: HapticTrace, *,
     var = (estimated.mu_var + tau ** 2) * ratio[ridx]
     # the strokes told the GP something about a region when its variance fell by more
     # than _UNINFORMED_SHARE of the prior's
-    informed = estimated.explored | (ratio[ridx] < 1.0 - _UNINFORMED_SHARE)
-    return background_like_floor(unexplained_colour_floor(
-        EstimatedCloud(cloud, mu, var, estimated.region, estimated.explored), **floor),
-        estimated.mu_var, unexplained_sd, like, informed=informed)
+    return floors(mu, var, estimated.explored | (ratio[ridx] < 1.0 - _UNINFORMED_SHARE))
 
 
 def background_like_floor(estimated: EstimatedCloud, colour_var: np.ndarray, sd: float,
